@@ -1,0 +1,40 @@
+"""casadi-shock: parachute opening shock by the method of Heinrich, Noreen and Saari (1975).
+
+The filling time t_f is a decision variable of one collocation problem that IPOPT solves, with
+the integral continuity equation (Eq 27) as an equality constraint.
+"""
+
+from casadi_shock.collocation import Collocation
+from casadi_shock.errors import CasadiShockError, ProblemError, SolverError
+from casadi_shock.parameters import Parameters
+from casadi_shock.problem import (
+    Deployment,
+    Inflation,
+    Load,
+    Measured,
+    ModelConstants,
+    Parachute,
+    Problem,
+)
+from casadi_shock.problem_file import load_problem
+from casadi_shock.solution import Solution
+from casadi_shock.solver import solve, solve_parameters
+
+__all__ = [
+    "CasadiShockError",
+    "Collocation",
+    "Deployment",
+    "Inflation",
+    "Load",
+    "Measured",
+    "ModelConstants",
+    "Parachute",
+    "Parameters",
+    "Problem",
+    "ProblemError",
+    "Solution",
+    "SolverError",
+    "load_problem",
+    "solve",
+    "solve_parameters",
+]

@@ -1,0 +1,82 @@
+"""The two phases of the opening as CasADi Functions of (T, x, t_f, p).
+
+The drag-only phase, 0 <= T <= T_0, has the state x = (v, theta); the inflation phase,
+T_0 <= T <= 1, adds Q, the share of Eq 27's volume brought in so far (``model.filling_rate``).
+Each phase gives ``rates`` (dx/dT) and ``outputs`` (the force of Eq 28 and the canopy's masses,
+volume and inlet diameter). The collocation and the verifying integrator both call these, so the
+equations are written once, in :mod:`casadi_shock.model`.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import casadi as ca
+
+from casadi_shock import model
+from casadi_shock.parameters import Parameters
+
+#: Names of the rows of a phase's ``outputs``.
+OUTPUTS = ("force", "included_mass", "apparent_mass", "volume", "inlet_diameter")
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase: its state size, its span in T and its Functions."""
+
+    name: str
+    n_states: int
+    span: ca.Function  # p -> (T_start, T_end)
+    rates: ca.Function  # (T, x, t_f, p) -> dx/dT
+    outputs: ca.Function  # (T, x, t_f, p) -> OUTPUTS
+
+
+@functools.lru_cache(maxsize=None)
+def phases(n_coefficients: int) -> tuple[Phase, Phase]:
+    """The drag-only and the inflation phase for polynomials of ``n_coefficients`` terms."""
+    P, p = Parameters.symbolic(n_coefficients)
+    T = ca.SX.sym("T")
+    tf = ca.SX.sym("t_f")
+    return _drag_only(P, p, T, tf), _inflation(P, p, T, tf)
+
+
+def _drag_only(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
+    x = ca.SX.sym("x", 2)
+    v, theta = x[0], x[1]
+    dv_dt, dtheta_dt = model.drag_only_rates(P, v, theta)
+    force = model.opening_force(P, theta, dv_dt)
+    # Before T_0 the canopy only drags: no included air, no canopy volume (Section II.C).
+    outputs = ca.vertcat(force, 0, 0, 0, 0)
+    return Phase(
+        name="drag_only",
+        n_states=2,
+        span=ca.Function("span", [p], [0, P.drag_only_until]),
+        rates=ca.Function("rates", [T, x, tf, p], [tf * ca.vertcat(dv_dt, dtheta_dt)]),
+        outputs=ca.Function("outputs", [T, x, tf, p], [outputs]),
+    )
+
+
+def _inflation(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
+    x = ca.SX.sym("x", 3)
+    v, theta = x[0], x[1]
+    a = model.area_ratio(P, T)
+    added_mass = model.included_mass(P, a) + model.apparent_mass(P, a)
+    added_mass_rate = ca.jacobian(added_mass, T)
+    dv_dt, dtheta_dt = model.inflation_rates(P, v, theta, a, added_mass_rate, tf)
+    dQ_dT = model.filling_rate(P, T, v, tf)
+    Dp = model.projected_diameter(P, a)
+    outputs = ca.vertcat(
+        model.opening_force(P, theta, dv_dt),
+        model.included_mass(P, a),
+        model.apparent_mass(P, a),
+        model.canopy_volume(P, Dp),
+        model.inlet_diameter(P, Dp),
+    )
+    return Phase(
+        name="inflation",
+        n_states=3,
+        span=ca.Function("span", [p], [P.drag_only_until, 1]),
+        rates=ca.Function("rates", [T, x, tf, p], [ca.vertcat(tf * dv_dt, tf * dtheta_dt, dQ_dT)]),
+        outputs=ca.Function("outputs", [T, x, tf, p], [outputs]),
+    )

@@ -1,0 +1,188 @@
+"""The report's equations, one function each, with the report's equation numbers.
+
+Heinrich, Noreen and Saari, *A Parachute Opening Shock Theory Based on Non-Linear Time Histories
+of Inflow Velocity and Projected Area*, University of Minnesota TR 75-10 AMEL (1975), as read in
+the project's MODEL.md. Every function takes a :class:`~casadi_shock.parameters.Parameters` and
+CasADi expressions or floats, so the same formula serves the symbolic transcription, the
+verifying integrator and numeric checks. Nothing else in the package writes a formula of the
+report.
+
+Time is dimensionless, T = t / t_f; d/dt = (1/t_f) d/dT.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import casadi as ca
+
+from casadi_shock.parameters import Parameters
+
+#: Numbers of the canopy shape of Eq 17 and Eq 18 (the idealised profile of the report's Ref 9).
+CROWN_VOLUME = 0.661
+CLOTH_IN_CROWN = 0.665
+#: Eq 16: apparent mass per included mass at full inflation.
+APPARENT_MASS_FACTOR = 3.0 / 8.0
+
+
+def polynomial(coefficients: Any, T: Any) -> Any:
+    """Horner evaluation of ascending-power coefficients at T (the report's Tables III-VII)."""
+    n = coefficients.shape[0] if hasattr(coefficients, "shape") else len(coefficients)
+    value = coefficients[n - 1]
+    for i in range(n - 2, -1, -1):
+        value = value * T + coefficients[i]
+    return value
+
+
+def area_ratio(p: Parameters, T: Any) -> Any:
+    """a(T) = S_p / S_o, the projected-area function."""
+    return polynomial(p.area, T)
+
+
+def inflow_ratio(p: Parameters, T: Any) -> Any:
+    """b(T) = v_in* / v, the inflow function (used for T >= T_0 only, Section II.C)."""
+    return polynomial(p.inflow, T)
+
+
+def nominal_area(p: Parameters) -> Any:
+    """S_o = pi D_o^2 / 4."""
+    return math.pi * p.diameter**2 / 4
+
+
+def projected_diameter(p: Parameters, a: Any) -> Any:
+    """D_p = D_o sqrt(S_p / S_o)."""
+    return p.diameter * ca.sqrt(a)
+
+
+def steady_projected_diameter(p: Parameters) -> Any:
+    """D_pmax = D_o sqrt(k), with k = S_pmax / S_o (Section II.B.3)."""
+    return projected_diameter(p, p.steady_area_ratio)
+
+
+def slant_length(p: Parameters, Dp: Any) -> Any:
+    """l = L_s + D_o/2 - 0.665 D_p, the cone's slant length in Eqs 17 and 18.
+
+    MODEL.md's reading: the OCR of Eqs 17 and 18 prints D_p/2; Eq 19 and the physics give D_o/2.
+    """
+    return p.line_length + p.diameter / 2 - CLOTH_IN_CROWN * Dp
+
+
+def inlet_diameter(p: Parameters, Dp: Any) -> Any:
+    """d = L_s D_p / l (Eq 18)."""
+    return p.line_length * Dp / slant_length(p, Dp)
+
+
+def canopy_volume(p: Parameters, Dp: Any) -> Any:
+    """V(D_p) (Eq 17)."""
+    l = slant_length(p, Dp)
+    d = inlet_diameter(p, Dp)
+    return (math.pi / 12) * (
+        CROWN_VOLUME * Dp**3
+        + Dp**2 * ca.sqrt(l**2 - Dp**2 / 4)
+        - d**2 * ca.sqrt(p.line_length**2 - d**2 / 4)
+    )
+
+
+def geometry_margin(p: Parameters, Dp: Any) -> Any:
+    """2 L_s + D_o - 2.33 D_p: the square roots of Eq 17 are real while this is positive.
+
+    Both l > D_p/2 and L_s > d/2 reduce to this one inequality.
+    """
+    return 2 * (slant_length(p, Dp) - Dp / 2)
+
+
+def max_volume(p: Parameters) -> Any:
+    """V_max = V(D_pmax), the volume at steady inflation (Eqs 14, 15, 27)."""
+    return canopy_volume(p, steady_projected_diameter(p))
+
+
+def included_mass(p: Parameters, a: Any) -> Any:
+    """m_i = rho V_max (D_p / D_pmax)^3 (Eq 15), with (D_p/D_pmax)^2 = a / k."""
+    return p.density * max_volume(p) * (a / p.steady_area_ratio) ** 1.5
+
+
+def apparent_mass(p: Parameters, a: Any) -> Any:
+    """m_a = 3/8 (D_p / D_pmax)^2 m_i (Eq 16)."""
+    return APPARENT_MASS_FACTOR * (a / p.steady_area_ratio) * included_mass(p, a)
+
+
+def physical_mass(p: Parameters) -> Any:
+    """m_s + m_ss + m_p, the masses gravity acts on."""
+    return p.load_mass + p.suspension_mass + p.parachute_mass
+
+
+def total_mass(p: Parameters, a: Any) -> Any:
+    """m_T = m_s + m_ss + m_p + m_i + m_a (Eq 26)."""
+    return physical_mass(p) + included_mass(p, a) + apparent_mass(p, a)
+
+
+def initial_drag_area(p: Parameters) -> Any:
+    """(C_D S)_i = 0.01 C_Dp S_pmax (Eq 29); the 0.01 is ``initial_drag_fraction``."""
+    return p.initial_drag_fraction * p.drag_coefficient * p.steady_area_ratio * nominal_area(p)
+
+
+def canopy_drag_area(p: Parameters, a: Any) -> Any:
+    """C_Dp pi D_p^2 / 4 = C_Dp S_o a (Eq 22)."""
+    return p.drag_coefficient * nominal_area(p) * a
+
+
+def steady_drag_area(p: Parameters) -> Any:
+    """C_Dp S_pmax, the canopy's drag area at steady inflation."""
+    return canopy_drag_area(p, p.steady_area_ratio)
+
+
+def drag_only_rates(p: Parameters, v: Any, theta: Any) -> tuple[Any, Any]:
+    """dv/dt and dtheta/dt while the parachute only drags, 0 <= T < T_0 (Eqs 20, 21)."""
+    drag_area = p.load_drag_area + initial_drag_area(p)
+    dv = p.gravity * ca.cos(theta) - p.density * v**2 * drag_area / (2 * physical_mass(p))
+    dtheta = -p.gravity * ca.sin(theta) / v
+    return dv, dtheta
+
+
+def inflation_rates(
+    p: Parameters, v: Any, theta: Any, a: Any, added_mass_rate: Any, filling_time: Any
+) -> tuple[Any, Any]:
+    """dv/dt and dtheta/dt during inflation, T_0 <= T <= 1 (Eqs 22, 23).
+
+    ``added_mass_rate`` is dm_i/dT + dm_a/dT, the T-derivative of Eqs 15 and 16.
+    """
+    m_total = total_mass(p, a)
+    share = physical_mass(p) / m_total
+    drag_area = p.load_drag_area + canopy_drag_area(p, a)
+    dv = (
+        share * p.gravity * ca.cos(theta)
+        - p.density * v**2 * drag_area / (2 * m_total)
+        - (v / m_total) * added_mass_rate / filling_time
+    )
+    dtheta = -share * p.gravity * ca.sin(theta) / v
+    return dv, dtheta
+
+
+def continuity_integrand(p: Parameters, T: Any, v: Any) -> Any:
+    """(pi d^2 / 4) b(T) v, the integrand of Eq 27."""
+    d = inlet_diameter(p, projected_diameter(p, area_ratio(p, T)))
+    return math.pi * d**2 / 4 * inflow_ratio(p, T) * v
+
+
+def volume_to_fill(p: Parameters) -> Any:
+    """V_max - V(T_0), the left side of Eq 27: the volume the inflow must bring in."""
+    return max_volume(p) - canopy_volume(p, projected_diameter(p, area_ratio(p, p.drag_only_until)))
+
+
+def filling_rate(p: Parameters, T: Any, v: Any, filling_time: Any) -> Any:
+    """dQ/dT for Q(T) = t_f int_{T_0}^{T} (pi d^2/4) b v dT' / (V_max - V(T_0)).
+
+    Q is the share of Eq 27's volume brought in by time T: Q(T_0) = 0, and Eq 27 says Q(1) = 1.
+    """
+    return filling_time * continuity_integrand(p, T, v) / volume_to_fill(p)
+
+
+def opening_force(p: Parameters, theta: Any, dv_dt: Any) -> Any:
+    """F = m_s (g cos(theta) - dv/dt) (Eq 28), the force at the load."""
+    return p.load_mass * (p.gravity * ca.cos(theta) - dv_dt)
+
+
+def opening_shock_factor(p: Parameters, max_force: Any) -> Any:
+    """X = F_max / (0.5 rho v_s^2 C_Dp S_pmax): peak force over steady drag at snatch speed."""
+    return max_force / (0.5 * p.density * p.velocity**2 * steady_drag_area(p))

@@ -1,0 +1,111 @@
+"""The numbers of one case, in consistent units, as the model and the solver see them.
+
+A :class:`Parameters` holds floats for a numeric case or CasADi symbols for the symbolic one;
+:meth:`Parameters.symbolic` and :meth:`Parameters.vector` pack both into one column in the same
+order, so the transcription is built once on symbols and every case enters as a parameter vector.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+#: Scalar fields, in the order they take in the parameter vector.
+SCALARS = (
+    "load_mass",
+    "suspension_mass",
+    "parachute_mass",
+    "load_drag_area",
+    "diameter",
+    "line_length",
+    "density",
+    "velocity",
+    "angle",
+    "gravity",
+    "drag_coefficient",
+    "steady_area_ratio",
+    "initial_drag_fraction",
+    "drag_only_until",
+)
+
+#: Polynomials are padded with zeros to at least this many coefficients (the report's degree 10),
+#: so that one transcription serves every published combination.
+MIN_COEFFICIENTS = 11
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """One case in consistent units (angle in radians, masses, not weights).
+
+    Attributes
+    ----------
+    load_mass, suspension_mass, parachute_mass
+        m_s, m_ss and m_p.
+    load_drag_area
+        (C_D S)_s.
+    diameter, line_length
+        D_o and L_s.
+    density
+        rho, constant during the opening.
+    velocity, angle
+        v_s and theta_s (radians from the downward vertical) at snatch.
+    gravity
+        g, in the length unit of the case.
+    drag_coefficient, steady_area_ratio, initial_drag_fraction, drag_only_until
+        C_Dp, k = S_pmax/S_o, the 0.01 of Eq 29 and T_0.
+    area, inflow
+        Coefficients of a(T) = S_p/S_o and b(T) = v_in*/v in ascending powers of T.
+    """
+
+    load_mass: Any
+    suspension_mass: Any
+    parachute_mass: Any
+    load_drag_area: Any
+    diameter: Any
+    line_length: Any
+    density: Any
+    velocity: Any
+    angle: Any
+    gravity: Any
+    drag_coefficient: Any
+    steady_area_ratio: Any
+    initial_drag_fraction: Any
+    drag_only_until: Any
+    area: Any
+    inflow: Any
+
+    @classmethod
+    def symbolic(cls, n_coefficients: int) -> tuple[Parameters, ca.SX]:
+        """Symbols for every field and the column that stacks them in vector order."""
+        p = ca.SX.sym("p", len(SCALARS) + 2 * n_coefficients)
+        scalars = {name: p[i] for i, name in enumerate(SCALARS)}
+        start = len(SCALARS)
+        area = p[start : start + n_coefficients]
+        inflow = p[start + n_coefficients :]
+        return cls(**scalars, area=area, inflow=inflow), p
+
+    def n_coefficients(self) -> int:
+        """How many coefficients the polynomials need once padded to a common length."""
+        return max(MIN_COEFFICIENTS, len(self.area), len(self.inflow))
+
+    def vector(self, n_coefficients: int | None = None) -> np.ndarray:
+        """The numeric parameter vector, polynomials padded with zeros to ``n_coefficients``."""
+        n = self.n_coefficients() if n_coefficients is None else n_coefficients
+        if n < max(len(self.area), len(self.inflow)):
+            raise ValueError(f"a polynomial has more than {n} coefficients")
+        scalars = [float(getattr(self, name)) for name in SCALARS]
+        return np.concatenate([scalars, _padded(self.area, n), _padded(self.inflow, n)])
+
+    def replace(self, **changes: Any) -> Parameters:
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+
+def _padded(coefficients: Any, n: int) -> np.ndarray:
+    out = np.zeros(n)
+    out[: len(coefficients)] = np.asarray(coefficients, dtype=float)
+    return out

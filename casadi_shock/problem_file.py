@@ -1,0 +1,86 @@
+"""Problem files: TOML, read with :mod:`tomllib`, every key known and checked.
+
+See ``problems/`` for one file per test case of the report. Unknown, missing and mistyped keys
+are refused with one line naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from casadi_shock.errors import ProblemError
+from casadi_shock.problem import (
+    Deployment,
+    Inflation,
+    Load,
+    Measured,
+    ModelConstants,
+    Parachute,
+    Problem,
+)
+
+SECTIONS = {
+    "parachute": Parachute,
+    "load": Load,
+    "deployment": Deployment,
+    "inflation": Inflation,
+    "model": ModelConstants,
+    "measured": Measured,
+}
+REQUIRED_SECTIONS = ("parachute", "load", "deployment", "inflation")
+TOP_LEVEL = ("name", "units")
+
+
+def load_problem(path: str | Path) -> Problem:
+    """Read and check a problem file.
+
+    Raises
+    ------
+    ProblemError
+        The file cannot be read, is not TOML, or holds a bad key or value; the message starts
+        with the file's name.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as error:
+        raise ProblemError(f"{path}: cannot read the problem file ({error.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise ProblemError(f"{path}: not valid TOML: {error}") from None
+    try:
+        return problem_from_dict(data)
+    except ProblemError as error:
+        raise ProblemError(f"{path}: {error}") from None
+
+
+def problem_from_dict(data: dict[str, Any]) -> Problem:
+    """A problem from the nested dict of a parsed problem file."""
+    for key, value in data.items():
+        if key in SECTIONS:
+            if not isinstance(value, dict):
+                raise ProblemError(f"{key} must be a table ([{key}]), got {value!r}")
+        elif key not in TOP_LEVEL:
+            raise ProblemError(f"unknown key {key!r}")
+    for name in REQUIRED_SECTIONS:
+        if name not in data:
+            raise ProblemError(f"missing section [{name}]")
+    sections = {name: _section(name, cls, data.get(name, {})) for name, cls in SECTIONS.items()}
+    top = {key: data[key] for key in TOP_LEVEL if key in data}
+    return Problem(**sections, **top)
+
+
+def _section(name: str, cls: type, values: dict[str, Any]) -> Any:
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    for key in values:
+        if key not in known:
+            raise ProblemError(f"unknown key {name}.{key}")
+    for key, f in known.items():
+        required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        if required and key not in values:
+            raise ProblemError(f"missing key {name}.{key}")
+    return cls(**values)

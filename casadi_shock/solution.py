@@ -1,0 +1,179 @@
+"""What a solve returns: the filling time, the peak force, histories and the solver's report."""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+#: Columns of :class:`History`, in CSV order, with their units by unit system.
+HISTORY_UNITS = {
+    "time": ("s", "s"),
+    "T": ("-", "-"),
+    "force": ("lbf", "N"),
+    "velocity": ("ft/s", "m/s"),
+    "angle": ("deg", "deg"),
+    "included_mass": ("slug", "kg"),
+    "apparent_mass": ("slug", "kg"),
+    "volume": ("ft^3", "m^3"),
+    "inlet_diameter": ("ft", "m"),
+    "filled_share": ("-", "-"),
+}
+
+
+@dataclass(frozen=True)
+class History:
+    """The opening on a dense grid of dimensionless time.
+
+    T_0 appears twice: once as the end of the drag-only phase and once as the start of the
+    inflation, so that the force's jump at T_0 shows. Before T_0 the canopy only drags: the
+    included and apparent masses, volume and inlet diameter are zero there. ``filled_share`` is
+    Q(T), the share of V_max - V(T_0) brought in by the inflow (Eq 27 says Q(1) = 1).
+    """
+
+    time: np.ndarray
+    T: np.ndarray
+    force: np.ndarray
+    velocity: np.ndarray
+    angle: np.ndarray
+    included_mass: np.ndarray
+    apparent_mass: np.ndarray
+    volume: np.ndarray
+    inlet_diameter: np.ndarray
+    filled_share: np.ndarray
+
+    def columns(self) -> dict[str, np.ndarray]:
+        return {name: getattr(self, name) for name in HISTORY_UNITS}
+
+
+@dataclass(frozen=True)
+class SolverReport:
+    """How the solve went.
+
+    Attributes
+    ----------
+    status
+        IPOPT's return status.
+    iterations
+        IPOPT's iteration count.
+    continuity_residual
+        Eq 27's residual, Q(1) - 1, from the independent CVODES integration at the solution's t_f.
+    velocity_error
+        |v(1) by CVODES - v(1) by collocation| / v_s.
+    """
+
+    status: str
+    iterations: int
+    continuity_residual: float
+    velocity_error: float
+
+
+@dataclass(frozen=True)
+class Solution:
+    """The opening shock of one case, in the problem's units.
+
+    Attributes
+    ----------
+    filling_time
+        t_f, s.
+    max_force, time_of_max_force
+        F_max (Eq 28) and when it occurs, s after snatch.
+    final_velocity
+        v at T = 1.
+    opening_shock_factor
+        X = F_max / (0.5 rho v_s^2 C_Dp S_pmax); None when the steady drag is zero.
+    units
+        "imperial" or "SI".
+    history
+        The dense histories.
+    solver
+        Status, iterations and verification.
+    name
+        The problem's name.
+    measured_max_force, measured_filling_time
+        The problem's measured values, where it has them.
+    """
+
+    filling_time: float
+    max_force: float
+    time_of_max_force: float
+    final_velocity: float
+    opening_shock_factor: float | None
+    units: str
+    history: History
+    solver: SolverReport
+    name: str = ""
+    measured_max_force: float | None = None
+    measured_filling_time: float | None = None
+
+    def summary(self) -> dict:
+        """The scalar results as a JSON-ready dict."""
+        out = {
+            "name": self.name,
+            "filling_time": self.filling_time,
+            "max_force": self.max_force,
+            "time_of_max_force": self.time_of_max_force,
+            "final_velocity": self.final_velocity,
+            "opening_shock_factor": self.opening_shock_factor,
+            "units": self.units,
+            "solver": asdict(self.solver),
+        }
+        measured = {
+            "max_force": self.measured_max_force,
+            "filling_time": self.measured_filling_time,
+        }
+        if any(value is not None for value in measured.values()):
+            out["measured"] = measured
+        return out
+
+    def describe(self) -> str:
+        """A short human summary."""
+        force, _ = _unit_pair("force", self.units)
+        speed, _ = _unit_pair("velocity", self.units)
+        lines = [self.name] if self.name else []
+        lines += [
+            f"filling time        t_f   = {self.filling_time:.4f} s",
+            f"maximum force       F_max = {self.max_force:.6g} {force}"
+            f" at t = {self.time_of_max_force:.4f} s"
+            f" (T = {self.time_of_max_force / self.filling_time:.4f})",
+            f"velocity at T = 1   v     = {self.final_velocity:.5g} {speed}",
+        ]
+        if self.opening_shock_factor is not None:
+            lines.append(f"opening-shock factor X   = {self.opening_shock_factor:.4f}")
+        if self.measured_max_force is not None:
+            deviation = 100 * (self.max_force / self.measured_max_force - 1)
+            lines.append(
+                f"measured F_max            {self.measured_max_force:.6g} {force}"
+                f" (calculated {deviation:+.1f}%)"
+            )
+        if self.measured_filling_time is not None:
+            lines.append(f"measured t_f              {self.measured_filling_time:.4g} s")
+        s = self.solver
+        lines.append(
+            f"solver: {s.status}, {s.iterations} iterations;"
+            f" Eq 27 residual {s.continuity_residual:.1e} (CVODES)"
+        )
+        return "\n".join(lines)
+
+    def write_csv(self, path: str | Path) -> None:
+        """Write the histories, one row per time, units in the header."""
+        columns = self.history.columns()
+        header = [f"{name} [{_unit_pair(name, self.units)[0]}]" for name in columns]
+        with open(path, "w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(header)
+            for row in zip(*columns.values()):
+                writer.writerow([repr(float(value)) for value in row])
+
+
+def _unit_pair(column: str, units: str) -> tuple[str, str]:
+    imperial, si = HISTORY_UNITS[column]
+    return (imperial, si) if units == "imperial" else (si, imperial)
+
+
+def finite_or_none(value: float) -> float | None:
+    """``value`` where it is finite, else None (an undefined ratio, never NaN)."""
+    return value if math.isfinite(value) else None

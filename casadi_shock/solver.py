@@ -1,0 +1,134 @@
+"""From a problem to a verified solution: transcription, IPOPT, post-processing, CVODES check."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from casadi_shock import model
+from casadi_shock.collocation import Collocation, transcription
+from casadi_shock.dynamics import OUTPUTS
+from casadi_shock.errors import SolverError
+from casadi_shock.parameters import Parameters
+from casadi_shock.problem import Problem
+from casadi_shock.solution import History, Solution, SolverReport, finite_or_none
+from casadi_shock.verify import TOLERANCE, verify
+
+#: Samples per phase for the histories (the drag-only phase is short and smooth).
+HISTORY_SAMPLES = (40, 200)
+
+
+def solve(
+    problem: Problem,
+    collocation: Collocation | None = None,
+    verbose: bool = False,
+) -> Solution:
+    """Solve a problem for its filling time, force history and peak force.
+
+    Parameters
+    ----------
+    problem
+        The case; see :func:`casadi_shock.load_problem`.
+    collocation
+        The discretisation; the default meets a relative 1e-7 on t_f and F_max.
+    verbose
+        Let IPOPT print its iterations.
+
+    Returns
+    -------
+    Solution
+        Verified by an independent CVODES integration at the t_f found.
+
+    Raises
+    ------
+    SolverError
+        IPOPT did not converge, or the solution failed its verification.
+    """
+    solution = solve_parameters(problem.parameters(), collocation, verbose, units=problem.units)
+    return dataclasses.replace(
+        solution,
+        name=problem.name,
+        measured_max_force=problem.measured.max_force,
+        measured_filling_time=problem.measured.filling_time,
+    )
+
+
+def solve_parameters(
+    params: Parameters,
+    collocation: Collocation | None = None,
+    verbose: bool = False,
+    units: str = "imperial",
+) -> Solution:
+    """Solve one case given as model parameters in consistent units (no input checks)."""
+    collocation = collocation or Collocation()
+    n = params.n_coefficients()
+    tr = transcription(collocation, n)
+    p = params.vector(n)
+    try:
+        w, stats = tr.solve(p, verbose)
+    except RuntimeError as error:
+        raise SolverError(f"IPOPT failed: {error}") from None
+    if not stats["success"] or not np.all(np.isfinite(w)) or w[0] <= 0:
+        raise SolverError(
+            f"IPOPT did not find the filling time: {stats['return_status']}"
+            f" after {stats['iter_count']} iterations"
+        )
+    filling_time = float(w[0])
+    final_velocity = float(tr.layouts[1].final(w)[0] * params.velocity)
+    try:
+        check = verify(p, n, filling_time, final_velocity)
+    except RuntimeError as error:
+        raise SolverError(f"verification by CVODES failed: {error}") from None
+    if not check.passed:
+        raise SolverError(
+            "the collocation solution failed verification by CVODES:"
+            f" Eq 27 residual {check.continuity_residual:.2e},"
+            f" velocity mismatch {check.velocity_error:.2e} (tolerance {TOLERANCE:.0e});"
+            " try more collocation intervals"
+        )
+
+    phases = tr.sample(w, p, _per_interval(collocation))
+    forces = [phase["outputs"][0] for phase in phases]
+    best = int(np.argmax([np.max(f) for f in forces]))
+    i = int(np.argmax(forces[best]))
+    T_peak, max_force = tr.peak(w, p, best, int(phases[best]["k"][i]), float(phases[best]["s"][i]))
+    factor = model.opening_shock_factor(params, max_force) if model.steady_drag_area(params) else math.inf
+
+    return Solution(
+        filling_time=filling_time,
+        max_force=max_force,
+        time_of_max_force=filling_time * T_peak,
+        final_velocity=final_velocity,
+        opening_shock_factor=finite_or_none(float(factor)),
+        units=units,
+        history=_history(phases, filling_time),
+        solver=SolverReport(
+            status=stats["return_status"],
+            iterations=int(stats["iter_count"]),
+            continuity_residual=check.continuity_residual,
+            velocity_error=check.velocity_error,
+        ),
+    )
+
+
+def _per_interval(collocation: Collocation) -> tuple[int, int]:
+    intervals = (collocation.drag_only_intervals, collocation.inflation_intervals)
+    return tuple(max(4, math.ceil(total / n)) for total, n in zip(HISTORY_SAMPLES, intervals))
+
+
+def _history(phases: list[dict], filling_time: float) -> History:
+    T = np.concatenate([phase["T"] for phase in phases])
+    states = [phase["x"] for phase in phases]
+    outputs = np.concatenate([phase["outputs"] for phase in phases], axis=1)
+    named = dict(zip(OUTPUTS, outputs))
+    return History(
+        time=filling_time * T,
+        T=T,
+        velocity=np.concatenate([x[0] for x in states]),
+        angle=np.degrees(np.concatenate([x[1] for x in states])),
+        filled_share=np.concatenate([np.zeros(states[0].shape[1]), states[1][2]]),
+        **named,
+    )
+

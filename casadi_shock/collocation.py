@@ -33,9 +33,9 @@ class Collocation:
     every case of the report (``tests/test_accuracy.py``).
     """
 
-    drag_only_intervals: int = 4
-    inflation_intervals: int = 24
-    degree: int = 5
+    drag_only_intervals: int = 2
+    inflation_intervals: int = 12
+    degree: int = 7
     scheme: str = "legendre"
 
     def __post_init__(self) -> None:
@@ -139,6 +139,8 @@ class Transcription:
             second, w, tf, P, p, ca.vertcat(end_drag[0], end_drag[1], 0)
         )
         g = ca.vertcat(g_drag, g_inflation, end_inflation[2] - 1)  # Eq 27: Q(1) = 1
+        forces = [self._forces_at_nodes(layout, w, tf, P, p) for layout in self.layouts]
+        self._node_forces = ca.Function("node_forces", [w, p], [ca.vertcat(*forces)])
         self.solver = ca.nlpsol(
             "filling_time",
             "ipopt",
@@ -148,8 +150,8 @@ class Transcription:
         self.verbose_solver = None
         self._nlp = {"x": w, "p": p, "f": 0, "g": g}
         self.guess = self._guess_function(P, p)
-        self.interpolants = tuple(self._interpolant(layout, P, p) for layout in self.layouts)
-        self._maps: dict[tuple[str, int], ca.Function] = {}
+        self.values, self.slopes = zip(*(self._interpolants(layout, P, p) for layout in self.layouts))
+        self._maps: dict[tuple[int, int], ca.Function] = {}
 
     def scale(self, P: Parameters, phase: dynamics.Phase) -> ca.SX:
         """States are solved for as (v / v_s, theta[, Q])."""
@@ -190,6 +192,24 @@ class Transcription:
             g.append(following - end)
         return final, ca.vertcat(*g)
 
+    def _forces_at_nodes(
+        self, layout: PhaseLayout, w: ca.SX, tf: ca.SX, P: Parameters, p: ca.SX
+    ) -> ca.SX:
+        """Eq 28 at each interval's points and the phase's end, in :meth:`node_forces` order."""
+        phase = layout.phase
+        nx = phase.n_states
+        scale = self.scale(P, phase)
+        T_start, T_end = phase.span(p)
+        h = (T_end - T_start) / layout.intervals
+        columns = ca.reshape(w[layout.offset : layout.offset + layout.size], nx, -1)
+        positions = [(k, tau) for k in range(layout.intervals) for tau in self.basis.tau]
+        positions.append((layout.intervals - 1, 1.0))
+        forces = [
+            phase.outputs(T_start + h * (k + tau), columns[:, i] * scale, tf, p)[0]
+            for i, (k, tau) in enumerate(positions)
+        ]
+        return ca.vertcat(*forces)
+
     def _guess_function(self, P: Parameters, p: ca.SX) -> ca.Function:
         """Initial guess: a closed-form t_f and the states marched through the grid by RK4.
 
@@ -206,10 +226,12 @@ class Transcription:
                 T = T_start + h * (k + basis.tau[j])
                 unit_inflow += h * basis.weights[j] * model.filling_rate(P, T, P.velocity, 1)
         tf0 = 1 / unit_inflow
-        _, Q1 = self._march(P, p, tf0)
-        tf1 = tf0 / Q1
-        w1, _ = self._march(P, p, tf1)
-        return ca.Function("guess", [p], [ca.vertcat(tf1, *w1)])
+        _, Q0 = self._march(P, p, tf0)
+        tf1 = tf0 / Q0
+        _, Q1 = self._march(P, p, tf1)
+        tf2 = tf1 + (1 - Q1) * (tf1 - tf0) / (Q1 - Q0)  # one secant step on Q(1) = 1
+        w2, _ = self._march(P, p, tf2)
+        return ca.Function("guess", [p], [ca.vertcat(tf2, *w2)])
 
     def _march(self, P: Parameters, p: ca.SX, tf: ca.SX) -> tuple[list[ca.SX], ca.SX]:
         """RK4 from point to point of the grid; returns the scaled states in layout order."""
@@ -231,14 +253,17 @@ class Transcription:
             out.append(x / scale)
         return out, x[2]
 
-    def _interpolant(self, layout: PhaseLayout, P: Parameters, p: ca.SX) -> ca.Function:
-        """(s, Z, k, t_f, p) -> (T, x, outputs, dF/ds, d2F/ds2) inside interval k of a phase."""
+    def _interpolants(self, layout: PhaseLayout, P: Parameters, p: ca.SX) -> tuple[ca.Function, ca.Function]:
+        """Inside interval k of a phase, at local position s in [0, 1]:
+
+        ``values``: (s, Z, k, t_f, p) -> (T, x, outputs), and
+        ``slopes``: (s, Z, k, t_f, p) -> (T, F, dF/ds, d2F/ds2), for locating F_max.
+        """
         phase = layout.phase
-        nx = phase.n_states
         s = ca.SX.sym("s")
         k = ca.SX.sym("k")
         tf = ca.SX.sym("t_f")
-        Z = ca.SX.sym("Z", nx, len(self.basis.tau))
+        Z = ca.SX.sym("Z", phase.n_states, len(self.basis.tau))
         T_start, T_end = phase.span(p)
         T = T_start + (T_end - T_start) / layout.intervals * (k + s)
         L = self.basis.lagrange(s)
@@ -246,75 +271,95 @@ class Transcription:
         outputs = phase.outputs(T, x, tf, p)
         force = outputs[0]
         dF = ca.jacobian(force, s)
-        d2F = ca.jacobian(dF, s)
-        return ca.Function(
-            f"interpolant_{phase.name}",
-            [s, Z, k, tf, p],
-            [T, x, outputs, dF, d2F],
-            ["s", "Z", "k", "t_f", "p"],
-            ["T", "x", "outputs", "dF", "d2F"],
-        )
+        inputs = [s, Z, k, tf, p]
+        values = ca.Function(f"values_{phase.name}", inputs, [T, x, outputs])
+        slopes = ca.Function(f"slopes_{phase.name}", inputs, [T, force, dF, ca.jacobian(dF, s)])
+        return values, slopes
 
     def sample(self, w: np.ndarray, p: np.ndarray, per_interval: tuple[int, int]) -> list[dict]:
         """The collocation polynomials on an even grid of each interval, phase by phase.
 
-        Each phase's dict holds ``T``, ``x`` (states, unscaled), ``outputs`` (rows of
-        ``dynamics.OUTPUTS``), and ``k``, ``s`` (interval and local position of each sample).
+        Each phase's dict holds ``T``, ``x`` (states, unscaled) and ``outputs`` (rows of
+        ``dynamics.OUTPUTS``).
         """
         tf = w[0]
         out = []
-        for layout, count in zip(self.layouts, per_interval):
+        for index, (layout, count) in enumerate(zip(self.layouts, per_interval)):
             n = layout.intervals
             local = np.linspace(0.0, 1.0, count + 1)
             k = np.append(np.repeat(np.arange(n), count), n - 1)
             s = np.append(np.tile(local[:-1], n), 1.0)
-            T, x, outputs, _, _ = self._mapped(layout, len(s))(s, self._columns(layout, w, k), k, tf, p)
-            out.append(
-                {"T": np.asarray(T).ravel(), "x": np.asarray(x), "outputs": np.asarray(outputs), "k": k, "s": s}
-            )
+            T, x, outputs = self._mapped(index, len(s))(s, self._columns(layout, w, k), k, tf, p)
+            out.append({"T": np.asarray(T).ravel(), "x": np.asarray(x), "outputs": np.asarray(outputs)})
         return out
+
+    def node_forces(self, w: np.ndarray, p: np.ndarray) -> list[np.ndarray]:
+        """Eq 28's force at every interval start, collocation point and phase end, by phase.
+
+        Entry i of a phase's array lies where :meth:`node_position` says.
+        """
+        forces = np.asarray(self._node_forces(w, p)).ravel()
+        first = self.layouts[0].intervals * len(self.basis.tau) + 1
+        return [forces[:first], forces[first:]]
+
+    def node_position(self, phase: int, i: int) -> tuple[int, float]:
+        """Interval and local position s of entry ``i`` of a phase's :meth:`node_forces`."""
+        k, j = divmod(i, len(self.basis.tau))
+        if k == self.layouts[phase].intervals:
+            return k - 1, 1.0
+        return k, float(self.basis.tau[j])
 
     def peak(self, w: np.ndarray, p: np.ndarray, phase: int, k: int, s: float) -> tuple[float, float]:
         """Refine a sampled maximum of the force on its collocation polynomial.
 
         Newton's method on dF/ds = 0 inside interval ``k`` of ``phase``, started at ``s`` and kept
-        in the interval; also tried in the previous interval when ``s`` is an interval's start.
+        in the interval; where it stops at an end of the interval, it goes on in the neighbour.
         Returns (T, F) at the best point found, never worse than the sample.
         """
         layout = self.layouts[phase]
-        f = self.interpolants[phase]
+        f = self.slopes[phase]
         nodes = layout.nodes(w)
         tf = w[0]
 
-        def at(kk: int, ss: float) -> tuple[float, float, float, float]:
-            T, _, outputs, dF, d2F = f(ss, nodes[kk].T, kk, tf, p)
-            return float(T), float(outputs[0]), float(dF), float(d2F)
+        def at(kk: int, ss: float) -> tuple[float, ...]:
+            return tuple(float(value) for value in f(ss, nodes[kk].T, kk, tf, p))
 
         T_best, F_best, _, _ = at(k, s)
-        starts = [(k, s)] + ([(k - 1, 1.0)] if s == 0.0 and k > 0 else [])
-        for kk, ss in starts:
-            for _ in range(50):
-                _, _, dF, d2F = at(kk, ss)
-                if d2F >= 0:
-                    break
-                following = min(1.0, max(0.0, ss - dF / d2F))
-                if abs(following - ss) < 1e-15:
-                    break
-                ss = following
+        pending = [(k, s, 0)]
+        while pending:
+            kk, ss, direction = pending.pop()
+            ss = self._newton(at, kk, ss)
             T, F, _, _ = at(kk, ss)
             if F > F_best:
                 T_best, F_best = T, F
+            if ss == 0.0 and kk > 0 and direction <= 0:
+                pending.append((kk - 1, 1.0, -1))
+            if ss == 1.0 and kk < layout.intervals - 1 and direction >= 0:
+                pending.append((kk + 1, 0.0, 1))
         return T_best, F_best
+
+    @staticmethod
+    def _newton(at, k: int, s: float) -> float:
+        """Newton on dF/ds = 0 from s, clipped to [0, 1]; stops where F is not concave."""
+        for _ in range(50):
+            _, _, dF, d2F = at(k, s)
+            if d2F >= 0:
+                break
+            following = min(1.0, max(0.0, s - dF / d2F))
+            if abs(following - s) < 1e-13:
+                return following
+            s = following
+        return s
 
     def _columns(self, layout: PhaseLayout, w: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Interval k's scaled states as columns, one block of points per sample."""
         nodes = layout.nodes(w)[k]  # (samples, points, states)
         return nodes.transpose(2, 0, 1).reshape(layout.phase.n_states, -1)
 
-    def _mapped(self, layout: PhaseLayout, n: int) -> ca.Function:
-        key = (layout.phase.name, n)
+    def _mapped(self, phase: int, n: int) -> ca.Function:
+        key = (phase, n)
         if key not in self._maps:
-            self._maps[key] = self.interpolants[self.layouts.index(layout)].map(n)
+            self._maps[key] = self.values[phase].map(n)
         return self._maps[key]
 
     def solve(self, p: np.ndarray, verbose: bool = False) -> tuple[np.ndarray, dict]:
@@ -346,9 +391,14 @@ def _ipopt_options(verbose: bool) -> dict:
         "ipopt": {
             "print_level": 5 if verbose else 0,
             "sb": "yes",
-            "tol": 1e-12,
-            "constr_viol_tol": 1e-12,
+            "tol": 1e-10,
+            "constr_viol_tol": 1e-10,
             "max_iter": 100,
+            # The states are scaled already (v / v_s) and the problem is square: with no bounds
+            # and a nonsingular Jacobian, the Newton step does not depend on the Hessian, so
+            # IPOPT evaluates it once. Both save time and change no answer.
+            "nlp_scaling_method": "none",
+            "hessian_constant": "yes",
         },
     }
 

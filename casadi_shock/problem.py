@@ -9,6 +9,7 @@ ft, lbf, slug and s and give weights; SI problems are in m, kg, N and s and give
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -264,15 +265,21 @@ class Problem:
         if self.deployment.density is not None:
             return self.deployment.density
         metres = self.deployment.altitude * (FOOT if self.units == "imperial" else 1.0)
-        try:
-            rho = float(ambiance.Atmosphere(metres).density[0])
-        except ValueError as error:
-            raise ProblemError(f"deployment.altitude is outside the standard atmosphere: {error}") from None
+        rho = isa_density(metres)
         return rho / SLUG_PER_CUBIC_FOOT if self.units == "imperial" else rho
 
     def with_combination(self, combination: int) -> Problem:
         """The same case with a published combination's area and inflow functions."""
         return dataclasses.replace(self, inflation=Inflation(combination=combination))
+
+
+@functools.lru_cache(maxsize=1024)
+def isa_density(metres: float) -> float:
+    """ICAO standard atmosphere density at a geometric altitude, kg/m^3 (by ``ambiance``)."""
+    try:
+        return float(ambiance.Atmosphere(metres).density[0])
+    except ValueError as error:
+        raise ProblemError(f"deployment.altitude is outside the standard atmosphere: {error}") from None
 
 
 def _area_extremes(params: Parameters) -> tuple[float, float]:

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import csv
+import functools
 import math
-from dataclasses import asdict, dataclass
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -87,10 +89,10 @@ class Solution:
         X = F_max / (0.5 rho v_s^2 C_Dp S_pmax); None when the steady drag is zero.
     units
         "imperial" or "SI".
-    history
-        The dense histories.
     solver
         Status, iterations and verification.
+    history
+        The dense histories (computed on first access, from ``history_source``).
     name
         The problem's name.
     measured_max_force, measured_filling_time
@@ -103,11 +105,16 @@ class Solution:
     final_velocity: float
     opening_shock_factor: float | None
     units: str
-    history: History
     solver: SolverReport
+    history_source: Callable[[], History] = field(repr=False, compare=False)
     name: str = ""
     measured_max_force: float | None = None
     measured_filling_time: float | None = None
+
+    @functools.cached_property
+    def history(self) -> History:
+        """The dense histories, evaluated on the collocation polynomials at first use."""
+        return self.history_source()
 
     def summary(self) -> dict:
         """The scalar results as a JSON-ready dict."""

@@ -18,6 +18,9 @@ from casadi_shock.verify import TOLERANCE, verify
 
 #: Samples per phase for the histories (the drag-only phase is short and smooth).
 HISTORY_SAMPLES = (40, 200)
+#: Sampled local maxima within this share of the highest are refined too, at most PEAKS_REFINED.
+PEAK_TIE = 0.02
+PEAKS_REFINED = 3
 
 
 def solve(
@@ -89,12 +92,11 @@ def solve_parameters(
             " try more collocation intervals"
         )
 
-    phases = tr.sample(w, p, _per_interval(collocation))
-    forces = [phase["outputs"][0] for phase in phases]
-    best = int(np.argmax([np.max(f) for f in forces]))
-    i = int(np.argmax(forces[best]))
-    T_peak, max_force = tr.peak(w, p, best, int(phases[best]["k"][i]), float(phases[best]["s"][i]))
+    T_peak, max_force = _max_force(tr, w, p)
     factor = model.opening_shock_factor(params, max_force) if model.steady_drag_area(params) else math.inf
+
+    def history() -> History:
+        return _history(tr.sample(w, p, _per_interval(collocation)), filling_time)
 
     return Solution(
         filling_time=filling_time,
@@ -103,7 +105,7 @@ def solve_parameters(
         final_velocity=final_velocity,
         opening_shock_factor=finite_or_none(float(factor)),
         units=units,
-        history=_history(phases, filling_time),
+        history_source=history,
         solver=SolverReport(
             status=stats["return_status"],
             iterations=int(stats["iter_count"]),
@@ -111,6 +113,20 @@ def solve_parameters(
             velocity_error=check.velocity_error,
         ),
     )
+
+
+def _max_force(tr, w: np.ndarray, p: np.ndarray) -> tuple[float, float]:
+    """(T, F_max) over both phases: the highest local maxima among the nodes, refined."""
+    candidates = []
+    for phase, force in enumerate(tr.node_forces(w, p)):
+        higher_than_neighbours = np.r_[True, force[1:] >= force[:-1]] & np.r_[force[:-1] >= force[1:], True]
+        for i in np.flatnonzero(higher_than_neighbours):
+            candidates.append((force[i], phase, i))
+    candidates.sort(reverse=True)
+    # Refine the highest, and any other within a whisker of it: a near tie between two peaks.
+    close = [c for c in candidates if c[0] >= candidates[0][0] * (1 - PEAK_TIE)]
+    peaks = [tr.peak(w, p, phase, *tr.node_position(phase, i)) for _, phase, i in close[:PEAKS_REFINED]]
+    return max(peaks, key=lambda peak: peak[1])
 
 
 def _per_interval(collocation: Collocation) -> tuple[int, int]:

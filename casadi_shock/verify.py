@@ -57,7 +57,13 @@ def _integrators(n_coefficients: int) -> tuple[ca.Function, ca.Function]:
         T = T_start + (T_end - T_start) * s
         ode = (T_end - T_start) * phase.rates(T, x, tf, p)
         dae = {"t": s, "x": x, "p": ca.vertcat(tf, p), "ode": ode}
-        options = {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 100000}
+        # Adams: the motion is not stiff; it is about twice as fast as BDF here and as accurate.
+        options = {
+            "abstol": 1e-10,
+            "reltol": 1e-10,
+            "max_num_steps": 100000,
+            "linear_multistep_method": "adams",
+        }
         out.append(ca.integrator(f"verify_{phase.name}", "cvodes", dae, 0.0, 1.0, options))
     return out[0], out[1]
 

@@ -23,6 +23,7 @@ _CROWN_DEPTH = 0.665  # Eqs 17, 18
 _PHASE1_SAMPLES = 401
 _PHASE2_SAMPLES = 4001
 _MAX_BRACKET_STEPS = 60
+_MAX_STIFFNESS = 1e6  # longest t_f, in units of the full-canopy deceleration time
 
 
 def _horner(coeffs, x):
@@ -75,6 +76,8 @@ class _Model:
         self.S_o = math.pi * self.D_o**2 / 4.0
         cds_i = float(case["initial_drag_fraction"]) * self.C_Dp * self.k * self.S_o  # Eq 29
         self.drag_only_rate = self.rho * (self.cds_s + cds_i) / (2.0 * self.m_phys)
+        self.deceleration_rate = (self.rho * self.v_s * (self.cds_s + self.C_Dp * self.k * self.S_o)
+                                  / (2.0 * self.m_phys))
         self._validate()
         self.V_max = self.volume(self.D_o * math.sqrt(self.k))
         self.delta_V = self.V_max - self.volume(self.D_o * math.sqrt(_horner(self.area, self.T_0)))
@@ -234,7 +237,10 @@ def _bracket(model, rtol):
     """Bracket the filling time between two sign changes of the residual.
 
     Starts from t_f0 = (V_max - V(T_0)) / (v_s * integral (pi d^2/4) b dT),
-    the root at constant velocity, and doubles or halves it.
+    the root at constant velocity, and doubles or halves it.  A t_f longer
+    than ``_MAX_STIFFNESS`` times the deceleration time
+    2 m_phys / (rho v_s [(C_D S)_s + C_Dp k S_o]) is not tried: the motion
+    would be stiff and the opening unphysical.
 
     Returns
     -------
@@ -251,16 +257,23 @@ def _bracket(model, rtol):
     if flux <= 0.0:
         raise ValueError("integral of (pi d^2/4) b(T) over [T_0, 1] must be positive")
     guess = model.delta_V / (model.v_s * flux)
+    longest = _MAX_STIFFNESS / model.deceleration_rate
+    failure = ValueError(f"could not bracket the filling time (Eq 27) from t_f0={guess:.6g} "
+                         f"between t_f0/2**{_MAX_BRACKET_STEPS} and {longest:.6g} "
+                         f"({_MAX_STIFFNESS:g} deceleration times)")
+    if not guess <= longest:
+        raise failure
     t_f, residual = guess, _residual(model, guess, rtol)
     factor = 2.0 if residual < 0.0 else 0.5
     for _ in range(_MAX_BRACKET_STEPS):
         t_next = factor * t_f
+        if t_next > longest:
+            break
         residual_next = _residual(model, t_next, rtol)
         if residual * residual_next <= 0.0:
             return min(t_f, t_next), max(t_f, t_next)
         t_f, residual = t_next, residual_next
-    raise ValueError(f"could not bracket the filling time (Eq 27) within a factor "
-                     f"2**{_MAX_BRACKET_STEPS} of t_f0={guess}")
+    raise failure
 
 
 def _history(model, drag_only, inflation, t_f):

@@ -1,0 +1,78 @@
+"""Analytic limits of the model that the collocation must reproduce.
+
+* Drag only, no gravity: with a constant drag area C, dv/dt = -rho v^2 C / (2 m), so
+  v(t) = v_s / (1 + t / tau) with tau = 2 m / (rho C v_s), and theta stays constant.
+* No drag and no gravity: Eq 22 is then d(m_T v)/dt = 0, so v(T) = m_T(T_0) v_s / m_T(T) does
+  not depend on t_f, and Eq 27 gives t_f by one quadrature.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from casadi_shock import model, solve_parameters
+from casadi_shock.tables import COMBINATIONS
+
+#: The package's stated accuracy (t_f and F_max against an independent solver, 1e-7); the
+#: histories between collocation points are held to it too.
+RELATIVE = 1e-7
+
+
+@pytest.fixture
+def g12d(combination):
+    from casadi_shock.problem_file import load_problem
+    from tests.conftest import ROOT
+
+    problem = load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+    return problem.with_combination(combination).parameters()
+
+
+def drag_only_phase(solution, T0):
+    history = solution.history
+    inside = history.T <= T0
+    # T_0 appears twice; the first is the end of the drag-only phase.
+    first_end = np.argmax(history.T >= T0) + 1
+    return {name: values[:first_end][inside[:first_end]] for name, values in history.columns().items()}
+
+
+def test_drag_only_velocity_has_its_closed_form(g12d):
+    params = g12d.replace(gravity=0.0, load_drag_area=10.0, drag_only_until=0.3)
+    solution = solve_parameters(params)
+    drag_area = params.load_drag_area + model.initial_drag_area(params)
+    tau = 2 * model.physical_mass(params) / (params.density * drag_area * params.velocity)
+    phase = drag_only_phase(solution, params.drag_only_until)
+    expected = params.velocity / (1 + phase["time"] / tau)
+    assert len(phase["time"]) > 10
+    np.testing.assert_allclose(phase["velocity"], expected, rtol=RELATIVE)
+    np.testing.assert_allclose(phase["angle"], 90.0, rtol=RELATIVE)
+    drag = 0.5 * params.density * expected**2 * drag_area
+    np.testing.assert_allclose(phase["force"], drag, rtol=RELATIVE)
+
+
+def test_without_drag_or_gravity_momentum_is_conserved_and_t_f_is_a_quadrature(g12d):
+    params = g12d.replace(gravity=0.0, drag_coefficient=0.0, load_drag_area=0.0)
+    T0 = params.drag_only_until
+    momentum = model.total_mass(params, model.area_ratio(params, T0)) * params.velocity
+
+    def velocity(T):
+        return momentum / model.total_mass(params, model.area_ratio(params, T))
+
+    inflow, _ = quad(
+        lambda T: model.continuity_integrand(params, T, velocity(T)), T0, 1, epsabs=0, epsrel=1e-13, limit=200
+    )
+    filling_time = model.volume_to_fill(params) / inflow
+
+    solution = solve_parameters(params)
+    assert solution.filling_time == pytest.approx(filling_time, rel=RELATIVE)
+    assert solution.final_velocity == pytest.approx(velocity(1.0), rel=RELATIVE)
+    history = solution.history
+    inflating = np.flatnonzero(history.T >= T0)[1:]
+    expected = [velocity(T) for T in history.T[inflating]]
+    np.testing.assert_allclose(history.velocity[inflating], expected, rtol=RELATIVE)
+    assert solution.opening_shock_factor is None
+
+
+def test_every_combination_is_covered():
+    assert sorted(COMBINATIONS) == [1, 4, 5, 6, 11]

@@ -1,0 +1,90 @@
+"""The transcription: square, built once, scheme-independent, convergent, and self-checking."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from casadi_shock import Collocation, ProblemError, SolverError, load_problem, solve
+from casadi_shock.collocation import transcription
+from tests.conftest import ROOT
+
+G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
+
+
+@pytest.fixture(scope="module")
+def g12d():
+    return load_problem(G12D)
+
+
+def test_the_system_is_square_with_t_f_a_decision_variable():
+    tr = transcription(Collocation(), 11)
+    assert tr.solver.size_in("x0") == tr.solver.size_out("g")
+    assert tr.n_variables == tr.solver.size_in("x0")[0]
+
+
+def test_a_second_solve_reuses_the_transcription(g12d):
+    solve(g12d)
+    before = transcription.cache_info()
+    solve(g12d.with_combination(4))
+    after = transcription.cache_info()
+    assert after.misses == before.misses
+    assert after.hits == before.hits + 1
+
+
+def test_legendre_and_radau_agree(g12d):
+    legendre = solve(g12d, Collocation(scheme="legendre"))
+    radau = solve(g12d, Collocation(scheme="radau", inflation_intervals=16))
+    assert radau.filling_time == pytest.approx(legendre.filling_time, rel=1e-7)
+    assert radau.max_force == pytest.approx(legendre.max_force, rel=1e-7)
+
+
+def test_refining_the_mesh_converges(g12d):
+    coarse, fine, finest = (
+        solve(g12d, Collocation(inflation_intervals=n, degree=4)) for n in (6, 12, 24)
+    )
+    assert abs(fine.max_force - finest.max_force) < abs(coarse.max_force - finest.max_force) / 4
+
+
+def test_a_solution_that_fails_verification_is_an_error(g12d):
+    with pytest.raises(SolverError, match="verification|did not find"):
+        solve(g12d, Collocation(drag_only_intervals=1, inflation_intervals=1, degree=1))
+
+
+def test_the_peak_lies_between_nodes(g12d):
+    solution = solve(g12d)
+    T_peak = solution.time_of_max_force / solution.filling_time
+    intervals = Collocation().inflation_intervals
+    local = (T_peak - 0.15) / (0.85 / intervals) % 1
+    assert 0.0 < local < 1.0
+    assert solution.max_force >= solution.history.force.max()
+
+
+def test_force_jumps_at_the_end_of_the_drag_only_period(g12d):
+    history = solve(g12d).history
+    at_T0 = np.flatnonzero(np.abs(history.T - 0.15) < 1e-14)
+    assert len(at_T0) == 2
+    before, after = history.force[at_T0]
+    assert after > 4 * before
+    assert history.velocity[at_T0[0]] == pytest.approx(history.velocity[at_T0[1]], rel=1e-10)
+
+
+def test_solver_report(g12d):
+    report = solve(g12d).solver
+    assert report.status == "Solve_Succeeded"
+    assert 1 <= report.iterations <= 10
+    assert abs(report.continuity_residual) < 1e-6
+
+
+@pytest.mark.parametrize(
+    "options, words",
+    [
+        ({"degree": 0}, "degree must be a positive integer"),
+        ({"degree": 12}, "degree must be 9 or less"),
+        ({"inflation_intervals": 2.5}, "inflation_intervals must be a positive integer"),
+        ({"scheme": "chebyshev"}, "scheme must be one of"),
+    ],
+)
+def test_bad_collocation_options_are_refused(options, words):
+    with pytest.raises(ProblemError, match=words):
+        Collocation(**options)

@@ -23,6 +23,9 @@ from casadi_shock.errors import ProblemError
 from casadi_shock.parameters import Parameters
 
 SCHEMES = ("legendre", "radau")
+#: Newton steps toward a maximum of the force on an interval's polynomial (quadratic
+#: convergence from a node: a handful reach machine precision).
+NEWTON_STEPS = 8
 
 
 @dataclass(frozen=True)
@@ -150,7 +153,7 @@ class Transcription:
         self.verbose_solver = None
         self._nlp = {"x": w, "p": p, "f": 0, "g": g}
         self.guess = self._guess_function(P, p)
-        self.values, self.slopes = zip(*(self._interpolants(layout, P, p) for layout in self.layouts))
+        self.values, self.newton = zip(*(self._interpolants(layout, P, p) for layout in self.layouts))
         self._maps: dict[tuple[int, int], ca.Function] = {}
 
     def scale(self, P: Parameters, phase: dynamics.Phase) -> ca.SX:
@@ -211,12 +214,14 @@ class Transcription:
         return ca.vertcat(*forces)
 
     def _guess_function(self, P: Parameters, p: ca.SX) -> ca.Function:
-        """Initial guess: a closed-form t_f and the states marched through the grid by RK4.
+        """Initial guess: t_f from Eq 27, and the states marched through the grid by RK4.
 
-        With v held at v_s, Eq 27 gives t_f in closed form; the states are then marched at that
-        t_f, and t_f is scaled once by the share of Eq 27's volume the march brought in.
+        With v held at v_s, Eq 27 gives t_f in closed form. Two coarse marches (one RK4 step per
+        interval) then say how much of Eq 27's volume comes in at that t_f and at a rescaled one,
+        and one secant step on Q(1) = 1 gives the t_f at which the states are marched point by
+        point.
         """
-        first, second = self.layouts
+        second = self.layouts[1]
         basis = self.basis
         T_start, T_end = second.phase.span(p)
         h = (T_end - T_start) / second.intervals
@@ -226,15 +231,21 @@ class Transcription:
                 T = T_start + h * (k + basis.tau[j])
                 unit_inflow += h * basis.weights[j] * model.filling_rate(P, T, P.velocity, 1)
         tf0 = 1 / unit_inflow
-        _, Q0 = self._march(P, p, tf0)
+        _, Q0 = self._march(P, p, tf0, np.array([0.0, 1.0]))
         tf1 = tf0 / Q0
-        _, Q1 = self._march(P, p, tf1)
-        tf2 = tf1 + (1 - Q1) * (tf1 - tf0) / (Q1 - Q0)  # one secant step on Q(1) = 1
-        w2, _ = self._march(P, p, tf2)
+        _, Q1 = self._march(P, p, tf1, np.array([0.0, 1.0]))
+        tf2 = tf1 + (1 - Q1) * (tf1 - tf0) / (Q1 - Q0)
+        w2, _ = self._march(P, p, tf2, np.append(basis.tau, 1.0))
         return ca.Function("guess", [p], [ca.vertcat(tf2, *w2)])
 
-    def _march(self, P: Parameters, p: ca.SX, tf: ca.SX) -> tuple[list[ca.SX], ca.SX]:
-        """RK4 from point to point of the grid; returns the scaled states in layout order."""
+    def _march(
+        self, P: Parameters, p: ca.SX, tf: ca.SX, stops: np.ndarray
+    ) -> tuple[list[ca.SX], ca.SX]:
+        """RK4 through each interval from stop to stop (local positions ending with 1).
+
+        Returns the scaled states at every stop but the last of each interval, then the
+        phase's end (the layout order when ``stops`` are the collocation points), and Q(1).
+        """
         x = ca.vertcat(P.velocity, P.angle)
         out = []
         for layout in self.layouts:
@@ -244,9 +255,8 @@ class Transcription:
             scale = self.scale(P, phase)
             T_start, T_end = phase.span(p)
             h = (T_end - T_start) / layout.intervals
-            stops = np.append(self.basis.tau, 1.0)
             for k in range(layout.intervals):
-                for j in range(len(self.basis.tau)):
+                for j in range(len(stops) - 1):
                     out.append(x / scale)
                     T = T_start + h * (k + stops[j])
                     x = _rk4(phase.rates, T, x, h * (stops[j + 1] - stops[j]), tf, p)
@@ -257,7 +267,8 @@ class Transcription:
         """Inside interval k of a phase, at local position s in [0, 1]:
 
         ``values``: (s, Z, k, t_f, p) -> (T, x, outputs), and
-        ``slopes``: (s, Z, k, t_f, p) -> (T, F, dF/ds, d2F/ds2), for locating F_max.
+        ``newton``: (s, Z, k, t_f, p) -> (s*, T*, F*), Newton's steps from s toward a maximum
+        of the force F(s) of Eq 28.
         """
         phase = layout.phase
         s = ca.SX.sym("s")
@@ -274,7 +285,15 @@ class Transcription:
         inputs = [s, Z, k, tf, p]
         values = ca.Function(f"values_{phase.name}", inputs, [T, x, outputs])
         slopes = ca.Function(f"slopes_{phase.name}", inputs, [T, force, dF, ca.jacobian(dF, s)])
-        return values, slopes
+        # Newton on dF/ds = 0, unrolled, kept in [0, 1], standing still where F is not concave.
+        s_i = s
+        for _ in range(NEWTON_STEPS):
+            _, _, dF_i, d2F_i = slopes(s_i, Z, k, tf, p)
+            step = ca.if_else(d2F_i < 0, -dF_i / d2F_i, 0)
+            s_i = ca.fmin(1, ca.fmax(0, s_i + step))
+        T_i, F_i, _, _ = slopes(s_i, Z, k, tf, p)
+        newton = ca.Function(f"newton_{phase.name}", inputs, [s_i, T_i, F_i])
+        return values, newton
 
     def sample(self, w: np.ndarray, p: np.ndarray, per_interval: tuple[int, int]) -> list[dict]:
         """The collocation polynomials on an even grid of each interval, phase by phase.
@@ -310,46 +329,26 @@ class Transcription:
         return k, float(self.basis.tau[j])
 
     def peak(self, w: np.ndarray, p: np.ndarray, phase: int, k: int, s: float) -> tuple[float, float]:
-        """Refine a sampled maximum of the force on its collocation polynomial.
+        """Refine a maximum of the force on its collocation polynomial.
 
         Newton's method on dF/ds = 0 inside interval ``k`` of ``phase``, started at ``s`` and kept
         in the interval; where it stops at an end of the interval, it goes on in the neighbour.
-        Returns (T, F) at the best point found, never worse than the sample.
+        Returns (T, F) at the best point found.
         """
         layout = self.layouts[phase]
-        f = self.slopes[phase]
         nodes = layout.nodes(w)
-        tf = w[0]
-
-        def at(kk: int, ss: float) -> tuple[float, ...]:
-            return tuple(float(value) for value in f(ss, nodes[kk].T, kk, tf, p))
-
-        T_best, F_best, _, _ = at(k, s)
+        best = (-np.inf, -np.inf)
         pending = [(k, s, 0)]
         while pending:
             kk, ss, direction = pending.pop()
-            ss = self._newton(at, kk, ss)
-            T, F, _, _ = at(kk, ss)
-            if F > F_best:
-                T_best, F_best = T, F
+            ss, T, F = (float(v) for v in self.newton[phase](ss, nodes[kk].T, kk, w[0], p))
+            if F > best[1]:
+                best = (T, F)
             if ss == 0.0 and kk > 0 and direction <= 0:
                 pending.append((kk - 1, 1.0, -1))
             if ss == 1.0 and kk < layout.intervals - 1 and direction >= 0:
                 pending.append((kk + 1, 0.0, 1))
-        return T_best, F_best
-
-    @staticmethod
-    def _newton(at, k: int, s: float) -> float:
-        """Newton on dF/ds = 0 from s, clipped to [0, 1]; stops where F is not concave."""
-        for _ in range(50):
-            _, _, dF, d2F = at(k, s)
-            if d2F >= 0:
-                break
-            following = min(1.0, max(0.0, s - dF / d2F))
-            if abs(following - s) < 1e-13:
-                return following
-            s = following
-        return s
+        return best
 
     def _columns(self, layout: PhaseLayout, w: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Interval k's scaled states as columns, one block of points per sample."""

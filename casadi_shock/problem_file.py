@@ -66,6 +66,11 @@ def problem_from_dict(data: dict[str, Any]) -> Problem:
                 raise ProblemError(f"{key} must be a table ([{key}]), got {value!r}")
         elif key not in TOP_LEVEL:
             raise ProblemError(f"unknown key {key!r}")
+    for name, cls in SECTIONS.items():
+        known = {f.name for f in dataclasses.fields(cls)}
+        for key in data.get(name, {}):
+            if key not in known:
+                raise ProblemError(f"unknown key {name}.{key}")
     for name in REQUIRED_SECTIONS:
         if name not in data:
             raise ProblemError(f"missing section [{name}]")
@@ -75,11 +80,8 @@ def problem_from_dict(data: dict[str, Any]) -> Problem:
 
 
 def _section(name: str, cls: type, values: dict[str, Any]) -> Any:
-    known = {f.name: f for f in dataclasses.fields(cls)}
-    for key in values:
-        if key not in known:
-            raise ProblemError(f"unknown key {name}.{key}")
-    for key, f in known.items():
+    for f in dataclasses.fields(cls):
+        key = f.name
         required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
         if required and key not in values:
             raise ProblemError(f"missing key {name}.{key}")

@@ -1,0 +1,115 @@
+"""The ``casadi-shock`` command end to end: output, files, and exit status by kind of failure."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from casadi_shock import load_problem, solve
+from casadi_shock.cli import main
+from tests.conftest import ROOT
+
+G12D = str(ROOT / "problems" / "g12d-64ft-205fps.toml")
+VALID = """
+[parachute]
+diameter = 64.0
+[load]
+weight = 2200.0
+[deployment]
+velocity = 205.0
+density = 0.00231
+[inflation]
+combination = 11
+"""
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    """The installed console script where there is one, else the module."""
+    script = shutil.which("casadi-shock")
+    command = [script] if script else [sys.executable, "-m", "casadi_shock.cli"]
+    return subprocess.run([*command, *args], capture_output=True, text=True, timeout=120)
+
+
+def test_solve_prints_a_summary():
+    done = run("solve", G12D)
+    assert done.returncode == 0, done.stderr
+    assert "filling time" in done.stdout
+    assert "maximum force" in done.stdout
+    assert "measured F_max" in done.stdout
+
+
+def test_json_output_has_the_results_of_a_python_solve(capsys):
+    assert main(["solve", G12D, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    expected = solve(load_problem(G12D))
+    for key in ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor"):
+        assert out[key] == pytest.approx(getattr(expected, key), rel=1e-9)
+    assert out["units"] == "imperial"
+    assert set(out["solver"]) >= {"status", "iterations", "continuity_residual"}
+    assert out["measured"]["max_force"] == 6356.0
+
+
+def test_combination_option_replaces_the_files(capsys):
+    main(["solve", G12D, "--json"])
+    own = json.loads(capsys.readouterr().out)
+    main(["solve", G12D, "--json", "--combination", "4"])
+    other = json.loads(capsys.readouterr().out)
+    expected = solve(load_problem(G12D).with_combination(4))
+    assert other["max_force"] == pytest.approx(expected.max_force, rel=1e-9)
+    assert other["max_force"] != pytest.approx(own["max_force"], rel=1e-3)
+
+
+def test_csv_and_plot_files(tmp_path):
+    csv_path, png_path = tmp_path / "history.csv", tmp_path / "force.png"
+    done = run("solve", G12D, "--csv", str(csv_path), "--plot", str(png_path))
+    assert done.returncode == 0, done.stderr
+    lines = csv_path.read_text().splitlines()
+    assert lines[0].startswith("time [s],T [-],force [lbf],velocity [ft/s]")
+    rows = [list(map(float, line.split(","))) for line in lines[1:]]
+    assert len(rows) > 200
+    assert rows[0][1] == 0.0 and rows[-1][1] == 1.0
+    assert png_path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize(
+    "contents, words",
+    [
+        ("[parachute\n", "not valid TOML"),
+        ('[parachute]\ndiameter = 64.0\ncolour = "red"\n', "unknown key parachute.colour"),
+        ("[parachute]\ndiameter = 64.0\n", "missing section [load]"),
+        (VALID.replace("diameter = 64.0", "diameter = -64.0"), "parachute.diameter must be greater than 0"),
+        (VALID.replace("velocity = 205.0", "velocity = nan"), "deployment.velocity must be finite"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(tmp_path, contents, words):
+    path = tmp_path / "bad.toml"
+    path.write_text(contents)
+    done = run("solve", str(path))
+    assert done.returncode == 2
+    assert done.stdout == ""
+    assert done.stderr.count("\n") == 1 and words in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_missing_file_and_unpublished_combination_exit_2():
+    assert run("solve", "no-such-problem.toml").returncode == 2
+    done = run("solve", G12D, "--combination", "3")
+    assert done.returncode == 2
+    assert "inflation.combination must be one of [1, 4, 5, 6, 11]" in done.stderr
+
+
+def test_unwritable_output_exits_2(tmp_path):
+    done = run("solve", G12D, "--csv", str(tmp_path / "no-such-dir" / "out.csv"))
+    assert done.returncode == 2
+    assert "cannot write" in done.stderr and done.stderr.count("\n") == 1
+
+
+def test_solver_failure_exits_3_with_one_line():
+    done = run("solve", G12D, "--intervals", "1", "--degree", "1")
+    assert done.returncode == 3
+    assert done.stderr.startswith("casadi-shock: solver failed:")
+    assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr

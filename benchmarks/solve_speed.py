@@ -74,10 +74,12 @@ def main() -> None:
         error = worst_error([m[1] for m in measured], truths)
         if equal is None and error <= ours_error:
             equal = (rtol, median)
-        print(f"{f'scipy reference, rtol {rtol:.0e}':34s} {1e3 * median:10.2f} {error:17.1e} {median / ours_time:8.1f}")
+        label = f"scipy reference, rtol {rtol:.0e}"
+        print(f"{label:34s} {1e3 * median:10.2f} {error:17.1e} {median / ours_time:8.1f}")
     if equal:
         rtol, median = equal
-        print(f"at equal accuracy (reference rtol {rtol:.0e}): collocation is {median / ours_time:.1f} times faster")
+        ratio = median / ours_time
+        print(f"at equal accuracy (reference rtol {rtol:.0e}): collocation is {ratio:.1f} times faster")
 
 
 if __name__ == "__main__":

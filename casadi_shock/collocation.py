@@ -195,9 +195,7 @@ class Transcription:
             g.append(following - end)
         return final, ca.vertcat(*g)
 
-    def _forces_at_nodes(
-        self, layout: PhaseLayout, w: ca.SX, tf: ca.SX, P: Parameters, p: ca.SX
-    ) -> ca.SX:
+    def _forces_at_nodes(self, layout: PhaseLayout, w: ca.SX, tf: ca.SX, P: Parameters, p: ca.SX) -> ca.SX:
         """Eq 28 at each interval's points and the phase's end, in :meth:`node_forces` order."""
         phase = layout.phase
         nx = phase.n_states
@@ -238,9 +236,7 @@ class Transcription:
         w2, _ = self._march(P, p, tf2, np.append(basis.tau, 1.0))
         return ca.Function("guess", [p], [ca.vertcat(tf2, *w2)])
 
-    def _march(
-        self, P: Parameters, p: ca.SX, tf: ca.SX, stops: np.ndarray
-    ) -> tuple[list[ca.SX], ca.SX]:
+    def _march(self, P: Parameters, p: ca.SX, tf: ca.SX, stops: np.ndarray) -> tuple[list[ca.SX], ca.SX]:
         """RK4 through each interval from stop to stop (local positions ending with 1).
 
         Returns the scaled states at every stop but the last of each interval, then the

@@ -75,13 +75,11 @@ def inlet_diameter(p: Parameters, Dp: Any) -> Any:
 
 def canopy_volume(p: Parameters, Dp: Any) -> Any:
     """V(D_p) (Eq 17)."""
-    l = slant_length(p, Dp)
+    slant = slant_length(p, Dp)
     d = inlet_diameter(p, Dp)
-    return (math.pi / 12) * (
-        CROWN_VOLUME * Dp**3
-        + Dp**2 * ca.sqrt(l**2 - Dp**2 / 4)
-        - d**2 * ca.sqrt(p.line_length**2 - d**2 / 4)
-    )
+    cone = Dp**2 * ca.sqrt(slant**2 - Dp**2 / 4)
+    inlet = d**2 * ca.sqrt(p.line_length**2 - d**2 / 4)
+    return (math.pi / 12) * (CROWN_VOLUME * Dp**3 + cone - inlet)
 
 
 def geometry_margin(p: Parameters, Dp: Any) -> Any:

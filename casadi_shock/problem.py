@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import ambiance
@@ -29,8 +29,15 @@ FOOT = 0.3048
 SLUG_PER_CUBIC_FOOT = 14.59390294 / FOOT**3
 
 
-def _number(key: str, value: Any, *, minimum: float | None = None, above: float | None = None,
-            maximum: float | None = None, below: float | None = None) -> float:
+def _number(
+    key: str,
+    value: Any,
+    *,
+    minimum: float | None = None,
+    above: float | None = None,
+    maximum: float | None = None,
+    below: float | None = None,
+) -> float:
     """``value`` as a float, or a ProblemError naming ``key``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ProblemError(f"{key} must be a number, got {value!r}")
@@ -330,8 +337,3 @@ def _check_inflow(params: Parameters) -> None:
             "inflation.area: the canopy at T_0 already holds V_max (Eq 27 has nothing to fill);"
             " a(T_0) must be below model.steady_area_ratio"
         )
-
-
-def section_fields(section: type) -> tuple[str, ...]:
-    """The keys a problem-file section accepts."""
-    return tuple(f.name for f in fields(section))

@@ -147,4 +147,3 @@ def _history(phases: list[dict], filling_time: float) -> History:
         filled_share=np.concatenate([np.zeros(states[0].shape[1]), states[1][2]]),
         **named,
     )
-

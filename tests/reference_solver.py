@@ -76,8 +76,9 @@ class _Model:
         self.S_o = math.pi * self.D_o**2 / 4.0
         cds_i = float(case["initial_drag_fraction"]) * self.C_Dp * self.k * self.S_o  # Eq 29
         self.drag_only_rate = self.rho * (self.cds_s + cds_i) / (2.0 * self.m_phys)
-        self.deceleration_rate = (self.rho * self.v_s * (self.cds_s + self.C_Dp * self.k * self.S_o)
-                                  / (2.0 * self.m_phys))
+        self.deceleration_rate = (
+            self.rho * self.v_s * (self.cds_s + self.C_Dp * self.k * self.S_o) / (2.0 * self.m_phys)
+        )
         self._validate()
         self.V_max = self.volume(self.D_o * math.sqrt(self.k))
         self.delta_V = self.V_max - self.volume(self.D_o * math.sqrt(_horner(self.area, self.T_0)))
@@ -98,8 +99,9 @@ class _Model:
             raise ValueError(f"drag_only_until must lie in (0, 1), got {self.T_0}")
         if self.m_phys <= 0.0 or self.v_s <= 0.0 or self.k <= 0.0:
             raise ValueError("masses, snatch velocity and steady_area_ratio must be positive")
-        critical = [r.real for r in npoly.polyroots(self.area_slope)
-                    if abs(r.imag) < 1e-6 and self.T_0 < r.real < 1.0]
+        critical = [
+            r.real for r in npoly.polyroots(self.area_slope) if abs(r.imag) < 1e-6 and self.T_0 < r.real < 1.0
+        ]
         values = [_horner(self.area, T) for T in (self.T_0, 1.0, *critical)]
         if min(values) <= 0.0:
             raise ValueError("the area function a(T) must be positive on [T_0, 1]")
@@ -116,9 +118,15 @@ class _Model:
         """Return the canopy volume V(D_p) of Eq 17."""
         slant = self.L_s + 0.5 * self.D_o - _CROWN_DEPTH * D_p
         d = self.L_s * D_p / slant
-        return math.pi / 12.0 * (_CROWN_VOLUME * D_p**3
-                                 + D_p**2 * math.sqrt(slant**2 - D_p**2 / 4.0)
-                                 - d**2 * math.sqrt(self.L_s**2 - d**2 / 4.0))
+        return (
+            math.pi
+            / 12.0
+            * (
+                _CROWN_VOLUME * D_p**3
+                + D_p**2 * math.sqrt(slant**2 - D_p**2 / 4.0)
+                - d**2 * math.sqrt(self.L_s**2 - d**2 / 4.0)
+            )
+        )
 
     def inlet_area(self, T):
         """Return the inlet area pi d^2 / 4 at dimensionless time T."""
@@ -165,8 +173,7 @@ class _Model:
     def rhs_drag_only(self, T, y, t_f):
         """Right-hand side in T of Eqs 20, 21 for the state (v, theta)."""
         v, theta = y.tolist()
-        return (t_f * self.drag_only_accel(v, math.cos(theta)),
-                -t_f * self.g * math.sin(theta) / v)
+        return (t_f * self.drag_only_accel(v, math.cos(theta)), -t_f * self.g * math.sin(theta) / v)
 
     def rhs_inflation(self, T, y, t_f):
         """Right-hand side in T of Eqs 22, 23 and of the Eq 27 integrand.
@@ -175,9 +182,11 @@ class _Model:
         """
         v, theta, _ = y.tolist()
         m_T, dvdt = self.inflation_accel(T, v, math.cos(theta), t_f)
-        return (t_f * dvdt,
-                -t_f * self.m_phys * self.g * math.sin(theta) / (m_T * v),  # Eq 23
-                self.inlet_area(T) * _horner(self.inflow, T) * v)
+        return (
+            t_f * dvdt,
+            -t_f * self.m_phys * self.g * math.sin(theta) / (m_T * v),  # Eq 23
+            self.inlet_area(T) * _horner(self.inflow, T) * v,
+        )
 
     def force_drag_only(self, v, theta):
         """Return the force of Eq 28 during the drag-only period."""
@@ -216,8 +225,9 @@ def _integrate(model, t_f, rtol, dense):
     """
     atol = 1e-3 * rtol * np.array([model.v_s, 1.0, model.delta_V / t_f])
     options = dict(method="DOP853", rtol=rtol, args=(t_f,), dense_output=dense)
-    drag_only = solve_ivp(model.rhs_drag_only, (0.0, model.T_0), [model.v_s, model.theta_s],
-                          atol=atol[:2], **options)
+    drag_only = solve_ivp(
+        model.rhs_drag_only, (0.0, model.T_0), [model.v_s, model.theta_s], atol=atol[:2], **options
+    )
     if not drag_only.success:
         raise ValueError(f"drag-only integration failed for t_f={t_f}: {drag_only.message}")
     start = [*drag_only.y[:, -1], 0.0]  # v and theta continuous at T_0
@@ -252,15 +262,18 @@ def _bracket(model, rtol):
     ValueError
         If the inflow gives no net inflow or no sign change is found.
     """
-    flux, _ = quad(lambda T: model.inlet_area(T) * _horner(model.inflow, T),
-                   model.T_0, 1.0, epsrel=1e-10, limit=200)
+    flux, _ = quad(
+        lambda T: model.inlet_area(T) * _horner(model.inflow, T), model.T_0, 1.0, epsrel=1e-10, limit=200
+    )
     if flux <= 0.0:
         raise ValueError("integral of (pi d^2/4) b(T) over [T_0, 1] must be positive")
     guess = model.delta_V / (model.v_s * flux)
     longest = _MAX_STIFFNESS / model.deceleration_rate
-    failure = ValueError(f"could not bracket the filling time (Eq 27) from t_f0={guess:.6g} "
-                         f"between t_f0/2**{_MAX_BRACKET_STEPS} and {longest:.6g} "
-                         f"({_MAX_STIFFNESS:g} deceleration times)")
+    failure = ValueError(
+        f"could not bracket the filling time (Eq 27) from t_f0={guess:.6g} "
+        f"between t_f0/2**{_MAX_BRACKET_STEPS} and {longest:.6g} "
+        f"({_MAX_STIFFNESS:g} deceleration times)"
+    )
     if not guess <= longest:
         raise failure
     t_f, residual = guess, _residual(model, guess, rtol)
@@ -286,10 +299,13 @@ def _history(model, drag_only, inflation, t_f):
         v1, th1 = drag_only.sol(np.clip(T_arr, 0.0, model.T_0))
         v2, th2, _ = inflation.sol(np.clip(T_arr, model.T_0, 1.0))
         in_drag_only = T_arr < model.T_0
-        out = dict(v=np.where(in_drag_only, v1, v2),
-                   theta=np.where(in_drag_only, th1, th2),
-                   force=np.where(in_drag_only, model.force_drag_only(v1, th1),
-                                  model.force_inflation(T_arr, v2, th2, t_f)))
+        out = dict(
+            v=np.where(in_drag_only, v1, v2),
+            theta=np.where(in_drag_only, th1, th2),
+            force=np.where(
+                in_drag_only, model.force_drag_only(v1, th1), model.force_inflation(T_arr, v2, th2, t_f)
+            ),
+        )
         return {key: float(val) for key, val in out.items()} if T_arr.ndim == 0 else out
 
     return history
@@ -383,15 +399,26 @@ def reference_solve(case: dict, rtol: float = 1e-12) -> dict:
     drag_only, inflation = _integrate(model, t_f, rtol, dense=True)
 
     F_max, T_max = max(
-        _phase_peak(drag_only, model.rhs_drag_only,
-                    lambda T, v, theta: model.force_drag_only(v, theta), t_f, _PHASE1_SAMPLES),
-        _phase_peak(inflation, model.rhs_inflation,
-                    lambda T, v, theta: model.force_inflation(T, v, theta, t_f), t_f,
-                    _PHASE2_SAMPLES))
-    return dict(filling_time=t_f,
-                max_force=F_max,
-                time_of_max_force=t_f * T_max,
-                final_velocity=float(inflation.y[0, -1]),
-                opening_shock_factor=F_max / (0.5 * model.rho * model.v_s**2
-                                              * model.C_Dp * model.k * model.S_o),
-                history=_history(model, drag_only, inflation, t_f))
+        _phase_peak(
+            drag_only,
+            model.rhs_drag_only,
+            lambda T, v, theta: model.force_drag_only(v, theta),
+            t_f,
+            _PHASE1_SAMPLES,
+        ),
+        _phase_peak(
+            inflation,
+            model.rhs_inflation,
+            lambda T, v, theta: model.force_inflation(T, v, theta, t_f),
+            t_f,
+            _PHASE2_SAMPLES,
+        ),
+    )
+    return dict(
+        filling_time=t_f,
+        max_force=F_max,
+        time_of_max_force=t_f * T_max,
+        final_velocity=float(inflation.y[0, -1]),
+        opening_shock_factor=F_max / (0.5 * model.rho * model.v_s**2 * model.C_Dp * model.k * model.S_o),
+        history=_history(model, drag_only, inflation, t_f),
+    )

@@ -40,7 +40,9 @@ def test_force_history_matches_the_reference_between_nodes():
     expected = reference(path, 11)["history"]
     history = solve(load_problem(path)).history
     inflating = history.T > 0.15
-    for T, force, velocity in zip(history.T[inflating], history.force[inflating], history.velocity[inflating]):
+    for T, force, velocity in zip(
+        history.T[inflating], history.force[inflating], history.velocity[inflating]
+    ):
         truth = expected(T)
         assert force == pytest.approx(truth["force"], rel=RELATIVE)
         assert velocity == pytest.approx(truth["v"], rel=RELATIVE)

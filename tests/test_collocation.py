@@ -40,9 +40,7 @@ def test_legendre_and_radau_agree(g12d):
 
 
 def test_refining_the_mesh_converges(g12d):
-    coarse, fine, finest = (
-        solve(g12d, Collocation(inflation_intervals=n, degree=4)) for n in (6, 12, 24)
-    )
+    coarse, fine, finest = (solve(g12d, Collocation(inflation_intervals=n, degree=4)) for n in (6, 12, 24))
     assert abs(fine.max_force - finest.max_force) < abs(coarse.max_force - finest.max_force) / 4
 
 

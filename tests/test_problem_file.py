@@ -113,7 +113,10 @@ def test_explicit_polynomial_overrides_the_combination():
         (variant(parachute={"diameter": "64 ft"}), "parachute.diameter must be a number"),
         (variant(parachute={"diameter": True}), "parachute.diameter must be a number"),
         (variant(load="heavy"), "load must be a table"),
-        (variant(inflation={"combination": None, "area": 0.4, "inflow": [1.0]}), "inflation.area must be a list"),
+        (
+            variant(inflation={"combination": None, "area": 0.4, "inflow": [1.0]}),
+            "inflation.area must be a list",
+        ),
         (variant(parachute={"diameter": math.inf}), "parachute.diameter must be finite"),
         (variant(deployment={"velocity": math.nan}), "deployment.velocity must be finite"),
         (variant(parachute={"diameter": 0.0}), "parachute.diameter must be greater than 0"),

@@ -6,14 +6,14 @@ Exit status: 0 on success, 2 for bad input (one line on stderr), 3 when the solv
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from casadi_shock.collocation import SCHEMES, Collocation
 from casadi_shock.errors import ProblemError, SolverError
 from casadi_shock.problem_file import load_problem
-from casadi_shock.solver import solve
 
 BAD_INPUT = 2
 SOLVER_FAILED = 3
@@ -25,6 +25,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Parachute opening shock by the method of Heinrich, Noreen and Saari (1975).",
     )
     commands = parser.add_subparsers(dest="command", required=True)
+
     solve_cmd = commands.add_parser("solve", help="filling time, peak force and force history")
     solve_cmd.add_argument("problem", help="problem file (TOML)")
     solve_cmd.add_argument("--json", action="store_true", help="print one JSON object")
@@ -42,26 +43,47 @@ def _parser() -> argparse.ArgumentParser:
         help=f"collocation intervals of the inflation phase (default {defaults.inflation_intervals})",
     )
     solve_cmd.add_argument(
-        "--degree",
-        type=int,
-        default=defaults.degree,
-        help=f"collocation polynomial degree (default {defaults.degree})",
+        "--degree", type=int, default=defaults.degree, help=f"collocation degree (default {defaults.degree})"
     )
     solve_cmd.add_argument("--scheme", choices=SCHEMES, default=defaults.scheme)
     solve_cmd.add_argument("--verbose", action="store_true", help="show IPOPT's iterations")
+    solve_cmd.set_defaults(run=_solve)
+
+    extract = commands.add_parser("extract-inflow", help="inflow function from an area curve and t_f")
+    extract.add_argument("problem", help="problem file (TOML): the system and, unless --area-csv, a(T)")
+    extract.add_argument("--filling-time", type=float, required=True, metavar="S", help="measured t_f, s")
+    extract.add_argument("--area-csv", metavar="FILE", help="measured points T, S_p/S_o to fit instead")
+    extract.add_argument("--degree", type=int, default=10, help="degree of the inflow fit (default 10)")
+    extract.add_argument("--area-degree", type=int, default=10, help="degree of the area fit (default 10)")
+    extract.add_argument("--json", action="store_true", help="print one JSON object")
+    extract.add_argument("--plot", metavar="FILE", help="write b(T), its fit and residuals as PNG")
+    extract.set_defaults(run=_extract)
+
+    for name, run, text in (
+        ("table1", _table1, "the report's Table I beside the computed deviations"),
+        ("table2", _table2, "the report's Table II filling times beside the computed ones"),
+    ):
+        table = commands.add_parser(name, help=text)
+        table.add_argument("--problems", metavar="DIR", help="the report's problem files (default problems/)")
+        table.add_argument("--json", action="store_true", help="print JSON")
+        if name == "table1":
+            table.add_argument("--plot", metavar="FILE", help="computed against the report's deviations, PNG")
+        table.set_defaults(run=run)
+
+    figures = commands.add_parser("figures", help="the report's figures, recomputed, as PNG files")
+    figures.add_argument("--out", default="figures", metavar="DIR", help="output folder (default figures/)")
+    figures.add_argument("--problems", metavar="DIR", help="the report's problem files (default problems/)")
+    figures.set_defaults(run=_figures)
     return parser
 
 
 def _solve(args: argparse.Namespace) -> None:
+    from casadi_shock.solver import solve
+
     problem = load_problem(args.problem)
     if args.combination is not None:
         problem = problem.with_combination(args.combination)
-    collocation = Collocation(
-        drag_only_intervals=Collocation().drag_only_intervals,
-        inflation_intervals=args.intervals,
-        degree=args.degree,
-        scheme=args.scheme,
-    )
+    collocation = Collocation(inflation_intervals=args.intervals, degree=args.degree, scheme=args.scheme)
     solution = solve(problem, collocation, verbose=args.verbose)
     if args.csv:
         _write(args.csv, solution.write_csv)
@@ -69,13 +91,106 @@ def _solve(args: argparse.Namespace) -> None:
         from casadi_shock.plotting import plot_solution
 
         _write(args.plot, lambda path: plot_solution(solution, path))
+    print(json.dumps(solution.summary(), indent=2) if args.json else solution.describe())
+
+
+def _extract(args: argparse.Namespace) -> None:
+    from casadi_shock.extraction import extract_inflow
+
+    extraction = extract_inflow(
+        load_problem(args.problem),
+        args.filling_time,
+        degree=args.degree,
+        area_csv=args.area_csv,
+        area_degree=args.area_degree,
+    )
+    if args.plot:
+        from casadi_shock.figures import extraction_figure
+
+        _write(args.plot, lambda path: extraction_figure(path, extraction))
     if args.json:
-        print(json.dumps(solution.summary(), indent=2))
-    else:
-        print(solution.describe())
+        print(json.dumps(extraction.summary(), indent=2))
+        return
+    lines = [f"inflow function b(T) = v_in*/v, degree {extraction.inflow.degree}, ascending powers of T:"]
+    lines += [f"  T^{n:<2d} {c: .10f}" for n, c in enumerate(extraction.inflow.coefficients)]
+    lines.append(f"fit residual: rms {extraction.inflow.rms:.3g}, max {extraction.inflow.max_error:.3g}")
+    if extraction.area_fit is not None:
+        lines.append(
+            f"area fit residual: rms {extraction.area_fit.rms:.3g} (degree {extraction.area_fit.degree})"
+        )
+    lines.append(
+        f"round trip: Eq 27 with this inflow gives t_f = {extraction.roundtrip_filling_time:.5g} s"
+        f" ({100 * extraction.roundtrip_error:+.3f}% of {extraction.filling_time:g} s)"
+    )
+    if abs(extraction.volume_mismatch) > 1e-3:
+        lines.append(
+            f"note: the area curve ends with V(1) {100 * extraction.volume_mismatch:+.1f}% of V_max"
+            " (a(1) is not model.steady_area_ratio), so the round trip cannot return t_f exactly"
+        )
+    print("\n".join(lines))
 
 
-def _write(path: str, writer) -> None:
+def _table1(args: argparse.Namespace) -> None:
+    from casadi_shock.report import table1, table1_summary
+
+    cells = table1(args.problems)
+    summary = table1_summary(cells)
+    if args.plot:
+        from casadi_shock.figures import table1_figure
+
+        _write(args.plot, lambda path: table1_figure(path, cells))
+    if args.json:
+        print(json.dumps([dataclasses.asdict(cell) for cell in cells], indent=2))
+        return
+    print(
+        f"{'comb':>4s}  {'case':26s} {'paper %':>8s} {'computed %':>10s} {'diff':>6s}"
+        f" {'measured F_max':>14s} {'computed F_max':>14s} {'t_f [s]':>8s}"
+    )
+    for cell in cells:
+        if cell.computed_deviation is None:
+            print(f"{cell.combination:4d}  {cell.case:26s} {cell.paper_deviation:8d}  failed: {cell.status}")
+            continue
+        print(
+            f"{cell.combination:4d}  {cell.case:26s} {cell.paper_deviation:8d}"
+            f" {cell.computed_deviation:10.1f} {cell.difference:+6.1f}"
+            f" {cell.measured_max_force:14.6g} {cell.computed_max_force:14.6g} {cell.filling_time:8.4g}"
+        )
+    print(
+        f"{summary['within_10_points']} of {summary['cells']} cells agree within 10 points;"
+        f" median difference {summary['median_difference']:+.1f} points"
+        f" (median absolute {summary['median_absolute_difference']:.1f});"
+        f" fits within 10% of the measured F_max: report {summary['paper_fits']},"
+        f" computed {summary['computed_fits']}"
+    )
+
+
+def _table2(args: argparse.Namespace) -> None:
+    from casadi_shock.report import table2
+
+    rows = table2(args.problems)
+    if args.json:
+        print(json.dumps([dataclasses.asdict(row) for row in rows], indent=2))
+        return
+    print(
+        f"{'comb':>4s}  {'case (series file)':24s} {'D_o':>4s} {'W':>6s} {'v_s':>5s}"
+        f" {'Table II t_f':>12s} {'computed t_f':>12s} {'re-extracted b vs published':>28s}"
+    )
+    for row in rows:
+        print(
+            f"{row.combination:4d}  {row.case:24s} {row.diameter:4g} {row.weight:6g} {row.velocity:5g}"
+            f" {row.paper_filling_time:12.4g} {row.computed_filling_time:12.4g}"
+            f" {100 * row.inflow_difference:26.1f} %"
+        )
+
+
+def _figures(args: argparse.Namespace) -> None:
+    from casadi_shock.figures import report_figures
+
+    for path in report_figures(args.out, args.problems):
+        print(path)
+
+
+def _write(path: str, writer: Callable[[str], object]) -> None:
     try:
         writer(path)
     except OSError as error:
@@ -86,7 +201,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     args = _parser().parse_args(argv)
     try:
-        _solve(args)
+        args.run(args)
     except ProblemError as error:
         print(f"casadi-shock: error: {error}", file=sys.stderr)
         return BAD_INPUT

@@ -41,6 +41,16 @@ def phases(n_coefficients: int) -> tuple[Phase, Phase]:
     return _drag_only(P, p, T, tf), _inflation(P, p, T, tf)
 
 
+@functools.lru_cache(maxsize=None)
+def canopy(n_coefficients: int) -> ca.Function:
+    """(T, p) -> (a, V, dV/dT): the projected-area ratio and Eq 17's volume along a(T)."""
+    P, p = Parameters.symbolic(n_coefficients)
+    T = ca.SX.sym("T")
+    a = model.area_ratio(P, T)
+    volume = model.canopy_volume(P, model.projected_diameter(P, a))
+    return ca.Function("canopy", [T, p], [a, volume, ca.jacobian(volume, T)])
+
+
 def _drag_only(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
     x = ca.SX.sym("x", 2)
     v, theta = x[0], x[1]

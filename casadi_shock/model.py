@@ -176,6 +176,16 @@ def filling_rate(p: Parameters, T: Any, v: Any, filling_time: Any) -> Any:
     return filling_time * continuity_integrand(p, T, v) / volume_to_fill(p)
 
 
+def net_inflow_velocity(p: Parameters, T: Any, volume_rate: Any, filling_time: Any) -> Any:
+    """v_in* = (dV/dt) / (pi d^2 / 4) (Eqs 5, 19), with dV/dt = (1/t_f) dV/dT.
+
+    ``volume_rate`` is dV/dT of Eq 17 along a(T); Eq 19 writes it out by hand (its OCR is
+    garbled), here it comes from automatic differentiation.
+    """
+    d = inlet_diameter(p, projected_diameter(p, area_ratio(p, T)))
+    return volume_rate / filling_time / (math.pi * d**2 / 4)
+
+
 def opening_force(p: Parameters, theta: Any, dv_dt: Any) -> Any:
     """F = m_s (g cos(theta) - dv/dt) (Eq 28), the force at the load."""
     return p.load_mass * (p.gravity * ca.cos(theta) - dv_dt)

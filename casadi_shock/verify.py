@@ -44,11 +44,14 @@ class Verification:
         return abs(self.continuity_residual) <= TOLERANCE and self.velocity_error <= TOLERANCE
 
 
-@functools.lru_cache(maxsize=None)
-def _integrators(n_coefficients: int) -> tuple[ca.Function, ca.Function]:
-    """One CVODES integrator per phase over its span, time scaled to s in [0, 1]."""
+@functools.lru_cache(maxsize=32)
+def _integrators(n_coefficients: int, grid: tuple[float, ...] = (1.0,)) -> tuple[ca.Function, ca.Function]:
+    """One CVODES integrator per phase over its span, time scaled to s in [0, 1].
+
+    The drag-only phase reports its end; the inflation phase reports every s of ``grid``.
+    """
     out = []
-    for phase in dynamics.phases(n_coefficients):
+    for phase, outputs in zip(dynamics.phases(n_coefficients), ((1.0,), grid)):
         _, p = Parameters.symbolic(n_coefficients)
         s = ca.SX.sym("s")
         tf = ca.SX.sym("t_f")
@@ -64,8 +67,24 @@ def _integrators(n_coefficients: int) -> tuple[ca.Function, ca.Function]:
             "max_num_steps": 100000,
             "linear_multistep_method": "adams",
         }
-        out.append(ca.integrator(f"verify_{phase.name}", "cvodes", dae, 0.0, 1.0, options))
+        out.append(ca.integrator(f"cvodes_{phase.name}", "cvodes", dae, 0.0, list(outputs), options))
     return out[0], out[1]
+
+
+def integrate(
+    p: np.ndarray, n_coefficients: int, filling_time: float, grid: tuple[float, ...] = (1.0,)
+) -> np.ndarray:
+    """The motion at ``filling_time`` by CVODES: the inflation phase's states at ``grid``.
+
+    ``grid`` holds positions s in (0, 1] of the inflation phase, T = T_0 + (1 - T_0) s; the
+    result has one column (v, theta, Q) per position. ``p`` is the parameter vector of
+    :meth:`Parameters.vector` with ``n_coefficients`` terms.
+    """
+    drag_only, inflation = _integrators(n_coefficients, tuple(grid))
+    params = np.concatenate([[filling_time], p])
+    start = [p[SCALARS.index("velocity")], p[SCALARS.index("angle")]]
+    end_drag = np.asarray(drag_only(x0=start, p=params)["xf"]).ravel()
+    return np.asarray(inflation(x0=[end_drag[0], end_drag[1], 0.0], p=params)["xf"])
 
 
 def verify(p: np.ndarray, n_coefficients: int, filling_time: float, final_velocity: float) -> Verification:
@@ -73,13 +92,8 @@ def verify(p: np.ndarray, n_coefficients: int, filling_time: float, final_veloci
 
     ``p`` is the parameter vector of :meth:`Parameters.vector` with ``n_coefficients`` terms.
     """
-    drag_only, inflation = _integrators(n_coefficients)
-    params = np.concatenate([[filling_time], p])
+    end = integrate(p, n_coefficients, filling_time)[:, -1]
     velocity = p[SCALARS.index("velocity")]
-    angle = p[SCALARS.index("angle")]
-    end_drag = np.asarray(drag_only(x0=[velocity, angle], p=params)["xf"]).ravel()
-    x0 = [end_drag[0], end_drag[1], 0.0]
-    end = np.asarray(inflation(x0=x0, p=params)["xf"]).ravel()
     return Verification(
         continuity_residual=float(end[2] - 1.0),
         velocity_error=float(abs(end[0] - final_velocity) / velocity),

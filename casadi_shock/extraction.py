@@ -1,0 +1,234 @@
+"""Inflow extraction: the report's inverse step (Sections II.A, II.C and III).
+
+Given a parachute system, an area function a(T) and a filling time t_f, the motion (Eqs 20-23)
+is integrated at that t_f for v(T); then for T >= T_0 the net inflow velocity v_in* follows from
+the volume's rate of change (Eqs 5, 19) and the inflow function b(T) = v_in*/v is fitted with a
+least-squares polynomial, as the report's "computer subroutine" did (degree up to 10). Solving
+Eq 27 with the extracted b gives back the t_f that went in: exactly when a(1) = k (then the
+inflow brings in V(1) - V(T_0) = V_max - V(T_0)), otherwise off by the volume V(1) - V_max that
+the area curve adds or leaves out.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from casadi_shock import model
+from casadi_shock.dynamics import canopy
+from casadi_shock.errors import ProblemError
+from casadi_shock.problem import Inflation, Problem
+from casadi_shock.solver import solve
+from casadi_shock.verify import integrate
+
+#: The report's subroutine fitted polynomials "up to a maximum of 10".
+MAX_DEGREE = 10
+#: Points on [T_0, 1] at which b(T) is computed and fitted.
+SAMPLES = 401
+
+
+@dataclass(frozen=True)
+class PolynomialFit:
+    """A least-squares polynomial: coefficients in ascending powers of T and its residuals."""
+
+    coefficients: tuple[float, ...]
+    rms: float
+    max_error: float
+
+    @property
+    def degree(self) -> int:
+        return len(self.coefficients) - 1
+
+    def __call__(self, T: np.ndarray) -> np.ndarray:
+        return np.polynomial.polynomial.polyval(T, self.coefficients)
+
+
+def fit_polynomial(T: np.ndarray, values: np.ndarray, degree: int) -> PolynomialFit:
+    """Least-squares polynomial of ``degree`` through (T, values), in ascending powers of T.
+
+    The fit is made in a scaled variable (numpy's ``Polynomial.fit``) for conditioning and then
+    converted to powers of T, the form of the report's Tables III-VII.
+    """
+    _check_degree("degree", degree)
+    T = np.asarray(T, dtype=float)
+    values = np.asarray(values, dtype=float)
+    if len(T) <= degree:
+        raise ProblemError(f"a polynomial of degree {degree} needs more than {degree} points, got {len(T)}")
+    fit = np.polynomial.Polynomial.fit(T, values, degree)
+    coefficients = np.zeros(degree + 1)
+    converted = fit.convert().coef
+    coefficients[: len(converted)] = converted
+    residual = np.polynomial.polynomial.polyval(T, coefficients) - values
+    return PolynomialFit(
+        coefficients=tuple(float(c) for c in coefficients),
+        rms=float(np.sqrt(np.mean(residual**2))),
+        max_error=float(np.max(np.abs(residual))),
+    )
+
+
+def read_area_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Measured points (T, S_p/S_o) from a two-column CSV file; a header line is skipped."""
+    path = Path(path)
+    try:
+        with open(path, newline="", encoding="utf-8") as handle:
+            rows = [row for row in csv.reader(handle) if row and any(cell.strip() for cell in row)]
+    except OSError as error:
+        raise ProblemError(f"{path}: cannot read the area file ({error.strerror})") from None
+    if rows and not _numeric(rows[0]):
+        rows = rows[1:]
+    points = []
+    for number, row in enumerate(rows, start=1):
+        if len(row) != 2 or not _numeric(row):
+            raise ProblemError(f"{path}: data row {number} must be two numbers, T and S_p/S_o, got {row}")
+        points.append([float(cell) for cell in row])
+    data = np.array(points, dtype=float).reshape(-1, 2)
+    if not np.all(np.isfinite(data)):
+        raise ProblemError(f"{path}: the points must be finite numbers")
+    T, area = data.T
+    if len(T) < 2 or np.any(T < 0) or np.any(T > 1) or np.any(np.diff(T) <= 0):
+        raise ProblemError(f"{path}: T must increase through [0, 1] over at least two points")
+    return T, area
+
+
+def _numeric(row: list[str]) -> bool:
+    try:
+        [float(cell) for cell in row]
+    except ValueError:
+        return False
+    return True
+
+
+def _check_degree(name: str, degree: int) -> None:
+    if isinstance(degree, bool) or not isinstance(degree, int) or not 0 <= degree <= MAX_DEGREE:
+        raise ProblemError(f"{name} must be a whole number from 0 to {MAX_DEGREE}, got {degree!r}")
+
+
+@dataclass(frozen=True)
+class InflowExtraction:
+    """An extracted inflow function and its round trip.
+
+    Attributes
+    ----------
+    filling_time
+        The t_f that went in.
+    area
+        The area polynomial used (the problem's, or the fit of measured points).
+    area_fit
+        The fit of the measured area points, where they were given.
+    T, velocity, inflow_velocity, inflow_ratio
+        On [T_0, 1]: v from the motion at t_f, v_in* (Eqs 5, 19) and b = v_in*/v.
+    inflow
+        The least-squares polynomial fit of b.
+    roundtrip_filling_time
+        t_f from solving Eq 27 with the area polynomial and the fitted inflow.
+    volume_mismatch
+        V(1) / V_max - 1: the volume the area curve ends with against Eq 27's V_max.
+    """
+
+    filling_time: float
+    area: tuple[float, ...]
+    area_fit: PolynomialFit | None
+    T: np.ndarray
+    velocity: np.ndarray
+    inflow_velocity: np.ndarray
+    inflow_ratio: np.ndarray
+    inflow: PolynomialFit
+    roundtrip_filling_time: float
+    volume_mismatch: float
+
+    @property
+    def roundtrip_error(self) -> float:
+        """Relative difference of the round trip's t_f from the t_f that went in."""
+        return self.roundtrip_filling_time / self.filling_time - 1
+
+    def summary(self) -> dict:
+        out = {
+            "filling_time": self.filling_time,
+            "inflow": list(self.inflow.coefficients),
+            "fit_rms": self.inflow.rms,
+            "fit_max_error": self.inflow.max_error,
+            "roundtrip_filling_time": self.roundtrip_filling_time,
+            "roundtrip_error": self.roundtrip_error,
+            "area": list(self.area),
+            "volume_mismatch": self.volume_mismatch,
+        }
+        if self.area_fit is not None:
+            out["area_fit_rms"] = self.area_fit.rms
+        return out
+
+
+def extract_inflow(
+    problem: Problem,
+    filling_time: float,
+    degree: int = 10,
+    area_csv: str | Path | None = None,
+    area_degree: int = 10,
+) -> InflowExtraction:
+    """Extract the inflow function b(T) of a system from its area function and filling time.
+
+    Parameters
+    ----------
+    problem
+        The system's data; its area function is used unless ``area_csv`` is given.
+    filling_time
+        t_f in seconds, as measured.
+    degree
+        Degree of the least-squares polynomial fitted to b(T) (the report: 10).
+    area_csv
+        Measured points (T, S_p/S_o), fitted first with a polynomial of ``area_degree``.
+
+    Returns
+    -------
+    InflowExtraction
+        The fitted inflow polynomial, its residuals and the round trip's t_f.
+    """
+    if isinstance(filling_time, bool) or not isinstance(filling_time, (int, float)):
+        raise ProblemError(f"filling time must be a number, got {filling_time!r}")
+    if not (math.isfinite(filling_time) and filling_time > 0):
+        raise ProblemError(f"filling time must be a positive number of seconds, got {filling_time}")
+    _check_degree("degree", degree)
+    area_fit = None
+    if area_csv is not None:
+        area_fit = fit_polynomial(*read_area_csv(area_csv), area_degree)
+        problem = _with_polynomials(problem, area=area_fit.coefficients)
+    params = problem.parameters()
+    n = params.n_coefficients()
+    p = params.vector(n)
+
+    T0 = params.drag_only_until
+    s = np.linspace(0.0, 1.0, SAMPLES)
+    T = T0 + (1 - T0) * s
+    velocity = integrate(p, n, float(filling_time), tuple(s))[0]
+    volume_rate = np.asarray(canopy(n).map(len(T))(T, p)[2]).ravel()
+    inflow_velocity = np.array(
+        [model.net_inflow_velocity(params, t, rate, filling_time) for t, rate in zip(T, volume_rate)]
+    )
+    ratio = inflow_velocity / velocity
+    inflow = fit_polynomial(T, ratio, degree)
+
+    roundtrip = solve(_with_polynomials(problem, inflow=inflow.coefficients))
+    end_volume = model.canopy_volume(params, model.projected_diameter(params, model.area_ratio(params, 1.0)))
+    return InflowExtraction(
+        filling_time=float(filling_time),
+        area=tuple(params.area),
+        area_fit=area_fit,
+        T=T,
+        velocity=velocity,
+        inflow_velocity=inflow_velocity,
+        inflow_ratio=ratio,
+        inflow=inflow,
+        roundtrip_filling_time=roundtrip.filling_time,
+        volume_mismatch=float(end_volume / model.max_volume(params) - 1),
+    )
+
+
+def _with_polynomials(problem: Problem, **polynomials: tuple[float, ...]) -> Problem:
+    """The problem with explicit area and/or inflow coefficients in place of its own."""
+    area, inflow = problem.inflation.polynomials()
+    chosen = {"area": area, "inflow": inflow, **polynomials}
+    return dataclasses.replace(problem, inflation=Inflation(**chosen))

@@ -1,0 +1,216 @@
+"""The report's figures, recomputed: area and inflow functions, force histories, F_max envelopes.
+
+The text copy of the report keeps only the figures' captions; each function here draws what a
+caption describes, from the problem files and the published combinations. Measured force traces
+are not in the text, so measured values appear as the F_max (and t_f) the report gives.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from casadi_shock.errors import CasadiShockError  # noqa: E402
+from casadi_shock.extraction import InflowExtraction  # noqa: E402
+from casadi_shock.problem import Problem  # noqa: E402
+from casadi_shock.report import TableICell, load_cases  # noqa: E402
+from casadi_shock.solver import solve  # noqa: E402
+from casadi_shock.tables import COMBINATIONS  # noqa: E402
+
+#: Individual G-11A drops of Figs 23-27: (load weight lb, snatch velocity ft/s).
+G11A_DROPS = ((5410.0, 136.0), (5410.0, 177.0), (4550.0, 168.0), (4550.0, 187.0), (4550.0, 197.0))
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def with_drop(problem: Problem, weight: float, velocity: float) -> Problem:
+    """A problem of the same series with another load weight and snatch velocity."""
+    return dataclasses.replace(
+        problem,
+        name=f"{problem.parachute.diameter:g} ft, {weight:g} lb, {velocity:g} ft/s",
+        load=dataclasses.replace(problem.load, weight=weight),
+        deployment=dataclasses.replace(problem.deployment, velocity=velocity),
+    )
+
+
+def combinations_figure(path: Path, drag_only_until: float = 0.15) -> Path:
+    """Area and inflow functions of the published combinations (Figs 18, 19, 29-32)."""
+    T = np.linspace(0, 1, 401)
+    inflating = T >= drag_only_until
+    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(7, 7), constrained_layout=True)
+    for number, combination in sorted(COMBINATIONS.items()):
+        label = f"{number} ({combination.table})"
+        top.plot(T, np.polynomial.polynomial.polyval(T, combination.area), label=label)
+        b = np.polynomial.polynomial.polyval(T[inflating], combination.inflow)
+        bottom.plot(T[inflating], b, label=label)
+    top.set_ylabel("S_p / S_o")
+    top.set_title("Area functions (Figs 18, 29-32)")
+    top.legend(title="combination", fontsize="small")
+    bottom.set_ylabel("v_in* / v")
+    bottom.set_xlabel("T = t / t_f")
+    bottom.set_title(f"Inflow functions, used for T >= T_0 = {drag_only_until} (Figs 19, 29-32)")
+    for axis in (top, bottom):
+        axis.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def histories_figure(path: Path, problems: list[Problem], title: str) -> Path:
+    """Calculated force-time histories in dimensionless and in real time."""
+    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
+    for index, problem in enumerate(problems):
+        colour = f"C{index}"
+        solution = solve(problem)
+        h = solution.history
+        label = f"{problem.name}: F_max {solution.max_force:.4g} lbf, t_f {solution.filling_time:.3g} s"
+        left.plot(h.T, h.force, color=colour, label=label)
+        right.plot(h.time, h.force, color=colour)
+        if problem.measured.max_force is not None:
+            for axis in (left, right):
+                axis.axhline(problem.measured.max_force, color=colour, linestyle="--", linewidth=1)
+        if problem.measured.filling_time is not None:
+            right.axvline(problem.measured.filling_time, color=colour, linestyle=":", linewidth=1)
+    left.set_xlabel("T = t / t_f")
+    right.set_xlabel("time after snatch [s]")
+    for axis in (left, right):
+        axis.set_ylabel("force [lbf]")
+        axis.grid(alpha=0.3)
+    left.legend(fontsize="x-small", loc="upper right")
+    fig.suptitle(f"{title}\n(dashed: measured F_max; dotted: measured t_f)", fontsize="medium")
+    return _save(fig, path)
+
+
+def envelope_figure(
+    path: Path,
+    series: list[tuple[Problem, np.ndarray]],
+    measured: list[tuple[float, float, str]],
+    title: str,
+) -> Path:
+    """Calculated F_max over snatch velocity, with measured points (Figs 22, 28)."""
+    fig, axis = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    for index, (problem, velocities) in enumerate(series):
+        forces = []
+        for velocity in velocities:
+            try:
+                forces.append(solve(with_drop(problem, problem.load.weight, velocity)).max_force)
+            except CasadiShockError:
+                forces.append(np.nan)
+        axis.plot(velocities, forces, color=f"C{index}", label=f"calculated, W = {problem.load.weight:g} lb")
+    for velocity, force, label in measured:
+        axis.plot(velocity, force, "s", label=label)
+    axis.set_xlabel("snatch velocity [ft/s]")
+    axis.set_ylabel("F_max [lbf]")
+    axis.set_title(title)
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize="small")
+    return _save(fig, path)
+
+
+def table1_figure(path: Path, cells: list[TableICell]) -> Path:
+    """Computed against the report's percent deviations of Table I, by combination."""
+    fig, axis = plt.subplots(figsize=(6, 6), constrained_layout=True)
+    for index, number in enumerate(sorted({cell.combination for cell in cells})):
+        mine = [cell for cell in cells if cell.combination == number and cell.computed_deviation is not None]
+        axis.plot(
+            [cell.paper_deviation for cell in mine],
+            [cell.computed_deviation for cell in mine],
+            "o",
+            color=f"C{index}",
+            label=f"combination {number}",
+        )
+    limits = [min(-80, axis.get_xlim()[0]), max(160, axis.get_xlim()[1])]
+    axis.plot(limits, limits, color="grey", linewidth=1)
+    axis.fill_between(limits, np.subtract(limits, 10), np.add(limits, 10), color="grey", alpha=0.15)
+    axis.set_xlim(limits)
+    axis.set_ylim(limits)
+    axis.set_xlabel("Table I, report [% of measured F_max]")
+    axis.set_ylabel("computed [% of measured F_max]")
+    axis.set_title("Table I: deviation of calculated from measured F_max\n(band: within 10 points)")
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize="small")
+    return _save(fig, path)
+
+
+def extraction_figure(path: Path, extraction: InflowExtraction) -> Path:
+    """An extracted inflow function: b(T) = v_in*/v and its polynomial fit, with residuals."""
+    fig, (top, bottom) = plt.subplots(
+        2, 1, sharex=True, figsize=(7, 6), gridspec_kw={"height_ratios": [3, 1]}, constrained_layout=True
+    )
+    T = extraction.T
+    top.plot(T, extraction.inflow_ratio, label="v_in* / v from the motion at t_f")
+    top.plot(T, extraction.inflow(T), "--", label=f"degree {extraction.inflow.degree} fit")
+    top.set_ylabel("v_in* / v")
+    top.set_title(
+        f"Inflow extraction at t_f = {extraction.filling_time:g} s;"
+        f" round trip t_f = {extraction.roundtrip_filling_time:.4g} s"
+    )
+    top.legend()
+    bottom.plot(T, extraction.inflow(T) - extraction.inflow_ratio)
+    bottom.set_ylabel("residual")
+    bottom.set_xlabel("T = t / t_f")
+    for axis in (top, bottom):
+        axis.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def report_figures(out: str | Path, directory: str | Path | None = None) -> list[Path]:
+    """Every figure above, as PNG files in ``out``; returns their paths."""
+    from casadi_shock.report import table1
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cases = load_cases(directory)
+    g12d = cases["g12d-64ft-205fps"]
+    g11a = {5410.0: cases["g11a-100ft-5410lb-156fps"], 4550.0: cases["g11a-100ft-4550lb-184fps"]}
+    paths = [combinations_figure(out / "fig18-19-29-32-area-inflow.png")]
+    paths.append(
+        histories_figure(
+            out / "fig20-21-g12d-combination11.png",
+            [g12d, cases["g12d-64ft-240fps"]],
+            "64 ft G-12D, 2200 lb, combination 11 (Figs 20, 21)",
+        )
+    )
+    paths.append(
+        histories_figure(
+            out / "fig23-27-g11a-combination11.png",
+            [with_drop(g11a[weight], weight, velocity) for weight, velocity in G11A_DROPS],
+            "100 ft G-11A drops, combination 11 (Figs 23-27)",
+        )
+    )
+    paths.append(
+        histories_figure(
+            out / "fig33-35-combination4.png",
+            [
+                cases[name].with_combination(4)
+                for name in ("model-3ft-test02-50fps", "c9-28ft-test01-225fps", "g12d-64ft-205fps")
+            ],
+            "Combination 4 on the 3 ft, 28 ft and 64 ft cases (Figs 33-35)",
+        )
+    )
+    paths.append(
+        envelope_figure(
+            out / "fig22-g12d-fmax-over-velocity.png",
+            [(g12d, np.linspace(150, 260, 23))],
+            [(205.0, 6356.0, "measured, 130 kn average"), (240.0, 7086.0, "measured, 150 kn average")],
+            "64 ft G-12D, 2200 lb, combination 11 (Fig 22)",
+        )
+    )
+    paths.append(
+        envelope_figure(
+            out / "fig28-g11a-fmax-over-velocity.png",
+            [(g11a[4550.0], np.linspace(120, 220, 21)), (g11a[5410.0], np.linspace(120, 220, 21))],
+            [(184.0, 9283.0, "measured, 4550 lb average"), (156.0, 8285.0, "measured, 5410 lb average")],
+            "100 ft G-11A, combination 11 (Fig 28)",
+        )
+    )
+    paths.append(table1_figure(out / "table1.png", table1(directory)))
+    return paths

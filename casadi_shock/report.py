@@ -1,0 +1,189 @@
+"""The report's Tables I and II, recomputed from the problem files beside the published values.
+
+Table I: for every combination with published coefficients (1, 4, 5, 6, 11) and every test case
+of the report, the percent deviation of the calculated from the measured F_max. Table II: for
+the combinations extracted from a test (1, 4, 5, 6), that case's filling time, and the inflow
+function extracted again here from its data.
+
+The inputs come only from the files of ``problems/`` (one set of assumptions per test series);
+nothing is tuned to move a cell.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import statistics
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from casadi_shock.errors import CasadiShockError, ProblemError
+from casadi_shock.extraction import extract_inflow
+from casadi_shock.problem import Problem
+from casadi_shock.problem_file import load_problem
+from casadi_shock.solver import solve
+from casadi_shock.tables import COMBINATIONS, TABLE_I, TABLE_I_CASES, TABLE_II
+
+#: Table I calls a calculation a fit when it is within this many percent of the measured F_max.
+FIT_PERCENT = 10.0
+
+
+def problems_directory(directory: str | Path | None = None) -> Path:
+    """The problem files: ``directory``, else the source tree's ``problems/``, else ./problems."""
+    candidates = (
+        [Path(directory)]
+        if directory is not None
+        else [
+            Path(__file__).resolve().parent.parent / "problems",
+            Path.cwd() / "problems",
+        ]
+    )
+    for candidate in candidates:
+        if all((candidate / f"{case}.toml").is_file() for case in TABLE_I_CASES):
+            return candidate
+    raise ProblemError(
+        f"no problems directory with the report's {len(TABLE_I_CASES)} test cases at"
+        f" {', '.join(str(c) for c in candidates)}; pass --problems DIR"
+    )
+
+
+def load_cases(directory: str | Path | None = None) -> dict[str, Problem]:
+    """The report's test cases, by Table I column (problem-file stem)."""
+    root = problems_directory(directory)
+    return {case: load_problem(root / f"{case}.toml") for case in TABLE_I_CASES}
+
+
+@dataclass(frozen=True)
+class TableICell:
+    """One cell of Table I, as published and as computed."""
+
+    combination: int
+    case: str
+    paper_deviation: int
+    computed_deviation: float | None
+    measured_max_force: float
+    computed_max_force: float | None
+    filling_time: float | None
+    status: str = "ok"
+
+    @property
+    def difference(self) -> float | None:
+        """Computed minus published deviation, percentage points."""
+        if self.computed_deviation is None:
+            return None
+        return self.computed_deviation - self.paper_deviation
+
+
+def table1(directory: str | Path | None = None) -> list[TableICell]:
+    """Every Table I cell of the combinations with published coefficients."""
+    cases = load_cases(directory)
+    cells = []
+    for combination in sorted(COMBINATIONS):
+        for index, case in enumerate(TABLE_I_CASES):
+            problem = cases[case].with_combination(combination)
+            measured = problem.measured.max_force
+            paper = TABLE_I[combination][index]
+            try:
+                solution = solve(problem)
+            except CasadiShockError as error:
+                cells.append(TableICell(combination, case, paper, None, measured, None, None, str(error)))
+                continue
+            deviation = 100 * (solution.max_force / measured - 1)
+            cells.append(
+                TableICell(
+                    combination,
+                    case,
+                    paper,
+                    deviation,
+                    measured,
+                    solution.max_force,
+                    solution.filling_time,
+                )
+            )
+    return cells
+
+
+def table1_summary(cells: list[TableICell]) -> dict:
+    """How many cells agree within 10 points, the median difference, and the fits of each side."""
+    solved = [cell for cell in cells if cell.difference is not None]
+    differences = [cell.difference for cell in solved]
+    return {
+        "cells": len(cells),
+        "solved": len(solved),
+        "within_10_points": sum(abs(d) <= FIT_PERCENT for d in differences),
+        "median_difference": statistics.median(differences) if differences else None,
+        "median_absolute_difference": statistics.median(map(abs, differences)) if differences else None,
+        "paper_fits": sum(abs(cell.paper_deviation) <= FIT_PERCENT for cell in cells),
+        "computed_fits": sum(abs(cell.computed_deviation) <= FIT_PERCENT for cell in solved),
+    }
+
+
+@dataclass(frozen=True)
+class TableIIRow:
+    """A combination's source case (Table II), solved with that combination, and re-extracted."""
+
+    combination: int
+    case: str
+    diameter: float
+    weight: float
+    velocity: float
+    paper_filling_time: float
+    computed_filling_time: float
+    extracted_inflow: tuple[float, ...]
+    inflow_difference: float  # RMS of (extracted - published b) over RMS of published b on [T_0, 1]
+    roundtrip_filling_time: float
+
+
+def table2_case(cases: dict[str, Problem], combination: int) -> tuple[str, Problem]:
+    """The system Table II extracted ``combination``'s inflow from, built on its series' file.
+
+    The file of the same diameter, weight and velocity is taken (failing that, of the same
+    diameter and weight, then of the same diameter) for the series' assumptions; Table II's
+    weight and velocity then replace its own.
+    """
+    source = TABLE_II[combination]
+    same_diameter = {k: p for k, p in cases.items() if p.parachute.diameter == source.diameter}
+    if not same_diameter:
+        raise ProblemError(f"no problem file of diameter {source.diameter} ft for combination {combination}")
+    same_weight = sorted(k for k, p in same_diameter.items() if p.load.weight == source.weight)
+    same_speed = [k for k in same_weight if cases[k].deployment.velocity == source.velocity]
+    case = (same_speed or same_weight or sorted(same_diameter))[0]
+    problem = cases[case]
+    problem = dataclasses.replace(
+        problem,
+        name=f"Table II, combination {combination}: {source.diameter:g} ft, {source.weight:g} lb,"
+        f" {source.velocity:g} ft/s",
+        load=dataclasses.replace(problem.load, weight=source.weight),
+        deployment=dataclasses.replace(problem.deployment, velocity=source.velocity),
+    ).with_combination(combination)
+    return case, problem
+
+
+def table2(directory: str | Path | None = None) -> list[TableIIRow]:
+    """Table II's combinations 1, 4, 5 and 6 on the cases they were extracted from."""
+    cases = load_cases(directory)
+    rows = []
+    for combination in sorted(c for c in COMBINATIONS if TABLE_II[c].filling_time and c != 11):
+        case, problem = table2_case(cases, combination)
+        source = TABLE_II[combination]
+        solution = solve(problem)
+        extraction = extract_inflow(problem, source.filling_time)
+        published = np.polynomial.polynomial.polyval(extraction.T, COMBINATIONS[combination].inflow)
+        extracted = extraction.inflow(extraction.T)
+        difference = float(np.linalg.norm(extracted - published) / np.linalg.norm(published))
+        rows.append(
+            TableIIRow(
+                combination=combination,
+                case=case,
+                diameter=source.diameter,
+                weight=source.weight,
+                velocity=source.velocity,
+                paper_filling_time=source.filling_time,
+                computed_filling_time=solution.filling_time,
+                extracted_inflow=extraction.inflow.coefficients,
+                inflow_difference=difference,
+                roundtrip_filling_time=extraction.roundtrip_filling_time,
+            )
+        )
+    return rows

@@ -113,3 +113,21 @@ def test_solver_failure_exits_3_with_one_line():
     assert done.returncode == 3
     assert done.stderr.startswith("casadi-shock: solver failed:")
     assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
+
+
+def test_extract_inflow_json(capsys, tmp_path):
+    test44 = str(ROOT / "problems" / "c9-28ft-test44-255fps.toml")
+    plot = tmp_path / "inflow.png"
+    assert main(["extract-inflow", test44, "--filling-time", "0.93", "--json", "--plot", str(plot)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["inflow"]) == 11
+    assert out["fit_rms"] < 1e-2
+    assert out["roundtrip_filling_time"] == pytest.approx(0.93, rel=1e-3)
+    assert plot.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_extract_inflow_refuses_a_bad_filling_time():
+    test44 = str(ROOT / "problems" / "c9-28ft-test44-255fps.toml")
+    done = run("extract-inflow", test44, "--filling-time", "-0.5")
+    assert done.returncode == 2
+    assert "filling time must be a positive number" in done.stderr

@@ -6,6 +6,7 @@ the integral continuity equation (Eq 27) as an equality constraint.
 
 from casadi_shock.collocation import Collocation
 from casadi_shock.errors import CasadiShockError, ProblemError, SolverError
+from casadi_shock.extraction import InflowExtraction, PolynomialFit, extract_inflow, fit_polynomial
 from casadi_shock.parameters import Parameters
 from casadi_shock.problem import (
     Deployment,
@@ -24,16 +25,20 @@ __all__ = [
     "CasadiShockError",
     "Collocation",
     "Deployment",
+    "InflowExtraction",
     "Inflation",
     "Load",
     "Measured",
     "ModelConstants",
     "Parachute",
     "Parameters",
+    "PolynomialFit",
     "Problem",
     "ProblemError",
     "Solution",
     "SolverError",
+    "extract_inflow",
+    "fit_polynomial",
     "load_problem",
     "solve",
     "solve_parameters",

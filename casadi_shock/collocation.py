@@ -53,6 +53,17 @@ class Collocation:
 
 
 @dataclass(frozen=True)
+class Peak:
+    """A maximum of the force: where (T; phase, interval, local s) and how high."""
+
+    T: float
+    force: float
+    phase: int
+    interval: int
+    s: float
+
+
+@dataclass(frozen=True)
 class Basis:
     """Lagrange basis through tau_0 = 0 and the collocation points of one interval."""
 
@@ -134,6 +145,7 @@ class Transcription:
         self.n_variables = 1 + first.size + second.size
 
         P, p = Parameters.symbolic(n_coefficients)
+        self._symbols = (P, p)
         w = ca.SX.sym("w", self.n_variables)
         tf = w[0]
         start = ca.vertcat(1, P.angle)
@@ -300,13 +312,19 @@ class Transcription:
         tf = w[0]
         out = []
         for index, (layout, count) in enumerate(zip(self.layouts, per_interval)):
-            n = layout.intervals
-            local = np.linspace(0.0, 1.0, count + 1)
-            k = np.append(np.repeat(np.arange(n), count), n - 1)
-            s = np.append(np.tile(local[:-1], n), 1.0)
-            T, x, outputs = self._mapped(index, len(s))(s, self._columns(layout, w, k), k, tf, p)
+            k, s = self.sample_positions(index, count)
+            T, x, outputs = self._mapped(index, len(s))(s, self.columns(layout, w, k), k, tf, p)
             out.append({"T": np.asarray(T).ravel(), "x": np.asarray(x), "outputs": np.asarray(outputs)})
         return out
+
+    def sample_positions(self, phase: int, per_interval: int) -> tuple[np.ndarray, np.ndarray]:
+        """Interval k and local position s of an even grid of ``per_interval`` steps per interval,
+        ending with the phase's end."""
+        n = self.layouts[phase].intervals
+        local = np.linspace(0.0, 1.0, per_interval + 1)
+        k = np.append(np.repeat(np.arange(n), per_interval), n - 1)
+        s = np.append(np.tile(local[:-1], n), 1.0)
+        return k, s
 
     def node_forces(self, w: np.ndarray, p: np.ndarray) -> list[np.ndarray]:
         """Eq 28's force at every interval start, collocation point and phase end, by phase.
@@ -324,29 +342,68 @@ class Transcription:
             return k - 1, 1.0
         return k, float(self.basis.tau[j])
 
-    def peak(self, w: np.ndarray, p: np.ndarray, phase: int, k: int, s: float) -> tuple[float, float]:
+    def peak(self, w: np.ndarray, p: np.ndarray, phase: int, k: int, s: float) -> Peak:
         """Refine a maximum of the force on its collocation polynomial.
 
         Newton's method on dF/ds = 0 inside interval ``k`` of ``phase``, started at ``s`` and kept
         in the interval; where it stops at an end of the interval, it goes on in the neighbour.
-        Returns (T, F) at the best point found.
         """
         layout = self.layouts[phase]
         nodes = layout.nodes(w)
-        best = (-np.inf, -np.inf)
+        best = Peak(-np.inf, -np.inf, phase, k, s)
         pending = [(k, s, 0)]
         while pending:
             kk, ss, direction = pending.pop()
             ss, T, F = (float(v) for v in self.newton[phase](ss, nodes[kk].T, kk, w[0], p))
-            if F > best[1]:
-                best = (T, F)
+            if F > best.force:
+                best = Peak(T, F, phase, kk, ss)
             if ss == 0.0 and kk > 0 and direction <= 0:
                 pending.append((kk - 1, 1.0, -1))
             if ss == 1.0 and kk < layout.intervals - 1 and direction >= 0:
                 pending.append((kk + 1, 0.0, 1))
         return best
 
-    def _columns(self, layout: PhaseLayout, w: np.ndarray, k: np.ndarray) -> np.ndarray:
+    def block(self, phase: int, k: int) -> slice:
+        """Where interval ``k`` of ``phase`` (its start and collocation points) lies in w."""
+        layout = self.layouts[phase]
+        width = layout.n_points * layout.phase.n_states
+        return slice(layout.offset + k * width, layout.offset + (k + 1) * width)
+
+    @functools.cached_property
+    def jacobians(self) -> ca.Function:
+        """(w, p) -> (dg/dw, dg/dp) of the collocation equations, for the implicit function theorem."""
+        w, p = self._nlp["x"], self._nlp["p"]
+        g = self._nlp["g"]
+        return ca.Function("jacobians", [w, p], [ca.jacobian(g, w), ca.jacobian(g, p)])
+
+    @functools.cached_property
+    def force_derivatives(self) -> tuple[ca.Function, ca.Function]:
+        """Per phase, (s, Z, k, t_f, p) -> the force of Eq 28 on interval k and its derivatives.
+
+        Outputs: F, F_s, F_ss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p (subscripts are
+        partial derivatives; Z is the interval's scaled states, flattened point by point).
+        """
+        P, p = self._symbols
+        out = []
+        for layout in self.layouts:
+            phase = layout.phase
+            s, k, tf = ca.SX.sym("s"), ca.SX.sym("k"), ca.SX.sym("t_f")
+            Z = ca.SX.sym("Z", phase.n_states, len(self.basis.tau))
+            T_start, T_end = phase.span(p)
+            T = T_start + (T_end - T_start) / layout.intervals * (k + s)
+            L = self.basis.lagrange(s)
+            x = sum(L[j] * Z[:, j] for j in range(len(L))) * self.scale(P, phase)
+            F = phase.outputs(T, x, tf, p)[0]
+            Fs = ca.jacobian(F, s)
+            z = ca.vec(Z)
+            outputs = [F, Fs, ca.jacobian(Fs, s)]
+            outputs += [ca.jacobian(F, z), ca.jacobian(F, tf), ca.jacobian(F, p)]
+            outputs += [ca.jacobian(Fs, z), ca.jacobian(Fs, tf), ca.jacobian(Fs, p)]
+            outputs += [T, ca.jacobian(T, s), ca.jacobian(T, p)]
+            out.append(ca.Function(f"force_derivatives_{phase.name}", [s, Z, k, tf, p], outputs))
+        return out[0], out[1]
+
+    def columns(self, layout: PhaseLayout, w: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Interval k's scaled states as columns, one block of points per sample."""
         nodes = layout.nodes(w)[k]  # (samples, points, states)
         return nodes.transpose(2, 0, 1).reshape(layout.phase.n_states, -1)

@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from casadi_shock import model
-from casadi_shock.collocation import Collocation, transcription
+from casadi_shock.collocation import Collocation, Peak, Transcription, transcription
 from casadi_shock.dynamics import OUTPUTS
 from casadi_shock.errors import SolverError
 from casadi_shock.parameters import Parameters
 from casadi_shock.problem import Problem
 from casadi_shock.solution import History, Solution, SolverReport, finite_or_none
-from casadi_shock.verify import TOLERANCE, verify
+from casadi_shock.verify import TOLERANCE, Verification, verify
 
 #: Samples per phase for the histories (the drag-only phase is short and smooth).
 HISTORY_SAMPLES = (40, 200)
@@ -58,13 +59,23 @@ def solve(
     )
 
 
-def solve_parameters(
-    params: Parameters,
-    collocation: Collocation | None = None,
-    verbose: bool = False,
-    units: str = "imperial",
-) -> Solution:
-    """Solve one case given as model parameters in consistent units (no input checks)."""
+@dataclass(frozen=True)
+class Collocated:
+    """A verified collocation solution with what sensitivities need of it."""
+
+    transcription: Transcription
+    params: Parameters
+    p: np.ndarray
+    w: np.ndarray
+    stats: dict
+    check: Verification
+    peak: Peak
+
+
+def collocate(
+    params: Parameters, collocation: Collocation | None = None, verbose: bool = False
+) -> Collocated:
+    """Solve and verify one case given as model parameters; locate the force's maximum."""
     collocation = collocation or Collocation()
     n = params.n_coefficients()
     tr = transcription(collocation, n)
@@ -78,10 +89,9 @@ def solve_parameters(
             f"IPOPT did not find the filling time: {stats['return_status']}"
             f" after {stats['iter_count']} iterations"
         )
-    filling_time = float(w[0])
     final_velocity = float(tr.layouts[1].final(w)[0] * params.velocity)
     try:
-        check = verify(p, n, filling_time, final_velocity)
+        check = verify(p, n, float(w[0]), final_velocity)
     except RuntimeError as error:
         raise SolverError(f"verification by CVODES failed: {error}") from None
     if not check.passed:
@@ -91,32 +101,44 @@ def solve_parameters(
             f" velocity mismatch {check.velocity_error:.2e} (tolerance {TOLERANCE:.0e});"
             " try more collocation intervals"
         )
+    return Collocated(tr, params, p, w, stats, check, _max_force(tr, w, p))
 
-    T_peak, max_force = _max_force(tr, w, p)
+
+def solve_parameters(
+    params: Parameters,
+    collocation: Collocation | None = None,
+    verbose: bool = False,
+    units: str = "imperial",
+) -> Solution:
+    """Solve one case given as model parameters in consistent units (no input checks)."""
+    found = collocate(params, collocation, verbose)
+    tr, w, p = found.transcription, found.w, found.p
+    filling_time = float(w[0])
+    max_force = found.peak.force
     factor = model.opening_shock_factor(params, max_force) if model.steady_drag_area(params) else math.inf
 
     def history() -> History:
-        return _history(tr.sample(w, p, _per_interval(collocation)), filling_time)
+        return _history(tr.sample(w, p, history_samples(tr.collocation)), filling_time)
 
     return Solution(
         filling_time=filling_time,
         max_force=max_force,
-        time_of_max_force=filling_time * T_peak,
-        final_velocity=final_velocity,
+        time_of_max_force=filling_time * found.peak.T,
+        final_velocity=float(tr.layouts[1].final(w)[0] * params.velocity),
         opening_shock_factor=finite_or_none(float(factor)),
         units=units,
         history_source=history,
         solver=SolverReport(
-            status=stats["return_status"],
-            iterations=int(stats["iter_count"]),
-            continuity_residual=check.continuity_residual,
-            velocity_error=check.velocity_error,
+            status=found.stats["return_status"],
+            iterations=int(found.stats["iter_count"]),
+            continuity_residual=found.check.continuity_residual,
+            velocity_error=found.check.velocity_error,
         ),
     )
 
 
-def _max_force(tr, w: np.ndarray, p: np.ndarray) -> tuple[float, float]:
-    """(T, F_max) over both phases: the highest local maxima among the nodes, refined."""
+def _max_force(tr: Transcription, w: np.ndarray, p: np.ndarray) -> Peak:
+    """The force's maximum over both phases: the highest local maxima among the nodes, refined."""
     candidates = []
     for phase, force in enumerate(tr.node_forces(w, p)):
         higher_than_neighbours = np.r_[True, force[1:] >= force[:-1]] & np.r_[force[:-1] >= force[1:], True]
@@ -126,10 +148,11 @@ def _max_force(tr, w: np.ndarray, p: np.ndarray) -> tuple[float, float]:
     # Refine the highest, and any other within a whisker of it: a near tie between two peaks.
     close = [c for c in candidates if c[0] >= candidates[0][0] * (1 - PEAK_TIE)]
     peaks = [tr.peak(w, p, phase, *tr.node_position(phase, i)) for _, phase, i in close[:PEAKS_REFINED]]
-    return max(peaks, key=lambda peak: peak[1])
+    return max(peaks, key=lambda peak: peak.force)
 
 
-def _per_interval(collocation: Collocation) -> tuple[int, int]:
+def history_samples(collocation: Collocation) -> tuple[int, int]:
+    """Samples per interval, by phase, of the histories' grid."""
     intervals = (collocation.drag_only_intervals, collocation.inflation_intervals)
     return tuple(max(4, math.ceil(total / n)) for total, n in zip(HISTORY_SAMPLES, intervals))
 

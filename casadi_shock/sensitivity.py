@@ -1,0 +1,282 @@
+"""Exact derivatives of a solve's results with respect to every input of a problem.
+
+The collocation equations g(w, p) = 0 are square in the decision vector w (states and t_f), so
+the implicit function theorem gives dw/dp = -(dg/dw)^-1 dg/dp at the solution; CasADi
+differentiates g. (CasADi's own parametric sensitivities of an ``nlpsol`` solution break down on
+a square problem with no objective, its issue 2545: the active set comes from multipliers that
+are all zero.) From dw/dp:
+
+* t_f is a component of w;
+* v(1) = v_s z(1) with z the scaled state;
+* F_max = F(s*, w, p) at the maximiser s*: by the envelope theorem dF_max/dp = dF/dp at fixed s*,
+  whether s* is interior (dF/ds = 0) or held at an end (the jump at T_0);
+* the time of F_max moves with s*: ds*/dp = -(d(dF/ds)/dp) / (d2F/ds2) where s* is interior, and
+  not at all where it is held at T_0; F_max itself is continuous when the maximiser jumps from one
+  peak to another (e.g. from just after T_0 to a later peak), but its derivative and the time of
+  F_max jump there, and neither is defined at the switch;
+* the force history on the solution's history grid;
+* the opening-shock factor by the quotient rule.
+
+Inputs are named by their dotted problem-file keys, and derivatives are in the problem's units
+(per degree for angles, per lbf of weight, per ft of altitude, ...).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import ambiance
+import casadi as ca
+import numpy as np
+
+from casadi_shock import model
+from casadi_shock.collocation import Collocation
+from casadi_shock.errors import ProblemError
+from casadi_shock.parameters import SCALARS, Parameters
+from casadi_shock.problem import FOOT, GRAVITY, SLUG_PER_CUBIC_FOOT, Problem
+from casadi_shock.solver import Collocated, collocate, history_samples
+
+#: The scalar results whose derivatives are reported.
+RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
+
+
+@dataclass(frozen=True)
+class Sensitivities:
+    """Derivatives of a solve's results with respect to named inputs.
+
+    Attributes
+    ----------
+    values
+        The results themselves (``RESULTS``).
+    inputs
+        The inputs' values, by dotted key.
+    derivatives
+        ``derivatives[result][key]``: d result / d input, in the problem's units.
+    force_history
+        ``force_history[key]``: dF/d input at each point of the solution's history grid
+        (``Solution.history``). The grid is fixed in T but for ``model.drag_only_until``: T_0
+        moves the phases' points with it, and this is the derivative along the moving grid.
+    T
+        The grid of the force history.
+    peak_at_jump
+        True where F_max is the force just after T_0, so its time does not move with the inputs.
+    """
+
+    values: dict[str, float]
+    inputs: dict[str, float]
+    derivatives: dict[str, dict[str, float]]
+    force_history: dict[str, np.ndarray]
+    T: np.ndarray
+    peak_at_jump: bool
+
+    def normalised(self, result: str) -> dict[str, float]:
+        """d ln y / d ln x for one result y over every input x (0 where x is 0)."""
+        y = self.values[result]
+        return {key: d * self.inputs[key] / y for key, d in self.derivatives[result].items()}
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        return {result: dict(values) for result, values in self.derivatives.items()}
+
+
+def input_keys(problem: Problem) -> list[str]:
+    """Every scalar input of a problem, by dotted problem-file key."""
+    mass = "weight" if problem.units == "imperial" else "mass"
+    keys = [
+        f"load.{mass}",
+        "load.drag_area",
+        "parachute.diameter",
+        "parachute.line_length",
+        f"parachute.{mass}",
+        f"parachute.suspension_{mass}",
+        "deployment.velocity",
+        "deployment.angle",
+        "deployment.altitude" if problem.deployment.altitude is not None else "deployment.density",
+        "model.drag_coefficient",
+        "model.steady_area_ratio",
+        "model.initial_drag_fraction",
+        "model.drag_only_until",
+    ]
+    area, inflow = problem.inflation.polynomials()
+    keys += [f"inflation.area.{k}" for k in range(len(area))]
+    keys += [f"inflation.inflow.{k}" for k in range(len(inflow))]
+    return keys
+
+
+def _chain(problem: Problem, key: str, n: int) -> tuple[float, np.ndarray]:
+    """The input's value and dp/dx, the derivative of the parameter vector with respect to it."""
+    params = problem.parameters()
+    scalars = {name: i for i, name in enumerate(SCALARS)}
+    dp = np.zeros(len(SCALARS) + 2 * n)
+    section, _, name = key.partition(".")
+    g = GRAVITY[problem.units]
+    per_weight = 1 / g if problem.units == "imperial" else 1.0
+    if section == "inflation":
+        which, _, index = name.partition(".")
+        k = int(index)
+        start = len(SCALARS) + (0 if which == "area" else n)
+        dp[start + k] = 1.0
+        return float(getattr(params, which)[k]), dp
+    if key in ("load.weight", "load.mass"):
+        dp[scalars["load_mass"]] = per_weight
+    elif key in ("parachute.weight", "parachute.mass"):
+        dp[scalars["parachute_mass"]] = per_weight
+    elif key in ("parachute.suspension_weight", "parachute.suspension_mass"):
+        dp[scalars["suspension_mass"]] = per_weight
+    elif key == "parachute.diameter":
+        dp[scalars["diameter"]] = 1.0
+        if problem.parachute.line_length is None:  # L_s defaults to D_o and moves with it
+            dp[scalars["line_length"]] = 1.0
+    elif key == "parachute.line_length":
+        dp[scalars["line_length"]] = 1.0
+        return params.line_length, dp
+    elif key == "deployment.angle":
+        dp[scalars["angle"]] = math.pi / 180
+    elif key == "deployment.altitude":
+        dp[scalars["density"]] = _isa_density_slope(problem)
+    elif key == "deployment.density":
+        dp[scalars["density"]] = 1.0
+    elif key == "load.drag_area":
+        dp[scalars["load_drag_area"]] = 1.0
+    elif key == "deployment.velocity":
+        dp[scalars["velocity"]] = 1.0
+    elif section == "model":
+        dp[scalars[name]] = 1.0
+    else:
+        raise ProblemError(f"unknown input {key!r}")
+    value = getattr(getattr(problem, section), name)
+    return float(0.0 if value is None else value), dp
+
+
+def _isa_density_slope(problem: Problem) -> float:
+    """d rho / d altitude of the ICAO standard atmosphere, in the problem's units.
+
+    Hydrostatic equilibrium of an ideal gas in geopotential height H: d rho/dH = -rho (g_0/(R T)
+    + beta/T), with beta the layer's temperature gradient; dH/dh = (r/(r + h))^2.
+    """
+    const = ambiance.CONST
+    metres = problem.deployment.altitude * (FOOT if problem.units == "imperial" else 1.0)
+    air = ambiance.Atmosphere(metres)
+    rho, T = float(air.density[0]), float(air.temperature[0])
+    beta = const.LAYER_DICTS[int(air.layer_nums[0])]["beta"]
+    slope = -rho * (const.g_0 / (const.R * T) + beta / T) * (const.r / (const.r + metres)) ** 2
+    if problem.units == "imperial":
+        return slope * FOOT / SLUG_PER_CUBIC_FOOT
+    return slope
+
+
+def sensitivities(
+    problem: Problem, wrt: list[str] | None = None, collocation: Collocation | None = None
+) -> Sensitivities:
+    """Exact derivatives of t_f, F_max, its time, v(1), the opening-shock factor and the force
+    history with respect to the inputs ``wrt`` (dotted keys; all of :func:`input_keys` if None).
+
+    Raises
+    ------
+    ProblemError
+        An unknown input name.
+    SolverError
+        The solve itself failed.
+    """
+    known = input_keys(problem)
+    wrt = known if wrt is None else list(wrt)
+    for key in wrt:
+        if key not in known:
+            raise ProblemError(f"unknown input {key!r}; inputs are {', '.join(known)}")
+    params = problem.parameters()
+    found = collocate(params, collocation)
+    n = found.transcription.n_coefficients
+    chains = [_chain(problem, key, n) for key in wrt]
+    dp = np.column_stack([c[1] for c in chains]) if chains else np.zeros((len(found.p), 0))
+    scalars, history, T = _parameter_derivatives(found)
+    values = _values(found)
+    derivatives = {result: dict(zip(wrt, scalars[result] @ dp)) for result in RESULTS}
+    return Sensitivities(
+        values=values,
+        inputs={key: c[0] for key, c in zip(wrt, chains)},
+        derivatives=derivatives,
+        force_history=dict(zip(wrt, (history @ dp).T)),
+        T=T,
+        peak_at_jump=_held(found),
+    )
+
+
+def _values(found: Collocated) -> dict[str, float]:
+    tr, w, params = found.transcription, found.w, found.params
+    return {
+        "filling_time": float(w[0]),
+        "max_force": found.peak.force,
+        "time_of_max_force": float(w[0]) * found.peak.T,
+        "final_velocity": float(tr.layouts[1].final(w)[0] * params.velocity),
+        "opening_shock_factor": float(model.opening_shock_factor(params, found.peak.force)),
+    }
+
+
+def _held(found: Collocated) -> bool:
+    """Is the maximiser held at an end of the opening's phases (s* cannot move)?"""
+    peak = found.peak
+    layout = found.transcription.layouts[peak.phase]
+    at_start = peak.interval == 0 and peak.s == 0.0
+    at_end = peak.interval == layout.intervals - 1 and peak.s == 1.0
+    return at_start or at_end
+
+
+def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+    """d result / dp for the scalar results, and dF/dp on the history grid."""
+    tr, w, p, params, peak = found.transcription, found.w, found.p, found.params, found.peak
+    jac_w, jac_p = (np.asarray(ca.DM(m)) for m in tr.jacobians(w, p))
+    W = -np.linalg.solve(jac_w, jac_p)  # dw/dp, implicit function theorem
+    tf, dtf = float(w[0]), W[0]
+
+    def force_at(phase: int, k: int, s: float):
+        block = tr.block(phase, k)
+        Z = tr.layouts[phase].nodes(w)[k].T
+        out = [np.asarray(v, dtype=float) for v in tr.force_derivatives[phase](s, Z, k, tf, p)]
+        F, Fs, Fss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p = out
+        dF = F_Z.ravel() @ W[block] + F_tf.item() * dtf + F_p.ravel()
+        dFs = Fs_Z.ravel() @ W[block] + Fs_tf.item() * dtf + Fs_p.ravel()
+        return F.item(), Fs.item(), Fss.item(), dF, dFs, T.item(), T_s.item(), T_p.ravel()
+
+    _, _, Fss, dFmax, dFs, T_peak, T_s, T_p = force_at(peak.phase, peak.interval, peak.s)
+    ds = np.zeros_like(dFs) if _held(found) else -dFs / Fss
+    dT_peak = T_p + T_s * ds
+
+    final = tr.layouts[1].final(w)
+    end = tr.layouts[1]
+    final_index = end.offset + end.size - end.phase.n_states
+    velocity = np.zeros(len(p))
+    velocity[SCALARS.index("velocity")] = 1.0
+    dv1 = params.velocity * W[final_index] + final[0] * velocity
+
+    drag, d_drag = _steady_drag(tr.n_coefficients, p)
+    dX = dFmax / drag - peak.force * d_drag / drag**2
+
+    history_T, history_dF = [], []
+    for phase, count in enumerate(history_samples(tr.collocation)):
+        k, s = tr.sample_positions(phase, count)
+        f = tr.force_derivatives[phase].map(len(s))
+        layout = tr.layouts[phase]
+        out = [np.asarray(v, dtype=float) for v in f(s, tr.columns(layout, w, k), k, tf, p)]
+        F_Z, F_tf, F_p, T = out[3], out[4], out[5], out[9]
+        blocks = np.stack([W[tr.block(phase, kk)] for kk in k])  # (samples, |Z|, |p|)
+        dF = np.einsum("ij,ijk->ik", F_Z.reshape(len(s), -1), blocks)
+        dF += F_tf.T * dtf + F_p.reshape(len(s), -1)
+        history_T.append(T.ravel())
+        history_dF.append(dF)
+    scalars = {
+        "filling_time": dtf,
+        "max_force": dFmax,
+        "time_of_max_force": dtf * T_peak + tf * dT_peak,
+        "final_velocity": dv1,
+        "opening_shock_factor": dX,
+    }
+    return scalars, np.concatenate(history_dF), np.concatenate(history_T)
+
+
+def _steady_drag(n: int, p: np.ndarray) -> tuple[float, np.ndarray]:
+    """0.5 rho v_s^2 C_Dp S_pmax, the denominator of the opening-shock factor, and its gradient."""
+    P, symbols = Parameters.symbolic(n)
+    drag = 0.5 * P.density * P.velocity**2 * model.steady_drag_area(P)
+    f = ca.Function("steady_drag", [symbols], [drag, ca.gradient(drag, symbols)])
+    value, gradient = f(p)
+    return float(value), np.asarray(gradient).ravel()

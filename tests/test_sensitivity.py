@@ -1,0 +1,136 @@
+"""Every derivative against central finite differences of the solver."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import casadi_shock as cs
+from casadi_shock import load_problem, solve
+from casadi_shock.sensitivity import RESULTS, input_keys, sensitivities
+from tests.conftest import ROOT
+
+PROBLEMS = ROOT / "problems"
+
+
+def changed(problem, key, value):
+    """The problem with one input, named by its dotted key, set to ``value``."""
+    section, _, name = key.partition(".")
+    if section == "inflation":
+        which, _, index = name.partition(".")
+        area, inflow = problem.inflation.polynomials()
+        polynomials = {"area": list(area), "inflow": list(inflow)}
+        polynomials[which][int(index)] = value
+        return dataclasses.replace(problem, inflation=dataclasses.replace(problem.inflation, **polynomials))
+    part = dataclasses.replace(getattr(problem, section), **{name: value})
+    return dataclasses.replace(problem, **{section: part})
+
+
+def current(problem, key):
+    section, _, name = key.partition(".")
+    if section == "inflation":
+        which, _, index = name.partition(".")
+        return problem.inflation.polynomials()[which == "inflow"][int(index)]
+    value = getattr(getattr(problem, section), name)
+    if value is None:
+        return problem.parameters().line_length if key == "parachute.line_length" else 0.0
+    return value
+
+
+def finite_difference(problem, key, relative_step=1e-5):
+    """Central differences; one-sided second-order ones at 0 (masses, drag area: not below 0)."""
+    value = current(problem, key)
+    # A polynomial coefficient moves a(T) or b(T) by step * T^k: scale it by the functions' size
+    # (of order 1), not by the coefficient's (up to 1e5).
+    step = relative_step * (1.0 if key.startswith("inflation.") else max(abs(value), 1.0))
+    if value == 0.0:
+        f0, f1, f2 = (solve(changed(problem, key, j * step)) for j in (0, 1, 2))
+        return {r: (-3 * getattr(f0, r) + 4 * getattr(f1, r) - getattr(f2, r)) / (2 * step) for r in RESULTS}
+    up, down = (solve(changed(problem, key, value + sign * step)) for sign in (1, -1))
+    return {r: (getattr(up, r) - getattr(down, r)) / (2 * step) for r in RESULTS}
+
+
+@pytest.fixture(scope="module")
+def g12d():
+    return load_problem(PROBLEMS / "g12d-64ft-205fps.toml")
+
+
+@pytest.fixture(scope="module")
+def g12d_sensitivities(g12d):
+    return sensitivities(g12d)
+
+
+@pytest.mark.parametrize("key", input_keys(load_problem(PROBLEMS / "g12d-64ft-205fps.toml")))
+def test_derivatives_match_central_differences(g12d, g12d_sensitivities, key):
+    expected = finite_difference(g12d, key)
+    for result in RESULTS:
+        exact = g12d_sensitivities.derivatives[result][key]
+        scale = abs(g12d_sensitivities.values[result]) / max(abs(current(g12d, key)), 1.0)
+        assert exact == pytest.approx(expected[result], rel=1e-4, abs=1e-6 * scale), result
+
+
+@pytest.mark.parametrize(
+    "key", ["deployment.velocity", "model.drag_only_until", "inflation.area.3", "load.weight"]
+)
+def test_force_history_derivatives_match_central_differences(g12d, g12d_sensitivities, key):
+    value = current(g12d, key)
+    step = 1e-5 * (1.0 if key.startswith("inflation.") else abs(value))
+    up, down = (solve(changed(g12d, key, value + sign * step)).history.force for sign in (1, -1))
+    expected = (up - down) / (2 * step)
+    exact = g12d_sensitivities.force_history[key]
+    np.testing.assert_array_equal(g12d_sensitivities.T, solve(g12d).history.T)
+    scale = np.max(np.abs(expected))
+    np.testing.assert_allclose(exact, expected, rtol=1e-4, atol=1e-5 * scale)
+
+
+@pytest.fixture(scope="module")
+def held_peak():
+    # The G-11A at 184 ft/s with combination 5 peaks just after the jump at T_0.
+    return load_problem(PROBLEMS / "g11a-100ft-4550lb-184fps.toml").with_combination(5)
+
+
+@pytest.mark.parametrize("key", ["deployment.velocity", "model.drag_only_until", "inflation.inflow.2"])
+def test_a_peak_held_at_the_jump_moves_only_with_t_0_and_t_f(held_peak, key):
+    found = sensitivities(held_peak, wrt=[key])
+    assert found.peak_at_jump
+    assert found.values["time_of_max_force"] == pytest.approx(0.15 * found.values["filling_time"], rel=1e-12)
+    expected = finite_difference(held_peak, key)
+    for result in RESULTS:
+        assert found.derivatives[result][key] == pytest.approx(expected[result], rel=1e-4, abs=1e-9)
+
+
+@pytest.mark.parametrize("key", ["load.mass", "parachute.mass", "deployment.altitude", "parachute.diameter"])
+def test_si_problem_derivatives(key):
+    problem = cs.Problem(
+        units="SI",
+        parachute=cs.Parachute(diameter=19.5, line_length=19.5),
+        load=cs.Load(mass=1000.0),
+        deployment=cs.Deployment(velocity=62.5, altitude=1500.0),
+        inflation=cs.Inflation(combination=11),
+    )
+    found = sensitivities(problem, wrt=[key])
+    expected = finite_difference(problem, key)
+    for result in RESULTS:
+        assert found.derivatives[result][key] == pytest.approx(expected[result], rel=1e-4, abs=1e-9)
+
+
+def test_diameter_moves_a_defaulted_line_length_with_it(g12d):
+    in_file = sensitivities(g12d, wrt=["parachute.diameter"]).derivatives["max_force"]["parachute.diameter"]
+    defaulted = dataclasses.replace(g12d, parachute=dataclasses.replace(g12d.parachute, line_length=None))
+    both = sensitivities(defaulted, wrt=["parachute.diameter", "parachute.line_length"]).derivatives["max_force"]
+    assert both["parachute.diameter"] == pytest.approx(in_file + both["parachute.line_length"], rel=1e-9)
+
+
+def test_unknown_inputs_are_refused(g12d):
+    with pytest.raises(cs.ProblemError, match="unknown input 'deployment.speed'"):
+        sensitivities(g12d, wrt=["deployment.speed"])
+
+
+def test_normalised_sensitivities(g12d_sensitivities):
+    normal = g12d_sensitivities.normalised("max_force")
+    d = g12d_sensitivities.derivatives["max_force"]["deployment.velocity"]
+    expected = d * 205.0 / g12d_sensitivities.values["max_force"]
+    assert normal["deployment.velocity"] == pytest.approx(expected, rel=1e-12)
+    assert normal["parachute.weight"] == 0.0

@@ -18,6 +18,7 @@ from casadi_shock.problem import (
     Problem,
 )
 from casadi_shock.problem_file import load_problem
+from casadi_shock.sensitivity import Sensitivities, sensitivities
 from casadi_shock.solution import Solution
 from casadi_shock.solver import solve, solve_parameters
 
@@ -35,11 +36,13 @@ __all__ = [
     "PolynomialFit",
     "Problem",
     "ProblemError",
+    "Sensitivities",
     "Solution",
     "SolverError",
     "extract_inflow",
     "fit_polynomial",
     "load_problem",
+    "sensitivities",
     "solve",
     "solve_parameters",
 ]

@@ -70,6 +70,13 @@ def _parser() -> argparse.ArgumentParser:
             table.add_argument("--plot", metavar="FILE", help="computed against the report's deviations, PNG")
         table.set_defaults(run=run)
 
+    sensitivity = commands.add_parser("sensitivity", help="exact derivatives of the results")
+    sensitivity.add_argument("problem", help="problem file (TOML)")
+    sensitivity.add_argument("--wrt", nargs="+", metavar="NAME", help="inputs by dotted key (default: all)")
+    sensitivity.add_argument("--json", action="store_true", help="print one JSON object")
+    sensitivity.add_argument("--plot", metavar="FILE", help="tornado chart of d ln y / d ln x, PNG")
+    sensitivity.set_defaults(run=_sensitivity)
+
     figures = commands.add_parser("figures", help="the report's figures, recomputed, as PNG files")
     figures.add_argument("--out", default="figures", metavar="DIR", help="output folder (default figures/)")
     figures.add_argument("--problems", metavar="DIR", help="the report's problem files (default problems/)")
@@ -181,6 +188,27 @@ def _table2(args: argparse.Namespace) -> None:
             f" {row.paper_filling_time:12.4g} {row.computed_filling_time:12.4g}"
             f" {100 * row.inflow_difference:26.1f} %"
         )
+
+
+def _sensitivity(args: argparse.Namespace) -> None:
+    from casadi_shock.sensitivity import RESULTS, sensitivities
+
+    found = sensitivities(load_problem(args.problem), wrt=args.wrt)
+    if args.plot:
+        from casadi_shock.figures import tornado_figure
+
+        _write(args.plot, lambda path: tornado_figure(path, found))
+    if args.json:
+        print(json.dumps(found.summary(), indent=2))
+        return
+    for result in RESULTS:
+        normal = found.normalised(result)
+        print(f"{result} = {found.values[result]:.6g}")
+        print(f"  {'input':26s} {'value':>14s} {'derivative':>14s} {'d ln y/d ln x':>14s}")
+        for key, derivative in found.derivatives[result].items():
+            print(f"  {key:26s} {found.inputs[key]:14.6g} {derivative:14.6g} {normal[key]:14.4f}")
+    if found.peak_at_jump:
+        print("F_max is the force just after the jump at T_0: its time moves only with t_f and T_0")
 
 
 def _figures(args: argparse.Namespace) -> None:

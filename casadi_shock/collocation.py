@@ -166,7 +166,7 @@ class Transcription:
         self._nlp = {"x": w, "p": p, "f": 0, "g": g}
         self.guess = self._guess_function(P, p)
         self.values, self.newton = zip(*(self._interpolants(layout, P, p) for layout in self.layouts))
-        self._maps: dict[tuple[int, int], ca.Function] = {}
+        self._maps: dict[tuple[str, int, int], ca.Function] = {}
 
     def scale(self, P: Parameters, phase: dynamics.Phase) -> ca.SX:
         """States are solved for as (v / v_s, theta[, Q])."""
@@ -376,13 +376,25 @@ class Transcription:
         g = self._nlp["g"]
         return ca.Function("jacobians", [w, p], [ca.jacobian(g, w), ca.jacobian(g, p)])
 
-    @functools.cached_property
+    def force_gradients(self, phase: int, n: int) -> ca.Function:
+        """``force_derivatives``' F_Z, F_tf, F_p and T, mapped over ``n`` samples of a phase."""
+        key = ("gradients", phase, n)
+        if key not in self._maps:
+            self._maps[key] = self._force_functions[phase][1].map(n)
+        return self._maps[key]
+
+    @property
     def force_derivatives(self) -> tuple[ca.Function, ca.Function]:
         """Per phase, (s, Z, k, t_f, p) -> the force of Eq 28 on interval k and its derivatives.
 
         Outputs: F, F_s, F_ss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p (subscripts are
         partial derivatives; Z is the interval's scaled states, flattened point by point).
         """
+        return tuple(functions[0] for functions in self._force_functions)
+
+    @functools.cached_property
+    def _force_functions(self) -> tuple[tuple[ca.Function, ca.Function], ...]:
+        """Per phase: ``force_derivatives``, and the same inputs to F_Z, F_tf, F_p and T."""
         P, p = self._symbols
         out = []
         for layout in self.layouts:
@@ -400,8 +412,13 @@ class Transcription:
             outputs += [ca.jacobian(F, z), ca.jacobian(F, tf), ca.jacobian(F, p)]
             outputs += [ca.jacobian(Fs, z), ca.jacobian(Fs, tf), ca.jacobian(Fs, p)]
             outputs += [T, ca.jacobian(T, s), ca.jacobian(T, p)]
-            out.append(ca.Function(f"force_derivatives_{phase.name}", [s, Z, k, tf, p], outputs))
-        return out[0], out[1]
+            inputs = [s, Z, k, tf, p]
+            full = ca.Function(f"force_derivatives_{phase.name}", inputs, outputs)
+            gradients = ca.Function(
+                f"force_gradients_{phase.name}", inputs, [outputs[i] for i in (3, 4, 5, 9)]
+            )
+            out.append((full, gradients))
+        return tuple(out)
 
     def columns(self, layout: PhaseLayout, w: np.ndarray, k: np.ndarray) -> np.ndarray:
         """Interval k's scaled states as columns, one block of points per sample."""
@@ -409,7 +426,7 @@ class Transcription:
         return nodes.transpose(2, 0, 1).reshape(layout.phase.n_states, -1)
 
     def _mapped(self, phase: int, n: int) -> ca.Function:
-        key = (phase, n)
+        key = ("values", phase, n)
         if key not in self._maps:
             self._maps[key] = self.values[phase].map(n)
         return self._maps[key]

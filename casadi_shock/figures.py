@@ -162,6 +162,26 @@ def extraction_figure(path: Path, extraction: InflowExtraction) -> Path:
     return _save(fig, path)
 
 
+def tornado_figure(path: Path, found, result: str = "max_force", count: int = 15) -> Path:
+    """The largest normalised sensitivities d ln y / d ln x of one result, as a tornado chart.
+
+    Polynomial coefficients are left out where other inputs are there: with coefficients up to
+    1e5 that cancel, their normalised sensitivities are huge and say little on their own.
+    """
+    normal = found.normalised(result)
+    physical = {key: value for key, value in normal.items() if not key.startswith("inflation.")}
+    normal = physical or normal
+    ranked = sorted(normal.items(), key=lambda item: abs(item[1]), reverse=True)[:count][::-1]
+    fig, axis = plt.subplots(figsize=(7, 0.35 * len(ranked) + 1.5), constrained_layout=True)
+    values = [value for _, value in ranked]
+    axis.barh([key for key, _ in ranked], values, color=["C3" if v < 0 else "C0" for v in values])
+    axis.axvline(0, color="black", linewidth=0.8)
+    axis.set_xlabel(f"d ln {result} / d ln input")
+    axis.set_title(f"Normalised sensitivities of {result} = {found.values[result]:.5g}")
+    axis.grid(axis="x", alpha=0.3)
+    return _save(fig, path)
+
+
 def report_figures(out: str | Path, directory: str | Path | None = None) -> list[Path]:
     """Every figure above, as PNG files in ``out``; returns their paths."""
     from casadi_shock.report import table1

@@ -23,6 +23,7 @@ Inputs are named by their dotted problem-file keys, and derivatives are in the p
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -224,14 +225,14 @@ def _held(found: Collocated) -> bool:
 def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
     """d result / dp for the scalar results, and dF/dp on the history grid."""
     tr, w, p, params, peak = found.transcription, found.w, found.p, found.params, found.peak
-    jac_w, jac_p = (np.asarray(ca.DM(m)) for m in tr.jacobians(w, p))
+    jac_w, jac_p = (dense(m) for m in tr.jacobians(w, p))
     W = -np.linalg.solve(jac_w, jac_p)  # dw/dp, implicit function theorem
     tf, dtf = float(w[0]), W[0]
 
     def force_at(phase: int, k: int, s: float):
         block = tr.block(phase, k)
         Z = tr.layouts[phase].nodes(w)[k].T
-        out = [np.asarray(v, dtype=float) for v in tr.force_derivatives[phase](s, Z, k, tf, p)]
+        out = [dense(v) for v in tr.force_derivatives[phase](s, Z, k, tf, p)]
         F, Fs, Fss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p = out
         dF = F_Z.ravel() @ W[block] + F_tf.item() * dtf + F_p.ravel()
         dFs = Fs_Z.ravel() @ W[block] + Fs_tf.item() * dtf + Fs_p.ravel()
@@ -254,10 +255,10 @@ def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np
     history_T, history_dF = [], []
     for phase, count in enumerate(history_samples(tr.collocation)):
         k, s = tr.sample_positions(phase, count)
-        f = tr.force_derivatives[phase].map(len(s))
         layout = tr.layouts[phase]
-        out = [np.asarray(v, dtype=float) for v in f(s, tr.columns(layout, w, k), k, tf, p)]
-        F_Z, F_tf, F_p, T = out[3], out[4], out[5], out[9]
+        F_Z, F_tf, F_p, T = (
+            v.full() for v in tr.force_gradients(phase, len(s))(s, tr.columns(layout, w, k), k, tf, p)
+        )
         blocks = np.stack([W[tr.block(phase, kk)] for kk in k])  # (samples, |Z|, |p|)
         dF = np.einsum("ij,ijk->ik", F_Z.reshape(len(s), -1), blocks)
         dF += F_tf.T * dtf + F_p.reshape(len(s), -1)
@@ -273,10 +274,22 @@ def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np
     return scalars, np.concatenate(history_dF), np.concatenate(history_T)
 
 
+def dense(m: ca.DM) -> np.ndarray:
+    """A CasADi matrix as a dense array, from its nonzeros (``DM.full`` is slow for large ones)."""
+    rows, columns = m.sparsity().get_triplet()
+    out = np.zeros(m.shape)
+    out[rows, columns] = m.nonzeros()
+    return out
+
+
 def _steady_drag(n: int, p: np.ndarray) -> tuple[float, np.ndarray]:
     """0.5 rho v_s^2 C_Dp S_pmax, the denominator of the opening-shock factor, and its gradient."""
+    value, gradient = _steady_drag_function(n)(p)
+    return float(value), dense(gradient).ravel()
+
+
+@functools.lru_cache(maxsize=None)
+def _steady_drag_function(n: int) -> ca.Function:
     P, symbols = Parameters.symbolic(n)
     drag = 0.5 * P.density * P.velocity**2 * model.steady_drag_area(P)
-    f = ca.Function("steady_drag", [symbols], [drag, ca.gradient(drag, symbols)])
-    value, gradient = f(p)
-    return float(value), np.asarray(gradient).ravel()
+    return ca.Function("steady_drag", [symbols], [drag, ca.gradient(drag, symbols)])

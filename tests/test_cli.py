@@ -131,3 +131,32 @@ def test_extract_inflow_refuses_a_bad_filling_time():
     done = run("extract-inflow", test44, "--filling-time", "-0.5")
     assert done.returncode == 2
     assert "filling time must be a positive number" in done.stderr
+
+
+def test_sensitivity_json_is_keyed_by_result_and_input(capsys):
+    wrt = ["deployment.velocity", "load.weight", "inflation.area.2"]
+    assert main(["sensitivity", G12D, "--wrt", *wrt, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {
+        "filling_time",
+        "max_force",
+        "time_of_max_force",
+        "final_velocity",
+        "opening_shock_factor",
+    }
+    assert set(out["max_force"]) == set(wrt)
+    assert out["max_force"]["deployment.velocity"] > 0
+
+
+def test_sensitivity_table_and_tornado(tmp_path):
+    plot = tmp_path / "tornado.png"
+    done = run("sensitivity", G12D, "--plot", str(plot))
+    assert done.returncode == 0, done.stderr
+    assert "d ln y/d ln x" in done.stdout and "deployment.angle" in done.stdout
+    assert plot.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_sensitivity_refuses_an_unknown_input():
+    done = run("sensitivity", G12D, "--wrt", "deployment.speed")
+    assert done.returncode == 2
+    assert "unknown input 'deployment.speed'" in done.stderr and done.stderr.count("\n") == 1

@@ -119,7 +119,9 @@ def test_si_problem_derivatives(key):
 def test_diameter_moves_a_defaulted_line_length_with_it(g12d):
     in_file = sensitivities(g12d, wrt=["parachute.diameter"]).derivatives["max_force"]["parachute.diameter"]
     defaulted = dataclasses.replace(g12d, parachute=dataclasses.replace(g12d.parachute, line_length=None))
-    both = sensitivities(defaulted, wrt=["parachute.diameter", "parachute.line_length"]).derivatives["max_force"]
+    both = sensitivities(defaulted, wrt=["parachute.diameter", "parachute.line_length"]).derivatives[
+        "max_force"
+    ]
     assert both["parachute.diameter"] == pytest.approx(in_file + both["parachute.line_length"], rel=1e-9)
 
 

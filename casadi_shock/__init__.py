@@ -7,6 +7,7 @@ the integral continuity equation (Eq 27) as an equality constraint.
 from casadi_shock.collocation import Collocation
 from casadi_shock.errors import CasadiShockError, ProblemError, SolverError
 from casadi_shock.extraction import InflowExtraction, PolynomialFit, extract_inflow, fit_polynomial
+from casadi_shock.fitting import AreaFit, Trace, fit_area, read_trace
 from casadi_shock.parameters import Parameters
 from casadi_shock.problem import (
     Deployment,
@@ -23,6 +24,7 @@ from casadi_shock.solution import Solution
 from casadi_shock.solver import solve, solve_parameters
 
 __all__ = [
+    "AreaFit",
     "CasadiShockError",
     "Collocation",
     "Deployment",
@@ -37,11 +39,14 @@ __all__ = [
     "Problem",
     "ProblemError",
     "Sensitivities",
+    "Trace",
     "Solution",
     "SolverError",
     "extract_inflow",
+    "fit_area",
     "fit_polynomial",
     "load_problem",
+    "read_trace",
     "sensitivities",
     "solve",
     "solve_parameters",

@@ -77,6 +77,22 @@ def _parser() -> argparse.ArgumentParser:
     sensitivity.add_argument("--plot", metavar="FILE", help="tornado chart of d ln y / d ln x, PNG")
     sensitivity.set_defaults(run=_sensitivity)
 
+    fit = commands.add_parser("fit-area", help="fit the area polynomial to a measured force trace")
+    fit.add_argument("problem", help="problem file (TOML): the system and the starting polynomials")
+    fit.add_argument("--trace", required=True, metavar="CSV", help="columns time (s from snatch) and force")
+    fit.add_argument("--degree", type=int, default=8, help="degree of the area polynomial (default 8)")
+    fit.add_argument("--free-end", action="store_true", help="do not require a(1) = model.steady_area_ratio")
+    fit.add_argument("--max-area", type=float, metavar="A", help="upper bound on S_p/S_o over [T_0, 1]")
+    fit.add_argument(
+        "--regularisation", type=float, default=0.0, help="weight of the a'' penalty (default 0)"
+    )
+    fit.add_argument("--fit-inflow", action="store_true", help="fit the inflow polynomial too")
+    fit.add_argument("--inflow-only", action="store_true", help="fit the inflow polynomial instead")
+    fit.add_argument("--json", action="store_true", help="print one JSON object")
+    fit.add_argument("--plot", metavar="FILE", help="trace, fit and residuals, PNG")
+    fit.add_argument("--write-problem", metavar="FILE", help="write the problem with the fitted polynomials")
+    fit.set_defaults(run=_fit)
+
     figures = commands.add_parser("figures", help="the report's figures, recomputed, as PNG files")
     figures.add_argument("--out", default="figures", metavar="DIR", help="output folder (default figures/)")
     figures.add_argument("--problems", metavar="DIR", help="the report's problem files (default problems/)")
@@ -209,6 +225,40 @@ def _sensitivity(args: argparse.Namespace) -> None:
             print(f"  {key:26s} {found.inputs[key]:14.6g} {derivative:14.6g} {normal[key]:14.4f}")
     if found.peak_at_jump:
         print("F_max is the force just after the jump at T_0: its time moves only with t_f and T_0")
+
+
+def _fit(args: argparse.Namespace) -> None:
+    from casadi_shock.fitting import fit_area, write_problem
+
+    result = fit_area(
+        load_problem(args.problem),
+        args.trace,
+        degree=args.degree,
+        steady_end=not args.free_end,
+        max_area=args.max_area,
+        regularisation=args.regularisation,
+        fit_inflow=args.fit_inflow or args.inflow_only,
+        fit_area_polynomial=not args.inflow_only,
+    )
+    if args.plot:
+        from casadi_shock.figures import fit_figure
+
+        _write(args.plot, lambda path: fit_figure(path, result))
+    if args.write_problem:
+        _write(args.write_problem, lambda path: write_problem(result.problem, path))
+    if args.json:
+        print(json.dumps(result.summary(), indent=2))
+        return
+    summary = result.summary()
+    lines = [f"fitted {', '.join(result.fitted)} to {summary['samples']} samples of the trace"]
+    for name in result.fitted:
+        errors = summary["standard_errors"][name]
+        lines.append(f"{name} polynomial, ascending powers of T (coefficient, standard error):")
+        lines += [f"  T^{n:<2d} {c: .8g}  +- {e:.2g}" for n, (c, e) in enumerate(zip(summary[name], errors))]
+    lines.append(f"filling time t_f = {result.filling_time:.5g} s +- {result.filling_time_error:.2g} s")
+    lines.append(f"F_max = {result.solution.max_force:.6g} at t = {result.solution.time_of_max_force:.4g} s")
+    lines.append(f"rms residual {result.rms_residual:.4g}")
+    print("\n".join(lines))
 
 
 def _figures(args: argparse.Namespace) -> None:

@@ -164,6 +164,7 @@ class Transcription:
         )
         self.verbose_solver = None
         self._nlp = {"x": w, "p": p, "f": 0, "g": g}
+        self.residuals = ca.Function("residuals", [w, p], [g])
         self.guess = self._guess_function(P, p)
         self.values, self.newton = zip(*(self._interpolants(layout, P, p) for layout in self.layouts))
         self._maps: dict[tuple[str, int, int], ca.Function] = {}
@@ -326,6 +327,40 @@ class Transcription:
         s = np.append(np.tile(local[:-1], n), 1.0)
         return k, s
 
+    def locate(self, p: np.ndarray, T: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """For times T in [0, 1], per phase: which of them it holds, and their interval and s.
+
+        T_0 itself belongs to the inflation phase (the force just after the jump).
+        """
+        T = np.asarray(T, dtype=float)
+        out = []
+        for phase, layout in enumerate(self.layouts):
+            start, end = (float(v) for v in layout.phase.span(p))
+            inside = (T < end) if phase == 0 else (T >= start)
+            h = (end - start) / layout.intervals
+            position = (T[inside] - start) / h if h > 0 else np.zeros(int(inside.sum()))
+            k = np.clip(np.floor(position), 0, layout.intervals - 1)
+            out.append((inside, k, position - k))
+        return out
+
+    def evaluate(self, w: np.ndarray, p: np.ndarray, T: np.ndarray) -> dict:
+        """States and outputs on the collocation polynomials at times T in [0, 1]."""
+        T = np.asarray(T, dtype=float)
+        x = np.zeros((2, len(T)))
+        outputs = np.zeros((len(dynamics.OUTPUTS), len(T)))
+        share = np.zeros(len(T))
+        for phase, (inside, k, s) in enumerate(self.locate(p, T)):
+            if not inside.any():
+                continue
+            layout = self.layouts[phase]
+            _, xs, out = self._mapped(phase, len(s))(s, self.columns(layout, w, k.astype(int)), k, w[0], p)
+            xs = np.asarray(xs)
+            x[:, inside] = xs[:2]
+            outputs[:, inside] = np.asarray(out)
+            if phase == 1:
+                share[inside] = xs[2]
+        return {"T": T, "x": x, "outputs": outputs, "filled_share": share}
+
     def node_forces(self, w: np.ndarray, p: np.ndarray) -> list[np.ndarray]:
         """Eq 28's force at every interval start, collocation point and phase end, by phase.
 
@@ -375,6 +410,13 @@ class Transcription:
         w, p = self._nlp["x"], self._nlp["p"]
         g = self._nlp["g"]
         return ca.Function("jacobians", [w, p], [ca.jacobian(g, w), ca.jacobian(g, p)])
+
+    def force_derivatives_mapped(self, phase: int, n: int) -> ca.Function:
+        """``force_derivatives`` of a phase mapped over ``n`` samples."""
+        key = ("derivatives", phase, n)
+        if key not in self._maps:
+            self._maps[key] = self._force_functions[phase][0].map(n)
+        return self._maps[key]
 
     def force_gradients(self, phase: int, n: int) -> ca.Function:
         """``force_derivatives``' F_Z, F_tf, F_p and T, mapped over ``n`` samples of a phase."""

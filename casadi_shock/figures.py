@@ -162,6 +162,37 @@ def extraction_figure(path: Path, extraction: InflowExtraction) -> Path:
     return _save(fig, path)
 
 
+def fit_figure(path: Path, fit) -> Path:
+    """A fitted force history over the trace, the residuals, and the fitted area with its band."""
+    solution = fit.solution
+    fig, (top, middle, bottom) = plt.subplots(
+        3, 1, figsize=(7, 8), gridspec_kw={"height_ratios": [3, 1, 2]}, constrained_layout=True
+    )
+    top.plot(fit.trace.time, fit.trace.force, ".", markersize=2, color="grey", label="trace")
+    top.plot(solution.history.time, solution.history.force, color="C0", label="fit")
+    top.set_ylabel("force")
+    top.set_title(
+        f"t_f = {fit.filling_time:.4g} +- {fit.filling_time_error:.2g} s, F_max = {solution.max_force:.5g},"
+        f" rms residual {fit.rms_residual:.3g}"
+    )
+    top.legend()
+    middle.plot(fit.trace.time[fit.used], fit.residuals, ".", markersize=2)
+    middle.axhline(0, color="black", linewidth=0.8)
+    middle.set_ylabel("residual")
+    middle.set_xlabel("time after snatch [s]")
+    T = np.linspace(0, 1, 201)
+    a = np.polynomial.polynomial.polyval(T, fit.area)
+    band = 2 * fit.area_error(T)
+    bottom.plot(T, a, color="C1", label="fitted S_p/S_o")
+    bottom.fill_between(T, a - band, a + band, color="C1", alpha=0.3, label="+- 2 standard errors")
+    bottom.set_xlabel("T = t / t_f")
+    bottom.set_ylabel("S_p / S_o")
+    bottom.legend()
+    for axis in (top, middle, bottom):
+        axis.grid(alpha=0.3)
+    return _save(fig, path)
+
+
 def tornado_figure(path: Path, found, result: str = "max_force", count: int = 15) -> Path:
     """The largest normalised sensitivities d ln y / d ln x of one result, as a tornado chart.
 

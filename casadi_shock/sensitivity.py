@@ -225,8 +225,7 @@ def _held(found: Collocated) -> bool:
 def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
     """d result / dp for the scalar results, and dF/dp on the history grid."""
     tr, w, p, params, peak = found.transcription, found.w, found.p, found.params, found.peak
-    jac_w, jac_p = (dense(m) for m in tr.jacobians(w, p))
-    W = -np.linalg.solve(jac_w, jac_p)  # dw/dp, implicit function theorem
+    W = state_derivatives(found)
     tf, dtf = float(w[0]), W[0]
 
     def force_at(phase: int, k: int, s: float):
@@ -272,6 +271,41 @@ def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np
         "opening_shock_factor": dX,
     }
     return scalars, np.concatenate(history_dF), np.concatenate(history_T)
+
+
+def state_derivatives(found: Collocated) -> np.ndarray:
+    """dw/dp = -(dg/dw)^-1 dg/dp at the solution: the implicit function theorem."""
+    jac_w, jac_p = (dense(m) for m in found.transcription.jacobians(found.w, found.p))
+    return -np.linalg.solve(jac_w, jac_p)
+
+
+def force_at_times(found: Collocated, times: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The force at real times t in [0, t_f] and its derivatives dF/dp at fixed t.
+
+    At fixed t, T = t / t_f moves with t_f, and so does the local position s on the interval.
+    """
+    tr, w, p = found.transcription, found.w, found.p
+    tf, dtf = float(w[0]), W[0]
+    T = np.asarray(times, dtype=float) / tf
+    force = np.zeros(len(T))
+    gradient = np.zeros((len(T), len(p)))
+    for phase, (inside, k, s) in enumerate(tr.locate(p, T)):
+        if not inside.any():
+            continue
+        k = k.astype(int)
+        layout = tr.layouts[phase]
+        out = [
+            dense(v)
+            for v in tr.force_derivatives_mapped(phase, len(s))(s, tr.columns(layout, w, k), k, tf, p)
+        ]
+        F, Fs, F_Z, F_tf, F_p, T_s, T_p = (out[i] for i in (0, 1, 3, 4, 5, 10, 11))
+        blocks = np.stack([W[tr.block(phase, kk)] for kk in k])
+        dF = np.einsum("ij,ijk->ik", F_Z.reshape(len(s), -1), blocks) + F_tf.T * dtf + F_p.reshape(len(s), -1)
+        dT = -np.outer(T[inside] / tf, dtf)  # T = t / t_f at fixed t
+        ds = (dT - T_p.reshape(len(s), -1)) / T_s.reshape(-1, 1)
+        force[inside] = F.ravel()
+        gradient[inside] = dF + Fs.reshape(-1, 1) * ds
+    return force, gradient
 
 
 def dense(m: ca.DM) -> np.ndarray:

@@ -106,7 +106,7 @@ class Solution:
     opening_shock_factor: float | None
     units: str
     solver: SolverReport
-    history_source: Callable[[], History] = field(repr=False, compare=False)
+    history_source: Callable[[np.ndarray | None], History] = field(repr=False, compare=False)
     name: str = ""
     measured_max_force: float | None = None
     measured_filling_time: float | None = None
@@ -114,7 +114,14 @@ class Solution:
     @functools.cached_property
     def history(self) -> History:
         """The dense histories, evaluated on the collocation polynomials at first use."""
-        return self.history_source()
+        return self.history_source(None)
+
+    def history_at(self, T: np.ndarray) -> History:
+        """The histories at given dimensionless times T in [0, 1] (T_0 is taken after the jump)."""
+        T = np.asarray(T, dtype=float)
+        if T.ndim != 1 or np.any(~np.isfinite(T)) or np.any((T < 0) | (T > 1)):
+            raise ValueError("T must be a one-dimensional array of times in [0, 1]")
+        return self.history_source(T)
 
     def summary(self) -> dict:
         """The scalar results as a JSON-ready dict."""

@@ -117,8 +117,12 @@ def solve_parameters(
     max_force = found.peak.force
     factor = model.opening_shock_factor(params, max_force) if model.steady_drag_area(params) else math.inf
 
-    def history() -> History:
-        return _history(tr.sample(w, p, history_samples(tr.collocation)), filling_time)
+    def history(T: np.ndarray | None) -> History:
+        if T is None:
+            phases = tr.sample(w, p, history_samples(tr.collocation))
+            return _history(phases, filling_time)
+        found = tr.evaluate(w, p, T)
+        return _history_of(T, found["x"], found["outputs"], found["filled_share"], filling_time)
 
     return Solution(
         filling_time=filling_time,
@@ -160,13 +164,20 @@ def history_samples(collocation: Collocation) -> tuple[int, int]:
 def _history(phases: list[dict], filling_time: float) -> History:
     T = np.concatenate([phase["T"] for phase in phases])
     states = [phase["x"] for phase in phases]
+    x = np.concatenate([states[0], states[1][:2]], axis=1)
     outputs = np.concatenate([phase["outputs"] for phase in phases], axis=1)
-    named = dict(zip(OUTPUTS, outputs))
+    share = np.concatenate([np.zeros(states[0].shape[1]), states[1][2]])
+    return _history_of(T, x, outputs, share, filling_time)
+
+
+def _history_of(
+    T: np.ndarray, x: np.ndarray, outputs: np.ndarray, share: np.ndarray, filling_time: float
+) -> History:
     return History(
         time=filling_time * T,
         T=T,
-        velocity=np.concatenate([x[0] for x in states]),
-        angle=np.degrees(np.concatenate([x[1] for x in states])),
-        filled_share=np.concatenate([np.zeros(states[0].shape[1]), states[1][2]]),
-        **named,
+        velocity=x[0],
+        angle=np.degrees(x[1]),
+        filled_share=share,
+        **dict(zip(OUTPUTS, outputs)),
     )

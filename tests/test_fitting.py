@@ -1,0 +1,121 @@
+"""Fitting the area polynomial to a force trace the solver made from a known area."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+import casadi_shock as cs
+from casadi_shock import model
+from casadi_shock.cli import main
+from casadi_shock.fitting import FIT_COLLOCATION, Trace, fit_area, read_trace
+from casadi_shock.tables import COMBINATIONS
+from tests.conftest import ROOT
+
+DEGREE = 7  # the known area: the Test 44 curve of combinations 1, 4 and 5
+NOISE = 50.0  # lbf, about 0.8% of F_max
+
+
+@pytest.fixture(scope="module")
+def truth():
+    """The G-12D with the Test 44 area curve, k = its own a(1), and the trace it makes."""
+    problem = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml").with_combination(4)
+    steady = model.area_ratio(problem.parameters(), 1.0)
+    problem = dataclasses.replace(problem, model=cs.ModelConstants(steady_area_ratio=steady))
+    solution = cs.solve(problem, FIT_COLLOCATION)
+    time = np.linspace(0.0, 1.2 * solution.filling_time, 400)
+    force = solution.history_at(np.minimum(time / solution.filling_time, 1.0)).force
+    return problem, solution, Trace(time, force)
+
+
+@pytest.fixture(scope="module")
+def start(truth):
+    """The same system, starting from combination 11's area."""
+    problem, _, _ = truth
+    return dataclasses.replace(
+        problem, inflation=cs.Inflation(area=COMBINATIONS[11].area, inflow=COMBINATIONS[4].inflow)
+    )
+
+
+def area_curves(fit, T):
+    return np.polynomial.polynomial.polyval(T, fit.area), np.polynomial.polynomial.polyval(
+        T, COMBINATIONS[4].area
+    )
+
+
+@pytest.mark.slow
+def test_a_noise_free_trace_is_fitted_back_to_solver_accuracy(truth, start):
+    _, solution, trace = truth
+    fit = fit_area(start, trace, degree=DEGREE)
+    assert fit.filling_time == pytest.approx(solution.filling_time, rel=1e-8)
+    assert fit.solution.max_force == pytest.approx(solution.max_force, rel=1e-8)
+    assert fit.rms_residual < 1e-7 * solution.max_force
+    T = np.linspace(0.15, 1.0, 50)
+    fitted, known = area_curves(fit, T)
+    np.testing.assert_allclose(fitted, known, atol=1e-8)
+
+
+@pytest.mark.slow
+def test_a_noisy_trace_leaves_the_noise_and_brackets_the_known_area(truth, start):
+    _, solution, trace = truth
+    rng = np.random.default_rng(2)
+    noisy = Trace(trace.time, trace.force + rng.normal(0.0, NOISE, trace.time.size))
+    fit = fit_area(start, noisy, degree=DEGREE)
+    used = int(fit.used.sum())
+    assert fit.rms_residual == pytest.approx(NOISE * np.sqrt(1 - DEGREE / used), rel=0.15)
+    assert abs(fit.filling_time - solution.filling_time) < 3 * fit.filling_time_error
+    T = np.linspace(0.15, 1.0, 50)
+    fitted, known = area_curves(fit, T)
+    within = np.abs(fitted - known) <= 3 * fit.area_error(T)
+    assert within.mean() >= 0.9
+    assert fit.area[0] + sum(fit.area[1:]) == pytest.approx(fit.problem.model.steady_area_ratio, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_fit_area_command(truth, tmp_path, capsys):
+    problem, solution, trace = truth
+    csv_path = tmp_path / "trace.csv"
+    rows = "\n".join(f"{t!r},{f!r}" for t, f in zip(trace.time.tolist(), trace.force.tolist()))
+    csv_path.write_text("time,force\n" + rows + "\n")
+    start_file = tmp_path / "start.toml"
+    cs.fitting.write_problem(problem, start_file)
+    fitted_file, plot = tmp_path / "fitted.toml", tmp_path / "fit.png"
+    argv = ["fit-area", str(start_file), "--trace", str(csv_path), "--degree", "7", "--json"]
+    assert main([*argv, "--plot", str(plot), "--write-problem", str(fitted_file)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert {"area", "filling_time", "rms_residual", "max_force", "standard_errors"} <= set(out)
+    assert out["filling_time"] == pytest.approx(solution.filling_time, rel=1e-7)
+    assert cs.solve(cs.load_problem(fitted_file)).filling_time == pytest.approx(out["filling_time"], rel=1e-7)
+    assert plot.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize(
+    "contents, words",
+    [
+        ("t,force\n0,1\n", "needs the columns 'time' and 'force'"),
+        ("time,force\n0,1\n0.1,x\n", "every time and force must be a number"),
+        ("time,force\n" + "".join(f"{0.1 * i},{i}\n" for i in range(5)), "10 rows or more"),
+        (
+            "time,force\n" + "".join(f"{1 - 0.1 * i},{i}\n" for i in range(12)),
+            "time must start at or after 0",
+        ),
+    ],
+)
+def test_bad_traces_are_refused(tmp_path, contents, words):
+    path = tmp_path / "trace.csv"
+    path.write_text(contents)
+    with pytest.raises(cs.ProblemError, match=words):
+        read_trace(path)
+
+
+def test_bad_fit_options_are_refused(truth):
+    problem, _, trace = truth
+    with pytest.raises(cs.ProblemError, match="degree must be a whole number from 1 to 10"):
+        fit_area(problem, trace, degree=12)
+    with pytest.raises(cs.ProblemError, match="nothing to fit"):
+        fit_area(problem, trace, fit_area_polynomial=False)
+    with pytest.raises(cs.ProblemError, match="regularisation must be a number >= 0"):
+        fit_area(problem, trace, regularisation=-1.0)

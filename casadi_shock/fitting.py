@@ -246,12 +246,12 @@ def fit_area(
     T0 = params.drag_only_until
 
     penalty = 0
-    if regularisation:
+    if regularisation and area.shape[0] > 2:  # the integral of a''(T)^2 over [T_0, 1], by Gauss
+        second = ca.vertcat(*[(j + 2) * (j + 1) * area[j + 2] for j in range(area.shape[0] - 2)])
         points, weights = np.polynomial.legendre.leggauss(20)
         T = T0 + (1 - T0) * (points + 1) / 2
-        a_T = ca.SX.sym("T")
-        curvature = ca.Function("curvature", [a_T], [ca.hessian(model.area_ratio(P, a_T), a_T)[0]])
-        penalty = regularisation * sum(wt * (1 - T0) / 2 * curvature(t) ** 2 for t, wt in zip(T, weights))
+        curvature = sum(wt * (1 - T0) / 2 * model.polynomial(second, t) ** 2 for t, wt in zip(T, weights))
+        penalty = regularisation * curvature
 
     g = [tr.residuals(w, p)]
     lbg, ubg = [np.zeros(tr.n_variables)], [np.zeros(tr.n_variables)]

@@ -119,3 +119,29 @@ def test_bad_fit_options_are_refused(truth):
         fit_area(problem, trace, fit_area_polynomial=False)
     with pytest.raises(cs.ProblemError, match="regularisation must be a number >= 0"):
         fit_area(problem, trace, regularisation=-1.0)
+
+
+@pytest.mark.slow
+def test_the_inflow_can_be_fitted_instead(truth):
+    problem, solution, trace = truth
+    start = dataclasses.replace(
+        problem, inflation=cs.Inflation(area=COMBINATIONS[4].area, inflow=COMBINATIONS[1].inflow)
+    )
+    fit = fit_area(start, trace, fit_inflow=True, fit_area_polynomial=False)
+    assert fit.fitted == ("inflow",)
+    assert fit.area == pytest.approx(COMBINATIONS[4].area, rel=1e-12)
+    assert fit.filling_time == pytest.approx(solution.filling_time, rel=1e-6)
+    assert fit.rms_residual < 1e-4 * solution.max_force
+
+
+def test_regularisation_and_bounds_shape_the_fit(truth, start):
+    _, _, trace = truth
+    smooth = fit_area(start, trace, degree=DEGREE, regularisation=1.0, max_area=0.5)
+    T = np.linspace(0.15, 1.0, 61)
+    assert np.all(np.polynomial.polynomial.polyval(T, smooth.area) <= 0.5 + 1e-8)
+    rough = fit_area(start, trace, degree=DEGREE)
+    curvature = [
+        np.sum(np.polynomial.polynomial.polyval(T, np.polynomial.polynomial.polyder(f.area, 2)) ** 2)
+        for f in (smooth, rough)
+    ]
+    assert curvature[0] < curvature[1]

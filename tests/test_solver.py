@@ -69,3 +69,15 @@ def test_the_results_of_a_summary_are_finite_numbers():
     summary = cs.solve(cs.load_problem(G12D)).summary()
     for key in ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor"):
         assert np.isfinite(summary[key]) and summary[key] > 0
+
+
+def test_history_at_given_times_matches_the_dense_history():
+    solution = cs.solve(cs.load_problem(G12D))
+    h = solution.history
+    after_jump = np.ones(h.T.size, dtype=bool)
+    after_jump[np.flatnonzero(np.abs(h.T - 0.15) < 1e-14)[0]] = False  # history_at takes T_0 after the jump
+    again = solution.history_at(h.T[after_jump])
+    np.testing.assert_allclose(again.force, h.force[after_jump], rtol=1e-10)
+    np.testing.assert_allclose(again.velocity, h.velocity[after_jump], rtol=1e-10)
+    with pytest.raises(ValueError, match="times in \\[0, 1\\]"):
+        solution.history_at(np.array([0.5, 1.5]))

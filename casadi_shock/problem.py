@@ -275,6 +275,48 @@ class Problem:
         rho = isa_density(metres)
         return rho / SLUG_PER_CUBIC_FOOT if self.units == "imperial" else rho
 
+    def value(self, key: str) -> float:
+        """The input named by a dotted problem-file key (``inflation.area.K`` for a coefficient).
+
+        An unset weight or mass is 0 and an unset line length is the diameter, their defaults.
+        """
+        section, name = self._split(key)
+        if section == "inflation":
+            which, _, index = name.partition(".")
+            coefficients = self.inflation.polynomials()[which == "inflow"]
+            if not index.isdigit() or int(index) >= len(coefficients):
+                raise ProblemError(f"{key}: no such coefficient (the polynomial has {len(coefficients)})")
+            return float(coefficients[int(index)])
+        value = getattr(getattr(self, section), name)
+        if value is not None:
+            return float(value)
+        if key == "parachute.line_length":
+            return self.parachute.diameter
+        if name.endswith(("weight", "mass")):
+            return 0.0
+        raise ProblemError(f"{key} is not set in this problem")
+
+    def with_value(self, key: str, value: float) -> Problem:
+        """The same case with one input, named by its dotted key, set to ``value`` (checked)."""
+        section, name = self._split(key)
+        if section == "inflation":
+            self.value(key)
+            which, _, index = name.partition(".")
+            area, inflow = (list(c) for c in self.inflation.polynomials())
+            (area if which == "area" else inflow)[int(index)] = value
+            return dataclasses.replace(self, inflation=Inflation(area=tuple(area), inflow=tuple(inflow)))
+        part = dataclasses.replace(getattr(self, section), **{name: value})
+        return dataclasses.replace(self, **{section: part})
+
+    def _split(self, key: str) -> tuple[str, str]:
+        section, _, name = key.partition(".")
+        if section == "inflation" and name.partition(".")[0] in ("area", "inflow"):
+            return section, name
+        numbers = {"parachute", "load", "deployment", "model"}
+        if section not in numbers or name not in {f.name for f in dataclasses.fields(getattr(self, section))}:
+            raise ProblemError(f"unknown input {key!r}")
+        return section, name
+
     def with_combination(self, combination: int) -> Problem:
         """The same case with a published combination's area and inflow functions."""
         return dataclasses.replace(self, inflation=Inflation(combination=combination))

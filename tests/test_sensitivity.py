@@ -15,40 +15,16 @@ from tests.conftest import ROOT
 PROBLEMS = ROOT / "problems"
 
 
-def changed(problem, key, value):
-    """The problem with one input, named by its dotted key, set to ``value``."""
-    section, _, name = key.partition(".")
-    if section == "inflation":
-        which, _, index = name.partition(".")
-        area, inflow = problem.inflation.polynomials()
-        polynomials = {"area": list(area), "inflow": list(inflow)}
-        polynomials[which][int(index)] = value
-        return dataclasses.replace(problem, inflation=dataclasses.replace(problem.inflation, **polynomials))
-    part = dataclasses.replace(getattr(problem, section), **{name: value})
-    return dataclasses.replace(problem, **{section: part})
-
-
-def current(problem, key):
-    section, _, name = key.partition(".")
-    if section == "inflation":
-        which, _, index = name.partition(".")
-        return problem.inflation.polynomials()[which == "inflow"][int(index)]
-    value = getattr(getattr(problem, section), name)
-    if value is None:
-        return problem.parameters().line_length if key == "parachute.line_length" else 0.0
-    return value
-
-
 def finite_difference(problem, key, relative_step=1e-5):
     """Central differences; one-sided second-order ones at 0 (masses, drag area: not below 0)."""
-    value = current(problem, key)
+    value = problem.value(key)
     # A polynomial coefficient moves a(T) or b(T) by step * T^k: scale it by the functions' size
     # (of order 1), not by the coefficient's (up to 1e5).
     step = relative_step * (1.0 if key.startswith("inflation.") else max(abs(value), 1.0))
     if value == 0.0:
-        f0, f1, f2 = (solve(changed(problem, key, j * step)) for j in (0, 1, 2))
+        f0, f1, f2 = (solve(problem.with_value(key, j * step)) for j in (0, 1, 2))
         return {r: (-3 * getattr(f0, r) + 4 * getattr(f1, r) - getattr(f2, r)) / (2 * step) for r in RESULTS}
-    up, down = (solve(changed(problem, key, value + sign * step)) for sign in (1, -1))
+    up, down = (solve(problem.with_value(key, value + sign * step)) for sign in (1, -1))
     return {r: (getattr(up, r) - getattr(down, r)) / (2 * step) for r in RESULTS}
 
 
@@ -67,7 +43,7 @@ def test_derivatives_match_central_differences(g12d, g12d_sensitivities, key):
     expected = finite_difference(g12d, key)
     for result in RESULTS:
         exact = g12d_sensitivities.derivatives[result][key]
-        scale = abs(g12d_sensitivities.values[result]) / max(abs(current(g12d, key)), 1.0)
+        scale = abs(g12d_sensitivities.values[result]) / max(abs(g12d.value(key)), 1.0)
         assert exact == pytest.approx(expected[result], rel=1e-4, abs=1e-6 * scale), result
 
 
@@ -75,9 +51,9 @@ def test_derivatives_match_central_differences(g12d, g12d_sensitivities, key):
     "key", ["deployment.velocity", "model.drag_only_until", "inflation.area.3", "load.weight"]
 )
 def test_force_history_derivatives_match_central_differences(g12d, g12d_sensitivities, key):
-    value = current(g12d, key)
+    value = g12d.value(key)
     step = 1e-5 * (1.0 if key.startswith("inflation.") else abs(value))
-    up, down = (solve(changed(g12d, key, value + sign * step)).history.force for sign in (1, -1))
+    up, down = (solve(g12d.with_value(key, value + sign * step)).history.force for sign in (1, -1))
     expected = (up - down) / (2 * step)
     exact = g12d_sensitivities.force_history[key]
     np.testing.assert_array_equal(g12d_sensitivities.T, solve(g12d).history.T)

@@ -222,8 +222,9 @@ class Problem:
             raise ProblemError(f"units must be 'imperial' or 'SI', got {self.units!r}")
         self._check_units()
         params = self.parameters()
-        _check_area(params)
-        _check_geometry(params)
+        lowest, highest = _area_extremes(params)
+        _check_area(params, lowest)
+        _check_geometry(params, highest)
         _check_inflow(params)
 
     def _check_units(self) -> None:
@@ -298,15 +299,29 @@ class Problem:
 
     def with_value(self, key: str, value: float) -> Problem:
         """The same case with one input, named by its dotted key, set to ``value`` (checked)."""
-        section, name = self._split(key)
-        if section == "inflation":
-            self.value(key)
-            which, _, index = name.partition(".")
-            area, inflow = (list(c) for c in self.inflation.polynomials())
-            (area if which == "area" else inflow)[int(index)] = value
-            return dataclasses.replace(self, inflation=Inflation(area=tuple(area), inflow=tuple(inflow)))
-        part = dataclasses.replace(getattr(self, section), **{name: value})
-        return dataclasses.replace(self, **{section: part})
+        return self.with_values({key: value})
+
+    def with_values(self, changes: dict[str, float]) -> Problem:
+        """The same case with inputs named by dotted keys changed, checked once for all."""
+        sections: dict[str, dict] = {}
+        area, inflow = (list(c) for c in self.inflation.polynomials())
+        for key, value in changes.items():
+            section, name = self._split(key)
+            if section == "inflation":
+                self.value(key)
+                which, _, index = name.partition(".")
+                (area if which == "area" else inflow)[int(index)] = value
+                sections["inflation"] = {}
+            else:
+                sections.setdefault(section, {})[name] = value
+        replaced = {
+            section: dataclasses.replace(getattr(self, section), **names)
+            for section, names in sections.items()
+            if section != "inflation"
+        }
+        if "inflation" in sections:
+            replaced["inflation"] = Inflation(area=tuple(area), inflow=tuple(inflow))
+        return dataclasses.replace(self, **replaced)
 
     def _split(self, key: str) -> tuple[str, str]:
         section, _, name = key.partition(".")
@@ -343,8 +358,7 @@ def _area_extremes(params: Parameters) -> tuple[float, float]:
     return float(values.min()), float(values.max())
 
 
-def _check_area(params: Parameters) -> None:
-    lowest, _ = _area_extremes(params)
+def _check_area(params: Parameters, lowest: float) -> None:
     if not lowest > 0:
         raise ProblemError(
             f"inflation.area: a(T) = S_p/S_o must be positive on [T_0, 1] = "
@@ -352,8 +366,7 @@ def _check_area(params: Parameters) -> None:
         )
 
 
-def _check_geometry(params: Parameters) -> None:
-    _, highest = _area_extremes(params)
+def _check_geometry(params: Parameters, highest: float) -> None:
     largest = model.projected_diameter(params, max(highest, params.steady_area_ratio))
     if not model.geometry_margin(params, largest) > 0:
         raise ProblemError(
@@ -363,9 +376,12 @@ def _check_geometry(params: Parameters) -> None:
         )
 
 
+_GAUSS_40 = np.polynomial.legendre.leggauss(40)
+
+
 def _check_inflow(params: Parameters) -> None:
     """Eq 27 needs inflow: its integral at the snatch speed must bring air in."""
-    nodes, weights = np.polynomial.legendre.leggauss(40)
+    nodes, weights = _GAUSS_40
     T0 = params.drag_only_until
     T = T0 + (1 - T0) * (nodes + 1) / 2
     integrand = [model.continuity_integrand(params, t, params.velocity) for t in T]

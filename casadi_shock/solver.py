@@ -101,7 +101,7 @@ def collocate(
             f" velocity mismatch {check.velocity_error:.2e} (tolerance {TOLERANCE:.0e});"
             " try more collocation intervals"
         )
-    return Collocated(tr, params, p, w, stats, check, _max_force(tr, w, p))
+    return Collocated(tr, params, p, w, stats, check, locate_peak(tr, w, p))
 
 
 def solve_parameters(
@@ -141,7 +141,7 @@ def solve_parameters(
     )
 
 
-def _max_force(tr: Transcription, w: np.ndarray, p: np.ndarray) -> Peak:
+def locate_peak(tr: Transcription, w: np.ndarray, p: np.ndarray) -> Peak:
     """The force's maximum over both phases: the highest local maxima among the nodes, refined."""
     candidates = []
     for phase, force in enumerate(tr.node_forces(w, p)):

@@ -1,0 +1,146 @@
+"""Many solves at once: the fast path for sweeps and Monte Carlo batches.
+
+A batch of cases of one polynomial length shares a transcription. Their initial guesses, a
+Newton rootfinder on the same collocation equations (CasADi ``rootfinder`` with the ``newton``
+plugin) and the CVODES verification are each one CasADi call mapped over the cases with threads,
+so a case pays no IPOPT call and no Python loop over its iterations. A case the fast path does
+not verify, Newton not converged or its Eq 27 residual too large, is solved again by
+:func:`casadi_shock.solve` (IPOPT, the solver of record); a case that fails there too, or whose
+inputs are bad, keeps its status and reason in the results.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from casadi_shock import model
+from casadi_shock.collocation import Collocation, Transcription, transcription
+from casadi_shock.errors import CasadiShockError
+from casadi_shock.parameters import SCALARS
+from casadi_shock.problem import Problem
+from casadi_shock.solver import locate_peak, solve
+from casadi_shock.verify import TOLERANCE, _integrators
+
+#: Columns of a case's results.
+RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
+#: Threads of the mapped CasADi calls.
+THREADS = 2
+#: Newton's convergence: the collocation equations' largest residual; a case whose residual stays
+#: above ACCEPTED goes to IPOPT.
+NEWTON_TOLERANCE = 1e-10
+ACCEPTED = 1e-8
+
+
+@dataclass(frozen=True)
+class CaseResult:
+    """One case of a batch: its results, or why there are none."""
+
+    status: str  # "ok", "bad input" or "solver failed"
+    reason: str = ""
+    filling_time: float = float("nan")
+    max_force: float = float("nan")
+    time_of_max_force: float = float("nan")
+    final_velocity: float = float("nan")
+    opening_shock_factor: float = float("nan")
+    fallback: bool = False  # solved by IPOPT after the fast path did not verify it
+
+
+@functools.lru_cache(maxsize=8)
+def _fast(collocation: Collocation, n_coefficients: int) -> tuple[Transcription, ca.Function]:
+    tr = transcription(collocation, n_coefficients)
+    w, p = tr._nlp["x"], tr._nlp["p"]
+    newton = ca.rootfinder(
+        "newton",
+        "newton",
+        {"x": w, "p": p, "g": tr.residuals(w, p)},
+        {"linear_solver": "csparse", "abstol": NEWTON_TOLERANCE, "max_iter": 20, "error_on_fail": False},
+    )
+    return tr, newton
+
+
+def solve_many(problems: list[Problem], collocation: Collocation | None = None) -> list[CaseResult]:
+    """Solve valid problems of a batch; the results in the same order."""
+    collocation = collocation or Collocation()
+    results: list[CaseResult | None] = [None] * len(problems)
+    groups: dict[int, list[int]] = {}
+    for index, problem in enumerate(problems):
+        groups.setdefault(problem.parameters().n_coefficients(), []).append(index)
+    for n, indices in groups.items():
+        for index, result in zip(indices, _solve_group([problems[i] for i in indices], collocation, n)):
+            results[index] = result
+    return results
+
+
+def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> list[CaseResult]:
+    tr, newton = _fast(collocation, n)
+    count = len(problems)
+    params = [problem.parameters() for problem in problems]
+    P = np.column_stack([par.vector(n) for par in params])
+    W0 = tr.guess.map(count, "thread", THREADS)(P)
+    W = np.asarray(newton.map(count, "thread", THREADS)(W0, P))
+    residual = np.max(np.abs(np.asarray(tr.residuals.map(count, "thread", THREADS)(W, P))), axis=0)
+    residual[~np.all(np.isfinite(W), axis=0)] = np.inf
+    tf = W[0]
+    end = tr.layouts[1]
+    final = W[end.offset + end.size - end.phase.n_states]  # scaled v at T = 1
+    velocity = P[SCALARS.index("velocity")]
+    checked = _verify_many(P, n, tf, count)
+    out = []
+    for i, problem in enumerate(problems):
+        good = residual[i] < ACCEPTED and tf[i] > 0 and checked is not None
+        if good:
+            continuity, v_end = checked[0][i], checked[1][i]
+            mismatch = abs(v_end - final[i] * velocity[i]) / velocity[i]
+            good = abs(continuity) <= TOLERANCE and mismatch <= TOLERANCE
+        if not good:
+            out.append(_fallback(problem, collocation))
+            continue
+        peak = locate_peak(tr, W[:, i], P[:, i])
+        drag = model.steady_drag_area(params[i])
+        factor = model.opening_shock_factor(params[i], peak.force) if drag else float("nan")
+        out.append(
+            CaseResult(
+                status="ok",
+                filling_time=float(tf[i]),
+                max_force=peak.force,
+                time_of_max_force=float(tf[i]) * peak.T,
+                final_velocity=float(final[i] * velocity[i]),
+                opening_shock_factor=float(factor),
+            )
+        )
+    return out
+
+
+def _verify_many(P: np.ndarray, n: int, tf: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """CVODES at each case's t_f: (Eq 27 residual, v(1)) per case; None if CVODES failed."""
+    drag_only, inflation = _integrators(n)
+    params = np.vstack([tf, P])
+    start = P[[SCALARS.index("velocity"), SCALARS.index("angle")]]
+    try:
+        end_drag = np.asarray(drag_only.map(count, "thread", THREADS)(x0=start, p=params)["xf"])
+        x0 = np.vstack([end_drag, np.zeros(count)])
+        end = np.asarray(inflation.map(count, "thread", THREADS)(x0=x0, p=params)["xf"])
+    except RuntimeError:
+        return None
+    return end[2] - 1.0, end[0]
+
+
+def _fallback(problem: Problem, collocation: Collocation) -> CaseResult:
+    try:
+        solution = solve(problem, collocation)
+    except CasadiShockError as error:
+        return CaseResult(status="solver failed", reason=str(error))
+    factor = solution.opening_shock_factor
+    return CaseResult(
+        status="ok",
+        filling_time=solution.filling_time,
+        max_force=solution.max_force,
+        time_of_max_force=solution.time_of_max_force,
+        final_velocity=solution.final_velocity,
+        opening_shock_factor=float("nan") if factor is None else factor,
+        fallback=True,
+    )

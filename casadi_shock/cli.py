@@ -8,8 +8,11 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 from collections.abc import Callable, Sequence
+
+import numpy as np
 
 from casadi_shock.collocation import SCHEMES, Collocation
 from casadi_shock.errors import ProblemError, SolverError
@@ -92,6 +95,21 @@ def _parser() -> argparse.ArgumentParser:
     fit.add_argument("--plot", metavar="FILE", help="trace, fit and residuals, PNG")
     fit.add_argument("--write-problem", metavar="FILE", help="write the problem with the fitted polynomials")
     fit.set_defaults(run=_fit)
+
+    sweep = commands.add_parser("sweep", help="a full grid over inputs: F_max and t_f envelopes")
+    sweep.add_argument("problem", help="problem file (TOML)")
+    sweep.add_argument("--vary", nargs="+", required=True, metavar="KEY=START:STOP:COUNT")
+    monte = commands.add_parser("monte-carlo", help="a Monte Carlo dispersion over inputs")
+    monte.add_argument("problem", help="problem file (TOML)")
+    monte.add_argument("--samples", type=int, required=True, metavar="N")
+    monte.add_argument("--seed", type=int, required=True, metavar="S")
+    monte.add_argument("--vary", nargs="+", required=True, metavar="KEY=DIST(...)")
+    for batch, run in ((sweep, _sweep), (monte, _monte_carlo)):
+        batch.add_argument("--csv", metavar="FILE", help="write the table of cases")
+        batch.add_argument("--json", action="store_true", help="print one JSON object per case")
+        batch.add_argument("--plot", metavar="FILE", help="PNG of the results")
+        batch.add_argument("--quiet", action="store_true", help="no progress bar")
+        batch.set_defaults(run=run)
 
     figures = commands.add_parser("figures", help="the report's figures, recomputed, as PNG files")
     figures.add_argument("--out", default="figures", metavar="DIR", help="output folder (default figures/)")
@@ -261,6 +279,89 @@ def _fit(args: argparse.Namespace) -> None:
     print("\n".join(lines))
 
 
+def _grid(text: str) -> tuple[str, list[float]]:
+    key, _, spec = text.partition("=")
+    parts = spec.split(":")
+    try:
+        start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+    except (IndexError, ValueError):
+        raise ProblemError(
+            f"--vary {text!r}: write KEY=START:STOP:COUNT, e.g. deployment.velocity=150:260:12"
+        ) from None
+    if len(parts) != 3 or count < 1:
+        raise ProblemError(f"--vary {text!r}: write KEY=START:STOP:COUNT with COUNT >= 1")
+    return key, list(np.linspace(start, stop, count))
+
+
+def _batch_output(args: argparse.Namespace, table, plot) -> None:
+    if args.csv:
+        _write(args.csv, table.write_csv)
+    if args.plot:
+        _write(args.plot, plot)
+    if args.json:
+        print(json.dumps(table.rows(), indent=2))
+
+
+def _sweep(args: argparse.Namespace) -> None:
+    from casadi_shock.studies import sweep
+
+    vary = dict(_grid(text) for text in args.vary)
+    table = sweep(load_problem(args.problem), vary, progress=False if args.quiet else None)
+    from casadi_shock.figures import sweep_figure
+
+    _batch_output(args, table, lambda path: sweep_figure(path, table))
+    if not args.json:
+        keys = list(table.inputs)
+        print(
+            "  ".join(f"{k:>20s}" for k in keys)
+            + f" {'t_f [s]':>10s} {'F_max':>12s} {'t(F_max)':>9s}  status"
+        )
+        for row in table.rows():
+            values = "  ".join(f"{row[k]:20.6g}" for k in keys)
+            if row["status"] == "ok":
+                results = (
+                    f"{row['filling_time']:10.4f} {row['max_force']:12.6g} {row['time_of_max_force']:9.4f}"
+                )
+                print(f"{values} {results}  ok")
+            else:
+                print(f"{values} {'':10s} {'':12s} {'':9s}  {row['status']}: {row['reason']}")
+
+
+def _monte_carlo(args: argparse.Namespace) -> None:
+    from casadi_shock.studies import monte_carlo
+
+    vary = dict(text.partition("=")[::2] for text in args.vary)
+    study = monte_carlo(
+        load_problem(args.problem),
+        vary,
+        samples=args.samples,
+        seed=args.seed,
+        progress=False if args.quiet else None,
+    )
+    from casadi_shock.figures import monte_carlo_figure
+
+    _batch_output(args, study.table, lambda path: monte_carlo_figure(path, study))
+    if args.json:
+        return
+    summary = study.summary()
+    print(f"{summary['solved']} of {summary['samples']} cases solved (seed {args.seed})")
+    for result in ("max_force", "filling_time"):
+        entry = summary[result]
+        print(f"{result}: mean {entry['mean']:.6g}, standard deviation {entry['std']:.4g}")
+        for name, value in entry.items():
+            if name.startswith("p"):
+                low, high = value["interval"]
+                print(f"  {name:>6s} {value['value']:12.6g}   95% interval [{low:.6g}, {high:.6g}]")
+        if "linearised" in entry:
+            lin = entry["linearised"]
+            print(
+                f"  first-order estimate from the sensitivities: mean {lin['mean']:.6g}, sd {lin['std']:.4g}"
+            )
+    failed = study.table.status != "ok"
+    for status, reason in zip(study.table.status[failed][:5], study.table.reason[failed][:5]):
+        print(f"  failed case: {status}: {reason}")
+
+
 def _figures(args: argparse.Namespace) -> None:
     from casadi_shock.figures import report_figures
 
@@ -280,6 +381,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
         args.run(args)
+    except BrokenPipeError:  # the reader of stdout went away (e.g. `| head`): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except ProblemError as error:
         print(f"casadi-shock: error: {error}", file=sys.stderr)
         return BAD_INPUT

@@ -193,6 +193,47 @@ def fit_figure(path: Path, fit) -> Path:
     return _save(fig, path)
 
 
+def sweep_figure(path: Path, table) -> Path:
+    """F_max and t_f over the first varied input, one line per value of the others."""
+    keys = list(table.inputs)
+    first = table.inputs[keys[0]]
+    others = (
+        [tuple(row) for row in zip(*(table.inputs[k] for k in keys[1:]))]
+        if len(keys) > 1
+        else [()] * len(first)
+    )
+    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(7, 6), constrained_layout=True)
+    for index, group in enumerate(dict.fromkeys(others)):
+        chosen = np.array([o == group for o in others])
+        label = ", ".join(f"{k} = {v:g}" for k, v in zip(keys[1:], group)) or None
+        top.plot(first[chosen], table.results["max_force"][chosen], "o-", color=f"C{index}", label=label)
+        bottom.plot(first[chosen], table.results["filling_time"][chosen], "o-", color=f"C{index}")
+    top.set_ylabel("F_max")
+    bottom.set_ylabel("t_f [s]")
+    bottom.set_xlabel(keys[0])
+    if len(keys) > 1:
+        top.legend(fontsize="small")
+    for axis in (top, bottom):
+        axis.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def monte_carlo_figure(path: Path, study) -> Path:
+    """Histogram and exceedance probability of F_max over a Monte Carlo study."""
+    forces = np.sort(study.table.results["max_force"][study.table.ok()])
+    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    left.hist(forces, bins=min(60, max(10, len(forces) // 20)), color="C0")
+    left.set_xlabel("F_max")
+    left.set_ylabel("cases")
+    exceed = 1 - np.arange(len(forces)) / len(forces)
+    right.semilogy(forces, exceed, color="C0")
+    right.set_xlabel("F_max")
+    right.set_ylabel("probability of exceedance")
+    right.grid(alpha=0.3, which="both")
+    fig.suptitle(f"Monte Carlo, {len(forces)} solved cases, seed {study.seed}")
+    return _save(fig, path)
+
+
 def tornado_figure(path: Path, found, result: str = "max_force", count: int = 15) -> Path:
     """The largest normalised sensitivities d ln y / d ln x of one result, as a tornado chart.
 

@@ -1,0 +1,167 @@
+"""Sweeps and Monte Carlo: the fast batch path against single solves, failures kept, statistics."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import casadi_shock as cs
+from casadi_shock import batch
+from casadi_shock.cli import main
+from casadi_shock.studies import Distribution, monte_carlo, sweep
+from tests.conftest import ROOT
+
+G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
+RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
+
+
+@pytest.fixture(scope="module")
+def g12d():
+    return cs.load_problem(G12D)
+
+
+@pytest.fixture(scope="module")
+def grid(g12d):
+    return sweep(g12d, {"deployment.velocity": [150.0, 180.0, 205.0, 240.0], "load.weight": [2000.0, 2400.0]})
+
+
+def test_sweep_is_a_full_grid_with_the_results_of_single_solves(g12d, grid):
+    assert len(grid) == 8
+    assert list(grid.inputs["deployment.velocity"]) == [
+        150.0,
+        150.0,
+        180.0,
+        180.0,
+        205.0,
+        205.0,
+        240.0,
+        240.0,
+    ]
+    for i in range(len(grid)):
+        case = g12d.with_values({k: float(v[i]) for k, v in grid.inputs.items()})
+        single = cs.solve(case)
+        for name in RESULTS:
+            assert grid.results[name][i] == pytest.approx(getattr(single, name), rel=1e-7), name
+    assert set(grid.status) == {"ok"}
+
+
+def test_the_ipopt_fallback_gives_the_same_results(g12d, grid, monkeypatch):
+    monkeypatch.setattr(batch, "ACCEPTED", 0.0)  # no case passes the fast path
+    results = batch.solve_many([g12d.with_values({"deployment.velocity": 180.0, "load.weight": 2000.0})])
+    assert results[0].fallback
+    assert results[0].max_force == pytest.approx(grid.results["max_force"][2], rel=1e-7)
+
+
+def test_failed_cases_stay_in_the_table(g12d):
+    table = sweep(g12d, {"load.weight": [2200.0, -1.0, 2300.0]})
+    assert list(table.status) == ["ok", "bad input", "ok"]
+    assert "load.weight must be greater than 0" in table.reason[1]
+    assert math.isnan(table.results["max_force"][1])
+    failing = sweep(g12d, {"deployment.velocity": [205.0]}, collocation=cs.Collocation(1, 1, 1))
+    assert failing.status[0] == "solver failed" and failing.reason[0]
+
+
+def test_table_outputs(grid, tmp_path):
+    path = tmp_path / "sweep.csv"
+    grid.write_csv(path)
+    lines = path.read_text().splitlines()
+    assert lines[0].split(",")[:3] == ["deployment.velocity", "load.weight", "filling_time"]
+    assert len(lines) == 9
+    frame = grid.to_pandas()
+    assert frame.shape[0] == 8 and frame["max_force"].iloc[0] == grid.results["max_force"][0]
+    rows = grid.rows()
+    assert rows[0]["status"] == "ok" and rows[0]["deployment.velocity"] == 150.0
+
+
+@pytest.mark.parametrize(
+    "text, moments",
+    [
+        ("normal(205, 10)", (205.0, 10.0)),
+        ("uniform(180, 230)", (205.0, 50 / math.sqrt(12))),
+        ("lognormal(0.1, 0.2)", (math.exp(0.1 + 0.02), math.exp(0.12) * math.sqrt(math.expm1(0.04)))),
+        ("truncnormal(0, 1, -1, 2)", None),
+    ],
+)
+def test_distributions_sample_their_moments(text, moments):
+    d = Distribution.parse(text)
+    draws = d.sample(np.random.default_rng(5), 200_000)
+    mean, sd = d.moments()
+    assert draws.mean() == pytest.approx(mean, abs=0.01 * sd)
+    assert draws.std() == pytest.approx(sd, rel=0.01)
+    if moments:
+        assert (mean, sd) == pytest.approx(moments, rel=1e-12)
+    if d.kind == "truncnormal":
+        assert draws.min() >= -1 and draws.max() <= 2
+
+
+@pytest.mark.parametrize(
+    "text", ["normal(205)", "gauss(1, 2)", "normal(205, -1)", "uniform(3, 1)", "normal(a, b)"]
+)
+def test_bad_distributions_are_refused(text):
+    with pytest.raises(cs.ProblemError):
+        Distribution.parse(text)
+
+
+def test_monte_carlo_statistics_and_the_first_order_estimate(g12d):
+    spec = {"deployment.velocity": "normal(205, 5)", "load.weight": "truncnormal(2200, 50, 2100, 2300)"}
+    study = monte_carlo(g12d, spec, samples=400, seed=11)
+    again = monte_carlo(g12d, spec, samples=400, seed=11, linearised=False)
+    np.testing.assert_array_equal(study.table.results["max_force"], again.table.results["max_force"])
+    summary = study.summary()
+    assert summary["solved"] == 400
+    forces = study.table.results["max_force"]
+    entry = summary["max_force"]
+    assert entry["mean"] == pytest.approx(forces.mean(), rel=1e-12)
+    low, high = entry["p90"]["interval"]
+    assert low <= entry["p90"]["value"] <= high
+    # A small dispersion: the sampled moments are close to the linearised ones.
+    assert entry["linearised"]["mean"] == pytest.approx(entry["mean"], rel=0.01)
+    assert entry["linearised"]["std"] == pytest.approx(entry["std"], rel=0.15)
+
+
+def test_unknown_keys_are_refused_before_any_solve(g12d):
+    with pytest.raises(cs.ProblemError, match="unknown input 'deployment.speed'"):
+        monte_carlo(g12d, {"deployment.speed": "normal(1, 1)"}, samples=10, seed=1)
+
+
+def test_sweep_and_monte_carlo_commands(capsys, tmp_path):
+    assert main(["sweep", str(G12D), "--vary", "deployment.velocity=180:240:3", "--json", "--quiet"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert [row["deployment.velocity"] for row in rows] == [180.0, 210.0, 240.0]
+    assert {"filling_time", "max_force", "status"} <= set(rows[0])
+    plot = tmp_path / "mc.png"
+    argv = [
+        "monte-carlo",
+        str(G12D),
+        "--samples",
+        "50",
+        "--seed",
+        "2",
+        "--vary",
+        "deployment.velocity=normal(205,5)",
+    ]
+    assert main([*argv, "--plot", str(plot), "--csv", str(tmp_path / "mc.csv")]) == 0
+    assert "p99" in capsys.readouterr().out
+    assert plot.read_bytes()[:4] == b"\x89PNG"
+    assert main(["sweep", str(G12D), "--vary", "deployment.velocity=180:240"]) == 2
+
+
+@pytest.mark.slow
+def test_a_dask_cluster_gives_the_local_results(g12d, grid):
+    distributed = pytest.importorskip("distributed")
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        remote = sweep(
+            g12d,
+            {"deployment.velocity": [150.0, 180.0, 205.0, 240.0], "load.weight": [2000.0, 2400.0]},
+            client=client,
+        )
+    for name in RESULTS:
+        np.testing.assert_array_equal(remote.results[name], grid.results[name])

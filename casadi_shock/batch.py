@@ -1,9 +1,10 @@
 """Many solves at once: the fast path for sweeps and Monte Carlo batches.
 
-A batch of cases of one polynomial length shares a transcription. Their initial guesses, a
-Newton rootfinder on the same collocation equations (CasADi ``rootfinder`` with the ``newton``
-plugin) and the CVODES verification are each one CasADi call mapped over the cases with threads,
-so a case pays no IPOPT call and no Python loop over its iterations. A case the fast path does
+A batch of cases of one polynomial length shares a transcription. One case near the batch's
+centre is solved by IPOPT and differentiated; every case starts from the first-order prediction
+that gives, and a Newton rootfinder on the same collocation equations (CasADi ``rootfinder`` with
+the ``newton`` plugin) and the CVODES verification are each one CasADi call mapped over the cases
+with threads, so a case pays no IPOPT call and no Python loop over its iterations. A case the fast path does
 not verify, Newton not converged or its Eq 27 residual too large, is solved again by
 :func:`casadi_shock.solve` (IPOPT, the solver of record); a case that fails there too, or whose
 inputs are bad, keeps its status and reason in the results.
@@ -22,7 +23,8 @@ from casadi_shock.collocation import Collocation, Transcription, transcription
 from casadi_shock.errors import CasadiShockError
 from casadi_shock.parameters import SCALARS
 from casadi_shock.problem import Problem
-from casadi_shock.solver import locate_peak, solve
+from casadi_shock.sensitivity import state_derivatives
+from casadi_shock.solver import collocate, locate_peak, solve
 from casadi_shock.verify import TOLERANCE, _integrators
 
 #: Columns of a case's results.
@@ -80,8 +82,7 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
     count = len(problems)
     params = [problem.parameters() for problem in problems]
     P = np.column_stack([par.vector(n) for par in params])
-    W0 = tr.guess.map(count, "thread", THREADS)(P)
-    W = np.asarray(newton.map(count, "thread", THREADS)(W0, P))
+    W = np.asarray(newton.map(count, "thread", THREADS)(_predict(tr, params, P, collocation), P))
     residual = np.max(np.abs(np.asarray(tr.residuals.map(count, "thread", THREADS)(W, P))), axis=0)
     residual[~np.all(np.isfinite(W), axis=0)] = np.inf
     tf = W[0]
@@ -113,6 +114,23 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
             )
         )
     return out
+
+
+def _predict(tr: Transcription, params: list, P: np.ndarray, collocation: Collocation) -> np.ndarray:
+    """Newton's starting points: a first-order prediction from the case nearest the batch's centre.
+
+    That case is solved (IPOPT) and differentiated (implicit function theorem); every other case
+    starts at w_0 + dw/dp (p - p_0), a few Newton steps from its solution. Where the anchor does
+    not solve, the transcription's own initial guesses are used.
+    """
+    scale = np.abs(P).max(axis=1, keepdims=True) + 1e-300
+    centre = P.mean(axis=1, keepdims=True)
+    anchor = int(np.argmin(np.sum(((P - centre) / scale) ** 2, axis=0)))
+    try:
+        found = collocate(params[anchor], collocation)
+    except CasadiShockError:
+        return np.asarray(tr.guess.map(P.shape[1], "thread", THREADS)(P))
+    return found.w[:, None] + state_derivatives(found) @ (P - P[:, [anchor]])
 
 
 def _verify_many(P: np.ndarray, n: int, tf: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray] | None:

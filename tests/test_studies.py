@@ -164,4 +164,4 @@ def test_a_dask_cluster_gives_the_local_results(g12d, grid):
             client=client,
         )
     for name in RESULTS:
-        np.testing.assert_array_equal(remote.results[name], grid.results[name])
+        np.testing.assert_allclose(remote.results[name], grid.results[name], rtol=1e-12)

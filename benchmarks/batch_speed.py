@@ -1,0 +1,72 @@
+"""Cases per second of a sweep: the batch fast path, single solves in a loop, the scipy reference.
+
+A 100 x 100 grid of snatch velocity and load weight on the G-12D problem, all three in one run:
+the batch path on every case, single solves (IPOPT) and the reference solver on evenly spaced
+subsets. The batch path's worst relative difference from the single solves on that subset is
+printed too.
+
+    python benchmarks/batch_speed.py [--side N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from casadi_shock import load_problem, solve  # noqa: E402
+from casadi_shock.studies import sweep  # noqa: E402
+from tests.conftest import reference_case  # noqa: E402
+from tests.reference_solver import reference_solve  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--side", type=int, default=100, help="grid points per input (cases: side^2)")
+    args = parser.parse_args()
+    problem = load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+    vary = {
+        "deployment.velocity": np.linspace(150, 260, args.side),
+        "load.weight": np.linspace(1800, 2600, args.side),
+    }
+    sweep(problem, {key: values[:4] for key, values in vary.items()}, progress=False)  # builds once
+
+    start = time.perf_counter()
+    table = sweep(problem, vary, progress=False)
+    batch_rate = len(table) / (time.perf_counter() - start)
+
+    subset = np.linspace(0, len(table) - 1, 200).astype(int)
+    cases = [problem.with_values({key: float(table.inputs[key][i]) for key in vary}) for i in subset]
+    start = time.perf_counter()
+    singles = [solve(case) for case in cases]
+    single_rate = len(cases) / (time.perf_counter() - start)
+    worst = max(
+        abs(table.results[name][i] / getattr(s, name) - 1)
+        for i, s in zip(subset, singles)
+        for name in ("filling_time", "max_force")
+    )
+
+    few = cases[::10]
+    start = time.perf_counter()
+    for case in few:
+        reference_solve(reference_case(case.parameters()), rtol=1e-8)
+    reference_rate = len(few) / (time.perf_counter() - start)
+
+    print(f"sweep of {len(table)} cases ({int(table.ok().sum())} solved), G-12D, velocity x load weight")
+    print(f"{'batch fast path':34s} {batch_rate:10.1f} cases/s")
+    for label, rate in (
+        ("single solves (IPOPT) in a loop", single_rate),
+        ("scipy reference (rtol 1e-8)", reference_rate),
+    ):
+        print(f"{label:34s} {rate:10.1f} cases/s   batch is {batch_rate / rate:5.1f} times faster")
+    print(f"worst relative difference, batch against single solves (t_f, F_max): {worst:.1e}")
+
+
+if __name__ == "__main__":
+    main()

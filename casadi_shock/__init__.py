@@ -22,17 +22,20 @@ from casadi_shock.problem_file import load_problem
 from casadi_shock.sensitivity import Sensitivities, sensitivities
 from casadi_shock.solution import Solution
 from casadi_shock.solver import solve, solve_parameters
+from casadi_shock.studies import Distribution, MonteCarlo, Table, monte_carlo, sweep
 
 __all__ = [
     "AreaFit",
     "CasadiShockError",
     "Collocation",
     "Deployment",
+    "Distribution",
     "InflowExtraction",
     "Inflation",
     "Load",
     "Measured",
     "ModelConstants",
+    "MonteCarlo",
     "Parachute",
     "Parameters",
     "PolynomialFit",
@@ -41,13 +44,16 @@ __all__ = [
     "Sensitivities",
     "Trace",
     "Solution",
+    "Table",
     "SolverError",
     "extract_inflow",
     "fit_area",
     "fit_polynomial",
     "load_problem",
+    "monte_carlo",
     "read_trace",
     "sensitivities",
     "solve",
     "solve_parameters",
+    "sweep",
 ]

@@ -24,7 +24,7 @@ from casadi_shock.errors import CasadiShockError
 from casadi_shock.parameters import SCALARS
 from casadi_shock.problem import Problem
 from casadi_shock.sensitivity import state_derivatives
-from casadi_shock.solver import collocate, locate_peak, solve
+from casadi_shock.solver import PEAK_TIE, collocate, locate_peak, solve
 from casadi_shock.verify import TOLERANCE, _integrators
 
 #: Columns of a case's results.
@@ -90,6 +90,7 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
     final = W[end.offset + end.size - end.phase.n_states]  # scaled v at T = 1
     velocity = P[SCALARS.index("velocity")]
     checked = _verify_many(P, n, tf, count)
+    peaks = _peaks(tr, W, P)
     out = []
     for i, problem in enumerate(problems):
         good = residual[i] < ACCEPTED and tf[i] > 0 and checked is not None
@@ -100,19 +101,61 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
         if not good:
             out.append(_fallback(problem, collocation))
             continue
-        peak = locate_peak(tr, W[:, i], P[:, i])
+        T_peak, force = peaks[i] if peaks[i] is not None else _peak_of(locate_peak(tr, W[:, i], P[:, i]))
         drag = model.steady_drag_area(params[i])
-        factor = model.opening_shock_factor(params[i], peak.force) if drag else float("nan")
+        factor = model.opening_shock_factor(params[i], force) if drag else float("nan")
         out.append(
             CaseResult(
                 status="ok",
                 filling_time=float(tf[i]),
-                max_force=peak.force,
-                time_of_max_force=float(tf[i]) * peak.T,
+                max_force=force,
+                time_of_max_force=float(tf[i]) * T_peak,
                 final_velocity=float(final[i] * velocity[i]),
                 opening_shock_factor=float(factor),
             )
         )
+    return out
+
+
+def _peak_of(peak) -> tuple[float, float]:
+    return peak.T, peak.force
+
+
+def _peaks(tr: Transcription, W: np.ndarray, P: np.ndarray) -> list[tuple[float, float] | None]:
+    """(T, F_max) of every case, as :func:`locate_peak` finds them, in a few mapped calls.
+
+    The highest node of each case is refined by the mapped Newton steps on its interval. A case
+    where another local maximum comes within PEAK_TIE of it, or whose refinement stops at the end
+    of an interval inside a phase (the maximum may lie in the next), is left as None, for
+    :func:`locate_peak` itself.
+    """
+    count = W.shape[1]
+    forces = np.asarray(tr._node_forces.map(count, "thread", THREADS)(W, P))
+    first = tr.layouts[0].intervals * len(tr.basis.tau) + 1
+    ordered = np.sort(forces, axis=0)
+    best = np.argmax(forces, axis=0)
+    local = (forces >= np.roll(forces, 1, axis=0)) & (forces >= np.roll(forces, -1, axis=0))
+    runner_up = np.where(local & (np.arange(len(forces))[:, None] != best), forces, -np.inf).max(axis=0)
+    tie = runner_up >= ordered[-1] * (1 - PEAK_TIE)
+    out: list[tuple[float, float] | None] = [None] * count
+    for phase in (0, 1):
+        offset = 0 if phase == 0 else first
+        mine = np.flatnonzero(~tie & ((best < first) if phase == 0 else (best >= first)))
+        if mine.size == 0:
+            continue
+        positions = [tr.node_position(phase, int(best[i] - offset)) for i in mine]
+        k = np.array([position[0] for position in positions])
+        s = np.array([position[1] for position in positions])
+        layout = tr.layouts[phase]
+        Z = np.hstack([layout.nodes(W[:, i])[kk].T for i, kk in zip(mine, k)])
+        s_end, T, F = (
+            np.asarray(v).ravel()
+            for v in tr.newton[phase].map(mine.size, "thread", THREADS)(s, Z, k, W[0, mine], P[:, mine])
+        )
+        for j, i in enumerate(mine):
+            inner_end = (s_end[j] == 0.0 and k[j] > 0) or (s_end[j] == 1.0 and k[j] < layout.intervals - 1)
+            if not inner_end:
+                out[i] = (float(T[j]), float(F[j]))
     return out
 
 

@@ -348,8 +348,12 @@ def isa_density(metres: float) -> float:
 
 def _area_extremes(params: Parameters) -> tuple[float, float]:
     """Minimum and maximum of a(T) on [T_0, 1], at the ends or where a'(T) = 0."""
-    a = np.polynomial.Polynomial(params.area)
-    T0 = params.drag_only_until
+    return _polynomial_extremes(tuple(params.area), params.drag_only_until)
+
+
+@functools.lru_cache(maxsize=256)
+def _polynomial_extremes(area: tuple[float, ...], T0: float) -> tuple[float, float]:
+    a = np.polynomial.Polynomial(area)
     candidates = [T0, 1.0]
     for root in a.deriv().roots():
         if abs(root.imag) < 1e-12 and T0 < root.real < 1.0:
@@ -384,7 +388,7 @@ def _check_inflow(params: Parameters) -> None:
     nodes, weights = _GAUSS_40
     T0 = params.drag_only_until
     T = T0 + (1 - T0) * (nodes + 1) / 2
-    integrand = [model.continuity_integrand(params, t, params.velocity) for t in T]
+    integrand = np.asarray(model.continuity_integrand(params, T, params.velocity), dtype=float).ravel()
     if not np.dot(weights, integrand) > 0:
         raise ProblemError(
             "inflation.inflow: the inflow integral of Eq 27 over [T_0, 1] is not positive,"

@@ -54,7 +54,7 @@ class CaseResult:
 @functools.lru_cache(maxsize=8)
 def _fast(collocation: Collocation, n_coefficients: int) -> tuple[Transcription, ca.Function]:
     tr = transcription(collocation, n_coefficients)
-    w, p = tr._nlp["x"], tr._nlp["p"]
+    w, p = tr.nlp["x"], tr.nlp["p"]
     newton = ca.rootfinder(
         "newton",
         "newton",
@@ -130,7 +130,7 @@ def _peaks(tr: Transcription, W: np.ndarray, P: np.ndarray) -> list[tuple[float,
     :func:`locate_peak` itself.
     """
     count = W.shape[1]
-    forces = np.asarray(tr._node_forces.map(count, "thread", THREADS)(W, P))
+    forces = np.asarray(tr.node_force_function.map(count, "thread", THREADS)(W, P))
     first = tr.layouts[0].intervals * len(tr.basis.tau) + 1
     ordered = np.sort(forces, axis=0)
     best = np.argmax(forces, axis=0)

@@ -155,7 +155,7 @@ class Transcription:
         )
         g = ca.vertcat(g_drag, g_inflation, end_inflation[2] - 1)  # Eq 27: Q(1) = 1
         forces = [self._forces_at_nodes(layout, w, tf, P, p) for layout in self.layouts]
-        self._node_forces = ca.Function("node_forces", [w, p], [ca.vertcat(*forces)])
+        self.node_force_function = ca.Function("node_forces", [w, p], [ca.vertcat(*forces)])
         self.solver = ca.nlpsol(
             "filling_time",
             "ipopt",
@@ -163,7 +163,7 @@ class Transcription:
             _ipopt_options(verbose=False),
         )
         self.verbose_solver = None
-        self._nlp = {"x": w, "p": p, "f": 0, "g": g}
+        self.nlp = {"x": w, "p": p, "f": 0, "g": g}
         self.residuals = ca.Function("residuals", [w, p], [g])
         self.guess = self._guess_function(P, p)
         self.values, self.newton = zip(*(self._interpolants(layout, P, p) for layout in self.layouts))
@@ -366,7 +366,7 @@ class Transcription:
 
         Entry i of a phase's array lies where :meth:`node_position` says.
         """
-        forces = np.asarray(self._node_forces(w, p)).ravel()
+        forces = np.asarray(self.node_force_function(w, p)).ravel()
         first = self.layouts[0].intervals * len(self.basis.tau) + 1
         return [forces[:first], forces[first:]]
 
@@ -407,8 +407,8 @@ class Transcription:
     @functools.cached_property
     def jacobians(self) -> ca.Function:
         """(w, p) -> (dg/dw, dg/dp) of the collocation equations, for the implicit function theorem."""
-        w, p = self._nlp["x"], self._nlp["p"]
-        g = self._nlp["g"]
+        w, p = self.nlp["x"], self.nlp["p"]
+        g = self.nlp["g"]
         return ca.Function("jacobians", [w, p], [ca.jacobian(g, w), ca.jacobian(g, p)])
 
     def force_derivatives_mapped(self, phase: int, n: int) -> ca.Function:
@@ -479,7 +479,7 @@ class Transcription:
         if verbose:
             if self.verbose_solver is None:
                 self.verbose_solver = ca.nlpsol(
-                    "filling_time", "ipopt", self._nlp, _ipopt_options(verbose=True)
+                    "filling_time", "ipopt", self.nlp, _ipopt_options(verbose=True)
                 )
             solver = self.verbose_solver
         w0 = self.guess(p)

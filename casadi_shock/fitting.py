@@ -205,15 +205,7 @@ def fit_area(
         raise ProblemError("nothing to fit: fit the area, the inflow or both")
     area0, inflow0 = (np.array(c, dtype=float) for c in problem.inflation.polynomials())
     inflow_degree = len(inflow0) - 1 if inflow_degree is None else inflow_degree
-    for name, value in (("degree", degree), ("inflow degree", inflow_degree)):
-        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_DEGREE:
-            raise ProblemError(f"{name} must be a whole number from 1 to {MAX_DEGREE}, got {value!r}")
-    if not (
-        isinstance(regularisation, (int, float)) and math.isfinite(regularisation) and regularisation >= 0
-    ):
-        raise ProblemError(f"regularisation must be a number >= 0, got {regularisation!r}")
-    if max_area is not None and not (math.isfinite(max_area) and max_area > 0):
-        raise ProblemError(f"max_area must be a positive number, got {max_area!r}")
+    _check_options(degree, inflow_degree, regularisation, max_area)
 
     # The unknowns are the polynomials' values at Chebyshev points of [0, 1], not their monomial
     # coefficients: values of order 0.01 to 1 are well scaled for IPOPT, coefficients of degree 7
@@ -245,31 +237,13 @@ def fit_area(
     P = Parameters(**{name: getattr(params, name) for name in SCALARS}, area=area, inflow=inflow)
     T0 = params.drag_only_until
 
-    penalty = 0
-    if regularisation and area.shape[0] > 2:  # the integral of a''(T)^2 over [T_0, 1], by Gauss
-        second = ca.vertcat(*[(j + 2) * (j + 1) * area[j + 2] for j in range(area.shape[0] - 2)])
-        points, weights = np.polynomial.legendre.leggauss(20)
-        T = T0 + (1 - T0) * (points + 1) / 2
-        curvature = sum(wt * (1 - T0) / 2 * model.polynomial(second, t) ** 2 for t, wt in zip(T, weights))
-        penalty = regularisation * curvature
-
-    g = [tr.residuals(w, p)]
-    lbg, ubg = [np.zeros(tr.n_variables)], [np.zeros(tr.n_variables)]
-    if "area" in fitted:
-        if steady_end:
-            g.append(model.area_ratio(P, 1.0) - params.steady_area_ratio)
-            lbg.append([0.0])
-            ubg.append([0.0])
-        checks = np.linspace(T0, 1, AREA_CHECKS)
-        g.append(ca.vertcat(*[model.area_ratio(P, t) for t in checks]))
-        lbg.append(np.full(AREA_CHECKS, SMALLEST_AREA))
-        ubg.append(np.full(AREA_CHECKS, np.inf if max_area is None else max_area))
+    penalty = regularisation * _curvature(area, T0) if regularisation else 0
+    constraints = _constraints(tr, w, p, P, "area" in fitted, steady_end, max_area)
     x = ca.vertcat(w, *unknown.values())
     solution_x = np.concatenate([found.w, *(start[name] for name in fitted)])
     lbx = np.full(x.shape[0], -np.inf)
     ubx = np.full(x.shape[0], np.inf)
     lbx[0], ubx[0] = 1e-3 * found.w[0], trace.time[-1]
-    constraints = (ca.vertcat(*g), np.concatenate(lbg), np.concatenate(ubg))
     bounds = (lbx, ubx)
     # Stage 1, to reach the optimum's basin: the calculated force against a spline through a
     # coarse average of the trace at t = t_f T. Smooth in t_f where the trace is, but through
@@ -315,6 +289,46 @@ def fit_area(
             " for the fitted polynomials"
         )
     return _statistics(fitted_problem, solution, trace, fitted, coefficients, steady_end, window, collocation)
+
+
+def _check_options(degree: int, inflow_degree: int, regularisation: float, max_area: float | None) -> None:
+    for name, value in (("degree", degree), ("inflow degree", inflow_degree)):
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_DEGREE:
+            raise ProblemError(f"{name} must be a whole number from 1 to {MAX_DEGREE}, got {value!r}")
+    if not (
+        isinstance(regularisation, (int, float)) and math.isfinite(regularisation) and regularisation >= 0
+    ):
+        raise ProblemError(f"regularisation must be a number >= 0, got {regularisation!r}")
+    if max_area is not None and not (math.isfinite(max_area) and max_area > 0):
+        raise ProblemError(f"max_area must be a positive number, got {max_area!r}")
+
+
+def _curvature(area: ca.SX, T0: float) -> ca.SX:
+    """The integral of a''(T)^2 over [T_0, 1], by Gauss-Legendre quadrature."""
+    if area.shape[0] <= 2:
+        return ca.SX(0)
+    second = ca.vertcat(*[(j + 2) * (j + 1) * area[j + 2] for j in range(area.shape[0] - 2)])
+    points, weights = np.polynomial.legendre.leggauss(20)
+    T = T0 + (1 - T0) * (points + 1) / 2
+    return sum(wt * (1 - T0) / 2 * model.polynomial(second, t) ** 2 for t, wt in zip(T, weights))
+
+
+def _constraints(
+    tr, w: ca.SX, p: ca.SX, P: Parameters, area_fitted: bool, steady_end: bool, max_area: float | None
+) -> tuple[ca.SX, np.ndarray, np.ndarray]:
+    """The collocation equations with Eq 27; for a fitted area, a(1) = k and its bounds."""
+    g = [tr.residuals(w, p)]
+    lbg, ubg = [np.zeros(tr.n_variables)], [np.zeros(tr.n_variables)]
+    if area_fitted:
+        if steady_end:
+            g.append(model.area_ratio(P, 1.0) - P.steady_area_ratio)
+            lbg.append([0.0])
+            ubg.append([0.0])
+        checks = np.linspace(P.drag_only_until, 1, AREA_CHECKS)
+        g.append(ca.vertcat(*[model.area_ratio(P, t) for t in checks]))
+        lbg.append(np.full(AREA_CHECKS, SMALLEST_AREA))
+        ubg.append(np.full(AREA_CHECKS, np.inf if max_area is None else max_area))
+    return ca.vertcat(*g), np.concatenate(lbg), np.concatenate(ubg)
 
 
 def _with(problem: Problem, polynomials: dict[str, tuple[float, ...]]) -> Problem:

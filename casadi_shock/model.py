@@ -191,6 +191,11 @@ def opening_force(p: Parameters, theta: Any, dv_dt: Any) -> Any:
     return p.load_mass * (p.gravity * ca.cos(theta) - dv_dt)
 
 
+def snatch_steady_drag(p: Parameters) -> Any:
+    """0.5 rho v_s^2 C_Dp S_pmax: the steady canopy's drag at snatch speed."""
+    return 0.5 * p.density * p.velocity**2 * steady_drag_area(p)
+
+
 def opening_shock_factor(p: Parameters, max_force: Any) -> Any:
     """X = F_max / (0.5 rho v_s^2 C_Dp S_pmax): peak force over steady drag at snatch speed."""
-    return max_force / (0.5 * p.density * p.velocity**2 * steady_drag_area(p))
+    return max_force / snatch_steady_drag(p)

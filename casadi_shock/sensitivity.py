@@ -325,5 +325,5 @@ def _steady_drag(n: int, p: np.ndarray) -> tuple[float, np.ndarray]:
 @functools.lru_cache(maxsize=None)
 def _steady_drag_function(n: int) -> ca.Function:
     P, symbols = Parameters.symbolic(n)
-    drag = 0.5 * P.density * P.velocity**2 * model.steady_drag_area(P)
+    drag = model.snatch_steady_drag(P)
     return ca.Function("steady_drag", [symbols], [drag, ca.gradient(drag, symbols)])

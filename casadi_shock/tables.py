@@ -2,8 +2,8 @@
 
 Source: H. G. Heinrich, R. A. Noreen and D. P. Saari, *A Parachute Opening Shock Theory Based on
 Non-Linear Time Histories of Inflow Velocity and Projected Area*, University of Minnesota,
-Technical Report 75-10 AMEL, 1975 (text copy: ``seed/heinrich-noreen-saari-1975.md``; where the
-OCR is garbled, ``MODEL.md`` fixes the reading).
+Technical Report 75-10 AMEL, 1975 (where the OCR of the text copy is garbled, the project's
+MODEL.md fixes the reading).
 
 This module holds the report's numbers exactly as printed, with no rounding and no re-fitting:
 

@@ -1,13 +1,13 @@
 """Many solves at once: the fast path for sweeps and Monte Carlo batches.
 
 A batch of cases of one polynomial length shares a transcription. One case near the batch's
-centre is solved by IPOPT and differentiated; every case starts from the first-order prediction
-that gives, and a Newton rootfinder on the same collocation equations (CasADi ``rootfinder`` with
-the ``newton`` plugin) and the CVODES verification are each one CasADi call mapped over the cases
-with threads, so a case pays no IPOPT call and no Python loop over its iterations. A case the fast path does
-not verify, Newton not converged or its Eq 27 residual too large, is solved again by
-:func:`casadi_shock.solve` (IPOPT, the solver of record); a case that fails there too, or whose
-inputs are bad, keeps its status and reason in the results.
+centre is solved by IPOPT and differentiated, and every case starts from the first-order
+prediction that gives. A Newton rootfinder on the same collocation equations (CasADi
+``rootfinder`` with the ``newton`` plugin), the CVODES verification and the peak search are each
+one CasADi call mapped over the cases with threads, so a case pays no IPOPT call and no Python
+loop over its iterations. A case the fast path does not verify (Newton not converged, or its
+Eq 27 residual too large) is solved again by :func:`casadi_shock.solve` (IPOPT, the solver of
+record); a case that fails there too, or whose inputs are bad, keeps its status and reason.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from casadi_shock.parameters import SCALARS
 from casadi_shock.problem import Problem
 from casadi_shock.sensitivity import state_derivatives
 from casadi_shock.solver import PEAK_TIE, collocate, locate_peak, solve
-from casadi_shock.verify import TOLERANCE, _integrators
+from casadi_shock.verify import TOLERANCE, integrators
 
 #: Columns of a case's results.
 RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
@@ -178,7 +178,7 @@ def _predict(tr: Transcription, params: list, P: np.ndarray, collocation: Colloc
 
 def _verify_many(P: np.ndarray, n: int, tf: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray] | None:
     """CVODES at each case's t_f: (Eq 27 residual, v(1)) per case; None if CVODES failed."""
-    drag_only, inflation = _integrators(n)
+    drag_only, inflation = integrators(n)
     params = np.vstack([tf, P])
     start = P[[SCALARS.index("velocity"), SCALARS.index("angle")]]
     try:

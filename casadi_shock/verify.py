@@ -45,7 +45,7 @@ class Verification:
 
 
 @functools.lru_cache(maxsize=32)
-def _integrators(n_coefficients: int, grid: tuple[float, ...] = (1.0,)) -> tuple[ca.Function, ca.Function]:
+def integrators(n_coefficients: int, grid: tuple[float, ...] = (1.0,)) -> tuple[ca.Function, ca.Function]:
     """One CVODES integrator per phase over its span, time scaled to s in [0, 1].
 
     The drag-only phase reports its end; the inflation phase reports every s of ``grid``.
@@ -80,7 +80,7 @@ def integrate(
     result has one column (v, theta, Q) per position. ``p`` is the parameter vector of
     :meth:`Parameters.vector` with ``n_coefficients`` terms.
     """
-    drag_only, inflation = _integrators(n_coefficients, tuple(grid))
+    drag_only, inflation = integrators(n_coefficients, tuple(grid))
     params = np.concatenate([[filling_time], p])
     start = [p[SCALARS.index("velocity")], p[SCALARS.index("angle")]]
     end_drag = np.asarray(drag_only(x0=start, p=params)["xf"]).ravel()

@@ -272,6 +272,18 @@ class Transcription:
             out.append(x / scale)
         return out, x[2]
 
+    def _on_interval(self, layout: PhaseLayout, P: Parameters, p: ca.SX) -> tuple[list, ca.SX, ca.SX, ca.SX]:
+        """Symbols of a phase's interval polynomial: inputs (s, Z, k, t_f, p), T(s), x(s) (unscaled)
+        and the phase's outputs there."""
+        phase = layout.phase
+        s, k, tf = ca.SX.sym("s"), ca.SX.sym("k"), ca.SX.sym("t_f")
+        Z = ca.SX.sym("Z", phase.n_states, len(self.basis.tau))
+        T_start, T_end = phase.span(p)
+        T = T_start + (T_end - T_start) / layout.intervals * (k + s)
+        L = self.basis.lagrange(s)
+        x = sum(L[j] * Z[:, j] for j in range(len(L))) * self.scale(P, phase)
+        return [s, Z, k, tf, p], T, x, phase.outputs(T, x, tf, p)
+
     def _interpolants(self, layout: PhaseLayout, P: Parameters, p: ca.SX) -> tuple[ca.Function, ca.Function]:
         """Inside interval k of a phase, at local position s in [0, 1]:
 
@@ -280,18 +292,10 @@ class Transcription:
         of the force F(s) of Eq 28.
         """
         phase = layout.phase
-        s = ca.SX.sym("s")
-        k = ca.SX.sym("k")
-        tf = ca.SX.sym("t_f")
-        Z = ca.SX.sym("Z", phase.n_states, len(self.basis.tau))
-        T_start, T_end = phase.span(p)
-        T = T_start + (T_end - T_start) / layout.intervals * (k + s)
-        L = self.basis.lagrange(s)
-        x = sum(L[j] * Z[:, j] for j in range(len(L))) * self.scale(P, phase)
-        outputs = phase.outputs(T, x, tf, p)
+        inputs, T, x, outputs = self._on_interval(layout, P, p)
+        s, Z, k, tf, _ = inputs
         force = outputs[0]
         dF = ca.jacobian(force, s)
-        inputs = [s, Z, k, tf, p]
         values = ca.Function(f"values_{phase.name}", inputs, [T, x, outputs])
         slopes = ca.Function(f"slopes_{phase.name}", inputs, [T, force, dF, ca.jacobian(dF, s)])
         # Newton on dF/ds = 0, unrolled, kept in [0, 1], standing still where F is not concave.
@@ -441,20 +445,15 @@ class Transcription:
         out = []
         for layout in self.layouts:
             phase = layout.phase
-            s, k, tf = ca.SX.sym("s"), ca.SX.sym("k"), ca.SX.sym("t_f")
-            Z = ca.SX.sym("Z", phase.n_states, len(self.basis.tau))
-            T_start, T_end = phase.span(p)
-            T = T_start + (T_end - T_start) / layout.intervals * (k + s)
-            L = self.basis.lagrange(s)
-            x = sum(L[j] * Z[:, j] for j in range(len(L))) * self.scale(P, phase)
-            F = phase.outputs(T, x, tf, p)[0]
+            inputs, T, _, outputs = self._on_interval(layout, P, p)
+            s, Z, _, tf, _ = inputs
+            F = outputs[0]
             Fs = ca.jacobian(F, s)
             z = ca.vec(Z)
             outputs = [F, Fs, ca.jacobian(Fs, s)]
             outputs += [ca.jacobian(F, z), ca.jacobian(F, tf), ca.jacobian(F, p)]
             outputs += [ca.jacobian(Fs, z), ca.jacobian(Fs, tf), ca.jacobian(Fs, p)]
             outputs += [T, ca.jacobian(T, s), ca.jacobian(T, p)]
-            inputs = [s, Z, k, tf, p]
             full = ca.Function(f"force_derivatives_{phase.name}", inputs, outputs)
             gradients = ca.Function(
                 f"force_gradients_{phase.name}", inputs, [outputs[i] for i in (3, 4, 5, 9)]

@@ -228,16 +228,12 @@ def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np
     W = state_derivatives(found)
     tf, dtf = float(w[0]), W[0]
 
-    def force_at(phase: int, k: int, s: float):
-        block = tr.block(phase, k)
-        Z = tr.layouts[phase].nodes(w)[k].T
-        out = [dense(v) for v in tr.force_derivatives[phase](s, Z, k, tf, p)]
-        F, Fs, Fss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p = out
-        dF = F_Z.ravel() @ W[block] + F_tf.item() * dtf + F_p.ravel()
-        dFs = Fs_Z.ravel() @ W[block] + Fs_tf.item() * dtf + Fs_p.ravel()
-        return F.item(), Fs.item(), Fss.item(), dF, dFs, T.item(), T_s.item(), T_p.ravel()
-
-    _, _, Fss, dFmax, dFs, T_peak, T_s, T_p = force_at(peak.phase, peak.interval, peak.s)
+    Z = tr.layouts[peak.phase].nodes(w)[peak.interval].T
+    out = [dense(v) for v in tr.force_derivatives[peak.phase](peak.s, Z, peak.interval, tf, p)]
+    _, _, Fss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p = out
+    dFmax = _through_states(tr, W, peak.phase, [peak.interval], F_Z, F_tf, F_p)[0]
+    dFs = _through_states(tr, W, peak.phase, [peak.interval], Fs_Z, Fs_tf, Fs_p)[0]
+    Fss, T_peak, T_s, T_p = Fss.item(), T.item(), T_s.item(), T_p.ravel()
     ds = np.zeros_like(dFs) if _held(found) else -dFs / Fss
     dT_peak = T_p + T_s * ds
 
@@ -258,11 +254,8 @@ def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np
         F_Z, F_tf, F_p, T = (
             v.full() for v in tr.force_gradients(phase, len(s))(s, tr.columns(layout, w, k), k, tf, p)
         )
-        blocks = np.stack([W[tr.block(phase, kk)] for kk in k])  # (samples, |Z|, |p|)
-        dF = np.einsum("ij,ijk->ik", F_Z.reshape(len(s), -1), blocks)
-        dF += F_tf.T * dtf + F_p.reshape(len(s), -1)
         history_T.append(T.ravel())
-        history_dF.append(dF)
+        history_dF.append(_through_states(tr, W, phase, k, F_Z, F_tf, F_p))
     scalars = {
         "filling_time": dtf,
         "max_force": dFmax,
@@ -299,13 +292,29 @@ def force_at_times(found: Collocated, times: np.ndarray, W: np.ndarray) -> tuple
             for v in tr.force_derivatives_mapped(phase, len(s))(s, tr.columns(layout, w, k), k, tf, p)
         ]
         F, Fs, F_Z, F_tf, F_p, T_s, T_p = (out[i] for i in (0, 1, 3, 4, 5, 10, 11))
-        blocks = np.stack([W[tr.block(phase, kk)] for kk in k])
-        dF = np.einsum("ij,ijk->ik", F_Z.reshape(len(s), -1), blocks) + F_tf.T * dtf + F_p.reshape(len(s), -1)
+        dF = _through_states(tr, W, phase, k, F_Z, F_tf, F_p)
         dT = -np.outer(T[inside] / tf, dtf)  # T = t / t_f at fixed t
         ds = (dT - T_p.reshape(len(s), -1)) / T_s.reshape(-1, 1)
         force[inside] = F.ravel()
         gradient[inside] = dF + Fs.reshape(-1, 1) * ds
     return force, gradient
+
+
+def _through_states(
+    tr, W: np.ndarray, phase: int, k, d_Z: np.ndarray, d_tf: np.ndarray, d_p: np.ndarray
+) -> np.ndarray:
+    """Total dp-derivatives, one row per sample, of quantities on interval k[i] of a phase.
+
+    ``d_Z``, ``d_tf`` and ``d_p`` are their partial derivatives by the interval's scaled states,
+    by t_f and by p (one sample after another); the states and t_f move with p as W = dw/dp.
+    """
+    blocks = np.stack([W[tr.block(phase, int(kk))] for kk in k])  # (samples, |Z|, |p|)
+    count = blocks.shape[0]
+    return (
+        np.einsum("ij,ijk->ik", d_Z.reshape(count, -1), blocks)
+        + d_tf.reshape(count, 1) * W[0]
+        + d_p.reshape(count, -1)
+    )
 
 
 def dense(m: ca.DM) -> np.ndarray:

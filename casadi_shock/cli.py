@@ -129,7 +129,7 @@ def _solve(args: argparse.Namespace) -> None:
     if args.csv:
         _write(args.csv, solution.write_csv)
     if args.plot:
-        from casadi_shock.plotting import plot_solution
+        from casadi_shock.figures import plot_solution
 
         _write(args.plot, lambda path: plot_solution(solution, path))
     print(json.dumps(solution.summary(), indent=2) if args.json else solution.describe())

@@ -2,12 +2,20 @@
 
 A batch of cases of one polynomial length shares a transcription. One case near the batch's
 centre is solved by IPOPT and differentiated, and every case starts from the first-order
-prediction that gives. A Newton rootfinder on the same collocation equations (CasADi
-``rootfinder`` with the ``newton`` plugin), the CVODES verification and the peak search are each
-one CasADi call mapped over the cases with threads, so a case pays no IPOPT call and no Python
-loop over its iterations. A case the fast path does not verify (Newton not converged, or its
-Eq 27 residual too large) is solved again by :func:`casadi_shock.solve` (IPOPT, the solver of
-record); a case that fails there too, or whose inputs are bad, keeps its status and reason.
+prediction that gives. Then each case pays no IPOPT call and no Python loop over its
+iterations: a Newton rootfinder on the same collocation equations (CasADi ``rootfinder``,
+``newton`` plugin, sparse QR), the verification's explicit march and the peak search are each
+one CasADi call mapped over the cases with threads, and the cases' decision vectors stay in
+CasADi between the calls.
+
+For the Newton steps the collocation equations are rewritten, once, by CasADi's
+``extract_parametric``: the parts that depend on a case's numbers only (the polynomials at the
+nodes, V_max, the masses' scales) are evaluated once per case instead of once per iteration.
+The equations are the same; only the order of evaluation changes.
+
+A case the fast path does not verify (Newton not converged, or its Eq 27 residual too large) is
+solved again by :func:`casadi_shock.solve` (IPOPT, the solver of record); a case that fails there
+too, or whose inputs are bad, keeps its status and reason.
 """
 
 from __future__ import annotations
@@ -25,7 +33,7 @@ from casadi_shock.parameters import SCALARS
 from casadi_shock.problem import Problem
 from casadi_shock.sensitivity import state_derivatives
 from casadi_shock.solver import PEAK_TIE, collocate, locate_peak, solve
-from casadi_shock.verify import TOLERANCE, integrators
+from casadi_shock.verify import decide, explicit_check
 
 #: Columns of a case's results.
 RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
@@ -51,17 +59,49 @@ class CaseResult:
     fallback: bool = False  # solved by IPOPT after the fast path did not verify it
 
 
+class FastPath:
+    """The mapped Functions of one transcription, built once: see the module's docstring."""
+
+    def __init__(self, collocation: Collocation, n_coefficients: int) -> None:
+        tr = transcription(collocation, n_coefficients)
+        self.transcription = tr
+        self.n_coefficients = n_coefficients
+        w, p = tr.nlp["x"], tr.nlp["p"]
+        (g, forces), symbols, parametric = ca.extract_parametric(
+            ca.cse([tr.residuals(w, p), tr.node_force_function(w, p)]), p, {"extract_trivial": True}
+        )
+        q = ca.vertcat(*symbols)
+        newton = ca.rootfinder(
+            "newton",
+            "newton",
+            {"x": w, "p": q, "g": g},
+            {"linear_solver": "qr", "abstol": NEWTON_TOLERANCE, "max_iter": 20, "error_on_fail": False},
+        )
+        after = ca.Function("after", [w, q], [ca.norm_inf(g), forces])
+        # One case: (w_0, p) -> (w, largest residual, Eq 28 at the nodes).
+        w0, pm = ca.MX.sym("w0", w.shape[0]), ca.MX.sym("p", p.shape[0])
+        qm = ca.Function("per_case", [p], [ca.cse(ca.vertcat(*parametric))])(pm)
+        solved = newton(w0, qm)
+        self.case = ca.Function("case", [w0, pm], [solved, *after(solved, qm)])
+        self.check = explicit_check(n_coefficients)
+        self._maps: dict[tuple[str, int], ca.Function] = {}
+
+    def mapped(self, name: str, count: int) -> ca.Function:
+        """``case``, ``check`` or a phase's peak ``newton0``/``newton1`` mapped over ``count`` cases."""
+        key = (name, count)
+        if key not in self._maps:
+            if name.startswith("newton"):
+                function = self.transcription.newton[int(name[-1])]
+            else:
+                function = getattr(self, name)
+            self._maps[key] = function.map(count, "thread", THREADS)
+        return self._maps[key]
+
+
 @functools.lru_cache(maxsize=8)
-def _fast(collocation: Collocation, n_coefficients: int) -> tuple[Transcription, ca.Function]:
-    tr = transcription(collocation, n_coefficients)
-    w, p = tr.nlp["x"], tr.nlp["p"]
-    newton = ca.rootfinder(
-        "newton",
-        "newton",
-        {"x": w, "p": p, "g": tr.residuals(w, p)},
-        {"linear_solver": "csparse", "abstol": NEWTON_TOLERANCE, "max_iter": 20, "error_on_fail": False},
-    )
-    return tr, newton
+def fast_path(collocation: Collocation, n_coefficients: int) -> FastPath:
+    """The fast path of a discretisation and polynomial length, built once per process."""
+    return FastPath(collocation, n_coefficients)
 
 
 def solve_many(problems: list[Problem], collocation: Collocation | None = None) -> list[CaseResult]:
@@ -78,26 +118,30 @@ def solve_many(problems: list[Problem], collocation: Collocation | None = None) 
 
 
 def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> list[CaseResult]:
-    tr, newton = _fast(collocation, n)
+    fast = fast_path(collocation, n)
+    tr = fast.transcription
     count = len(problems)
     params = [problem.parameters() for problem in problems]
     P = np.column_stack([par.vector(n) for par in params])
-    W = np.asarray(newton.map(count, "thread", THREADS)(_predict(tr, params, P, collocation), P))
-    residual = np.max(np.abs(np.asarray(tr.residuals.map(count, "thread", THREADS)(W, P))), axis=0)
+    P_dm = ca.DM(P)
+    W_dm, residual, forces = fast.mapped("case", count)(_predict(tr, params, P, P_dm, collocation), P_dm)
+    residual = np.asarray(residual).ravel()
+    W = np.asarray(W_dm)
     residual[~np.all(np.isfinite(W), axis=0)] = np.inf
     tf = W[0]
     end = tr.layouts[1]
     final = W[end.offset + end.size - end.phase.n_states]  # scaled v at T = 1
     velocity = P[SCALARS.index("velocity")]
-    checked = _verify_many(P, n, tf, count)
-    peaks = _peaks(tr, W, P)
+    checks = np.asarray(fast.mapped("check", count)(W_dm[0, :], P_dm))
+    peaks = _peaks(fast, W, P, np.asarray(forces))
     out = []
     for i, problem in enumerate(problems):
-        good = residual[i] < ACCEPTED and tf[i] > 0 and checked is not None
+        good = residual[i] < ACCEPTED and tf[i] > 0
         if good:
-            continuity, v_end = checked[0][i], checked[1][i]
-            mismatch = abs(v_end - final[i] * velocity[i]) / velocity[i]
-            good = abs(continuity) <= TOLERANCE and mismatch <= TOLERANCE
+            try:
+                good = decide(P[:, i], n, float(tf[i]), float(final[i] * velocity[i]), *checks[:, i]).passed
+            except RuntimeError:  # CVODES failed where the explicit march was not decisive
+                good = False
         if not good:
             out.append(_fallback(problem, collocation))
             continue
@@ -121,45 +165,50 @@ def _peak_of(peak) -> tuple[float, float]:
     return peak.T, peak.force
 
 
-def _peaks(tr: Transcription, W: np.ndarray, P: np.ndarray) -> list[tuple[float, float] | None]:
-    """(T, F_max) of every case, as :func:`locate_peak` finds them, in a few mapped calls.
+def _peaks(
+    fast: FastPath, W: np.ndarray, P: np.ndarray, forces: np.ndarray
+) -> list[tuple[float, float] | None]:
+    """(T, F_max) of every case, as :func:`locate_peak` finds them, from Eq 28 at the nodes.
 
     The highest node of each case is refined by the mapped Newton steps on its interval. A case
     where another local maximum comes within PEAK_TIE of it, or whose refinement stops at the end
     of an interval inside a phase (the maximum may lie in the next), is left as None, for
     :func:`locate_peak` itself.
     """
+    tr = fast.transcription
     count = W.shape[1]
-    forces = np.asarray(tr.node_force_function.map(count, "thread", THREADS)(W, P))
-    first = tr.layouts[0].intervals * len(tr.basis.tau) + 1
-    ordered = np.sort(forces, axis=0)
+    points = len(tr.basis.tau)
+    first = tr.layouts[0].intervals * points + 1
     best = np.argmax(forces, axis=0)
     local = (forces >= np.roll(forces, 1, axis=0)) & (forces >= np.roll(forces, -1, axis=0))
     runner_up = np.where(local & (np.arange(len(forces))[:, None] != best), forces, -np.inf).max(axis=0)
-    tie = runner_up >= ordered[-1] * (1 - PEAK_TIE)
+    tie = runner_up >= forces[best, np.arange(count)] * (1 - PEAK_TIE)
     out: list[tuple[float, float] | None] = [None] * count
     for phase in (0, 1):
+        layout = tr.layouts[phase]
         offset = 0 if phase == 0 else first
         mine = np.flatnonzero(~tie & ((best < first) if phase == 0 else (best >= first)))
         if mine.size == 0:
             continue
-        positions = [tr.node_position(phase, int(best[i] - offset)) for i in mine]
-        k = np.array([position[0] for position in positions])
-        s = np.array([position[1] for position in positions])
-        layout = tr.layouts[phase]
-        Z = np.hstack([layout.nodes(W[:, i])[kk].T for i, kk in zip(mine, k)])
+        k, j = np.divmod(best[mine] - offset, points)
+        s = tr.basis.tau[np.minimum(j, points - 1)]
+        at_end = k == layout.intervals  # the phase's final state: s = 1 on the last interval
+        k[at_end], s[at_end] = layout.intervals - 1, 1.0
+        nx = layout.phase.n_states
+        # Rows of interval k's points in w: states of point r at offset + (k points + r) nx.
+        rows = layout.offset + ((k[:, None] * points + np.arange(points)) * nx)[:, :, None] + np.arange(nx)
+        Z = W[rows, mine[:, None, None]].transpose(2, 0, 1).reshape(nx, -1)
         s_end, T, F = (
             np.asarray(v).ravel()
-            for v in tr.newton[phase].map(mine.size, "thread", THREADS)(s, Z, k, W[0, mine], P[:, mine])
+            for v in fast.mapped(f"newton{phase}", mine.size)(s, Z, k, W[0, mine], P[:, mine])
         )
-        for j, i in enumerate(mine):
-            inner_end = (s_end[j] == 0.0 and k[j] > 0) or (s_end[j] == 1.0 and k[j] < layout.intervals - 1)
-            if not inner_end:
-                out[i] = (float(T[j]), float(F[j]))
+        inner_end = ((s_end == 0.0) & (k > 0)) | ((s_end == 1.0) & (k < layout.intervals - 1))
+        for index, T_i, F_i in zip(mine[~inner_end], T[~inner_end], F[~inner_end]):
+            out[index] = (float(T_i), float(F_i))
     return out
 
 
-def _predict(tr: Transcription, params: list, P: np.ndarray, collocation: Collocation) -> np.ndarray:
+def _predict(tr: Transcription, params: list, P: np.ndarray, P_dm: ca.DM, collocation: Collocation) -> ca.DM:
     """Newton's starting points: a first-order prediction from the case nearest the batch's centre.
 
     That case is solved (IPOPT) and differentiated (implicit function theorem); every other case
@@ -172,22 +221,10 @@ def _predict(tr: Transcription, params: list, P: np.ndarray, collocation: Colloc
     try:
         found = collocate(params[anchor], collocation)
     except CasadiShockError:
-        return np.asarray(tr.guess.map(P.shape[1], "thread", THREADS)(P))
-    return found.w[:, None] + state_derivatives(found) @ (P - P[:, [anchor]])
-
-
-def _verify_many(P: np.ndarray, n: int, tf: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """CVODES at each case's t_f: (Eq 27 residual, v(1)) per case; None if CVODES failed."""
-    drag_only, inflation = integrators(n)
-    params = np.vstack([tf, P])
-    start = P[[SCALARS.index("velocity"), SCALARS.index("angle")]]
-    try:
-        end_drag = np.asarray(drag_only.map(count, "thread", THREADS)(x0=start, p=params)["xf"])
-        x0 = np.vstack([end_drag, np.zeros(count)])
-        end = np.asarray(inflation.map(count, "thread", THREADS)(x0=x0, p=params)["xf"])
-    except RuntimeError:
-        return None
-    return end[2] - 1.0, end[0]
+        return tr.guess.map(P.shape[1], "thread", THREADS)(P_dm)
+    count = P.shape[1]
+    shift = P_dm - ca.repmat(ca.DM(P[:, anchor]), 1, count)
+    return ca.repmat(ca.DM(found.w), 1, count) + ca.mtimes(ca.DM(state_derivatives(found)), shift)
 
 
 def _fallback(problem: Problem, collocation: Collocation) -> CaseResult:

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import ambiance
+import casadi as ca
 import numpy as np
 
 from casadi_shock import model
@@ -380,22 +381,28 @@ def _check_geometry(params: Parameters, highest: float) -> None:
         )
 
 
-_GAUSS_40 = np.polynomial.legendre.leggauss(40)
-
-
 def _check_inflow(params: Parameters) -> None:
     """Eq 27 needs inflow: its integral at the snatch speed must bring air in."""
-    nodes, weights = _GAUSS_40
-    T0 = params.drag_only_until
-    T = T0 + (1 - T0) * (nodes + 1) / 2
-    integrand = np.asarray(model.continuity_integrand(params, T, params.velocity), dtype=float).ravel()
-    if not np.dot(weights, integrand) > 0:
+    n = params.n_coefficients()
+    inflow, to_fill = (float(v) for v in _inflow_checks(n)(params.vector(n)))
+    if not inflow > 0:
         raise ProblemError(
             "inflation.inflow: the inflow integral of Eq 27 over [T_0, 1] is not positive,"
             " so the canopy never fills"
         )
-    if not model.volume_to_fill(params) > 0:
+    if not to_fill > 0:
         raise ProblemError(
             "inflation.area: the canopy at T_0 already holds V_max (Eq 27 has nothing to fill);"
             " a(T_0) must be below model.steady_area_ratio"
         )
+
+
+@functools.lru_cache(maxsize=None)
+def _inflow_checks(n_coefficients: int) -> ca.Function:
+    """p -> (Eq 27's inflow integral at the snatch speed by 40-point Gauss, V_max - V(T_0))."""
+    P, p = Parameters.symbolic(n_coefficients)
+    nodes, weights = np.polynomial.legendre.leggauss(40)
+    T0 = P.drag_only_until
+    T = T0 + (1 - T0) * (nodes + 1) / 2
+    integral = sum(w * model.continuity_integrand(P, T_i, P.velocity) for T_i, w in zip(T, weights))
+    return ca.Function("inflow_checks", [p], ca.cse([integral, model.volume_to_fill(P)]))

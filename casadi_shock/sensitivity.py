@@ -30,6 +30,8 @@ from dataclasses import dataclass
 import ambiance
 import casadi as ca
 import numpy as np
+import scipy.sparse
+import scipy.sparse.linalg
 
 from casadi_shock import model
 from casadi_shock.collocation import Collocation
@@ -267,9 +269,15 @@ def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np
 
 
 def state_derivatives(found: Collocated) -> np.ndarray:
-    """dw/dp = -(dg/dw)^-1 dg/dp at the solution: the implicit function theorem."""
-    jac_w, jac_p = (dense(m) for m in found.transcription.jacobians(found.w, found.p))
-    return -np.linalg.solve(jac_w, jac_p)
+    """dw/dp = -(dg/dw)^-1 dg/dp at the solution: the implicit function theorem.
+
+    dg/dw is sparse (block bidiagonal with a t_f column); SuperLU factors it on one thread, where a
+    dense solve would wake BLAS threads that keep spinning into the batch's own threads.
+    """
+    jac_w, jac_p = found.transcription.jacobians(found.w, found.p)
+    columns, rows = jac_w.sparsity().get_ccs()
+    matrix = scipy.sparse.csc_matrix((np.asarray(jac_w.nonzeros()), rows, columns), shape=jac_w.shape)
+    return -scipy.sparse.linalg.splu(matrix).solve(dense(jac_p))
 
 
 def force_at_times(found: Collocated, times: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

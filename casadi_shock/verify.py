@@ -1,9 +1,18 @@
-"""Independent check of a collocation solution: re-integrate the motion with CVODES.
+"""Independent check of a collocation solution: re-integrate the motion.
 
-At the filling time that IPOPT found, the two phases are integrated by CasADi's CVODES (an
-adaptive BDF/Adams integrator, nothing shared with the collocation but the model's rates). The
-Eq 27 residual Q(1) - 1 and the velocity at T = 1 then say whether the discretised answer is the
-true one (as dymos' ``simulate()`` does for its solutions).
+At the filling time the solver found, the two phases are integrated again by methods that share
+nothing with the collocation but the model's rates. The Eq 27 residual Q(1) - 1 and the velocity
+at T = 1 then say whether the discretised answer is the true one (as dymos' ``simulate()`` does
+for its solutions).
+
+The check runs in two tiers, the same for a single solve and for every case of a batch:
+
+1. an explicit march with scipy's DOP853 tableau (order 8) in fixed steps, written out as one
+   CasADi expression, and again with half the steps. The difference of the two is an upper bound
+   on the finer march's error (that error is about 2^8 times smaller). Where the residuals,
+   widened by that bound, are clearly inside or clearly outside the tolerance, the check is
+   decided;
+2. otherwise CasADi's CVODES (adaptive Adams, 1e-10) decides.
 """
 
 from __future__ import annotations
@@ -13,12 +22,15 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from scipy.integrate import DOP853
 
 from casadi_shock import dynamics
 from casadi_shock.parameters import SCALARS, Parameters
 
 #: A solution whose Eq 27 residual or velocity mismatch exceeds this is not returned.
 TOLERANCE = 1e-6
+#: Fixed steps of the explicit march, (drag-only, inflation); the error bound halves them.
+STEPS = (4, 16)
 
 
 @dataclass(frozen=True)
@@ -38,6 +50,7 @@ class Verification:
     continuity_residual: float
     velocity_error: float
     final_velocity: float
+    method: str = "cvodes"  # or "dop853", the explicit march, where it decided
 
     @property
     def passed(self) -> bool:
@@ -92,10 +105,65 @@ def verify(p: np.ndarray, n_coefficients: int, filling_time: float, final_veloci
 
     ``p`` is the parameter vector of :meth:`Parameters.vector` with ``n_coefficients`` terms.
     """
+    explicit = np.asarray(explicit_check(n_coefficients)(filling_time, p)).ravel()
+    return decide(p, n_coefficients, filling_time, final_velocity, *explicit)
+
+
+def decide(
+    p: np.ndarray,
+    n_coefficients: int,
+    filling_time: float,
+    final_velocity: float,
+    continuity: float,
+    velocity: float,
+    bound: float,
+) -> Verification:
+    """The check from the explicit march's (Q(1) - 1, v(1), error bound), by CVODES if that is
+    not decisive."""
+    snatch = p[SCALARS.index("velocity")]
+    error = abs(velocity - final_velocity) / snatch
+    worst = max(abs(continuity), error)
+    decisive = worst + bound <= TOLERANCE or worst - bound > TOLERANCE
+    if np.isfinite(worst) and np.isfinite(bound) and decisive:
+        return Verification(float(continuity), float(error), float(velocity), method="dop853")
     end = integrate(p, n_coefficients, filling_time)[:, -1]
-    velocity = p[SCALARS.index("velocity")]
     return Verification(
         continuity_residual=float(end[2] - 1.0),
-        velocity_error=float(abs(end[0] - final_velocity) / velocity),
+        velocity_error=float(abs(end[0] - final_velocity) / snatch),
         final_velocity=float(end[0]),
     )
+
+
+@functools.lru_cache(maxsize=32)
+def explicit_check(n_coefficients: int) -> ca.Function:
+    """(t_f, p) -> (Q(1) - 1, v(1), bound): the DOP853 march in :data:`STEPS` fixed steps.
+
+    ``bound`` is the larger of |Q(1) - Q_half(1)| and |v(1) - v_half(1)| / v_s, where the
+    ``half`` march takes half the steps.
+    """
+    _, p = Parameters.symbolic(n_coefficients)
+    tf = ca.SX.sym("t_f")
+    ends = []
+    for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
+        x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
+        for phase, count in zip(dynamics.phases(n_coefficients), steps):
+            x = _march(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), count, tf, p)
+        ends.append(x)
+    (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
+    bound = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / p[SCALARS.index("velocity")])
+    return ca.Function("explicit_check", [tf, p], [ca.cse(ca.vertcat(Q - 1, v, bound))])
+
+
+def _march(phase: dynamics.Phase, x: ca.SX, steps: int, tf: ca.SX, p: ca.SX) -> ca.SX:
+    """``steps`` equal DOP853 steps across a phase."""
+    A, B, C = DOP853.A, DOP853.B, DOP853.C
+    T_start, T_end = phase.span(p)
+    h = (T_end - T_start) / steps
+    for i in range(steps):
+        T = T_start + i * h
+        K = []
+        for stage in range(len(C)):
+            increment = sum(A[stage, j] * K[j] for j in range(stage) if A[stage, j] != 0)
+            K.append(phase.rates(T + C[stage] * h, x + h * increment, tf, p))
+        x = x + h * sum(B[stage] * K[stage] for stage in range(len(C)) if B[stage] != 0)
+    return x

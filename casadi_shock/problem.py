@@ -403,6 +403,6 @@ def _inflow_checks(n_coefficients: int) -> ca.Function:
     P, p = Parameters.symbolic(n_coefficients)
     nodes, weights = np.polynomial.legendre.leggauss(40)
     T0 = P.drag_only_until
-    T = T0 + (1 - T0) * (nodes + 1) / 2
+    T = [T0 + (1 - T0) * (x + 1) / 2 for x in nodes]
     integral = sum(w * model.continuity_integrand(P, T_i, P.velocity) for T_i, w in zip(T, weights))
     return ca.Function("inflow_checks", [p], ca.cse([integral, model.volume_to_fill(P)]))

@@ -32,7 +32,7 @@ from casadi_shock.errors import CasadiShockError
 from casadi_shock.parameters import SCALARS
 from casadi_shock.problem import Problem
 from casadi_shock.sensitivity import state_derivatives
-from casadi_shock.solver import PEAK_TIE, collocate, locate_peak, solve
+from casadi_shock.solver import PEAK_TIE, PEAKS_REFINED, collocate, solve
 from casadi_shock.verify import decide, explicit_check
 
 #: Columns of a case's results.
@@ -145,7 +145,7 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
         if not good:
             out.append(_fallback(problem, collocation))
             continue
-        T_peak, force = peaks[i] if peaks[i] is not None else _peak_of(locate_peak(tr, W[:, i], P[:, i]))
+        T_peak, force = float(peaks[0][i]), float(peaks[1][i])
         drag = model.steady_drag_area(params[i])
         factor = model.opening_shock_factor(params[i], force) if drag else float("nan")
         out.append(
@@ -161,51 +161,74 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
     return out
 
 
-def _peak_of(peak) -> tuple[float, float]:
-    return peak.T, peak.force
+def _peaks(fast: FastPath, W: np.ndarray, P: np.ndarray, forces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(T, F_max) of every case, by the rules of :func:`locate_peak`, in a few mapped calls.
 
-
-def _peaks(
-    fast: FastPath, W: np.ndarray, P: np.ndarray, forces: np.ndarray
-) -> list[tuple[float, float] | None]:
-    """(T, F_max) of every case, as :func:`locate_peak` finds them, from Eq 28 at the nodes.
-
-    The highest node of each case is refined by the mapped Newton steps on its interval. A case
-    where another local maximum comes within PEAK_TIE of it, or whose refinement stops at the end
-    of an interval inside a phase (the maximum may lie in the next), is left as None, for
-    :func:`locate_peak` itself.
+    Per phase, the nodes higher than their neighbours are the candidates; the highest and any
+    within PEAK_TIE of it (at most PEAKS_REFINED) are refined by Newton's steps on their
+    interval's polynomial, and a refinement that stops at an inner end of its interval goes on in
+    the neighbour, round after round, as :meth:`Transcription.peak` does one case at a time.
     """
     tr = fast.transcription
     count = W.shape[1]
     points = len(tr.basis.tau)
     first = tr.layouts[0].intervals * points + 1
-    best = np.argmax(forces, axis=0)
-    local = (forces >= np.roll(forces, 1, axis=0)) & (forces >= np.roll(forces, -1, axis=0))
-    runner_up = np.where(local & (np.arange(len(forces))[:, None] != best), forces, -np.inf).max(axis=0)
-    tie = runner_up >= forces[best, np.arange(count)] * (1 - PEAK_TIE)
-    out: list[tuple[float, float] | None] = [None] * count
-    for phase in (0, 1):
-        layout = tr.layouts[phase]
-        offset = 0 if phase == 0 else first
-        mine = np.flatnonzero(~tie & ((best < first) if phase == 0 else (best >= first)))
-        if mine.size == 0:
-            continue
-        k, j = np.divmod(best[mine] - offset, points)
-        s = tr.basis.tau[np.minimum(j, points - 1)]
-        at_end = k == layout.intervals  # the phase's final state: s = 1 on the last interval
-        k[at_end], s[at_end] = layout.intervals - 1, 1.0
-        nx = layout.phase.n_states
-        # Rows of interval k's points in w: states of point r at offset + (k points + r) nx.
-        rows = layout.offset + ((k[:, None] * points + np.arange(points)) * nx)[:, :, None] + np.arange(nx)
-        Z = W[rows, mine[:, None, None]].transpose(2, 0, 1).reshape(nx, -1)
-        s_end, T, F = (
-            np.asarray(v).ravel()
-            for v in fast.mapped(f"newton{phase}", mine.size)(s, Z, k, W[0, mine], P[:, mine])
-        )
-        inner_end = ((s_end == 0.0) & (k > 0)) | ((s_end == 1.0) & (k < layout.intervals - 1))
-        for index, T_i, F_i in zip(mine[~inner_end], T[~inner_end], F[~inner_end]):
-            out[index] = (float(T_i), float(F_i))
-    return out
+    local = np.zeros(forces.shape, dtype=bool)
+    for rows in (slice(0, first), slice(first, None)):
+        F = forces[rows]
+        up = np.vstack([np.ones((1, count), bool), F[1:] >= F[:-1]])
+        down = np.vstack([F[:-1] >= F[1:], np.ones((1, count), bool)])
+        local[rows] = up & down
+    candidate = np.where(local, forces, -np.inf)
+    order = np.argsort(-candidate, axis=0)[:PEAKS_REFINED]  # highest first
+    top = np.take_along_axis(candidate, order, axis=0)
+    chosen = top >= top[0] * (1 - PEAK_TIE)
+    rank, case = np.nonzero(chosen)
+    node = order[rank, case]
+    phase = (node >= first).astype(int)
+    k, j = np.divmod(node - np.where(phase == 1, first, 0), points)
+    s = tr.basis.tau[np.minimum(j, points - 1)]
+    intervals = np.array([layout.intervals for layout in tr.layouts])
+    at_end = k == intervals[phase]  # a phase's final state: s = 1 on its last interval
+    k[at_end], s[at_end] = intervals[phase][at_end] - 1, 1.0
+    direction = np.zeros(len(case), int)
+    best_T, best_F = np.full(count, np.nan), np.full(count, -np.inf)
+    while len(case):
+        pending = []
+        for ph in (0, 1):
+            mine = phase == ph
+            if not mine.any():
+                continue
+            c, kk, d = case[mine], k[mine], direction[mine]
+            s_end, T, F = _refine(fast, ph, W, P, c, kk, s[mine])
+            higher = F > best_F[c]
+            # the same case may appear twice in a round: keep the highest of its refinements
+            for index in np.flatnonzero(higher)[np.argsort(F[higher])]:
+                if F[index] > best_F[c[index]]:
+                    best_T[c[index]], best_F[c[index]] = T[index], F[index]
+            left = (s_end == 0.0) & (kk > 0) & (d <= 0)
+            right = (s_end == 1.0) & (kk < intervals[ph] - 1) & (d >= 0)
+            for hop, step, start in ((left, -1, 1.0), (right, 1, 0.0)):
+                n_hop = int(hop.sum())
+                pending.append(
+                    (c[hop], np.full(n_hop, ph), kk[hop] + step, np.full(n_hop, start), np.full(n_hop, step))
+                )
+        case, phase, k, s, direction = (np.concatenate(parts) for parts in zip(*pending))
+    return best_T, best_F
+
+
+def _refine(
+    fast: FastPath, phase: int, W: np.ndarray, P: np.ndarray, case: np.ndarray, k: np.ndarray, s: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Newton's steps toward a maximum of the force on interval k[i] of a phase, for case[i]."""
+    tr = fast.transcription
+    layout = tr.layouts[phase]
+    points, nx = len(tr.basis.tau), layout.phase.n_states
+    # The states of point r of interval k lie at offset + (k points + r) nx of w.
+    rows = layout.offset + ((k[:, None] * points + np.arange(points)) * nx)[:, :, None] + np.arange(nx)
+    Z = W[rows, case[:, None, None]].transpose(2, 0, 1).reshape(nx, -1)
+    out = fast.mapped(f"newton{phase}", len(case))(s, Z, k, W[0, case], P[:, case])
+    return tuple(np.asarray(v).ravel() for v in out)
 
 
 def _predict(tr: Transcription, params: list, P: np.ndarray, P_dm: ca.DM, collocation: Collocation) -> ca.DM:

@@ -222,7 +222,8 @@ class Problem:
         if self.units not in GRAVITY:
             raise ProblemError(f"units must be 'imperial' or 'SI', got {self.units!r}")
         self._check_units()
-        params = self.parameters()
+        params = self._parameters()
+        object.__setattr__(self, "_checked_parameters", params)  # frozen: set once, here
         lowest, highest = _area_extremes(params)
         _check_area(params, lowest)
         _check_geometry(params, highest)
@@ -242,6 +243,9 @@ class Problem:
 
     def parameters(self) -> Parameters:
         """The model's numbers in consistent units (masses, angle in radians, density)."""
+        return self._checked_parameters
+
+    def _parameters(self) -> Parameters:
         g = GRAVITY[self.units]
         area, inflow = self.inflation.polynomials()
         chute = self.parachute
@@ -383,8 +387,7 @@ def _check_geometry(params: Parameters, highest: float) -> None:
 
 def _check_inflow(params: Parameters) -> None:
     """Eq 27 needs inflow: its integral at the snatch speed must bring air in."""
-    n = params.n_coefficients()
-    inflow, to_fill = (float(v) for v in _inflow_checks(n)(params.vector(n)))
+    inflow, to_fill = _inflow_numbers(params.n_coefficients(), params.vector())
     if not inflow > 0:
         raise ProblemError(
             "inflation.inflow: the inflow integral of Eq 27 over [T_0, 1] is not positive,"
@@ -397,12 +400,30 @@ def _check_inflow(params: Parameters) -> None:
         )
 
 
+def _inflow_numbers(n_coefficients: int, p: np.ndarray) -> tuple[float, float]:
+    """Eq 27's inflow integral at unit speed (it scales with the speed) and V_max - V(T_0),
+    remembered by the inputs they depend on (a sweep of speed or load computes them once)."""
+    _, depends = _inflow_checks(n_coefficients)
+    return _inflow_numbers_of(n_coefficients, tuple(p[depends]))
+
+
+@functools.lru_cache(maxsize=4096)
+def _inflow_numbers_of(n_coefficients: int, inputs: tuple[float, ...]) -> tuple[float, float]:
+    function, depends = _inflow_checks(n_coefficients)
+    p = np.zeros(function.size1_in(0))
+    p[depends] = inputs
+    return tuple(float(v) for v in np.asarray(function(p)).ravel())
+
+
 @functools.lru_cache(maxsize=None)
-def _inflow_checks(n_coefficients: int) -> ca.Function:
-    """p -> (Eq 27's inflow integral at the snatch speed by 40-point Gauss, V_max - V(T_0))."""
+def _inflow_checks(n_coefficients: int) -> tuple[ca.Function, np.ndarray]:
+    """p -> (Eq 27's inflow integral at unit speed by 40-point Gauss, V_max - V(T_0)), and the
+    entries of p they depend on."""
     P, p = Parameters.symbolic(n_coefficients)
     nodes, weights = np.polynomial.legendre.leggauss(40)
     T0 = P.drag_only_until
     T = [T0 + (1 - T0) * (x + 1) / 2 for x in nodes]
-    integral = sum(w * model.continuity_integrand(P, T_i, P.velocity) for T_i, w in zip(T, weights))
-    return ca.Function("inflow_checks", [p], ca.cse([integral, model.volume_to_fill(P)]))
+    integral = sum(w * model.continuity_integrand(P, T_i, 1.0) for T_i, w in zip(T, weights))
+    outputs = ca.cse(ca.vertcat(integral, model.volume_to_fill(P)))
+    depends = np.flatnonzero([ca.depends_on(outputs, p[i]) for i in range(p.shape[0])])
+    return ca.Function("inflow_checks", [p], [outputs]), depends

@@ -62,15 +62,19 @@ class SolverReport:
     iterations
         IPOPT's iteration count.
     continuity_residual
-        Eq 27's residual, Q(1) - 1, from the independent CVODES integration at the solution's t_f.
+        Eq 27's residual, Q(1) - 1, from the independent re-integration at the solution's t_f.
     velocity_error
-        |v(1) by CVODES - v(1) by collocation| / v_s.
+        |v(1) re-integrated - v(1) by collocation| / v_s.
+    verified_by
+        The integrator that decided the check: "DOP853" (the explicit march in fixed steps) or
+        "CVODES" (where the march's error bound left it undecided); see :mod:`casadi_shock.verify`.
     """
 
     status: str
     iterations: int
     continuity_residual: float
     velocity_error: float
+    verified_by: str = "CVODES"
 
 
 @dataclass(frozen=True)
@@ -168,7 +172,7 @@ class Solution:
         s = self.solver
         lines.append(
             f"solver: {s.status}, {s.iterations} iterations;"
-            f" Eq 27 residual {s.continuity_residual:.1e} (CVODES)"
+            f" Eq 27 residual {s.continuity_residual:.1e} ({s.verified_by})"
         )
         return "\n".join(lines)
 

@@ -1,4 +1,4 @@
-"""From a problem to a verified solution: transcription, IPOPT, post-processing, CVODES check."""
+"""From a problem to a verified solution: transcription, IPOPT, post-processing, re-integration check."""
 
 from __future__ import annotations
 
@@ -43,7 +43,7 @@ def solve(
     Returns
     -------
     Solution
-        Verified by an independent CVODES integration at the t_f found.
+        Verified by an independent re-integration at the t_f found (:mod:`casadi_shock.verify`).
 
     Raises
     ------
@@ -93,10 +93,10 @@ def collocate(
     try:
         check = verify(p, n, float(w[0]), final_velocity)
     except RuntimeError as error:
-        raise SolverError(f"verification by CVODES failed: {error}") from None
+        raise SolverError(f"verification: CVODES failed: {error}") from None
     if not check.passed:
         raise SolverError(
-            "the collocation solution failed verification by CVODES:"
+            "the collocation solution failed verification by re-integration:"
             f" Eq 27 residual {check.continuity_residual:.2e},"
             f" velocity mismatch {check.velocity_error:.2e} (tolerance {TOLERANCE:.0e});"
             " try more collocation intervals"
@@ -137,6 +137,7 @@ def solve_parameters(
             iterations=int(found.stats["iter_count"]),
             continuity_residual=found.check.continuity_residual,
             velocity_error=found.check.velocity_error,
+            verified_by=found.check.method,
         ),
     )
 

@@ -42,15 +42,15 @@ class Verification:
     continuity_residual
         Q(1) - 1: Eq 27's imbalance as a share of V_max - V(T_0).
     velocity_error
-        |v(1) of CVODES - v(1) of the collocation| / v_s.
+        |v(1) re-integrated - v(1) of the collocation| / v_s.
     final_velocity
-        v(1) by CVODES.
+        v(1) re-integrated.
     """
 
     continuity_residual: float
     velocity_error: float
     final_velocity: float
-    method: str = "cvodes"  # or "dop853", the explicit march, where it decided
+    method: str = "CVODES"  # or "DOP853", the explicit march, where it decided
 
     @property
     def passed(self) -> bool:
@@ -125,7 +125,7 @@ def decide(
     worst = max(abs(continuity), error)
     decisive = worst + bound <= TOLERANCE or worst - bound > TOLERANCE
     if np.isfinite(worst) and np.isfinite(bound) and decisive:
-        return Verification(float(continuity), float(error), float(velocity), method="dop853")
+        return Verification(float(continuity), float(error), float(velocity), method="DOP853")
     end = integrate(p, n_coefficients, filling_time)[:, -1]
     return Verification(
         continuity_residual=float(end[2] - 1.0),

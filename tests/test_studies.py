@@ -48,6 +48,22 @@ def test_sweep_is_a_full_grid_with_the_results_of_single_solves(g12d, grid):
     assert set(grid.status) == {"ok"}
 
 
+@pytest.mark.parametrize("name", ["g12d-64ft-205fps", "g11a-100ft-5410lb-156fps"])
+def test_peaks_follow_the_single_solves_across_near_ties(name):
+    """Over these speeds the G-12D's force has two maxima of nearly equal height (the maximiser
+    jumps near 175 ft/s), and one G-11A maximum lies at an interval's end, so its refinement goes
+    on in the next interval: the batch's vectorised peak search must give what
+    :func:`locate_peak` gives case by case."""
+    problem = cs.load_problem(ROOT / "problems" / f"{name}.toml")
+    speed = problem.deployment.velocity
+    velocities = np.linspace(0.6 * speed, 1.3 * speed, 40)
+    table = sweep(problem, {"deployment.velocity": velocities})
+    for i, v in enumerate(velocities):
+        single = cs.solve(problem.with_value("deployment.velocity", float(v)))
+        for result in ("max_force", "time_of_max_force"):
+            assert table.results[result][i] == pytest.approx(getattr(single, result), rel=1e-7), (v, result)
+
+
 def test_the_ipopt_fallback_gives_the_same_results(g12d, grid, monkeypatch):
     monkeypatch.setattr(batch, "ACCEPTED", 0.0)  # no case passes the fast path
     results = batch.solve_many([g12d.with_values({"deployment.velocity": 180.0, "load.weight": 2000.0})])

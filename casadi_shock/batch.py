@@ -4,7 +4,7 @@ A batch of cases of one polynomial length shares a transcription. One case near 
 centre is solved by IPOPT and differentiated, and every case starts from the first-order
 prediction that gives. Then each case pays no IPOPT call and no Python loop over its
 iterations: a Newton rootfinder on the same collocation equations (CasADi ``rootfinder``,
-``newton`` plugin, sparse QR), the verification's explicit march and the peak search are each
+``fast_newton`` plugin: plain Newton steps with CasADi's own sparse QR), the verification's explicit march and the peak search are each
 one CasADi call mapped over the cases with threads, and the cases' decision vectors stay in
 CasADi between the calls.
 
@@ -73,9 +73,9 @@ class FastPath:
         q = ca.vertcat(*symbols)
         newton = ca.rootfinder(
             "newton",
-            "newton",
+            "fast_newton",
             {"x": w, "p": q, "g": g},
-            {"linear_solver": "qr", "abstol": NEWTON_TOLERANCE, "max_iter": 20, "error_on_fail": False},
+            {"abstol": NEWTON_TOLERANCE, "abstolStep": 0.0, "max_iter": 20, "error_on_fail": False},
         )
         after = ca.Function("after", [w, q], [ca.norm_inf(g), forces])
         # One case: (w_0, p) -> (w, largest residual, Eq 28 at the nodes).

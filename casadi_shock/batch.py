@@ -4,9 +4,9 @@ A batch of cases of one polynomial length shares a transcription. One case near 
 centre is solved by IPOPT and differentiated, and every case starts from the first-order
 prediction that gives. Then each case pays no IPOPT call and no Python loop over its
 iterations: a Newton rootfinder on the same collocation equations (CasADi ``rootfinder``,
-``fast_newton`` plugin: plain Newton steps with CasADi's own sparse QR), the verification's explicit march and the peak search are each
-one CasADi call mapped over the cases with threads, and the cases' decision vectors stay in
-CasADi between the calls.
+``fast_newton`` plugin: plain Newton steps with CasADi's own sparse QR), the verification's
+explicit march and the peak search are each one CasADi call mapped over the cases with threads,
+and the cases' decision vectors stay in CasADi between the calls.
 
 For the Newton steps the collocation equations are rewritten, once, by CasADi's
 ``extract_parametric``: the parts that depend on a case's numbers only (the polynomials at the

@@ -277,9 +277,12 @@ class Problem:
         """rho: as given, or the ICAO standard atmosphere's at the deployment altitude."""
         if self.deployment.density is not None:
             return self.deployment.density
-        metres = self.deployment.altitude * (FOOT if self.units == "imperial" else 1.0)
-        rho = isa_density(metres)
+        rho = isa_density(self.altitude_in_metres(self.deployment.altitude))
         return rho / SLUG_PER_CUBIC_FOOT if self.units == "imperial" else rho
+
+    def altitude_in_metres(self, altitude: float) -> float:
+        """An altitude in this problem's length unit, in metres."""
+        return altitude * (FOOT if self.units == "imperial" else 1.0)
 
     def value(self, key: str) -> float:
         """The input named by a dotted problem-file key (``inflation.area.K`` for a coefficient).
@@ -342,13 +345,36 @@ class Problem:
         return dataclasses.replace(self, inflation=Inflation(combination=combination))
 
 
-@functools.lru_cache(maxsize=1024)
+#: ISA densities already computed, by altitude in metres (a batch fills it in one call).
+_ISA_DENSITIES: dict[float, float] = {}
+_ISA_REMEMBERED = 100_000
+
+
 def isa_density(metres: float) -> float:
     """ICAO standard atmosphere density at a geometric altitude, kg/m^3 (by ``ambiance``)."""
-    try:
-        return float(ambiance.Atmosphere(metres).density[0])
-    except ValueError as error:
-        raise ProblemError(f"deployment.altitude is outside the standard atmosphere: {error}") from None
+    if metres not in _ISA_DENSITIES:
+        try:
+            rho = float(ambiance.Atmosphere(metres).density[0])
+        except ValueError as error:
+            raise ProblemError(f"deployment.altitude is outside the standard atmosphere: {error}") from None
+        _remember_isa({metres: rho})
+    return _ISA_DENSITIES[metres]
+
+
+def prepare_isa_densities(metres: np.ndarray) -> None:
+    """Compute the ISA densities of many altitudes in one vectorised ``ambiance`` call, so that
+    the cases of a batch find them ready; altitudes outside the atmosphere are left for
+    :func:`isa_density` to refuse one by one."""
+    metres = np.unique(np.asarray(metres, dtype=float))
+    inside = metres[(metres >= ambiance.CONST.h_min) & (metres <= ambiance.CONST.h_max)]
+    if inside.size:
+        _remember_isa(dict(zip(inside.tolist(), ambiance.Atmosphere(inside).density.tolist())))
+
+
+def _remember_isa(densities: dict[float, float]) -> None:
+    if len(_ISA_DENSITIES) + len(densities) > _ISA_REMEMBERED:
+        _ISA_DENSITIES.clear()
+    _ISA_DENSITIES.update(densities)
 
 
 def _area_extremes(params: Parameters) -> tuple[float, float]:

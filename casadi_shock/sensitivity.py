@@ -158,7 +158,7 @@ def _isa_density_slope(problem: Problem) -> float:
     + beta/T), with beta the layer's temperature gradient; dH/dh = (r/(r + h))^2.
     """
     const = ambiance.CONST
-    metres = problem.deployment.altitude * (FOOT if problem.units == "imperial" else 1.0)
+    metres = problem.altitude_in_metres(problem.deployment.altitude)
     air = ambiance.Atmosphere(metres)
     rho, T = float(air.density[0]), float(air.temperature[0])
     beta = const.LAYER_DICTS[int(air.layer_nums[0])]["beta"]

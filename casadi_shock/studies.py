@@ -20,7 +20,7 @@ import numpy as np
 from casadi_shock.batch import RESULTS, CaseResult, solve_many
 from casadi_shock.collocation import Collocation
 from casadi_shock.errors import ProblemError
-from casadi_shock.problem import Problem
+from casadi_shock.problem import Problem, prepare_isa_densities
 
 #: Cases per chunk: the unit of progress and of work sent to a Dask worker.
 CHUNK = 256
@@ -274,14 +274,17 @@ def run(
     count = len(next(iter(values.values())))
     for key in values:
         problem.value(key)
-    cases = [(problem, {key: float(values[key][i]) for key in values}) for i in range(count)]
+    order = neighbourly_order(values)
+    cases = [(problem, {key: float(values[key][i]) for key in values}) for i in order]
     chunks = [cases[start : start + CHUNK] for start in range(0, count, CHUNK)]
     if client is not None:
         futures = client.map(_solve_chunk, chunks, [collocation] * len(chunks), pure=False)
         solved = client.gather(futures)
     else:
         solved = [_solve_chunk(chunk, collocation) for chunk in _progress(chunks, count, progress)]
-    results = [result for chunk in solved for result in chunk]
+    results: list[CaseResult] = [None] * count  # type: ignore[list-item]
+    for index, result in zip(order, (result for chunk in solved for result in chunk)):
+        results[index] = result
     return Table(
         inputs={key: np.asarray(values[key], dtype=float) for key in values},
         results={name: np.array([getattr(r, name) for r in results]) for name in RESULTS},
@@ -290,10 +293,32 @@ def run(
     )
 
 
+def neighbourly_order(values: dict[str, np.ndarray]) -> np.ndarray:
+    """An order of the cases that keeps neighbours in input space together (a Z-order curve over
+    the inputs' ranks), so that each chunk spans a compact region: the batch's first-order
+    prediction from one case of the chunk is then closer for all of them."""
+    columns = [np.asarray(column, dtype=float) for column in values.values()]
+    count = len(columns[0])
+    if count == 0:
+        return np.arange(0)
+    bits = max(1, 60 // len(columns))
+    code = np.zeros(count, dtype=np.uint64)
+    for dimension, column in enumerate(columns):
+        distinct, rank = np.unique(column, return_inverse=True)
+        level = (rank.ravel() * (2**bits) // len(distinct)).astype(np.uint64)
+        for bit in range(bits):
+            code |= ((level >> np.uint64(bit)) & np.uint64(1)) << np.uint64(bit * len(columns) + dimension)
+    return np.argsort(code, kind="stable")
+
+
 def _solve_chunk(
     chunk: list[tuple[Problem, dict[str, float]]], collocation: Collocation | None
 ) -> list[CaseResult]:
     """Build each case (bad inputs recorded) and solve the valid ones by the fast path."""
+    key = "deployment.altitude"
+    altitudes = [problem.altitude_in_metres(changes[key]) for problem, changes in chunk if key in changes]
+    if altitudes:
+        prepare_isa_densities(np.array(altitudes))
     built: list[Problem | CaseResult] = []
     for problem, changes in chunk:
         try:

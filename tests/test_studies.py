@@ -11,7 +11,7 @@ import pytest
 import casadi_shock as cs
 from casadi_shock import batch
 from casadi_shock.cli import main
-from casadi_shock.studies import Distribution, monte_carlo, sweep
+from casadi_shock.studies import Distribution, monte_carlo, neighbourly_order, sweep
 from tests.conftest import ROOT
 
 G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
@@ -62,6 +62,28 @@ def test_peaks_follow_the_single_solves_across_near_ties(name):
         single = cs.solve(problem.with_value("deployment.velocity", float(v)))
         for result in ("max_force", "time_of_max_force"):
             assert table.results[result][i] == pytest.approx(getattr(single, result), rel=1e-7), (v, result)
+
+
+def test_altitudes_of_a_batch_take_the_single_cases_densities(g12d):
+    """A batch computes its ISA densities in one vectorised call; an altitude outside the
+    atmosphere stays a bad input of its own."""
+    altitudes = [-30000.0, 0.0, 1234.5, 20000.0]
+    table = sweep(g12d, {"deployment.altitude": altitudes})
+    assert list(table.status) == ["bad input", "ok", "ok", "ok"]
+    assert "outside the standard atmosphere" in table.reason[0]
+    for i, altitude in enumerate(altitudes[1:], start=1):
+        single = cs.solve(g12d.with_value("deployment.altitude", altitude))
+        assert table.results["max_force"][i] == pytest.approx(single.max_force, rel=1e-7)
+
+
+def test_cases_come_back_in_their_order_after_the_neighbourly_chunking():
+    rng = np.random.default_rng(3)
+    values = {"a": rng.normal(size=1000), "b": rng.integers(0, 5, 1000).astype(float)}
+    order = neighbourly_order(values)
+    assert sorted(order) == list(range(1000))
+    # chunks of consecutive cases in this order span a small part of the inputs' ranges
+    spans = [np.ptp(values["a"][order[i : i + 100]]) for i in range(0, 1000, 100)]
+    assert np.median(spans) < np.ptp(values["a"]) / 2
 
 
 def test_the_ipopt_fallback_gives_the_same_results(g12d, grid, monkeypatch):

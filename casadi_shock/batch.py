@@ -27,11 +27,11 @@ import casadi as ca
 import numpy as np
 
 from casadi_shock import model
-from casadi_shock.collocation import Collocation, Transcription, transcription
+from casadi_shock.collocation import Collocation, transcription
 from casadi_shock.errors import CasadiShockError
 from casadi_shock.parameters import SCALARS
 from casadi_shock.problem import Problem
-from casadi_shock.sensitivity import state_derivatives
+from casadi_shock.sensitivity import implicit_derivatives
 from casadi_shock.solver import PEAK_TIE, PEAKS_REFINED, collocate, solve
 from casadi_shock.verify import decide, explicit_check
 
@@ -86,6 +86,17 @@ class FastPath:
         self.check = explicit_check(n_coefficients)
         self._maps: dict[tuple[str, int], ca.Function] = {}
 
+    def prediction(self, count: int) -> ca.Function:
+        """(P, dw/dp, w_0, p_0) -> w_0 + dw/dp (P - p_0) for ``count`` cases at once."""
+        key = ("prediction", count)
+        if key not in self._maps:
+            n_w, n_p = self.transcription.n_variables, self.transcription.nlp["p"].shape[0]
+            P, S = ca.MX.sym("P", n_p, count), ca.MX.sym("S", n_w, n_p)
+            w, p = ca.MX.sym("w", n_w), ca.MX.sym("p", n_p)
+            predicted = ca.repmat(w, 1, count) + ca.mtimes(S, P - ca.repmat(p, 1, count))
+            self._maps[key] = ca.Function("prediction", [P, S, w, p], [predicted])
+        return self._maps[key]
+
     def mapped(self, name: str, count: int) -> ca.Function:
         """``case``, ``check`` or a phase's peak ``newton0``/``newton1`` mapped over ``count`` cases."""
         key = (name, count)
@@ -124,7 +135,7 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
     params = [problem.parameters() for problem in problems]
     P = np.column_stack([par.vector(n) for par in params])
     P_dm = ca.DM(P)
-    W_dm, residual, forces = fast.mapped("case", count)(_predict(tr, params, P, P_dm, collocation), P_dm)
+    W_dm, residual, forces = fast.mapped("case", count)(_predict(fast, params, P, P_dm, collocation), P_dm)
     residual = np.asarray(residual).ravel()
     W = np.asarray(W_dm)
     residual[~np.all(np.isfinite(W), axis=0)] = np.inf
@@ -231,23 +242,28 @@ def _refine(
     return tuple(np.asarray(v).ravel() for v in out)
 
 
-def _predict(tr: Transcription, params: list, P: np.ndarray, P_dm: ca.DM, collocation: Collocation) -> ca.DM:
+def _predict(fast: FastPath, params: list, P: np.ndarray, P_dm: ca.DM, collocation: Collocation) -> ca.DM:
     """Newton's starting points: a first-order prediction from the case nearest the batch's centre.
 
-    That case is solved (IPOPT) and differentiated (implicit function theorem); every other case
-    starts at w_0 + dw/dp (p - p_0), a few Newton steps from its solution. Where the anchor does
-    not solve, the transcription's own initial guesses are used.
+    That case is solved (Newton from the transcription's guess, or IPOPT where Newton does not
+    get there) and differentiated (implicit function theorem); every other case starts at
+    w_0 + dw/dp (p - p_0), a few Newton steps from its solution. Where the anchor does not solve,
+    the transcription's own initial guesses are used.
     """
+    tr = fast.transcription
+    count = P.shape[1]
     scale = np.abs(P).max(axis=1, keepdims=True) + 1e-300
     centre = P.mean(axis=1, keepdims=True)
     anchor = int(np.argmin(np.sum(((P - centre) / scale) ** 2, axis=0)))
-    try:
-        found = collocate(params[anchor], collocation)
-    except CasadiShockError:
-        return tr.guess.map(P.shape[1], "thread", THREADS)(P_dm)
-    count = P.shape[1]
-    shift = P_dm - ca.repmat(ca.DM(P[:, anchor]), 1, count)
-    return ca.repmat(ca.DM(found.w), 1, count) + ca.mtimes(ca.DM(state_derivatives(found)), shift)
+    p = P[:, anchor]
+    w, residual, _ = fast.mapped("case", 1)(tr.guess(p), p)
+    w = np.asarray(w).ravel()
+    if not (float(residual) < ACCEPTED and np.all(np.isfinite(w)) and w[0] > 0):
+        try:
+            w = collocate(params[anchor], collocation).w
+        except CasadiShockError:
+            return tr.guess.map(count, "thread", THREADS)(P_dm)
+    return fast.prediction(count)(P_dm, implicit_derivatives(tr, w, p), w, p)
 
 
 def _fallback(problem: Problem, collocation: Collocation) -> CaseResult:

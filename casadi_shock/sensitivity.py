@@ -34,7 +34,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from casadi_shock import model
-from casadi_shock.collocation import Collocation
+from casadi_shock.collocation import Collocation, Transcription
 from casadi_shock.errors import ProblemError
 from casadi_shock.parameters import SCALARS, Parameters
 from casadi_shock.problem import FOOT, GRAVITY, SLUG_PER_CUBIC_FOOT, Problem
@@ -269,12 +269,17 @@ def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np
 
 
 def state_derivatives(found: Collocated) -> np.ndarray:
-    """dw/dp = -(dg/dw)^-1 dg/dp at the solution: the implicit function theorem.
+    """dw/dp = -(dg/dw)^-1 dg/dp at the solution: the implicit function theorem."""
+    return implicit_derivatives(found.transcription, found.w, found.p)
+
+
+def implicit_derivatives(tr: Transcription, w: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """dw/dp at a solution w of the collocation equations of case p.
 
     dg/dw is sparse (block bidiagonal with a t_f column); SuperLU factors it on one thread, where a
     dense solve would wake BLAS threads that keep spinning into the batch's own threads.
     """
-    jac_w, jac_p = found.transcription.jacobians(found.w, found.p)
+    jac_w, jac_p = tr.jacobians(w, p)
     columns, rows = jac_w.sparsity().get_ccs()
     matrix = scipy.sparse.csc_matrix((np.asarray(jac_w.nonzeros()), rows, columns), shape=jac_w.shape)
     return -scipy.sparse.linalg.splu(matrix).solve(dense(jac_p))

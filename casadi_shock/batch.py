@@ -43,6 +43,8 @@ THREADS = 2
 #: above ACCEPTED goes to IPOPT.
 NEWTON_TOLERANCE = 1e-10
 ACCEPTED = 1e-8
+#: Newton steps every case takes from its prediction before its residual is looked at.
+NEWTON_STEPS = 2
 
 
 @dataclass(frozen=True)
@@ -78,11 +80,19 @@ class FastPath:
             {"abstol": NEWTON_TOLERANCE, "abstolStep": 0.0, "max_iter": 20, "error_on_fail": False},
         )
         after = ca.Function("after", [w, q], [ca.norm_inf(g), forces])
-        # One case: (w_0, p) -> (w, largest residual, Eq 28 at the nodes).
+        step_parts = ca.Function("step_parts", [w, q], ca.cse([g, ca.jacobian(g, w)]))
+        # One case: (w_0, p) -> (w, largest residual, Eq 28 at the nodes). ``case`` takes
+        # NEWTON_STEPS plain steps (a prediction from a near case needs no more), ``finish``
+        # iterates to NEWTON_TOLERANCE for the few that do.
         w0, pm = ca.MX.sym("w0", w.shape[0]), ca.MX.sym("p", p.shape[0])
         qm = ca.Function("per_case", [p], [ca.cse(ca.vertcat(*parametric))])(pm)
+        stepped = w0
+        for _ in range(NEWTON_STEPS):
+            residual, jacobian = step_parts(stepped, qm)
+            stepped = stepped - ca.solve(jacobian, residual, "qr")
+        self.case = ca.Function("case", [w0, pm], [stepped, *after(stepped, qm)])
         solved = newton(w0, qm)
-        self.case = ca.Function("case", [w0, pm], [solved, *after(solved, qm)])
+        self.finish = ca.Function("finish", [w0, pm], [solved, *after(solved, qm)])
         self.check = explicit_check(n_coefficients)
         self._maps: dict[tuple[str, int], ca.Function] = {}
 
@@ -135,16 +145,13 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
     params = [problem.parameters() for problem in problems]
     P = np.column_stack([par.vector(n) for par in params])
     P_dm = ca.DM(P)
-    W_dm, residual, forces = fast.mapped("case", count)(_predict(fast, params, P, P_dm, collocation), P_dm)
-    residual = np.asarray(residual).ravel()
-    W = np.asarray(W_dm)
-    residual[~np.all(np.isfinite(W), axis=0)] = np.inf
+    W, residual, forces = _newton(fast, _predict(fast, params, P, P_dm, collocation), P_dm)
     tf = W[0]
     end = tr.layouts[1]
     final = W[end.offset + end.size - end.phase.n_states]  # scaled v at T = 1
     velocity = P[SCALARS.index("velocity")]
-    checks = np.asarray(fast.mapped("check", count)(W_dm[0, :], P_dm))
-    peaks = _peaks(fast, W, P, np.asarray(forces))
+    checks = np.asarray(fast.mapped("check", count)(ca.DM(tf).T, P_dm))
+    peaks = _peaks(fast, W, P, forces)
     out = []
     for i, problem in enumerate(problems):
         good = residual[i] < ACCEPTED and tf[i] > 0
@@ -170,6 +177,25 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
             )
         )
     return out
+
+
+def _newton(fast: FastPath, W0: ca.DM, P_dm: ca.DM) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every case's solution, its largest residual (inf where not finite) and Eq 28 at its nodes:
+    NEWTON_STEPS steps for all, then Newton to NEWTON_TOLERANCE for those not there yet."""
+    W_dm, residual, forces = fast.mapped("case", P_dm.shape[1])(W0, P_dm)
+    W, residual, forces = np.asarray(W_dm), np.asarray(residual).ravel(), np.asarray(forces)
+    residual[~np.all(np.isfinite(W), axis=0)] = np.inf
+    more = np.flatnonzero(~(residual < NEWTON_TOLERANCE))
+    if more.size:
+        start = W_dm[:, more.tolist()]  # on from the steps taken, or from the prediction where they blew up
+        diverged = np.flatnonzero(np.isinf(residual[more]))
+        if diverged.size:
+            start[:, diverged.tolist()] = W0[:, more[diverged].tolist()]
+        found = fast.mapped("finish", more.size)(start, P_dm[:, more.tolist()])
+        W[:, more], forces[:, more] = np.asarray(found[0]), np.asarray(found[2])
+        residual[more] = np.asarray(found[1]).ravel()
+        residual[more[~np.all(np.isfinite(W[:, more]), axis=0)]] = np.inf
+    return W, residual, forces
 
 
 def _peaks(fast: FastPath, W: np.ndarray, P: np.ndarray, forces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -256,7 +282,7 @@ def _predict(fast: FastPath, params: list, P: np.ndarray, P_dm: ca.DM, collocati
     centre = P.mean(axis=1, keepdims=True)
     anchor = int(np.argmin(np.sum(((P - centre) / scale) ** 2, axis=0)))
     p = P[:, anchor]
-    w, residual, _ = fast.mapped("case", 1)(tr.guess(p), p)
+    w, residual, _ = fast.mapped("finish", 1)(tr.guess(p), p)
     w = np.asarray(w).ravel()
     if not (float(residual) < ACCEPTED and np.all(np.isfinite(w)) and w[0] > 0):
         try:

@@ -155,7 +155,7 @@ class Transcription:
         )
         g = ca.vertcat(g_drag, g_inflation, end_inflation[2] - 1)  # Eq 27: Q(1) = 1
         forces = [self._forces_at_nodes(layout, w, tf, P, p) for layout in self.layouts]
-        self.node_force_function = ca.Function("node_forces", [w, p], [ca.vertcat(*forces)])
+        self.node_force_function = ca.Function("node_forces", [w, p], [ca.cse(ca.vertcat(*forces))])
         self.solver = ca.nlpsol(
             "filling_time",
             "ipopt",
@@ -296,7 +296,7 @@ class Transcription:
         s, Z, k, tf, _ = inputs
         force = outputs[0]
         dF = ca.jacobian(force, s)
-        values = ca.Function(f"values_{phase.name}", inputs, [T, x, outputs])
+        values = ca.Function(f"values_{phase.name}", inputs, ca.cse([T, x, outputs]))
         slopes = ca.Function(f"slopes_{phase.name}", inputs, [T, force, dF, ca.jacobian(dF, s)])
         # Newton on dF/ds = 0, unrolled, kept in [0, 1], standing still where F is not concave.
         s_i = s
@@ -305,7 +305,8 @@ class Transcription:
             step = ca.if_else(d2F_i < 0, -dF_i / d2F_i, 0)
             s_i = ca.fmin(1, ca.fmax(0, s_i + step))
         T_i, F_i, _, _ = slopes(s_i, Z, k, tf, p)
-        newton = ca.Function(f"newton_{phase.name}", inputs, [s_i, T_i, F_i])
+        # cse: the unrolled steps would otherwise repeat every subexpression of p alone
+        newton = ca.Function(f"newton_{phase.name}", inputs, ca.cse([s_i, T_i, F_i]))
         return values, newton
 
     def sample(self, w: np.ndarray, p: np.ndarray, per_interval: tuple[int, int]) -> list[dict]:

@@ -3,7 +3,8 @@
 A 100 x 100 grid of snatch velocity and load weight on the G-12D problem, all three in one run:
 the batch path on every case, single solves (IPOPT) and the reference solver on evenly spaced
 subsets. The batch path's worst relative difference from the single solves on that subset is
-printed too.
+printed too, with how many cases the fast path handed to IPOPT and how many verifications CVODES
+had to decide. A Monte Carlo dispersion of as many cases (speed, weight and altitude) follows.
 
     python benchmarks/batch_speed.py [--side N]
 """
@@ -21,7 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from casadi_shock import load_problem, solve  # noqa: E402
-from casadi_shock.studies import sweep  # noqa: E402
+from casadi_shock.studies import monte_carlo, sweep  # noqa: E402
 from tests.conftest import reference_case  # noqa: E402
 from tests.reference_solver import reference_solve  # noqa: E402
 
@@ -66,6 +67,23 @@ def main() -> None:
     ):
         print(f"{label:34s} {rate:10.1f} cases/s   batch is {batch_rate / rate:5.1f} times faster")
     print(f"worst relative difference, batch against single solves (t_f, F_max): {worst:.1e}")
+    print(
+        f"solved by IPOPT after the fast path: {int((table.solved_by == 'IPOPT').sum())};"
+        f" verified by CVODES where DOP853 was not decisive: {int((table.verified_by == 'CVODES').sum())}"
+    )
+
+    dispersion = {
+        "deployment.velocity": "normal(205, 10)",
+        "load.weight": "normal(2200, 100)",
+        "deployment.altitude": "uniform(0, 5000)",
+    }
+    start = time.perf_counter()
+    study = monte_carlo(problem, dispersion, samples=len(table), seed=1, progress=False, linearised=False)
+    mc_rate = len(study.table) / (time.perf_counter() - start)
+    print(
+        f"{'Monte Carlo, batch fast path':34s} {mc_rate:10.1f} cases/s"
+        f"   ({len(study.table)} cases, {int(study.table.ok().sum())} solved; {', '.join(dispersion)})"
+    )
 
 
 if __name__ == "__main__":

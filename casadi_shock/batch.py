@@ -58,7 +58,12 @@ class CaseResult:
     time_of_max_force: float = float("nan")
     final_velocity: float = float("nan")
     opening_shock_factor: float = float("nan")
-    fallback: bool = False  # solved by IPOPT after the fast path did not verify it
+    solved_by: str = ""  # "Newton" (the fast path) or "IPOPT" (after the fast path did not verify it)
+    verified_by: str = ""  # "DOP853" or "CVODES": the integrator that decided the verification
+
+    @property
+    def fallback(self) -> bool:
+        return self.solved_by == "IPOPT"
 
 
 class FastPath:
@@ -154,13 +159,13 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
     peaks = _peaks(fast, W, P, forces)
     out = []
     for i, problem in enumerate(problems):
-        good = residual[i] < ACCEPTED and tf[i] > 0
-        if good:
+        check = None
+        if residual[i] < ACCEPTED and tf[i] > 0:
             try:
-                good = decide(P[:, i], n, float(tf[i]), float(final[i] * velocity[i]), *checks[:, i]).passed
+                check = decide(P[:, i], n, float(tf[i]), float(final[i] * velocity[i]), *checks[:, i])
             except RuntimeError:  # CVODES failed where the explicit march was not decisive
-                good = False
-        if not good:
+                pass
+        if check is None or not check.passed:
             out.append(_fallback(problem, collocation))
             continue
         T_peak, force = float(peaks[0][i]), float(peaks[1][i])
@@ -174,6 +179,8 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
                 time_of_max_force=float(tf[i]) * T_peak,
                 final_velocity=float(final[i] * velocity[i]),
                 opening_shock_factor=float(factor),
+                solved_by="Newton",
+                verified_by=check.method,
             )
         )
     return out
@@ -305,5 +312,6 @@ def _fallback(problem: Problem, collocation: Collocation) -> CaseResult:
         time_of_max_force=solution.time_of_max_force,
         final_velocity=solution.final_velocity,
         opening_shock_factor=float("nan") if factor is None else factor,
-        fallback=True,
+        solved_by="IPOPT",
+        verified_by=solution.solver.verified_by,
     )

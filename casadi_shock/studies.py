@@ -103,18 +103,32 @@ class Distribution:
 
 @dataclass(frozen=True)
 class Table:
-    """One row per case: the varied inputs, the results and the status, as NumPy columns."""
+    """One row per case: the varied inputs, the results and the status, as NumPy columns.
+
+    ``solved_by`` says which solver found a case ("Newton", the batch's fast path, or "IPOPT",
+    where the fast path did not verify it) and ``verified_by`` which integrator decided its
+    verification ("DOP853" or "CVODES"); both are empty for a case with no results.
+    """
 
     inputs: dict[str, np.ndarray]
     results: dict[str, np.ndarray]
     status: np.ndarray
     reason: np.ndarray
+    solved_by: np.ndarray
+    verified_by: np.ndarray
 
     def __len__(self) -> int:
         return len(self.status)
 
     def columns(self) -> dict[str, np.ndarray]:
-        return {**self.inputs, **self.results, "status": self.status, "reason": self.reason}
+        return {
+            **self.inputs,
+            **self.results,
+            "status": self.status,
+            "reason": self.reason,
+            "solved_by": self.solved_by,
+            "verified_by": self.verified_by,
+        }
 
     def rows(self) -> list[dict]:
         """One JSON-ready dict per case (NaN results of failed cases as None)."""
@@ -290,6 +304,8 @@ def run(
         results={name: np.array([getattr(r, name) for r in results]) for name in RESULTS},
         status=np.array([r.status for r in results]),
         reason=np.array([r.reason for r in results]),
+        solved_by=np.array([r.solved_by for r in results]),
+        verified_by=np.array([r.verified_by for r in results]),
     )
 
 

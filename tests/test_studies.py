@@ -46,6 +46,7 @@ def test_sweep_is_a_full_grid_with_the_results_of_single_solves(g12d, grid):
         for name in RESULTS:
             assert grid.results[name][i] == pytest.approx(getattr(single, name), rel=1e-7), name
     assert set(grid.status) == {"ok"}
+    assert set(grid.solved_by) == {"Newton"} and set(grid.verified_by) == {"DOP853"}
 
 
 @pytest.mark.parametrize("name", ["g12d-64ft-205fps", "g11a-100ft-5410lb-156fps"])
@@ -89,7 +90,7 @@ def test_cases_come_back_in_their_order_after_the_neighbourly_chunking():
 def test_the_ipopt_fallback_gives_the_same_results(g12d, grid, monkeypatch):
     monkeypatch.setattr(batch, "ACCEPTED", 0.0)  # no case passes the fast path
     results = batch.solve_many([g12d.with_values({"deployment.velocity": 180.0, "load.weight": 2000.0})])
-    assert results[0].fallback
+    assert results[0].fallback and results[0].solved_by == "IPOPT"
     assert results[0].max_force == pytest.approx(grid.results["max_force"][2], rel=1e-7)
 
 
@@ -100,6 +101,7 @@ def test_failed_cases_stay_in_the_table(g12d):
     assert math.isnan(table.results["max_force"][1])
     failing = sweep(g12d, {"deployment.velocity": [205.0]}, collocation=cs.Collocation(1, 1, 1))
     assert failing.status[0] == "solver failed" and failing.reason[0]
+    assert failing.solved_by[0] == "" and table.solved_by[1] == ""
 
 
 def test_table_outputs(grid, tmp_path):

@@ -24,6 +24,8 @@ from casadi_shock.problem import Problem, prepare_isa_densities
 
 #: Cases per chunk: the unit of progress and of work sent to a Dask worker.
 CHUNK = 256
+#: Seconds a batch runs before its progress bar appears.
+PROGRESS_DELAY = 1.0
 #: Percentiles summarised by a Monte Carlo study.
 PERCENTILES = (50.0, 90.0, 99.0, 99.9)
 
@@ -347,10 +349,19 @@ def _solve_chunk(
 
 
 def _progress(chunks: list, count: int, progress: bool | None):
-    """tqdm over the chunks where asked, or by default where stderr is a terminal."""
+    """A tqdm bar over the cases where asked, or by default where stderr is a terminal; it appears
+    only once the batch has run for PROGRESS_DELAY seconds."""
     show = sys.stderr.isatty() if progress is None else progress
-    if not show or count <= CHUNK:
+    if not show or len(chunks) <= 1:
         return chunks
     from tqdm import tqdm
 
-    return tqdm(chunks, total=len(chunks), unit="chunk", desc=f"{count} cases", file=sys.stderr)
+    bar = tqdm(total=count, unit="case", desc="cases", file=sys.stderr, delay=PROGRESS_DELAY)
+    return _counted(chunks, bar)
+
+
+def _counted(chunks: list, bar):
+    with bar:
+        for chunk in chunks:
+            yield chunk
+            bar.update(len(chunk))

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import casadi_shock as cs
-from casadi_shock import batch
+from casadi_shock import batch, studies
 from casadi_shock.cli import main
 from casadi_shock.studies import Distribution, monte_carlo, neighbourly_order, sweep
 from tests.conftest import ROOT
@@ -85,6 +85,15 @@ def test_cases_come_back_in_their_order_after_the_neighbourly_chunking():
     # chunks of consecutive cases in this order span a small part of the inputs' ranges
     spans = [np.ptp(values["a"][order[i : i + 100]]) for i in range(0, 1000, 100)]
     assert np.median(spans) < np.ptp(values["a"]) / 2
+
+
+def test_a_progress_bar_counts_the_cases(g12d, capsys, monkeypatch):
+    monkeypatch.setattr(studies, "CHUNK", 4)
+    monkeypatch.setattr(studies, "PROGRESS_DELAY", 0.0)  # a real batch shows it after a second
+    sweep(g12d, {"load.weight": np.linspace(2000.0, 2400.0, 10)}, progress=True)
+    assert "10/10" in capsys.readouterr().err
+    sweep(g12d, {"load.weight": np.linspace(2000.0, 2400.0, 10)}, progress=False)
+    assert capsys.readouterr().err == ""
 
 
 def test_the_ipopt_fallback_gives_the_same_results(g12d, grid, monkeypatch):

@@ -109,6 +109,7 @@ def _parser() -> argparse.ArgumentParser:
         batch.add_argument("--json", action="store_true", help="print one JSON object per case")
         batch.add_argument("--plot", metavar="FILE", help="PNG of the results")
         batch.add_argument("--quiet", action="store_true", help="no progress bar")
+        batch.add_argument("--scheduler", metavar="ADDRESS", help="solve on a Dask cluster (tcp://host:port)")
         batch.set_defaults(run=run)
 
     figures = commands.add_parser("figures", help="the report's figures, recomputed, as PNG files")
@@ -306,7 +307,9 @@ def _sweep(args: argparse.Namespace) -> None:
     from casadi_shock.studies import sweep
 
     vary = dict(_grid(text) for text in args.vary)
-    table = sweep(load_problem(args.problem), vary, progress=False if args.quiet else None)
+    table = sweep(
+        load_problem(args.problem), vary, client=args.scheduler, progress=False if args.quiet else None
+    )
     from casadi_shock.figures import sweep_figure
 
     _batch_output(args, table, lambda path: sweep_figure(path, table))
@@ -336,6 +339,7 @@ def _monte_carlo(args: argparse.Namespace) -> None:
         vary,
         samples=args.samples,
         seed=args.seed,
+        client=args.scheduler,
         progress=False if args.quiet else None,
     )
     from casadi_shock.figures import monte_carlo_figure

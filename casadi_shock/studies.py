@@ -24,6 +24,8 @@ from casadi_shock.problem import Problem, prepare_isa_densities
 
 #: Cases per chunk: the unit of progress and of work sent to a Dask worker.
 CHUNK = 256
+#: Seconds to wait for a Dask scheduler named by its address.
+SCHEDULER_TIMEOUT = 20.0
 #: Seconds a batch runs before its progress bar appears.
 PROGRESS_DELAY = 1.0
 #: Percentiles summarised by a Monte Carlo study.
@@ -286,7 +288,11 @@ def run(
     progress: bool | None = None,
     collocation: Collocation | None = None,
 ) -> Table:
-    """Solve the cases given by columns of input values; bad inputs and failures are kept."""
+    """Solve the cases given by columns of input values; bad inputs and failures are kept.
+
+    ``client``: a ``dask.distributed.Client`` or a scheduler's address (``"tcp://host:8786"``) to
+    solve the chunks on a cluster; None (the default) solves them here.
+    """
     count = len(next(iter(values.values())))
     for key in values:
         problem.value(key)
@@ -294,8 +300,7 @@ def run(
     cases = [(problem, {key: float(values[key][i]) for key in values}) for i in order]
     chunks = [cases[start : start + CHUNK] for start in range(0, count, CHUNK)]
     if client is not None:
-        futures = client.map(_solve_chunk, chunks, [collocation] * len(chunks), pure=False)
-        solved = client.gather(futures)
+        solved = _on_cluster(client, chunks, collocation, count, progress)
     else:
         solved = [_solve_chunk(chunk, collocation) for chunk in _progress(chunks, count, progress)]
     results: list[CaseResult] = [None] * count  # type: ignore[list-item]
@@ -309,6 +314,34 @@ def run(
         solved_by=np.array([r.solved_by for r in results]),
         verified_by=np.array([r.verified_by for r in results]),
     )
+
+
+def _on_cluster(
+    client, chunks: list, collocation: Collocation | None, count: int, progress: bool | None
+) -> list:
+    """The chunks solved on a Dask cluster: ``client`` is a ``distributed.Client`` or the address
+    of a scheduler (then a client is opened for this batch and closed after it)."""
+    if isinstance(client, str):
+        try:
+            from distributed import Client
+        except ImportError:
+            raise ProblemError("a scheduler address needs Dask: pip install 'casadi-shock[dask]'") from None
+        try:
+            owned = Client(client, timeout=SCHEDULER_TIMEOUT)
+        except (OSError, TimeoutError, ValueError) as error:
+            raise ProblemError(f"cannot reach the Dask scheduler at {client!r}: {error}") from None
+        with owned:
+            return _on_cluster(owned, chunks, collocation, count, progress)
+    from distributed import as_completed
+
+    futures = client.map(_solve_chunk, chunks, [collocation] * len(chunks), pure=False)
+    sizes = {future.key: len(chunk) for future, chunk in zip(futures, chunks)}
+    bar = _bar(len(chunks), count, progress)
+    if bar is not None:
+        with bar:
+            for future in as_completed(futures):
+                bar.update(sizes[future.key])
+    return client.gather(futures)
 
 
 def neighbourly_order(values: dict[str, np.ndarray]) -> np.ndarray:
@@ -349,15 +382,20 @@ def _solve_chunk(
 
 
 def _progress(chunks: list, count: int, progress: bool | None):
+    """The chunks, counted by a progress bar where :func:`_bar` gives one."""
+    bar = _bar(len(chunks), count, progress)
+    return chunks if bar is None else _counted(chunks, bar)
+
+
+def _bar(n_chunks: int, count: int, progress: bool | None):
     """A tqdm bar over the cases where asked, or by default where stderr is a terminal; it appears
-    only once the batch has run for PROGRESS_DELAY seconds."""
+    only once the batch has run for PROGRESS_DELAY seconds. None for no bar."""
     show = sys.stderr.isatty() if progress is None else progress
-    if not show or len(chunks) <= 1:
-        return chunks
+    if not show or n_chunks <= 1:
+        return None
     from tqdm import tqdm
 
-    bar = tqdm(total=count, unit="case", desc="cases", file=sys.stderr, delay=PROGRESS_DELAY)
-    return _counted(chunks, bar)
+    return tqdm(total=count, unit="case", desc="cases", file=sys.stderr, delay=PROGRESS_DELAY)
 
 
 def _counted(chunks: list, bar):

@@ -199,18 +199,45 @@ def test_sweep_and_monte_carlo_commands(capsys, tmp_path):
 
 
 @pytest.mark.slow
-def test_a_dask_cluster_gives_the_local_results(g12d, grid):
+def test_a_dask_cluster_gives_the_local_results(g12d, grid, capsys, monkeypatch):
     distributed = pytest.importorskip("distributed")
+    vary = {"deployment.velocity": [150.0, 180.0, 205.0, 240.0], "load.weight": [2000.0, 2400.0]}
     with (
         distributed.LocalCluster(
             n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
         ) as cluster,
         distributed.Client(cluster) as client,
     ):
-        remote = sweep(
+        remote = sweep(g12d, vary, client=client)
+        # by the scheduler's address, in chunks that a progress bar counts
+        monkeypatch.setattr(studies, "CHUNK", 3)
+        monkeypatch.setattr(studies, "PROGRESS_DELAY", 0.0)
+        sweep(
             g12d,
-            {"deployment.velocity": [150.0, 180.0, 205.0, 240.0], "load.weight": [2000.0, 2400.0]},
-            client=client,
+            {"load.weight": [2000.0, 2100.0, 2200.0, 2300.0]},
+            client=cluster.scheduler_address,
+            progress=True,
         )
+        assert "4/4" in capsys.readouterr().err
+        # and from the command line
+        status = main(
+            ["sweep", str(G12D), "--vary", "deployment.velocity=150:240:4", "--json"]
+            + ["--scheduler", cluster.scheduler_address]
+        )
+        assert status == 0
+        rows = json.loads(capsys.readouterr().out)
     for name in RESULTS:
         np.testing.assert_allclose(remote.results[name], grid.results[name], rtol=1e-12)
+    single = cs.solve(g12d.with_value("deployment.velocity", 180.0))
+    assert rows[1]["max_force"] == pytest.approx(single.max_force, rel=1e-7)
+
+
+def test_an_unreachable_scheduler_is_one_clear_line(capsys, monkeypatch):
+    pytest.importorskip("distributed")
+    monkeypatch.setattr(studies, "SCHEDULER_TIMEOUT", 0.5)
+    status = main(
+        ["sweep", str(G12D), "--vary", "load.weight=2000:2400:2", "--scheduler", "tcp://127.0.0.1:9"]
+    )
+    assert status == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot reach the Dask scheduler" in err[0]

@@ -21,6 +21,7 @@ too, or whose inputs are bad, keeps its status and reason.
 from __future__ import annotations
 
 import functools
+import os
 from dataclasses import dataclass
 
 import casadi as ca
@@ -37,8 +38,9 @@ from casadi_shock.verify import decide, explicit_check
 
 #: Columns of a case's results.
 RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
-#: Threads of the mapped CasADi calls.
-THREADS = 2
+#: Threads of the mapped CasADi calls; None: the CPUs this process may use (on a Dask worker,
+#: the worker's own thread count, so that workers sharing a machine do not oversubscribe it).
+THREADS: int | None = None
 #: Newton's convergence: the collocation equations' largest residual; a case whose residual stays
 #: above ACCEPTED goes to IPOPT.
 NEWTON_TOLERANCE = 1e-10
@@ -113,15 +115,32 @@ class FastPath:
         return self._maps[key]
 
     def mapped(self, name: str, count: int) -> ca.Function:
-        """``case``, ``check`` or a phase's peak ``newton0``/``newton1`` mapped over ``count`` cases."""
-        key = (name, count)
+        """``case``, ``finish``, ``check`` or a phase's peak ``newton0``/``newton1`` mapped over
+        ``count`` cases on :func:`threads` threads."""
+        key = (name, count, threads())
         if key not in self._maps:
             if name.startswith("newton"):
                 function = self.transcription.newton[int(name[-1])]
             else:
                 function = getattr(self, name)
-            self._maps[key] = function.map(count, "thread", THREADS)
+            self._maps[key] = function.map(count, "thread", key[2])
         return self._maps[key]
+
+
+def threads() -> int:
+    """How many threads a mapped call uses: see :data:`THREADS`."""
+    if THREADS is not None:
+        return THREADS
+    try:
+        from distributed import get_worker
+
+        return max(1, int(get_worker().state.nthreads))
+    except (ImportError, ValueError, AttributeError):  # not on a Dask worker
+        pass
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # no affinity on this platform
+        return os.cpu_count() or 1
 
 
 @functools.lru_cache(maxsize=8)
@@ -295,7 +314,7 @@ def _predict(fast: FastPath, params: list, P: np.ndarray, P_dm: ca.DM, collocati
         try:
             w = collocate(params[anchor], collocation).w
         except CasadiShockError:
-            return tr.guess.map(count, "thread", THREADS)(P_dm)
+            return tr.guess.map(count, "thread", threads())(P_dm)
     return fast.prediction(count)(P_dm, implicit_derivatives(tr, w, p), w, p)
 
 

@@ -1,12 +1,13 @@
 """Many solves at once: the fast path for sweeps and Monte Carlo batches.
 
 A batch of cases of one polynomial length shares a transcription. One case near the batch's
-centre is solved by IPOPT and differentiated, and every case starts from the first-order
-prediction that gives. Then each case pays no IPOPT call and no Python loop over its
-iterations: a Newton rootfinder on the same collocation equations (CasADi ``rootfinder``,
-``fast_newton`` plugin: plain Newton steps with CasADi's own sparse QR), the verification's
-explicit march and the peak search are each one CasADi call mapped over the cases with threads,
-and the cases' decision vectors stay in CasADi between the calls.
+centre is solved (Newton from the transcription's guess, IPOPT where that fails) and
+differentiated, and every case starts from the first-order prediction that gives. Then each
+case pays no IPOPT call and no Python loop over its iterations: NEWTON_STEPS plain Newton steps
+on the same collocation equations (sparse QR), CasADi's ``fast_newton`` rootfinder for the few
+not yet converged, the verification's explicit march and the peak search are each one CasADi
+call mapped over the cases with threads, and the cases' decision vectors stay in CasADi between
+the calls.
 
 For the Newton steps the collocation equations are rewritten, once, by CasADi's
 ``extract_parametric``: the parts that depend on a case's numbers only (the polynomials at the
@@ -38,8 +39,8 @@ from casadi_shock.verify import decide, explicit_check
 
 #: Columns of a case's results.
 RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
-#: Threads of the mapped CasADi calls; None: the CPUs this process may use (on a Dask worker,
-#: the worker's own thread count, so that workers sharing a machine do not oversubscribe it).
+#: Threads of the mapped CasADi calls; None: the CPUs this process may use, or one on a Dask
+#: worker, whose own threads already solve chunks side by side.
 THREADS: int | None = None
 #: Newton's convergence: the collocation equations' largest residual; a case whose residual stays
 #: above ACCEPTED goes to IPOPT.
@@ -86,9 +87,10 @@ class FastPath:
             {"x": w, "p": q, "g": g},
             {"abstol": NEWTON_TOLERANCE, "abstolStep": 0.0, "max_iter": 20, "error_on_fail": False},
         )
-        after = ca.Function("after", [w, q], [ca.norm_inf(g), forces])
+        # |g|_inf drops NaNs: the sum of |g| says whether every equation is finite
+        after = ca.Function("after", [w, q], [ca.norm_inf(g), ca.sum1(ca.fabs(g)), forces])
         step_parts = ca.Function("step_parts", [w, q], ca.cse([g, ca.jacobian(g, w)]))
-        # One case: (w_0, p) -> (w, largest residual, Eq 28 at the nodes). ``case`` takes
+        # One case: (w_0, p) -> (w, largest residual, sum of |residuals|, Eq 28 at the nodes). ``case`` takes
         # NEWTON_STEPS plain steps (a prediction from a near case needs no more), ``finish``
         # iterates to NEWTON_TOLERANCE for the few that do.
         w0, pm = ca.MX.sym("w0", w.shape[0]), ca.MX.sym("p", p.shape[0])
@@ -134,8 +136,9 @@ def threads() -> int:
     try:
         from distributed import get_worker
 
-        return max(1, int(get_worker().state.nthreads))
-    except (ImportError, ValueError, AttributeError):  # not on a Dask worker
+        get_worker()
+        return 1
+    except (ImportError, ValueError):  # not on a Dask worker
         pass
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -175,11 +178,14 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
     final = W[end.offset + end.size - end.phase.n_states]  # scaled v at T = 1
     velocity = P[SCALARS.index("velocity")]
     checks = np.asarray(fast.mapped("check", count)(ca.DM(tf).T, P_dm))
-    peaks = _peaks(fast, W, P, forces)
+    accepted = np.flatnonzero((residual < ACCEPTED) & (tf > 0))
+    peaks = np.full((2, count), np.nan)
+    if accepted.size:
+        peaks[:, accepted] = _peaks(fast, W[:, accepted], P[:, accepted], forces[:, accepted])
     out = []
     for i, problem in enumerate(problems):
         check = None
-        if residual[i] < ACCEPTED and tf[i] > 0:
+        if residual[i] < ACCEPTED and tf[i] > 0:  # the accepted cases
             try:
                 check = decide(P[:, i], n, float(tf[i]), float(final[i] * velocity[i]), *checks[:, i])
             except RuntimeError:  # CVODES failed where the explicit march was not decisive
@@ -206,22 +212,27 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
 
 
 def _newton(fast: FastPath, W0: ca.DM, P_dm: ca.DM) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every case's solution, its largest residual (inf where not finite) and Eq 28 at its nodes:
-    NEWTON_STEPS steps for all, then Newton to NEWTON_TOLERANCE for those not there yet."""
-    W_dm, residual, forces = fast.mapped("case", P_dm.shape[1])(W0, P_dm)
-    W, residual, forces = np.asarray(W_dm), np.asarray(residual).ravel(), np.asarray(forces)
-    residual[~np.all(np.isfinite(W), axis=0)] = np.inf
-    more = np.flatnonzero(~(residual < NEWTON_TOLERANCE))
+    """Every case's solution, its largest residual (inf where anything is not finite) and Eq 28
+    at its nodes: NEWTON_STEPS steps for all, then Newton on to NEWTON_TOLERANCE for those not
+    there yet. A case whose steps blew up is left so (inf), for IPOPT: Newton again from the
+    same start would take the same steps."""
+    W_dm, *rest = fast.mapped("case", P_dm.shape[1])(W0, P_dm)
+    W = np.asarray(W_dm)
+    residual, forces = _residual(W, *rest), np.asarray(rest[2])
+    more = np.flatnonzero(np.isfinite(residual) & (residual >= NEWTON_TOLERANCE))
     if more.size:
-        start = W_dm[:, more.tolist()]  # on from the steps taken, or from the prediction where they blew up
-        diverged = np.flatnonzero(np.isinf(residual[more]))
-        if diverged.size:
-            start[:, diverged.tolist()] = W0[:, more[diverged].tolist()]
-        found = fast.mapped("finish", more.size)(start, P_dm[:, more.tolist()])
-        W[:, more], forces[:, more] = np.asarray(found[0]), np.asarray(found[2])
-        residual[more] = np.asarray(found[1]).ravel()
-        residual[more[~np.all(np.isfinite(W[:, more]), axis=0)]] = np.inf
+        found_W, *found = fast.mapped("finish", more.size)(W_dm[:, more.tolist()], P_dm[:, more.tolist()])
+        W[:, more] = np.asarray(found_W)
+        residual[more], forces[:, more] = _residual(W[:, more], *found), np.asarray(found[2])
     return W, residual, forces
+
+
+def _residual(W: np.ndarray, largest: ca.DM, total: ca.DM, forces: ca.DM) -> np.ndarray:
+    """The largest residual of each case, inf where W, a residual or a node force is not finite."""
+    residual = np.asarray(largest).ravel()
+    finite = np.isfinite(np.asarray(total).ravel()) & np.all(np.isfinite(W), axis=0)
+    residual[~(finite & np.all(np.isfinite(np.asarray(forces)), axis=0))] = np.inf
+    return residual
 
 
 def _peaks(fast: FastPath, W: np.ndarray, P: np.ndarray, forces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -250,7 +261,7 @@ def _peaks(fast: FastPath, W: np.ndarray, P: np.ndarray, forces: np.ndarray) -> 
     node = order[rank, case]
     phase = (node >= first).astype(int)
     k, j = np.divmod(node - np.where(phase == 1, first, 0), points)
-    s = tr.basis.tau[np.minimum(j, points - 1)]
+    s = tr.basis.tau[j]
     intervals = np.array([layout.intervals for layout in tr.layouts])
     at_end = k == intervals[phase]  # a phase's final state: s = 1 on its last interval
     k[at_end], s[at_end] = intervals[phase][at_end] - 1, 1.0
@@ -285,11 +296,7 @@ def _refine(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Newton's steps toward a maximum of the force on interval k[i] of a phase, for case[i]."""
     tr = fast.transcription
-    layout = tr.layouts[phase]
-    points, nx = len(tr.basis.tau), layout.phase.n_states
-    # The states of point r of interval k lie at offset + (k points + r) nx of w.
-    rows = layout.offset + ((k[:, None] * points + np.arange(points)) * nx)[:, :, None] + np.arange(nx)
-    Z = W[rows, case[:, None, None]].transpose(2, 0, 1).reshape(nx, -1)
+    Z = tr.columns(tr.layouts[phase], W, k, case)
     out = fast.mapped(f"newton{phase}", len(case))(s, Z, k, W[0, case], P[:, case])
     return tuple(np.asarray(v).ravel() for v in out)
 
@@ -308,9 +315,11 @@ def _predict(fast: FastPath, params: list, P: np.ndarray, P_dm: ca.DM, collocati
     centre = P.mean(axis=1, keepdims=True)
     anchor = int(np.argmin(np.sum(((P - centre) / scale) ** 2, axis=0)))
     p = P[:, anchor]
-    w, residual, _ = fast.mapped("finish", 1)(tr.guess(p), p)
-    w = np.asarray(w).ravel()
-    if not (float(residual) < ACCEPTED and np.all(np.isfinite(w)) and w[0] > 0):
+    w, *rest = fast.mapped("finish", 1)(tr.guess(p), p)
+    w = np.asarray(w)
+    residual = _residual(w, *rest)[0]
+    w = w.ravel()
+    if not (residual < ACCEPTED and w[0] > 0):
         try:
             w = collocate(params[anchor], collocation).w
         except CasadiShockError:

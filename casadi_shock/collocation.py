@@ -462,9 +462,22 @@ class Transcription:
             out.append((full, gradients))
         return tuple(out)
 
-    def columns(self, layout: PhaseLayout, w: np.ndarray, k: np.ndarray) -> np.ndarray:
-        """Interval k's scaled states as columns, one block of points per sample."""
-        nodes = layout.nodes(w)[k]  # (samples, points, states)
+    def columns(
+        self, layout: PhaseLayout, w: np.ndarray, k: np.ndarray, case: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Interval k[i]'s scaled states as columns, one block of points per sample i.
+
+        ``w`` is one decision vector, or a matrix of them (one column per case) with ``case[i]``
+        the column of sample i.
+        """
+        if case is None:
+            nodes = layout.nodes(w)[k]  # (samples, points, states)
+        else:  # point r of interval k lies at offset + (k points + r) n_states
+            points, nx = layout.n_points, layout.phase.n_states
+            rows = (
+                layout.offset + ((k[:, None] * points + np.arange(points)) * nx)[:, :, None] + np.arange(nx)
+            )
+            nodes = w[rows, case[:, None, None]]
         return nodes.transpose(2, 0, 1).reshape(layout.phase.n_states, -1)
 
     def _mapped(self, phase: int, n: int) -> ca.Function:

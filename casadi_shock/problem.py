@@ -352,13 +352,14 @@ _ISA_REMEMBERED = 100_000
 
 def isa_density(metres: float) -> float:
     """ICAO standard atmosphere density at a geometric altitude, kg/m^3 (by ``ambiance``)."""
-    if metres not in _ISA_DENSITIES:
+    rho = _ISA_DENSITIES.get(metres)  # one look-up: another thread may clear the dict meanwhile
+    if rho is None:
         try:
             rho = float(ambiance.Atmosphere(metres).density[0])
         except ValueError as error:
             raise ProblemError(f"deployment.altitude is outside the standard atmosphere: {error}") from None
         _remember_isa({metres: rho})
-    return _ISA_DENSITIES[metres]
+    return rho
 
 
 def prepare_isa_densities(metres: np.ndarray) -> None:

@@ -352,11 +352,11 @@ def neighbourly_order(values: dict[str, np.ndarray]) -> np.ndarray:
     count = len(columns[0])
     if count == 0:
         return np.arange(0)
-    bits = max(1, 60 // len(columns))
+    bits = max(1, min(20, 60 // len(columns)))  # the code's bits stay within 60
     code = np.zeros(count, dtype=np.uint64)
     for dimension, column in enumerate(columns):
         distinct, rank = np.unique(column, return_inverse=True)
-        level = (rank.ravel() * (2**bits) // len(distinct)).astype(np.uint64)
+        level = np.floor(rank.ravel() / len(distinct) * 2.0**bits).astype(np.uint64)
         for bit in range(bits):
             code |= ((level >> np.uint64(bit)) & np.uint64(1)) << np.uint64(bit * len(columns) + dimension)
     return np.argsort(code, kind="stable")

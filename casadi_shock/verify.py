@@ -8,10 +8,11 @@ for its solutions).
 The check runs in two tiers, the same for a single solve and for every case of a batch:
 
 1. an explicit march with scipy's DOP853 tableau (order 8) in fixed steps, written out as one
-   CasADi expression, and again with half the steps. The difference of the two is an upper bound
-   on the finer march's error (that error is about 2^8 times smaller). Where the residuals,
-   widened by that bound, are clearly inside or clearly outside the tolerance, the check is
-   decided;
+   CasADi expression, and again with half the steps. The difference of the two (plus
+   BOUND_FLOOR) estimates the finer march's error generously: for an order-8 method that error
+   is about 2^8 times smaller than the coarser march's, which the difference measures. Where the
+   residuals, widened by that estimate, are clearly inside or clearly outside the tolerance, the
+   check is decided;
 2. otherwise CasADi's CVODES (adaptive Adams, 1e-10) decides.
 """
 
@@ -29,8 +30,10 @@ from casadi_shock.parameters import SCALARS, Parameters
 
 #: A solution whose Eq 27 residual or velocity mismatch exceeds this is not returned.
 TOLERANCE = 1e-6
-#: Fixed steps of the explicit march, (drag-only, inflation); the error bound halves them.
+#: Fixed steps of the explicit march, (drag-only, inflation); the error estimate halves them.
 STEPS = (4, 16)
+#: Added to the error estimate: under it, the two marches differ by rounding.
+BOUND_FLOOR = 1e-9
 
 
 @dataclass(frozen=True)
@@ -119,12 +122,12 @@ def decide(
     bound: float,
 ) -> Verification:
     """The check from the explicit march's (Q(1) - 1, v(1), error bound), by CVODES if that is
-    not decisive."""
+    not decisive or anything in it is not finite."""
     snatch = p[SCALARS.index("velocity")]
     error = abs(velocity - final_velocity) / snatch
     worst = max(abs(continuity), error)
-    decisive = worst + bound <= TOLERANCE or worst - bound > TOLERANCE
-    if np.isfinite(worst) and np.isfinite(bound) and decisive:
+    finite = np.all(np.isfinite([continuity, velocity, final_velocity, bound]))
+    if finite and (worst + bound <= TOLERANCE or worst - bound > TOLERANCE):
         return Verification(float(continuity), float(error), float(velocity), method="DOP853")
     end = integrate(p, n_coefficients, filling_time)[:, -1]
     return Verification(
@@ -138,8 +141,8 @@ def decide(
 def explicit_check(n_coefficients: int) -> ca.Function:
     """(t_f, p) -> (Q(1) - 1, v(1), bound): the DOP853 march in :data:`STEPS` fixed steps.
 
-    ``bound`` is the larger of |Q(1) - Q_half(1)| and |v(1) - v_half(1)| / v_s, where the
-    ``half`` march takes half the steps.
+    ``bound`` is the larger of |Q(1) - Q_half(1)| and |v(1) - v_half(1)| / v_s, plus BOUND_FLOOR,
+    where the ``half`` march takes half the steps.
     """
     _, p = Parameters.symbolic(n_coefficients)
     tf = ca.SX.sym("t_f")
@@ -147,15 +150,16 @@ def explicit_check(n_coefficients: int) -> ca.Function:
     for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
         x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
         for phase, count in zip(dynamics.phases(n_coefficients), steps):
-            x = _march(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), count, tf, p)
+            x = march(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), count, tf, p)
         ends.append(x)
     (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
-    bound = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / p[SCALARS.index("velocity")])
+    gap = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / p[SCALARS.index("velocity")])
+    bound = gap + BOUND_FLOOR  # a sum, not fmax, so that a NaN stays a NaN
     return ca.Function("explicit_check", [tf, p], [ca.cse(ca.vertcat(Q - 1, v, bound))])
 
 
-def _march(phase: dynamics.Phase, x: ca.SX, steps: int, tf: ca.SX, p: ca.SX) -> ca.SX:
-    """``steps`` equal DOP853 steps across a phase."""
+def march(phase: dynamics.Phase, x: ca.SX, steps: int, tf: ca.SX, p: ca.SX) -> ca.SX:
+    """The state at the end of a phase after ``steps`` equal DOP853 steps from its start ``x``."""
     A, B, C = DOP853.A, DOP853.B, DOP853.C
     T_start, T_end = phase.span(p)
     h = (T_end - T_start) / steps

@@ -77,7 +77,7 @@ def test_altitudes_of_a_batch_take_the_single_cases_densities(g12d):
         assert table.results["max_force"][i] == pytest.approx(single.max_force, rel=1e-7)
 
 
-def test_cases_come_back_in_their_order_after_the_neighbourly_chunking():
+def test_the_neighbourly_order_keeps_neighbours_together():
     rng = np.random.default_rng(3)
     values = {"a": rng.normal(size=1000), "b": rng.integers(0, 5, 1000).astype(float)}
     order = neighbourly_order(values)
@@ -85,6 +85,21 @@ def test_cases_come_back_in_their_order_after_the_neighbourly_chunking():
     # chunks of consecutive cases in this order span a small part of the inputs' ranges
     spans = [np.ptp(values["a"][order[i : i + 100]]) for i in range(0, 1000, 100)]
     assert np.median(spans) < np.ptp(values["a"]) / 2
+    # one input: the order is the sorted one
+    single = {"a": rng.normal(size=500)}
+    np.testing.assert_array_equal(neighbourly_order(single), np.argsort(single["a"], kind="stable"))
+
+
+def test_cases_come_back_in_their_order_after_the_neighbourly_chunking(g12d, monkeypatch):
+    monkeypatch.setattr(studies, "CHUNK", 4)  # several chunks, each solved out of the table's order
+    study = monte_carlo(
+        g12d, {"deployment.velocity": "uniform(160, 250)", "load.weight": "uniform(1900, 2500)"}, 12, seed=5
+    )
+    table = study.table
+    assert not np.array_equal(neighbourly_order(table.inputs), np.arange(12))
+    for i in range(12):
+        case = g12d.with_values({key: float(column[i]) for key, column in table.inputs.items()})
+        assert table.results["max_force"][i] == pytest.approx(cs.solve(case).max_force, rel=1e-7)
 
 
 def test_a_progress_bar_counts_the_cases(g12d, capsys, monkeypatch):

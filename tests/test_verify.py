@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import functools
+
+import casadi as ca
 import numpy as np
 import pytest
 
-from casadi_shock import load_problem, solve
-from casadi_shock.parameters import SCALARS
-from casadi_shock.verify import TOLERANCE, decide, explicit_check, integrate
+from casadi_shock import dynamics, load_problem, solve
+from casadi_shock.parameters import SCALARS, Parameters
+from casadi_shock.verify import STEPS, TOLERANCE, decide, explicit_check, integrate, march
 from tests.conftest import ROOT
 
 
@@ -19,17 +22,37 @@ def g12d_parameters():
     return params.vector(), params.n_coefficients(), solution.filling_time, solution.final_velocity
 
 
-def test_the_explicit_march_agrees_with_cvodes_within_its_bound(problem, combination):
+def test_the_explicit_march_agrees_with_cvodes_and_its_bound_covers_its_error(problem, combination):
     params = problem.with_combination(combination).parameters()
     n = params.n_coefficients()
     p = params.vector(n)
     tf = solve(problem.with_combination(combination)).filling_time
     continuity, velocity, bound = np.asarray(explicit_check(n)(tf, p)).ravel()
+    snatch = p[SCALARS.index("velocity")]
     v, _, Q = integrate(p, n, tf)[:, -1]  # CVODES, Adams, 1e-10
-    difference = max(abs(continuity + 1 - Q), abs(velocity - v) / p[SCALARS.index("velocity")])
-    assert difference < 1e-8
-    # the bound (the gap to half as many steps) covers the finer march's error, and decides
-    assert difference <= bound < TOLERANCE / 2
+    assert max(abs(continuity + 1 - Q), abs(velocity - v) / snatch) < 1e-8
+    # against a march with four times the steps (whose own error is 4^8 times smaller)
+    v_fine, Q_fine = _fine_march(n)(tf, p)
+    error = max(abs(continuity + 1 - float(Q_fine)), abs(velocity - float(v_fine)) / snatch)
+    assert error <= bound < TOLERANCE / 2
+
+
+@functools.lru_cache(maxsize=None)
+def _fine_march(n: int) -> ca.Function:
+    _, p = Parameters.symbolic(n)
+    tf = ca.SX.sym("t_f")
+    x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
+    for phase, steps in zip(dynamics.phases(n), STEPS):
+        x = march(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), 4 * steps, tf, p)
+    return ca.Function("fine", [tf, p], [x[0], x[2]])
+
+
+def test_anything_not_finite_goes_to_cvodes(g12d_parameters):
+    p, n, tf, final = g12d_parameters
+    continuity, velocity, bound = np.asarray(explicit_check(n)(tf, p)).ravel()
+    for spoilt in ((np.nan, velocity, bound), (continuity, np.nan, bound), (continuity, velocity, np.nan)):
+        check = decide(p, n, tf, final, *spoilt)
+        assert check.method == "CVODES" and check.passed
 
 
 def test_a_march_that_cannot_decide_hands_over_to_cvodes(g12d_parameters):

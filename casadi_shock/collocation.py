@@ -227,10 +227,11 @@ class Transcription:
     def _guess_function(self, P: Parameters, p: ca.SX) -> ca.Function:
         """Initial guess: t_f from Eq 27, and the states marched through the grid by RK4.
 
-        With v held at v_s, Eq 27 gives t_f in closed form. Two coarse marches (one RK4 step per
+        With v held at v_s, Eq 27 gives t_f in closed form. Coarse marches (one RK4 step per
         interval) then say how much of Eq 27's volume comes in at that t_f and at a rescaled one,
-        and one secant step on Q(1) = 1 gives the t_f at which the states are marched point by
-        point.
+        and one secant step on log Q(1) against log t_f aims at Q(1) = 1; the states are marched
+        point by point at that t_f. Where the speed falls so much that the rescaled march breaks
+        down (not finite, or Q(1) not positive), the rescaling is halved in log t_f, once and again.
         """
         second = self.layouts[1]
         basis = self.basis
@@ -243,9 +244,17 @@ class Transcription:
                 unit_inflow += h * basis.weights[j] * model.filling_rate(P, T, P.velocity, 1)
         tf0 = 1 / unit_inflow
         _, Q0 = self._march(P, p, tf0, np.array([0.0, 1.0]))
-        tf1 = tf0 / Q0
-        _, Q1 = self._march(P, p, tf1, np.array([0.0, 1.0]))
-        tf2 = tf1 + (1 - Q1) * (tf1 - tf0) / (Q1 - Q0)
+        tf1, Q1 = tf0 / Q0, np.nan
+        for _ in range(3):  # the rescaled t_f, pulled back toward tf0 while its march breaks down
+            candidate = tf1
+            _, Q_candidate = self._march(P, p, candidate, np.array([0.0, 1.0]))
+            usable = ca.logic_and(Q_candidate > 0, Q_candidate < 1e6)  # false for NaN too
+            tf1 = ca.if_else(usable, candidate, ca.sqrt(tf0 * candidate))
+            Q1 = ca.if_else(usable, Q_candidate, Q1)
+        slope = (ca.log(Q1) - ca.log(Q0)) / (ca.log(tf1) - ca.log(tf0))
+        tf2 = tf1 * ca.exp(-ca.log(Q1) / slope)
+        sane = ca.logic_and(ca.logic_and(slope > 0, tf2 > 0), tf2 < 1e6 * tf0)  # false for NaN too
+        tf2 = ca.if_else(sane, tf2, ca.if_else(Q1 > 0, tf1, tf0))
         w2, _ = self._march(P, p, tf2, np.append(basis.tau, 1.0))
         return ca.Function("guess", [p], [ca.vertcat(tf2, *w2)])
 
@@ -512,6 +521,9 @@ def _ipopt_options(verbose: bool) -> dict:
     return {
         "expand": True,
         "print_time": verbose,
+        # a case that fails is reported in one line by the caller, not by CasADi's warnings
+        "show_eval_warnings": verbose,
+        "calc_lam_p": False,
         "ipopt": {
             "print_level": 5 if verbose else 0,
             "sb": "yes",

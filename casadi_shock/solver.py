@@ -85,9 +85,15 @@ def collocate(
     except RuntimeError as error:
         raise SolverError(f"IPOPT failed: {error}") from None
     if not stats["success"] or not np.all(np.isfinite(w)) or w[0] <= 0:
+        hint = ""
+        if stats["return_status"] == "Invalid_Number_Detected":
+            hint = (
+                " (the equations are not finite at the start or along the way: the speed may reach"
+                " zero before the canopy fills, as in a slow deployment pointing upward)"
+            )
         raise SolverError(
             f"IPOPT did not find the filling time: {stats['return_status']}"
-            f" after {stats['iter_count']} iterations"
+            f" after {stats['iter_count']} iterations{hint}"
         )
     final_velocity = float(tr.layouts[1].final(w)[0] * params.velocity)
     try:

@@ -7,7 +7,8 @@ import pytest
 
 from casadi_shock import Collocation, ProblemError, SolverError, load_problem, solve
 from casadi_shock.collocation import transcription
-from tests.conftest import ROOT
+from tests.conftest import ROOT, reference_case
+from tests.reference_solver import reference_solve
 
 G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
 
@@ -86,3 +87,24 @@ def test_solver_report(g12d):
 def test_bad_collocation_options_are_refused(options, words):
     with pytest.raises(ProblemError, match=words):
         Collocation(**options)
+
+
+def test_the_guess_survives_a_slow_upward_deployment():
+    """81.6 ft/s, 176 degrees from the downward vertical: the load climbs and slows, so the
+    constant-speed t_f is three times too short and its plain rescaling (23.7 s) breaks the
+    coarse march. The guess pulls the rescaling back, and the finer mesh this case needs
+    finds the reference solver's t_f."""
+    problem = load_problem(ROOT / "problems" / "g11a-100ft-5410lb-156fps.toml").with_values(
+        {
+            "deployment.velocity": 81.6104,
+            "deployment.angle": 175.9366,
+            "load.weight": 2587.84,
+            "model.drag_only_until": 0.151378,
+        }
+    )
+    tr = transcription(Collocation(), problem.parameters().n_coefficients())
+    assert np.all(np.isfinite(np.asarray(tr.guess(problem.parameters().vector()))))
+    reference = reference_solve(reference_case(problem.parameters()), rtol=1e-10)
+    solution = solve(problem, Collocation(inflation_intervals=24))
+    assert solution.filling_time == pytest.approx(reference["filling_time"], rel=1e-7)
+    assert solution.max_force == pytest.approx(reference["max_force"], rel=1e-7)

@@ -119,10 +119,11 @@ class PhaseLayout:
         return (self.intervals * self.n_points + 1) * self.phase.n_states
 
     def nodes(self, w: np.ndarray) -> np.ndarray:
-        """The scaled states at every interval's points, shape (intervals, points, states)."""
+        """The scaled states at every interval's points, shape (intervals, points, states); for a
+        matrix of decision vectors (one column per case), a last axis of cases."""
         nx = self.phase.n_states
         block = w[self.offset : self.offset + self.intervals * self.n_points * nx]
-        return block.reshape(self.intervals, self.n_points, nx)
+        return block.reshape(self.intervals, self.n_points, nx, *w.shape[1:])
 
     def final(self, w: np.ndarray) -> np.ndarray:
         """The scaled state at the end of the phase."""
@@ -244,12 +245,13 @@ class Transcription:
                 unit_inflow += h * basis.weights[j] * model.filling_rate(P, T, P.velocity, 1)
         tf0 = 1 / unit_inflow
         _, Q0 = self._march(P, p, tf0, np.array([0.0, 1.0]))
-        tf1, Q1 = tf0 / Q0, np.nan
-        for _ in range(3):  # the rescaled t_f, pulled back toward tf0 while its march breaks down
-            candidate = tf1
+        # The first usable of tf0 / Q0, tf0 / Q0^(1/2) and tf0 / Q0^(1/4) (none: tf0 itself).
+        tf1, Q1 = tf0, np.nan
+        for pull in (0.25, 0.5, 1.0):
+            candidate = tf0 / Q0**pull
             _, Q_candidate = self._march(P, p, candidate, np.array([0.0, 1.0]))
             usable = ca.logic_and(Q_candidate > 0, Q_candidate < 1e6)  # false for NaN too
-            tf1 = ca.if_else(usable, candidate, ca.sqrt(tf0 * candidate))
+            tf1 = ca.if_else(usable, candidate, tf1)
             Q1 = ca.if_else(usable, Q_candidate, Q1)
         slope = (ca.log(Q1) - ca.log(Q0)) / (ca.log(tf1) - ca.log(tf0))
         tf2 = tf1 * ca.exp(-ca.log(Q1) / slope)
@@ -479,14 +481,8 @@ class Transcription:
         ``w`` is one decision vector, or a matrix of them (one column per case) with ``case[i]``
         the column of sample i.
         """
-        if case is None:
-            nodes = layout.nodes(w)[k]  # (samples, points, states)
-        else:  # point r of interval k lies at offset + (k points + r) n_states
-            points, nx = layout.n_points, layout.phase.n_states
-            rows = (
-                layout.offset + ((k[:, None] * points + np.arange(points)) * nx)[:, :, None] + np.arange(nx)
-            )
-            nodes = w[rows, case[:, None, None]]
+        # (samples, points, states)
+        nodes = layout.nodes(w)[k] if case is None else layout.nodes(w)[k, :, :, case]
         return nodes.transpose(2, 0, 1).reshape(layout.phase.n_states, -1)
 
     def _mapped(self, phase: int, n: int) -> ca.Function:

@@ -75,7 +75,6 @@ class FastPath:
     def __init__(self, collocation: Collocation, n_coefficients: int) -> None:
         tr = transcription(collocation, n_coefficients)
         self.transcription = tr
-        self.n_coefficients = n_coefficients
         w, p = tr.nlp["x"], tr.nlp["p"]
         (g, forces), symbols, parametric = ca.extract_parametric(
             ca.cse([tr.residuals(w, p), tr.node_force_function(w, p)]), p, {"extract_trivial": True}

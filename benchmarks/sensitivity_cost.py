@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from casadi_shock import load_problem, sensitivities, solve  # noqa: E402
-from casadi_shock.sensitivity import input_keys  # noqa: E402
+from casadi_shock.problem.keys import input_keys  # noqa: E402
 
 
 def median_time(function, repeats: int) -> float:

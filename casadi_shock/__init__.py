@@ -4,24 +4,19 @@ The filling time t_f is a decision variable of one collocation problem that IPOP
 the integral continuity equation (Eq 27) as an equality constraint.
 """
 
-from casadi_shock.collocation import Collocation
+from casadi_shock.analysis.extraction import InflowExtraction, PolynomialFit, extract_inflow, fit_polynomial
+from casadi_shock.analysis.fit_result import AreaFit
+from casadi_shock.analysis.fitting import fit_area
+from casadi_shock.analysis.sensitivity import Sensitivities, sensitivities
 from casadi_shock.errors import CasadiShockError, ProblemError, SolverError
-from casadi_shock.extraction import InflowExtraction, PolynomialFit, extract_inflow, fit_polynomial
-from casadi_shock.fitting import AreaFit, Trace, fit_area, read_trace
-from casadi_shock.parameters import Parameters
-from casadi_shock.problem import (
-    Deployment,
-    Inflation,
-    Load,
-    Measured,
-    ModelConstants,
-    Parachute,
-    Problem,
-)
-from casadi_shock.problem_file import load_problem
-from casadi_shock.sensitivity import Sensitivities, sensitivities
-from casadi_shock.solution import Solution
-from casadi_shock.solver import solve, solve_parameters
+from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.physics.parameters import Parameters
+from casadi_shock.problem.files import load_problem, write_problem
+from casadi_shock.problem.measurements import Trace, read_trace
+from casadi_shock.problem.problem import Problem
+from casadi_shock.problem.sections import Deployment, Inflation, Load, Measured, ModelConstants, Parachute
+from casadi_shock.solver.single import solve, solve_parameters
+from casadi_shock.solver.solution import Solution
 from casadi_shock.studies import Distribution, MonteCarlo, Table, monte_carlo, sweep
 
 __all__ = [
@@ -56,4 +51,5 @@ __all__ = [
     "solve",
     "solve_parameters",
     "sweep",
+    "write_problem",
 ]

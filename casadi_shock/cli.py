@@ -14,9 +14,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from casadi_shock.collocation import SCHEMES, Collocation
 from casadi_shock.errors import ProblemError, SolverError
-from casadi_shock.problem_file import load_problem
+from casadi_shock.numerics.mesh import SCHEMES, Collocation
+from casadi_shock.problem.files import load_problem
 
 BAD_INPUT = 2
 SOLVER_FAILED = 3
@@ -120,7 +120,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _solve(args: argparse.Namespace) -> None:
-    from casadi_shock.solver import solve
+    from casadi_shock.solver.single import solve
 
     problem = load_problem(args.problem)
     if args.combination is not None:
@@ -137,7 +137,7 @@ def _solve(args: argparse.Namespace) -> None:
 
 
 def _extract(args: argparse.Namespace) -> None:
-    from casadi_shock.extraction import extract_inflow
+    from casadi_shock.analysis.extraction import extract_inflow
 
     extraction = extract_inflow(
         load_problem(args.problem),
@@ -150,104 +150,47 @@ def _extract(args: argparse.Namespace) -> None:
         from casadi_shock.figures import extraction_figure
 
         _write(args.plot, lambda path: extraction_figure(path, extraction))
-    if args.json:
-        print(json.dumps(extraction.summary(), indent=2))
-        return
-    lines = [f"inflow function b(T) = v_in*/v, degree {extraction.inflow.degree}, ascending powers of T:"]
-    lines += [f"  T^{n:<2d} {c: .10f}" for n, c in enumerate(extraction.inflow.coefficients)]
-    lines.append(f"fit residual: rms {extraction.inflow.rms:.3g}, max {extraction.inflow.max_error:.3g}")
-    if extraction.area_fit is not None:
-        lines.append(
-            f"area fit residual: rms {extraction.area_fit.rms:.3g} (degree {extraction.area_fit.degree})"
-        )
-    lines.append(
-        f"round trip: Eq 27 with this inflow gives t_f = {extraction.roundtrip_filling_time:.5g} s"
-        f" ({100 * extraction.roundtrip_error:+.3f}% of {extraction.filling_time:g} s)"
-    )
-    if abs(extraction.volume_mismatch) > 1e-3:
-        lines.append(
-            f"note: the area curve ends with V(1) {100 * extraction.volume_mismatch:+.1f}% of V_max"
-            " (a(1) is not model.steady_area_ratio), so the round trip cannot return t_f exactly"
-        )
-    print("\n".join(lines))
+    print(json.dumps(extraction.summary(), indent=2) if args.json else extraction.describe())
 
 
 def _table1(args: argparse.Namespace) -> None:
-    from casadi_shock.report import table1, table1_summary
+    from casadi_shock.analysis.report import describe_table1, table1
 
     cells = table1(args.problems)
-    summary = table1_summary(cells)
     if args.plot:
         from casadi_shock.figures import table1_figure
 
         _write(args.plot, lambda path: table1_figure(path, cells))
     if args.json:
         print(json.dumps([dataclasses.asdict(cell) for cell in cells], indent=2))
-        return
-    print(
-        f"{'comb':>4s}  {'case':26s} {'paper %':>8s} {'computed %':>10s} {'diff':>6s}"
-        f" {'measured F_max':>14s} {'computed F_max':>14s} {'t_f [s]':>8s}"
-    )
-    for cell in cells:
-        if cell.computed_deviation is None:
-            print(f"{cell.combination:4d}  {cell.case:26s} {cell.paper_deviation:8d}  failed: {cell.status}")
-            continue
-        print(
-            f"{cell.combination:4d}  {cell.case:26s} {cell.paper_deviation:8d}"
-            f" {cell.computed_deviation:10.1f} {cell.difference:+6.1f}"
-            f" {cell.measured_max_force:14.6g} {cell.computed_max_force:14.6g} {cell.filling_time:8.4g}"
-        )
-    print(
-        f"{summary['within_10_points']} of {summary['cells']} cells agree within 10 points;"
-        f" median difference {summary['median_difference']:+.1f} points"
-        f" (median absolute {summary['median_absolute_difference']:.1f});"
-        f" fits within 10% of the measured F_max: report {summary['paper_fits']},"
-        f" computed {summary['computed_fits']}"
-    )
+    else:
+        print(describe_table1(cells))
 
 
 def _table2(args: argparse.Namespace) -> None:
-    from casadi_shock.report import table2
+    from casadi_shock.analysis.report import describe_table2, table2
 
     rows = table2(args.problems)
     if args.json:
         print(json.dumps([dataclasses.asdict(row) for row in rows], indent=2))
-        return
-    print(
-        f"{'comb':>4s}  {'case (series file)':24s} {'D_o':>4s} {'W':>6s} {'v_s':>5s}"
-        f" {'Table II t_f':>12s} {'computed t_f':>12s} {'re-extracted b vs published':>28s}"
-    )
-    for row in rows:
-        print(
-            f"{row.combination:4d}  {row.case:24s} {row.diameter:4g} {row.weight:6g} {row.velocity:5g}"
-            f" {row.paper_filling_time:12.4g} {row.computed_filling_time:12.4g}"
-            f" {100 * row.inflow_difference:26.1f} %"
-        )
+    else:
+        print(describe_table2(rows))
 
 
 def _sensitivity(args: argparse.Namespace) -> None:
-    from casadi_shock.sensitivity import RESULTS, sensitivities
+    from casadi_shock.analysis.sensitivity import sensitivities
 
     found = sensitivities(load_problem(args.problem), wrt=args.wrt)
     if args.plot:
         from casadi_shock.figures import tornado_figure
 
         _write(args.plot, lambda path: tornado_figure(path, found))
-    if args.json:
-        print(json.dumps(found.summary(), indent=2))
-        return
-    for result in RESULTS:
-        normal = found.normalised(result)
-        print(f"{result} = {found.values[result]:.6g}")
-        print(f"  {'input':26s} {'value':>14s} {'derivative':>14s} {'d ln y/d ln x':>14s}")
-        for key, derivative in found.derivatives[result].items():
-            print(f"  {key:26s} {found.inputs[key]:14.6g} {derivative:14.6g} {normal[key]:14.4f}")
-    if found.peak_at_jump:
-        print("F_max is the force just after the jump at T_0: its time moves only with t_f and T_0")
+    print(json.dumps(found.summary(), indent=2) if args.json else found.describe())
 
 
 def _fit(args: argparse.Namespace) -> None:
-    from casadi_shock.fitting import fit_area, write_problem
+    from casadi_shock.analysis.fitting import fit_area
+    from casadi_shock.problem.files import write_problem
 
     result = fit_area(
         load_problem(args.problem),
@@ -265,19 +208,7 @@ def _fit(args: argparse.Namespace) -> None:
         _write(args.plot, lambda path: fit_figure(path, result))
     if args.write_problem:
         _write(args.write_problem, lambda path: write_problem(result.problem, path))
-    if args.json:
-        print(json.dumps(result.summary(), indent=2))
-        return
-    summary = result.summary()
-    lines = [f"fitted {', '.join(result.fitted)} to {summary['samples']} samples of the trace"]
-    for name in result.fitted:
-        errors = summary["standard_errors"][name]
-        lines.append(f"{name} polynomial, ascending powers of T (coefficient, standard error):")
-        lines += [f"  T^{n:<2d} {c: .8g}  +- {e:.2g}" for n, (c, e) in enumerate(zip(summary[name], errors))]
-    lines.append(f"filling time t_f = {result.filling_time:.5g} s +- {result.filling_time_error:.2g} s")
-    lines.append(f"F_max = {result.solution.max_force:.6g} at t = {result.solution.time_of_max_force:.4g} s")
-    lines.append(f"rms residual {result.rms_residual:.4g}")
-    print("\n".join(lines))
+    print(json.dumps(result.summary(), indent=2) if args.json else result.describe())
 
 
 def _grid(text: str) -> tuple[str, list[float]]:
@@ -294,44 +225,28 @@ def _grid(text: str) -> tuple[str, list[float]]:
     return key, list(np.linspace(start, stop, count))
 
 
-def _batch_output(args: argparse.Namespace, table, plot) -> None:
+def _batch_output(args: argparse.Namespace, table, plot, text: str) -> None:
     if args.csv:
         _write(args.csv, table.write_csv)
     if args.plot:
         _write(args.plot, plot)
-    if args.json:
-        print(json.dumps(table.rows(), indent=2))
+    print(json.dumps(table.rows(), indent=2) if args.json else text)
 
 
 def _sweep(args: argparse.Namespace) -> None:
-    from casadi_shock.studies import sweep
+    from casadi_shock.figures import sweep_figure
+    from casadi_shock.studies.runner import sweep
 
     vary = dict(_grid(text) for text in args.vary)
     table = sweep(
         load_problem(args.problem), vary, client=args.scheduler, progress=False if args.quiet else None
     )
-    from casadi_shock.figures import sweep_figure
-
-    _batch_output(args, table, lambda path: sweep_figure(path, table))
-    if not args.json:
-        keys = list(table.inputs)
-        print(
-            "  ".join(f"{k:>20s}" for k in keys)
-            + f" {'t_f [s]':>10s} {'F_max':>12s} {'t(F_max)':>9s}  status"
-        )
-        for row in table.rows():
-            values = "  ".join(f"{row[k]:20.6g}" for k in keys)
-            if row["status"] == "ok":
-                results = (
-                    f"{row['filling_time']:10.4f} {row['max_force']:12.6g} {row['time_of_max_force']:9.4f}"
-                )
-                print(f"{values} {results}  ok")
-            else:
-                print(f"{values} {'':10s} {'':12s} {'':9s}  {row['status']}: {row['reason']}")
+    _batch_output(args, table, lambda path: sweep_figure(path, table), "" if args.json else table.describe())
 
 
 def _monte_carlo(args: argparse.Namespace) -> None:
-    from casadi_shock.studies import monte_carlo
+    from casadi_shock.figures import monte_carlo_figure
+    from casadi_shock.studies.runner import monte_carlo
 
     vary = dict(text.partition("=")[::2] for text in args.vary)
     study = monte_carlo(
@@ -342,28 +257,8 @@ def _monte_carlo(args: argparse.Namespace) -> None:
         client=args.scheduler,
         progress=False if args.quiet else None,
     )
-    from casadi_shock.figures import monte_carlo_figure
-
-    _batch_output(args, study.table, lambda path: monte_carlo_figure(path, study))
-    if args.json:
-        return
-    summary = study.summary()
-    print(f"{summary['solved']} of {summary['samples']} cases solved (seed {args.seed})")
-    for result in ("max_force", "filling_time"):
-        entry = summary[result]
-        print(f"{result}: mean {entry['mean']:.6g}, standard deviation {entry['std']:.4g}")
-        for name, value in entry.items():
-            if name.startswith("p"):
-                low, high = value["interval"]
-                print(f"  {name:>6s} {value['value']:12.6g}   95% interval [{low:.6g}, {high:.6g}]")
-        if "linearised" in entry:
-            lin = entry["linearised"]
-            print(
-                f"  first-order estimate from the sensitivities: mean {lin['mean']:.6g}, sd {lin['std']:.4g}"
-            )
-    failed = study.table.status != "ok"
-    for status, reason in zip(study.table.status[failed][:5], study.table.reason[failed][:5]):
-        print(f"  failed case: {status}: {reason}")
+    text = "" if args.json else study.describe()
+    _batch_output(args, study.table, lambda path: monte_carlo_figure(path, study), text)
 
 
 def _figures(args: argparse.Namespace) -> None:

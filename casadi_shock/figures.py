@@ -8,41 +8,33 @@ are not in the text, so measured values appear as the F_max (and t_f) the report
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from casadi_shock.errors import CasadiShockError  # noqa: E402
-from casadi_shock.extraction import InflowExtraction  # noqa: E402
-from casadi_shock.problem import Problem  # noqa: E402
-from casadi_shock.report import TableICell, load_cases  # noqa: E402
-from casadi_shock.solution import HISTORY_UNITS, Solution  # noqa: E402
-from casadi_shock.solver import solve  # noqa: E402
-from casadi_shock.tables import COMBINATIONS  # noqa: E402
+from casadi_shock.analysis.extraction import InflowExtraction
+from casadi_shock.analysis.report import TableICell, load_cases, table1, with_drop
+from casadi_shock.errors import CasadiShockError
+from casadi_shock.physics.published import COMBINATIONS
+from casadi_shock.problem.problem import Problem
+from casadi_shock.solver.single import solve
+from casadi_shock.solver.solution import HISTORY_UNITS, Solution
 
 #: Individual G-11A drops of Figs 23-27: (load weight lb, snatch velocity ft/s).
 G11A_DROPS = ((5410.0, 136.0), (5410.0, 177.0), (4550.0, 168.0), (4550.0, 187.0), (4550.0, 197.0))
 
 
+def _figure(rows: int = 1, columns: int = 1, figsize: tuple[float, float] = (7, 6), **options):
+    """A figure and its axes, drawn without pyplot: no backend is chosen for the user's session
+    and no global state is touched."""
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, fig.subplots(rows, columns, **options)
+
+
 def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
-
-
-def with_drop(problem: Problem, weight: float, velocity: float) -> Problem:
-    """A problem of the same series with another load weight and snatch velocity."""
-    return dataclasses.replace(
-        problem,
-        name=f"{problem.parachute.diameter:g} ft, {weight:g} lb, {velocity:g} ft/s",
-        load=dataclasses.replace(problem.load, weight=weight),
-        deployment=dataclasses.replace(problem.deployment, velocity=velocity),
-    )
 
 
 def plot_solution(solution: Solution, path: str | Path) -> None:
@@ -51,7 +43,7 @@ def plot_solution(solution: Solution, path: str | Path) -> None:
     column = 0 if solution.units == "imperial" else 1
     force_unit = HISTORY_UNITS["force"][column]
     speed_unit = HISTORY_UNITS["velocity"][column]
-    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(7, 6), constrained_layout=True)
+    fig, (top, bottom) = _figure(2, 1, sharex=True, figsize=(7, 6))
     top.plot(history.time, history.force, color="C0", label="calculated")
     top.plot(
         solution.time_of_max_force,
@@ -79,14 +71,13 @@ def plot_solution(solution: Solution, path: str | Path) -> None:
     bottom.set_xlabel(f"time after snatch [s]   (t_f = {solution.filling_time:.3f} s)")
     bottom.grid(alpha=0.3)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
 
 
 def combinations_figure(path: Path, drag_only_until: float = 0.15) -> Path:
     """Area and inflow functions of the published combinations (Figs 18, 19, 29-32)."""
     T = np.linspace(0, 1, 401)
     inflating = T >= drag_only_until
-    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(7, 7), constrained_layout=True)
+    fig, (top, bottom) = _figure(2, 1, sharex=True, figsize=(7, 7))
     for number, combination in sorted(COMBINATIONS.items()):
         label = f"{number} ({combination.table})"
         top.plot(T, np.polynomial.polynomial.polyval(T, combination.area), label=label)
@@ -105,7 +96,7 @@ def combinations_figure(path: Path, drag_only_until: float = 0.15) -> Path:
 
 def histories_figure(path: Path, problems: list[Problem], title: str) -> Path:
     """Calculated force-time histories in dimensionless and in real time."""
-    fig, (left, right) = plt.subplots(1, 2, figsize=(12, 4.5), constrained_layout=True)
+    fig, (left, right) = _figure(1, 2, figsize=(12, 4.5))
     for index, problem in enumerate(problems):
         colour = f"C{index}"
         solution = solve(problem)
@@ -135,7 +126,7 @@ def envelope_figure(
     title: str,
 ) -> Path:
     """Calculated F_max over snatch velocity, with measured points (Figs 22, 28)."""
-    fig, axis = plt.subplots(figsize=(7, 4.5), constrained_layout=True)
+    fig, axis = _figure(figsize=(7, 4.5))
     for index, (problem, velocities) in enumerate(series):
         forces = []
         for velocity in velocities:
@@ -156,7 +147,7 @@ def envelope_figure(
 
 def table1_figure(path: Path, cells: list[TableICell]) -> Path:
     """Computed against the report's percent deviations of Table I, by combination."""
-    fig, axis = plt.subplots(figsize=(6, 6), constrained_layout=True)
+    fig, axis = _figure(figsize=(6, 6))
     for index, number in enumerate(sorted({cell.combination for cell in cells})):
         mine = [cell for cell in cells if cell.combination == number and cell.computed_deviation is not None]
         axis.plot(
@@ -181,9 +172,7 @@ def table1_figure(path: Path, cells: list[TableICell]) -> Path:
 
 def extraction_figure(path: Path, extraction: InflowExtraction) -> Path:
     """An extracted inflow function: b(T) = v_in*/v and its polynomial fit, with residuals."""
-    fig, (top, bottom) = plt.subplots(
-        2, 1, sharex=True, figsize=(7, 6), gridspec_kw={"height_ratios": [3, 1]}, constrained_layout=True
-    )
+    fig, (top, bottom) = _figure(2, 1, sharex=True, figsize=(7, 6), gridspec_kw={"height_ratios": [3, 1]})
     T = extraction.T
     top.plot(T, extraction.inflow_ratio, label="v_in* / v from the motion at t_f")
     top.plot(T, extraction.inflow(T), "--", label=f"degree {extraction.inflow.degree} fit")
@@ -204,9 +193,7 @@ def extraction_figure(path: Path, extraction: InflowExtraction) -> Path:
 def fit_figure(path: Path, fit) -> Path:
     """A fitted force history over the trace, the residuals, and the fitted area with its band."""
     solution = fit.solution
-    fig, (top, middle, bottom) = plt.subplots(
-        3, 1, figsize=(7, 8), gridspec_kw={"height_ratios": [3, 1, 2]}, constrained_layout=True
-    )
+    fig, (top, middle, bottom) = _figure(3, 1, figsize=(7, 8), gridspec_kw={"height_ratios": [3, 1, 2]})
     top.plot(fit.trace.time, fit.trace.force, ".", markersize=2, color="grey", label="trace")
     top.plot(solution.history.time, solution.history.force, color="C0", label="fit")
     top.set_ylabel("force")
@@ -241,7 +228,7 @@ def sweep_figure(path: Path, table) -> Path:
         if len(keys) > 1
         else [()] * len(first)
     )
-    fig, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(7, 6), constrained_layout=True)
+    fig, (top, bottom) = _figure(2, 1, sharex=True, figsize=(7, 6))
     for index, group in enumerate(dict.fromkeys(others)):
         chosen = np.array([o == group for o in others])
         label = ", ".join(f"{k} = {v:g}" for k, v in zip(keys[1:], group)) or None
@@ -260,7 +247,7 @@ def sweep_figure(path: Path, table) -> Path:
 def monte_carlo_figure(path: Path, study) -> Path:
     """Histogram and exceedance probability of F_max over a Monte Carlo study."""
     forces = np.sort(study.table.results["max_force"][study.table.ok()])
-    fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    fig, (left, right) = _figure(1, 2, figsize=(11, 4))
     left.hist(forces, bins=min(60, max(10, len(forces) // 20)), color="C0")
     left.set_xlabel("F_max")
     left.set_ylabel("cases")
@@ -283,7 +270,7 @@ def tornado_figure(path: Path, found, result: str = "max_force", count: int = 15
     physical = {key: value for key, value in normal.items() if not key.startswith("inflation.")}
     normal = physical or normal
     ranked = sorted(normal.items(), key=lambda item: abs(item[1]), reverse=True)[:count][::-1]
-    fig, axis = plt.subplots(figsize=(7, 0.35 * len(ranked) + 1.5), constrained_layout=True)
+    fig, axis = _figure(figsize=(7, 0.35 * len(ranked) + 1.5))
     values = [value for _, value in ranked]
     axis.barh([key for key, _ in ranked], values, color=["C3" if v < 0 else "C0" for v in values])
     axis.axvline(0, color="black", linewidth=0.8)
@@ -295,8 +282,6 @@ def tornado_figure(path: Path, found, result: str = "max_force", count: int = 15
 
 def report_figures(out: str | Path, directory: str | Path | None = None) -> list[Path]:
     """Every figure above, as PNG files in ``out``; returns their paths."""
-    from casadi_shock.report import table1
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cases = load_cases(directory)

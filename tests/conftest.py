@@ -7,14 +7,14 @@ from pathlib import Path
 import pytest
 
 from casadi_shock import load_problem
-from casadi_shock.tables import COMBINATIONS
+from casadi_shock.physics.published import COMBINATIONS
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEM_FILES = sorted((ROOT / "problems").glob("*.toml"))
 
 
 def reference_case(params) -> dict:
-    """A :class:`~casadi_shock.parameters.Parameters` as the reference solver's plain dict."""
+    """A :class:`~casadi_shock.physics.parameters.Parameters` as the reference solver's plain dict."""
     case = {name: getattr(params, name) for name in params.__dataclass_fields__}
     case["area"] = list(params.area)
     case["inflow"] = list(params.inflow)

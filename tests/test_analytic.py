@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from casadi_shock import model, solve_parameters
-from casadi_shock.tables import COMBINATIONS
+from casadi_shock import solve_parameters
+from casadi_shock.physics import equations
+from casadi_shock.physics.published import COMBINATIONS
 
 #: The package's stated accuracy (t_f and F_max against an independent solver, 1e-7); the
 #: histories between collocation points are held to it too.
@@ -22,7 +23,7 @@ RELATIVE = 1e-7
 
 @pytest.fixture
 def g12d(combination):
-    from casadi_shock.problem_file import load_problem
+    from casadi_shock.problem.files import load_problem
     from tests.conftest import ROOT
 
     problem = load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
@@ -40,8 +41,8 @@ def drag_only_phase(solution, T0):
 def test_drag_only_velocity_has_its_closed_form(g12d):
     params = g12d.replace(gravity=0.0, load_drag_area=10.0, drag_only_until=0.3)
     solution = solve_parameters(params)
-    drag_area = params.load_drag_area + model.initial_drag_area(params)
-    tau = 2 * model.physical_mass(params) / (params.density * drag_area * params.velocity)
+    drag_area = params.load_drag_area + equations.initial_drag_area(params)
+    tau = 2 * equations.physical_mass(params) / (params.density * drag_area * params.velocity)
     phase = drag_only_phase(solution, params.drag_only_until)
     expected = params.velocity / (1 + phase["time"] / tau)
     assert len(phase["time"]) > 10
@@ -54,15 +55,20 @@ def test_drag_only_velocity_has_its_closed_form(g12d):
 def test_without_drag_or_gravity_momentum_is_conserved_and_t_f_is_a_quadrature(g12d):
     params = g12d.replace(gravity=0.0, drag_coefficient=0.0, load_drag_area=0.0)
     T0 = params.drag_only_until
-    momentum = model.total_mass(params, model.area_ratio(params, T0)) * params.velocity
+    momentum = equations.total_mass(params, equations.area_ratio(params, T0)) * params.velocity
 
     def velocity(T):
-        return momentum / model.total_mass(params, model.area_ratio(params, T))
+        return momentum / equations.total_mass(params, equations.area_ratio(params, T))
 
     inflow, _ = quad(
-        lambda T: model.continuity_integrand(params, T, velocity(T)), T0, 1, epsabs=0, epsrel=1e-13, limit=200
+        lambda T: equations.continuity_integrand(params, T, velocity(T)),
+        T0,
+        1,
+        epsabs=0,
+        epsrel=1e-13,
+        limit=200,
     )
-    filling_time = model.volume_to_fill(params) / inflow
+    filling_time = equations.volume_to_fill(params) / inflow
 
     solution = solve_parameters(params)
     assert solution.filling_time == pytest.approx(filling_time, rel=RELATIVE)

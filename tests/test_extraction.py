@@ -7,10 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from casadi_shock import ModelConstants, ProblemError, load_problem, model
-from casadi_shock.dynamics import canopy
-from casadi_shock.extraction import extract_inflow, fit_polynomial, read_area_csv
-from casadi_shock.tables import COMBINATIONS
+from casadi_shock import ModelConstants, ProblemError, load_problem
+from casadi_shock.analysis.extraction import extract_inflow, fit_polynomial
+from casadi_shock.physics import equations
+from casadi_shock.physics.phases import canopy
+from casadi_shock.physics.published import COMBINATIONS
+from casadi_shock.problem.measurements import read_area_csv
 from tests.conftest import ROOT
 
 PROBLEMS = ROOT / "problems"
@@ -48,7 +50,7 @@ def test_volume_rate_by_automatic_differentiation_matches_finite_differences():
 
 def steady_at_area_end(problem):
     """The problem with k = a(1), the area curve's own steady value (the report's t_f definition)."""
-    a_end = model.area_ratio(problem.parameters(), 1.0)
+    a_end = equations.area_ratio(problem.parameters(), 1.0)
     return dataclasses.replace(problem, model=ModelConstants(steady_area_ratio=a_end))
 
 

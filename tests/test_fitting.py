@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import casadi_shock as cs
-from casadi_shock import model
+from casadi_shock.analysis.fitting import FIT_COLLOCATION, Trace, fit_area, read_trace
 from casadi_shock.cli import main
-from casadi_shock.fitting import FIT_COLLOCATION, Trace, fit_area, read_trace
-from casadi_shock.tables import COMBINATIONS
+from casadi_shock.physics import equations
+from casadi_shock.physics.published import COMBINATIONS
 from tests.conftest import ROOT
 
 DEGREE = 7  # the known area: the Test 44 curve of combinations 1, 4 and 5
@@ -23,7 +23,7 @@ NOISE = 50.0  # lbf, about 0.8% of F_max
 def truth():
     """The G-12D with the Test 44 area curve, k = its own a(1), and the trace it makes."""
     problem = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml").with_combination(4)
-    steady = model.area_ratio(problem.parameters(), 1.0)
+    steady = equations.area_ratio(problem.parameters(), 1.0)
     problem = dataclasses.replace(problem, model=cs.ModelConstants(steady_area_ratio=steady))
     solution = cs.solve(problem, FIT_COLLOCATION)
     time = np.linspace(0.0, 1.2 * solution.filling_time, 400)
@@ -81,7 +81,7 @@ def test_fit_area_command(truth, tmp_path, capsys):
     rows = "\n".join(f"{t!r},{f!r}" for t, f in zip(trace.time.tolist(), trace.force.tolist()))
     csv_path.write_text("time,force\n" + rows + "\n")
     start_file = tmp_path / "start.toml"
-    cs.fitting.write_problem(problem, start_file)
+    cs.write_problem(problem, start_file)
     fitted_file, plot = tmp_path / "fitted.toml", tmp_path / "fit.png"
     argv = ["fit-area", str(start_file), "--trace", str(csv_path), "--degree", "7", "--json"]
     assert main([*argv, "--plot", str(plot), "--write-problem", str(fitted_file)]) == 0

@@ -8,9 +8,9 @@ import tomllib
 import pytest
 
 from casadi_shock import ProblemError, load_problem
-from casadi_shock.problem import SLUG_PER_CUBIC_FOOT
-from casadi_shock.problem_file import problem_from_dict
-from casadi_shock.tables import TABLE_I_CASES
+from casadi_shock.physics.published import TABLE_I_CASES
+from casadi_shock.problem.files import problem_from_dict
+from casadi_shock.problem.units import SLUG_PER_CUBIC_FOOT
 from tests.conftest import PROBLEM_FILES
 
 G12D = {

@@ -7,9 +7,9 @@ import json
 import pytest
 
 from casadi_shock import load_problem, solve
+from casadi_shock.analysis.report import load_cases, table1, table1_summary, table2, table2_case
 from casadi_shock.cli import main
-from casadi_shock.report import load_cases, table1, table1_summary, table2, table2_case
-from casadi_shock.tables import COMBINATIONS, TABLE_I, TABLE_I_CASES, TABLE_II
+from casadi_shock.physics.published import COMBINATIONS, TABLE_I, TABLE_I_CASES, TABLE_II
 from tests.conftest import ROOT
 
 # Table I as MODEL.md prints it (row-by-row reading), copied here as text: a second

@@ -9,7 +9,7 @@ import pytest
 
 import casadi_shock as cs
 from casadi_shock import load_problem, solve
-from casadi_shock.sensitivity import RESULTS, input_keys, sensitivities
+from casadi_shock.analysis.sensitivity import RESULTS, input_keys, sensitivities
 from tests.conftest import ROOT
 
 PROBLEMS = ROOT / "problems"

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import casadi_shock as cs
-from casadi_shock import model
-from casadi_shock.problem import FOOT
+from casadi_shock.physics import equations
+from casadi_shock.problem.units import FOOT
 from tests.conftest import ROOT
 
 POUND = 0.45359237  # kg
@@ -58,7 +58,7 @@ def test_masses_and_volume_reach_their_steady_values_where_a_reaches_k():
     problem = cs.load_problem(G12D).with_combination(4)
     h = cs.solve(problem).history
     params = problem.parameters()
-    v_max = model.max_volume(params)
+    v_max = equations.max_volume(params)
     assert h.volume[-1] == pytest.approx(v_max, rel=1e-3)
     assert h.included_mass[-1] == pytest.approx(params.density * v_max, rel=1e-3)  # Eq 14
     assert h.apparent_mass[-1] == pytest.approx(3 / 8 * params.density * v_max, rel=1e-3)

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import casadi_shock as cs
-from casadi_shock import batch, studies
 from casadi_shock.cli import main
+from casadi_shock.solver import batch
 from casadi_shock.studies import Distribution, monte_carlo, neighbourly_order, sweep
+from casadi_shock.studies import runner as studies
 from tests.conftest import ROOT
 
 G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"

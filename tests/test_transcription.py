@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from casadi_shock import Collocation, ProblemError, SolverError, load_problem, solve
-from casadi_shock.collocation import transcription
+from casadi_shock.numerics.guess import initial_guess
+from casadi_shock.numerics.transcription import transcription
+from casadi_shock.solver.ipopt import ipopt_solver
 from tests.conftest import ROOT, reference_case
 from tests.reference_solver import reference_solve
 
@@ -20,8 +22,9 @@ def g12d():
 
 def test_the_system_is_square_with_t_f_a_decision_variable():
     tr = transcription(Collocation(), 11)
-    assert tr.solver.size_in("x0") == tr.solver.size_out("g")
-    assert tr.n_variables == tr.solver.size_in("x0")[0]
+    solver = ipopt_solver(tr)
+    assert solver.size_in("x0") == solver.size_out("g")
+    assert tr.n_variables == solver.size_in("x0")[0]
 
 
 def test_a_second_solve_reuses_the_transcription(g12d):
@@ -103,7 +106,7 @@ def test_the_guess_survives_a_slow_upward_deployment():
         }
     )
     tr = transcription(Collocation(), problem.parameters().n_coefficients())
-    assert np.all(np.isfinite(np.asarray(tr.guess(problem.parameters().vector()))))
+    assert np.all(np.isfinite(np.asarray(initial_guess(tr)(problem.parameters().vector()))))
     reference = reference_solve(reference_case(problem.parameters()), rtol=1e-10)
     solution = solve(problem, Collocation(inflation_intervals=24))
     assert solution.filling_time == pytest.approx(reference["filling_time"], rel=1e-7)

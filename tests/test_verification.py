@@ -8,9 +8,17 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from casadi_shock import dynamics, load_problem, solve
-from casadi_shock.parameters import SCALARS, Parameters
-from casadi_shock.verify import STEPS, TOLERANCE, decide, explicit_check, integrate, march
+from casadi_shock import load_problem, solve
+from casadi_shock.physics import phases
+from casadi_shock.physics.parameters import SCALARS, Parameters
+from casadi_shock.solver.verification import (
+    STEPS,
+    TOLERANCE,
+    explicit_check,
+    integrate,
+    march,
+    verification_from_march,
+)
 from tests.conftest import ROOT
 
 
@@ -42,7 +50,7 @@ def _fine_march(n: int) -> ca.Function:
     _, p = Parameters.symbolic(n)
     tf = ca.SX.sym("t_f")
     x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
-    for phase, steps in zip(dynamics.phases(n), STEPS):
+    for phase, steps in zip(phases.phases(n), STEPS):
         x = march(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), 4 * steps, tf, p)
     return ca.Function("fine", [tf, p], [x[0], x[2]])
 
@@ -51,19 +59,19 @@ def test_anything_not_finite_goes_to_cvodes(g12d_parameters):
     p, n, tf, final = g12d_parameters
     continuity, velocity, bound = np.asarray(explicit_check(n)(tf, p)).ravel()
     for spoilt in ((np.nan, velocity, bound), (continuity, np.nan, bound), (continuity, velocity, np.nan)):
-        check = decide(p, n, tf, final, *spoilt)
-        assert check.method == "CVODES" and check.passed
+        check = verification_from_march(p, n, tf, final, *spoilt)
+        assert check.verified_by == "CVODES" and check.passed
 
 
 def test_a_march_that_cannot_decide_hands_over_to_cvodes(g12d_parameters):
     p, n, tf, final = g12d_parameters
     continuity, velocity, _ = np.asarray(explicit_check(n)(tf, p)).ravel()
-    decided = decide(p, n, tf, final, continuity, velocity, 1e-9)
-    assert decided.method == "DOP853" and decided.passed
+    decided = verification_from_march(p, n, tf, final, continuity, velocity, 1e-9)
+    assert decided.verified_by == "DOP853" and decided.passed
     # a bound as wide as the tolerance decides nothing: CVODES does, and finds the same
-    handed = decide(p, n, tf, final, continuity, velocity, TOLERANCE)
-    assert handed.method == "CVODES" and handed.passed
+    handed = verification_from_march(p, n, tf, final, continuity, velocity, TOLERANCE)
+    assert handed.verified_by == "CVODES" and handed.passed
     assert handed.final_velocity == pytest.approx(decided.final_velocity, rel=1e-9)
     # a residual beyond the tolerance by more than the bound is a decided failure
-    failed = decide(p, n, tf, final, continuity + 3 * TOLERANCE, velocity, TOLERANCE)
-    assert failed.method == "DOP853" and not failed.passed
+    failed = verification_from_march(p, n, tf, final, continuity + 3 * TOLERANCE, velocity, TOLERANCE)
+    assert failed.verified_by == "DOP853" and not failed.passed

@@ -11,20 +11,19 @@ the area curve adds or leaves out.
 
 from __future__ import annotations
 
-import csv
-import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from casadi_shock import model
-from casadi_shock.dynamics import canopy
 from casadi_shock.errors import ProblemError
-from casadi_shock.problem import Inflation, Problem
-from casadi_shock.solver import solve
-from casadi_shock.verify import integrate
+from casadi_shock.physics import equations
+from casadi_shock.physics.phases import canopy
+from casadi_shock.problem.measurements import read_area_csv
+from casadi_shock.problem.problem import Problem
+from casadi_shock.solver.single import solve
+from casadi_shock.solver.verification import integrate
 
 #: The report's subroutine fitted polynomials "up to a maximum of 10".
 MAX_DEGREE = 10
@@ -69,38 +68,6 @@ def fit_polynomial(T: np.ndarray, values: np.ndarray, degree: int) -> Polynomial
         rms=float(np.sqrt(np.mean(residual**2))),
         max_error=float(np.max(np.abs(residual))),
     )
-
-
-def read_area_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """Measured points (T, S_p/S_o) from a two-column CSV file; a header line is skipped."""
-    path = Path(path)
-    try:
-        with open(path, newline="", encoding="utf-8") as handle:
-            rows = [row for row in csv.reader(handle) if row and any(cell.strip() for cell in row)]
-    except OSError as error:
-        raise ProblemError(f"{path}: cannot read the area file ({error.strerror})") from None
-    if rows and not _numeric(rows[0]):
-        rows = rows[1:]
-    points = []
-    for number, row in enumerate(rows, start=1):
-        if len(row) != 2 or not _numeric(row):
-            raise ProblemError(f"{path}: data row {number} must be two numbers, T and S_p/S_o, got {row}")
-        points.append([float(cell) for cell in row])
-    data = np.array(points, dtype=float).reshape(-1, 2)
-    if not np.all(np.isfinite(data)):
-        raise ProblemError(f"{path}: the points must be finite numbers")
-    T, area = data.T
-    if len(T) < 2 or np.any(T < 0) or np.any(T > 1) or np.any(np.diff(T) <= 0):
-        raise ProblemError(f"{path}: T must increase through [0, 1] over at least two points")
-    return T, area
-
-
-def _numeric(row: list[str]) -> bool:
-    try:
-        [float(cell) for cell in row]
-    except ValueError:
-        return False
-    return True
 
 
 def _check_degree(name: str, degree: int) -> None:
@@ -161,6 +128,24 @@ class InflowExtraction:
             out["area_fit_rms"] = self.area_fit.rms
         return out
 
+    def describe(self) -> str:
+        """The extracted inflow function, its fit and its round trip, as text."""
+        lines = [f"inflow function b(T) = v_in*/v, degree {self.inflow.degree}, ascending powers of T:"]
+        lines += [f"  T^{n:<2d} {c: .10f}" for n, c in enumerate(self.inflow.coefficients)]
+        lines.append(f"fit residual: rms {self.inflow.rms:.3g}, max {self.inflow.max_error:.3g}")
+        if self.area_fit is not None:
+            lines.append(f"area fit residual: rms {self.area_fit.rms:.3g} (degree {self.area_fit.degree})")
+        lines.append(
+            f"round trip: Eq 27 with this inflow gives t_f = {self.roundtrip_filling_time:.5g} s"
+            f" ({100 * self.roundtrip_error:+.3f}% of {self.filling_time:g} s)"
+        )
+        if abs(self.volume_mismatch) > 1e-3:
+            lines.append(
+                f"note: the area curve ends with V(1) {100 * self.volume_mismatch:+.1f}% of V_max"
+                " (a(1) is not model.steady_area_ratio), so the round trip cannot return t_f exactly"
+            )
+        return "\n".join(lines)
+
 
 def extract_inflow(
     problem: Problem,
@@ -195,7 +180,7 @@ def extract_inflow(
     area_fit = None
     if area_csv is not None:
         area_fit = fit_polynomial(*read_area_csv(area_csv), area_degree)
-        problem = _with_polynomials(problem, area=area_fit.coefficients)
+        problem = problem.with_polynomials(area=area_fit.coefficients)
     params = problem.parameters()
     n = params.n_coefficients()
     p = params.vector(n)
@@ -206,13 +191,14 @@ def extract_inflow(
     velocity = integrate(p, n, float(filling_time), tuple(s))[0]
     volume_rate = np.asarray(canopy(n).map(len(T))(T, p)[2]).ravel()
     inflow_velocity = np.array(
-        [model.net_inflow_velocity(params, t, rate, filling_time) for t, rate in zip(T, volume_rate)]
+        [equations.net_inflow_velocity(params, t, rate, filling_time) for t, rate in zip(T, volume_rate)]
     )
     ratio = inflow_velocity / velocity
     inflow = fit_polynomial(T, ratio, degree)
 
-    roundtrip = solve(_with_polynomials(problem, inflow=inflow.coefficients))
-    end_volume = model.canopy_volume(params, model.projected_diameter(params, model.area_ratio(params, 1.0)))
+    roundtrip = solve(problem.with_polynomials(inflow=inflow.coefficients))
+    end_diameter = equations.projected_diameter(params, equations.area_ratio(params, 1.0))
+    end_volume = equations.canopy_volume(params, end_diameter)
     return InflowExtraction(
         filling_time=float(filling_time),
         area=tuple(params.area),
@@ -223,12 +209,5 @@ def extract_inflow(
         inflow_ratio=ratio,
         inflow=inflow,
         roundtrip_filling_time=roundtrip.filling_time,
-        volume_mismatch=float(end_volume / model.max_volume(params) - 1),
+        volume_mismatch=float(end_volume / equations.max_volume(params) - 1),
     )
-
-
-def _with_polynomials(problem: Problem, **polynomials: tuple[float, ...]) -> Problem:
-    """The problem with explicit area and/or inflow coefficients in place of its own."""
-    area, inflow = problem.inflation.polynomials()
-    chosen = {"area": area, "inflow": inflow, **polynomials}
-    return dataclasses.replace(problem, inflation=Inflation(**chosen))

@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
+from casadi_shock.analysis.extraction import extract_inflow
 from casadi_shock.errors import CasadiShockError, ProblemError
-from casadi_shock.extraction import extract_inflow
-from casadi_shock.problem import Problem
-from casadi_shock.problem_file import load_problem
-from casadi_shock.solver import solve
-from casadi_shock.tables import COMBINATIONS, TABLE_I, TABLE_I_CASES, TABLE_II
+from casadi_shock.physics.published import COMBINATIONS, TABLE_I, TABLE_I_CASES, TABLE_II
+from casadi_shock.problem.files import load_problem
+from casadi_shock.problem.problem import Problem
+from casadi_shock.solver.single import solve
 
 #: Table I calls a calculation a fit when it is within this many percent of the measured F_max.
 FIT_PERCENT = 10.0
@@ -35,7 +35,7 @@ def problems_directory(directory: str | Path | None = None) -> Path:
         [Path(directory)]
         if directory is not None
         else [
-            Path(__file__).resolve().parent.parent / "problems",
+            Path(__file__).resolve().parents[2] / "problems",
             Path.cwd() / "problems",
         ]
     )
@@ -52,6 +52,14 @@ def load_cases(directory: str | Path | None = None) -> dict[str, Problem]:
     """The report's test cases, by Table I column (problem-file stem)."""
     root = problems_directory(directory)
     return {case: load_problem(root / f"{case}.toml") for case in TABLE_I_CASES}
+
+
+def with_drop(problem: Problem, weight: float, velocity: float, name: str | None = None) -> Problem:
+    """A problem of the same series with another load weight and snatch velocity (and a name
+    that says so)."""
+    changed = problem.with_values({"load.weight": weight, "deployment.velocity": velocity})
+    default = f"{problem.parachute.diameter:g} ft, {weight:g} lb, {velocity:g} ft/s"
+    return dataclasses.replace(changed, name=default if name is None else name)
 
 
 @dataclass(frozen=True)
@@ -149,15 +157,12 @@ def table2_case(cases: dict[str, Problem], combination: int) -> tuple[str, Probl
     same_weight = sorted(k for k, p in same_diameter.items() if p.load.weight == source.weight)
     same_speed = [k for k in same_weight if cases[k].deployment.velocity == source.velocity]
     case = (same_speed or same_weight or sorted(same_diameter))[0]
-    problem = cases[case]
-    problem = dataclasses.replace(
-        problem,
-        name=f"Table II, combination {combination}: {source.diameter:g} ft, {source.weight:g} lb,"
-        f" {source.velocity:g} ft/s",
-        load=dataclasses.replace(problem.load, weight=source.weight),
-        deployment=dataclasses.replace(problem.deployment, velocity=source.velocity),
-    ).with_combination(combination)
-    return case, problem
+    name = (
+        f"Table II, combination {combination}: {source.diameter:g} ft, {source.weight:g} lb,"
+        f" {source.velocity:g} ft/s"
+    )
+    problem = with_drop(cases[case], source.weight, source.velocity, name)
+    return case, problem.with_combination(combination)
 
 
 def table2(directory: str | Path | None = None) -> list[TableIIRow]:
@@ -187,3 +192,46 @@ def table2(directory: str | Path | None = None) -> list[TableIIRow]:
             )
         )
     return rows
+
+
+def describe_table1(cells: list[TableICell]) -> str:
+    """Table I as text: each cell's published and computed deviation, and the summary."""
+    summary = table1_summary(cells)
+    lines = [
+        f"{'comb':>4s}  {'case':26s} {'paper %':>8s} {'computed %':>10s} {'diff':>6s}"
+        f" {'measured F_max':>14s} {'computed F_max':>14s} {'t_f [s]':>8s}"
+    ]
+    for cell in cells:
+        if cell.computed_deviation is None:
+            lines.append(
+                f"{cell.combination:4d}  {cell.case:26s} {cell.paper_deviation:8d}  failed: {cell.status}"
+            )
+            continue
+        lines.append(
+            f"{cell.combination:4d}  {cell.case:26s} {cell.paper_deviation:8d}"
+            f" {cell.computed_deviation:10.1f} {cell.difference:+6.1f}"
+            f" {cell.measured_max_force:14.6g} {cell.computed_max_force:14.6g} {cell.filling_time:8.4g}"
+        )
+    lines.append(
+        f"{summary['within_10_points']} of {summary['cells']} cells agree within 10 points;"
+        f" median difference {summary['median_difference']:+.1f} points"
+        f" (median absolute {summary['median_absolute_difference']:.1f});"
+        f" fits within 10% of the measured F_max: report {summary['paper_fits']},"
+        f" computed {summary['computed_fits']}"
+    )
+    return "\n".join(lines)
+
+
+def describe_table2(rows: list[TableIIRow]) -> str:
+    """Table II as text: each combination's filling time, published and computed."""
+    lines = [
+        f"{'comb':>4s}  {'case (series file)':24s} {'D_o':>4s} {'W':>6s} {'v_s':>5s}"
+        f" {'Table II t_f':>12s} {'computed t_f':>12s} {'re-extracted b vs published':>28s}"
+    ]
+    for row in rows:
+        lines.append(
+            f"{row.combination:4d}  {row.case:24s} {row.diameter:4g} {row.weight:6g} {row.velocity:5g}"
+            f" {row.paper_filling_time:12.4g} {row.computed_filling_time:12.4g}"
+            f" {100 * row.inflow_difference:26.1f} %"
+        )
+    return "\n".join(lines)

@@ -24,24 +24,23 @@ Inputs are named by their dotted problem-file keys, and derivatives are in the p
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 
-import ambiance
 import casadi as ca
 import numpy as np
-import scipy.sparse
-import scipy.sparse.linalg
 
-from casadi_shock import model
-from casadi_shock.collocation import Collocation, Transcription
 from casadi_shock.errors import ProblemError
-from casadi_shock.parameters import SCALARS, Parameters
-from casadi_shock.problem import FOOT, GRAVITY, SLUG_PER_CUBIC_FOOT, Problem
-from casadi_shock.solver import Collocated, collocate, history_samples
-
-#: The scalar results whose derivatives are reported.
-RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
+from casadi_shock.numerics.implicit import dense, implicit_derivatives
+from casadi_shock.numerics.interpolation import force_derivatives, locate, sample_positions
+from casadi_shock.numerics.mapped import mapped
+from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.numerics.transcription import Transcription
+from casadi_shock.physics import equations
+from casadi_shock.physics.parameters import SCALARS, Parameters
+from casadi_shock.problem.keys import input_keys, parameter_derivative
+from casadi_shock.problem.problem import Problem
+from casadi_shock.solver.single import Collocated, collocate
+from casadi_shock.solver.solution import RESULTS, history_samples, shock_factor
 
 
 @dataclass(frozen=True)
@@ -81,91 +80,20 @@ class Sensitivities:
     def summary(self) -> dict[str, dict[str, float]]:
         return {result: dict(values) for result, values in self.derivatives.items()}
 
-
-def input_keys(problem: Problem) -> list[str]:
-    """Every scalar input of a problem, by dotted problem-file key."""
-    mass = "weight" if problem.units == "imperial" else "mass"
-    keys = [
-        f"load.{mass}",
-        "load.drag_area",
-        "parachute.diameter",
-        "parachute.line_length",
-        f"parachute.{mass}",
-        f"parachute.suspension_{mass}",
-        "deployment.velocity",
-        "deployment.angle",
-        "deployment.altitude" if problem.deployment.altitude is not None else "deployment.density",
-        "model.drag_coefficient",
-        "model.steady_area_ratio",
-        "model.initial_drag_fraction",
-        "model.drag_only_until",
-    ]
-    area, inflow = problem.inflation.polynomials()
-    keys += [f"inflation.area.{k}" for k in range(len(area))]
-    keys += [f"inflation.inflow.{k}" for k in range(len(inflow))]
-    return keys
-
-
-def _chain(problem: Problem, key: str, n: int) -> tuple[float, np.ndarray]:
-    """The input's value and dp/dx, the derivative of the parameter vector with respect to it."""
-    params = problem.parameters()
-    scalars = {name: i for i, name in enumerate(SCALARS)}
-    dp = np.zeros(len(SCALARS) + 2 * n)
-    section, _, name = key.partition(".")
-    g = GRAVITY[problem.units]
-    per_weight = 1 / g if problem.units == "imperial" else 1.0
-    if section == "inflation":
-        which, _, index = name.partition(".")
-        k = int(index)
-        start = len(SCALARS) + (0 if which == "area" else n)
-        dp[start + k] = 1.0
-        return float(getattr(params, which)[k]), dp
-    if key in ("load.weight", "load.mass"):
-        dp[scalars["load_mass"]] = per_weight
-    elif key in ("parachute.weight", "parachute.mass"):
-        dp[scalars["parachute_mass"]] = per_weight
-    elif key in ("parachute.suspension_weight", "parachute.suspension_mass"):
-        dp[scalars["suspension_mass"]] = per_weight
-    elif key == "parachute.diameter":
-        dp[scalars["diameter"]] = 1.0
-        if problem.parachute.line_length is None:  # L_s defaults to D_o and moves with it
-            dp[scalars["line_length"]] = 1.0
-    elif key == "parachute.line_length":
-        dp[scalars["line_length"]] = 1.0
-        return params.line_length, dp
-    elif key == "deployment.angle":
-        dp[scalars["angle"]] = math.pi / 180
-    elif key == "deployment.altitude":
-        dp[scalars["density"]] = _isa_density_slope(problem)
-    elif key == "deployment.density":
-        dp[scalars["density"]] = 1.0
-    elif key == "load.drag_area":
-        dp[scalars["load_drag_area"]] = 1.0
-    elif key == "deployment.velocity":
-        dp[scalars["velocity"]] = 1.0
-    elif section == "model":
-        dp[scalars[name]] = 1.0
-    else:
-        raise ProblemError(f"unknown input {key!r}")
-    value = getattr(getattr(problem, section), name)
-    return float(0.0 if value is None else value), dp
-
-
-def _isa_density_slope(problem: Problem) -> float:
-    """d rho / d altitude of the ICAO standard atmosphere, in the problem's units.
-
-    Hydrostatic equilibrium of an ideal gas in geopotential height H: d rho/dH = -rho (g_0/(R T)
-    + beta/T), with beta the layer's temperature gradient; dH/dh = (r/(r + h))^2.
-    """
-    const = ambiance.CONST
-    metres = problem.altitude_in_metres(problem.deployment.altitude)
-    air = ambiance.Atmosphere(metres)
-    rho, T = float(air.density[0]), float(air.temperature[0])
-    beta = const.LAYER_DICTS[int(air.layer_nums[0])]["beta"]
-    slope = -rho * (const.g_0 / (const.R * T) + beta / T) * (const.r / (const.r + metres)) ** 2
-    if problem.units == "imperial":
-        return slope * FOOT / SLUG_PER_CUBIC_FOOT
-    return slope
+    def describe(self) -> str:
+        """Every derivative of every result, with the input's value and the normalised form."""
+        lines = []
+        for result in RESULTS:
+            normal = self.normalised(result)
+            lines.append(f"{result} = {self.values[result]:.6g}")
+            lines.append(f"  {'input':26s} {'value':>14s} {'derivative':>14s} {'d ln y/d ln x':>14s}")
+            for key, derivative in self.derivatives[result].items():
+                lines.append(f"  {key:26s} {self.inputs[key]:14.6g} {derivative:14.6g} {normal[key]:14.4f}")
+        if self.peak_at_jump:
+            lines.append(
+                "F_max is the force just after the jump at T_0: its time moves only with t_f and T_0"
+            )
+        return "\n".join(lines)
 
 
 def sensitivities(
@@ -189,7 +117,7 @@ def sensitivities(
     params = problem.parameters()
     found = collocate(params, collocation)
     n = found.transcription.n_coefficients
-    chains = [_chain(problem, key, n) for key in wrt]
+    chains = [parameter_derivative(problem, key, n) for key in wrt]
     dp = np.column_stack([c[1] for c in chains]) if chains else np.zeros((len(found.p), 0))
     scalars, history, T = _parameter_derivatives(found)
     values = _values(found)
@@ -205,13 +133,14 @@ def sensitivities(
 
 
 def _values(found: Collocated) -> dict[str, float]:
-    tr, w, params = found.transcription, found.w, found.params
+    w = found.w
+    factor = shock_factor(found.params, found.peak.force)
     return {
         "filling_time": float(w[0]),
         "max_force": found.peak.force,
         "time_of_max_force": float(w[0]) * found.peak.T,
-        "final_velocity": float(tr.layouts[1].final(w)[0] * params.velocity),
-        "opening_shock_factor": float(model.opening_shock_factor(params, found.peak.force)),
+        "final_velocity": found.final_velocity,
+        "opening_shock_factor": float("nan") if factor is None else factor,
     }
 
 
@@ -226,12 +155,13 @@ def _held(found: Collocated) -> bool:
 
 def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
     """d result / dp for the scalar results, and dF/dp on the history grid."""
-    tr, w, p, params, peak = found.transcription, found.w, found.p, found.params, found.peak
+    tr, w, p, peak = found.transcription, found.w, found.p, found.peak
     W = state_derivatives(found)
     tf, dtf = float(w[0]), W[0]
 
     Z = tr.layouts[peak.phase].nodes(w)[peak.interval].T
-    out = [dense(v) for v in tr.force_derivatives[peak.phase](peak.s, Z, peak.interval, tf, p)]
+    full = force_derivatives(tr)[peak.phase][0]
+    out = [dense(v) for v in full(peak.s, Z, peak.interval, tf, p)]
     _, _, Fss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p = out
     dFmax = _through_states(tr, W, peak.phase, [peak.interval], F_Z, F_tf, F_p)[0]
     dFs = _through_states(tr, W, peak.phase, [peak.interval], Fs_Z, Fs_tf, Fs_p)[0]
@@ -239,23 +169,16 @@ def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np
     ds = np.zeros_like(dFs) if _held(found) else -dFs / Fss
     dT_peak = T_p + T_s * ds
 
-    final = tr.layouts[1].final(w)
-    end = tr.layouts[1]
-    final_index = end.offset + end.size - end.phase.n_states
-    velocity = np.zeros(len(p))
-    velocity[SCALARS.index("velocity")] = 1.0
-    dv1 = params.velocity * W[final_index] + final[0] * velocity
+    dv1 = _through_final_velocity(tr, W, w, p)
 
     drag, d_drag = _steady_drag(tr.n_coefficients, p)
     dX = dFmax / drag - peak.force * d_drag / drag**2
 
     history_T, history_dF = [], []
     for phase, count in enumerate(history_samples(tr.collocation)):
-        k, s = tr.sample_positions(phase, count)
-        layout = tr.layouts[phase]
-        F_Z, F_tf, F_p, T = (
-            v.full() for v in tr.force_gradients(phase, len(s))(s, tr.columns(layout, w, k), k, tf, p)
-        )
+        k, s = sample_positions(tr, phase, count)
+        gradients = mapped(force_derivatives(tr)[phase][1], len(s))
+        F_Z, F_tf, F_p, T = (v.full() for v in gradients(s, tr.layouts[phase].columns(w, k), k, tf, p))
         history_T.append(T.ravel())
         history_dF.append(_through_states(tr, W, phase, k, F_Z, F_tf, F_p))
     scalars = {
@@ -273,16 +196,12 @@ def state_derivatives(found: Collocated) -> np.ndarray:
     return implicit_derivatives(found.transcription, found.w, found.p)
 
 
-def implicit_derivatives(tr: Transcription, w: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """dw/dp at a solution w of the collocation equations of case p.
-
-    dg/dw is sparse (block bidiagonal with a t_f column); SuperLU factors it on one thread, where a
-    dense solve would wake BLAS threads that keep spinning into the batch's own threads.
-    """
-    jac_w, jac_p = tr.jacobians(w, p)
-    columns, rows = jac_w.sparsity().get_ccs()
-    matrix = scipy.sparse.csc_matrix((np.asarray(jac_w.nonzeros()), rows, columns), shape=jac_w.shape)
-    return -scipy.sparse.linalg.splu(matrix).solve(dense(jac_p))
+def _through_final_velocity(tr: Transcription, W: np.ndarray, w: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """dv(1)/dp of v(1) = v_s z(1), with z(1) the scaled velocity at T = 1."""
+    velocity = np.zeros(len(p))
+    velocity[SCALARS.index("velocity")] = 1.0
+    z = tr.layouts[1].final(w)[0]
+    return p[SCALARS.index("velocity")] * W[tr.layouts[1].final_index] + z * velocity
 
 
 def force_at_times(found: Collocated, times: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -295,15 +214,12 @@ def force_at_times(found: Collocated, times: np.ndarray, W: np.ndarray) -> tuple
     T = np.asarray(times, dtype=float) / tf
     force = np.zeros(len(T))
     gradient = np.zeros((len(T), len(p)))
-    for phase, (inside, k, s) in enumerate(tr.locate(p, T)):
+    for phase, (inside, k, s) in enumerate(locate(tr, p, T)):
         if not inside.any():
             continue
         k = k.astype(int)
-        layout = tr.layouts[phase]
-        out = [
-            dense(v)
-            for v in tr.force_derivatives_mapped(phase, len(s))(s, tr.columns(layout, w, k), k, tf, p)
-        ]
+        full = mapped(force_derivatives(tr)[phase][0], len(s))
+        out = [dense(v) for v in full(s, tr.layouts[phase].columns(w, k), k, tf, p)]
         F, Fs, F_Z, F_tf, F_p, T_s, T_p = (out[i] for i in (0, 1, 3, 4, 5, 10, 11))
         dF = _through_states(tr, W, phase, k, F_Z, F_tf, F_p)
         dT = -np.outer(T[inside] / tf, dtf)  # T = t / t_f at fixed t
@@ -321,21 +237,13 @@ def _through_states(
     ``d_Z``, ``d_tf`` and ``d_p`` are their partial derivatives by the interval's scaled states,
     by t_f and by p (one sample after another); the states and t_f move with p as W = dw/dp.
     """
-    blocks = np.stack([W[tr.block(phase, int(kk))] for kk in k])  # (samples, |Z|, |p|)
+    blocks = np.stack([W[tr.layouts[phase].block(int(kk))] for kk in k])  # (samples, |Z|, |p|)
     count = blocks.shape[0]
     return (
         np.einsum("ij,ijk->ik", d_Z.reshape(count, -1), blocks)
         + d_tf.reshape(count, 1) * W[0]
         + d_p.reshape(count, -1)
     )
-
-
-def dense(m: ca.DM) -> np.ndarray:
-    """A CasADi matrix as a dense array, from its nonzeros (``DM.full`` is slow for large ones)."""
-    rows, columns = m.sparsity().get_triplet()
-    out = np.zeros(m.shape)
-    out[rows, columns] = m.nonzeros()
-    return out
 
 
 def _steady_drag(n: int, p: np.ndarray) -> tuple[float, np.ndarray]:
@@ -347,5 +255,5 @@ def _steady_drag(n: int, p: np.ndarray) -> tuple[float, np.ndarray]:
 @functools.lru_cache(maxsize=None)
 def _steady_drag_function(n: int) -> ca.Function:
     P, symbols = Parameters.symbolic(n)
-    drag = model.snatch_steady_drag(P)
+    drag = equations.snatch_steady_drag(P)
     return ca.Function("steady_drag", [symbols], [drag, ca.gradient(drag, symbols)])

@@ -2,7 +2,7 @@
 
 Heinrich, Noreen and Saari, *A Parachute Opening Shock Theory Based on Non-Linear Time Histories
 of Inflow Velocity and Projected Area*, University of Minnesota TR 75-10 AMEL (1975), as read in
-the project's MODEL.md. Every function takes a :class:`~casadi_shock.parameters.Parameters` and
+the project's MODEL.md. Every function takes a :class:`~casadi_shock.physics.parameters.Parameters` and
 CasADi expressions or floats, so the same formula serves the symbolic transcription, the
 verifying integrator and numeric checks. Nothing else in the package writes a formula of the
 report.
@@ -17,7 +17,7 @@ from typing import Any
 
 import casadi as ca
 
-from casadi_shock.parameters import Parameters
+from casadi_shock.physics.parameters import Parameters
 
 #: Numbers of the canopy shape of Eq 17 and Eq 18 (the idealised profile of the report's Ref 9).
 CROWN_VOLUME = 0.661
@@ -161,6 +161,12 @@ def continuity_integrand(p: Parameters, T: Any, v: Any) -> Any:
     """(pi d^2 / 4) b(T) v, the integrand of Eq 27."""
     d = inlet_diameter(p, projected_diameter(p, area_ratio(p, T)))
     return math.pi * d**2 / 4 * inflow_ratio(p, T) * v
+
+
+def continuity_quadrature(p: Parameters, T: Any, weights: Any, v: Any) -> Any:
+    """The integral of Eq 27 (without its factor t_f) by a quadrature rule: the sum of
+    weights[i] (pi d^2 / 4) b(T[i]) v over the rule's points, at a constant speed v."""
+    return sum(w * continuity_integrand(p, T_i, v) for T_i, w in zip(T, weights))
 
 
 def volume_to_fill(p: Parameters) -> Any:

@@ -81,9 +81,9 @@ class Parameters:
     @classmethod
     def symbolic(cls, n_coefficients: int) -> tuple[Parameters, ca.SX]:
         """Symbols for every field and the column that stacks them in vector order."""
-        p = ca.SX.sym("p", len(SCALARS) + 2 * n_coefficients)
+        p = ca.SX.sym("p", vector_size(n_coefficients))
         scalars = {name: p[i] for i, name in enumerate(SCALARS)}
-        start = len(SCALARS)
+        start = coefficient_index("area", 0, n_coefficients)
         area = p[start : start + n_coefficients]
         inflow = p[start + n_coefficients :]
         return cls(**scalars, area=area, inflow=inflow), p
@@ -103,6 +103,16 @@ class Parameters:
     def replace(self, **changes: Any) -> Parameters:
         """A copy with some fields changed."""
         return dataclasses.replace(self, **changes)
+
+
+def vector_size(n_coefficients: int) -> int:
+    """The length of the parameter vector with polynomials of ``n_coefficients`` terms."""
+    return len(SCALARS) + 2 * n_coefficients
+
+
+def coefficient_index(polynomial: str, k: int, n_coefficients: int) -> int:
+    """Where coefficient k of the "area" or the "inflow" polynomial lies in the parameter vector."""
+    return len(SCALARS) + (0 if polynomial == "area" else n_coefficients) + k
 
 
 def _padded(coefficients: Any, n: int) -> np.ndarray:

@@ -1,10 +1,10 @@
 """The two phases of the opening as CasADi Functions of (T, x, t_f, p).
 
 The drag-only phase, 0 <= T <= T_0, has the state x = (v, theta); the inflation phase,
-T_0 <= T <= 1, adds Q, the share of Eq 27's volume brought in so far (``model.filling_rate``).
+T_0 <= T <= 1, adds Q, the share of Eq 27's volume brought in so far (``equations.filling_rate``).
 Each phase gives ``rates`` (dx/dT) and ``outputs`` (the force of Eq 28 and the canopy's masses,
 volume and inlet diameter). The collocation and the verifying integrator both call these, so the
-equations are written once, in :mod:`casadi_shock.model`.
+equations are written once, in :mod:`casadi_shock.physics.equations`.
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from casadi_shock import model
-from casadi_shock.parameters import Parameters
+from casadi_shock.physics import equations
+from casadi_shock.physics.parameters import Parameters
 
 #: Names of the rows of a phase's ``outputs``.
 OUTPUTS = ("force", "included_mass", "apparent_mass", "volume", "inlet_diameter")
@@ -46,16 +46,16 @@ def canopy(n_coefficients: int) -> ca.Function:
     """(T, p) -> (a, V, dV/dT): the projected-area ratio and Eq 17's volume along a(T)."""
     P, p = Parameters.symbolic(n_coefficients)
     T = ca.SX.sym("T")
-    a = model.area_ratio(P, T)
-    volume = model.canopy_volume(P, model.projected_diameter(P, a))
+    a = equations.area_ratio(P, T)
+    volume = equations.canopy_volume(P, equations.projected_diameter(P, a))
     return ca.Function("canopy", [T, p], [a, volume, ca.jacobian(volume, T)])
 
 
 def _drag_only(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
     x = ca.SX.sym("x", 2)
     v, theta = x[0], x[1]
-    dv_dt, dtheta_dt = model.drag_only_rates(P, v, theta)
-    force = model.opening_force(P, theta, dv_dt)
+    dv_dt, dtheta_dt = equations.drag_only_rates(P, v, theta)
+    force = equations.opening_force(P, theta, dv_dt)
     # Before T_0 the canopy only drags: no included air, no canopy volume (Section II.C).
     outputs = ca.vertcat(force, 0, 0, 0, 0)
     return Phase(
@@ -70,18 +70,18 @@ def _drag_only(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
 def _inflation(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
     x = ca.SX.sym("x", 3)
     v, theta = x[0], x[1]
-    a = model.area_ratio(P, T)
-    added_mass = model.included_mass(P, a) + model.apparent_mass(P, a)
+    a = equations.area_ratio(P, T)
+    added_mass = equations.included_mass(P, a) + equations.apparent_mass(P, a)
     added_mass_rate = ca.jacobian(added_mass, T)
-    dv_dt, dtheta_dt = model.inflation_rates(P, v, theta, a, added_mass_rate, tf)
-    dQ_dT = model.filling_rate(P, T, v, tf)
-    Dp = model.projected_diameter(P, a)
+    dv_dt, dtheta_dt = equations.inflation_rates(P, v, theta, a, added_mass_rate, tf)
+    dQ_dT = equations.filling_rate(P, T, v, tf)
+    Dp = equations.projected_diameter(P, a)
     outputs = ca.vertcat(
-        model.opening_force(P, theta, dv_dt),
-        model.included_mass(P, a),
-        model.apparent_mass(P, a),
-        model.canopy_volume(P, Dp),
-        model.inlet_diameter(P, Dp),
+        equations.opening_force(P, theta, dv_dt),
+        equations.included_mass(P, a),
+        equations.apparent_mass(P, a),
+        equations.canopy_volume(P, Dp),
+        equations.inlet_diameter(P, Dp),
     )
     return Phase(
         name="inflation",

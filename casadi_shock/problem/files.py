@@ -1,4 +1,5 @@
-"""Problem files: TOML, read with :mod:`tomllib`, every key known and checked.
+"""Problem files: TOML, read with :mod:`tomllib` (every key known and checked) and written
+with ``tomli-w``.
 
 See ``problems/`` for one file per test case of the report. Unknown, missing and mistyped keys
 are refused with one line naming the key.
@@ -12,15 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from casadi_shock.errors import ProblemError
-from casadi_shock.problem import (
-    Deployment,
-    Inflation,
-    Load,
-    Measured,
-    ModelConstants,
-    Parachute,
-    Problem,
-)
+from casadi_shock.problem.problem import Problem
+from casadi_shock.problem.sections import Deployment, Inflation, Load, Measured, ModelConstants, Parachute
 
 SECTIONS = {
     "parachute": Parachute,
@@ -86,3 +80,16 @@ def _section(name: str, cls: type, values: dict[str, Any]) -> Any:
         if required and key not in values:
             raise ProblemError(f"missing key {name}.{key}")
     return cls(**values)
+
+
+def write_problem(problem: Problem, path: str | Path) -> None:
+    """Write a problem as a problem file (TOML) that :func:`load_problem` reads."""
+    import tomli_w
+
+    data: dict = {"name": problem.name, "units": problem.units}
+    for section in SECTIONS:
+        values = {k: v for k, v in dataclasses.asdict(getattr(problem, section)).items() if v is not None}
+        values = {k: list(v) if isinstance(v, tuple) else v for k, v in values.items()}
+        if values:
+            data[section] = values
+    Path(path).write_text(tomli_w.dumps(data), encoding="utf-8")

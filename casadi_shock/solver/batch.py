@@ -3,7 +3,7 @@
 A batch of cases of one polynomial length shares a transcription. One case near the batch's
 centre is solved (Newton from the transcription's guess, IPOPT where that fails) and
 differentiated, and every case starts from the first-order prediction that gives. Then each
-case pays no IPOPT call and no Python loop over its iterations: NEWTON_STEPS plain Newton steps
+case pays no IPOPT call and no Python loop over its iterations: PLAIN_NEWTON_STEPS Newton steps
 on the same collocation equations (sparse QR), CasADi's ``fast_newton`` rootfinder for the few
 not yet converged, the verification's explicit march and the peak search are each one CasADi
 call mapped over the cases with threads, and the cases' decision vectors stay in CasADi between
@@ -28,17 +28,18 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from casadi_shock import model
-from casadi_shock.collocation import Collocation, transcription
 from casadi_shock.errors import CasadiShockError
-from casadi_shock.parameters import SCALARS
-from casadi_shock.problem import Problem
-from casadi_shock.sensitivity import implicit_derivatives
-from casadi_shock.solver import PEAK_TIE, PEAKS_REFINED, collocate, solve
-from casadi_shock.verify import decide, explicit_check
+from casadi_shock.numerics.guess import initial_guess
+from casadi_shock.numerics.implicit import implicit_derivatives
+from casadi_shock.numerics.mapped import mapped
+from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.numerics.peaks import locate_peaks
+from casadi_shock.numerics.transcription import transcription
+from casadi_shock.problem.problem import Problem
+from casadi_shock.solver.single import collocate, solve
+from casadi_shock.solver.solution import shock_factor
+from casadi_shock.solver.verification import explicit_check, verification_from_march
 
-#: Columns of a case's results.
-RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
 #: Threads of the mapped CasADi calls; None: the CPUs this process may use, or one on a Dask
 #: worker, whose own threads already solve chunks side by side.
 THREADS: int | None = None
@@ -47,7 +48,7 @@ THREADS: int | None = None
 NEWTON_TOLERANCE = 1e-10
 ACCEPTED = 1e-8
 #: Newton steps every case takes from its prediction before its residual is looked at.
-NEWTON_STEPS = 2
+PLAIN_NEWTON_STEPS = 2
 
 
 @dataclass(frozen=True)
@@ -90,42 +91,33 @@ class FastPath:
         after = ca.Function("after", [w, q], [ca.norm_inf(g), ca.sum1(ca.fabs(g)), forces])
         step_parts = ca.Function("step_parts", [w, q], ca.cse([g, ca.jacobian(g, w)]))
         # One case: (w_0, p) -> (w, largest residual, sum of |residuals|, Eq 28 at the nodes). ``case`` takes
-        # NEWTON_STEPS plain steps (a prediction from a near case needs no more), ``finish``
+        # PLAIN_NEWTON_STEPS plain steps (a prediction from a near case needs no more), ``finish``
         # iterates to NEWTON_TOLERANCE for the few that do.
         w0, pm = ca.MX.sym("w0", w.shape[0]), ca.MX.sym("p", p.shape[0])
         qm = ca.Function("per_case", [p], [ca.cse(ca.vertcat(*parametric))])(pm)
         stepped = w0
-        for _ in range(NEWTON_STEPS):
+        for _ in range(PLAIN_NEWTON_STEPS):
             residual, jacobian = step_parts(stepped, qm)
             stepped = stepped - ca.solve(jacobian, residual, "qr")
         self.case = ca.Function("case", [w0, pm], [stepped, *after(stepped, qm)])
         solved = newton(w0, qm)
         self.finish = ca.Function("finish", [w0, pm], [solved, *after(solved, qm)])
         self.check = explicit_check(n_coefficients)
-        self._maps: dict[tuple[str, int], ca.Function] = {}
+        self._predictions: dict[int, ca.Function] = {}
 
     def prediction(self, count: int) -> ca.Function:
         """(P, dw/dp, w_0, p_0) -> w_0 + dw/dp (P - p_0) for ``count`` cases at once."""
-        key = ("prediction", count)
-        if key not in self._maps:
+        if count not in self._predictions:
             n_w, n_p = self.transcription.n_variables, self.transcription.nlp["p"].shape[0]
             P, S = ca.MX.sym("P", n_p, count), ca.MX.sym("S", n_w, n_p)
             w, p = ca.MX.sym("w", n_w), ca.MX.sym("p", n_p)
             predicted = ca.repmat(w, 1, count) + ca.mtimes(S, P - ca.repmat(p, 1, count))
-            self._maps[key] = ca.Function("prediction", [P, S, w, p], [predicted])
-        return self._maps[key]
+            self._predictions[count] = ca.Function("prediction", [P, S, w, p], [predicted])
+        return self._predictions[count]
 
     def mapped(self, name: str, count: int) -> ca.Function:
-        """``case``, ``finish``, ``check`` or a phase's peak ``newton0``/``newton1`` mapped over
-        ``count`` cases on :func:`threads` threads."""
-        key = (name, count, threads())
-        if key not in self._maps:
-            if name.startswith("newton"):
-                function = self.transcription.newton[int(name[-1])]
-            else:
-                function = getattr(self, name)
-            self._maps[key] = function.map(count, "thread", key[2])
-        return self._maps[key]
+        """``case``, ``finish`` or ``check`` mapped over ``count`` cases on :func:`threads` threads."""
+        return mapped(getattr(self, name), count, threads())
 
 
 def threads() -> int:
@@ -173,38 +165,36 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
     P_dm = ca.DM(P)
     W, residual, forces = _newton(fast, _predict(fast, params, P, P_dm, collocation), P_dm)
     tf = W[0]
-    end = tr.layouts[1]
-    final = W[end.offset + end.size - end.phase.n_states]  # scaled v at T = 1
-    velocity = P[SCALARS.index("velocity")]
+    final = tr.final_velocity(W, P)
     checks = np.asarray(fast.mapped("check", count)(ca.DM(tf).T, P_dm))
     accepted = np.flatnonzero((residual < ACCEPTED) & (tf > 0))
     peaks = np.full((2, count), np.nan)
     if accepted.size:
-        peaks[:, accepted] = _peaks(fast, W[:, accepted], P[:, accepted], forces[:, accepted])
+        found = locate_peaks(tr, W[:, accepted], P[:, accepted], forces[:, accepted], threads())
+        peaks[:, accepted] = found[:2]
     out = []
     for i, problem in enumerate(problems):
         check = None
         if residual[i] < ACCEPTED and tf[i] > 0:  # the accepted cases
             try:
-                check = decide(P[:, i], n, float(tf[i]), float(final[i] * velocity[i]), *checks[:, i])
+                check = verification_from_march(P[:, i], n, float(tf[i]), float(final[i]), *checks[:, i])
             except RuntimeError:  # CVODES failed where the explicit march was not decisive
                 pass
         if check is None or not check.passed:
             out.append(_fallback(problem, collocation))
             continue
         T_peak, force = float(peaks[0][i]), float(peaks[1][i])
-        drag = model.steady_drag_area(params[i])
-        factor = model.opening_shock_factor(params[i], force) if drag else float("nan")
+        factor = shock_factor(params[i], force)
         out.append(
             CaseResult(
                 status="ok",
                 filling_time=float(tf[i]),
                 max_force=force,
                 time_of_max_force=float(tf[i]) * T_peak,
-                final_velocity=float(final[i] * velocity[i]),
-                opening_shock_factor=float(factor),
+                final_velocity=float(final[i]),
+                opening_shock_factor=float("nan") if factor is None else factor,
                 solved_by="Newton",
-                verified_by=check.method,
+                verified_by=check.verified_by,
             )
         )
     return out
@@ -212,7 +202,7 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
 
 def _newton(fast: FastPath, W0: ca.DM, P_dm: ca.DM) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every case's solution, its largest residual (inf where anything is not finite) and Eq 28
-    at its nodes: NEWTON_STEPS steps for all, then Newton on to NEWTON_TOLERANCE for those not
+    at its nodes: PLAIN_NEWTON_STEPS steps for all, then Newton on to NEWTON_TOLERANCE for those not
     there yet. A case whose steps blew up is left so (inf), for IPOPT: Newton again from the
     same start would take the same steps."""
     W_dm, *rest = fast.mapped("case", P_dm.shape[1])(W0, P_dm)
@@ -234,72 +224,6 @@ def _residual(W: np.ndarray, largest: ca.DM, total: ca.DM, forces: ca.DM) -> np.
     return residual
 
 
-def _peaks(fast: FastPath, W: np.ndarray, P: np.ndarray, forces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(T, F_max) of every case, by the rules of :func:`locate_peak`, in a few mapped calls.
-
-    Per phase, the nodes higher than their neighbours are the candidates; the highest and any
-    within PEAK_TIE of it (at most PEAKS_REFINED) are refined by Newton's steps on their
-    interval's polynomial, and a refinement that stops at an inner end of its interval goes on in
-    the neighbour, round after round, as :meth:`Transcription.peak` does one case at a time.
-    """
-    tr = fast.transcription
-    count = W.shape[1]
-    points = len(tr.basis.tau)
-    first = tr.layouts[0].intervals * points + 1
-    local = np.zeros(forces.shape, dtype=bool)
-    for rows in (slice(0, first), slice(first, None)):
-        F = forces[rows]
-        up = np.vstack([np.ones((1, count), bool), F[1:] >= F[:-1]])
-        down = np.vstack([F[:-1] >= F[1:], np.ones((1, count), bool)])
-        local[rows] = up & down
-    candidate = np.where(local, forces, -np.inf)
-    order = np.argsort(-candidate, axis=0)[:PEAKS_REFINED]  # highest first
-    top = np.take_along_axis(candidate, order, axis=0)
-    chosen = top >= top[0] * (1 - PEAK_TIE)
-    rank, case = np.nonzero(chosen)
-    node = order[rank, case]
-    phase = (node >= first).astype(int)
-    k, j = np.divmod(node - np.where(phase == 1, first, 0), points)
-    s = tr.basis.tau[j]
-    intervals = np.array([layout.intervals for layout in tr.layouts])
-    at_end = k == intervals[phase]  # a phase's final state: s = 1 on its last interval
-    k[at_end], s[at_end] = intervals[phase][at_end] - 1, 1.0
-    direction = np.zeros(len(case), int)
-    best_T, best_F = np.full(count, np.nan), np.full(count, -np.inf)
-    while len(case):
-        pending = []
-        for ph in (0, 1):
-            mine = phase == ph
-            if not mine.any():
-                continue
-            c, kk, d = case[mine], k[mine], direction[mine]
-            s_end, T, F = _refine(fast, ph, W, P, c, kk, s[mine])
-            higher = F > best_F[c]
-            # the same case may appear twice in a round: keep the highest of its refinements
-            for index in np.flatnonzero(higher)[np.argsort(F[higher])]:
-                if F[index] > best_F[c[index]]:
-                    best_T[c[index]], best_F[c[index]] = T[index], F[index]
-            left = (s_end == 0.0) & (kk > 0) & (d <= 0)
-            right = (s_end == 1.0) & (kk < intervals[ph] - 1) & (d >= 0)
-            for hop, step, start in ((left, -1, 1.0), (right, 1, 0.0)):
-                n_hop = int(hop.sum())
-                pending.append(
-                    (c[hop], np.full(n_hop, ph), kk[hop] + step, np.full(n_hop, start), np.full(n_hop, step))
-                )
-        case, phase, k, s, direction = (np.concatenate(parts) for parts in zip(*pending))
-    return best_T, best_F
-
-
-def _refine(
-    fast: FastPath, phase: int, W: np.ndarray, P: np.ndarray, case: np.ndarray, k: np.ndarray, s: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Newton's steps toward a maximum of the force on interval k[i] of a phase, for case[i]."""
-    tr = fast.transcription
-    Z = tr.columns(tr.layouts[phase], W, k, case)
-    out = fast.mapped(f"newton{phase}", len(case))(s, Z, k, W[0, case], P[:, case])
-    return tuple(np.asarray(v).ravel() for v in out)
-
-
 def _predict(fast: FastPath, params: list, P: np.ndarray, P_dm: ca.DM, collocation: Collocation) -> ca.DM:
     """Newton's starting points: a first-order prediction from the case nearest the batch's centre.
 
@@ -314,7 +238,7 @@ def _predict(fast: FastPath, params: list, P: np.ndarray, P_dm: ca.DM, collocati
     centre = P.mean(axis=1, keepdims=True)
     anchor = int(np.argmin(np.sum(((P - centre) / scale) ** 2, axis=0)))
     p = P[:, anchor]
-    w, *rest = fast.mapped("finish", 1)(tr.guess(p), p)
+    w, *rest = fast.mapped("finish", 1)(initial_guess(tr)(p), p)
     w = np.asarray(w)
     residual = _residual(w, *rest)[0]
     w = w.ravel()
@@ -322,7 +246,7 @@ def _predict(fast: FastPath, params: list, P: np.ndarray, P_dm: ca.DM, collocati
         try:
             w = collocate(params[anchor], collocation).w
         except CasadiShockError:
-            return tr.guess.map(count, "thread", threads())(P_dm)
+            return mapped(initial_guess(tr), count, threads())(P_dm)
     return fast.prediction(count)(P_dm, implicit_derivatives(tr, w, p), w, p)
 
 

@@ -5,11 +5,22 @@ from __future__ import annotations
 import csv
 import functools
 import math
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from casadi_shock.numerics.interpolation import evaluate, sample
+from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.numerics.transcription import transcription
+from casadi_shock.physics import equations
+from casadi_shock.physics.parameters import Parameters
+from casadi_shock.physics.phases import OUTPUTS
+
+#: The scalar results of a solve, as every result table and derivative names them.
+RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
+#: Samples per phase for the histories (the drag-only phase is short and smooth).
+HISTORY_SAMPLES = (40, 200)
 
 #: Columns of :class:`History`, in CSV order, with their units by unit system.
 HISTORY_UNITS = {
@@ -52,6 +63,45 @@ class History:
 
 
 @dataclass(frozen=True)
+class Trajectory:
+    """What the histories are computed from: the discretisation, the case's parameter vector
+    (polynomials of ``n_coefficients`` terms) and the solution's decision vector."""
+
+    collocation: Collocation
+    n_coefficients: int
+    p: np.ndarray
+    w: np.ndarray
+
+    def history(self, T: np.ndarray | None = None) -> History:
+        """The histories on the default grid (T None) or at the given dimensionless times."""
+        tr = transcription(self.collocation, self.n_coefficients)
+        filling_time = float(self.w[0])
+        if T is None:
+            phases = sample(tr, self.w, self.p, history_samples(self.collocation))
+            states = [phase["x"] for phase in phases]
+            T = np.concatenate([phase["T"] for phase in phases])
+            x = np.concatenate([states[0], states[1][:2]], axis=1)
+            outputs = np.concatenate([phase["outputs"] for phase in phases], axis=1)
+            share = np.concatenate([np.zeros(states[0].shape[1]), states[1][2]])
+        else:
+            found = evaluate(tr, self.w, self.p, T)
+            x, outputs, share = found["x"], found["outputs"], found["filled_share"]
+        return History(
+            time=filling_time * T,
+            T=T,
+            velocity=x[0],
+            angle=np.degrees(x[1]),
+            filled_share=share,
+            **dict(zip(OUTPUTS, outputs)),
+        )
+
+
+def history_samples(collocation: Collocation) -> tuple[int, int]:
+    """Samples per interval, by phase, of the histories' grid."""
+    return tuple(max(4, math.ceil(total / n)) for total, n in zip(HISTORY_SAMPLES, collocation.intervals))
+
+
+@dataclass(frozen=True)
 class SolverReport:
     """How the solve went.
 
@@ -67,7 +117,8 @@ class SolverReport:
         |v(1) re-integrated - v(1) by collocation| / v_s.
     verified_by
         The integrator that decided the check: "DOP853" (the explicit march in fixed steps) or
-        "CVODES" (where the march's error bound left it undecided); see :mod:`casadi_shock.verify`.
+        "CVODES" (where the march's error bound left it undecided); see
+        :mod:`casadi_shock.solver.verification`.
     """
 
     status: str
@@ -96,7 +147,7 @@ class Solution:
     solver
         Status, iterations and verification.
     history
-        The dense histories (computed on first access, from ``history_source``).
+        The dense histories (computed on first access).
     name
         The problem's name.
     measured_max_force, measured_filling_time
@@ -110,7 +161,7 @@ class Solution:
     opening_shock_factor: float | None
     units: str
     solver: SolverReport
-    history_source: Callable[[np.ndarray | None], History] = field(repr=False, compare=False)
+    _trajectory: Trajectory = field(repr=False, compare=False)
     name: str = ""
     measured_max_force: float | None = None
     measured_filling_time: float | None = None
@@ -118,14 +169,14 @@ class Solution:
     @functools.cached_property
     def history(self) -> History:
         """The dense histories, evaluated on the collocation polynomials at first use."""
-        return self.history_source(None)
+        return self._trajectory.history()
 
     def history_at(self, T: np.ndarray) -> History:
         """The histories at given dimensionless times T in [0, 1] (T_0 is taken after the jump)."""
         T = np.asarray(T, dtype=float)
         if T.ndim != 1 or np.any(~np.isfinite(T)) or np.any((T < 0) | (T > 1)):
             raise ValueError("T must be a one-dimensional array of times in [0, 1]")
-        return self.history_source(T)
+        return self._trajectory.history(T)
 
     def summary(self) -> dict:
         """The scalar results as a JSON-ready dict."""
@@ -192,6 +243,9 @@ def _unit_pair(column: str, units: str) -> tuple[str, str]:
     return (imperial, si) if units == "imperial" else (si, imperial)
 
 
-def finite_or_none(value: float) -> float | None:
-    """``value`` where it is finite, else None (an undefined ratio, never NaN)."""
-    return value if math.isfinite(value) else None
+def shock_factor(params: Parameters, max_force: float) -> float | None:
+    """The opening-shock factor X of a peak force; None where it is undefined (no steady drag)."""
+    if not equations.steady_drag_area(params):
+        return None
+    factor = float(equations.opening_shock_factor(params, max_force))
+    return factor if math.isfinite(factor) else None

@@ -25,8 +25,8 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import DOP853
 
-from casadi_shock import dynamics
-from casadi_shock.parameters import SCALARS, Parameters
+from casadi_shock.physics.parameters import SCALARS, Parameters
+from casadi_shock.physics.phases import Phase, phases
 
 #: A solution whose Eq 27 residual or velocity mismatch exceeds this is not returned.
 TOLERANCE = 1e-6
@@ -48,12 +48,14 @@ class Verification:
         |v(1) re-integrated - v(1) of the collocation| / v_s.
     final_velocity
         v(1) re-integrated.
+    verified_by
+        The integrator that decided: "DOP853" (the explicit march) or "CVODES".
     """
 
     continuity_residual: float
     velocity_error: float
     final_velocity: float
-    method: str = "CVODES"  # or "DOP853", the explicit march, where it decided
+    verified_by: str = "CVODES"  # or "DOP853", the explicit march, where it decided
 
     @property
     def passed(self) -> bool:
@@ -67,7 +69,7 @@ def integrators(n_coefficients: int, grid: tuple[float, ...] = (1.0,)) -> tuple[
     The drag-only phase reports its end; the inflation phase reports every s of ``grid``.
     """
     out = []
-    for phase, outputs in zip(dynamics.phases(n_coefficients), ((1.0,), grid)):
+    for phase, outputs in zip(phases(n_coefficients), ((1.0,), grid)):
         _, p = Parameters.symbolic(n_coefficients)
         s = ca.SX.sym("s")
         tf = ca.SX.sym("t_f")
@@ -109,10 +111,10 @@ def verify(p: np.ndarray, n_coefficients: int, filling_time: float, final_veloci
     ``p`` is the parameter vector of :meth:`Parameters.vector` with ``n_coefficients`` terms.
     """
     explicit = np.asarray(explicit_check(n_coefficients)(filling_time, p)).ravel()
-    return decide(p, n_coefficients, filling_time, final_velocity, *explicit)
+    return verification_from_march(p, n_coefficients, filling_time, final_velocity, *explicit)
 
 
-def decide(
+def verification_from_march(
     p: np.ndarray,
     n_coefficients: int,
     filling_time: float,
@@ -128,7 +130,7 @@ def decide(
     worst = max(abs(continuity), error)
     finite = np.all(np.isfinite([continuity, velocity, final_velocity, bound]))
     if finite and (worst + bound <= TOLERANCE or worst - bound > TOLERANCE):
-        return Verification(float(continuity), float(error), float(velocity), method="DOP853")
+        return Verification(float(continuity), float(error), float(velocity), verified_by="DOP853")
     end = integrate(p, n_coefficients, filling_time)[:, -1]
     return Verification(
         continuity_residual=float(end[2] - 1.0),
@@ -149,7 +151,7 @@ def explicit_check(n_coefficients: int) -> ca.Function:
     ends = []
     for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
         x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
-        for phase, count in zip(dynamics.phases(n_coefficients), steps):
+        for phase, count in zip(phases(n_coefficients), steps):
             x = march(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), count, tf, p)
         ends.append(x)
     (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
@@ -158,7 +160,7 @@ def explicit_check(n_coefficients: int) -> ca.Function:
     return ca.Function("explicit_check", [tf, p], [ca.cse(ca.vertcat(Q - 1, v, bound))])
 
 
-def march(phase: dynamics.Phase, x: ca.SX, steps: int, tf: ca.SX, p: ca.SX) -> ca.SX:
+def march(phase: Phase, x: ca.SX, steps: int, tf: ca.SX, p: ca.SX) -> ca.SX:
     """The state at the end of a phase after ``steps`` equal DOP853 steps from its start ``x``."""
     A, B, C = DOP853.A, DOP853.B, DOP853.C
     T_start, T_end = phase.span(p)

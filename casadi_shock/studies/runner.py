@@ -1,26 +1,27 @@
 """Sweeps and Monte Carlo dispersions over the inputs of a problem.
 
 Inputs are named by their dotted problem-file keys. Every case is solved by the batch fast path
-(:mod:`casadi_shock.batch`), in chunks, locally or on a Dask cluster; a case with bad inputs or a
-failed solve is kept in the table with its status and reason.
+(:mod:`casadi_shock.solver.batch`), in chunks, locally or on a Dask cluster; a case with bad
+inputs or a failed solve is kept in the table with its status and reason.
 """
 
 from __future__ import annotations
 
-import csv
 import itertools
 import math
-import re
 import sys
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from casadi_shock.batch import RESULTS, CaseResult, solve_many
-from casadi_shock.collocation import Collocation
+from casadi_shock.analysis.sensitivity import sensitivities
 from casadi_shock.errors import ProblemError
-from casadi_shock.problem import Problem, prepare_isa_densities
+from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.problem.atmosphere import prepare_isa_densities
+from casadi_shock.problem.problem import Problem
+from casadi_shock.solver.batch import CaseResult, solve_many
+from casadi_shock.solver.solution import RESULTS
+from casadi_shock.studies.distributions import Distribution
+from casadi_shock.studies.table import MonteCarlo, Table
 
 #: Cases per chunk: the unit of progress and of work sent to a Dask worker.
 CHUNK = 256
@@ -28,191 +29,6 @@ CHUNK = 256
 SCHEDULER_TIMEOUT = 20.0
 #: Seconds a batch runs before its progress bar appears.
 PROGRESS_DELAY = 1.0
-#: Percentiles summarised by a Monte Carlo study.
-PERCENTILES = (50.0, 90.0, 99.0, 99.9)
-
-
-@dataclass(frozen=True)
-class Distribution:
-    """An input's distribution: ``normal(mean, sd)``, ``lognormal(mu, sigma)`` (of the input's
-    logarithm), ``uniform(low, high)`` or ``truncnormal(mean, sd, low, high)``."""
-
-    kind: str
-    parameters: tuple[float, ...]
-
-    ARITY = {"normal": 2, "lognormal": 2, "uniform": 2, "truncnormal": 4}
-
-    def __post_init__(self) -> None:
-        if self.kind not in self.ARITY:
-            raise ProblemError(f"distribution must be one of {', '.join(self.ARITY)}, got {self.kind!r}")
-        if len(self.parameters) != self.ARITY[self.kind]:
-            raise ProblemError(
-                f"{self.kind} takes {self.ARITY[self.kind]} numbers, got {len(self.parameters)}"
-            )
-        if not all(math.isfinite(v) for v in self.parameters):
-            raise ProblemError(f"{self.kind}: its numbers must be finite")
-        a, b = self.parameters[:2]
-        if self.kind in ("normal", "lognormal", "truncnormal") and not b > 0:
-            raise ProblemError(f"{self.kind}: the spread must be positive, got {b}")
-        if self.kind == "uniform" and not b > a:
-            raise ProblemError(f"uniform: high must exceed low, got {a}, {b}")
-        if self.kind == "truncnormal" and not self.parameters[3] > self.parameters[2]:
-            raise ProblemError("truncnormal: high must exceed low")
-
-    @classmethod
-    def parse(cls, text: str) -> Distribution:
-        """``normal(205, 10)`` and the like."""
-        match = re.fullmatch(r"\s*(\w+)\s*\(([^)]*)\)\s*", text)
-        if not match:
-            raise ProblemError(f"not a distribution: {text!r} (for example normal(205, 10))")
-        try:
-            numbers = tuple(float(v) for v in match.group(2).split(","))
-        except ValueError:
-            raise ProblemError(f"not a distribution: {text!r}: its parameters must be numbers") from None
-        return cls(match.group(1), numbers)
-
-    def sample(self, rng: np.random.Generator, count: int) -> np.ndarray:
-        a, b = self.parameters[:2]
-        if self.kind == "normal":
-            return rng.normal(a, b, count)
-        if self.kind == "lognormal":
-            return rng.lognormal(a, b, count)
-        if self.kind == "uniform":
-            return rng.uniform(a, b, count)
-        low, high = self.parameters[2:]
-        out = np.empty(0)
-        while out.size < count:  # rejection: exact, and quick unless the window is far out
-            draw = rng.normal(a, b, 2 * (count - out.size) + 16)
-            out = np.concatenate([out, draw[(draw >= low) & (draw <= high)]])
-        return out[:count]
-
-    def moments(self) -> tuple[float, float]:
-        """Mean and standard deviation (of the truncated normal: of the untruncated one's moments
-        restricted to the window, by the closed form)."""
-        a, b = self.parameters[:2]
-        if self.kind == "normal":
-            return a, b
-        if self.kind == "lognormal":
-            mean = math.exp(a + b**2 / 2)
-            return mean, mean * math.sqrt(math.expm1(b**2))
-        if self.kind == "uniform":
-            return (a + b) / 2, (b - a) / math.sqrt(12)
-        alpha, beta = ((limit - a) / b for limit in self.parameters[2:])
-        pdf = [math.exp(-z * z / 2) / math.sqrt(2 * math.pi) for z in (alpha, beta)]
-        mass = 0.5 * (math.erf(beta / math.sqrt(2)) - math.erf(alpha / math.sqrt(2)))
-        shift = (pdf[0] - pdf[1]) / mass
-        variance = 1 + (alpha * pdf[0] - beta * pdf[1]) / mass - shift**2
-        return a + b * shift, b * math.sqrt(variance)
-
-
-@dataclass(frozen=True)
-class Table:
-    """One row per case: the varied inputs, the results and the status, as NumPy columns.
-
-    ``solved_by`` says which solver found a case ("Newton", the batch's fast path, or "IPOPT",
-    where the fast path did not verify it) and ``verified_by`` which integrator decided its
-    verification ("DOP853" or "CVODES"); both are empty for a case with no results.
-    """
-
-    inputs: dict[str, np.ndarray]
-    results: dict[str, np.ndarray]
-    status: np.ndarray
-    reason: np.ndarray
-    solved_by: np.ndarray
-    verified_by: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.status)
-
-    def columns(self) -> dict[str, np.ndarray]:
-        return {
-            **self.inputs,
-            **self.results,
-            "status": self.status,
-            "reason": self.reason,
-            "solved_by": self.solved_by,
-            "verified_by": self.verified_by,
-        }
-
-    def rows(self) -> list[dict]:
-        """One JSON-ready dict per case (NaN results of failed cases as None)."""
-        names = list(self.columns())
-        out = []
-        for values in zip(*self.columns().values()):
-            row = {}
-            for name, value in zip(names, values):
-                if isinstance(value, (float, np.floating)):
-                    row[name] = float(value) if math.isfinite(value) else None
-                else:
-                    row[name] = str(value)
-            out.append(row)
-        return out
-
-    def write_csv(self, path: str | Path) -> None:
-        columns = self.columns()
-        with open(path, "w", newline="") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(columns)
-            for values in zip(*columns.values()):
-                writer.writerow(
-                    [repr(float(v)) if isinstance(v, (float, np.floating)) else v for v in values]
-                )
-
-    def to_pandas(self):
-        """The table as a pandas DataFrame (pandas must be installed)."""
-        try:
-            import pandas
-        except ImportError:
-            raise ImportError("to_pandas needs pandas: pip install pandas") from None
-        return pandas.DataFrame(self.columns())
-
-    def ok(self) -> np.ndarray:
-        return self.status == "ok"
-
-
-@dataclass(frozen=True)
-class MonteCarlo:
-    """A Monte Carlo study: the table and what it says of F_max and t_f."""
-
-    table: Table
-    distributions: dict[str, Distribution]
-    seed: int
-    linearised: dict[str, dict[str, float]] | None = field(default=None)
-
-    def summary(self, confidence: float = 0.95) -> dict:
-        """Mean, standard deviation and percentiles (with distribution-free confidence intervals
-        from the binomial distribution of order statistics) of F_max and t_f over the solved
-        cases; beside them the first-order estimate from the sensitivities at the inputs' means."""
-        z = _normal_quantile(0.5 + confidence / 2)
-        out = {"samples": len(self.table), "solved": int(self.table.ok().sum())}
-        for result in ("max_force", "filling_time"):
-            values = np.sort(self.table.results[result][self.table.ok()])
-            n = len(values)
-            entry = {"mean": float(values.mean()), "std": float(values.std(ddof=1))} if n > 1 else {}
-            for q in PERCENTILES:
-                share = q / 100
-                spread = z * math.sqrt(n * share * (1 - share))
-                low, high = (int(np.clip(round(n * share + s), 0, n - 1)) for s in (-spread - 1, spread))
-                entry[f"p{q:g}"] = {
-                    "value": float(np.percentile(values, q)),
-                    "interval": [float(values[low]), float(values[high])],
-                }
-            if self.linearised:
-                entry["linearised"] = self.linearised[result]
-            out[result] = entry
-        return out
-
-
-def _normal_quantile(p: float) -> float:
-    """The standard normal quantile by bisection on erf (no scipy needed)."""
-    low, high = -10.0, 10.0
-    for _ in range(100):
-        middle = (low + high) / 2
-        if 0.5 * (1 + math.erf(middle / math.sqrt(2))) < p:
-            low = middle
-        else:
-            high = middle
-    return (low + high) / 2
 
 
 def sweep(
@@ -264,8 +80,6 @@ def _linearised(
     problem: Problem, distributions: dict[str, Distribution]
 ) -> dict[str, dict[str, float]] | None:
     """First-order moments: y at the inputs' means, sd from the sensitivities there."""
-    from casadi_shock.sensitivity import sensitivities
-
     try:
         nominal = problem.with_values({key: d.moments()[0] for key, d in distributions.items()})
         found = sensitivities(nominal, wrt=list(distributions))

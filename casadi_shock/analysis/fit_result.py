@@ -1,0 +1,156 @@
+"""What a fit of the area (and inflow) polynomial to a force trace found, and how well it is
+known: residuals at the trace's samples and the Gauss-Newton covariance of the coefficients."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from casadi_shock.analysis.sensitivity import force_at_times, state_derivatives
+from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.physics.parameters import coefficient_index
+from casadi_shock.problem.measurements import Trace
+from casadi_shock.problem.problem import Problem
+from casadi_shock.solver.single import collocate
+from casadi_shock.solver.solution import Solution
+
+
+@dataclass(frozen=True)
+class AreaFit:
+    """A fitted area (and inflow) polynomial and what it explains of the trace.
+
+    Attributes
+    ----------
+    problem
+        The problem with the fitted polynomials in place of its own.
+    solution
+        Its solve (the fitted force history, F_max, t_f).
+    area, inflow
+        Coefficients, ascending powers of T.
+    standard_errors
+        Of the fitted coefficients (area first, then inflow where fitted), Gauss-Newton.
+    filling_time_error
+        Standard error of t_f.
+    covariance, factor
+        Of the fitted coefficients; covariance = factor @ factor.T.
+    trace, residuals
+        The trace and the calculated minus measured force at its samples inside the opening
+        (outside the window around T_0); ``used`` marks those samples.
+    """
+
+    problem: Problem
+    solution: Solution
+    area: tuple[float, ...]
+    inflow: tuple[float, ...]
+    fitted: tuple[str, ...]
+    standard_errors: tuple[float, ...]
+    filling_time_error: float
+    covariance: np.ndarray
+    factor: np.ndarray
+    trace: Trace
+    residuals: np.ndarray
+    used: np.ndarray
+
+    @property
+    def filling_time(self) -> float:
+        return self.solution.filling_time
+
+    @property
+    def rms_residual(self) -> float:
+        return float(np.sqrt(np.mean(self.residuals**2)))
+
+    def area_error(self, T: np.ndarray) -> np.ndarray:
+        """Standard error of a(T) from the coefficients' covariance."""
+        if "area" not in self.fitted:
+            return np.zeros(len(np.atleast_1d(T)))
+        powers = np.vander(np.atleast_1d(T), len(self.area), increasing=True)
+        return np.linalg.norm(powers @ self.factor[: len(self.area)], axis=1)
+
+    def summary(self) -> dict:
+        n = len(self.area) if "area" in self.fitted else 0
+        errors = list(self.standard_errors)
+        return {
+            "area": list(self.area),
+            "inflow": list(self.inflow),
+            "fitted": list(self.fitted),
+            "filling_time": self.filling_time,
+            "filling_time_error": self.filling_time_error,
+            "rms_residual": self.rms_residual,
+            "max_force": self.solution.max_force,
+            "time_of_max_force": self.solution.time_of_max_force,
+            "standard_errors": {"area": errors[:n], "inflow": errors[n:]},
+            "samples": int(self.used.sum()),
+        }
+
+    def describe(self) -> str:
+        """The fitted coefficients with their standard errors, t_f, F_max and the residual."""
+        summary = self.summary()
+        lines = [f"fitted {', '.join(self.fitted)} to {summary['samples']} samples of the trace"]
+        for name in self.fitted:
+            errors = summary["standard_errors"][name]
+            lines.append(f"{name} polynomial, ascending powers of T (coefficient, standard error):")
+            lines += [
+                f"  T^{n:<2d} {c: .8g}  +- {e:.2g}" for n, (c, e) in enumerate(zip(summary[name], errors))
+            ]
+        lines.append(f"filling time t_f = {self.filling_time:.5g} s +- {self.filling_time_error:.2g} s")
+        lines.append(f"F_max = {self.solution.max_force:.6g} at t = {self.solution.time_of_max_force:.4g} s")
+        lines.append(f"rms residual {self.rms_residual:.4g}")
+        return "\n".join(lines)
+
+
+def fit_statistics(
+    problem: Problem,
+    solution: Solution,
+    trace: Trace,
+    fitted: tuple[str, ...],
+    coefficients: dict[str, tuple[float, ...]],
+    steady_end: bool,
+    window: float,
+    collocation: Collocation,
+) -> AreaFit:
+    """Residuals at the trace's samples and the Gauss-Newton covariance of the coefficients."""
+    params = problem.parameters()
+    found = collocate(params, collocation)
+    n = found.transcription.n_coefficients
+    T0 = params.drag_only_until
+    T = trace.time / solution.filling_time
+    used = (trace.time <= solution.filling_time) & (np.abs(T - T0) >= window)
+    W = state_derivatives(found)
+    force, gradient = force_at_times(found, trace.time[used], W)
+    residuals = force - trace.force[used]
+
+    columns, constraint = [], []
+    for name in fitted:
+        for index in range(len(coefficients[name])):
+            columns.append(coefficient_index(name, index, n))
+            constraint.append(1.0 if (name == "area" and steady_end) else 0.0)
+    J = gradient[:, columns]
+    dtf = W[0][columns]
+    basis = np.eye(len(columns))
+    if any(constraint):  # a(1) = sum of the area coefficients = k: stay on its null space
+        _, _, vt = np.linalg.svd(np.array([constraint]))
+        basis = vt[1:].T
+    # (J^T J)^-1 from the SVD of J, so that the covariance is positive semi-definite however
+    # ill-conditioned the monomial basis makes J.
+    _, singular, vt = np.linalg.svd(J @ basis, full_matrices=False)
+    dof = max(len(residuals) - len(singular), 1)
+    sigma = math.sqrt(float(residuals @ residuals) / dof)
+    kept = singular > singular[0] * 1e-14
+    factor = basis @ vt[kept].T / singular[kept] * sigma  # covariance = factor @ factor.T
+    covariance = factor @ factor.T
+    return AreaFit(
+        problem=problem,
+        solution=solution,
+        area=tuple(params.area),
+        inflow=tuple(params.inflow),
+        fitted=fitted,
+        standard_errors=tuple(np.linalg.norm(factor, axis=1)),
+        filling_time_error=float(np.linalg.norm(dtf @ factor)),
+        covariance=covariance,
+        factor=factor,
+        trace=trace,
+        residuals=residuals,
+        used=used,
+    )

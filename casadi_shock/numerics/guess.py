@@ -1,0 +1,82 @@
+"""The initial guess of a transcription: t_f from Eq 27, and the states marched by RK4."""
+
+from __future__ import annotations
+
+import functools
+
+import casadi as ca
+import numpy as np
+
+from casadi_shock.numerics.transcription import Transcription, state_scale
+from casadi_shock.physics import equations
+from casadi_shock.physics.parameters import Parameters
+
+
+@functools.lru_cache(maxsize=16)
+def initial_guess(tr: Transcription) -> ca.Function:
+    """p -> w_0: t_f from Eq 27, and the states marched through the grid by RK4.
+
+    With v held at v_s, Eq 27 gives t_f in closed form (by the collocation's own quadrature).
+    Coarse marches (one RK4 step per interval) then say how much of Eq 27's volume comes in at
+    that t_f and at a rescaled one, and one secant step on log Q(1) against log t_f aims at
+    Q(1) = 1; the states are marched point by point at that t_f. Where the speed falls so much
+    that the rescaled march breaks down (not finite, or Q(1) not positive), the rescaling is
+    halved in log t_f, once and again.
+    """
+    P, p = tr.symbols
+    second = tr.layouts[1]
+    basis = tr.basis
+    T_start, T_end = second.phase.span(p)
+    h = (T_end - T_start) / second.intervals
+    nodes = [T_start + h * (k + tau) for k in range(second.intervals) for tau in basis.tau[1:]]
+    weights = [h * weight for _ in range(second.intervals) for weight in basis.weights[1:]]
+    tf0 = equations.volume_to_fill(P) / equations.continuity_quadrature(P, nodes, weights, P.velocity)
+    _, Q0 = _march(tr, P, p, tf0, np.array([0.0, 1.0]))
+    # The first usable of tf0 / Q0, tf0 / Q0^(1/2) and tf0 / Q0^(1/4) (none: tf0 itself).
+    tf1, Q1 = tf0, np.nan
+    for pull in (0.25, 0.5, 1.0):
+        candidate = tf0 / Q0**pull
+        _, Q_candidate = _march(tr, P, p, candidate, np.array([0.0, 1.0]))
+        usable = ca.logic_and(Q_candidate > 0, Q_candidate < 1e6)  # false for NaN too
+        tf1 = ca.if_else(usable, candidate, tf1)
+        Q1 = ca.if_else(usable, Q_candidate, Q1)
+    slope = (ca.log(Q1) - ca.log(Q0)) / (ca.log(tf1) - ca.log(tf0))
+    tf2 = tf1 * ca.exp(-ca.log(Q1) / slope)
+    sane = ca.logic_and(ca.logic_and(slope > 0, tf2 > 0), tf2 < 1e6 * tf0)  # false for NaN too
+    tf2 = ca.if_else(sane, tf2, ca.if_else(Q1 > 0, tf1, tf0))
+    w2, _ = _march(tr, P, p, tf2, np.append(basis.tau, 1.0))
+    return ca.Function("guess", [p], [ca.vertcat(tf2, *w2)])
+
+
+def _march(
+    tr: Transcription, P: Parameters, p: ca.SX, tf: ca.SX, stops: np.ndarray
+) -> tuple[list[ca.SX], ca.SX]:
+    """RK4 through each interval from stop to stop (local positions ending with 1).
+
+    Returns the scaled states at every stop but the last of each interval, then the
+    phase's end (the layout order when ``stops`` are the collocation points), and Q(1).
+    """
+    x = ca.vertcat(P.velocity, P.angle)
+    out = []
+    for layout in tr.layouts:
+        phase = layout.phase
+        if phase.n_states == 3:
+            x = ca.vertcat(x[0], x[1], 0)
+        scale = state_scale(P, phase)
+        T_start, T_end = phase.span(p)
+        h = (T_end - T_start) / layout.intervals
+        for k in range(layout.intervals):
+            for j in range(len(stops) - 1):
+                out.append(x / scale)
+                T = T_start + h * (k + stops[j])
+                x = _rk4(phase.rates, T, x, h * (stops[j + 1] - stops[j]), tf, p)
+        out.append(x / scale)
+    return out, x[2]
+
+
+def _rk4(rates: ca.Function, T: ca.SX, x: ca.SX, h: ca.SX, tf: ca.SX, p: ca.SX) -> ca.SX:
+    k1 = rates(T, x, tf, p)
+    k2 = rates(T + h / 2, x + h / 2 * k1, tf, p)
+    k3 = rates(T + h / 2, x + h / 2 * k2, tf, p)
+    k4 = rates(T + h, x + h * k3, tf, p)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)

@@ -1,0 +1,129 @@
+"""The collocation polynomials between the nodes: states, outputs and the force's derivatives
+at any local position s of an interval, and the grids the histories are sampled on."""
+
+from __future__ import annotations
+
+import functools
+
+import casadi as ca
+import numpy as np
+
+from casadi_shock.numerics.mapped import mapped
+from casadi_shock.numerics.mesh import PhaseLayout
+from casadi_shock.numerics.transcription import Transcription, state_scale
+from casadi_shock.physics.phases import OUTPUTS
+
+
+def on_interval(tr: Transcription, layout: PhaseLayout) -> tuple[list, ca.SX, ca.SX, ca.SX]:
+    """Symbols of a phase's interval polynomial: inputs (s, Z, k, t_f, p), T(s), x(s) (unscaled)
+    and the phase's outputs there."""
+    P, p = tr.symbols
+    phase = layout.phase
+    s, k, tf = ca.SX.sym("s"), ca.SX.sym("k"), ca.SX.sym("t_f")
+    Z = ca.SX.sym("Z", phase.n_states, len(tr.basis.tau))
+    T_start, T_end = phase.span(p)
+    T = T_start + (T_end - T_start) / layout.intervals * (k + s)
+    L = tr.basis.lagrange(s)
+    x = sum(L[j] * Z[:, j] for j in range(len(L))) * state_scale(P, phase)
+    return [s, Z, k, tf, p], T, x, phase.outputs(T, x, tf, p)
+
+
+@functools.lru_cache(maxsize=16)
+def interpolants(tr: Transcription) -> tuple[ca.Function, ...]:
+    """Per phase, inside interval k at local position s in [0, 1]: (s, Z, k, t_f, p) -> (T, x,
+    outputs), with Z the interval's scaled states."""
+    out = []
+    for layout in tr.layouts:
+        inputs, T, x, outputs = on_interval(tr, layout)
+        out.append(ca.Function(f"interpolant_{layout.phase.name}", inputs, ca.cse([T, x, outputs])))
+    return tuple(out)
+
+
+@functools.lru_cache(maxsize=16)
+def force_derivatives(tr: Transcription) -> tuple[tuple[ca.Function, ca.Function], ...]:
+    """Per phase: (s, Z, k, t_f, p) -> the force of Eq 28 on interval k and its derivatives, and
+    the same inputs to F_Z, F_tf, F_p and T only.
+
+    The first's outputs: F, F_s, F_ss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p (subscripts
+    are partial derivatives; Z is the interval's scaled states, flattened point by point).
+    """
+    out = []
+    for layout in tr.layouts:
+        phase = layout.phase
+        inputs, T, _, outputs = on_interval(tr, layout)
+        s, Z, _, tf, p = inputs
+        F = outputs[0]
+        Fs = ca.jacobian(F, s)
+        z = ca.vec(Z)
+        outputs = [F, Fs, ca.jacobian(Fs, s)]
+        outputs += [ca.jacobian(F, z), ca.jacobian(F, tf), ca.jacobian(F, p)]
+        outputs += [ca.jacobian(Fs, z), ca.jacobian(Fs, tf), ca.jacobian(Fs, p)]
+        outputs += [T, ca.jacobian(T, s), ca.jacobian(T, p)]
+        full = ca.Function(f"force_derivatives_{phase.name}", inputs, outputs)
+        gradients = ca.Function(f"force_gradients_{phase.name}", inputs, [outputs[i] for i in (3, 4, 5, 9)])
+        out.append((full, gradients))
+    return tuple(out)
+
+
+def sample_positions(tr: Transcription, phase: int, per_interval: int) -> tuple[np.ndarray, np.ndarray]:
+    """Interval k and local position s of an even grid of ``per_interval`` steps per interval,
+    ending with the phase's end."""
+    n = tr.layouts[phase].intervals
+    local = np.linspace(0.0, 1.0, per_interval + 1)
+    k = np.append(np.repeat(np.arange(n), per_interval), n - 1)
+    s = np.append(np.tile(local[:-1], n), 1.0)
+    return k, s
+
+
+def sample(tr: Transcription, w: np.ndarray, p: np.ndarray, per_interval: tuple[int, int]) -> list[dict]:
+    """The collocation polynomials on an even grid of each interval, phase by phase.
+
+    Each phase's dict holds ``T``, ``x`` (states, unscaled) and ``outputs`` (rows of
+    ``phases.OUTPUTS``).
+    """
+    out = []
+    for index, (layout, count) in enumerate(zip(tr.layouts, per_interval)):
+        k, s = sample_positions(tr, index, count)
+        function = mapped(interpolants(tr)[index], len(s))
+        T, x, outputs = function(s, layout.columns(w, k), k, w[0], p)
+        out.append({"T": np.asarray(T).ravel(), "x": np.asarray(x), "outputs": np.asarray(outputs)})
+    return out
+
+
+def locate(
+    tr: Transcription, p: np.ndarray, T: np.ndarray
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """For times T in [0, 1], per phase: which of them it holds, and their interval and s.
+
+    T_0 itself belongs to the inflation phase (the force just after the jump).
+    """
+    T = np.asarray(T, dtype=float)
+    out = []
+    for phase, layout in enumerate(tr.layouts):
+        start, end = (float(v) for v in layout.phase.span(p))
+        inside = (T < end) if phase == 0 else (T >= start)
+        h = (end - start) / layout.intervals
+        position = (T[inside] - start) / h if h > 0 else np.zeros(int(inside.sum()))
+        k = np.clip(np.floor(position), 0, layout.intervals - 1)
+        out.append((inside, k, position - k))
+    return out
+
+
+def evaluate(tr: Transcription, w: np.ndarray, p: np.ndarray, T: np.ndarray) -> dict:
+    """States and outputs on the collocation polynomials at times T in [0, 1]."""
+    T = np.asarray(T, dtype=float)
+    x = np.zeros((2, len(T)))
+    outputs = np.zeros((len(OUTPUTS), len(T)))
+    share = np.zeros(len(T))
+    for phase, (inside, k, s) in enumerate(locate(tr, p, T)):
+        if not inside.any():
+            continue
+        layout = tr.layouts[phase]
+        function = mapped(interpolants(tr)[phase], len(s))
+        _, xs, out = function(s, layout.columns(w, k.astype(int)), k, w[0], p)
+        xs = np.asarray(xs)
+        x[:, inside] = xs[:2]
+        outputs[:, inside] = np.asarray(out)
+        if phase == 1:
+            share[inside] = xs[2]
+    return {"T": T, "x": x, "outputs": outputs, "filled_share": share}

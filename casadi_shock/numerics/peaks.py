@@ -1,0 +1,142 @@
+"""The force's maximum on the collocation polynomials, for one case or many at once.
+
+One rule serves single solves and batches: per phase, the nodes higher than their neighbours are
+the candidates; the highest and any within PEAK_TIE of it (at most PEAKS_REFINED) are refined by
+Newton's steps on dF/ds = 0 on their interval's polynomial, and a refinement that stops at an
+inner end of its interval goes on in the neighbour, round after round.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from casadi_shock.numerics.interpolation import on_interval
+from casadi_shock.numerics.mapped import mapped
+from casadi_shock.numerics.transcription import Transcription
+
+#: Newton steps toward a maximum of the force on an interval's polynomial (quadratic
+#: convergence from a node: a handful reach machine precision).
+REFINEMENT_STEPS = 8
+#: Local maxima among the nodes within this share of the highest are refined too, at most
+#: PEAKS_REFINED of them.
+PEAK_TIE = 0.02
+PEAKS_REFINED = 3
+
+
+@dataclass(frozen=True)
+class Peak:
+    """A maximum of the force: where (T; phase, interval, local s) and how high."""
+
+    T: float
+    force: float
+    phase: int
+    interval: int
+    s: float
+
+
+@functools.lru_cache(maxsize=16)
+def refiners(tr: Transcription) -> tuple[ca.Function, ...]:
+    """Per phase: (s, Z, k, t_f, p) -> (s*, T*, F*), Newton's steps from s toward a maximum of
+    the force F(s) of Eq 28 on interval k, kept in [0, 1], standing still where F is not concave."""
+    out = []
+    for layout in tr.layouts:
+        inputs, T, _, outputs = on_interval(tr, layout)
+        s, Z, k, tf, p = inputs
+        force = outputs[0]
+        dF = ca.jacobian(force, s)
+        slopes = ca.Function("slopes", inputs, [T, force, dF, ca.jacobian(dF, s)])
+        s_i = s
+        for _ in range(REFINEMENT_STEPS):
+            _, _, dF_i, d2F_i = slopes(s_i, Z, k, tf, p)
+            step = ca.if_else(d2F_i < 0, -dF_i / d2F_i, 0)
+            s_i = ca.fmin(1, ca.fmax(0, s_i + step))
+        T_i, F_i, _, _ = slopes(s_i, Z, k, tf, p)
+        # cse: the unrolled steps would otherwise repeat every subexpression of p alone
+        out.append(ca.Function(f"refine_{layout.phase.name}", inputs, ca.cse([s_i, T_i, F_i])))
+    return tuple(out)
+
+
+def locate_peak(tr: Transcription, w: np.ndarray, p: np.ndarray) -> Peak:
+    """The force's maximum over both phases of one solution."""
+    found = locate_peaks(tr, w[:, None], p[:, None], tr.node_forces(w, p)[:, None])
+    return Peak(*(kind(column[0]) for kind, column in zip((float, float, int, int, float), found)))
+
+
+def locate_peaks(
+    tr: Transcription, W: np.ndarray, P: np.ndarray, forces: np.ndarray, threads: int | None = None
+) -> tuple[np.ndarray, ...]:
+    """(T, F_max, phase, interval, s) of the maximum of every case (a column of W and of P),
+    from Eq 28 at its nodes (``forces``, a column per case), in a few mapped calls."""
+    count = W.shape[1]
+    points = len(tr.basis.tau)
+    first = tr.node_phase_split
+    local = np.zeros(forces.shape, dtype=bool)
+    for rows in (slice(0, first), slice(first, None)):
+        F = forces[rows]
+        up = np.vstack([np.ones((1, count), bool), F[1:] >= F[:-1]])
+        down = np.vstack([F[:-1] >= F[1:], np.ones((1, count), bool)])
+        local[rows] = up & down
+    candidate = np.where(local, forces, -np.inf)
+    order = np.argsort(-candidate, axis=0)[:PEAKS_REFINED]  # highest first
+    top = np.take_along_axis(candidate, order, axis=0)
+    chosen = top >= top[0] * (1 - PEAK_TIE)
+    rank, case = np.nonzero(chosen)
+    node = order[rank, case]
+    phase = (node >= first).astype(int)
+    k, j = np.divmod(node - np.where(phase == 1, first, 0), points)
+    s = tr.basis.tau[j]
+    intervals = np.array([layout.intervals for layout in tr.layouts])
+    at_end = k == intervals[phase]  # a phase's final state: s = 1 on its last interval
+    k[at_end], s[at_end] = intervals[phase][at_end] - 1, 1.0
+    direction = np.zeros(len(case), int)
+    best = {
+        "T": np.full(count, np.nan),
+        "force": np.full(count, -np.inf),
+        "phase": np.zeros(count, int),
+        "interval": np.zeros(count, int),
+        "s": np.zeros(count),
+    }
+    while len(case):
+        pending = []
+        for ph in (0, 1):
+            mine = phase == ph
+            if not mine.any():
+                continue
+            c, kk, d = case[mine], k[mine], direction[mine]
+            s_end, T, F = _refine(tr, ph, W, P, c, kk, s[mine], threads)
+            higher = F > best["force"][c]
+            # the same case may appear twice in a round: keep the highest of its refinements
+            for index in np.flatnonzero(higher)[np.argsort(F[higher])]:
+                if F[index] > best["force"][c[index]]:
+                    found = {"T": T[index], "force": F[index], "phase": ph, "interval": kk[index]}
+                    for name, value in {**found, "s": s_end[index]}.items():
+                        best[name][c[index]] = value
+            left = (s_end == 0.0) & (kk > 0) & (d <= 0)
+            right = (s_end == 1.0) & (kk < intervals[ph] - 1) & (d >= 0)
+            for hop, step, start in ((left, -1, 1.0), (right, 1, 0.0)):
+                n_hop = int(hop.sum())
+                pending.append(
+                    (c[hop], np.full(n_hop, ph), kk[hop] + step, np.full(n_hop, start), np.full(n_hop, step))
+                )
+        case, phase, k, s, direction = (np.concatenate(parts) for parts in zip(*pending))
+    return best["T"], best["force"], best["phase"], best["interval"], best["s"]
+
+
+def _refine(
+    tr: Transcription,
+    phase: int,
+    W: np.ndarray,
+    P: np.ndarray,
+    case: np.ndarray,
+    k: np.ndarray,
+    s: np.ndarray,
+    threads: int | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Newton's steps toward a maximum of the force on interval k[i] of a phase, for case[i]."""
+    Z = tr.layouts[phase].columns(W, k, case)
+    out = mapped(refiners(tr)[phase], len(case), threads)(s, Z, k, W[0, case], P[:, case])
+    return tuple(np.asarray(v).ravel() for v in out)

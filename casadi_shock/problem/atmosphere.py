@@ -1,0 +1,53 @@
+"""The ICAO standard atmosphere (by ``ambiance``): density at an altitude and its derivative."""
+
+from __future__ import annotations
+
+import ambiance
+import numpy as np
+
+from casadi_shock.errors import ProblemError
+
+#: ISA densities already computed, by altitude in metres (a batch fills it in one call).
+_ISA_DENSITIES: dict[float, float] = {}
+_ISA_REMEMBERED = 100_000
+
+
+def isa_density(metres: float) -> float:
+    """ICAO standard atmosphere density at a geometric altitude, kg/m^3 (by ``ambiance``)."""
+    rho = _ISA_DENSITIES.get(metres)  # one look-up: another thread may clear the dict meanwhile
+    if rho is None:
+        try:
+            rho = float(ambiance.Atmosphere(metres).density[0])
+        except ValueError as error:
+            raise ProblemError(f"deployment.altitude is outside the standard atmosphere: {error}") from None
+        _remember_isa({metres: rho})
+    return rho
+
+
+def prepare_isa_densities(metres: np.ndarray) -> None:
+    """Compute the ISA densities of many altitudes in one vectorised ``ambiance`` call, so that
+    the cases of a batch find them ready; altitudes outside the atmosphere are left for
+    :func:`isa_density` to refuse one by one."""
+    metres = np.unique(np.asarray(metres, dtype=float))
+    inside = metres[(metres >= ambiance.CONST.h_min) & (metres <= ambiance.CONST.h_max)]
+    if inside.size:
+        _remember_isa(dict(zip(inside.tolist(), ambiance.Atmosphere(inside).density.tolist())))
+
+
+def _remember_isa(densities: dict[float, float]) -> None:
+    if len(_ISA_DENSITIES) + len(densities) > _ISA_REMEMBERED:
+        _ISA_DENSITIES.clear()
+    _ISA_DENSITIES.update(densities)
+
+
+def isa_density_slope(metres: float) -> float:
+    """d rho / d altitude of the ICAO standard atmosphere at a geometric altitude, kg/m^4.
+
+    Hydrostatic equilibrium of an ideal gas in geopotential height H: d rho/dH = -rho (g_0/(R T)
+    + beta/T), with beta the layer's temperature gradient; dH/dh = (r/(r + h))^2.
+    """
+    const = ambiance.CONST
+    air = ambiance.Atmosphere(metres)
+    rho, T = float(air.density[0]), float(air.temperature[0])
+    beta = const.LAYER_DICTS[int(air.layer_nums[0])]["beta"]
+    return -rho * (const.g_0 / (const.R * T) + beta / T) * (const.r / (const.r + metres)) ** 2

@@ -1,0 +1,170 @@
+"""Dotted problem-file keys: the one mapping from a problem's inputs to the model's parameters.
+
+Every scalar input of a problem file has a key (``load.weight``, ``deployment.altitude``, ...)
+and sets one field of :class:`~casadi_shock.physics.parameters.Parameters`; a polynomial's
+coefficient K is ``inflation.area.K`` or ``inflation.inflow.K``. Reading a key's value, changing
+it, converting it to the model's units and differentiating that conversion all go through
+:data:`SCALAR_INPUTS` and :func:`converted`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from casadi_shock.errors import ProblemError
+from casadi_shock.physics.parameters import SCALARS, coefficient_index, vector_size
+from casadi_shock.problem import units
+from casadi_shock.problem.atmosphere import isa_density, isa_density_slope
+from casadi_shock.problem.sections import Deployment, Inflation, Load, ModelConstants, Parachute
+
+if TYPE_CHECKING:
+    from casadi_shock.problem.problem import Problem
+
+#: Each scalar input, by dotted key, and the Parameters field it sets. ``{mass}`` is "weight" in
+#: an imperial problem and "mass" in an SI one; ``{air}`` is "altitude" or "density", whichever
+#: the problem gives.
+SCALAR_INPUTS = (
+    ("load.{mass}", "load_mass"),
+    ("load.drag_area", "load_drag_area"),
+    ("parachute.diameter", "diameter"),
+    ("parachute.line_length", "line_length"),
+    ("parachute.{mass}", "parachute_mass"),
+    ("parachute.suspension_{mass}", "suspension_mass"),
+    ("deployment.velocity", "velocity"),
+    ("deployment.angle", "angle"),
+    ("deployment.{air}", "density"),
+    ("model.drag_coefficient", "drag_coefficient"),
+    ("model.steady_area_ratio", "steady_area_ratio"),
+    ("model.initial_drag_fraction", "initial_drag_fraction"),
+    ("model.drag_only_until", "drag_only_until"),
+)
+#: The sections whose fields are numbers named by dotted keys, and their fields.
+NUMBER_SECTIONS = {
+    section: frozenset(f.name for f in dataclasses.fields(cls))
+    for section, cls in (
+        ("parachute", Parachute),
+        ("load", Load),
+        ("deployment", Deployment),
+        ("model", ModelConstants),
+    )
+}
+
+
+def scalar_inputs(problem: Problem) -> dict[str, str]:
+    """The problem's scalar inputs, dotted key -> Parameters field."""
+    air = "altitude" if problem.deployment.altitude is not None else "density"
+    mass = units.mass_word(problem.units)
+    return {key.format(mass=mass, air=air): name for key, name in SCALAR_INPUTS}
+
+
+def input_keys(problem: Problem) -> list[str]:
+    """Every scalar input of a problem and every coefficient of its polynomials, by dotted key."""
+    area, inflow = problem.inflation.polynomials()
+    keys = list(scalar_inputs(problem))
+    keys += [f"inflation.area.{k}" for k in range(len(area))]
+    keys += [f"inflation.inflow.{k}" for k in range(len(inflow))]
+    return keys
+
+
+def converted(
+    problem: Problem, key: str, value: float, derivative: bool = False
+) -> tuple[float, float | None]:
+    """A scalar input's value in the model's units, and (where asked) the derivative of that by
+    the input.
+
+    Weights become masses (imperial: / g), degrees radians, and an altitude the ICAO standard
+    atmosphere's density there (its derivative through the hydrostatic density gradient).
+    """
+    section, name = key.split(".")
+    if section in ("load", "parachute") and name.endswith(("weight", "mass")):
+        if problem.units == "imperial":
+            g = units.GRAVITY["imperial"]
+            return value / g, 1 / g
+        return value, 1.0
+    if key == "deployment.angle":
+        return math.radians(value), math.pi / 180
+    if key == "deployment.altitude":
+        metres = units.metres(value, problem.units)
+        density = units.density_from_si(isa_density(metres), problem.units)
+        if not derivative:
+            return density, None
+        slope = units.density_from_si(isa_density_slope(metres), problem.units)
+        return density, slope * units.metres(1.0, problem.units)
+    return value, 1.0
+
+
+def parameter_derivative(problem: Problem, key: str, n_coefficients: int) -> tuple[float, np.ndarray]:
+    """An input's value and dp/dx, the derivative of the parameter vector (polynomials of
+    ``n_coefficients`` terms) with respect to it. A defaulted line length (= D_o) moves with
+    the diameter."""
+    dp = np.zeros(vector_size(n_coefficients))
+    value = problem.value(key)
+    section, name = split(key)
+    if section == "inflation":
+        which, _, index = name.partition(".")
+        dp[coefficient_index(which, int(index), n_coefficients)] = 1.0
+        return value, dp
+    fields = scalar_inputs(problem)
+    if key not in fields:
+        raise ProblemError(f"unknown input {key!r}")
+    dp[SCALARS.index(fields[key])] = converted(problem, key, value, derivative=True)[1]
+    if key == "parachute.diameter" and problem.parachute.line_length is None:
+        dp[SCALARS.index("line_length")] = 1.0
+    return value, dp
+
+
+def split(key: str) -> tuple[str, str]:
+    """A dotted key's section and name within it; ProblemError for an unknown key."""
+    section, _, name = key.partition(".")
+    if section == "inflation" and name.partition(".")[0] in ("area", "inflow"):
+        return section, name
+    if name not in NUMBER_SECTIONS.get(section, ()):
+        raise ProblemError(f"unknown input {key!r}")
+    return section, name
+
+
+def value(problem: Problem, key: str) -> float:
+    """The input named by a dotted key; an unset weight or mass is 0 and an unset line length
+    the diameter, their defaults."""
+    section, name = split(key)
+    if section == "inflation":
+        which, _, index = name.partition(".")
+        coefficients = problem.inflation.polynomials()[which == "inflow"]
+        if not index.isdigit() or int(index) >= len(coefficients):
+            raise ProblemError(f"{key}: no such coefficient (the polynomial has {len(coefficients)})")
+        return float(coefficients[int(index)])
+    found = getattr(getattr(problem, section), name)
+    if found is not None:
+        return float(found)
+    if key == "parachute.line_length":
+        return problem.parachute.diameter
+    if name.endswith(("weight", "mass")):
+        return 0.0
+    raise ProblemError(f"{key} is not set in this problem")
+
+
+def with_values(problem: Problem, changes: dict[str, float]) -> Problem:
+    """The problem with inputs named by dotted keys changed, checked once for all."""
+    sections: dict[str, dict] = {}
+    area, inflow = (list(c) for c in problem.inflation.polynomials())
+    for key, new in changes.items():
+        section, name = split(key)
+        if section == "inflation":
+            value(problem, key)
+            which, _, index = name.partition(".")
+            (area if which == "area" else inflow)[int(index)] = new
+            sections["inflation"] = {}
+        else:
+            sections.setdefault(section, {})[name] = new
+    replaced = {
+        section: dataclasses.replace(getattr(problem, section), **names)
+        for section, names in sections.items()
+        if section != "inflation"
+    }
+    if "inflation" in sections:
+        replaced["inflation"] = Inflation(area=tuple(area), inflow=tuple(inflow))
+    return dataclasses.replace(problem, **replaced)

@@ -1,0 +1,98 @@
+"""Measured data files: a force trace (time, force) and area points (T, S_p/S_o), as CSV.
+
+Both are read by one reader, :func:`read_columns`: blank rows are skipped, every cell must be a
+number, and a file's first row is its header. A trace names its columns in that header
+(``time`` and ``force``, in any order, among others); an area file's header is optional and its
+two columns are taken in order.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from casadi_shock.errors import ProblemError
+
+
+@dataclass(frozen=True)
+class Trace:
+    """A measured force trace: time in seconds from snatch, force in the problem's unit."""
+
+    time: np.ndarray
+    force: np.ndarray
+
+    def __post_init__(self) -> None:
+        time = np.asarray(self.time, dtype=float)
+        force = np.asarray(self.force, dtype=float)
+        if time.ndim != 1 or time.shape != force.shape or len(time) < 10:
+            raise ProblemError(
+                "trace: time and force must be two columns of the same length, 10 rows or more"
+            )
+        if not (np.all(np.isfinite(time)) and np.all(np.isfinite(force))):
+            raise ProblemError("trace: time and force must be finite numbers")
+        if time[0] < 0 or np.any(np.diff(time) <= 0):
+            raise ProblemError("trace: time must start at or after 0 and increase")
+        object.__setattr__(self, "time", time)
+        object.__setattr__(self, "force", force)
+
+
+def read_trace(path: str | Path) -> Trace:
+    """A trace from a CSV file with the columns ``time`` and ``force``."""
+    time, force = read_columns(path, "the trace", ("time", "force"), named=True)
+    try:
+        return Trace(time, force)
+    except ProblemError as error:
+        raise ProblemError(f"{path}: {error}") from None
+
+
+def read_area_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Measured points (T, S_p/S_o) from a two-column CSV file; a header line is skipped."""
+    T, area = read_columns(path, "the area file", ("T", "S_p/S_o"), named=False)
+    if not (np.all(np.isfinite(T)) and np.all(np.isfinite(area))):
+        raise ProblemError(f"{path}: the points must be finite numbers")
+    if len(T) < 2 or np.any(T < 0) or np.any(T > 1) or np.any(np.diff(T) <= 0):
+        raise ProblemError(f"{path}: T must increase through [0, 1] over at least two points")
+    return T, area
+
+
+def read_columns(path: str | Path, what: str, names: tuple[str, ...], named: bool) -> list[np.ndarray]:
+    """The columns ``names`` of a CSV file of numbers, one array each.
+
+    ``named``: the header must name the columns (others may stand beside them); otherwise the
+    header is optional and the file has exactly these columns, in this order.
+    """
+    path = Path(path)
+    try:
+        with open(path, newline="", encoding="utf-8") as handle:
+            rows = [row for row in csv.reader(handle) if row and any(cell.strip() for cell in row)]
+    except OSError as error:
+        raise ProblemError(f"{path}: cannot read {what} ({error.strerror})") from None
+    listed = " and ".join(repr(name) for name in names)
+    if named:
+        header = [cell.strip() for cell in rows[0]] if rows else []
+        if not set(names) <= set(header):
+            raise ProblemError(f"{path}: {what} needs the columns {listed}")
+        picked = [header.index(name) for name in names]
+        rows = [[row[i] if i < len(row) else "" for i in picked] for row in rows[1:]]
+        wrong = f"every {' and '.join(names)} must be a number"
+    else:
+        if rows and not _numeric(rows[0]):
+            rows = rows[1:]
+        count = ("no", "one", "two", "three")[len(names)] if len(names) < 4 else str(len(names))
+        wrong = f"must be {count} numbers, {' and '.join(names)}"
+    for number, row in enumerate(rows, start=1):
+        if len(row) != len(names) or not _numeric(row):
+            detail = wrong if named else f"data row {number} {wrong}, got {row}"
+            raise ProblemError(f"{path}: {detail}")
+    return list(np.array(rows, dtype=float).reshape(-1, len(names)).T)
+
+
+def _numeric(row: list[str]) -> bool:
+    try:
+        [float(cell) for cell in row]
+    except ValueError:
+        return False
+    return True

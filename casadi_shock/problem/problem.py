@@ -1,0 +1,107 @@
+"""A problem: the numbers of one parachute, load and deployment, checked on construction.
+
+:meth:`Problem.parameters` converts to the model's consistent units: imperial problems are in
+ft, lbf, slug and s and give weights; SI problems are in m, kg, N and s and give masses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from casadi_shock.errors import ProblemError
+from casadi_shock.physics.parameters import Parameters
+from casadi_shock.problem import keys, units
+from casadi_shock.problem.checks import check_parameters
+from casadi_shock.problem.sections import Deployment, Inflation, Load, Measured, ModelConstants, Parachute
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One case: parachute, load, deployment, inflation functions and the model's constants.
+
+    Every value is checked on construction; bad input raises :class:`ProblemError` naming the
+    problem-file key.
+    """
+
+    parachute: Parachute
+    load: Load
+    deployment: Deployment
+    inflation: Inflation
+    model: ModelConstants = field(default_factory=ModelConstants)
+    measured: Measured = field(default_factory=Measured)
+    name: str = ""
+    units: str = "imperial"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise ProblemError(f"name must be a string, got {self.name!r}")
+        if self.units not in units.GRAVITY:
+            raise ProblemError(f"units must be 'imperial' or 'SI', got {self.units!r}")
+        self._check_units()
+        params = self._parameters()
+        object.__setattr__(self, "_checked_parameters", params)  # frozen: set once, here
+        check_parameters(params)
+
+    def _check_units(self) -> None:
+        given = units.mass_word(self.units)
+        other = "mass" if given == "weight" else "weight"
+        for section, names in (("parachute", ("", "suspension_")), ("load", ("",))):
+            for prefix in names:
+                if getattr(getattr(self, section), prefix + other) is not None:
+                    raise ProblemError(
+                        f"{section}.{prefix}{other} is not used with units = {self.units!r};"
+                        f" give {section}.{prefix}{given}"
+                    )
+        if getattr(self.load, given) is None:
+            raise ProblemError(f"missing key load.{given}")
+
+    def parameters(self) -> Parameters:
+        """The model's numbers in consistent units (masses, angle in radians, density)."""
+        return self._checked_parameters
+
+    def _parameters(self) -> Parameters:
+        scalars = {
+            name: keys.converted(self, key, self.value(key))[0]
+            for key, name in keys.scalar_inputs(self).items()
+        }
+        area, inflow = self.inflation.polynomials()
+        return Parameters(**scalars, gravity=units.GRAVITY[self.units], area=area, inflow=inflow)
+
+    def density(self) -> float:
+        """rho: as given, or the ICAO standard atmosphere's at the deployment altitude."""
+        return self.parameters().density
+
+    def altitude_in_metres(self, altitude: float) -> float:
+        """An altitude in this problem's length unit, in metres."""
+        return units.metres(altitude, self.units)
+
+    def value(self, key: str) -> float:
+        """The input named by a dotted problem-file key (``inflation.area.K`` for a coefficient).
+
+        An unset weight or mass is 0 and an unset line length is the diameter, their defaults.
+        """
+        return keys.value(self, key)
+
+    def with_value(self, key: str, value: float) -> Problem:
+        """The same case with one input, named by its dotted key, set to ``value`` (checked)."""
+        return self.with_values({key: value})
+
+    def with_values(self, changes: dict[str, float]) -> Problem:
+        """The same case with inputs named by dotted keys changed, checked once for all."""
+        return keys.with_values(self, changes)
+
+    def with_combination(self, combination: int) -> Problem:
+        """The same case with a published combination's area and inflow functions."""
+        return dataclasses.replace(self, inflation=Inflation(combination=combination))
+
+    def with_polynomials(
+        self, area: tuple[float, ...] | None = None, inflow: tuple[float, ...] | None = None
+    ) -> Problem:
+        """The same case with explicit area and/or inflow coefficients in place of its own."""
+        own_area, own_inflow = self.inflation.polynomials()
+        chosen = Inflation(
+            area=tuple(own_area if area is None else area),
+            inflow=tuple(own_inflow if inflow is None else inflow),
+        )
+        return dataclasses.replace(self, inflation=chosen)

@@ -1,0 +1,47 @@
+"""IPOPT on a transcription: the square system solved from the transcription's initial guess."""
+
+from __future__ import annotations
+
+import functools
+
+import casadi as ca
+import numpy as np
+
+from casadi_shock.numerics.guess import initial_guess
+from casadi_shock.numerics.transcription import Transcription
+
+
+def solve_nlp(tr: Transcription, p: np.ndarray, verbose: bool = False) -> tuple[np.ndarray, dict]:
+    """Solve the collocation equations for one parameter vector; returns the decision vector and
+    IPOPT's stats."""
+    solver = ipopt_solver(tr, verbose)
+    result = solver(x0=initial_guess(tr)(p), p=p, lbg=0, ubg=0)
+    return np.asarray(result["x"]).ravel(), solver.stats()
+
+
+@functools.lru_cache(maxsize=32)
+def ipopt_solver(tr: Transcription, verbose: bool = False) -> ca.Function:
+    """The NLP solver of a transcription, built once (and once more, printing, for ``verbose``)."""
+    return ca.nlpsol("filling_time", "ipopt", tr.nlp, ipopt_options(verbose))
+
+
+def ipopt_options(verbose: bool) -> dict:
+    return {
+        "expand": True,
+        "print_time": verbose,
+        # a case that fails is reported in one line by the caller, not by CasADi's warnings
+        "show_eval_warnings": verbose,
+        "calc_lam_p": False,
+        "ipopt": {
+            "print_level": 5 if verbose else 0,
+            "sb": "yes",
+            "tol": 1e-10,
+            "constr_viol_tol": 1e-10,
+            "max_iter": 100,
+            # The states are scaled already (v / v_s) and the problem is square: with no bounds
+            # and a nonsingular Jacobian, the Newton step does not depend on the Hessian, so
+            # IPOPT evaluates it once. Both save time and change no answer.
+            "nlp_scaling_method": "none",
+            "hessian_constant": "yes",
+        },
+    }

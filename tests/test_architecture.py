@@ -1,0 +1,80 @@
+"""The layout: imports only downward, small modules, and what moving files must not break."""
+
+import ast
+import pickle
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import casadi_shock as cs
+
+PACKAGE = Path(cs.__file__).parent
+G12D = Path(__file__).resolve().parent.parent / "problems" / "g12d-64ft-205fps.toml"
+#: The layers, lowest first: a module may import from its own layer and those before it.
+LAYERS = ("errors", "physics", "problem", "numerics", "solver", "analysis", "studies", "faces")
+FACES = ("cli", "figures")
+
+
+def _layer(module: str) -> int:
+    """The layer of a module given by its dotted name below casadi_shock."""
+    top = module.split(".")[0]
+    return LAYERS.index("faces" if top in FACES else top)
+
+
+def _modules():
+    for path in sorted(PACKAGE.rglob("*.py")):
+        relative = path.relative_to(PACKAGE).with_suffix("")
+        if relative.name == "__init__" and relative.parent == Path("."):
+            continue  # the package's face re-exports the public names of every layer
+        parts = relative.parts[:-1] if relative.name == "__init__" else relative.parts
+        yield ".".join(parts), path
+
+
+def _imports(path: Path) -> list[str]:
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("casadi_shock"):
+            found += [f"{node.module}.{alias.name}" for alias in node.names]
+        elif isinstance(node, ast.Import):
+            found += [alias.name for alias in node.names if alias.name.startswith("casadi_shock")]
+    return [name.removeprefix("casadi_shock.") for name in found]
+
+
+@pytest.mark.parametrize("module, path", list(_modules()), ids=lambda v: str(v) if isinstance(v, str) else "")
+def test_imports_go_only_downward(module, path):
+    upward = [name for name in _imports(path) if _layer(name) > _layer(module)]
+    assert not upward, f"{module} imports from a higher layer: {upward}"
+
+
+def test_every_module_is_small():
+    sizes = {path.name: len(path.read_text(encoding="utf-8").splitlines()) for _, path in _modules()}
+    assert max(sizes.values()) <= 350, sizes
+
+
+def test_a_solution_pickles_with_its_histories():
+    solution = cs.solve(cs.load_problem(G12D))
+    copy = pickle.loads(pickle.dumps(solution))
+    assert copy == solution
+    np.testing.assert_array_equal(copy.history.force, solution.history.force)
+    T = np.linspace(0, 1, 7)
+    np.testing.assert_array_equal(copy.history_at(T).velocity, solution.history_at(T).velocity)
+
+
+def test_importing_the_figures_leaves_the_matplotlib_backend_alone():
+    script = (
+        "import matplotlib; matplotlib.use('svg');"
+        "import casadi_shock.figures, casadi_shock.cli; print(matplotlib.get_backend())"
+    )
+    found = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert found.stdout.strip() == "svg"
+
+
+def test_solve_parameters_refuses_what_a_problem_refuses():
+    params = cs.load_problem(G12D).parameters()
+    with pytest.raises(cs.ProblemError, match="parachute.line_length: the canopy shape"):
+        cs.solve_parameters(params.replace(line_length=10.0))
+    with pytest.raises(cs.ProblemError, match="a\\(T\\) = S_p/S_o must be positive"):
+        cs.solve_parameters(params.replace(area=(-0.1,)))

@@ -7,8 +7,9 @@ import pytest
 
 from casadi_shock import Collocation, ProblemError, SolverError, load_problem, solve
 from casadi_shock.numerics.guess import initial_guess
+from casadi_shock.numerics.peaks import locate_peak
 from casadi_shock.numerics.transcription import transcription
-from casadi_shock.solver.ipopt import ipopt_solver
+from casadi_shock.solver.ipopt import ipopt_solver, solve_nlp
 from tests.conftest import ROOT, reference_case
 from tests.reference_solver import reference_solve
 
@@ -43,9 +44,33 @@ def test_legendre_and_radau_agree(g12d):
     assert radau.max_force == pytest.approx(legendre.max_force, rel=1e-7)
 
 
+def _unverified_max_force(problem, collocation) -> float:
+    """F_max of the collocation solution itself, before any verification or refinement."""
+    params = problem.parameters()
+    tr = transcription(collocation, params.n_coefficients())
+    p = params.vector(tr.n_coefficients)
+    w, stats = solve_nlp(tr, p)
+    assert stats["success"]
+    return locate_peak(tr, w, p).force
+
+
 def test_refining_the_mesh_converges(g12d):
-    coarse, fine, finest = (solve(g12d, Collocation(inflation_intervals=n, degree=4)) for n in (6, 12, 24))
-    assert abs(fine.max_force - finest.max_force) < abs(coarse.max_force - finest.max_force) / 4
+    coarse, fine, finest = (
+        _unverified_max_force(g12d, Collocation(inflation_intervals=n, degree=4)) for n in (6, 12, 24)
+    )
+    assert abs(fine - finest) < abs(coarse - finest) / 4
+
+
+def test_a_mesh_that_fails_verification_is_refined_until_it_passes(g12d):
+    coarse = Collocation(drag_only_intervals=1, inflation_intervals=3, degree=5)
+    unverified = _unverified_max_force(g12d, coarse)
+    solution = solve(g12d, coarse)
+    default = solve(g12d)
+    assert abs(unverified / default.max_force - 1) > 1e-5  # the coarse mesh alone is off
+    assert solution.solver.refinements >= 1
+    assert solution.solver.max_force_error <= 1e-6
+    assert solution.max_force == pytest.approx(default.max_force, rel=1e-6)
+    assert abs(solution.time_of_max_force - default.time_of_max_force) <= 1e-6 * default.filling_time
 
 
 def test_a_solution_that_fails_verification_is_an_error(g12d):

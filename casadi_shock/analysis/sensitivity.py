@@ -34,6 +34,7 @@ from casadi_shock.numerics.implicit import dense, implicit_derivatives
 from casadi_shock.numerics.interpolation import force_derivatives, locate, sample_positions
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.numerics.peaks import held
 from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters
@@ -147,10 +148,7 @@ def _values(found: Collocated) -> dict[str, float]:
 def _held(found: Collocated) -> bool:
     """Is the maximiser held at an end of the opening's phases (s* cannot move)?"""
     peak = found.peak
-    layout = found.transcription.layouts[peak.phase]
-    at_start = peak.interval == 0 and peak.s == 0.0
-    at_end = peak.interval == layout.intervals - 1 and peak.s == 1.0
-    return at_start or at_end
+    return held(found.transcription, peak.phase, peak.interval, peak.s)
 
 
 def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:

@@ -7,9 +7,10 @@ import functools
 import casadi as ca
 import numpy as np
 
+from casadi_shock.numerics.interpolation import evaluate
 from casadi_shock.numerics.transcription import Transcription, state_scale
 from casadi_shock.physics import equations
-from casadi_shock.physics.parameters import Parameters
+from casadi_shock.physics.parameters import SCALARS, Parameters
 
 
 @functools.lru_cache(maxsize=16)
@@ -46,6 +47,21 @@ def initial_guess(tr: Transcription) -> ca.Function:
     tf2 = ca.if_else(sane, tf2, ca.if_else(Q1 > 0, tf1, tf0))
     w2, _ = _march(tr, P, p, tf2, np.append(basis.tau, 1.0))
     return ca.Function("guess", [p], [ca.vertcat(tf2, *w2)])
+
+
+def from_solution(tr: Transcription, previous: Transcription, w: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """A start for ``tr`` from a solution ``w`` of another transcription of the same case: its
+    t_f, and its polynomials evaluated at ``tr``'s nodes (a warm start for a refined mesh)."""
+    parts = [w[:1]]
+    velocity = p[SCALARS.index("velocity")]
+    for layout in tr.layouts:
+        T_start, T_end = (float(v) for v in layout.phase.span(p))
+        h = (T_end - T_start) / layout.intervals
+        T = [T_start + h * (k + tau) for k in range(layout.intervals) for tau in tr.basis.tau] + [T_end]
+        found = evaluate(previous, w, p, np.array(T))
+        states = [found["x"][0] / velocity, found["x"][1], found["filled_share"]][: layout.phase.n_states]
+        parts.append(np.column_stack(states).ravel())
+    return np.concatenate(parts)
 
 
 def _march(

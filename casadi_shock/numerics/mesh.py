@@ -3,6 +3,7 @@ the decision vector (:class:`PhaseLayout`)."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,20 @@ class Collocation:
     def intervals(self) -> tuple[int, int]:
         """Intervals of the drag-only and of the inflation phase."""
         return self.drag_only_intervals, self.inflation_intervals
+
+    def refined(self) -> Collocation:
+        """The same discretisation with twice the intervals in both phases."""
+        return dataclasses.replace(
+            self,
+            drag_only_intervals=2 * self.drag_only_intervals,
+            inflation_intervals=2 * self.inflation_intervals,
+        )
+
+    def describe(self) -> str:
+        return (
+            f"{self.drag_only_intervals} + {self.inflation_intervals} intervals of degree {self.degree}"
+            f" ({self.scheme})"
+        )
 
 
 @dataclass(frozen=True)

@@ -38,6 +38,14 @@ class Peak:
     s: float
 
 
+def held(tr: Transcription, phase: int, interval: int, s: float) -> bool:
+    """Is a maximum held at an end of its phase (T = 0, T_0 on either side, or T = 1), where the
+    force need not be stationary and the maximiser cannot move?"""
+    at_start = interval == 0 and s == 0.0
+    at_end = interval == tr.layouts[phase].intervals - 1 and s == 1.0
+    return bool(at_start or at_end)
+
+
 @functools.lru_cache(maxsize=16)
 def refiners(tr: Transcription) -> tuple[ca.Function, ...]:
     """Per phase: (s, Z, k, t_f, p) -> (s*, T*, F*), Newton's steps from s toward a maximum of

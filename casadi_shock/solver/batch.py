@@ -33,12 +33,19 @@ from casadi_shock.numerics.guess import initial_guess
 from casadi_shock.numerics.implicit import implicit_derivatives
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.peaks import locate_peaks
-from casadi_shock.numerics.transcription import transcription
+from casadi_shock.numerics.peaks import held, locate_peaks
+from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.single import collocate, solve
 from casadi_shock.solver.solution import shock_factor
-from casadi_shock.solver.verification import explicit_check, verification_from_march
+from casadi_shock.solver.verification import (
+    PeakVerification,
+    explicit_check,
+    peak_march,
+    peak_verification_from_march,
+    verification_from_march,
+    verify_peak,
+)
 
 #: Threads of the mapped CasADi calls; None: the CPUs this process may use, or one on a Dask
 #: worker, whose own threads already solve chunks side by side.
@@ -168,10 +175,12 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
     final = tr.final_velocity(W, P)
     checks = np.asarray(fast.mapped("check", count)(ca.DM(tf).T, P_dm))
     accepted = np.flatnonzero((residual < ACCEPTED) & (tf > 0))
-    peaks = np.full((2, count), np.nan)
+    peaks = np.full((5, count), np.nan)  # T, F_max, phase, interval, s
     if accepted.size:
-        found = locate_peaks(tr, W[:, accepted], P[:, accepted], forces[:, accepted], threads())
-        peaks[:, accepted] = found[:2]
+        peaks[:, accepted] = np.vstack(
+            locate_peaks(tr, W[:, accepted], P[:, accepted], forces[:, accepted], threads())
+        )
+    peak_checks = _peak_checks(tr, P, P_dm, tf, peaks, accepted)
     out = []
     for i, problem in enumerate(problems):
         check = None
@@ -180,7 +189,7 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
                 check = verification_from_march(P[:, i], n, float(tf[i]), float(final[i]), *checks[:, i])
             except RuntimeError:  # CVODES failed where the explicit march was not decisive
                 pass
-        if check is None or not check.passed:
+        if check is None or not check.passed or not peak_checks[i].passed:
             out.append(_fallback(problem, collocation))
             continue
         T_peak, force = float(peaks[0][i]), float(peaks[1][i])
@@ -197,6 +206,31 @@ def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> l
                 verified_by=check.verified_by,
             )
         )
+    return out
+
+
+def _peak_checks(
+    tr: Transcription, P: np.ndarray, P_dm: ca.DM, tf: np.ndarray, peaks: np.ndarray, accepted: np.ndarray
+) -> dict[int, PeakVerification]:
+    """Each accepted case's check of F_max and its time against the re-integrated motion, by the
+    rules of a single solve: the marches mapped over the cases, and a case they leave undecided
+    checked again on its own."""
+    n = tr.n_coefficients
+    out = {}
+    for phase in (0, 1):
+        cases = accepted[peaks[2, accepted] == phase]
+        if not cases.size:
+            continue
+        columns = cases.tolist()
+        march = mapped(peak_march(n, phase), len(cases), threads())
+        found = np.asarray(march(ca.DM(tf[cases]).T, P_dm[:, columns], ca.DM(peaks[0, cases]).T))
+        for column, i in enumerate(cases):
+            T, force, _, interval, s = peaks[:, i]
+            at_end = held(tr, phase, int(interval), float(s))
+            check = peak_verification_from_march(force, at_end, *found[:, column])
+            if check is None:
+                check = verify_peak(P[:, i], n, float(tf[i]), float(T), phase, float(force), at_end)
+            out[int(i)] = check
     return out
 
 

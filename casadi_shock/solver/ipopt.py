@@ -2,26 +2,28 @@
 
 from __future__ import annotations
 
-import functools
-
 import casadi as ca
 import numpy as np
 
 from casadi_shock.numerics.guess import initial_guess
+from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import Transcription
 
 
-def solve_nlp(tr: Transcription, p: np.ndarray, verbose: bool = False) -> tuple[np.ndarray, dict]:
-    """Solve the collocation equations for one parameter vector; returns the decision vector and
-    IPOPT's stats."""
+def solve_nlp(
+    tr: Transcription, p: np.ndarray, verbose: bool = False, start: np.ndarray | None = None
+) -> tuple[np.ndarray, dict]:
+    """Solve the collocation equations for one parameter vector from ``start`` (default: the
+    transcription's initial guess); returns the decision vector and IPOPT's stats."""
     solver = ipopt_solver(tr, verbose)
-    result = solver(x0=initial_guess(tr)(p), p=p, lbg=0, ubg=0)
+    result = solver(x0=initial_guess(tr)(p) if start is None else start, p=p, lbg=0, ubg=0)
     return np.asarray(result["x"]).ravel(), solver.stats()
 
 
-@functools.lru_cache(maxsize=32)
+@per_thread
 def ipopt_solver(tr: Transcription, verbose: bool = False) -> ca.Function:
-    """The NLP solver of a transcription, built once (and once more, printing, for ``verbose``)."""
+    """The NLP solver of a transcription, built once in each thread (an nlpsol keeps the stats of
+    its last call), and once more, printing, for ``verbose``."""
     return ca.nlpsol("filling_time", "ipopt", tr.nlp, ipopt_options(verbose))
 
 

@@ -9,15 +9,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from casadi_shock.errors import SolverError
+from casadi_shock.numerics.guess import from_solution
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.peaks import Peak, locate_peak
+from casadi_shock.numerics.peaks import Peak, held, locate_peak
 from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics.parameters import Parameters
 from casadi_shock.problem.checks import check_parameters
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.ipopt import solve_nlp
 from casadi_shock.solver.solution import Solution, SolverReport, Trajectory, shock_factor
-from casadi_shock.solver.verification import TOLERANCE, Verification, verify
+from casadi_shock.solver.verification import TOLERANCE, PeakVerification, Verification, verify, verify_peak
 
 
 def solve(
@@ -70,6 +71,11 @@ def solve_parameters(
     return _solution(collocate(params, collocation, verbose), units)
 
 
+#: A mesh that fails verification is refined (twice the intervals in both phases) at most this
+#: many times, each refined solve starting from the coarser solution.
+REFINEMENTS = 3
+
+
 @dataclass(frozen=True)
 class Collocated:
     """A verified collocation solution with what sensitivities need of it."""
@@ -81,6 +87,8 @@ class Collocated:
     stats: dict
     check: Verification
     peak: Peak
+    peak_check: PeakVerification
+    refinements: int = 0
 
     @property
     def final_velocity(self) -> float:
@@ -90,13 +98,40 @@ class Collocated:
 def collocate(
     params: Parameters, collocation: Collocation | None = None, verbose: bool = False
 ) -> Collocated:
-    """Solve and verify one case given as model parameters; locate the force's maximum."""
+    """Solve and verify one case given as model parameters; locate the force's maximum.
+
+    A solution whose t_f (Eq 27), v(1), F_max or time of F_max fails its check against the
+    re-integrated motion is not returned: the mesh is refined up to REFINEMENTS times, each solve
+    warm-started from the last, and a SolverError says what was tried if none passes.
+    """
     collocation = collocation or Collocation()
     n = params.n_coefficients()
-    tr = transcription(collocation, n)
     p = params.vector(n)
+    tried, start, previous = [], None, None
+    for refinements in range(REFINEMENTS + 1):
+        tr = transcription(collocation, n)
+        if previous is not None:
+            start = from_solution(tr, *previous, p)
+        w, stats = _ipopt(tr, p, verbose, start)
+        found = _verified(tr, params, p, w, stats, refinements)
+        if not isinstance(found, str):
+            return found
+        tried.append(f"{collocation.describe()}: {found}")
+        previous = (tr, w)
+        collocation = collocation.refined()
+    raise SolverError(
+        "the collocation solution failed verification by re-integration on every mesh tried ("
+        + "; ".join(tried)
+        + f"; tolerance {TOLERANCE:.0e})"
+    )
+
+
+def _ipopt(
+    tr: Transcription, p: np.ndarray, verbose: bool, start: np.ndarray | None
+) -> tuple[np.ndarray, dict]:
+    """IPOPT's solution, or a SolverError saying why there is none."""
     try:
-        w, stats = solve_nlp(tr, p, verbose)
+        w, stats = solve_nlp(tr, p, verbose, start)
     except RuntimeError as error:
         raise SolverError(f"IPOPT failed: {error}") from None
     if not stats["success"] or not np.all(np.isfinite(w)) or w[0] <= 0:
@@ -110,18 +145,29 @@ def collocate(
             f"IPOPT did not find the filling time: {stats['return_status']}"
             f" after {stats['iter_count']} iterations{hint}"
         )
+    return w, stats
+
+
+def _verified(
+    tr: Transcription, params: Parameters, p: np.ndarray, w: np.ndarray, stats: dict, refinements: int
+) -> Collocated | str:
+    """The verified solution, or what failed its verification."""
+    n = tr.n_coefficients
     try:
         check = verify(p, n, float(w[0]), float(tr.final_velocity(w, p)))
     except RuntimeError as error:
         raise SolverError(f"verification: CVODES failed: {error}") from None
     if not check.passed:
-        raise SolverError(
-            "the collocation solution failed verification by re-integration:"
-            f" Eq 27 residual {check.continuity_residual:.2e},"
-            f" velocity mismatch {check.velocity_error:.2e} (tolerance {TOLERANCE:.0e});"
-            " try more collocation intervals"
-        )
-    return Collocated(tr, params, p, w, stats, check, locate_peak(tr, w, p))
+        return f"Eq 27 residual {check.continuity_residual:.2e}, velocity mismatch {check.velocity_error:.2e}"
+    peak = locate_peak(tr, w, p)
+    peak_check = verify_peak(p, n, float(w[0]), peak.T, peak.phase, peak.force, held(tr, *_where(peak)))
+    if not peak_check.passed:
+        return f"F_max off by {peak_check.force_error:.2e}, its time by {peak_check.time_error:.2e} of t_f"
+    return Collocated(tr, params, p, w, stats, check, peak, peak_check, refinements)
+
+
+def _where(peak: Peak) -> tuple[int, int, float]:
+    return peak.phase, peak.interval, peak.s
 
 
 def _solution(found: Collocated, units: str) -> Solution:
@@ -140,6 +186,10 @@ def _solution(found: Collocated, units: str) -> Solution:
             continuity_residual=found.check.continuity_residual,
             velocity_error=found.check.velocity_error,
             verified_by=found.check.verified_by,
+            max_force_error=found.peak_check.force_error,
+            time_of_max_force_error=found.peak_check.time_error,
+            mesh=tr.collocation.describe(),
+            refinements=found.refinements,
         ),
         _trajectory=Trajectory(tr.collocation, tr.n_coefficients, found.p, found.w),
     )

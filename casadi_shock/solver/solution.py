@@ -119,6 +119,15 @@ class SolverReport:
         The integrator that decided the check: "DOP853" (the explicit march in fixed steps) or
         "CVODES" (where the march's error bound left it undecided); see
         :mod:`casadi_shock.solver.verification`.
+    max_force_error
+        |F_max re-integrated - F_max| / F_max: Eq 28 on the re-integrated state at the time of F_max.
+    time_of_max_force_error
+        How far the re-integrated force's maximum lies from the time of F_max, a share of t_f.
+    mesh
+        The discretisation the solution was found and verified on.
+    refinements
+        How many times that mesh was refined from the one asked for, each time because the
+        coarser one failed verification.
     """
 
     status: str
@@ -126,6 +135,10 @@ class SolverReport:
     continuity_residual: float
     velocity_error: float
     verified_by: str = "CVODES"
+    max_force_error: float = 0.0
+    time_of_max_force_error: float = 0.0
+    mesh: str = ""
+    refinements: int = 0
 
 
 @dataclass(frozen=True)
@@ -223,8 +236,13 @@ class Solution:
         s = self.solver
         lines.append(
             f"solver: {s.status}, {s.iterations} iterations;"
-            f" Eq 27 residual {s.continuity_residual:.1e} ({s.verified_by})"
+            f" Eq 27 residual {s.continuity_residual:.1e} ({s.verified_by}),"
+            f" F_max {s.max_force_error:.1e}"
         )
+        if s.refinements:
+            lines.append(
+                f"mesh refined {s.refinements} times to {s.mesh}, where the coarser failed verification"
+            )
         return "\n".join(lines)
 
     def write_csv(self, path: str | Path) -> None:

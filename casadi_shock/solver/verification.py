@@ -25,6 +25,7 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import DOP853
 
+from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.physics.parameters import SCALARS, Parameters
 from casadi_shock.physics.phases import Phase, phases
 
@@ -62,9 +63,10 @@ class Verification:
         return abs(self.continuity_residual) <= TOLERANCE and self.velocity_error <= TOLERANCE
 
 
-@functools.lru_cache(maxsize=32)
+@per_thread
 def integrators(n_coefficients: int, grid: tuple[float, ...] = (1.0,)) -> tuple[ca.Function, ca.Function]:
-    """One CVODES integrator per phase over its span, time scaled to s in [0, 1].
+    """One CVODES integrator per phase over its span, time scaled to s in [0, 1], built once in
+    each thread (an integrator's memory is not to be shared).
 
     The drag-only phase reports its end; the inflation phase reports every s of ``grid``.
     """
@@ -160,11 +162,12 @@ def explicit_check(n_coefficients: int) -> ca.Function:
     return ca.Function("explicit_check", [tf, p], [ca.cse(ca.vertcat(Q - 1, v, bound))])
 
 
-def march(phase: Phase, x: ca.SX, steps: int, tf: ca.SX, p: ca.SX) -> ca.SX:
-    """The state at the end of a phase after ``steps`` equal DOP853 steps from its start ``x``."""
+def march(phase: Phase, x: ca.SX, steps: int, tf: ca.SX, p: ca.SX, T_end: ca.SX | None = None) -> ca.SX:
+    """The state at the end of a phase (or at ``T_end`` within it) after ``steps`` equal DOP853
+    steps from its start ``x``."""
     A, B, C = DOP853.A, DOP853.B, DOP853.C
-    T_start, T_end = phase.span(p)
-    h = (T_end - T_start) / steps
+    T_start, phase_end = phase.span(p)
+    h = ((phase_end if T_end is None else T_end) - T_start) / steps
     for i in range(steps):
         T = T_start + i * h
         K = []
@@ -173,3 +176,99 @@ def march(phase: Phase, x: ca.SX, steps: int, tf: ca.SX, p: ca.SX) -> ca.SX:
             K.append(phase.rates(T + C[stage] * h, x + h * increment, tf, p))
         x = x + h * sum(B[stage] * K[stage] for stage in range(len(C)) if B[stage] != 0)
     return x
+
+
+@dataclass(frozen=True)
+class PeakVerification:
+    """What the independent integration says of F_max and its time.
+
+    Attributes
+    ----------
+    force_error
+        |F re-integrated - F_max| / F_max, Eq 28 on the re-integrated state at the time of F_max
+        (on the side of T_0 the peak lies on).
+    time_error
+        How far the re-integrated force's maximum lies from the time of F_max, as a share of t_f,
+        -F'/F'' along the motion there (0 where the peak is held at an end of a phase: at T_0
+        just after the jump, or at T = 0 or 1).
+    """
+
+    force_error: float
+    time_error: float
+
+    @property
+    def passed(self) -> bool:
+        return self.force_error <= TOLERANCE and self.time_error <= TOLERANCE
+
+
+def verify_peak(
+    p: np.ndarray, n_coefficients: int, filling_time: float, T: float, phase: int, force: float, held: bool
+) -> PeakVerification:
+    """Re-integrate to the time of F_max and compare Eq 28 there with F_max.
+
+    The DOP853 march of :func:`peak_march` decides where its error bound leaves no doubt;
+    otherwise the same march with four times the steps does; a check that even that leaves
+    undecided fails, its error widened by the bound."""
+    for multiplier in (1, 4):
+        found = np.asarray(peak_march(n_coefficients, phase, multiplier)(filling_time, p, T)).ravel()
+        check = peak_verification_from_march(force, held, *found)
+        if check is not None:
+            return check
+    F, _, _, bound = found
+    return PeakVerification(abs(F - force) / abs(force) + bound / abs(force), float("inf"))
+
+
+def peak_verification_from_march(
+    force: float, held: bool, F: float, slope: float, curvature: float, bound: float
+) -> PeakVerification | None:
+    """The peak's check from the march's (F, F', F'', bound) at its time; None where the bound
+    leaves it undecided or anything in it is not finite."""
+    error = abs(F - force) / abs(force)
+    widened = bound / abs(force)
+    if held:
+        time_error = 0.0
+    else:
+        time_error = abs(slope / curvature) if curvature < 0 else float("inf")
+    if not np.isfinite([error, widened, time_error]).all():
+        return None
+    if error + widened <= TOLERANCE or error - widened > TOLERANCE:
+        return PeakVerification(float(error), float(time_error))
+    return None
+
+
+@functools.lru_cache(maxsize=64)
+def peak_march(n_coefficients: int, phase: int, multiplier: int = 1) -> ca.Function:
+    """(t_f, p, T) -> (F, dF/dT, d2F/dT2, bound) at T in ``phase`` (0: drag only, 1: inflation),
+    along the motion re-integrated by DOP853 in ``multiplier`` times :data:`STEPS` fixed steps
+    (the drag-only phase, then the inflation phase up to T). ``bound`` is |F - F_half| (the march
+    with half the steps) plus BOUND_FLOOR F."""
+    _, p = Parameters.symbolic(n_coefficients)
+    tf, T = ca.SX.sym("t_f"), ca.SX.sym("T")
+    drag, inflation = phases(n_coefficients)
+    chosen = (drag, inflation)[phase]
+    slopes = _force_slopes(chosen, n_coefficients)
+    results = []
+    for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
+        x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
+        count = multiplier * steps[0]
+        if phase == 0:
+            x = march(drag, x, count, tf, p, T_end=T)
+        else:
+            x = march(drag, x, count, tf, p)
+            x = march(inflation, ca.vertcat(x, 0), multiplier * steps[1], tf, p, T_end=T)
+        results.append(slopes(T, x, tf, p))
+    (F, slope, curvature), (F_half, _, _) = results
+    bound = ca.fabs(F - F_half) + BOUND_FLOOR * ca.fabs(F)
+    return ca.Function("peak_march", [tf, p, T], [ca.cse(ca.vertcat(F, slope, curvature, bound))])
+
+
+def _force_slopes(phase: Phase, n_coefficients: int) -> ca.Function:
+    """(T, x, t_f, p) -> Eq 28's force and its first and second T-derivatives along the motion."""
+    _, p = Parameters.symbolic(n_coefficients)
+    T, tf = ca.SX.sym("T"), ca.SX.sym("t_f")
+    x = ca.SX.sym("x", phase.n_states)
+    rates = phase.rates(T, x, tf, p)
+    F = phase.outputs(T, x, tf, p)[0]
+    slope = ca.jacobian(F, T) + ca.mtimes(ca.jacobian(F, x), rates)
+    curvature = ca.jacobian(slope, T) + ca.mtimes(ca.jacobian(slope, x), rates)
+    return ca.Function("force_slopes", [T, x, tf, p], [F, slope, curvature])

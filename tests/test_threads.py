@@ -1,0 +1,79 @@
+"""Everything public is safe from several threads at once: the answers are the serial ones."""
+
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import casadi_shock as cs
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+SPEEDS = (150.0, 190.0, 220.0, 250.0)
+
+
+@pytest.fixture(scope="module")
+def g12d():
+    return cs.load_problem(PROBLEMS / "g12d-64ft-205fps.toml")
+
+
+def _in_threads(task, inputs, repeats: int) -> list:
+    with ThreadPoolExecutor(max_workers=len(inputs)) as pool:
+        return list(pool.map(lambda value: [task(value) for _ in range(repeats)], inputs))
+
+
+def test_four_threads_solve_as_one_does(g12d):
+    cases = [g12d.with_value("deployment.velocity", v) for v in SPEEDS]
+    serial = [cs.solve(case) for case in cases]
+    threaded = _in_threads(cs.solve, cases, 40)
+    for alone, together in zip(serial, threaded):
+        for solution in together:
+            assert solution.filling_time == alone.filling_time
+            assert solution.max_force == alone.max_force
+            assert solution.solver.iterations == alone.solver.iterations
+            np.testing.assert_array_equal(solution.history.force, alone.history.force)
+
+
+def test_sensitivities_and_extraction_from_several_threads(g12d):
+    cases = [g12d.with_value("deployment.velocity", v) for v in SPEEDS]
+    wrt = ["deployment.velocity", "load.weight", "model.drag_coefficient"]
+    serial = [cs.sensitivities(case, wrt=wrt).derivatives for case in cases]
+    threaded = _in_threads(lambda case: cs.sensitivities(case, wrt=wrt).derivatives, cases, 3)
+    assert all(found == alone for alone, together in zip(serial, threaded) for found in together)
+    test44 = cs.load_problem(PROBLEMS / "c9-28ft-test44-255fps.toml")
+    times = (0.9, 0.93, 0.96, 1.0)
+    alone = [cs.extract_inflow(test44, t).inflow.coefficients for t in times]
+    together = _in_threads(lambda t: cs.extract_inflow(test44, t).inflow.coefficients, times, 2)
+    assert all(found == expected for expected, runs in zip(alone, together) for found in runs)
+
+
+def test_batches_from_several_threads(g12d):
+    vary = {"deployment.velocity": np.linspace(150, 260, 24)}
+    serial = cs.sweep(g12d, vary, progress=False).results["max_force"]
+    runs = _in_threads(lambda _: cs.sweep(g12d, vary, progress=False).results["max_force"], [0, 1, 2], 2)
+    for together in runs:
+        for found in together:
+            np.testing.assert_array_equal(found, serial)
+
+
+@pytest.mark.slow
+def test_a_dask_worker_with_several_threads_falls_back_to_ipopt_safely(g12d, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    from casadi_shock.solver import batch
+    from casadi_shock.studies import runner
+
+    monkeypatch.setattr(batch, "ACCEPTED", 0.0)  # every case goes to IPOPT, in the worker's threads
+    monkeypatch.setattr(runner, "CHUNK", 2)
+    vary = {"deployment.velocity": np.linspace(150, 260, 12)}
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=4, processes=False, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        table = cs.sweep(g12d, vary, client=client, progress=False)
+    assert set(table.solved_by) == {"IPOPT"}
+    serial = [
+        cs.solve(g12d.with_value("deployment.velocity", v)).max_force for v in vary["deployment.velocity"]
+    ]
+    np.testing.assert_array_equal(table.results["max_force"], serial)

@@ -11,6 +11,7 @@ import json
 import os
 import sys
 from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 import numpy as np
 
@@ -22,8 +23,15 @@ BAD_INPUT = 2
 SOLVER_FAILED = 3
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr (and exit 2), as every other bad input."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(BAD_INPUT, f"casadi-shock: error: {message} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="casadi-shock",
         description="Parachute opening shock by the method of Heinrich, Noreen and Saari (1975).",
     )
@@ -277,7 +285,10 @@ def _write(path: str, writer: Callable[[str], object]) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as done:  # --help, or a usage error already reported in one line
+        return done.code if isinstance(done.code, int) else BAD_INPUT
     try:
         args.run(args)
     except BrokenPipeError:  # the reader of stdout went away (e.g. `| head`): stop quietly
@@ -288,6 +299,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return BAD_INPUT
     except SolverError as error:
         print(f"casadi-shock: solver failed: {error}", file=sys.stderr)
+        return SOLVER_FAILED
+    except Exception as error:  # a defect of the package's own: still one line, never a traceback
+        first = str(error).strip().splitlines()[0] if str(error).strip() else ""
+        print(f"casadi-shock: internal error ({type(error).__name__}): {first}", file=sys.stderr)
         return SOLVER_FAILED
     return 0
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_shock.errors import ProblemError
+from casadi_shock.errors import ProblemError, SolverError
 from casadi_shock.physics import equations
 from casadi_shock.physics.phases import canopy
 from casadi_shock.problem.measurements import read_area_csv
@@ -188,7 +188,16 @@ def extract_inflow(
     T0 = params.drag_only_until
     s = np.linspace(0.0, 1.0, SAMPLES)
     T = T0 + (1 - T0) * s
-    velocity = integrate(p, n, float(filling_time), tuple(s))[0]
+    try:
+        velocity = integrate(p, n, float(filling_time), tuple(s))[0]
+    except RuntimeError:
+        velocity = np.array([np.nan])
+    if not np.all(np.isfinite(velocity) & (velocity > 0)):
+        raise SolverError(
+            f"the motion at t_f = {filling_time:g} s cannot be integrated up to T = 1 with a positive"
+            " speed (at this t_f the load may stall before the canopy fills), so no inflow function"
+            " follows from it"
+        )
     volume_rate = np.asarray(canopy(n).map(len(T))(T, p)[2]).ravel()
     inflow_velocity = np.array(
         [equations.net_inflow_velocity(params, t, rate, filling_time) for t, rate in zip(T, volume_rate)]

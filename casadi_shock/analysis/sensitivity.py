@@ -40,7 +40,7 @@ from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters
 from casadi_shock.problem.keys import input_keys, parameter_derivative
 from casadi_shock.problem.problem import Problem
-from casadi_shock.solver.single import Collocated, collocate
+from casadi_shock.solver.single import Collocated, as_problem, collocate
 from casadi_shock.solver.solution import RESULTS, history_samples, shock_factor
 
 
@@ -110,8 +110,9 @@ def sensitivities(
     SolverError
         The solve itself failed.
     """
+    problem = as_problem(problem)
     known = input_keys(problem)
-    wrt = known if wrt is None else list(wrt)
+    wrt = known if wrt is None else [wrt] if isinstance(wrt, str) else list(wrt)
     for key in wrt:
         if key not in known:
             raise ProblemError(f"unknown input {key!r}; inputs are {', '.join(known)}")

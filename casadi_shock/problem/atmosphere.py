@@ -12,6 +12,11 @@ _ISA_DENSITIES: dict[float, float] = {}
 _ISA_REMEMBERED = 100_000
 
 
+def isa_range() -> tuple[float, float]:
+    """The geometric altitudes the standard atmosphere covers, m."""
+    return float(ambiance.CONST.h_min), float(ambiance.CONST.h_max)
+
+
 def isa_density(metres: float) -> float:
     """ICAO standard atmosphere density at a geometric altitude, kg/m^3 (by ``ambiance``)."""
     rho = _ISA_DENSITIES.get(metres)  # one look-up: another thread may clear the dict meanwhile

@@ -42,6 +42,8 @@ def load_problem(path: str | Path) -> Problem:
         text = path.read_text(encoding="utf-8")
     except OSError as error:
         raise ProblemError(f"{path}: cannot read the problem file ({error.strerror})") from None
+    except UnicodeDecodeError as error:
+        raise ProblemError(f"{path}: not UTF-8 text (byte {error.start})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:

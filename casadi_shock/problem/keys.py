@@ -18,7 +18,7 @@ import numpy as np
 from casadi_shock.errors import ProblemError
 from casadi_shock.physics.parameters import SCALARS, coefficient_index, vector_size
 from casadi_shock.problem import units
-from casadi_shock.problem.atmosphere import isa_density, isa_density_slope
+from casadi_shock.problem.atmosphere import isa_density, isa_density_slope, isa_range
 from casadi_shock.problem.sections import Deployment, Inflation, Load, ModelConstants, Parachute
 
 if TYPE_CHECKING:
@@ -89,6 +89,13 @@ def converted(
         return math.radians(value), math.pi / 180
     if key == "deployment.altitude":
         metres = units.metres(value, problem.units)
+        low, high = (limit / units.metres(1.0, problem.units) for limit in isa_range())
+        if not low <= value <= high:
+            unit = "ft" if problem.units == "imperial" else "m"
+            raise ProblemError(
+                f"deployment.altitude is outside the standard atmosphere ({low:.6g} to {high:.6g} {unit}),"
+                f" got {value:g} {unit}"
+            )
         density = units.density_from_si(isa_density(metres), problem.units)
         if not derivative:
             return density, None

@@ -70,6 +70,10 @@ def read_columns(path: str | Path, what: str, names: tuple[str, ...], named: boo
             rows = [row for row in csv.reader(handle) if row and any(cell.strip() for cell in row)]
     except OSError as error:
         raise ProblemError(f"{path}: cannot read {what} ({error.strerror})") from None
+    except UnicodeDecodeError as error:
+        raise ProblemError(f"{path}: {what} is not UTF-8 text (byte {error.start})") from None
+    except csv.Error as error:
+        raise ProblemError(f"{path}: {what} is not CSV: {error}") from None
     listed = " and ".join(repr(name) for name in names)
     if named:
         header = [cell.strip() for cell in rows[0]] if rows else []

@@ -8,8 +8,11 @@ file's dotted key.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from casadi_shock.errors import ProblemError
 from casadi_shock.physics.published import COMBINATIONS
@@ -25,7 +28,7 @@ def _number(
     below: float | None = None,
 ) -> float:
     """``value`` as a float, or a ProblemError naming ``key``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise ProblemError(f"{key} must be a number, got {value!r}")
     value = float(value)
     if not math.isfinite(value):

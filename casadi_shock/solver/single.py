@@ -4,6 +4,7 @@ peak search."""
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,6 +16,7 @@ from casadi_shock.numerics.peaks import Peak, held, locate_peak
 from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics.parameters import Parameters
 from casadi_shock.problem.checks import check_parameters
+from casadi_shock.problem.files import load_problem
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.ipopt import solve_nlp
 from casadi_shock.solver.solution import Solution, SolverReport, Trajectory, shock_factor
@@ -22,7 +24,7 @@ from casadi_shock.solver.verification import TOLERANCE, PeakVerification, Verifi
 
 
 def solve(
-    problem: Problem,
+    problem: Problem | str | os.PathLike,
     collocation: Collocation | None = None,
     verbose: bool = False,
 ) -> Solution:
@@ -31,7 +33,7 @@ def solve(
     Parameters
     ----------
     problem
-        The case; see :func:`casadi_shock.load_problem`.
+        The case, or the path of its problem file; see :func:`casadi_shock.load_problem`.
     collocation
         The discretisation; the default meets a relative 1e-7 on t_f and F_max.
     verbose
@@ -47,6 +49,7 @@ def solve(
     SolverError
         IPOPT did not converge, or the solution failed its verification.
     """
+    problem = as_problem(problem)
     solution = _solution(collocate(problem.parameters(), collocation, verbose), problem.units)
     return dataclasses.replace(
         solution,
@@ -54,6 +57,15 @@ def solve(
         measured_max_force=problem.measured.max_force,
         measured_filling_time=problem.measured.filling_time,
     )
+
+
+def as_problem(problem: Problem | str | os.PathLike) -> Problem:
+    """A Problem as given, or read from the problem file at a path; TypeError for anything else."""
+    if isinstance(problem, Problem):
+        return problem
+    if isinstance(problem, (str, os.PathLike)):
+        return load_problem(problem)
+    raise TypeError(f"expected a Problem or the path of a problem file, got {type(problem).__name__}")
 
 
 def solve_parameters(

@@ -86,6 +86,8 @@ def integrators(n_coefficients: int, grid: tuple[float, ...] = (1.0,)) -> tuple[
             "reltol": 1e-10,
             "max_num_steps": 100000,
             "linear_multistep_method": "adams",
+            "disable_internal_warnings": True,  # a failure is reported in one line by the caller
+            "show_eval_warnings": False,
         }
         out.append(ca.integrator(f"cvodes_{phase.name}", "cvodes", dae, 0.0, list(outputs), options))
     return out[0], out[1]

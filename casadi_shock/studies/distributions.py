@@ -7,6 +7,7 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.stats
 
 from casadi_shock.errors import ProblemError
 
@@ -35,8 +36,16 @@ class Distribution:
             raise ProblemError(f"{self.kind}: the spread must be positive, got {b}")
         if self.kind == "uniform" and not b > a:
             raise ProblemError(f"uniform: high must exceed low, got {a}, {b}")
-        if self.kind == "truncnormal" and not self.parameters[3] > self.parameters[2]:
-            raise ProblemError("truncnormal: high must exceed low")
+        if self.kind == "truncnormal":
+            if not self.parameters[3] > self.parameters[2]:
+                raise ProblemError("truncnormal: high must exceed low")
+            with np.errstate(all="ignore"):  # scipy's moments of a window far out are NaN
+                spread = self._truncated().std()
+            if not spread > 0:
+                raise ProblemError(
+                    f"truncnormal: the window [{self.parameters[2]:g}, {self.parameters[3]:g}] lies too far"
+                    " in the tail of the normal distribution to sample"
+                )
 
     @classmethod
     def parse(cls, text: str) -> Distribution:
@@ -58,16 +67,10 @@ class Distribution:
             return rng.lognormal(a, b, count)
         if self.kind == "uniform":
             return rng.uniform(a, b, count)
-        low, high = self.parameters[2:]
-        out = np.empty(0)
-        while out.size < count:  # rejection: exact, and quick unless the window is far out
-            draw = rng.normal(a, b, 2 * (count - out.size) + 16)
-            out = np.concatenate([out, draw[(draw >= low) & (draw <= high)]])
-        return out[:count]
+        return self._truncated().rvs(size=count, random_state=rng)
 
     def moments(self) -> tuple[float, float]:
-        """Mean and standard deviation (of the truncated normal: of the untruncated one's moments
-        restricted to the window, by the closed form)."""
+        """Mean and standard deviation."""
         a, b = self.parameters[:2]
         if self.kind == "normal":
             return a, b
@@ -76,9 +79,10 @@ class Distribution:
             return mean, mean * math.sqrt(math.expm1(b**2))
         if self.kind == "uniform":
             return (a + b) / 2, (b - a) / math.sqrt(12)
-        alpha, beta = ((limit - a) / b for limit in self.parameters[2:])
-        pdf = [math.exp(-z * z / 2) / math.sqrt(2 * math.pi) for z in (alpha, beta)]
-        mass = 0.5 * (math.erf(beta / math.sqrt(2)) - math.erf(alpha / math.sqrt(2)))
-        shift = (pdf[0] - pdf[1]) / mass
-        variance = 1 + (alpha * pdf[0] - beta * pdf[1]) / mass - shift**2
-        return a + b * shift, b * math.sqrt(variance)
+        truncated = self._truncated()
+        return float(truncated.mean()), float(truncated.std())
+
+    def _truncated(self):
+        """The truncated normal as scipy's frozen distribution."""
+        mean, sd, low, high = self.parameters
+        return scipy.stats.truncnorm((low - mean) / sd, (high - mean) / sd, loc=mean, scale=sd)

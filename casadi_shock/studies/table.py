@@ -111,14 +111,17 @@ class MonteCarlo:
     def summary(self, confidence: float = 0.95) -> dict:
         """Mean, standard deviation and percentiles (with distribution-free confidence intervals
         from the binomial distribution of order statistics) of F_max and t_f over the solved
-        cases; beside them the first-order estimate from the sensitivities at the inputs' means."""
+        cases; beside them the first-order estimate from the sensitivities at the inputs' means.
+        With no solved case there are none of these; with one, no standard deviation."""
         z = _normal_quantile(0.5 + confidence / 2)
         out = {"samples": len(self.table), "solved": int(self.table.ok().sum())}
         for result in ("max_force", "filling_time"):
             values = np.sort(self.table.results[result][self.table.ok()])
             n = len(values)
-            entry = {"mean": float(values.mean()), "std": float(values.std(ddof=1))} if n > 1 else {}
-            for q in PERCENTILES:
+            entry = {"mean": float(values.mean())} if n else {}
+            if n > 1:
+                entry["std"] = float(values.std(ddof=1))
+            for q in PERCENTILES if n else ():
                 share = q / 100
                 spread = z * math.sqrt(n * share * (1 - share))
                 low, high = (int(np.clip(round(n * share + s), 0, n - 1)) for s in (-spread - 1, spread))
@@ -137,7 +140,11 @@ class MonteCarlo:
         lines = [f"{summary['solved']} of {summary['samples']} cases solved (seed {self.seed})"]
         for result in ("max_force", "filling_time"):
             entry = summary[result]
-            lines.append(f"{result}: mean {entry['mean']:.6g}, standard deviation {entry['std']:.4g}")
+            if "mean" not in entry:
+                lines.append(f"{result}: no case solved")
+            else:
+                spread = f", standard deviation {entry['std']:.4g}" if "std" in entry else ""
+                lines.append(f"{result}: mean {entry['mean']:.6g}{spread}")
             for name, value in entry.items():
                 if name.startswith("p"):
                     low, high = value["interval"]

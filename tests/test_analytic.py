@@ -77,7 +77,12 @@ def test_without_drag_or_gravity_momentum_is_conserved_and_t_f_is_a_quadrature(g
     inflating = np.flatnonzero(history.T >= T0)[1:]
     expected = [velocity(T) for T in history.T[inflating]]
     np.testing.assert_allclose(history.velocity[inflating], expected, rtol=RELATIVE)
-    assert solution.opening_shock_factor is None
+    # Eq 28 with g = 0: F = -m_s dv/dt, the load's share of the momentum handed to the air
+    T = history.T[inflating][1:-1]
+    step = 1e-6
+    slope = [(velocity(t + step) - velocity(t - step)) / (2 * step) for t in T]
+    expected_force = -params.load_mass * np.array(slope) / solution.filling_time
+    np.testing.assert_allclose(history.force[inflating][1:-1], expected_force, rtol=1e-6)
 
 
 def test_every_combination_is_covered():

@@ -111,4 +111,8 @@ def test_normalised_sensitivities(g12d_sensitivities):
     d = g12d_sensitivities.derivatives["max_force"]["deployment.velocity"]
     expected = d * 205.0 / g12d_sensitivities.values["max_force"]
     assert normal["deployment.velocity"] == pytest.approx(expected, rel=1e-12)
-    assert normal["parachute.weight"] == 0.0
+    weight = g12d_sensitivities.derivatives["max_force"]["load.weight"]
+    assert normal["load.weight"] == pytest.approx(
+        weight * 2200.0 / g12d_sensitivities.values["max_force"], rel=1e-12
+    )
+    assert normal["load.weight"] > 0.1  # a heavier load decelerates less and pulls harder

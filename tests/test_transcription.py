@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -21,11 +22,19 @@ def g12d():
     return load_problem(G12D)
 
 
-def test_the_system_is_square_with_t_f_a_decision_variable():
+def test_the_system_is_square_with_t_f_a_decision_variable(g12d):
     tr = transcription(Collocation(), 11)
     solver = ipopt_solver(tr)
     assert solver.size_in("x0") == solver.size_out("g")
     assert tr.n_variables == solver.size_in("x0")[0]
+    # at the solution, the equations fix every unknown, t_f (the first) among them
+    p = g12d.parameters().vector(11)
+    w, _ = solve_nlp(tr, p)
+    assert w[0] == solve(g12d).filling_time
+    jac_w, _ = tr.jacobians(w, p)
+    dense = np.asarray(ca.densify(jac_w))
+    assert np.linalg.matrix_rank(dense) == tr.n_variables
+    assert np.abs(dense[:, 0]).max() > 0  # the equations depend on t_f
 
 
 def test_a_second_solve_reuses_the_transcription(g12d):

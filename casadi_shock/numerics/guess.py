@@ -49,6 +49,15 @@ def initial_guess(tr: Transcription) -> ca.Function:
     return ca.Function("guess", [p], [ca.vertcat(tf2, *w2)])
 
 
+@functools.lru_cache(maxsize=16)
+def guess_at(tr: Transcription) -> ca.Function:
+    """(p, t_f) -> w_0: the states marched by RK4 through the grid at a given t_f."""
+    P, p = tr.symbols
+    tf = ca.SX.sym("t_f")
+    w, _ = _march(tr, P, p, tf, np.append(tr.basis.tau, 1.0))
+    return ca.Function("guess_at", [p, tf], [ca.vertcat(tf, *w)])
+
+
 def from_solution(tr: Transcription, previous: Transcription, w: np.ndarray, p: np.ndarray) -> np.ndarray:
     """A start for ``tr`` from a solution ``w`` of another transcription of the same case: its
     t_f, and its polynomials evaluated at ``tr``'s nodes (a warm start for a refined mesh)."""

@@ -56,7 +56,7 @@ def _check_geometry(params: Parameters, highest: float) -> None:
 
 def _check_inflow(params: Parameters) -> None:
     """Eq 27 needs inflow: its integral at the snatch speed must bring air in."""
-    inflow, to_fill = _inflow_numbers(params.n_coefficients(), params.vector())
+    inflow, to_fill = inflow_numbers(params.n_coefficients(), params.vector())
     if not inflow > 0:
         raise ProblemError(
             "inflation.inflow: the inflow integral of Eq 27 over [T_0, 1] is not positive,"
@@ -69,7 +69,7 @@ def _check_inflow(params: Parameters) -> None:
         )
 
 
-def _inflow_numbers(n_coefficients: int, p: np.ndarray) -> tuple[float, float]:
+def inflow_numbers(n_coefficients: int, p: np.ndarray) -> tuple[float, float]:
     """Eq 27's inflow integral at unit speed (it scales with the speed) and V_max - V(T_0),
     remembered by the inputs they depend on (a sweep of speed or load computes them once)."""
     _, depends = _inflow_checks(n_coefficients)

@@ -10,17 +10,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from casadi_shock.errors import SolverError
-from casadi_shock.numerics.guess import from_solution
+from casadi_shock.numerics.guess import from_solution, guess_at
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.peaks import Peak, held, locate_peak
 from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics.parameters import Parameters
-from casadi_shock.problem.checks import check_parameters
+from casadi_shock.problem.checks import check_parameters, inflow_numbers
 from casadi_shock.problem.files import load_problem
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.ipopt import solve_nlp
+from casadi_shock.solver.rescue import scan_filling_time
 from casadi_shock.solver.solution import Solution, SolverReport, Trajectory, shock_factor
-from casadi_shock.solver.verification import TOLERANCE, PeakVerification, Verification, verify, verify_peak
+from casadi_shock.solver.verification import PeakVerification, Verification, verify, verify_peak
 
 
 def solve(
@@ -114,50 +115,59 @@ def collocate(
 
     A solution whose t_f (Eq 27), v(1), F_max or time of F_max fails its check against the
     re-integrated motion is not returned: the mesh is refined up to REFINEMENTS times, each solve
-    warm-started from the last, and a SolverError says what was tried if none passes.
+    warm-started from the last. Where IPOPT does not converge from the transcription's guess, t_f
+    is found by shooting first (:mod:`casadi_shock.solver.rescue`, which says why where no filling
+    time exists) and IPOPT starts again from there. A SolverError says what was tried if no mesh
+    gives a verified solution.
     """
     collocation = collocation or Collocation()
     n = params.n_coefficients()
     p = params.vector(n)
-    tried, start, previous = [], None, None
+    tried, previous, scanned = [], None, None
     for refinements in range(REFINEMENTS + 1):
         tr = transcription(collocation, n)
+        start = None
         if previous is not None:
             start = from_solution(tr, *previous, p)
-        w, stats = _ipopt(tr, p, verbose, start)
-        found = _verified(tr, params, p, w, stats, refinements)
-        if not isinstance(found, str):
-            return found
-        tried.append(f"{collocation.describe()}: {found}")
-        previous = (tr, w)
+        elif scanned is not None:
+            start = guess_at(tr)(p, scanned)
+        w, stats, failure = _ipopt(tr, p, verbose, start)
+        if failure and scanned is None:
+            # IPOPT did not converge from the guess: find t_f by shooting first, then start again
+            inflow, to_fill = inflow_numbers(n, p)
+            scanned = scan_filling_time(p, n, to_fill / (inflow * params.velocity))
+            w, stats, failure = _ipopt(tr, p, verbose, guess_at(tr)(p, scanned))
+        if not failure:
+            found = _verified(tr, params, p, w, stats, refinements)
+            if not isinstance(found, str):
+                return found
+            failure = f"failed verification: {found}"
+            previous = (tr, w)
+        else:
+            previous = None
+        tried.append(f"{collocation.describe()}: {failure}")
         collocation = collocation.refined()
-    raise SolverError(
-        "the collocation solution failed verification by re-integration on every mesh tried ("
-        + "; ".join(tried)
-        + f"; tolerance {TOLERANCE:.0e})"
-    )
+    raise SolverError(f"IPOPT did not find a verified filling time on any mesh tried ({'; '.join(tried)})")
 
 
 def _ipopt(
     tr: Transcription, p: np.ndarray, verbose: bool, start: np.ndarray | None
-) -> tuple[np.ndarray, dict]:
-    """IPOPT's solution, or a SolverError saying why there is none."""
+) -> tuple[np.ndarray, dict, str]:
+    """IPOPT's solution and stats, and why it is none ("" where it is one)."""
     try:
         w, stats = solve_nlp(tr, p, verbose, start)
     except RuntimeError as error:
-        raise SolverError(f"IPOPT failed: {error}") from None
+        return np.full(tr.n_variables, np.nan), {}, f"IPOPT failed: {error}"
     if not stats["success"] or not np.all(np.isfinite(w)) or w[0] <= 0:
         hint = ""
         if stats["return_status"] == "Invalid_Number_Detected":
-            hint = (
-                " (the equations are not finite at the start or along the way: the speed may reach"
-                " zero before the canopy fills, as in a slow deployment pointing upward)"
-            )
-        raise SolverError(
-            f"IPOPT did not find the filling time: {stats['return_status']}"
-            f" after {stats['iter_count']} iterations{hint}"
+            hint = " (the equations are not finite at its start or along its way)"
+        return (
+            w,
+            stats,
+            f"IPOPT stopped with {stats['return_status']} after {stats['iter_count']} iterations{hint}",
         )
-    return w, stats
+    return w, stats, ""
 
 
 def _verified(

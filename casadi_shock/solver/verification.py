@@ -63,34 +63,50 @@ class Verification:
         return abs(self.continuity_residual) <= TOLERANCE and self.velocity_error <= TOLERANCE
 
 
+#: CVODES, adaptive Adams: the motion is not stiff; Adams is about twice as fast as BDF here and
+#: as accurate. A failure is reported in one line by the caller, not by CVODES' warnings.
+CVODES_OPTIONS = {
+    "abstol": 1e-10,
+    "reltol": 1e-10,
+    "max_num_steps": 100000,
+    "linear_multistep_method": "adams",
+    "disable_internal_warnings": True,
+    "show_eval_warnings": False,
+}
+
+
 @per_thread
 def integrators(n_coefficients: int, grid: tuple[float, ...] = (1.0,)) -> tuple[ca.Function, ca.Function]:
     """One CVODES integrator per phase over its span, time scaled to s in [0, 1], built once in
-    each thread (an integrator's memory is not to be shared).
+    each thread (an integrator's memory is not to be shared). Parameters (t_f, p).
 
     The drag-only phase reports its end; the inflation phase reports every s of ``grid``.
     """
-    out = []
-    for phase, outputs in zip(phases(n_coefficients), ((1.0,), grid)):
-        _, p = Parameters.symbolic(n_coefficients)
-        s = ca.SX.sym("s")
-        tf = ca.SX.sym("t_f")
-        x = ca.SX.sym("x", phase.n_states)
-        T_start, T_end = phase.span(p)
-        T = T_start + (T_end - T_start) * s
-        ode = (T_end - T_start) * phase.rates(T, x, tf, p)
-        dae = {"t": s, "x": x, "p": ca.vertcat(tf, p), "ode": ode}
-        # Adams: the motion is not stiff; it is about twice as fast as BDF here and as accurate.
-        options = {
-            "abstol": 1e-10,
-            "reltol": 1e-10,
-            "max_num_steps": 100000,
-            "linear_multistep_method": "adams",
-            "disable_internal_warnings": True,  # a failure is reported in one line by the caller
-            "show_eval_warnings": False,
-        }
-        out.append(ca.integrator(f"cvodes_{phase.name}", "cvodes", dae, 0.0, list(outputs), options))
-    return out[0], out[1]
+    drag, inflation = phases(n_coefficients)
+    return _cvodes(drag, n_coefficients, (1.0,)), _cvodes(inflation, n_coefficients, grid)
+
+
+@per_thread
+def partial_integrator(n_coefficients: int, phase: int) -> ca.Function:
+    """CVODES over a phase from its start to a time T within it; parameters (T, t_f, p)."""
+    return _cvodes(phases(n_coefficients)[phase], n_coefficients, (1.0,), free_end=True)
+
+
+def _cvodes(
+    phase: Phase, n_coefficients: int, grid: tuple[float, ...], free_end: bool = False
+) -> ca.Function:
+    _, p = Parameters.symbolic(n_coefficients)
+    s, tf = ca.SX.sym("s"), ca.SX.sym("t_f")
+    x = ca.SX.sym("x", phase.n_states)
+    T_start, T_end = phase.span(p)
+    ends = []
+    if free_end:
+        T_end = ca.SX.sym("T_end")
+        ends = [T_end]
+    T = T_start + (T_end - T_start) * s
+    ode = (T_end - T_start) * phase.rates(T, x, tf, p)
+    dae = {"t": s, "x": x, "p": ca.vertcat(*ends, tf, p), "ode": ode}
+    return ca.integrator(f"cvodes_{phase.name}", "cvodes", dae, 0.0, list(grid), CVODES_OPTIONS)
 
 
 def integrate(
@@ -144,8 +160,9 @@ def verification_from_march(
 
 
 @functools.lru_cache(maxsize=32)
-def explicit_check(n_coefficients: int) -> ca.Function:
-    """(t_f, p) -> (Q(1) - 1, v(1), bound): the DOP853 march in :data:`STEPS` fixed steps.
+def explicit_check(n_coefficients: int, multiplier: int = 1) -> ca.Function:
+    """(t_f, p) -> (Q(1) - 1, v(1), bound): the DOP853 march in ``multiplier`` times
+    :data:`STEPS` fixed steps.
 
     ``bound`` is the larger of |Q(1) - Q_half(1)| and |v(1) - v_half(1)| / v_s, plus BOUND_FLOOR,
     where the ``half`` march takes half the steps.
@@ -156,7 +173,7 @@ def explicit_check(n_coefficients: int) -> ca.Function:
     for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
         x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
         for phase, count in zip(phases(n_coefficients), steps):
-            x = march(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), count, tf, p)
+            x = march(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), multiplier * count, tf, p)
         ends.append(x)
     (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
     gap = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / p[SCALARS.index("velocity")])
@@ -193,10 +210,13 @@ class PeakVerification:
         How far the re-integrated force's maximum lies from the time of F_max, as a share of t_f,
         -F'/F'' along the motion there (0 where the peak is held at an end of a phase: at T_0
         just after the jump, or at T = 0 or 1).
+    verified_by
+        The integrator that decided: "DOP853" (the march) or "CVODES".
     """
 
     force_error: float
     time_error: float
+    verified_by: str = "DOP853"
 
     @property
     def passed(self) -> bool:
@@ -209,15 +229,29 @@ def verify_peak(
     """Re-integrate to the time of F_max and compare Eq 28 there with F_max.
 
     The DOP853 march of :func:`peak_march` decides where its error bound leaves no doubt;
-    otherwise the same march with four times the steps does; a check that even that leaves
-    undecided fails, its error widened by the bound."""
+    otherwise the same march with four times the steps does, and where even that leaves it
+    undecided, CVODES."""
     for multiplier in (1, 4):
         found = np.asarray(peak_march(n_coefficients, phase, multiplier)(filling_time, p, T)).ravel()
         check = peak_verification_from_march(force, held, *found)
         if check is not None:
             return check
-    F, _, _, bound = found
-    return PeakVerification(abs(F - force) / abs(force) + bound / abs(force), float("inf"))
+    start = [p[SCALARS.index("velocity")], p[SCALARS.index("angle")]]
+    if phase == 1:
+        drag_only = integrators(n_coefficients)[0]
+        end_drag = np.asarray(drag_only(x0=start, p=np.concatenate([[filling_time], p]))["xf"]).ravel()
+        start = [*end_drag, 0.0]
+    x = partial_integrator(n_coefficients, phase)(x0=start, p=np.concatenate([[T, filling_time], p]))["xf"]
+    slopes = _force_slopes(phases(n_coefficients)[phase], n_coefficients)
+    F, slope, curvature = (float(v) for v in slopes(T, x, filling_time, p))
+    return PeakVerification(abs(F - force) / abs(force), _time_error(held, slope, curvature), "CVODES")
+
+
+def _time_error(held: bool, slope: float, curvature: float) -> float:
+    """How far the force's maximum lies from T: -F'/F'' (0 where the peak is held at an end)."""
+    if held:
+        return 0.0
+    return abs(slope / curvature) if curvature < 0 else float("inf")
 
 
 def peak_verification_from_march(
@@ -227,10 +261,7 @@ def peak_verification_from_march(
     leaves it undecided or anything in it is not finite."""
     error = abs(F - force) / abs(force)
     widened = bound / abs(force)
-    if held:
-        time_error = 0.0
-    else:
-        time_error = abs(slope / curvature) if curvature < 0 else float("inf")
+    time_error = _time_error(held, slope, curvature)
     if not np.isfinite([error, widened, time_error]).all():
         return None
     if error + widened <= TOLERANCE or error - widened > TOLERANCE:

@@ -1,0 +1,74 @@
+"""Cases at the edges users reach: light, slow, upward and long openings are solved and agree
+with the independent solver; where no filling time exists, the error says why."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+import casadi_shock as cs
+from tests.conftest import ROOT, reference_case
+from tests.reference_solver import _integrate, _Model, _residual, reference_solve
+
+G12D = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+
+
+def _case(diameter, lines, chute, suspension, load, drag, speed, angle, density, combination):
+    return cs.Problem(
+        parachute=cs.Parachute(
+            diameter=diameter, line_length=lines, weight=chute, suspension_weight=suspension
+        ),
+        load=cs.Load(weight=load, drag_area=drag),
+        deployment=cs.Deployment(velocity=speed, angle=angle, density=density),
+        inflation=cs.Inflation(combination=combination),
+    )
+
+
+HARD = {
+    # the G-12D with a 10 lb load (t_f about 66 s), at 1 ft/s, and almost straight up
+    "light load": G12D.with_value("load.weight", 10.0),
+    "slow": G12D.with_value("deployment.velocity", 1.0),
+    "upward": G12D.with_value("deployment.angle", 179.0),
+    # a small canopy thrown upward: the guess itself was not finite
+    "small, upward": _case(2.906, 4.653, 4.616, 2.52, 5.159, 14.8568, 32.11, 166.19, 0.0013678, 5),
+    # long drag-only periods in which the load turns over and slows down a lot
+    "turning over": _case(121.453, 64.446, 21.619, 0.727, 874.753, 0.0992, 23.05, 134.21, 0.0017297, 6),
+    "slowing down": _case(193.413, 194.89, 12.122, 4.679, 2033.35, 12.8498, 66.33, 164.14, 0.002481, 11),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", HARD)
+def test_hard_cases_are_solved_and_agree_with_the_reference(name):
+    problem = HARD[name]
+    solution = cs.solve(problem)
+    reference = reference_solve(reference_case(problem.parameters()), rtol=1e-11)
+    assert solution.filling_time == pytest.approx(reference["filling_time"], rel=1e-6)
+    assert solution.max_force == pytest.approx(reference["max_force"], rel=1e-6)
+    time_error = abs(solution.time_of_max_force - reference["time_of_max_force"])
+    assert time_error <= 1e-6 * reference["filling_time"]
+
+
+@pytest.mark.parametrize("speed", [30.0, 100.0])
+def test_a_load_that_stalls_has_no_filling_time_and_says_so(speed):
+    problem = G12D.with_values({"deployment.angle": 180.0, "deployment.velocity": speed})
+    with pytest.raises(cs.SolverError, match="no filling time exists") as refused:
+        cs.solve(problem)
+    found = re.search(r"with t_f of ([\d.e+-]+) s or more the load stalls", str(refused.value))
+    assert found, str(refused.value)
+    stall = float(found[1])
+    # the independent integration: at that t_f the speed does not stay positive up to T = 1;
+    # at half of it, it does, and Eq 27's inflow falls short of the volume to fill
+    model = _Model(reference_case(problem.parameters()))
+    assert _lowest_speed(model, stall) <= 0
+    assert _lowest_speed(model, 0.5 * stall) > 0
+    assert _residual(model, 0.5 * stall, 1e-10) < 0
+
+
+def _lowest_speed(model, filling_time: float) -> float:
+    try:
+        drag_only, inflation = _integrate(model, filling_time, 1e-10, dense=False)
+    except ValueError:  # the integration itself stops
+        return 0.0
+    return min(drag_only.y[0].min(), inflation.y[0].min())

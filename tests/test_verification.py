@@ -8,6 +8,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+import casadi_shock as cs
 from casadi_shock import load_problem, solve
 from casadi_shock.physics import phases
 from casadi_shock.physics.parameters import SCALARS, Parameters
@@ -19,7 +20,8 @@ from casadi_shock.solver.verification import (
     march,
     verification_from_march,
 )
-from tests.conftest import ROOT
+from tests.conftest import ROOT, reference_case
+from tests.reference_solver import reference_solve
 
 
 @pytest.fixture
@@ -72,6 +74,25 @@ def test_a_march_that_cannot_decide_hands_over_to_cvodes(g12d_parameters):
     handed = verification_from_march(p, n, tf, final, continuity, velocity, TOLERANCE)
     assert handed.verified_by == "CVODES" and handed.passed
     assert handed.final_velocity == pytest.approx(decided.final_velocity, rel=1e-9)
-    # a residual beyond the tolerance by more than the bound is a decided failure
+    # a march that says "fail" is not believed alone: CVODES decides, here from the true motion
     failed = verification_from_march(p, n, tf, final, continuity + 3 * TOLERANCE, velocity, TOLERANCE)
-    assert failed.verified_by == "DOP853" and not failed.passed
+    assert failed.verified_by == "CVODES" and failed.passed
+    # and a solution that is truly off fails by CVODES too
+    off = verification_from_march(p, n, tf * (1 + 1e-4), final, continuity, velocity, TOLERANCE)
+    assert off.verified_by == "CVODES" and not off.passed
+
+
+def test_a_march_whose_bound_understates_its_error_does_not_fail_a_true_solution():
+    """A heavy-drag load thrown slowly upward: the fixed-step march is off by 5e-4 in Eq 27 with a
+    bound of 3e-4, while the collocation and CVODES agree with the reference solver."""
+    problem = cs.Problem(
+        parachute=cs.Parachute(diameter=128.0, line_length=128.0),
+        load=cs.Load(weight=4021.238596594935, drag_area=8042.47719318987),
+        deployment=cs.Deployment(velocity=20.0, angle=165.0, density=0.0007011823213330204),
+        inflation=cs.Inflation(combination=4),
+    )
+    solution = cs.solve(problem)
+    reference = reference_solve(reference_case(problem.parameters()), rtol=1e-11)
+    assert solution.solver.verified_by == "CVODES"
+    assert solution.filling_time == pytest.approx(reference["filling_time"], rel=1e-6)
+    assert solution.max_force == pytest.approx(reference["max_force"], rel=1e-6)

@@ -11,9 +11,12 @@ The check runs in two tiers, the same for a single solve and for every case of a
    CasADi expression, and again with half the steps. The difference of the two (plus
    BOUND_FLOOR) estimates the finer march's error generously: for an order-8 method that error
    is about 2^8 times smaller than the coarser march's, which the difference measures. Where the
-   residuals, widened by that estimate, are clearly inside or clearly outside the tolerance, the
-   check is decided;
-2. otherwise CasADi's CVODES (adaptive Adams, 1e-10) decides.
+   residuals, widened by that estimate, are clearly inside the tolerance, the check passes;
+2. otherwise CasADi's CVODES (adaptive Adams, 1e-10) decides: a failure is never decided by the
+   fixed-step march alone, whose estimate can understate its error far from its asymptotic
+   regime (a load that slows down a lot and turns over).
+
+The same holds for F_max and its time: Eq 28 on the re-integrated state at the time of F_max.
 """
 
 from __future__ import annotations
@@ -143,13 +146,15 @@ def verification_from_march(
     velocity: float,
     bound: float,
 ) -> Verification:
-    """The check from the explicit march's (Q(1) - 1, v(1), error bound), by CVODES if that is
-    not decisive or anything in it is not finite."""
+    """The check from the explicit march's (Q(1) - 1, v(1), error bound) where it passes with
+    its bound to spare; CVODES decides everything else (a failure too: where the motion is far
+    from the march's asymptotic regime, a load that slows down and turns over, the bound can
+    understate the march's own error)."""
     snatch = p[SCALARS.index("velocity")]
     error = abs(velocity - final_velocity) / snatch
     worst = max(abs(continuity), error)
     finite = np.all(np.isfinite([continuity, velocity, final_velocity, bound]))
-    if finite and (worst + bound <= TOLERANCE or worst - bound > TOLERANCE):
+    if finite and worst + bound <= TOLERANCE:
         return Verification(float(continuity), float(error), float(velocity), verified_by="DOP853")
     end = integrate(p, n_coefficients, filling_time)[:, -1]
     return Verification(
@@ -257,14 +262,14 @@ def _time_error(held: bool, slope: float, curvature: float) -> float:
 def peak_verification_from_march(
     force: float, held: bool, F: float, slope: float, curvature: float, bound: float
 ) -> PeakVerification | None:
-    """The peak's check from the march's (F, F', F'', bound) at its time; None where the bound
-    leaves it undecided or anything in it is not finite."""
+    """The peak's check from the march's (F, F', F'', bound) at its time where it passes with its
+    bound to spare; None otherwise (CVODES decides)."""
     error = abs(F - force) / abs(force)
     widened = bound / abs(force)
     time_error = _time_error(held, slope, curvature)
     if not np.isfinite([error, widened, time_error]).all():
         return None
-    if error + widened <= TOLERANCE or error - widened > TOLERANCE:
+    if error + widened <= TOLERANCE and time_error <= TOLERANCE:
         return PeakVerification(float(error), float(time_error))
     return None
 

@@ -1,0 +1,122 @@
+"""Random cases over a wide envelope: how many are solved, how many refused and why, against the
+independent reference solver of the test suite, and the time per case.
+
+Each case draws, independently and uniformly (log-uniformly where marked):
+D_o 1-200 ft (log), surface loading W/S_o 0.01-5 lb/ft^2 (log), v_s 15-700 ft/s (log), angle
+0-180 deg, density 0.0003-0.0025 slug/ft^3, line length 0.5-2 D_o, parachute weight 0-100% and
+suspension weight 0-50% of the load's, load drag area 0-2 S_o, and one of the published
+combinations. A case is "refused with a solution" where casadi-shock raises a SolverError but the
+reference (DOP853 with brentq on a bracket of t_f) finds a filling time.
+
+    python benchmarks/envelope.py [--cases N] [--seed S]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+import casadi_shock as cs  # noqa: E402
+from casadi_shock.physics.published import COMBINATIONS  # noqa: E402
+from tests.conftest import reference_case  # noqa: E402
+from tests.reference_solver import reference_solve  # noqa: E402
+
+
+def random_problem(rng: np.random.Generator) -> cs.Problem:
+    """One case of the envelope (may be bad input: a line too short for the canopy's shape)."""
+
+    def log_uniform(low: float, high: float) -> float:
+        return float(math.exp(rng.uniform(math.log(low), math.log(high))))
+
+    diameter = log_uniform(1.0, 200.0)
+    area = math.pi * diameter**2 / 4
+    load = log_uniform(0.01, 5.0) * area
+    return cs.Problem(
+        parachute=cs.Parachute(
+            diameter=diameter,
+            line_length=float(rng.uniform(0.5, 2.0)) * diameter,
+            weight=float(rng.uniform(0, 1.0)) * load,
+            suspension_weight=float(rng.uniform(0, 0.5)) * load,
+        ),
+        load=cs.Load(weight=load, drag_area=float(rng.uniform(0, 2.0)) * area),
+        deployment=cs.Deployment(
+            velocity=log_uniform(15.0, 700.0),
+            angle=float(rng.uniform(0.0, 180.0)),
+            density=float(rng.uniform(0.0003, 0.0025)),
+        ),
+        inflation=cs.Inflation(combination=int(rng.choice(sorted(COMBINATIONS)))),
+    )
+
+
+def reason(error: Exception) -> str:
+    text = str(error)
+    if "stalls" in text:
+        return "no filling time: the load stalls"
+    if "no filling time" in text:
+        return "no filling time: the inflow falls short"
+    return "no verified solution: " + text.split("(")[0].strip()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", type=int, default=1000)
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args()
+    rng = np.random.default_rng(args.seed)
+    counts: collections.Counter = collections.Counter()
+    errors, times, examples = [], [], {}
+    for _ in range(args.cases):
+        try:
+            problem = random_problem(rng)
+        except cs.ProblemError as error:
+            counts["bad input: " + str(error).split(":")[0]] += 1
+            continue
+        try:
+            truth = reference_solve(reference_case(problem.parameters()), rtol=1e-11)
+        except (ValueError, ArithmeticError):
+            truth = None
+        start = time.perf_counter()
+        try:
+            solution = cs.solve(problem)
+        except cs.SolverError as error:
+            times.append(time.perf_counter() - start)
+            kind = reason(error)
+            counts[("refused with a solution: " if truth else "refused: ") + kind] += 1
+            if truth:
+                examples.setdefault(kind, problem)
+            continue
+        times.append(time.perf_counter() - start)
+        if truth is None:
+            counts["solved where the reference found no filling time"] += 1
+            continue
+        counts["solved"] += 1
+        errors.append(
+            max(
+                abs(solution.filling_time / truth["filling_time"] - 1),
+                abs(solution.max_force / truth["max_force"] - 1),
+                abs(solution.time_of_max_force - truth["time_of_max_force"]) / truth["filling_time"],
+            )
+        )
+    print(f"{args.cases} random cases over the envelope (seed {args.seed})")
+    for kind, count in sorted(counts.items()):
+        print(f"  {count:6d}  {kind}")
+    if errors:
+        print(
+            f"worst error of the solved against the reference (t_f, F_max, its time / t_f): {max(errors):.1e}"
+        )
+        print(f"median time per solve {1e3 * np.median(times):.1f} ms, mean {1e3 * np.mean(times):.1f} ms")
+    for kind, problem in examples.items():
+        print(f"example refused with a solution ({kind}): {problem}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,101 @@
+"""Property-based tests over wide input spaces (hypothesis): every valid case gives a verified
+answer that agrees with the independent solver, or a SolverError with its reason; every invalid
+input gives a ProblemError naming its key."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+import casadi_shock as cs
+from casadi_shock.physics.published import COMBINATIONS
+from tests.conftest import ROOT, reference_case
+from tests.reference_solver import reference_solve
+
+G12D = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+
+
+@st.composite
+def problems(draw) -> cs.Problem:
+    """A parachute, load and deployment from a wide envelope (line lengths long enough for the
+    canopy's shape: shorter ones are bad input, tested below)."""
+    diameter = draw(st.floats(2.0, 150.0))
+    area = math.pi * diameter**2 / 4
+    load = draw(st.floats(0.02, 3.0)) * area
+    return cs.Problem(
+        parachute=cs.Parachute(
+            diameter=diameter,
+            line_length=draw(st.floats(0.8, 2.0)) * diameter,
+            weight=draw(st.floats(0.0, 0.5)) * load,
+            suspension_weight=draw(st.floats(0.0, 0.2)) * load,
+        ),
+        load=cs.Load(weight=load, drag_area=draw(st.floats(0.0, 1.0)) * area),
+        deployment=cs.Deployment(
+            velocity=draw(st.floats(20.0, 500.0)),
+            angle=draw(st.floats(0.0, 180.0)),
+            density=draw(st.floats(0.0004, 0.0025)),
+        ),
+        inflation=cs.Inflation(combination=draw(st.sampled_from(sorted(COMBINATIONS)))),
+    )
+
+
+@pytest.mark.slow
+@settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(problems())
+def test_a_valid_case_is_solved_as_the_reference_solves_it_or_refused_with_a_reason(problem):
+    try:
+        truth = reference_solve(reference_case(problem.parameters()), rtol=1e-11)
+    except ValueError:
+        truth = None
+    try:
+        solution = cs.solve(problem)
+    except cs.SolverError as error:
+        assert truth is None, f"refused, but the reference finds t_f = {truth['filling_time']}: {error}"
+        assert "no filling time exists" in str(error) or "did not find" in str(error)
+        return
+    assert solution.solver.continuity_residual <= 1e-6 and solution.solver.max_force_error <= 1e-6
+    if truth is not None:
+        assert solution.filling_time == pytest.approx(truth["filling_time"], rel=1e-6)
+        assert solution.max_force == pytest.approx(truth["max_force"], rel=1e-6)
+        assert abs(solution.time_of_max_force - truth["time_of_max_force"]) <= 1e-6 * truth["filling_time"]
+
+
+#: An input and values it must refuse.
+INVALID = {
+    "parachute.diameter": st.one_of(st.floats(max_value=0.0), st.just(math.nan), st.just(math.inf)),
+    "load.weight": st.floats(max_value=0.0),
+    "load.drag_area": st.floats(max_value=-1e-9),
+    "deployment.velocity": st.one_of(st.floats(max_value=0.0), st.just(-math.inf)),
+    "deployment.angle": st.one_of(st.floats(max_value=-1e-9), st.floats(min_value=180.0001)),
+    "deployment.altitude": st.one_of(st.floats(min_value=2.7e5), st.floats(max_value=-1.7e4)),
+    "model.steady_area_ratio": st.one_of(st.floats(max_value=0.0), st.floats(min_value=1.0001)),
+    "model.drag_only_until": st.one_of(st.floats(max_value=-1e-9), st.floats(min_value=1.0)),
+    "model.drag_coefficient": st.floats(max_value=0.0),
+}
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.sampled_from(sorted(INVALID)).flatmap(lambda key: st.tuples(st.just(key), INVALID[key])))
+def test_an_invalid_input_is_refused_naming_its_key(change):
+    key, value = change
+    with pytest.raises(cs.ProblemError, match=key.replace(".", r"\.")):
+        G12D.with_value(key, value)
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(st.floats(0.05, 0.6))
+def test_lines_too_short_for_the_canopy_are_refused(share):
+    """Eqs 17-18 have real square roots while 2 L_s + D_o > 2.33 D_p at the widest canopy."""
+    T = np.linspace(G12D.model.drag_only_until, 1.0, 20001)
+    widest = max(np.polynomial.polynomial.polyval(T, COMBINATIONS[11].area).max(), 0.42)
+    margin = 2 * share * 64.0 + 64.0 - 2.33 * 64.0 * math.sqrt(widest)
+    assume(abs(margin) > 1e-3)
+    if margin > 0:
+        assert G12D.with_value("parachute.line_length", share * 64.0).parameters().line_length == share * 64.0
+    else:
+        with pytest.raises(cs.ProblemError, match="parachute.line_length"):
+            G12D.with_value("parachute.line_length", share * 64.0)

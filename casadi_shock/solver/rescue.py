@@ -13,8 +13,11 @@ import casadi as ca
 import numpy as np
 
 from casadi_shock.errors import SolverError
+from casadi_shock.numerics.guess import guess_at
 from casadi_shock.numerics.mapped import mapped
-from casadi_shock.solver.verification import explicit_check, integrate
+from casadi_shock.numerics.transcription import Transcription
+from casadi_shock.physics.parameters import SCALARS
+from casadi_shock.solver.verification import explicit_check, integrate, motion
 
 #: The scan's t_f, a share of the constant-speed estimate, log-spaced, and how many.
 SCAN_RANGE = (1e-4, 1e5)
@@ -82,6 +85,29 @@ def _bisect(imbalance, low: float, high: float) -> float:
         else:
             high = middle
     return float(np.exp(high))
+
+
+def start_at(tr: Transcription, p: np.ndarray, filling_time: float) -> np.ndarray:
+    """A start for IPOPT at a t_f: the states at the nodes by CVODES (an RK4 march through the
+    grid may blow up where the speed falls fast), by the transcription's RK4 march where CVODES
+    stops."""
+    grids = []
+    for layout in tr.layouts:
+        local = [(k + tau) / layout.intervals for k in range(layout.intervals) for tau in tr.basis.tau]
+        grids.append(local + [1.0])
+    try:
+        drag, inflation = motion(p, tr.n_coefficients, filling_time, tuple(grids[0][1:]), tuple(grids[1][1:]))
+    except RuntimeError:
+        return np.asarray(guess_at(tr)(p, filling_time)).ravel()
+    velocity = p[SCALARS.index("velocity")]
+    first = np.column_stack([[velocity, p[SCALARS.index("angle")]], drag])
+    second = np.column_stack([[*drag[:, -1], 0.0], inflation])
+    parts = [[filling_time]]
+    for states in (first, second):
+        scaled = states.copy()
+        scaled[0] /= velocity
+        parts.append(scaled.T.ravel())
+    return np.concatenate(parts)
 
 
 def _no_filling_time(times: np.ndarray, imbalance: np.ndarray, usable: np.ndarray) -> str:

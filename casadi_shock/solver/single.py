@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from casadi_shock.errors import SolverError
-from casadi_shock.numerics.guess import from_solution, guess_at
+from casadi_shock.numerics.guess import from_solution
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.peaks import Peak, held, locate_peak
 from casadi_shock.numerics.transcription import Transcription, transcription
@@ -19,7 +19,7 @@ from casadi_shock.problem.checks import check_parameters, inflow_numbers
 from casadi_shock.problem.files import load_problem
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.ipopt import solve_nlp
-from casadi_shock.solver.rescue import scan_filling_time
+from casadi_shock.solver.rescue import scan_filling_time, start_at
 from casadi_shock.solver.solution import Solution, SolverReport, Trajectory, shock_factor
 from casadi_shock.solver.verification import PeakVerification, Verification, verify, verify_peak
 
@@ -130,13 +130,13 @@ def collocate(
         if previous is not None:
             start = from_solution(tr, *previous, p)
         elif scanned is not None:
-            start = guess_at(tr)(p, scanned)
+            start = start_at(tr, p, scanned)
         w, stats, failure = _ipopt(tr, p, verbose, start)
         if failure and scanned is None:
             # IPOPT did not converge from the guess: find t_f by shooting first, then start again
             inflow, to_fill = inflow_numbers(n, p)
             scanned = scan_filling_time(p, n, to_fill / (inflow * params.velocity))
-            w, stats, failure = _ipopt(tr, p, verbose, guess_at(tr)(p, scanned))
+            w, stats, failure = _ipopt(tr, p, verbose, start_at(tr, p, scanned))
         if not failure:
             found = _verified(tr, params, p, w, stats, refinements)
             if not isinstance(found, str):

@@ -79,14 +79,17 @@ CVODES_OPTIONS = {
 
 
 @per_thread
-def integrators(n_coefficients: int, grid: tuple[float, ...] = (1.0,)) -> tuple[ca.Function, ca.Function]:
+def integrators(
+    n_coefficients: int, grid: tuple[float, ...] = (1.0,), drag_grid: tuple[float, ...] = (1.0,)
+) -> tuple[ca.Function, ca.Function]:
     """One CVODES integrator per phase over its span, time scaled to s in [0, 1], built once in
     each thread (an integrator's memory is not to be shared). Parameters (t_f, p).
 
-    The drag-only phase reports its end; the inflation phase reports every s of ``grid``.
+    The drag-only phase reports every s of ``drag_grid`` (its end last), the inflation phase
+    every s of ``grid``.
     """
     drag, inflation = phases(n_coefficients)
-    return _cvodes(drag, n_coefficients, (1.0,)), _cvodes(inflation, n_coefficients, grid)
+    return _cvodes(drag, n_coefficients, drag_grid), _cvodes(inflation, n_coefficients, grid)
 
 
 @per_thread
@@ -121,11 +124,25 @@ def integrate(
     result has one column (v, theta, Q) per position. ``p`` is the parameter vector of
     :meth:`Parameters.vector` with ``n_coefficients`` terms.
     """
-    drag_only, inflation = integrators(n_coefficients, tuple(grid))
+    return motion(p, n_coefficients, filling_time, (1.0,), grid)[1]
+
+
+def motion(
+    p: np.ndarray,
+    n_coefficients: int,
+    filling_time: float,
+    drag_grid: tuple[float, ...],
+    grid: tuple[float, ...],
+) -> tuple[np.ndarray, np.ndarray]:
+    """The motion at ``filling_time`` by CVODES: the drag-only phase's states (v, theta) at the
+    positions ``drag_grid`` in (0, 1] of its span (ending with 1), and the inflation phase's
+    (v, theta, Q) at ``grid``."""
+    drag_only, inflation = integrators(n_coefficients, tuple(grid), tuple(drag_grid))
     params = np.concatenate([[filling_time], p])
     start = [p[SCALARS.index("velocity")], p[SCALARS.index("angle")]]
-    end_drag = np.asarray(drag_only(x0=start, p=params)["xf"]).ravel()
-    return np.asarray(inflation(x0=[end_drag[0], end_drag[1], 0.0], p=params)["xf"])
+    drag_states = np.asarray(drag_only(x0=start, p=params)["xf"])
+    end_drag = drag_states[:, -1]
+    return drag_states, np.asarray(inflation(x0=[end_drag[0], end_drag[1], 0.0], p=params)["xf"])
 
 
 def verify(p: np.ndarray, n_coefficients: int, filling_time: float, final_velocity: float) -> Verification:

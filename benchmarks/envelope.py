@@ -27,7 +27,7 @@ sys.path.insert(0, str(ROOT))
 
 import casadi_shock as cs  # noqa: E402
 from casadi_shock.physics.published import COMBINATIONS  # noqa: E402
-from tests.conftest import reference_case  # noqa: E402
+from tests.conftest import envelope_problem, reference_case  # noqa: E402
 from tests.reference_solver import reference_solve  # noqa: E402
 
 
@@ -37,23 +37,17 @@ def random_problem(rng: np.random.Generator) -> cs.Problem:
     def log_uniform(low: float, high: float) -> float:
         return float(math.exp(rng.uniform(math.log(low), math.log(high))))
 
-    diameter = log_uniform(1.0, 200.0)
-    area = math.pi * diameter**2 / 4
-    load = log_uniform(0.01, 5.0) * area
-    return cs.Problem(
-        parachute=cs.Parachute(
-            diameter=diameter,
-            line_length=float(rng.uniform(0.5, 2.0)) * diameter,
-            weight=float(rng.uniform(0, 1.0)) * load,
-            suspension_weight=float(rng.uniform(0, 0.5)) * load,
-        ),
-        load=cs.Load(weight=load, drag_area=float(rng.uniform(0, 2.0)) * area),
-        deployment=cs.Deployment(
-            velocity=log_uniform(15.0, 700.0),
-            angle=float(rng.uniform(0.0, 180.0)),
-            density=float(rng.uniform(0.0003, 0.0025)),
-        ),
-        inflation=cs.Inflation(combination=int(rng.choice(sorted(COMBINATIONS)))),
+    return envelope_problem(
+        diameter=log_uniform(1.0, 200.0),
+        loading=log_uniform(0.01, 5.0),
+        lines=float(rng.uniform(0.5, 2.0)),
+        chute=float(rng.uniform(0, 1.0)),
+        suspension=float(rng.uniform(0, 0.5)),
+        drag=float(rng.uniform(0, 2.0)),
+        velocity=log_uniform(15.0, 700.0),
+        angle=float(rng.uniform(0.0, 180.0)),
+        density=float(rng.uniform(0.0003, 0.0025)),
+        combination=int(rng.choice(sorted(COMBINATIONS))),
     )
 
 

@@ -2,15 +2,37 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
 
-from casadi_shock import load_problem
+from casadi_shock import Deployment, Inflation, Load, Parachute, Problem, load_problem
 from casadi_shock.physics.published import COMBINATIONS
 
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEM_FILES = sorted((ROOT / "problems").glob("*.toml"))
+
+
+def envelope_problem(
+    diameter, loading, lines, chute, suspension, drag, velocity, angle, density, combination
+) -> Problem:
+    """A case of a wide envelope from its shares: load weight = loading * S_o, line length =
+    lines * D_o, parachute and suspension weights as shares of the load's, load drag area as a
+    share of S_o (imperial units)."""
+    area = math.pi * diameter**2 / 4
+    load = loading * area
+    return Problem(
+        parachute=Parachute(
+            diameter=diameter,
+            line_length=lines * diameter,
+            weight=chute * load,
+            suspension_weight=suspension * load,
+        ),
+        load=Load(weight=load, drag_area=drag * area),
+        deployment=Deployment(velocity=velocity, angle=angle, density=density),
+        inflation=Inflation(combination=combination),
+    )
 
 
 def reference_case(params) -> dict:

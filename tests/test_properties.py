@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 import casadi_shock as cs
 from casadi_shock.physics.published import COMBINATIONS
-from tests.conftest import ROOT, reference_case
+from tests.conftest import ROOT, envelope_problem, reference_case
 from tests.reference_solver import reference_solve
 
 G12D = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
@@ -23,23 +23,17 @@ G12D = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
 def problems(draw) -> cs.Problem:
     """A parachute, load and deployment from a wide envelope (line lengths long enough for the
     canopy's shape: shorter ones are bad input, tested below)."""
-    diameter = draw(st.floats(2.0, 150.0))
-    area = math.pi * diameter**2 / 4
-    load = draw(st.floats(0.02, 3.0)) * area
-    return cs.Problem(
-        parachute=cs.Parachute(
-            diameter=diameter,
-            line_length=draw(st.floats(0.8, 2.0)) * diameter,
-            weight=draw(st.floats(0.0, 0.5)) * load,
-            suspension_weight=draw(st.floats(0.0, 0.2)) * load,
-        ),
-        load=cs.Load(weight=load, drag_area=draw(st.floats(0.0, 1.0)) * area),
-        deployment=cs.Deployment(
-            velocity=draw(st.floats(20.0, 500.0)),
-            angle=draw(st.floats(0.0, 180.0)),
-            density=draw(st.floats(0.0004, 0.0025)),
-        ),
-        inflation=cs.Inflation(combination=draw(st.sampled_from(sorted(COMBINATIONS)))),
+    return envelope_problem(
+        diameter=draw(st.floats(2.0, 150.0)),
+        loading=draw(st.floats(0.02, 3.0)),
+        lines=draw(st.floats(0.8, 2.0)),
+        chute=draw(st.floats(0.0, 0.5)),
+        suspension=draw(st.floats(0.0, 0.2)),
+        drag=draw(st.floats(0.0, 1.0)),
+        velocity=draw(st.floats(20.0, 500.0)),
+        angle=draw(st.floats(0.0, 180.0)),
+        density=draw(st.floats(0.0004, 0.0025)),
+        combination=draw(st.sampled_from(sorted(COMBINATIONS))),
     )
 
 

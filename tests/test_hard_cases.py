@@ -35,6 +35,9 @@ HARD = {
     # long drag-only periods in which the load turns over and slows down a lot
     "turning over": _case(121.453, 64.446, 21.619, 0.727, 874.753, 0.0992, 23.05, 134.21, 0.0017297, 6),
     "slowing down": _case(193.413, 194.89, 12.122, 4.679, 2033.35, 12.8498, 66.33, 164.14, 0.002481, 11),
+    # a light load with a drag area larger than the canopy's, fast: it loses most of its speed in
+    # 1/3000 of the drag-only period, which needs many more intervals there
+    "light and draggy": _case(62.585, 46.782, 10.844, 9.276, 34.871, 2233.66, 445.89, 37.35, 0.0015356, 4),
 }
 
 

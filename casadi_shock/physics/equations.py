@@ -138,6 +138,14 @@ def drag_only_rates(p: Parameters, v: Any, theta: Any) -> tuple[Any, Any]:
     return dv, dtheta
 
 
+def deceleration_time(p: Parameters) -> Any:
+    """tau = 2 (m_s + m_ss + m_p) / (rho v_s [(C_D S)_s + (C_D S)_i]): the time in which drag
+    alone halves the snatch speed in the drag-only period (Eq 20 without gravity gives
+    v = v_s / (1 + t / tau))."""
+    drag_area = p.load_drag_area + initial_drag_area(p)
+    return 2 * physical_mass(p) / (p.density * p.velocity * drag_area)
+
+
 def inflation_rates(
     p: Parameters, v: Any, theta: Any, a: Any, added_mass_rate: Any, filling_time: Any
 ) -> tuple[Any, Any]:

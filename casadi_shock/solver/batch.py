@@ -229,7 +229,10 @@ def _peak_checks(
             at_end = held(tr, phase, int(interval), float(s))
             check = peak_verification_from_march(force, at_end, *found[:, column])
             if check is None:
-                check = verify_peak(P[:, i], n, float(tf[i]), float(T), phase, float(force), at_end)
+                try:
+                    check = verify_peak(P[:, i], n, float(tf[i]), float(T), phase, float(force), at_end)
+                except RuntimeError:  # CVODES failed: the case goes to IPOPT like any other failure
+                    check = PeakVerification(float("inf"), float("inf"))
             out[int(i)] = check
     return out
 

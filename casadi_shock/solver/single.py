@@ -4,6 +4,7 @@ peak search."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from dataclasses import dataclass
 
@@ -14,6 +15,7 @@ from casadi_shock.numerics.guess import from_solution
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.peaks import Peak, held, locate_peak
 from casadi_shock.numerics.transcription import Transcription, transcription
+from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters
 from casadi_shock.problem.checks import check_parameters, inflow_numbers
 from casadi_shock.problem.files import load_problem
@@ -137,6 +139,10 @@ def collocate(
             inflow, to_fill = inflow_numbers(n, p)
             scanned = scan_filling_time(p, n, to_fill / (inflow * params.velocity))
             w, stats, failure = _ipopt(tr, p, verbose, start_at(tr, p, scanned))
+            resolved = _resolving(collocation, params, scanned)
+            if failure and resolved != collocation:
+                collocation, tr = resolved, transcription(resolved, n)
+                w, stats, failure = _ipopt(tr, p, verbose, start_at(tr, p, scanned))
         if not failure:
             found = _verified(tr, params, p, w, stats, refinements)
             if not isinstance(found, str):
@@ -148,6 +154,24 @@ def collocate(
         tried.append(f"{collocation.describe()}: {failure}")
         collocation = collocation.refined()
     raise SolverError(f"IPOPT did not find a verified filling time on any mesh tried ({'; '.join(tried)})")
+
+
+#: Collocation intervals of the drag-only period per deceleration time tau at most, and the most
+#: intervals a resolving mesh takes there.
+TAUS_PER_INTERVAL = 32
+MOST_DRAG_ONLY_INTERVALS = 256
+
+
+def _resolving(collocation: Collocation, params: Parameters, filling_time: float) -> Collocation:
+    """The mesh with enough drag-only intervals (a power of two) that each spans at most
+    TAUS_PER_INTERVAL deceleration times: a light load with a large drag area loses most of its
+    speed in a small part of the drag-only period, which a few equal intervals cannot follow."""
+    period = params.drag_only_until * filling_time
+    needed = period / (TAUS_PER_INTERVAL * float(equations.deceleration_time(params)))
+    intervals = min(MOST_DRAG_ONLY_INTERVALS, 2 ** math.ceil(math.log2(max(needed, 1.0))))
+    if intervals <= collocation.drag_only_intervals:
+        return collocation
+    return dataclasses.replace(collocation, drag_only_intervals=intervals)
 
 
 def _ipopt(
@@ -177,19 +201,17 @@ def _verified(
     n = tr.n_coefficients
     try:
         check = verify(p, n, float(w[0]), float(tr.final_velocity(w, p)))
+        if not check.passed:
+            residual, mismatch = check.continuity_residual, check.velocity_error
+            return f"Eq 27 residual {residual:.2e}, velocity mismatch {mismatch:.2e}"
+        peak = locate_peak(tr, w, p)
+        at_end = held(tr, peak.phase, peak.interval, peak.s)
+        peak_check = verify_peak(p, n, float(w[0]), peak.T, peak.phase, peak.force, at_end)
     except RuntimeError as error:
         raise SolverError(f"verification: CVODES failed: {error}") from None
-    if not check.passed:
-        return f"Eq 27 residual {check.continuity_residual:.2e}, velocity mismatch {check.velocity_error:.2e}"
-    peak = locate_peak(tr, w, p)
-    peak_check = verify_peak(p, n, float(w[0]), peak.T, peak.phase, peak.force, held(tr, *_where(peak)))
     if not peak_check.passed:
         return f"F_max off by {peak_check.force_error:.2e}, its time by {peak_check.time_error:.2e} of t_f"
     return Collocated(tr, params, p, w, stats, check, peak, peak_check, refinements)
-
-
-def _where(peak: Peak) -> tuple[int, int, float]:
-    return peak.phase, peak.interval, peak.s
 
 
 def _solution(found: Collocated, units: str) -> Solution:

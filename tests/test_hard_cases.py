@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 import casadi_shock as cs
 from tests.conftest import ROOT, reference_case
@@ -58,15 +60,27 @@ def test_a_load_that_stalls_has_no_filling_time_and_says_so(speed):
     problem = G12D.with_values({"deployment.angle": 180.0, "deployment.velocity": speed})
     with pytest.raises(cs.SolverError, match="no filling time exists") as refused:
         cs.solve(problem)
-    found = re.search(r"with t_f of ([\d.e+-]+) s or more the load stalls", str(refused.value))
+    found = re.search(
+        r"with t_f of ([\d.e+-]+) s or more the load stalls .*"
+        r" falls to zero at t = ([\d.e+-]+) s, T = ([\d.]+),",
+        str(refused.value),
+    )
     assert found, str(refused.value)
-    stall = float(found[1])
+    stall, stop, T_stop = (float(value) for value in found.groups())
+    assert stop == pytest.approx(T_stop * stall, rel=2e-3)
     # the independent integration: at that t_f the speed does not stay positive up to T = 1;
     # at half of it, it does, and Eq 27's inflow falls short of the volume to fill
     model = _Model(reference_case(problem.parameters()))
     assert _lowest_speed(model, stall) <= 0
     assert _lowest_speed(model, 0.5 * stall) > 0
     assert _residual(model, 0.5 * stall, 1e-10) < 0
+    # and the speed of the independent integration at that t_f reaches zero where the message says
+    drag_only, inflation = _integrate(model, stall, 1e-10, dense=True)
+    for phase in (drag_only, inflation):
+        if phase.y[0].min() <= 0:
+            T = brentq(lambda T: phase.sol(T)[0], phase.t[0], phase.t[np.argmax(phase.y[0] <= 0)])
+            break
+    assert T == pytest.approx(T_stop, abs=1e-3)
 
 
 def _lowest_speed(model, filling_time: float) -> float:

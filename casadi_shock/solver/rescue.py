@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+from scipy.integrate import solve_ivp
 
 from casadi_shock.errors import SolverError
 from casadi_shock.numerics.guess import guess_at
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.parameters import SCALARS
+from casadi_shock.physics.phases import phases
 from casadi_shock.solver.verification import explicit_check, integrate, motion
 
 #: The scan's t_f, a share of the constant-speed estimate, log-spaced, and how many.
@@ -25,6 +27,8 @@ SCAN_POINTS = 91
 #: The march's steps, a multiple of the verification's, and the bisection's steps in log t_f.
 SCAN_MULTIPLIER = 4
 BISECTIONS = 40
+#: A load stalls where its speed falls to this share of the snatch speed.
+STALL = 1e-6
 
 
 def scan_filling_time(p: np.ndarray, n_coefficients: int, estimate: float) -> float:
@@ -43,7 +47,7 @@ def scan_filling_time(p: np.ndarray, n_coefficients: int, estimate: float) -> fl
         crossing = np.flatnonzero(usable[:-1] & usable[1:] & (values[:-1] < 0) & (values[1:] >= 0))
         if crossing.size:
             return _bisect(imbalance, times[crossing[0]], times[crossing[0] + 1])
-    raise SolverError(_no_filling_time(times, values, usable))
+    raise SolverError(_no_filling_time(p, n_coefficients, times, values, usable))
 
 
 def _by_march(p: np.ndarray, n_coefficients: int):
@@ -110,17 +114,48 @@ def start_at(tr: Transcription, p: np.ndarray, filling_time: float) -> np.ndarra
     return np.concatenate(parts)
 
 
-def _no_filling_time(times: np.ndarray, imbalance: np.ndarray, usable: np.ndarray) -> str:
-    """Why no t_f satisfies Eq 27: the load stalls, or the inflow falls short at every t_f."""
+def _no_filling_time(
+    p: np.ndarray, n_coefficients: int, times: np.ndarray, imbalance: np.ndarray, usable: np.ndarray
+) -> str:
+    """Why no t_f satisfies Eq 27: the load stalls (and where), or the inflow falls short."""
     brought = 1 + np.max(imbalance[usable]) if usable.any() else 0.0
     if not usable.all():
-        stall = times[np.flatnonzero(~usable)[0]]
+        stall = float(times[np.flatnonzero(~usable)[0]])
+        where = stall_point(p, n_coefficients, stall)
+        at = f" at t = {where * stall:.3g} s, T = {where:.3g}," if where is not None else ""
         return (
-            f"no filling time exists: with t_f of {stall:.3g} s or more the load stalls (its speed"
-            f" falls to zero) before the canopy fills, and with a shorter t_f the inflow of Eq 27"
-            f" brings in at most {100 * brought:.3g}% of the canopy's volume"
+            f"no filling time exists: with t_f of {stall:.3g} s or more the load stalls (with that t_f"
+            f" its speed falls to zero{at} before the canopy fills), and with a shorter t_f the"
+            f" inflow of Eq 27 brings in at most {100 * brought:.3g}% of the canopy's volume"
         )
     return (
         f"no filling time exists: for t_f from {times[0]:.3g} s to {times[-1]:.3g} s the inflow of"
         f" Eq 27 brings in at most {100 * brought:.3g}% of the canopy's volume"
     )
+
+
+def stall_point(p: np.ndarray, n_coefficients: int, filling_time: float) -> float | None:
+    """The T at which the speed falls to STALL of the snatch speed with this t_f (None where it
+    does not), by scipy's LSODA through both phases' rates, stopping at that event."""
+    speed = p[SCALARS.index("velocity")]
+    x = np.array([speed, p[SCALARS.index("angle")]])
+    for phase in phases(n_coefficients):
+        T_start, T_end = (float(v) for v in phase.span(p))
+        x = x if phase.n_states == 2 else np.append(x, 0.0)
+        if T_end <= T_start:
+            continue
+
+        def rates(T, state, phase=phase):
+            return np.asarray(phase.rates(T, state, filling_time, p)).ravel()
+
+        def stalls(T, state):
+            return state[0] - STALL * speed
+
+        stalls.terminal = True
+        found = solve_ivp(rates, (T_start, T_end), x, method="LSODA", events=stalls, rtol=1e-8, atol=1e-10)
+        if found.t_events[0].size:
+            return float(found.t_events[0][0])
+        if not found.success:
+            return None
+        x = found.y[:, -1]
+    return None

@@ -153,13 +153,15 @@ def collocate(
             previous = None
         tried.append(f"{collocation.describe()}: {failure}")
         collocation = collocation.refined()
+        if max(collocation.intervals) > MOST_INTERVALS:
+            break  # a mesh this fine takes long to build, and has not helped a coarser one
     raise SolverError(f"IPOPT did not find a verified filling time on any mesh tried ({'; '.join(tried)})")
 
 
 #: Collocation intervals of the drag-only period per deceleration time tau at most, and the most
-#: intervals a resolving mesh takes there.
+#: intervals a resolving or refined mesh takes in a phase.
 TAUS_PER_INTERVAL = 32
-MOST_DRAG_ONLY_INTERVALS = 256
+MOST_INTERVALS = 256
 
 
 def _resolving(collocation: Collocation, params: Parameters, filling_time: float) -> Collocation:
@@ -168,7 +170,7 @@ def _resolving(collocation: Collocation, params: Parameters, filling_time: float
     speed in a small part of the drag-only period, which a few equal intervals cannot follow."""
     period = params.drag_only_until * filling_time
     needed = period / (TAUS_PER_INTERVAL * float(equations.deceleration_time(params)))
-    intervals = min(MOST_DRAG_ONLY_INTERVALS, 2 ** math.ceil(math.log2(max(needed, 1.0))))
+    intervals = min(MOST_INTERVALS, 2 ** math.ceil(math.log2(max(needed, 1.0))))
     if intervals <= collocation.drag_only_intervals:
         return collocation
     return dataclasses.replace(collocation, drag_only_intervals=intervals)

@@ -1,10 +1,11 @@
 """Where IPOPT does not converge from the transcription's guess: t_f found first by shooting.
 
 Eq 27's imbalance Q(1; t_f) - 1 is evaluated by the verification's DOP853 march at many t_f at
-once, log-spaced around the constant-speed estimate; its first change of sign is refined by
-bisection in log t_f, and IPOPT starts again from the states marched at that t_f. Where there is
-no change of sign, no filling time exists, and the error says why: the load stalls (its speed
-reaches zero before the canopy fills) or the inflow cannot bring in the canopy's volume.
+once, log-spaced around the constant-speed estimate (by CVODES where the march finds no change
+of sign); its first change of sign is refined by bisection in log t_f, and IPOPT starts again from
+the states CVODES gives at that t_f. Where there is no change of sign, no filling time exists,
+and the error says why: the load stalls (and where: its speed reaches zero before the canopy
+fills) or the inflow cannot bring in the canopy's volume.
 """
 
 from __future__ import annotations

@@ -9,6 +9,9 @@ from casadi_shock.numerics.guess import initial_guess
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import Transcription
 
+#: Seconds IPOPT may take on one solve (a warm default solve takes milliseconds).
+MAX_WALL_TIME = 20.0
+
 
 def solve_nlp(
     tr: Transcription, p: np.ndarray, verbose: bool = False, start: np.ndarray | None = None
@@ -40,6 +43,8 @@ def ipopt_options(verbose: bool) -> dict:
             "tol": 1e-10,
             "constr_viol_tol": 1e-10,
             "max_iter": 100,
+            # a hard case on a fine mesh can crawl; it is then refused in one line, not waited on
+            "max_wall_time": MAX_WALL_TIME,
             # The states are scaled already (v / v_s) and the problem is square: with no bounds
             # and a nonsingular Jacobian, the Newton step does not depend on the Hessian, so
             # IPOPT evaluates it once. Both save time and change no answer.

@@ -161,7 +161,7 @@ def collocate(
 #: Collocation intervals of the drag-only period per deceleration time tau at most, and the most
 #: intervals a resolving or refined mesh takes in a phase.
 TAUS_PER_INTERVAL = 32
-MOST_INTERVALS = 256
+MOST_INTERVALS = 128
 
 
 def _resolving(collocation: Collocation, params: Parameters, filling_time: float) -> Collocation:

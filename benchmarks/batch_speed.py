@@ -37,6 +37,7 @@ def main() -> None:
         "load.weight": np.linspace(1800, 2600, args.side),
     }
     sweep(problem, {key: values[:4] for key, values in vary.items()}, progress=False)  # builds once
+    solve(problem)  # and the single solve's IPOPT solver, built on its first call
 
     start = time.perf_counter()
     table = sweep(problem, vary, progress=False)

@@ -63,11 +63,9 @@ def from_solution(tr: Transcription, previous: Transcription, w: np.ndarray, p: 
     t_f, and its polynomials evaluated at ``tr``'s nodes (a warm start for a refined mesh)."""
     parts = [w[:1]]
     velocity = p[SCALARS.index("velocity")]
-    for layout in tr.layouts:
+    for phase, layout in enumerate(tr.layouts):
         T_start, T_end = (float(v) for v in layout.phase.span(p))
-        h = (T_end - T_start) / layout.intervals
-        T = [T_start + h * (k + tau) for k in range(layout.intervals) for tau in tr.basis.tau] + [T_end]
-        found = evaluate(previous, w, p, np.array(T))
+        found = evaluate(previous, w, p, T_start + (T_end - T_start) * tr.node_positions(phase))
         states = [found["x"][0] / velocity, found["x"][1], found["filled_share"]][: layout.phase.n_states]
         parts.append(np.column_stack(states).ravel())
     return np.concatenate(parts)

@@ -128,6 +128,13 @@ class Transcription:
         """How many of :meth:`node_forces` belong to the drag-only phase."""
         return self.layouts[0].intervals * len(self.basis.tau) + 1
 
+    def node_positions(self, phase: int) -> np.ndarray:
+        """Where a phase's nodes lie, as shares of its span: every interval's start and
+        collocation points, then its end (the order of the decision vector)."""
+        intervals = self.layouts[phase].intervals
+        local = [(k + tau) / intervals for k in range(intervals) for tau in self.basis.tau]
+        return np.array([*local, 1.0])
+
     def final_velocity(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
         """v at T = 1 of a decision vector (or of each column of a matrix of them)."""
         return self.layouts[1].final(w)[0] * p[SCALARS.index("velocity")]

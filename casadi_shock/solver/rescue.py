@@ -96,12 +96,9 @@ def start_at(tr: Transcription, p: np.ndarray, filling_time: float) -> np.ndarra
     """A start for IPOPT at a t_f: the states at the nodes by CVODES (an RK4 march through the
     grid may blow up where the speed falls fast), by the transcription's RK4 march where CVODES
     stops."""
-    grids = []
-    for layout in tr.layouts:
-        local = [(k + tau) / layout.intervals for k in range(layout.intervals) for tau in tr.basis.tau]
-        grids.append(local + [1.0])
+    drag_grid, grid = (tuple(tr.node_positions(phase)[1:].tolist()) for phase in (0, 1))
     try:
-        drag, inflation = motion(p, tr.n_coefficients, filling_time, tuple(grids[0][1:]), tuple(grids[1][1:]))
+        drag, inflation = motion(p, tr.n_coefficients, filling_time, drag_grid, grid)
     except RuntimeError:
         return np.asarray(guess_at(tr)(p, filling_time)).ravel()
     velocity = p[SCALARS.index("velocity")]

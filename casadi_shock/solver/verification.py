@@ -264,7 +264,7 @@ def verify_peak(
         end_drag = np.asarray(drag_only(x0=start, p=np.concatenate([[filling_time], p]))["xf"]).ravel()
         start = [*end_drag, 0.0]
     x = partial_integrator(n_coefficients, phase)(x0=start, p=np.concatenate([[T, filling_time], p]))["xf"]
-    slopes = _force_slopes(phases(n_coefficients)[phase], n_coefficients)
+    slopes = _force_slopes(n_coefficients, phase)
     F, slope, curvature = (float(v) for v in slopes(T, x, filling_time, p))
     return PeakVerification(abs(F - force) / abs(force), _time_error(held, slope, curvature), "CVODES")
 
@@ -300,8 +300,7 @@ def peak_march(n_coefficients: int, phase: int, multiplier: int = 1) -> ca.Funct
     _, p = Parameters.symbolic(n_coefficients)
     tf, T = ca.SX.sym("t_f"), ca.SX.sym("T")
     drag, inflation = phases(n_coefficients)
-    chosen = (drag, inflation)[phase]
-    slopes = _force_slopes(chosen, n_coefficients)
+    slopes = _force_slopes(n_coefficients, phase)
     results = []
     for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
         x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
@@ -317,8 +316,11 @@ def peak_march(n_coefficients: int, phase: int, multiplier: int = 1) -> ca.Funct
     return ca.Function("peak_march", [tf, p, T], [ca.cse(ca.vertcat(F, slope, curvature, bound))])
 
 
-def _force_slopes(phase: Phase, n_coefficients: int) -> ca.Function:
-    """(T, x, t_f, p) -> Eq 28's force and its first and second T-derivatives along the motion."""
+@functools.lru_cache(maxsize=32)
+def _force_slopes(n_coefficients: int, phase_index: int) -> ca.Function:
+    """(T, x, t_f, p) -> Eq 28's force and its first and second T-derivatives along the motion
+    in a phase (0: drag only, 1: inflation), built once."""
+    phase = phases(n_coefficients)[phase_index]
     _, p = Parameters.symbolic(n_coefficients)
     T, tf = ca.SX.sym("T"), ca.SX.sym("t_f")
     x = ca.SX.sym("x", phase.n_states)

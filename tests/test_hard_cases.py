@@ -40,6 +40,9 @@ HARD = {
     # a light load with a drag area larger than the canopy's, fast: it loses most of its speed in
     # 1/3000 of the drag-only period, which needs many more intervals there
     "light and draggy": _case(62.585, 46.782, 10.844, 9.276, 34.871, 2233.66, 445.89, 37.35, 0.0015356, 4),
+    # a drag area twice the canopy's on a 337 lb load: the drag-only period is 10,600
+    # deceleration times long, which only a graded mesh follows
+    "draggier": _case(162.724, 110.575, 19.525, 85.034, 336.552, 37357.3, 108.52, 59.88, 0.0022384, 6),
 }
 
 
@@ -53,6 +56,8 @@ def test_hard_cases_are_solved_and_agree_with_the_reference(name):
     assert solution.max_force == pytest.approx(reference["max_force"], rel=1e-6)
     time_error = abs(solution.time_of_max_force - reference["time_of_max_force"])
     assert time_error <= 1e-6 * reference["filling_time"]
+    if name == "draggier":
+        assert "graded" in solution.solver.mesh
 
 
 @pytest.mark.parametrize("speed", [30.0, 100.0])

@@ -8,6 +8,7 @@ import pytest
 
 from casadi_shock import Collocation, ProblemError, SolverError, load_problem, solve
 from casadi_shock.numerics.guess import initial_guess
+from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.peaks import locate_peak
 from casadi_shock.numerics.transcription import transcription
 from casadi_shock.solver.ipopt import ipopt_solver, solve_nlp
@@ -119,6 +120,9 @@ def test_solver_report(g12d):
         ({"degree": 12}, "degree must be 9 or less"),
         ({"inflation_intervals": 2.5}, "inflation_intervals must be a positive integer"),
         ({"scheme": "chebyshev"}, "scheme must be one of"),
+        ({"drag_only_grading": 0.5}, "drag_only_grading must be a number from 1"),
+        ({"drag_only_grading": float("nan")}, "drag_only_grading must be a number from 1"),
+        ({"drag_only_grading": True}, "drag_only_grading must be a number from 1"),
     ],
 )
 def test_bad_collocation_options_are_refused(options, words):
@@ -145,3 +149,34 @@ def test_the_guess_survives_a_slow_upward_deployment():
     solution = solve(problem, Collocation(inflation_intervals=24))
     assert solution.filling_time == pytest.approx(reference["filling_time"], rel=1e-7)
     assert solution.max_force == pytest.approx(reference["max_force"], rel=1e-7)
+
+
+def test_a_graded_drag_only_mesh_agrees_with_the_reference(g12d):
+    graded = Collocation(drag_only_intervals=8, drag_only_grading=50.0)
+    solution = solve(g12d, graded)
+    reference = reference_solve(reference_case(g12d.parameters()), rtol=1e-12)
+    assert solution.solver.refinements == 0
+    assert "graded 1:50" in solution.solver.mesh
+    assert solution.filling_time == pytest.approx(reference["filling_time"], rel=1e-7)
+    assert solution.max_force == pytest.approx(reference["max_force"], rel=1e-7)
+    # the intervals' widths grow geometrically from the first to the last, 50 times as wide
+    tr = transcription(graded, g12d.parameters().n_coefficients())
+    layout = tr.layouts[0]
+    edges = np.array([layout.position(0.0, 0.15, k, 0.0) for k in range(9)])
+    widths = np.diff(edges)
+    assert edges[-1] == pytest.approx(0.15, rel=1e-14)
+    assert widths[-1] / widths[0] == pytest.approx(50.0, rel=1e-12)
+    assert np.allclose(widths[1:] / widths[:-1], widths[1] / widths[0], rtol=1e-12)
+
+
+@pytest.mark.parametrize("grading", [1.0, 7.0, 1e6])
+def test_locating_a_time_finds_the_interval_and_position_it_came_from(grading):
+    tr = transcription(Collocation(drag_only_intervals=6, drag_only_grading=grading), 5)
+    layout: PhaseLayout = tr.layouts[0]
+    rng = np.random.default_rng(3)
+    k = rng.integers(0, 6, 50)
+    s = rng.uniform(0.0, 1.0, 50)
+    T = layout.position(0.0, 0.2, k, s)
+    found = layout.interval_of(T / 0.2)
+    assert np.array_equal(found, k)
+    assert np.allclose(layout.local(T, 0.0, 0.2, found), s, atol=1e-9)

@@ -119,7 +119,7 @@ def excursion(
         if phase < 0:
             continue
         start, end = spans[phase]
-        s = (time / filling_time - start) / ((end - start) / tr.layouts[phase].intervals) - k
+        s = tr.layouts[phase].local(time / filling_time, start, end, k)
         worst = max(worst, -s, s - 1)
     return worst
 
@@ -145,8 +145,7 @@ def misfit(
             continue
         layout = tr.layouts[phase]
         start, end = spans[phase]
-        h = (end - start) / layout.intervals
-        s = (time / w[0] - start) / h - k
+        s = layout.local(time / w[0], start, end, k)
         block = w[layout.block(int(k))]
         Z = ca.reshape(block, layout.phase.n_states, layout.n_points)
         _, _, outputs = interpolants(tr)[phase](s, Z, k, w[0], p)

@@ -28,9 +28,9 @@ def initial_guess(tr: Transcription) -> ca.Function:
     second = tr.layouts[1]
     basis = tr.basis
     T_start, T_end = second.phase.span(p)
-    h = (T_end - T_start) / second.intervals
-    nodes = [T_start + h * (k + tau) for k in range(second.intervals) for tau in basis.tau[1:]]
-    weights = [h * weight for _ in range(second.intervals) for weight in basis.weights[1:]]
+    intervals = range(second.intervals)
+    nodes = [second.position(T_start, T_end, k, tau) for k in intervals for tau in basis.tau[1:]]
+    weights = [second.step(T_start, T_end, k) * weight for k in intervals for weight in basis.weights[1:]]
     tf0 = equations.volume_to_fill(P) / equations.continuity_quadrature(P, nodes, weights, P.velocity)
     _, Q0 = _march(tr, P, p, tf0, np.array([0.0, 1.0]))
     # The first usable of tf0 / Q0, tf0 / Q0^(1/2) and tf0 / Q0^(1/4) (none: tf0 itself).
@@ -87,11 +87,11 @@ def _march(
             x = ca.vertcat(x[0], x[1], 0)
         scale = state_scale(P, phase)
         T_start, T_end = phase.span(p)
-        h = (T_end - T_start) / layout.intervals
         for k in range(layout.intervals):
+            h = layout.step(T_start, T_end, k)
             for j in range(len(stops) - 1):
                 out.append(x / scale)
-                T = T_start + h * (k + stops[j])
+                T = layout.position(T_start, T_end, k, stops[j])
                 x = _rk4(phase.rates, T, x, h * (stops[j + 1] - stops[j]), tf, p)
         out.append(x / scale)
     return out, x[2]

@@ -22,7 +22,7 @@ def on_interval(tr: Transcription, layout: PhaseLayout) -> tuple[list, ca.SX, ca
     s, k, tf = ca.SX.sym("s"), ca.SX.sym("k"), ca.SX.sym("t_f")
     Z = ca.SX.sym("Z", phase.n_states, len(tr.basis.tau))
     T_start, T_end = phase.span(p)
-    T = T_start + (T_end - T_start) / layout.intervals * (k + s)
+    T = layout.position(T_start, T_end, k, s)
     L = tr.basis.lagrange(s)
     x = sum(L[j] * Z[:, j] for j in range(len(L))) * state_scale(P, phase)
     return [s, Z, k, tf, p], T, x, phase.outputs(T, x, tf, p)
@@ -102,10 +102,11 @@ def locate(
     for phase, layout in enumerate(tr.layouts):
         start, end = (float(v) for v in layout.phase.span(p))
         inside = (T < end) if phase == 0 else (T >= start)
-        h = (end - start) / layout.intervals
-        position = (T[inside] - start) / h if h > 0 else np.zeros(int(inside.sum()))
-        k = np.clip(np.floor(position), 0, layout.intervals - 1)
-        out.append((inside, k, position - k))
+        if end <= start:
+            out.append((inside, np.zeros(int(inside.sum())), np.zeros(int(inside.sum()))))
+            continue
+        k = layout.interval_of((T[inside] - start) / (end - start))
+        out.append((inside, k, layout.local(T[inside], start, end, k)))
     return out
 
 

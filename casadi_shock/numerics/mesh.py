@@ -4,7 +4,9 @@ the decision vector (:class:`PhaseLayout`)."""
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -12,6 +14,8 @@ from casadi_shock.errors import ProblemError
 from casadi_shock.physics.phases import Phase
 
 SCHEMES = ("legendre", "radau")
+#: The largest ratio of the last drag-only interval's width to the first's.
+MOST_GRADING = 1e9
 
 
 @dataclass(frozen=True)
@@ -26,12 +30,27 @@ class Collocation:
     inflation_intervals: int = 12
     degree: int = 7
     scheme: str = "legendre"
+    #: The width of the last drag-only interval over the first's, the widths growing
+    #: geometrically in between (1: equal intervals). A light load with a large drag area loses
+    #: its speed in the first moments of the drag-only period, where a graded mesh puts its
+    #: smallest intervals.
+    drag_only_grading: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("drag_only_intervals", "inflation_intervals", "degree"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ProblemError(f"collocation {name} must be a positive integer, got {value!r}")
+        grading = self.drag_only_grading
+        if (
+            isinstance(grading, bool)
+            or not isinstance(grading, (int, float))
+            or not math.isfinite(grading)
+            or not 1 <= grading <= MOST_GRADING
+        ):
+            raise ProblemError(
+                f"collocation drag_only_grading must be a number from 1 to {MOST_GRADING:g}, got {grading!r}"
+            )
         if self.degree > 9:
             raise ProblemError(f"collocation degree must be 9 or less, got {self.degree}")
         if self.scheme not in SCHEMES:
@@ -51,9 +70,11 @@ class Collocation:
         )
 
     def describe(self) -> str:
+        grading = self.drag_only_grading
+        graded = f", the drag-only graded 1:{grading:.3g}" if grading != 1 else ""
         return (
             f"{self.drag_only_intervals} + {self.inflation_intervals} intervals of degree {self.degree}"
-            f" ({self.scheme})"
+            f" ({self.scheme}{graded})"
         )
 
 
@@ -69,6 +90,43 @@ class PhaseLayout:
     intervals: int
     offset: int
     n_points: int
+    #: The last interval's width over the first's (1: equal intervals; see Collocation).
+    grading: float = 1.0
+
+    @property
+    def ratio(self) -> float:
+        """The width of each interval over the one before it."""
+        return self.grading ** (1 / (self.intervals - 1)) if self.intervals > 1 else 1.0
+
+    def position(self, start: Any, end: Any, k: Any, s: Any) -> Any:
+        """T at local position s of interval k of a phase spanning [start, end] (numbers,
+        arrays or CasADi symbols)."""
+        if self.grading == 1:
+            return start + (end - start) / self.intervals * (k + s)
+        r = self.ratio
+        return start + (end - start) * (r**k * (1 + (r - 1) * s) - 1) / (r**self.intervals - 1)
+
+    def step(self, start: Any, end: Any, k: Any) -> Any:
+        """The width in T of interval k of a phase spanning [start, end]."""
+        if self.grading == 1:
+            return (end - start) / self.intervals
+        r = self.ratio
+        return (end - start) * r**k * (r - 1) / (r**self.intervals - 1)
+
+    def local(self, T: Any, start: Any, end: Any, k: Any) -> Any:
+        """The local position s of T on interval k (outside [0, 1] for a T outside it)."""
+        if self.grading == 1:
+            return (T - start) / ((end - start) / self.intervals) - k
+        return (T - self.position(start, end, k, 0)) / self.step(start, end, k)
+
+    def interval_of(self, share: np.ndarray) -> np.ndarray:
+        """The interval each share of the phase's span (0 to 1) lies in."""
+        if self.grading == 1:
+            position = share * self.intervals
+        else:
+            r = self.ratio
+            position = np.log1p(np.maximum(share, 0) * (r**self.intervals - 1)) / math.log(r)
+        return np.clip(np.floor(position), 0, self.intervals - 1)
 
     @property
     def size(self) -> int:

@@ -1,7 +1,8 @@
 """Direct collocation of the two phases with the filling time t_f as a decision variable.
 
 The opening runs in dimensionless time over [0, T_0] (drag only) and [T_0, 1] (inflation).
-Each phase is cut into equal intervals; on each the state is a Lagrange polynomial through the
+Each phase is cut into intervals (equal, or in the drag-only phase graded: see
+:class:`~casadi_shock.numerics.mesh.Collocation`); on each the state is a Lagrange polynomial through the
 interval's start and ``degree`` collocation points, which must satisfy the phase's rates. The
 phases join by continuity of v and theta, Q starts at 0 at T_0, and Eq 27 is the one equation
 that fixes t_f: Q(1) = 1. The system g(w, p) = 0 is square.
@@ -47,7 +48,7 @@ class Transcription:
         self.basis = Basis.of(collocation.degree, collocation.scheme)
         drag, inflation = phases(n_coefficients)
         points = collocation.degree + 1
-        first = PhaseLayout(drag, collocation.drag_only_intervals, 1, points)
+        first = PhaseLayout(drag, collocation.drag_only_intervals, 1, points, collocation.drag_only_grading)
         second = PhaseLayout(inflation, collocation.inflation_intervals, 1 + first.size, points)
         self.layouts = (first, second)
         self.n_variables = 1 + first.size + second.size
@@ -82,7 +83,6 @@ class Transcription:
         basis = self.basis
         scale = state_scale(P, phase)
         T_start, T_end = phase.span(p)
-        h = (T_end - T_start) / layout.intervals
         g = []
         nodes = ca.reshape(
             w[layout.offset : layout.offset + layout.intervals * (d + 1) * nx],
@@ -92,10 +92,11 @@ class Transcription:
         final = w[layout.final_index : layout.offset + layout.size]
         g.append(nodes[:, 0] - start)
         for k in range(layout.intervals):
+            h = layout.step(T_start, T_end, k)
             Z = [nodes[:, k * (d + 1) + j] for j in range(d + 1)]
             for r in range(1, d + 1):
                 slope = sum(basis.derivative[j, r] * Z[j] for j in range(d + 1))
-                T = T_start + h * (k + basis.tau[r])
+                T = layout.position(T_start, T_end, k, basis.tau[r])
                 g.append(slope - h * phase.rates(T, Z[r] * scale, tf, p) / scale)
             end = sum(basis.end[j] * Z[j] for j in range(d + 1))
             following = final if k == layout.intervals - 1 else nodes[:, (k + 1) * (d + 1)]
@@ -108,12 +109,11 @@ class Transcription:
         nx = phase.n_states
         scale = state_scale(P, phase)
         T_start, T_end = phase.span(p)
-        h = (T_end - T_start) / layout.intervals
         columns = ca.reshape(w[layout.offset : layout.offset + layout.size], nx, -1)
         positions = [(k, tau) for k in range(layout.intervals) for tau in self.basis.tau]
         positions.append((layout.intervals - 1, 1.0))
         forces = [
-            phase.outputs(T_start + h * (k + tau), columns[:, i] * scale, tf, p)[0]
+            phase.outputs(layout.position(T_start, T_end, k, tau), columns[:, i] * scale, tf, p)[0]
             for i, (k, tau) in enumerate(positions)
         ]
         return ca.vertcat(*forces)
@@ -131,8 +131,12 @@ class Transcription:
     def node_positions(self, phase: int) -> np.ndarray:
         """Where a phase's nodes lie, as shares of its span: every interval's start and
         collocation points, then its end (the order of the decision vector)."""
-        intervals = self.layouts[phase].intervals
-        local = [(k + tau) / intervals for k in range(intervals) for tau in self.basis.tau]
+        layout = self.layouts[phase]
+        intervals = layout.intervals
+        if layout.grading == 1:
+            local = [(k + tau) / intervals for k in range(intervals) for tau in self.basis.tau]
+        else:
+            local = [layout.position(0.0, 1.0, k, tau) for k in range(intervals) for tau in self.basis.tau]
         return np.array([*local, 1.0])
 
     def final_velocity(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:

@@ -4,7 +4,6 @@ peak search."""
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 from dataclasses import dataclass
 
@@ -12,7 +11,7 @@ import numpy as np
 
 from casadi_shock.errors import SolverError
 from casadi_shock.numerics.guess import from_solution
-from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.numerics.mesh import MOST_GRADING, Collocation
 from casadi_shock.numerics.peaks import Peak, held, locate_peak
 from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics import equations
@@ -158,22 +157,37 @@ def collocate(
     raise SolverError(f"IPOPT did not find a verified filling time on any mesh tried ({'; '.join(tried)})")
 
 
-#: Collocation intervals of the drag-only period per deceleration time tau at most, and the most
-#: intervals a resolving or refined mesh takes in a phase.
+#: A drag-only period longer than this many deceleration times tau per interval is graded: its
+#: intervals (at least GRADED_INTERVALS) grow geometrically from a first one no wider than tau,
+#: the grading a power of ten so that few transcriptions are built. A mesh takes at most
+#: MOST_INTERVALS intervals in a phase.
 TAUS_PER_INTERVAL = 32
+GRADED_INTERVALS = 16
 MOST_INTERVALS = 128
 
 
 def _resolving(collocation: Collocation, params: Parameters, filling_time: float) -> Collocation:
-    """The mesh with enough drag-only intervals (a power of two) that each spans at most
-    TAUS_PER_INTERVAL deceleration times: a light load with a large drag area loses most of its
-    speed in a small part of the drag-only period, which a few equal intervals cannot follow."""
-    period = params.drag_only_until * filling_time
-    needed = period / (TAUS_PER_INTERVAL * float(equations.deceleration_time(params)))
-    intervals = min(MOST_INTERVALS, 2 ** math.ceil(math.log2(max(needed, 1.0))))
-    if intervals <= collocation.drag_only_intervals:
+    """The mesh graded to follow the drag-only period where it is many deceleration times long:
+    a light load with a large drag area loses most of its speed in the first few tau (v = v_s /
+    (1 + t / tau) without gravity), which equal intervals cannot follow; geometric intervals,
+    their widths growing as t does, can."""
+    taus = params.drag_only_until * filling_time / float(equations.deceleration_time(params))
+    if taus <= TAUS_PER_INTERVAL * collocation.drag_only_intervals:
         return collocation
-    return dataclasses.replace(collocation, drag_only_intervals=intervals)
+    intervals = max(GRADED_INTERVALS, collocation.drag_only_intervals)
+    grading = max(10.0, collocation.drag_only_grading)
+    while grading < MOST_GRADING and _first_width(intervals, grading) * taus > 1:
+        grading *= 10
+    return dataclasses.replace(
+        collocation, drag_only_intervals=intervals, drag_only_grading=min(grading, MOST_GRADING)
+    )
+
+
+def _first_width(intervals: int, grading: float) -> float:
+    """The first interval's share of a phase of ``intervals`` geometric intervals, the last
+    ``grading`` times the first."""
+    r = grading ** (1 / (intervals - 1))
+    return (r - 1) / (r**intervals - 1)
 
 
 def _ipopt(

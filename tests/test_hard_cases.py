@@ -73,19 +73,23 @@ def test_a_load_that_stalls_has_no_filling_time_and_says_so(speed):
     assert found, str(refused.value)
     stall, stop, T_stop = (float(value) for value in found.groups())
     assert stop == pytest.approx(T_stop * stall, rel=2e-3)
-    # the independent integration: at that t_f the speed does not stay positive up to T = 1;
-    # at half of it, it does, and Eq 27's inflow falls short of the volume to fill
+    # the independent integration: just above that t_f (printed to 4 digits) the speed does not
+    # stay positive up to T = 1; just below it, it does (the t_f is where stalling begins), and
+    # at half of it Eq 27's inflow falls short of the volume to fill
     model = _Model(reference_case(problem.parameters()))
-    assert _lowest_speed(model, stall) <= 0
+    assert _lowest_speed(model, 1.002 * stall) <= 0
+    assert _lowest_speed(model, 0.99 * stall) > 0
     assert _lowest_speed(model, 0.5 * stall) > 0
     assert _residual(model, 0.5 * stall, 1e-10) < 0
-    # and the speed of the independent integration at that t_f reaches zero where the message says
-    drag_only, inflation = _integrate(model, stall, 1e-10, dense=True)
+    # and the load of the independent integration stops when the message says (the time after
+    # snatch at which it stops hardly depends on t_f)
+    longer = 1.002 * stall
+    drag_only, inflation = _integrate(model, longer, 1e-10, dense=True)
     for phase in (drag_only, inflation):
         if phase.y[0].min() <= 0:
             T = brentq(lambda T: phase.sol(T)[0], phase.t[0], phase.t[np.argmax(phase.y[0] <= 0)])
             break
-    assert T == pytest.approx(T_stop, abs=1e-3)
+    assert T * longer == pytest.approx(stop, rel=3e-3)
 
 
 def _lowest_speed(model, filling_time: float) -> float:

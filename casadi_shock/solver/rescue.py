@@ -27,7 +27,7 @@ SCAN_RANGE = (1e-4, 1e5)
 SCAN_POINTS = 91
 #: The march's steps, a multiple of the verification's, and the bisection's steps in log t_f.
 SCAN_MULTIPLIER = 4
-BISECTIONS = 40
+BISECTIONS = 24  # 1e-8 of t_f: IPOPT takes it from there
 #: A load stalls where its speed falls to this share of the snatch speed.
 STALL = 1e-6
 
@@ -35,7 +35,8 @@ STALL = 1e-6
 def scan_filling_time(p: np.ndarray, n_coefficients: int, estimate: float) -> float:
     """The smallest t_f at which Eq 27 holds on the re-integrated motion, near enough to start
     IPOPT: scanned by the DOP853 march, or by CVODES where the march finds no change of sign (a
-    fixed-step march may break down where the load turns over or slows down a lot).
+    fixed-step march may break down where the load turns over or slows down a lot), on every
+    other t_f of the scan and only up to its first change of sign.
 
     Raises
     ------
@@ -43,12 +44,20 @@ def scan_filling_time(p: np.ndarray, n_coefficients: int, estimate: float) -> fl
         No t_f in the scan's range satisfies Eq 27 (by CVODES); the message says why.
     """
     times = estimate * np.geomspace(*SCAN_RANGE, SCAN_POINTS)
-    for imbalance in (_by_march(p, n_coefficients), _by_cvodes(p, n_coefficients)):
-        values, usable = imbalance(times)
-        crossing = np.flatnonzero(usable[:-1] & usable[1:] & (values[:-1] < 0) & (values[1:] >= 0))
-        if crossing.size:
-            return _bisect(imbalance, times[crossing[0]], times[crossing[0] + 1])
-    raise SolverError(_no_filling_time(p, n_coefficients, times, values, usable))
+    march = _by_march(p, n_coefficients)
+    values, usable = march(times)
+    crossing = np.flatnonzero(usable[:-1] & usable[1:] & (values[:-1] < 0) & (values[1:] >= 0))
+    if crossing.size:
+        return _bisect(march, times[crossing[0]], times[crossing[0] + 1])
+    # CVODES one t_f at a time, every other point of the scan, up to the first change of sign
+    cvodes = _by_cvodes(p, n_coefficients)
+    times = times[::2]
+    values, usable = np.full(len(times), np.nan), np.zeros(len(times), bool)
+    for i in range(len(times)):
+        values[i : i + 1], usable[i : i + 1] = cvodes(times[i : i + 1])
+        if i and usable[i - 1] and usable[i] and values[i - 1] < 0 <= values[i]:
+            return _bisect(cvodes, times[i - 1], times[i])
+    raise SolverError(_no_filling_time(p, n_coefficients, times, values, usable, cvodes))
 
 
 def _by_march(p: np.ndarray, n_coefficients: int):
@@ -64,28 +73,39 @@ def _by_march(p: np.ndarray, n_coefficients: int):
 
 
 def _by_cvodes(p: np.ndarray, n_coefficients: int):
-    """t_f -> (Q(1) - 1, usable) by CVODES; unusable where it stops or the speed is not positive."""
+    """t_f -> (Q(1) - 1, usable) by CVODES; unusable where it stops or the speed is not positive.
+
+    CVODES grinds for long where the speed falls to zero; once a t_f has been unusable, each
+    later one is first tried by :func:`stall_point`, which stops where the load does.
+    """
+    stalled = False
 
     def imbalance(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        nonlocal stalled
         values, usable = np.full(len(times), np.nan), np.zeros(len(times), bool)
         for i, time in enumerate(times):
+            if stalled and stall_point(p, n_coefficients, float(time)) is not None:
+                continue
             try:
                 v, _, Q = integrate(p, n_coefficients, float(time))[:, -1]
             except RuntimeError:  # CVODES stops: the speed falls to zero on the way
+                stalled = True
                 continue
             values[i], usable[i] = Q - 1, np.isfinite(Q) and v > 0
+            stalled = stalled or not usable[i]
         return values, usable
 
     return imbalance
 
 
-def _bisect(imbalance, low: float, high: float) -> float:
-    """Bisection in log t_f between a t_f that brings in too little and one that brings enough."""
+def _bisect(imbalance, low: float, high: float, short: bool = True) -> float:
+    """Bisection in log t_f between a t_f that brings in too little and one that brings enough
+    (``short``), or between a usable t_f and one at which the motion breaks down."""
     low, high = np.log(low), np.log(high)
     for _ in range(BISECTIONS):
         middle = (low + high) / 2
         values, usable = imbalance(np.array([np.exp(middle)]))
-        if usable[0] and values[0] < 0:
+        if usable[0] and (values[0] < 0 or not short):
             low = middle
         else:
             high = middle
@@ -113,16 +133,24 @@ def start_at(tr: Transcription, p: np.ndarray, filling_time: float) -> np.ndarra
 
 
 def _no_filling_time(
-    p: np.ndarray, n_coefficients: int, times: np.ndarray, imbalance: np.ndarray, usable: np.ndarray
+    p: np.ndarray,
+    n_coefficients: int,
+    times: np.ndarray,
+    imbalance: np.ndarray,
+    usable: np.ndarray,
+    cvodes,
 ) -> str:
     """Why no t_f satisfies Eq 27: the load stalls (and where), or the inflow falls short."""
     brought = 1 + np.max(imbalance[usable]) if usable.any() else 0.0
     if not usable.all():
-        stall = float(times[np.flatnonzero(~usable)[0]])
+        first = np.flatnonzero(~usable)[0]
+        stall = float(times[first])
+        if first and usable[first - 1]:  # the shortest t_f at which the load stalls
+            stall = _bisect(cvodes, float(times[first - 1]), stall, short=False)
         where = stall_point(p, n_coefficients, stall)
-        at = f" at t = {where * stall:.3g} s, T = {where:.3g}," if where is not None else ""
+        at = f" at t = {where * stall:.4g} s, T = {where:.4g}," if where is not None else ""
         return (
-            f"no filling time exists: with t_f of {stall:.3g} s or more the load stalls (with that t_f"
+            f"no filling time exists: with t_f of {stall:.4g} s or more the load stalls (with that t_f"
             f" its speed falls to zero{at} before the canopy fills), and with a shorter t_f the"
             f" inflow of Eq 27 brings in at most {100 * brought:.3g}% of the canopy's volume"
         )

@@ -137,11 +137,11 @@ def collocate(
             # IPOPT did not converge from the guess: find t_f by shooting first, then start again
             inflow, to_fill = inflow_numbers(n, p)
             scanned = scan_filling_time(p, n, to_fill / (inflow * params.velocity))
-            w, stats, failure = _ipopt(tr, p, verbose, start_at(tr, p, scanned))
+            # a drag-only period many deceleration times long goes straight to a graded mesh
             resolved = _resolving(collocation, params, scanned)
-            if failure and resolved != collocation:
+            if resolved != collocation:
                 collocation, tr = resolved, transcription(resolved, n)
-                w, stats, failure = _ipopt(tr, p, verbose, start_at(tr, p, scanned))
+            w, stats, failure = _ipopt(tr, p, verbose, start_at(tr, p, scanned))
         if not failure:
             found = _verified(tr, params, p, w, stats, refinements)
             if not isinstance(found, str):

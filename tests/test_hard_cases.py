@@ -43,6 +43,9 @@ HARD = {
     # a drag area twice the canopy's on a 337 lb load: the drag-only period is 10,600
     # deceleration times long, which only a graded mesh follows
     "draggier": _case(162.724, 110.575, 19.525, 85.034, 336.552, 37357.3, 108.52, 59.88, 0.0022384, 6),
+    # thrown almost straight up at 22 ft/s, a light load nearly stops (0.15 ft/s) and turns
+    # over within 1/75 of the drag-only period: the mesh is split there until it is resolved
+    "near stop": _case(35.488, 34.585, 36.996, 21.232, 44.884, 1155.53, 22.358, 179.257, 0.0009861, 4),
 }
 
 
@@ -58,6 +61,8 @@ def test_hard_cases_are_solved_and_agree_with_the_reference(name):
     assert time_error <= 1e-6 * reference["filling_time"]
     if name == "draggier":
         assert "graded" in solution.solver.mesh
+    if name == "near stop":
+        assert "refined where its error was largest" in solution.solver.mesh
 
 
 @pytest.mark.parametrize("speed", [30.0, 100.0])

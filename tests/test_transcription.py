@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from casadi_shock import Collocation, ProblemError, SolverError, load_problem, solve
+from casadi_shock.numerics.defects import defect_functions, interval_defects
 from casadi_shock.numerics.guess import initial_guess
+from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.peaks import locate_peak
 from casadi_shock.numerics.transcription import transcription
@@ -123,6 +125,11 @@ def test_solver_report(g12d):
         ({"drag_only_grading": 0.5}, "drag_only_grading must be a number from 1"),
         ({"drag_only_grading": float("nan")}, "drag_only_grading must be a number from 1"),
         ({"drag_only_grading": True}, "drag_only_grading must be a number from 1"),
+        ({"edges": ((0.0, 0.25, 0.5, 1.0), None)}, "drag-only edges must be a tuple of 3 increasing shares"),
+        ({"edges": (None, (0.0, 1.0))}, "inflation edges must be a tuple of 13 increasing shares"),
+        ({"drag_only_intervals": 2, "edges": ((0.0, 0.7, 0.6), None)}, "drag-only edges must be"),
+        ({"drag_only_intervals": 2, "edges": ((0.0, 0.5, 1.0), None), "drag_only_grading": 2.0}, "not both"),
+        ({"edges": None}, "edges must be a pair"),
     ],
 )
 def test_bad_collocation_options_are_refused(options, words):
@@ -162,7 +169,9 @@ def test_a_graded_drag_only_mesh_agrees_with_the_reference(g12d):
     # the intervals' widths grow geometrically from the first to the last, 50 times as wide
     tr = transcription(graded, g12d.parameters().n_coefficients())
     layout = tr.layouts[0]
-    edges = np.array([layout.position(0.0, 0.15, k, 0.0) for k in range(9)])
+    edges = np.array(
+        [*(layout.position(0.0, 0.15, k, 0.0) for k in range(8)), layout.position(0.0, 0.15, 7, 1.0)]
+    )
     widths = np.diff(edges)
     assert edges[-1] == pytest.approx(0.15, rel=1e-14)
     assert widths[-1] / widths[0] == pytest.approx(50.0, rel=1e-12)
@@ -180,3 +189,42 @@ def test_locating_a_time_finds_the_interval_and_position_it_came_from(grading):
     found = layout.interval_of(T / 0.2)
     assert np.array_equal(found, k)
     assert np.allclose(layout.local(T, 0.0, 0.2, found), s, atol=1e-9)
+
+
+def test_splitting_a_mesh_halves_the_marked_intervals_only():
+    mesh = Collocation(drag_only_intervals=2, inflation_intervals=4)
+    split = mesh.split((np.array([False, True]), np.array([True, False, False, True])))
+    assert split.intervals == (3, 6)
+    assert split.edges == ((0.0, 0.5, 0.75, 1.0), (0.0, 0.125, 0.25, 0.5, 0.75, 0.875, 1.0))
+    assert split.refined().intervals == (6, 12)
+    assert split.refined().edges[0] == (0.0, 0.25, 0.5, 0.625, 0.75, 0.875, 1.0)
+    # a graded drag-only phase keeps its edges when split
+    graded = Collocation(drag_only_intervals=3, drag_only_grading=4.0)
+    assert graded.phase_edges(0) == pytest.approx((0.0, 1 / 7, 3 / 7, 1.0), rel=1e-14)
+    assert graded.split((np.array([True, False, False]), np.zeros(12, bool))).edges[0] == pytest.approx(
+        (0.0, 1 / 14, 1 / 7, 3 / 7, 1.0), rel=1e-14
+    )
+
+
+def test_the_defect_vanishes_at_the_collocation_points_and_falls_as_the_mesh_is_split(g12d):
+    params = g12d.parameters()
+    n = params.n_coefficients()
+    p = params.vector(n)
+    coarse = Collocation(drag_only_intervals=2, inflation_intervals=6, degree=4)
+    tr = transcription(coarse, n)
+    w, stats = solve_nlp(tr, p)
+    assert stats["success"]
+    # at the collocation points the equations hold it to zero
+    layout = tr.layouts[1]
+    tau = tr.basis.tau[1:]
+    k = np.repeat(np.arange(layout.intervals), len(tau))
+    function = mapped(defect_functions(tr)[1], len(k))
+    at_points = function(np.tile(tau, layout.intervals), layout.columns(w, k), k, w[0], p)
+    assert np.max(np.abs(np.asarray(at_points))) < 1e-9
+    # between them it does not; splitting every interval makes it much smaller
+    before = interval_defects(tr, w, p)
+    assert before[1].max() > 1e-6
+    finer = transcription(coarse.split((np.ones(2, bool), np.ones(6, bool))), n)
+    w2, _ = solve_nlp(finer, p)
+    after = interval_defects(finer, w2, p)
+    assert after[1].max() < before[1].max() / 8

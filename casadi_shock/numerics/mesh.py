@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
 from casadi_shock.errors import ProblemError
@@ -35,6 +36,9 @@ class Collocation:
     #: its speed in the first moments of the drag-only period, where a graded mesh puts its
     #: smallest intervals.
     drag_only_grading: float = 1.0
+    #: Per phase, the intervals' edges as shares of the phase's span (0 first, 1 last), or None
+    #: for the intervals above. A mesh refined where its error is largest (:meth:`split`) has them.
+    edges: tuple[tuple[float, ...] | None, tuple[float, ...] | None] = (None, None)
 
     def __post_init__(self) -> None:
         for name in ("drag_only_intervals", "inflation_intervals", "degree"):
@@ -55,26 +59,84 @@ class Collocation:
             raise ProblemError(f"collocation degree must be 9 or less, got {self.degree}")
         if self.scheme not in SCHEMES:
             raise ProblemError(f"collocation scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        self._check_edges()
+
+    def _check_edges(self) -> None:
+        if not isinstance(self.edges, tuple) or len(self.edges) != 2:
+            raise ProblemError(f"collocation edges must be a pair (drag-only, inflation), got {self.edges!r}")
+        for name, edges, intervals in zip(("drag-only", "inflation"), self.edges, self.intervals):
+            if edges is None:
+                continue
+            values = np.asarray(edges, dtype=float) if isinstance(edges, tuple) else np.array([np.nan])
+            if (
+                len(values) != intervals + 1
+                or not np.all(np.isfinite(values))
+                or values[0] != 0
+                or values[-1] != 1
+                or np.any(np.diff(values) <= 0)
+            ):
+                raise ProblemError(
+                    f"collocation {name} edges must be a tuple of {intervals + 1} increasing shares"
+                    f" from 0 to 1, got {edges!r}"
+                )
+        if self.edges[0] is not None and self.drag_only_grading != 1:
+            raise ProblemError("collocation: give the drag-only edges or its grading, not both")
 
     @property
     def intervals(self) -> tuple[int, int]:
         """Intervals of the drag-only and of the inflation phase."""
         return self.drag_only_intervals, self.inflation_intervals
 
+    def phase_edges(self, phase: int) -> tuple[float, ...] | None:
+        """A phase's edges as shares of its span; None for equal intervals."""
+        if self.edges[phase] is not None:
+            return self.edges[phase]
+        if phase == 0 and self.drag_only_grading != 1:
+            n = self.drag_only_intervals
+            if n == 1:
+                return None
+            r = self.drag_only_grading ** (1 / (n - 1))
+            return tuple([0.0, *(float((r**k - 1) / (r**n - 1)) for k in range(1, n)), 1.0])
+        return None
+
     def refined(self) -> Collocation:
-        """The same discretisation with twice the intervals in both phases."""
+        """The same discretisation with twice the intervals in both phases (every interval of a
+        mesh with edges split in two)."""
+        if self.edges != (None, None):
+            return self.split(tuple(np.ones(n, bool) for n in self.intervals))
         return dataclasses.replace(
             self,
             drag_only_intervals=2 * self.drag_only_intervals,
             inflation_intervals=2 * self.inflation_intervals,
         )
 
+    def split(self, marked: tuple[np.ndarray, np.ndarray]) -> Collocation:
+        """The mesh with each marked interval (per phase, a boolean per interval) split in two."""
+        edges = []
+        for phase, marks in enumerate(marked):
+            current = self.phase_edges(phase)
+            n = self.intervals[phase]
+            old = np.linspace(0.0, 1.0, n + 1) if current is None else np.asarray(current)
+            middles = (old[:-1] + old[1:])[np.asarray(marks, bool)] / 2
+            edges.append(
+                tuple(float(e) for e in np.sort(np.concatenate([old, middles]))) if middles.size else current
+            )
+        return dataclasses.replace(
+            self,
+            drag_only_intervals=len(edges[0]) - 1 if edges[0] else self.drag_only_intervals,
+            inflation_intervals=len(edges[1]) - 1 if edges[1] else self.inflation_intervals,
+            drag_only_grading=1.0 if edges[0] else self.drag_only_grading,
+            edges=(edges[0], edges[1]),
+        )
+
     def describe(self) -> str:
         grading = self.drag_only_grading
-        graded = f", the drag-only graded 1:{grading:.3g}" if grading != 1 else ""
+        shape = f", the drag-only graded 1:{grading:.3g}" if grading != 1 else ""
+        if self.edges != (None, None):
+            shape = ", refined where its error was largest"
         return (
             f"{self.drag_only_intervals} + {self.inflation_intervals} intervals of degree {self.degree}"
-            f" ({self.scheme}{graded})"
+            f" ({self.scheme}{shape})"
         )
 
 
@@ -90,43 +152,43 @@ class PhaseLayout:
     intervals: int
     offset: int
     n_points: int
-    #: The last interval's width over the first's (1: equal intervals; see Collocation).
-    grading: float = 1.0
+    #: The intervals' edges as shares of the phase's span (None: equal intervals).
+    edges: tuple[float, ...] | None = None
 
-    @property
-    def ratio(self) -> float:
-        """The width of each interval over the one before it."""
-        return self.grading ** (1 / (self.intervals - 1)) if self.intervals > 1 else 1.0
+    def _edge(self, k: Any) -> Any:
+        """The share of the span at which interval k starts (k an int, an array or a symbol)."""
+        if isinstance(k, (ca.SX, ca.MX)):
+            return ca.pw_lin(k, ca.DM(range(self.intervals + 1)), ca.DM(self.edges))
+        if isinstance(k, (int, np.integer)):
+            return float(self.edges[int(k)])
+        return np.asarray(self.edges)[np.asarray(k, dtype=int)]
 
     def position(self, start: Any, end: Any, k: Any, s: Any) -> Any:
         """T at local position s of interval k of a phase spanning [start, end] (numbers,
         arrays or CasADi symbols)."""
-        if self.grading == 1:
+        if self.edges is None:
             return start + (end - start) / self.intervals * (k + s)
-        r = self.ratio
-        return start + (end - start) * (r**k * (1 + (r - 1) * s) - 1) / (r**self.intervals - 1)
+        return start + (end - start) * (self._edge(k) + (self._edge(k + 1) - self._edge(k)) * s)
 
     def step(self, start: Any, end: Any, k: Any) -> Any:
         """The width in T of interval k of a phase spanning [start, end]."""
-        if self.grading == 1:
+        if self.edges is None:
             return (end - start) / self.intervals
-        r = self.ratio
-        return (end - start) * r**k * (r - 1) / (r**self.intervals - 1)
+        return (end - start) * (self._edge(k + 1) - self._edge(k))
 
     def local(self, T: Any, start: Any, end: Any, k: Any) -> Any:
         """The local position s of T on interval k (outside [0, 1] for a T outside it)."""
-        if self.grading == 1:
+        if self.edges is None:
             return (T - start) / ((end - start) / self.intervals) - k
         return (T - self.position(start, end, k, 0)) / self.step(start, end, k)
 
     def interval_of(self, share: np.ndarray) -> np.ndarray:
         """The interval each share of the phase's span (0 to 1) lies in."""
-        if self.grading == 1:
-            position = share * self.intervals
+        if self.edges is None:
+            position = np.floor(share * self.intervals)
         else:
-            r = self.ratio
-            position = np.log1p(np.maximum(share, 0) * (r**self.intervals - 1)) / math.log(r)
-        return np.clip(np.floor(position), 0, self.intervals - 1)
+            position = np.searchsorted(np.asarray(self.edges), share, side="right") - 1
+        return np.clip(position, 0, self.intervals - 1).astype(float)
 
     @property
     def size(self) -> int:

@@ -48,8 +48,10 @@ class Transcription:
         self.basis = Basis.of(collocation.degree, collocation.scheme)
         drag, inflation = phases(n_coefficients)
         points = collocation.degree + 1
-        first = PhaseLayout(drag, collocation.drag_only_intervals, 1, points, collocation.drag_only_grading)
-        second = PhaseLayout(inflation, collocation.inflation_intervals, 1 + first.size, points)
+        first = PhaseLayout(drag, collocation.drag_only_intervals, 1, points, collocation.phase_edges(0))
+        second = PhaseLayout(
+            inflation, collocation.inflation_intervals, 1 + first.size, points, collocation.phase_edges(1)
+        )
         self.layouts = (first, second)
         self.n_variables = 1 + first.size + second.size
 
@@ -133,7 +135,7 @@ class Transcription:
         collocation points, then its end (the order of the decision vector)."""
         layout = self.layouts[phase]
         intervals = layout.intervals
-        if layout.grading == 1:
+        if layout.edges is None:
             local = [(k + tau) / intervals for k in range(intervals) for tau in self.basis.tau]
         else:
             local = [layout.position(0.0, 1.0, k, tau) for k in range(intervals) for tau in self.basis.tau]

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from casadi_shock.errors import SolverError
+from casadi_shock.numerics.defects import interval_defects
 from casadi_shock.numerics.guess import from_solution
 from casadi_shock.numerics.mesh import MOST_GRADING, Collocation
 from casadi_shock.numerics.peaks import Peak, held, locate_peak
@@ -85,9 +86,11 @@ def solve_parameters(
     return _solution(collocate(params, collocation, verbose), units)
 
 
-#: A mesh that fails verification is refined (twice the intervals in both phases) at most this
-#: many times, each refined solve starting from the coarser solution.
-REFINEMENTS = 3
+#: A mesh that fails verification is refined at most this many times, each refined solve
+#: starting from the coarser solution: the intervals whose defect is at least SPLIT_SHARE of the
+#: largest are split in two (twice the intervals in both phases where IPOPT found no solution).
+REFINEMENTS = 8
+SPLIT_SHARE = 0.1
 
 
 @dataclass(frozen=True)
@@ -148,10 +151,11 @@ def collocate(
                 return found
             failure = f"failed verification: {found}"
             previous = (tr, w)
+            finer = _split_worst(tr, w, p)
         else:
-            previous = None
+            previous, finer = None, collocation.refined()
         tried.append(f"{collocation.describe()}: {failure}")
-        collocation = collocation.refined()
+        collocation = finer
         if max(collocation.intervals) > MOST_INTERVALS:
             break  # a mesh this fine takes long to build, and has not helped a coarser one
     raise SolverError(f"IPOPT did not find a verified filling time on any mesh tried ({'; '.join(tried)})")
@@ -188,6 +192,15 @@ def _first_width(intervals: int, grading: float) -> float:
     ``grading`` times the first."""
     r = grading ** (1 / (intervals - 1))
     return (r - 1) / (r**intervals - 1)
+
+
+def _split_worst(tr: Transcription, w: np.ndarray, p: np.ndarray) -> Collocation:
+    """The mesh with its intervals split where the solution's defect is largest."""
+    defects = interval_defects(tr, w, p)
+    worst = max(float(np.nanmax(d)) for d in defects)
+    if not np.isfinite(worst) or worst == 0:
+        return tr.collocation.refined()
+    return tr.collocation.split(tuple(~(d < SPLIT_SHARE * worst) for d in defects))
 
 
 def _ipopt(

@@ -1,0 +1,46 @@
+"""Where a collocation solution is least accurate: each interval's defect, how far the slope of
+its polynomial is from the phase's rates between the collocation points (where the equations do
+not hold it), over the interval's width. A mesh that fails verification is split where it is
+largest."""
+
+from __future__ import annotations
+
+import functools
+
+import casadi as ca
+import numpy as np
+
+from casadi_shock.numerics.interpolation import on_interval
+from casadi_shock.numerics.mapped import mapped
+from casadi_shock.numerics.transcription import Transcription, state_scale
+
+
+@functools.lru_cache(maxsize=16)
+def defect_functions(tr: Transcription) -> tuple[ca.Function, ...]:
+    """Per phase: (s, Z, k, t_f, p) -> the scaled defect dx/ds - h_k dx/dT at position s of
+    interval k (zero at the collocation points)."""
+    P, _ = tr.symbols
+    out = []
+    for layout in tr.layouts:
+        phase = layout.phase
+        inputs, T, x, _ = on_interval(tr, layout)
+        s, _, k, tf, p = inputs
+        T_start, T_end = phase.span(p)
+        h = layout.step(T_start, T_end, k)
+        defect = (ca.jacobian(x, s) - h * phase.rates(T, x, tf, p)) / state_scale(P, phase)
+        out.append(ca.Function(f"defect_{phase.name}", inputs, [defect]))
+    return tuple(out)
+
+
+def interval_defects(tr: Transcription, w: np.ndarray, p: np.ndarray) -> list[np.ndarray]:
+    """Per phase, each interval's largest scaled defect, at the midpoints between its nodes."""
+    stops = np.concatenate([[0.0], tr.basis.tau[1:], [1.0]])
+    middles = (stops[:-1] + stops[1:]) / 2
+    out = []
+    for phase, layout in enumerate(tr.layouts):
+        k = np.repeat(np.arange(layout.intervals), len(middles))
+        s = np.tile(middles, layout.intervals)
+        function = mapped(defect_functions(tr)[phase], len(s))
+        defect = np.abs(np.asarray(function(s, layout.columns(w, k), k, w[0], p)))
+        out.append(defect.max(axis=0).reshape(layout.intervals, len(middles)).max(axis=1))
+    return out

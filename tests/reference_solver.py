@@ -422,3 +422,54 @@ def reference_solve(case: dict, rtol: float = 1e-12) -> dict:
         opening_shock_factor=F_max / (0.5 * model.rho * model.v_s**2 * model.C_Dp * model.k * model.S_o),
         history=_history(model, drag_only, inflation, t_f),
     )
+
+
+def reference_tethered(case: dict) -> dict:
+    """Solve the opening of a tethered canopy (MODEL.md, "Extensions beyond the report").
+
+    The canopy is held in a stream of constant speed: v = v_s throughout, so Eq 27 gives t_f in
+    closed form, t_f = (V_max - V(T_0)) / (v_s * integral T_0..1 of (pi d^2/4) b dT), and the
+    force on the tether is 0.5 rho v_s^2 (C_D S)(T) + (v_s / t_f) d(m_i + m_a)/dT, with the
+    drag-only period's (C_D S)_s + (C_D S)_i before T_0.
+
+    Parameters
+    ----------
+    case : dict
+        As for :func:`reference_solve` (the angle and the load's mass play no part).
+
+    Returns
+    -------
+    dict
+        ``filling_time``, ``max_force``, ``time_of_max_force`` and ``force``, a callable T ->
+        the force at T in [0, 1].
+    """
+    model = _Model(case)
+    flux, _ = quad(
+        lambda T: model.inlet_area(T) * _horner(model.inflow, T), model.T_0, 1.0, epsrel=1e-13, limit=200
+    )
+    t_f = model.delta_V / (model.v_s * flux)
+    pressure = 0.5 * model.rho * model.v_s**2
+    cds_i = float(case["initial_drag_fraction"]) * model.C_Dp * model.k * model.S_o  # Eq 29
+    m_ref = model.rho * model.V_max
+
+    def inflating(T):
+        a = _horner(model.area, T)
+        r = a / model.k
+        dm_dT = m_ref * (1.5 * r**0.5 + 0.9375 * r**1.5) * _horner(model.area_slope, T) / model.k
+        return pressure * (model.cds_s + model.C_Dp * model.S_o * a) + model.v_s / t_f * dm_dT
+
+    def force(T):
+        T = np.asarray(T, dtype=float)
+        return np.where(T < model.T_0, pressure * (model.cds_s + cds_i), inflating(T))
+
+    grid = np.linspace(model.T_0, 1.0, _PHASE2_SAMPLES)
+    values = inflating(grid)
+    i = int(np.argmax(values))
+    T_peak = grid[i]
+    if 0 < i < _PHASE2_SAMPLES - 1:
+        step = 1e-30
+        T_peak = brentq(lambda T: inflating(T + 1j * step).imag / step, grid[i - 1], grid[i + 1], xtol=1e-15)
+    F_max = float(inflating(T_peak))
+    if pressure * (model.cds_s + cds_i) > F_max:
+        F_max, T_peak = pressure * (model.cds_s + cds_i), 0.0
+    return dict(filling_time=t_f, max_force=F_max, time_of_max_force=t_f * T_peak, force=force)

@@ -24,6 +24,11 @@ FILES = {
     "not UTF-8": (b"\xff\xfe[parachute]", [], "not UTF-8 text"),
     "not TOML": ("[parachute\n", [], "not valid TOML"),
     "unknown key": (_edit("[load]", "[load]\ncolour = 1"), [], "unknown key load.colour"),
+    "tethered not a boolean": (
+        _edit("[load]", '[load]\ntethered = "yes"'),
+        [],
+        "load.tethered must be true or false",
+    ),
     "unknown section": (VALID + "\n[extra]\nx = 1\n", [], "unknown key 'extra'"),
     "section not a table": ('load = "heavy"\n[parachute]\ndiameter = 64.0\n', [], "load must be a table"),
     "missing diameter": (_edit("diameter = 64.0", ""), [], "missing key parachute.diameter"),

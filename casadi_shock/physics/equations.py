@@ -205,6 +205,14 @@ def opening_force(p: Parameters, theta: Any, dv_dt: Any) -> Any:
     return p.load_mass * (p.gravity * ca.cos(theta) - dv_dt)
 
 
+def tethered_force(p: Parameters, v: Any, drag_area: Any, added_mass_rate: Any, filling_time: Any) -> Any:
+    """F = 0.5 rho v^2 (C_D S) + (v / t_f)(dm_i/dT + dm_a/dT): the force on the tether of a
+    canopy held in a stream of constant speed v = v_s (MODEL.md, "Extensions beyond the report":
+    a tethered canopy), the drag plus the momentum given to the captured and apparent air; the
+    limit of Eq 28 as the load's mass grows without bound."""
+    return 0.5 * p.density * v**2 * drag_area + v / filling_time * added_mass_rate
+
+
 def snatch_steady_drag(p: Parameters) -> Any:
     """0.5 rho v_s^2 C_Dp S_pmax: the steady canopy's drag at snatch speed."""
     return 0.5 * p.density * p.velocity**2 * steady_drag_area(p)

@@ -30,6 +30,7 @@ SCALARS = (
     "steady_area_ratio",
     "initial_drag_fraction",
     "drag_only_until",
+    "tethered",
 )
 
 #: Polynomials are padded with zeros to at least this many coefficients (the report's degree 10),
@@ -57,6 +58,8 @@ class Parameters:
         g, in the length unit of the case.
     drag_coefficient, steady_area_ratio, initial_drag_fraction, drag_only_until
         C_Dp, k = S_pmax/S_o, the 0.01 of Eq 29 and T_0.
+    tethered
+        1 for a canopy held in a stream of constant speed v_s (MODEL.md's extension), else 0.
     area, inflow
         Coefficients of a(T) = S_p/S_o and b(T) = v_in*/v in ascending powers of T.
     """
@@ -77,6 +80,7 @@ class Parameters:
     drag_only_until: Any
     area: Any
     inflow: Any
+    tethered: Any = 0.0
 
     @classmethod
     def symbolic(cls, n_coefficients: int) -> tuple[Parameters, ca.SX]:

@@ -55,16 +55,24 @@ def _drag_only(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
     x = ca.SX.sym("x", 2)
     v, theta = x[0], x[1]
     dv_dt, dtheta_dt = equations.drag_only_rates(P, v, theta)
-    force = equations.opening_force(P, theta, dv_dt)
+    drag_area = P.load_drag_area + equations.initial_drag_area(P)
+    force = ca.if_else(
+        P.tethered, equations.tethered_force(P, v, drag_area, 0, tf), equations.opening_force(P, theta, dv_dt)
+    )
     # Before T_0 the canopy only drags: no included air, no canopy volume (Section II.C).
     outputs = ca.vertcat(force, 0, 0, 0, 0)
     return Phase(
         name="drag_only",
         n_states=2,
         span=ca.Function("span", [p], [0, P.drag_only_until]),
-        rates=ca.Function("rates", [T, x, tf, p], [tf * ca.vertcat(dv_dt, dtheta_dt)]),
+        rates=ca.Function("rates", [T, x, tf, p], [_held(P, tf * ca.vertcat(dv_dt, dtheta_dt))]),
         outputs=ca.Function("outputs", [T, x, tf, p], [outputs]),
     )
+
+
+def _held(P: Parameters, rates: ca.SX) -> ca.SX:
+    """The rates of v and theta, zero for a tethered canopy (v = v_s throughout)."""
+    return ca.if_else(P.tethered, ca.DM.zeros(rates.shape), rates)
 
 
 def _inflation(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
@@ -76,8 +84,10 @@ def _inflation(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
     dv_dt, dtheta_dt = equations.inflation_rates(P, v, theta, a, added_mass_rate, tf)
     dQ_dT = equations.filling_rate(P, T, v, tf)
     Dp = equations.projected_diameter(P, a)
+    drag_area = P.load_drag_area + equations.canopy_drag_area(P, a)
+    tethered = equations.tethered_force(P, v, drag_area, added_mass_rate, tf)
     outputs = ca.vertcat(
-        equations.opening_force(P, theta, dv_dt),
+        ca.if_else(P.tethered, tethered, equations.opening_force(P, theta, dv_dt)),
         equations.included_mass(P, a),
         equations.apparent_mass(P, a),
         equations.canopy_volume(P, Dp),
@@ -87,6 +97,8 @@ def _inflation(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
         name="inflation",
         n_states=3,
         span=ca.Function("span", [p], [P.drag_only_until, 1]),
-        rates=ca.Function("rates", [T, x, tf, p], [ca.vertcat(tf * dv_dt, tf * dtheta_dt, dQ_dT)]),
+        rates=ca.Function(
+            "rates", [T, x, tf, p], [ca.vertcat(_held(P, tf * ca.vertcat(dv_dt, dtheta_dt)), dQ_dT)]
+        ),
         outputs=ca.Function("outputs", [T, x, tf, p], [outputs]),
     )

@@ -90,7 +90,11 @@ def write_problem(problem: Problem, path: str | Path) -> None:
 
     data: dict = {"name": problem.name, "units": problem.units}
     for section in SECTIONS:
-        values = {k: v for k, v in dataclasses.asdict(getattr(problem, section)).items() if v is not None}
+        values = {
+            k: v
+            for k, v in dataclasses.asdict(getattr(problem, section)).items()
+            if v is not None and not (k == "tethered" and v is False)
+        }
         values = {k: list(v) if isinstance(v, tuple) else v for k, v in values.items()}
         if values:
             data[section] = values

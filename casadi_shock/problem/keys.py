@@ -44,7 +44,7 @@ SCALAR_INPUTS = (
 )
 #: The sections whose fields are numbers named by dotted keys, and their fields.
 NUMBER_SECTIONS = {
-    section: frozenset(f.name for f in dataclasses.fields(cls))
+    section: frozenset(f.name for f in dataclasses.fields(cls) if f.name != "tethered")
     for section, cls in (
         ("parachute", Parachute),
         ("load", Load),

@@ -53,7 +53,7 @@ class Problem:
                         f"{section}.{prefix}{other} is not used with units = {self.units!r};"
                         f" give {section}.{prefix}{given}"
                     )
-        if getattr(self.load, given) is None:
+        if getattr(self.load, given) is None and not self.load.tethered:
             raise ProblemError(f"missing key load.{given}")
 
     def parameters(self) -> Parameters:
@@ -66,7 +66,13 @@ class Problem:
             for key, name in keys.scalar_inputs(self).items()
         }
         area, inflow = self.inflation.polynomials()
-        return Parameters(**scalars, gravity=units.GRAVITY[self.units], area=area, inflow=inflow)
+        return Parameters(
+            **scalars,
+            gravity=units.GRAVITY[self.units],
+            area=area,
+            inflow=inflow,
+            tethered=float(self.load.tethered),
+        )
 
     def density(self) -> float:
         """rho: as given, or the ICAO standard atmosphere's at the deployment altitude."""

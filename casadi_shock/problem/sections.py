@@ -87,16 +87,23 @@ class Parachute(_Section):
 
 @dataclass(frozen=True)
 class Load(_Section):
-    """``[load]``: the suspended load's weight (imperial) or mass (SI), and (C_D S)_s."""
+    """``[load]``: the suspended load's weight (imperial) or mass (SI), and (C_D S)_s; or
+    ``tethered = true`` for a canopy held at a fixed point in a stream of constant speed v_s (a
+    wind-tunnel test: the "infinite mass" condition), where the load's weight plays no part and
+    may be left out."""
 
     weight: float | None = None
     mass: float | None = None
     drag_area: float = 0.0
+    tethered: bool = False
 
     def __post_init__(self) -> None:
         self._set("weight", _optional("load.weight", self.weight, above=0))
         self._set("mass", _optional("load.mass", self.mass, above=0))
         self._set("drag_area", _number("load.drag_area", self.drag_area, minimum=0))
+        if not isinstance(self.tethered, (bool, np.bool_)):
+            raise ProblemError(f"load.tethered must be true or false, got {self.tethered!r}")
+        self._set("tethered", bool(self.tethered))
 
 
 @dataclass(frozen=True)

@@ -175,6 +175,8 @@ def _resolving(collocation: Collocation, params: Parameters, filling_time: float
     a light load with a large drag area loses most of its speed in the first few tau (v = v_s /
     (1 + t / tau) without gravity), which equal intervals cannot follow; geometric intervals,
     their widths growing as t does, can."""
+    if params.tethered:  # the speed is held: nothing to follow
+        return collocation
     taus = params.drag_only_until * filling_time / float(equations.deceleration_time(params))
     if taus <= TAUS_PER_INTERVAL * collocation.drag_only_intervals:
         return collocation

@@ -200,7 +200,10 @@ def explicit_check(n_coefficients: int, multiplier: int = 1) -> ca.Function:
     (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
     gap = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / p[SCALARS.index("velocity")])
     bound = gap + BOUND_FLOOR  # a sum, not fmax, so that a NaN stays a NaN
-    return ca.Function("explicit_check", [tf, p], [ca.cse(ca.vertcat(Q - 1, v, bound))])
+    out = ca.vertcat(Q - 1, v, bound)
+    # Common subexpressions make every verification faster; the rescue's finer march is
+    # evaluated once per scan, where they would cost more to find (seconds) than they save.
+    return ca.Function("explicit_check", [tf, p], [ca.cse(out) if multiplier == 1 else out])
 
 
 def march(phase: Phase, x: ca.SX, steps: int, tf: ca.SX, p: ca.SX, T_end: ca.SX | None = None) -> ca.SX:

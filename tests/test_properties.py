@@ -4,6 +4,7 @@ input gives a ProblemError naming its key."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -14,7 +15,7 @@ from hypothesis import strategies as st
 import casadi_shock as cs
 from casadi_shock.physics.published import COMBINATIONS
 from tests.conftest import ROOT, envelope_problem, reference_case
-from tests.reference_solver import reference_solve
+from tests.reference_solver import reference_solve, reference_tethered
 
 G12D = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
 
@@ -93,3 +94,15 @@ def test_lines_too_short_for_the_canopy_are_refused(share):
     else:
         with pytest.raises(cs.ProblemError, match="parachute.line_length"):
             G12D.with_value("parachute.line_length", share * 64.0)
+
+
+@pytest.mark.slow
+@settings(max_examples=20, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(problems())
+def test_a_tethered_canopy_is_solved_as_the_closed_form_gives_it(problem):
+    held = dataclasses.replace(problem, load=dataclasses.replace(problem.load, tethered=True))
+    truth = reference_tethered(reference_case(held.parameters()))
+    solution = cs.solve(held)
+    assert solution.filling_time == pytest.approx(truth["filling_time"], rel=1e-6)
+    assert solution.max_force == pytest.approx(truth["max_force"], rel=1e-6)
+    assert abs(solution.time_of_max_force - truth["time_of_max_force"]) <= 1e-6 * truth["filling_time"]

@@ -87,3 +87,25 @@ def test_without_drag_or_gravity_momentum_is_conserved_and_t_f_is_a_quadrature(g
 
 def test_every_combination_is_covered():
     assert sorted(COMBINATIONS) == [1, 4, 5, 6, 11]
+
+
+def test_the_skirt_geometry_is_eq17_where_the_skirt_follows_eq18(g12d):
+    """MODEL.md's V(D_p; d_s): with d_s = d of Eq 18 the crown plus the frustum from the skirt is
+    Eq 17's crown plus outer cone less inner cone, at every D_p the canopy takes."""
+    p = g12d
+    for Dp in np.linspace(0.05, 1.0, 12) * float(equations.steady_projected_diameter(p)):
+        d = float(equations.inlet_diameter(p, Dp))
+        assert float(equations.skirt_volume(p, Dp, d)) == pytest.approx(
+            float(equations.canopy_volume(p, Dp)), rel=1e-12
+        )
+        # a reefing line wider than the skirt leaves it alone; a narrower one holds it
+        assert float(equations.reefed_skirt_diameter(p, Dp, 2 * d)) == d
+        assert float(equations.reefed_skirt_diameter(p, Dp, 0.5 * d)) == 0.5 * d
+        # a skirt held in, its cloth at the same slant, closes a shallower, narrower frustum;
+        # where the cloth cannot reach that far in, the frustum is imaginary (bad input)
+        held = float(equations.skirt_volume(p, Dp, 0.5 * d))
+        cloth = float(equations.slant_length(p, Dp)) - p.line_length
+        if cloth > (Dp - 0.5 * d) / 2:
+            assert held < float(equations.canopy_volume(p, Dp))
+        else:
+            assert np.isnan(held)

@@ -82,6 +82,23 @@ def canopy_volume(p: Parameters, Dp: Any) -> Any:
     return (math.pi / 12) * (CROWN_VOLUME * Dp**3 + cone - inlet)
 
 
+def skirt_volume(p: Parameters, Dp: Any, ds: Any) -> Any:
+    """V(D_p; d_s) = pi/12 {0.661 D_p^3 + h (D_p^2 + D_p d_s + d_s^2)}, h = sqrt(s^2 - (D_p -
+    d_s)^2 / 4), s = D_o/2 - 0.665 D_p: the crown and the frustum of cloth from a skirt of
+    diameter d_s to the widest circle (MODEL.md, "Extensions beyond the report": reefed
+    stages). With d_s = d of Eq 18 it is Eq 17: the frustum is the difference of its two cones.
+    """
+    cloth = slant_length(p, Dp) - p.line_length
+    h = ca.sqrt(cloth**2 - (Dp - ds) ** 2 / 4)
+    return (math.pi / 12) * (CROWN_VOLUME * Dp**3 + h * (Dp**2 + Dp * ds + ds**2))
+
+
+def reefed_skirt_diameter(p: Parameters, Dp: Any, reefed_diameter: Any) -> Any:
+    """d_s = min(L_s D_p / l, d_r): the skirt follows Eq 18 until it reaches the reefing line's
+    circle d_r = L_r / pi, and stays there (MODEL.md, reefed stages)."""
+    return ca.fmin(inlet_diameter(p, Dp), reefed_diameter)
+
+
 def geometry_margin(p: Parameters, Dp: Any) -> Any:
     """2 L_s + D_o - 2.33 D_p: the square roots of Eq 17 are real while this is positive.
 

@@ -29,8 +29,9 @@ def initial_guess(tr: Transcription) -> ca.Function:
     basis = tr.basis
     T_start, T_end = second.phase.span(p)
     intervals = range(second.intervals)
-    nodes = [second.position(T_start, T_end, k, tau) for k in intervals for tau in basis.tau[1:]]
-    weights = [second.step(T_start, T_end, k) * weight for k in intervals for weight in basis.weights[1:]]
+    position, step = second.ruler(T_start, T_end)
+    nodes = [position(k, tau) for k in intervals for tau in basis.tau[1:]]
+    weights = [step(k) * weight for k in intervals for weight in basis.weights[1:]]
     tf0 = equations.volume_to_fill(P) / equations.continuity_quadrature(P, nodes, weights, P.velocity)
     _, Q0 = _march(tr, P, p, tf0, np.array([0.0, 1.0]))
     # The first usable of tf0 / Q0, tf0 / Q0^(1/2) and tf0 / Q0^(1/4) (none: tf0 itself).
@@ -87,11 +88,12 @@ def _march(
             x = ca.vertcat(x[0], x[1], 0)
         scale = state_scale(P, phase)
         T_start, T_end = phase.span(p)
+        position, step = layout.ruler(T_start, T_end)
         for k in range(layout.intervals):
-            h = layout.step(T_start, T_end, k)
+            h = step(k)
             for j in range(len(stops) - 1):
                 out.append(x / scale)
-                T = layout.position(T_start, T_end, k, stops[j])
+                T = position(k, stops[j])
                 x = _rk4(phase.rates, T, x, h * (stops[j + 1] - stops[j]), tf, p)
         out.append(x / scale)
     return out, x[2]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -169,6 +170,14 @@ class PhaseLayout:
         if self.edges is None:
             return start + (end - start) / self.intervals * (k + s)
         return start + (end - start) * (self._edge(k) + (self._edge(k + 1) - self._edge(k)) * s)
+
+    def ruler(self, start: Any, end: Any) -> tuple[Callable[[Any, Any], Any], Callable[[Any], Any]]:
+        """(k, s) -> T and k -> the width of interval k, for a phase spanning [start, end]; with
+        equal intervals the width is one expression shared by every interval."""
+        if self.edges is None:
+            h = (end - start) / self.intervals
+            return (lambda k, s: start + h * (k + s)), (lambda k: h)
+        return (lambda k, s: self.position(start, end, k, s)), (lambda k: self.step(start, end, k))
 
     def step(self, start: Any, end: Any, k: Any) -> Any:
         """The width in T of interval k of a phase spanning [start, end]."""

@@ -85,6 +85,7 @@ class Transcription:
         basis = self.basis
         scale = state_scale(P, phase)
         T_start, T_end = phase.span(p)
+        position, step = layout.ruler(T_start, T_end)
         g = []
         nodes = ca.reshape(
             w[layout.offset : layout.offset + layout.intervals * (d + 1) * nx],
@@ -94,11 +95,11 @@ class Transcription:
         final = w[layout.final_index : layout.offset + layout.size]
         g.append(nodes[:, 0] - start)
         for k in range(layout.intervals):
-            h = layout.step(T_start, T_end, k)
+            h = step(k)
             Z = [nodes[:, k * (d + 1) + j] for j in range(d + 1)]
             for r in range(1, d + 1):
                 slope = sum(basis.derivative[j, r] * Z[j] for j in range(d + 1))
-                T = layout.position(T_start, T_end, k, basis.tau[r])
+                T = position(k, basis.tau[r])
                 g.append(slope - h * phase.rates(T, Z[r] * scale, tf, p) / scale)
             end = sum(basis.end[j] * Z[j] for j in range(d + 1))
             following = final if k == layout.intervals - 1 else nodes[:, (k + 1) * (d + 1)]
@@ -111,11 +112,12 @@ class Transcription:
         nx = phase.n_states
         scale = state_scale(P, phase)
         T_start, T_end = phase.span(p)
+        position, _ = layout.ruler(T_start, T_end)
         columns = ca.reshape(w[layout.offset : layout.offset + layout.size], nx, -1)
         positions = [(k, tau) for k in range(layout.intervals) for tau in self.basis.tau]
         positions.append((layout.intervals - 1, 1.0))
         forces = [
-            phase.outputs(layout.position(T_start, T_end, k, tau), columns[:, i] * scale, tf, p)[0]
+            phase.outputs(position(k, tau), columns[:, i] * scale, tf, p)[0]
             for i, (k, tau) in enumerate(positions)
         ]
         return ca.vertcat(*forces)

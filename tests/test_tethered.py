@@ -93,3 +93,15 @@ def test_the_tethered_filling_time_falls_as_one_over_the_speed():
 def test_tethered_must_be_true_or_false():
     with pytest.raises(cs.ProblemError, match="load.tethered must be true or false"):
         cs.Load(tethered="yes")
+
+
+def test_a_sweep_of_tethered_canopies_gives_the_single_solves():
+    problem = tethered(cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml"))
+    speeds = [120.0, 205.0, 300.0]
+    table = cs.sweep(problem, {"deployment.velocity": speeds}).columns()
+    for speed, filling_time, max_force in zip(speeds, table["filling_time"], table["max_force"]):
+        single = cs.solve(problem.with_value("deployment.velocity", speed))
+        assert filling_time == pytest.approx(single.filling_time, rel=1e-9)
+        assert max_force == pytest.approx(single.max_force, rel=1e-9)
+    # t_f v_s is the same at every speed (Eq 27 at constant speed)
+    assert np.allclose(table["filling_time"] * np.array(speeds), table["filling_time"][1] * 205.0, rtol=1e-9)

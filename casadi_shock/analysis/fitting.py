@@ -102,7 +102,7 @@ def fit_area(
     params = problem.parameters()
     n = max(MIN_COEFFICIENTS, degree + 1, inflow_degree + 1, len(area0), len(inflow0))
     collocation = collocation or FIT_COLLOCATION
-    tr = transcription(collocation, n)
+    tr = transcription(collocation, n, bool(problem.load.tethered))
     # Start from the solve of the starting polynomials themselves, so that IPOPT starts feasible.
     starting = {name: tuple(to_coefficients[name] @ start[name]) for name in fitted}
     try:

@@ -42,11 +42,12 @@ class Transcription:
         (w, p) -> Eq 28's force at every interval's points and each phase's end.
     """
 
-    def __init__(self, collocation: Collocation, n_coefficients: int) -> None:
+    def __init__(self, collocation: Collocation, n_coefficients: int, tethered: bool = False) -> None:
         self.collocation = collocation
         self.n_coefficients = n_coefficients
+        self.tethered = tethered
         self.basis = Basis.of(collocation.degree, collocation.scheme)
-        drag, inflation = phases(n_coefficients)
+        drag, inflation = phases(n_coefficients, tethered)
         points = collocation.degree + 1
         first = PhaseLayout(drag, collocation.drag_only_intervals, 1, points, collocation.phase_edges(0))
         second = PhaseLayout(
@@ -155,6 +156,7 @@ class Transcription:
 
 
 @functools.lru_cache(maxsize=16)
-def transcription(collocation: Collocation, n_coefficients: int) -> Transcription:
-    """The transcription of a discretisation, built on first use and kept."""
-    return Transcription(collocation, n_coefficients)
+def transcription(collocation: Collocation, n_coefficients: int, tethered: bool = False) -> Transcription:
+    """The transcription of a discretisation (of a free load or a tethered canopy), built on
+    first use and kept."""
+    return Transcription(collocation, n_coefficients, tethered)

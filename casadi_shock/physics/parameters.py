@@ -109,6 +109,12 @@ class Parameters:
         return dataclasses.replace(self, **changes)
 
 
+def tethered_of(p: np.ndarray) -> bool:
+    """Whether a parameter vector is a tethered canopy's: its phases are other Functions
+    (:func:`casadi_shock.physics.phases.phases`), so that a free load's carry no trace of it."""
+    return bool(p[SCALARS.index("tethered")])
+
+
 def vector_size(n_coefficients: int) -> int:
     """The length of the parameter vector with polynomials of ``n_coefficients`` terms."""
     return len(SCALARS) + 2 * n_coefficients

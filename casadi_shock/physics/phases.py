@@ -33,12 +33,14 @@ class Phase:
 
 
 @functools.lru_cache(maxsize=None)
-def phases(n_coefficients: int) -> tuple[Phase, Phase]:
-    """The drag-only and the inflation phase for polynomials of ``n_coefficients`` terms."""
+def phases(n_coefficients: int, tethered: bool = False) -> tuple[Phase, Phase]:
+    """The drag-only and the inflation phase for polynomials of ``n_coefficients`` terms, of a
+    free load or (``tethered``) of a canopy held in a stream of constant speed: then the rates
+    of v and theta are zero and the force is the tether's."""
     P, p = Parameters.symbolic(n_coefficients)
     T = ca.SX.sym("T")
     tf = ca.SX.sym("t_f")
-    return _drag_only(P, p, T, tf), _inflation(P, p, T, tf)
+    return _drag_only(P, p, T, tf, tethered), _inflation(P, p, T, tf, tethered)
 
 
 @functools.lru_cache(maxsize=None)
@@ -51,31 +53,27 @@ def canopy(n_coefficients: int) -> ca.Function:
     return ca.Function("canopy", [T, p], [a, volume, ca.jacobian(volume, T)])
 
 
-def _drag_only(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
+def _drag_only(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX, tethered: bool) -> Phase:
     x = ca.SX.sym("x", 2)
     v, theta = x[0], x[1]
     dv_dt, dtheta_dt = equations.drag_only_rates(P, v, theta)
-    drag_area = P.load_drag_area + equations.initial_drag_area(P)
-    force = ca.if_else(
-        P.tethered, equations.tethered_force(P, v, drag_area, 0, tf), equations.opening_force(P, theta, dv_dt)
-    )
+    rates = tf * ca.vertcat(dv_dt, dtheta_dt)
+    force = equations.opening_force(P, theta, dv_dt)
+    if tethered:
+        rates = ca.DM.zeros(2)
+        force = equations.tethered_force(P, v, P.load_drag_area + equations.initial_drag_area(P), 0, tf)
     # Before T_0 the canopy only drags: no included air, no canopy volume (Section II.C).
     outputs = ca.vertcat(force, 0, 0, 0, 0)
     return Phase(
         name="drag_only",
         n_states=2,
         span=ca.Function("span", [p], [0, P.drag_only_until]),
-        rates=ca.Function("rates", [T, x, tf, p], [_held(P, tf * ca.vertcat(dv_dt, dtheta_dt))]),
+        rates=ca.Function("rates", [T, x, tf, p], [rates]),
         outputs=ca.Function("outputs", [T, x, tf, p], [outputs]),
     )
 
 
-def _held(P: Parameters, rates: ca.SX) -> ca.SX:
-    """The rates of v and theta, zero for a tethered canopy (v = v_s throughout)."""
-    return ca.if_else(P.tethered, ca.DM.zeros(rates.shape), rates)
-
-
-def _inflation(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
+def _inflation(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX, tethered: bool) -> Phase:
     x = ca.SX.sym("x", 3)
     v, theta = x[0], x[1]
     a = equations.area_ratio(P, T)
@@ -84,10 +82,14 @@ def _inflation(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
     dv_dt, dtheta_dt = equations.inflation_rates(P, v, theta, a, added_mass_rate, tf)
     dQ_dT = equations.filling_rate(P, T, v, tf)
     Dp = equations.projected_diameter(P, a)
-    drag_area = P.load_drag_area + equations.canopy_drag_area(P, a)
-    tethered = equations.tethered_force(P, v, drag_area, added_mass_rate, tf)
+    rates = ca.vertcat(tf * dv_dt, tf * dtheta_dt, dQ_dT)
+    force = equations.opening_force(P, theta, dv_dt)
+    if tethered:
+        rates = ca.vertcat(0, 0, dQ_dT)
+        drag_area = P.load_drag_area + equations.canopy_drag_area(P, a)
+        force = equations.tethered_force(P, v, drag_area, added_mass_rate, tf)
     outputs = ca.vertcat(
-        ca.if_else(P.tethered, tethered, equations.opening_force(P, theta, dv_dt)),
+        force,
         equations.included_mass(P, a),
         equations.apparent_mass(P, a),
         equations.canopy_volume(P, Dp),
@@ -97,8 +99,6 @@ def _inflation(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX) -> Phase:
         name="inflation",
         n_states=3,
         span=ca.Function("span", [p], [P.drag_only_until, 1]),
-        rates=ca.Function(
-            "rates", [T, x, tf, p], [ca.vertcat(_held(P, tf * ca.vertcat(dv_dt, dtheta_dt)), dQ_dT)]
-        ),
+        rates=ca.Function("rates", [T, x, tf, p], [rates]),
         outputs=ca.Function("outputs", [T, x, tf, p], [outputs]),
     )

@@ -80,8 +80,8 @@ class CaseResult:
 class FastPath:
     """The mapped Functions of one transcription, built once: see the module's docstring."""
 
-    def __init__(self, collocation: Collocation, n_coefficients: int) -> None:
-        tr = transcription(collocation, n_coefficients)
+    def __init__(self, collocation: Collocation, n_coefficients: int, tethered: bool = False) -> None:
+        tr = transcription(collocation, n_coefficients, tethered)
         self.transcription = tr
         w, p = tr.nlp["x"], tr.nlp["p"]
         (g, forces), symbols, parametric = ca.extract_parametric(
@@ -109,7 +109,7 @@ class FastPath:
         self.case = ca.Function("case", [w0, pm], [stepped, *after(stepped, qm)])
         solved = newton(w0, qm)
         self.finish = ca.Function("finish", [w0, pm], [solved, *after(solved, qm)])
-        self.check = explicit_check(n_coefficients)
+        self.check = explicit_check(n_coefficients, 1, tethered)
         self._predictions: dict[int, ca.Function] = {}
 
     def prediction(self, count: int) -> ca.Function:
@@ -145,26 +145,30 @@ def threads() -> int:
 
 
 @functools.lru_cache(maxsize=8)
-def fast_path(collocation: Collocation, n_coefficients: int) -> FastPath:
-    """The fast path of a discretisation and polynomial length, built once per process."""
-    return FastPath(collocation, n_coefficients)
+def fast_path(collocation: Collocation, n_coefficients: int, tethered: bool = False) -> FastPath:
+    """The fast path of a discretisation, polynomial length and kind of load, built once per
+    process."""
+    return FastPath(collocation, n_coefficients, tethered)
 
 
 def solve_many(problems: list[Problem], collocation: Collocation | None = None) -> list[CaseResult]:
     """Solve valid problems of a batch; the results in the same order."""
     collocation = collocation or Collocation()
     results: list[CaseResult | None] = [None] * len(problems)
-    groups: dict[int, list[int]] = {}
+    groups: dict[tuple[int, bool], list[int]] = {}
     for index, problem in enumerate(problems):
-        groups.setdefault(problem.parameters().n_coefficients(), []).append(index)
-    for n, indices in groups.items():
-        for index, result in zip(indices, _solve_group([problems[i] for i in indices], collocation, n)):
+        groups.setdefault((problem.parameters().n_coefficients(), problem.load.tethered), []).append(index)
+    for (n, tethered), indices in groups.items():
+        group = [problems[i] for i in indices]
+        for index, result in zip(indices, _solve_group(group, collocation, n, tethered)):
             results[index] = result
     return results
 
 
-def _solve_group(problems: list[Problem], collocation: Collocation, n: int) -> list[CaseResult]:
-    fast = fast_path(collocation, n)
+def _solve_group(
+    problems: list[Problem], collocation: Collocation, n: int, tethered: bool
+) -> list[CaseResult]:
+    fast = fast_path(collocation, n, tethered)
     tr = fast.transcription
     count = len(problems)
     params = [problem.parameters() for problem in problems]
@@ -222,7 +226,7 @@ def _peak_checks(
         if not cases.size:
             continue
         columns = cases.tolist()
-        march = mapped(peak_march(n, phase), len(cases), threads())
+        march = mapped(peak_march(n, phase, 1, tr.tethered), len(cases), threads())
         found = np.asarray(march(ca.DM(tf[cases]).T, P_dm[:, columns], ca.DM(peaks[0, cases]).T))
         for column, i in enumerate(cases):
             T, force, _, interval, s = peaks[:, i]

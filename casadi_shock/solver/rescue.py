@@ -18,7 +18,7 @@ from casadi_shock.errors import SolverError
 from casadi_shock.numerics.guess import guess_at
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.transcription import Transcription
-from casadi_shock.physics.parameters import SCALARS
+from casadi_shock.physics.parameters import SCALARS, tethered_of
 from casadi_shock.physics.phases import phases
 from casadi_shock.solver.verification import explicit_check, integrate, motion
 
@@ -62,7 +62,7 @@ def scan_filling_time(p: np.ndarray, n_coefficients: int, estimate: float) -> fl
 
 def _by_march(p: np.ndarray, n_coefficients: int):
     """t_f -> (Q(1) - 1, usable) by the DOP853 march, many t_f in one mapped call."""
-    check = explicit_check(n_coefficients, SCAN_MULTIPLIER)
+    check = explicit_check(n_coefficients, SCAN_MULTIPLIER, tethered_of(p))
 
     def imbalance(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         count = len(times)
@@ -165,7 +165,7 @@ def stall_point(p: np.ndarray, n_coefficients: int, filling_time: float) -> floa
     does not), by scipy's LSODA through both phases' rates, stopping at that event."""
     speed = p[SCALARS.index("velocity")]
     x = np.array([speed, p[SCALARS.index("angle")]])
-    for phase in phases(n_coefficients):
+    for phase in phases(n_coefficients, tethered_of(p)):
         T_start, T_end = (float(v) for v in phase.span(p))
         x = x if phase.n_states == 2 else np.append(x, 0.0)
         if T_end <= T_start:

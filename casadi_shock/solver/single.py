@@ -129,7 +129,7 @@ def collocate(
     p = params.vector(n)
     tried, previous, scanned = [], None, None
     for refinements in range(REFINEMENTS + 1):
-        tr = transcription(collocation, n)
+        tr = transcription(collocation, n, bool(params.tethered))
         start = None
         if previous is not None:
             start = from_solution(tr, *previous, p)
@@ -143,7 +143,7 @@ def collocate(
             # a drag-only period many deceleration times long goes straight to a graded mesh
             resolved = _resolving(collocation, params, scanned)
             if resolved != collocation:
-                collocation, tr = resolved, transcription(resolved, n)
+                collocation, tr = resolved, transcription(resolved, n, bool(params.tethered))
             w, stats, failure = _ipopt(tr, p, verbose, start_at(tr, p, scanned))
         if not failure:
             found = _verified(tr, params, p, w, stats, refinements)

@@ -14,7 +14,7 @@ from casadi_shock.numerics.interpolation import evaluate, sample
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.transcription import transcription
 from casadi_shock.physics import equations
-from casadi_shock.physics.parameters import Parameters
+from casadi_shock.physics.parameters import Parameters, tethered_of
 from casadi_shock.physics.phases import OUTPUTS
 
 #: The scalar results of a solve, as every result table and derivative names them.
@@ -74,7 +74,7 @@ class Trajectory:
 
     def history(self, T: np.ndarray | None = None) -> History:
         """The histories on the default grid (T None) or at the given dimensionless times."""
-        tr = transcription(self.collocation, self.n_coefficients)
+        tr = transcription(self.collocation, self.n_coefficients, tethered_of(self.p))
         filling_time = float(self.w[0])
         if T is None:
             phases = sample(tr, self.w, self.p, history_samples(self.collocation))

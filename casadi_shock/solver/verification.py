@@ -29,7 +29,7 @@ import numpy as np
 from scipy.integrate import DOP853
 
 from casadi_shock.numerics.per_thread import per_thread
-from casadi_shock.physics.parameters import SCALARS, Parameters
+from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of
 from casadi_shock.physics.phases import Phase, phases
 
 #: A solution whose Eq 27 residual or velocity mismatch exceeds this is not returned.
@@ -80,7 +80,10 @@ CVODES_OPTIONS = {
 
 @per_thread
 def integrators(
-    n_coefficients: int, grid: tuple[float, ...] = (1.0,), drag_grid: tuple[float, ...] = (1.0,)
+    n_coefficients: int,
+    grid: tuple[float, ...] = (1.0,),
+    drag_grid: tuple[float, ...] = (1.0,),
+    tethered: bool = False,
 ) -> tuple[ca.Function, ca.Function]:
     """One CVODES integrator per phase over its span, time scaled to s in [0, 1], built once in
     each thread (an integrator's memory is not to be shared). Parameters (t_f, p).
@@ -88,14 +91,14 @@ def integrators(
     The drag-only phase reports every s of ``drag_grid`` (its end last), the inflation phase
     every s of ``grid``.
     """
-    drag, inflation = phases(n_coefficients)
+    drag, inflation = phases(n_coefficients, tethered)
     return _cvodes(drag, n_coefficients, drag_grid), _cvodes(inflation, n_coefficients, grid)
 
 
 @per_thread
-def partial_integrator(n_coefficients: int, phase: int) -> ca.Function:
+def partial_integrator(n_coefficients: int, phase: int, tethered: bool = False) -> ca.Function:
     """CVODES over a phase from its start to a time T within it; parameters (T, t_f, p)."""
-    return _cvodes(phases(n_coefficients)[phase], n_coefficients, (1.0,), free_end=True)
+    return _cvodes(phases(n_coefficients, tethered)[phase], n_coefficients, (1.0,), free_end=True)
 
 
 def _cvodes(
@@ -137,7 +140,7 @@ def motion(
     """The motion at ``filling_time`` by CVODES: the drag-only phase's states (v, theta) at the
     positions ``drag_grid`` in (0, 1] of its span (ending with 1), and the inflation phase's
     (v, theta, Q) at ``grid``."""
-    drag_only, inflation = integrators(n_coefficients, tuple(grid), tuple(drag_grid))
+    drag_only, inflation = integrators(n_coefficients, tuple(grid), tuple(drag_grid), tethered_of(p))
     params = np.concatenate([[filling_time], p])
     start = [p[SCALARS.index("velocity")], p[SCALARS.index("angle")]]
     drag_states = np.asarray(drag_only(x0=start, p=params)["xf"])
@@ -150,7 +153,7 @@ def verify(p: np.ndarray, n_coefficients: int, filling_time: float, final_veloci
 
     ``p`` is the parameter vector of :meth:`Parameters.vector` with ``n_coefficients`` terms.
     """
-    explicit = np.asarray(explicit_check(n_coefficients)(filling_time, p)).ravel()
+    explicit = np.asarray(explicit_check(n_coefficients, 1, tethered_of(p))(filling_time, p)).ravel()
     return verification_from_march(p, n_coefficients, filling_time, final_velocity, *explicit)
 
 
@@ -182,7 +185,7 @@ def verification_from_march(
 
 
 @functools.lru_cache(maxsize=32)
-def explicit_check(n_coefficients: int, multiplier: int = 1) -> ca.Function:
+def explicit_check(n_coefficients: int, multiplier: int = 1, tethered: bool = False) -> ca.Function:
     """(t_f, p) -> (Q(1) - 1, v(1), bound): the DOP853 march in ``multiplier`` times
     :data:`STEPS` fixed steps.
 
@@ -194,7 +197,7 @@ def explicit_check(n_coefficients: int, multiplier: int = 1) -> ca.Function:
     ends = []
     for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
         x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
-        for phase, count in zip(phases(n_coefficients), steps):
+        for phase, count in zip(phases(n_coefficients, tethered), steps):
             x = march(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), multiplier * count, tf, p)
         ends.append(x)
     (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
@@ -256,18 +259,23 @@ def verify_peak(
     The DOP853 march of :func:`peak_march` decides where its error bound leaves no doubt;
     otherwise the same march with four times the steps does, and where even that leaves it
     undecided, CVODES."""
+    tethered = tethered_of(p)
     for multiplier in (1, 4):
-        found = np.asarray(peak_march(n_coefficients, phase, multiplier)(filling_time, p, T)).ravel()
+        found = np.asarray(
+            peak_march(n_coefficients, phase, multiplier, tethered)(filling_time, p, T)
+        ).ravel()
         check = peak_verification_from_march(force, held, *found)
         if check is not None:
             return check
     start = [p[SCALARS.index("velocity")], p[SCALARS.index("angle")]]
     if phase == 1:
-        drag_only = integrators(n_coefficients)[0]
+        drag_only = integrators(n_coefficients, (1.0,), (1.0,), tethered)[0]
         end_drag = np.asarray(drag_only(x0=start, p=np.concatenate([[filling_time], p]))["xf"]).ravel()
         start = [*end_drag, 0.0]
-    x = partial_integrator(n_coefficients, phase)(x0=start, p=np.concatenate([[T, filling_time], p]))["xf"]
-    slopes = _force_slopes(n_coefficients, phase)
+    x = partial_integrator(n_coefficients, phase, tethered)(
+        x0=start, p=np.concatenate([[T, filling_time], p])
+    )["xf"]
+    slopes = _force_slopes(n_coefficients, phase, tethered)
     F, slope, curvature = (float(v) for v in slopes(T, x, filling_time, p))
     return PeakVerification(abs(F - force) / abs(force), _time_error(held, slope, curvature), "CVODES")
 
@@ -295,15 +303,15 @@ def peak_verification_from_march(
 
 
 @functools.lru_cache(maxsize=64)
-def peak_march(n_coefficients: int, phase: int, multiplier: int = 1) -> ca.Function:
+def peak_march(n_coefficients: int, phase: int, multiplier: int = 1, tethered: bool = False) -> ca.Function:
     """(t_f, p, T) -> (F, dF/dT, d2F/dT2, bound) at T in ``phase`` (0: drag only, 1: inflation),
     along the motion re-integrated by DOP853 in ``multiplier`` times :data:`STEPS` fixed steps
     (the drag-only phase, then the inflation phase up to T). ``bound`` is |F - F_half| (the march
     with half the steps) plus BOUND_FLOOR F."""
     _, p = Parameters.symbolic(n_coefficients)
     tf, T = ca.SX.sym("t_f"), ca.SX.sym("T")
-    drag, inflation = phases(n_coefficients)
-    slopes = _force_slopes(n_coefficients, phase)
+    drag, inflation = phases(n_coefficients, tethered)
+    slopes = _force_slopes(n_coefficients, phase, tethered)
     results = []
     for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
         x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
@@ -320,10 +328,10 @@ def peak_march(n_coefficients: int, phase: int, multiplier: int = 1) -> ca.Funct
 
 
 @functools.lru_cache(maxsize=32)
-def _force_slopes(n_coefficients: int, phase_index: int) -> ca.Function:
+def _force_slopes(n_coefficients: int, phase_index: int, tethered: bool = False) -> ca.Function:
     """(T, x, t_f, p) -> Eq 28's force and its first and second T-derivatives along the motion
     in a phase (0: drag only, 1: inflation), built once."""
-    phase = phases(n_coefficients)[phase_index]
+    phase = phases(n_coefficients, tethered)[phase_index]
     _, p = Parameters.symbolic(n_coefficients)
     T, tf = ca.SX.sym("T"), ca.SX.sym("t_f")
     x = ca.SX.sym("x", phase.n_states)

@@ -184,8 +184,12 @@ def _resolving(collocation: Collocation, params: Parameters, filling_time: float
     grading = max(10.0, collocation.drag_only_grading)
     while grading < MOST_GRADING and _first_width(intervals, grading) * taus > 1:
         grading *= 10
+    # a drag-only phase split where its error was largest gives way to the graded one
     return dataclasses.replace(
-        collocation, drag_only_intervals=intervals, drag_only_grading=min(grading, MOST_GRADING)
+        collocation,
+        drag_only_intervals=intervals,
+        drag_only_grading=min(grading, MOST_GRADING),
+        edges=(None, collocation.edges[1]),
     )
 
 

@@ -147,9 +147,19 @@ def steady_drag_area(p: Parameters) -> Any:
     return canopy_drag_area(p, p.steady_area_ratio)
 
 
+def drag_only_drag_area(p: Parameters) -> Any:
+    """(C_D S)_s + (C_D S)_i: the drag area while the parachute only drags (Eqs 20, 29)."""
+    return p.load_drag_area + initial_drag_area(p)
+
+
+def inflation_drag_area(p: Parameters, a: Any) -> Any:
+    """(C_D S)_s + C_Dp pi D_p^2 / 4: the drag area during inflation (Eq 22)."""
+    return p.load_drag_area + canopy_drag_area(p, a)
+
+
 def drag_only_rates(p: Parameters, v: Any, theta: Any) -> tuple[Any, Any]:
     """dv/dt and dtheta/dt while the parachute only drags, 0 <= T < T_0 (Eqs 20, 21)."""
-    drag_area = p.load_drag_area + initial_drag_area(p)
+    drag_area = drag_only_drag_area(p)
     dv = p.gravity * ca.cos(theta) - p.density * v**2 * drag_area / (2 * physical_mass(p))
     dtheta = -p.gravity * ca.sin(theta) / v
     return dv, dtheta
@@ -159,7 +169,7 @@ def deceleration_time(p: Parameters) -> Any:
     """tau = 2 (m_s + m_ss + m_p) / (rho v_s [(C_D S)_s + (C_D S)_i]): the time in which drag
     alone halves the snatch speed in the drag-only period (Eq 20 without gravity gives
     v = v_s / (1 + t / tau))."""
-    drag_area = p.load_drag_area + initial_drag_area(p)
+    drag_area = drag_only_drag_area(p)
     return 2 * physical_mass(p) / (p.density * p.velocity * drag_area)
 
 
@@ -172,7 +182,7 @@ def inflation_rates(
     """
     m_total = total_mass(p, a)
     share = physical_mass(p) / m_total
-    drag_area = p.load_drag_area + canopy_drag_area(p, a)
+    drag_area = inflation_drag_area(p, a)
     dv = (
         share * p.gravity * ca.cos(theta)
         - p.density * v**2 * drag_area / (2 * m_total)

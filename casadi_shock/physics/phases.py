@@ -61,7 +61,7 @@ def _drag_only(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX, tethered: bool) -> 
     force = equations.opening_force(P, theta, dv_dt)
     if tethered:
         rates = ca.DM.zeros(2)
-        force = equations.tethered_force(P, v, P.load_drag_area + equations.initial_drag_area(P), 0, tf)
+        force = equations.tethered_force(P, v, equations.drag_only_drag_area(P), 0, tf)
     # Before T_0 the canopy only drags: no included air, no canopy volume (Section II.C).
     outputs = ca.vertcat(force, 0, 0, 0, 0)
     return Phase(
@@ -86,8 +86,7 @@ def _inflation(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX, tethered: bool) -> 
     force = equations.opening_force(P, theta, dv_dt)
     if tethered:
         rates = ca.vertcat(0, 0, dQ_dT)
-        drag_area = P.load_drag_area + equations.canopy_drag_area(P, a)
-        force = equations.tethered_force(P, v, drag_area, added_mass_rate, tf)
+        force = equations.tethered_force(P, v, equations.inflation_drag_area(P, a), added_mass_rate, tf)
     outputs = ca.vertcat(
         force,
         equations.included_mass(P, a),

@@ -194,10 +194,8 @@ def _resolving(collocation: Collocation, params: Parameters, filling_time: float
 
 
 def _first_width(intervals: int, grading: float) -> float:
-    """The first interval's share of a phase of ``intervals`` geometric intervals, the last
-    ``grading`` times the first."""
-    r = grading ** (1 / (intervals - 1))
-    return (r - 1) / (r**intervals - 1)
+    """The first interval's share of a drag-only phase of ``intervals`` intervals graded 1:``grading``."""
+    return Collocation(drag_only_intervals=intervals, drag_only_grading=grading).phase_edges(0)[1]
 
 
 def _split_worst(tr: Transcription, w: np.ndarray, p: np.ndarray) -> Collocation:

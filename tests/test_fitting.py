@@ -145,3 +145,35 @@ def test_regularisation_and_bounds_shape_the_fit(truth, start):
         for f in (smooth, rough)
     ]
     assert curvature[0] < curvature[1]
+
+
+def test_the_guides_spline_is_scipys_natural_cubic_spline():
+    """The truncated-power form the fit's NLP evaluates against scipy's own natural spline."""
+    import casadi as ca
+    from scipy.interpolate import CubicSpline
+
+    from casadi_shock.analysis.fit_problem import natural_spline, truncated_power_coefficients
+
+    values = np.random.default_rng(5).normal(size=40).cumsum()
+    u = np.linspace(0.0, 39.0, 301)
+    ours = natural_spline(ca.DM(u), ca.DM(truncated_power_coefficients(values)))
+    truth = CubicSpline(np.arange(40.0), values, bc_type="natural")(u)
+    np.testing.assert_allclose(np.asarray(ours).ravel(), truth, atol=1e-9 * np.max(np.abs(values)))
+
+
+@pytest.mark.slow
+def test_a_second_fit_of_the_same_shape_keeps_nothing_of_the_first(truth, start):
+    """The NLP is built once per shape with every number a parameter: fitting trace A and then
+    trace B in one thread gives B's fit exactly as a thread that builds afresh for B alone."""
+    import concurrent.futures
+
+    _, _, trace = truth
+    rng = np.random.default_rng(11)
+    a, b = (Trace(trace.time, trace.force + rng.normal(0.0, NOISE, trace.time.size)) for _ in range(2))
+    collocation = cs.Collocation(inflation_intervals=12)
+    in_turn = [fit_area(start, t, degree=5, collocation=collocation) for t in (a, b)]
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:
+        alone = pool.submit(fit_area, start, b, degree=5, collocation=collocation).result()
+    assert in_turn[0].filling_time != in_turn[1].filling_time
+    assert in_turn[1].area == pytest.approx(alone.area, rel=1e-9, abs=1e-12)
+    assert in_turn[1].filling_time == pytest.approx(alone.filling_time, rel=1e-12)

@@ -1,88 +1,22 @@
-"""The pieces of a fit's IPOPT problem: the misfit of the calculated force to the trace, the
-first stage's smooth guide, the constraints on the area, and the assignment of the trace's
-samples to collocation intervals."""
+"""The data of a fit's IPOPT problems (:mod:`.fit_problem`): the trace's samples in each
+interval's slots with their weights, the guide's points and spline, and the assignment of the
+samples to collocation intervals at a t_f."""
 
 from __future__ import annotations
 
 import math
 
-import casadi as ca
 import numpy as np
 
+from casadi_shock.analysis.fit_problem import SPLINE_POINTS, FitShape, truncated_power_coefficients
 from casadi_shock.errors import ProblemError
-from casadi_shock.numerics.interpolation import interpolants, locate, sample_positions
+from casadi_shock.numerics.interpolation import locate
 from casadi_shock.numerics.transcription import Transcription
-from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters
 from casadi_shock.problem.measurements import Trace
 
-#: The first stage's samples per collocation interval.
-GUIDE_SAMPLES = 8
-#: Points on [T_0, 1] at which the fitted area must stay positive (and below a bound).
-AREA_CHECKS = 61
-SMALLEST_AREA = 1e-4
-
-
-def curvature(area: ca.SX, T0: float) -> ca.SX:
-    """The integral of a''(T)^2 over [T_0, 1], by Gauss-Legendre quadrature."""
-    if area.shape[0] <= 2:
-        return ca.SX(0)
-    second = ca.vertcat(*[(j + 2) * (j + 1) * area[j + 2] for j in range(area.shape[0] - 2)])
-    points, weights = np.polynomial.legendre.leggauss(20)
-    T = T0 + (1 - T0) * (points + 1) / 2
-    return sum(wt * (1 - T0) / 2 * equations.polynomial(second, t) ** 2 for t, wt in zip(T, weights))
-
-
-def constraints(
-    tr: Transcription,
-    w: ca.SX,
-    p: ca.SX,
-    P: Parameters,
-    area_fitted: bool,
-    steady_end: bool,
-    max_area: float | None,
-) -> tuple[ca.SX, np.ndarray, np.ndarray]:
-    """The collocation equations with Eq 27; for a fitted area, a(1) = k and its bounds."""
-    g = [tr.residuals(w, p)]
-    lbg, ubg = [np.zeros(tr.n_variables)], [np.zeros(tr.n_variables)]
-    if area_fitted:
-        if steady_end:
-            g.append(equations.area_ratio(P, 1.0) - P.steady_area_ratio)
-            lbg.append([0.0])
-            ubg.append([0.0])
-        checks = np.linspace(P.drag_only_until, 1, AREA_CHECKS)
-        g.append(ca.vertcat(*[equations.area_ratio(P, t) for t in checks]))
-        lbg.append(np.full(AREA_CHECKS, SMALLEST_AREA))
-        ubg.append(np.full(AREA_CHECKS, np.inf if max_area is None else max_area))
-    return ca.vertcat(*g), np.concatenate(lbg), np.concatenate(ubg)
-
-
-def chebyshev(degree: int) -> np.ndarray:
-    """degree + 1 Chebyshev-Lobatto points of [0, 1]."""
-    return (1 - np.cos(np.pi * np.arange(degree + 1) / degree)) / 2
-
-
-def pad(c, n: int):
-    return ca.vertcat(c, ca.DM.zeros(n - c.shape[0]))
-
-
-def guide(
-    tr: Transcription, w: ca.SX, p: ca.SX, coarse: tuple[np.ndarray, np.ndarray], T0: float, window: float
-) -> ca.SX:
-    """Mean square of (calculated - spline of the trace at t_f T) / max|trace| on the history grid."""
-    times, forces = coarse
-    spline = ca.interpolant("trace", "bspline", [times], forces)
-    scale = float(np.max(np.abs(forces)))
-    total, count = 0, 0
-    for phase, layout in enumerate(tr.layouts):
-        for k, s in zip(*sample_positions(tr, phase, GUIDE_SAMPLES)):
-            Z = ca.reshape(w[layout.block(int(k))], layout.phase.n_states, layout.n_points)
-            T, _, outputs = interpolants(tr)[phase](s, Z, k, w[0], p)
-            if abs(float(ca.evalf(T)) - T0) < window:
-                continue
-            total += ((outputs[0] - spline(w[0] * T)) / scale) ** 2
-            count += 1
-    return total / count
+#: The least number of slots per interval; more are given in powers of two.
+FEWEST_SLOTS = 4
 
 
 def binned(trace: Trace, most: int) -> tuple[np.ndarray, np.ndarray]:
@@ -124,33 +58,60 @@ def excursion(
     return worst
 
 
-def misfit(
-    tr: Transcription,
-    w: ca.SX,
-    p: ca.SX,
-    spans: list,
+def slots_for(tr: Transcription, assignment: np.ndarray) -> tuple[int, int]:
+    """Per phase, slots enough for the most samples assigned to one interval (a power of two)."""
+    out = []
+    for phase, layout in enumerate(tr.layouts):
+        ks = assignment[assignment[:, 0] == phase, 1]
+        most = int(np.bincount(ks, minlength=layout.intervals).max()) if ks.size else 0
+        out.append(max(FEWEST_SLOTS, 1 << max(most - 1, 0).bit_length()))
+    return out[0], out[1]
+
+
+def misfit_data(
+    shape: FitShape,
+    params: Parameters,
     times: np.ndarray,
     forces: np.ndarray,
     assignment: np.ndarray,
-) -> ca.SX:
-    """Mean square of (calculated - measured) / max|measured| over the assigned samples.
-
-    A sample is evaluated on the polynomial of the interval it was assigned to at the last t_f;
-    as t_f moves in between it may lie a little outside it, where the polynomial extends smoothly.
-    """
-    scale = float(np.max(np.abs(forces)))
-    total, count = 0, 0
-    for (phase, k), time, force in zip(assignment, times, forces):
-        if phase < 0:
-            continue
-        layout = tr.layouts[phase]
-        start, end = spans[phase]
-        s = layout.local(time / w[0], start, end, k)
-        block = w[layout.block(int(k))]
-        Z = ca.reshape(block, layout.phase.n_states, layout.n_points)
-        _, _, outputs = interpolants(tr)[phase](s, Z, k, w[0], p)
-        total += ((outputs[0] - force) / scale) ** 2
-        count += 1
-    if count == 0:
+    filling_time: float,
+) -> np.ndarray:
+    """Each interval's slots: its samples' times, forces and weights 1 / (count max|F|^2), so
+    that the misfit is the mean square of (calculated - measured) / max|measured|; an empty slot
+    has weight 0 and the time of its interval's middle."""
+    tr = shape.transcription
+    used = assignment[:, 0] >= 0
+    if not used.any():
         raise ProblemError("trace: no samples within the opening")
-    return total / count
+    weight = 1.0 / (int(used.sum()) * float(np.max(np.abs(forces))) ** 2)
+    p = params.vector(tr.n_coefficients)
+    out = []
+    for phase, (layout, count) in enumerate(zip(tr.layouts, shape.slots)):
+        start, end = (float(v) for v in layout.phase.span(p))
+        middles = np.array([layout.position(start, end, k, 0.5) for k in range(layout.intervals)])
+        t = np.tile(filling_time * middles, (count, 1))
+        f = np.zeros((count, layout.intervals))
+        wt = np.zeros((count, layout.intervals))
+        for k in range(layout.intervals):
+            mine = np.flatnonzero((assignment[:, 0] == phase) & (assignment[:, 1] == k))
+            t[: mine.size, k], f[: mine.size, k], wt[: mine.size, k] = times[mine], forces[mine], weight
+        out += [t.ravel(order="F"), f.ravel(order="F"), wt.ravel(order="F")]
+    return np.concatenate(out)
+
+
+def guide_data(tr: Transcription, params: Parameters, trace: Trace, points: int, window: float) -> np.ndarray:
+    """The guide's weights at the collocation's nodes (0 inside the window around T_0), their T,
+    the coefficients of the spline through a coarse average of the trace over ``points`` runs,
+    and the spline's time range."""
+    times, forces = binned(trace, points)
+    p = params.vector(tr.n_coefficients)
+    T = []
+    for phase, layout in enumerate(tr.layouts):
+        start, end = (float(v) for v in layout.phase.span(p))
+        T.append(start + (end - start) * tr.node_positions(phase))
+    T = np.concatenate(T)
+    on = (np.abs(T - params.drag_only_until) >= window).astype(float)
+    weights = on / (float(np.max(np.abs(forces))) ** 2 * max(int(on.sum()), 1))
+    lo, hi = float(times[0]), float(times[-1])
+    values = np.interp(np.linspace(lo, hi, SPLINE_POINTS), times, forces)
+    return np.concatenate([weights, T, truncated_power_coefficients(values), [lo, hi]])

@@ -5,7 +5,9 @@ variables; the collocation equations and Eq 27 are constraints, so t_f stays the
 the fitted area; the objective is the squared difference between the calculated force at the
 history's grid points T and a smooth (cubic B-spline) interpolant of the trace at t = t_f T.
 Around the jump at T_0 a window is left out of the objective: there the trace and the model
-jump at places that only coincide at the optimum.
+jump at places that only coincide at the optimum. The IPOPT problems are built once per shape
+with the trace and the case as parameters (:mod:`.fit_problem`), so a later fit of the same
+discretisation and degree does no symbolic work.
 
 Afterwards the fitted problem is solved again by :func:`casadi_shock.solve` (a solution whose t_f
 disagrees is an error), the residuals are taken at the trace's own samples, and the standard
@@ -15,19 +17,19 @@ of those residuals, J by the implicit function theorem (with a(1) = k, on its nu
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from casadi_shock.analysis import fit_objectives as objectives
+from casadi_shock.analysis import fit_problem
 from casadi_shock.analysis.extraction import MAX_DEGREE
 from casadi_shock.analysis.fit_result import AreaFit, fit_statistics
 from casadi_shock.errors import ProblemError, SolverError
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.transcription import transcription
-from casadi_shock.physics.parameters import MIN_COEFFICIENTS, SCALARS, Parameters
+from casadi_shock.physics.parameters import MIN_COEFFICIENTS
 from casadi_shock.problem.measurements import Trace, read_trace
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.single import collocate, solve
@@ -94,20 +96,23 @@ def fit_area(
     inflow_degree = len(inflow0) - 1 if inflow_degree is None else inflow_degree
     _check_options(degree, inflow_degree, regularisation, max_area)
 
-    # The unknowns are the polynomials' values at Chebyshev points of [0, 1], not their monomial
-    # coefficients: values of order 0.01 to 1 are well scaled for IPOPT, coefficients of degree 7
-    # or more (up to 1e5, cancelling) are not. coefficients = basis @ values.
+    # The unknowns are the polynomials' values at Chebyshev points of [0, 1] (fit_problem).
     degrees = {"area": degree, "inflow": inflow_degree}
     own = {"area": area0, "inflow": inflow0}
-    nodes = {name: objectives.chebyshev(degrees[name]) for name in fitted}
-    to_coefficients = {name: np.linalg.inv(np.vander(nodes[name], increasing=True)) for name in fitted}
-    start = {name: np.polynomial.polynomial.polyval(nodes[name], own[name]) for name in fitted}
+    start = {
+        name: np.polynomial.polynomial.polyval(fit_problem.chebyshev(degrees[name]), own[name])
+        for name in fitted
+    }
     if "area" in fitted and steady_end:  # start on a(1) = k, the last Chebyshev point being T = 1
         start["area"] = start["area"] * problem.model.steady_area_ratio / start["area"][-1]
+    to_coefficients = {name: fit_problem.to_coefficients(len(start[name])) for name in fitted}
     params = problem.parameters()
     n = max(MIN_COEFFICIENTS, degree + 1, inflow_degree + 1, len(area0), len(inflow0))
     collocation = collocation or FIT_COLLOCATION
-    tr = transcription(collocation, n, bool(problem.load.tethered))
+    guide_shape = fit_problem.FitShape(
+        collocation, n, bool(problem.load.tethered), tuple((name, len(start[name])) for name in fitted)
+    )
+    tr = guide_shape.transcription
     # Start from the solve of the starting polynomials themselves, so that IPOPT starts feasible.
     starting = {name: tuple(to_coefficients[name] @ start[name]) for name in fitted}
     try:
@@ -115,51 +120,38 @@ def fit_area(
     except (ProblemError, SolverError) as error:
         raise ProblemError(f"the starting polynomials of degree {degree} do not solve: {error}") from None
 
-    unknown = {name: ca.SX.sym(name, len(start[name])) for name in fitted}
-    polynomials = {name: ca.mtimes(ca.DM(to_coefficients[name]), unknown[name]) for name in fitted}
-    area = polynomials.get("area", ca.DM(area0))
-    inflow = polynomials.get("inflow", ca.DM(inflow0))
-    p = ca.vertcat(
-        *[float(getattr(params, name)) for name in SCALARS],
-        objectives.pad(area, n),
-        objectives.pad(inflow, n),
-    )
-    w = ca.SX.sym("w", tr.n_variables)
-    P = Parameters(**{name: getattr(params, name) for name in SCALARS}, area=area, inflow=inflow)
-    T0 = params.drag_only_until
-
-    penalty = regularisation * objectives.curvature(area, T0) if regularisation else 0
-    constraints = objectives.constraints(tr, w, p, P, "area" in fitted, steady_end, max_area)
-    x = ca.vertcat(w, *unknown.values())
-    solution_x = np.concatenate([found.w, *(start[name] for name in fitted)])
-    lbx = np.full(x.shape[0], -np.inf)
-    ubx = np.full(x.shape[0], np.inf)
+    head = np.concatenate([params.vector(n), [regularisation, 1.0]])
+    x0 = np.concatenate([found.w, *(start[name] for name in fitted)])
+    lbx = np.full(x0.size, -np.inf)
+    ubx = np.full(x0.size, np.inf)
     lbx[0], ubx[0] = 1e-3 * found.w[0], trace.time[-1]
-    bounds = (lbx, ubx)
+    bounds = (steady_end, max_area, (lbx, ubx))
     # Stage 1, to reach the optimum's basin: the calculated force against a spline through a
     # coarse average of the trace at t = t_f T. Smooth in t_f where the trace is, but through
     # noise the spline is rough in t_f, so it is only the way in.
-    coarse = objectives.binned(trace, COARSE_POINTS)
-    guide = objectives.guide(tr, w, p, coarse, T0, window) + penalty
-    scale = _objective_at(x, guide, solution_x)
-    solution_x = _minimise(x, guide, constraints, bounds, solution_x, scale)
+    guide = np.concatenate([head, objectives.guide_data(tr, params, trace, COARSE_POINTS, window)])
+    scale = _objective_at(guide_shape, x0, guide)
+    x0 = _minimise(guide_shape, x0, guide, scale, bounds)
     # Stage 2, the least-squares fit itself: the calculated force at the trace's own samples
     # (averaged in runs past MAX_POINTS), each on the interval it falls in at the last t_f.
     times, forces = objectives.binned(trace, MAX_POINTS)
     spans = [tuple(float(v) for v in layout.phase.span(params.vector(n))) for layout in tr.layouts]
-    assignment = None
-    for round_ in range(ROUNDS):
-        current = objectives.assign(tr, params, times, float(solution_x[0]), window)
+    assignment, misfit_scale = None, None
+    for _ in range(ROUNDS):
+        current = objectives.assign(tr, params, times, float(x0[0]), window)
         if (
             assignment is not None
-            and objectives.excursion(tr, spans, times, float(solution_x[0]), assignment) < EXCURSION
+            and objectives.excursion(tr, spans, times, float(x0[0]), assignment) < EXCURSION
         ):
             break
         assignment = current
-        misfit = objectives.misfit(tr, w, p, spans, times, forces, assignment) + penalty
-        if round_ == 0:  # one scale for every round: later ones start at the optimum, near 0
-            scale = max(_objective_at(x, misfit, solution_x), scale * 1e-12)
-        solution_x = _minimise(x, misfit, constraints, bounds, solution_x, scale)
+        shape = dataclasses.replace(guide_shape, slots=objectives.slots_for(tr, assignment))
+        data = objectives.misfit_data(shape, params, times, forces, assignment, float(x0[0]))
+        misfit = np.concatenate([head, data])
+        if misfit_scale is None:  # one scale for every round: later ones start at the optimum, near 0
+            misfit_scale = max(_objective_at(shape, x0, misfit), scale * 1e-12)
+        x0 = _minimise(shape, x0, misfit, misfit_scale, bounds)
+    solution_x = x0
     coefficients, offset = {}, tr.n_variables
     for name in fitted:
         values = solution_x[offset : offset + len(start[name])]
@@ -194,31 +186,36 @@ def _check_options(degree: int, inflow_degree: int, regularisation: float, max_a
         raise ProblemError(f"max_area must be a positive number, got {max_area!r}")
 
 
-def _objective_at(x: ca.SX, objective: ca.SX, x0: np.ndarray) -> float:
-    return float(ca.Function("f", [x], [objective])(x0))
+def _bounds(shape: fit_problem.FitShape, steady_end: bool, max_area: float | None, x_bounds: tuple) -> dict:
+    """IPOPT's bounds: on x, and on g (the collocation equations, then for a fitted area
+    a(1) = k where ``steady_end`` and a(T) within [SMALLEST_AREA, max_area])."""
+    n = shape.transcription.n_variables
+    lbg, ubg = [np.zeros(n)], [np.zeros(n)]
+    if any(name == "area" for name, _ in shape.fitted):
+        end = 0.0 if steady_end else np.inf
+        lbg += [[-end], np.full(fit_problem.AREA_CHECKS, fit_problem.SMALLEST_AREA)]
+        ubg += [[end], np.full(fit_problem.AREA_CHECKS, np.inf if max_area is None else max_area)]
+    return {"lbx": x_bounds[0], "ubx": x_bounds[1], "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg)}
+
+
+def _objective_at(shape: fit_problem.FitShape, x0: np.ndarray, p: np.ndarray) -> float:
+    return float(fit_problem.fit_nlp(shape).objective(x0, p))
 
 
 def _minimise(
-    x: ca.SX, objective: ca.SX, constraints: tuple, bounds: tuple, x0: np.ndarray, scale: float
+    shape: fit_problem.FitShape, x0: np.ndarray, p: np.ndarray, scale: float, bounds: tuple
 ) -> np.ndarray:
-    """IPOPT on the fit from x0, the objective divided by ``scale`` (its value at a start).
+    """IPOPT on the fit from x0 (w and the values), the objective divided by ``scale`` (its
+    value at a start).
 
     Unscaled, a misfit of order 1e-3 would be outweighed by the barrier terms of the area's
     bounds, and IPOPT would push the area off the data.
     """
-    g, lbg, ubg = constraints
-    solver = ca.nlpsol(
-        "fit_area",
-        "ipopt",
-        {"x": x, "f": objective / scale, "g": g},
-        {
-            "print_time": False,
-            "show_eval_warnings": False,  # IPOPT backs off steps that leave the canopy's shape
-            "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-10, "mu_init": 1e-4, "max_iter": 500},
-        },
-    )
-    result = solver(x0=x0, lbx=bounds[0], ubx=bounds[1], lbg=lbg, ubg=ubg)
-    stats = solver.stats()
+    p = p.copy()
+    p[len(p) - shape.data_size() - 1] = 1.0 / scale
+    nlp = fit_problem.fit_nlp(shape)
+    result = nlp.solver(x0=x0, p=p, **_bounds(shape, *bounds))
+    stats = nlp.solver.stats()
     if not stats["success"]:
         raise SolverError(
             f"the fit did not converge: {stats['return_status']} after {stats['iter_count']} iterations"

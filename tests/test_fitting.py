@@ -148,15 +148,15 @@ def test_regularisation_and_bounds_shape_the_fit(truth, start):
 
 
 def test_the_guides_spline_is_scipys_natural_cubic_spline():
-    """The truncated-power form the fit's NLP evaluates against scipy's own natural spline."""
+    """The B-spline sum the fit's NLP evaluates against scipy's own natural spline."""
     import casadi as ca
     from scipy.interpolate import CubicSpline
 
-    from casadi_shock.analysis.fit_problem import natural_spline, truncated_power_coefficients
+    from casadi_shock.analysis.fit_problem import natural_spline, spline_coefficients
 
     values = np.random.default_rng(5).normal(size=40).cumsum()
     u = np.linspace(0.0, 39.0, 301)
-    ours = natural_spline(ca.DM(u), ca.DM(truncated_power_coefficients(values)))
+    ours = natural_spline(ca.DM(u), ca.DM(spline_coefficients(values)))
     truth = CubicSpline(np.arange(40.0), values, bc_type="natural")(u)
     np.testing.assert_allclose(np.asarray(ours).ravel(), truth, atol=1e-9 * np.max(np.abs(values)))
 
@@ -170,10 +170,9 @@ def test_a_second_fit_of_the_same_shape_keeps_nothing_of_the_first(truth, start)
     _, _, trace = truth
     rng = np.random.default_rng(11)
     a, b = (Trace(trace.time, trace.force + rng.normal(0.0, NOISE, trace.time.size)) for _ in range(2))
-    collocation = cs.Collocation(inflation_intervals=12)
-    in_turn = [fit_area(start, t, degree=5, collocation=collocation) for t in (a, b)]
-    with concurrent.futures.ThreadPoolExecutor(1) as pool:
-        alone = pool.submit(fit_area, start, b, degree=5, collocation=collocation).result()
+    in_turn = [fit_area(start, t, degree=DEGREE) for t in (a, b)]
+    with concurrent.futures.ThreadPoolExecutor(1) as pool:  # a new thread builds its own NLPs
+        alone = pool.submit(fit_area, start, b, degree=DEGREE).result()
     assert in_turn[0].filling_time != in_turn[1].filling_time
     assert in_turn[1].area == pytest.approx(alone.area, rel=1e-9, abs=1e-12)
     assert in_turn[1].filling_time == pytest.approx(alone.filling_time, rel=1e-12)

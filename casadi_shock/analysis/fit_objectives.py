@@ -8,7 +8,12 @@ import math
 
 import numpy as np
 
-from casadi_shock.analysis.fit_problem import SPLINE_POINTS, FitShape, truncated_power_coefficients
+from casadi_shock.analysis.fit_problem import (
+    SPLINE_POINTS,
+    FitShape,
+    guide_positions,
+    spline_coefficients,
+)
 from casadi_shock.errors import ProblemError
 from casadi_shock.numerics.interpolation import locate
 from casadi_shock.numerics.transcription import Transcription
@@ -99,19 +104,20 @@ def misfit_data(
     return np.concatenate(out)
 
 
-def guide_data(tr: Transcription, params: Parameters, trace: Trace, points: int, window: float) -> np.ndarray:
-    """The guide's weights at the collocation's nodes (0 inside the window around T_0), their T,
-    the coefficients of the spline through a coarse average of the trace over ``points`` runs,
-    and the spline's time range."""
-    times, forces = binned(trace, points)
+def guide_data(tr: Transcription, params: Parameters, trace: Trace, window: float) -> np.ndarray:
+    """The guide's weights at its points (0 inside the window around T_0), the coefficients of
+    the spline through a coarse average of the trace (SPLINE_POINTS runs of its samples), and
+    the spline's time range."""
+    times, forces = binned(trace, SPLINE_POINTS)
     p = params.vector(tr.n_coefficients)
     T = []
-    for phase, layout in enumerate(tr.layouts):
+    for phase, (k, s) in enumerate(guide_positions(tr)):
+        layout = tr.layouts[phase]
         start, end = (float(v) for v in layout.phase.span(p))
-        T.append(start + (end - start) * tr.node_positions(phase))
+        T.append(layout.position(start, end, k, s))
     T = np.concatenate(T)
     on = (np.abs(T - params.drag_only_until) >= window).astype(float)
     weights = on / (float(np.max(np.abs(forces))) ** 2 * max(int(on.sum()), 1))
     lo, hi = float(times[0]), float(times[-1])
     values = np.interp(np.linspace(lo, hi, SPLINE_POINTS), times, forces)
-    return np.concatenate([weights, T, truncated_power_coefficients(values), [lo, hi]])
+    return np.concatenate([weights, spline_coefficients(values), [lo, hi]])

@@ -21,17 +21,21 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import make_interp_spline
 
-from casadi_shock.numerics.interpolation import interpolants
+from casadi_shock.numerics.interpolation import interpolants, sample_positions
+from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
 
-#: Points of the trace's spline in the guide (its knots, evenly spaced over the trace).
-SPLINE_POINTS = 100
+#: The guide's points per interval (and each phase's end).
+GUIDE_SAMPLES = 8
+#: Points of the trace's spline in the guide (its knots, evenly spaced over the trace), each the
+#: average of a run of samples.
+SPLINE_POINTS = 50
 #: Points on [T_0, 1] at which a fitted area must stay positive (and below a bound).
 AREA_CHECKS = 61
 SMALLEST_AREA = 1e-4
@@ -60,14 +64,14 @@ class FitShape:
         return sum(size for _, size in self.fitted)
 
     @property
-    def n_nodes(self) -> int:
-        """The guide's points: every node of the collocation (its forces)."""
-        return len(self.transcription.node_force_function.sparsity_out(0).row())
+    def n_guide(self) -> int:
+        """The guide's points (:func:`guide_positions`)."""
+        return sum(len(s) for _, s in guide_positions(self.transcription))
 
     def data_size(self) -> int:
         """Entries of the stage's data in the parameter vector."""
         if self.slots is None:
-            return 2 * self.n_nodes + SPLINE_POINTS + 3
+            return self.n_guide + SPLINE_POINTS + 4
         layouts = self.transcription.layouts
         return sum(3 * layout.intervals * slots for layout, slots in zip(layouts, self.slots))
 
@@ -126,7 +130,7 @@ def fit_nlp(shape: FitShape) -> FitNLP:
         g.append(_area_checks(n)(p))
     data = pi[head:]
     if shape.slots is None:
-        misfit = _guide(tr, w, tf, p, data, shape.n_nodes)
+        misfit = _guide(tr, w, tf, p, data)
     else:
         misfit = _misfit(tr, shape.slots, w, tf, p, data)
     f = inverse_scale * (misfit + regularisation * _curvature(n)(p))
@@ -202,45 +206,47 @@ def _slot_function(tr: Transcription, phase: int, count: int) -> ca.Function:
 
 
 def natural_spline(u, coefficients) -> ca.SX:
-    """At each entry of the column u, the cubic spline c_0 + c_1 u + sum_i c_(i+2) (u - i)_+^3
-    with knots at u = 0, 1, ..., (its truncated-power form): the trace's interpolant with its
-    coefficients as parameters (CasADi's own parametric B-splines are MX only, and this form
-    is the cheapest to differentiate: one cube a knot). Written as whole matrices, so that the
-    graph is built in a few calls."""
-    knots = coefficients.shape[0] - 2
-    shift = ca.repmat(ca.DM(np.arange(knots, dtype=float)).T, u.shape[0], 1)
-    powers = ca.fmax(ca.repmat(u, 1, knots) - shift, 0) ** 3
-    return coefficients[0] + coefficients[1] * u + ca.mtimes(powers, coefficients[2:])
+    """At each entry of the column u, the cubic spline sum_i c_i B3(u - i + 1) on the knots
+    u = -3, -2, ..., B3 the centred cardinal cubic B-spline: the trace's interpolant with its
+    coefficients as parameters (CasADi's own parametric B-splines are MX only). Written as
+    whole matrices, so that the graph is built in a few calls."""
+    count = coefficients.shape[0]
+    centres = ca.repmat(ca.DM(np.arange(count) - 1.0).T, u.shape[0], 1)
+    a = ca.fabs(ca.repmat(u, 1, count) - centres)
+    return ca.mtimes((ca.fmax(2 - a, 0) ** 3 - 4 * ca.fmax(1 - a, 0) ** 3) / 6, coefficients)
 
 
-def truncated_power_coefficients(values: np.ndarray) -> np.ndarray:
-    """The coefficients of :func:`natural_spline` interpolating ``values`` at u = 0, 1, ...,
-    the natural cubic spline (scipy's), converted from its piecewise-polynomial form: the jump of
-    the third derivative at each knot, over 6."""
-    spline = CubicSpline(np.arange(len(values), dtype=float), values, bc_type="natural")
-    third = 6 * spline.c[0]  # the constant third derivative on each piece
-    jumps = np.diff(np.concatenate([[0.0], third, [0.0]])) / 6
-    c0, c1 = spline.c[3, 0], spline.c[2, 0]
-    # the curvature at u = 0 is 0 (natural), so the cubic's own start is the first jump
-    return np.concatenate([[c0, c1], jumps[:-1]])
+def spline_coefficients(values: np.ndarray) -> np.ndarray:
+    """The coefficients of :func:`natural_spline` interpolating ``values`` at u = 0, 1, ...:
+    scipy's natural cubic spline on those knots, in the B-spline basis."""
+    n = len(values)
+    knots = np.arange(-3.0, n + 3.0)
+    return make_interp_spline(np.arange(float(n)), values, k=3, t=knots, bc_type="natural").c
 
 
-def _guide(tr: Transcription, w, tf, p, data, n_nodes: int):
-    """Sum of weight (F - spline(t_f T))^2 over the collocation's nodes, at their T."""
-    weight, T = data[:n_nodes], data[n_nodes : 2 * n_nodes]
-    coefficients = data[2 * n_nodes : 2 * n_nodes + SPLINE_POINTS + 1]
-    lo, hi = data[2 * n_nodes + SPLINE_POINTS + 1], data[2 * n_nodes + SPLINE_POINTS + 2]
-    tf_, T_, c_, lo_, hi_ = (
-        ca.SX.sym("t_f"),
-        ca.SX.sym("T", n_nodes),
-        ca.SX.sym("c", SPLINE_POINTS + 1),
-        ca.SX.sym("lo"),
-        ca.SX.sym("hi"),
-    )
-    spline = ca.Function(
-        "spline",
-        [tf_, T_, c_, lo_, hi_],
-        [natural_spline((tf_ * T_ - lo_) / ((hi_ - lo_) / (SPLINE_POINTS - 1)), c_)],
-    )
-    measured = spline(tf, T, coefficients, lo, hi)
-    return ca.dot(weight, (tr.node_force_function(w, p) - measured) ** 2)
+def guide_positions(tr: Transcription) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per phase, the guide's points: interval k and local position s of GUIDE_SAMPLES even
+    steps per interval, and the phase's end."""
+    return [sample_positions(tr, phase, GUIDE_SAMPLES) for phase in range(len(tr.layouts))]
+
+
+def _guide(tr: Transcription, w, tf, p, data):
+    """Sum of weight (F(T) - spline(t_f T))^2 over the guide's points."""
+    forces, times, count = [], [], 0
+    for phase, (k, s) in enumerate(guide_positions(tr)):
+        layout = tr.layouts[phase]
+        Z = ca.horzcat(*[ca.reshape(w[layout.block(int(i))], layout.phase.n_states, -1) for i in k])
+        T, _, outputs = mapped(interpolants(tr)[phase], len(s))(ca.DM(s).T, Z, ca.DM(k).T, tf, p)
+        forces.append(outputs[0, :].T)
+        times.append(T.T)
+        count += len(s)
+    weight = data[:count]
+    coefficients = data[count : count + SPLINE_POINTS + 2]
+    lo, hi = data[count + SPLINE_POINTS + 2], data[count + SPLINE_POINTS + 3]
+    u = (tf * ca.vertcat(*times) - lo) / ((hi - lo) / (SPLINE_POINTS - 1))
+    return ca.dot(weight, (ca.vertcat(*forces) - _spline_function(count)(u, coefficients)) ** 2)
+
+
+def _spline_function(count: int) -> ca.Function:
+    u, c = ca.SX.sym("u", count), ca.SX.sym("c", SPLINE_POINTS + 2)
+    return ca.Function("spline", [u, c], [natural_spline(u, c)])

@@ -35,8 +35,6 @@ from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.single import collocate, solve
 
 MAX_POINTS = 400
-#: The first stage's coarse average of the trace.
-COARSE_POINTS = 100
 #: Rounds of IPOPT, each after assigning the samples to intervals at the last t_f; another round
 #: is made only where a sample has come to lie more than EXCURSION intervals outside its own
 #: (the polynomials of neighbouring intervals agree near their common end to the collocation's
@@ -129,7 +127,7 @@ def fit_area(
     # Stage 1, to reach the optimum's basin: the calculated force against a spline through a
     # coarse average of the trace at t = t_f T. Smooth in t_f where the trace is, but through
     # noise the spline is rough in t_f, so it is only the way in.
-    guide = np.concatenate([head, objectives.guide_data(tr, params, trace, COARSE_POINTS, window)])
+    guide = np.concatenate([head, objectives.guide_data(tr, params, trace, window)])
     scale = _objective_at(guide_shape, x0, guide)
     x0 = _minimise(guide_shape, x0, guide, scale, bounds)
     # Stage 2, the least-squares fit itself: the calculated force at the trace's own samples

@@ -4,23 +4,50 @@ The filling time t_f is a decision variable of one collocation problem that IPOP
 the integral continuity equation (Eq 27) as an equality constraint.
 """
 
-from casadi_shock.analysis import handbook
-from casadi_shock.analysis.calibration import Calibration, calibrate
-from casadi_shock.analysis.compare import Comparison, compare
-from casadi_shock.analysis.extraction import InflowExtraction, PolynomialFit, extract_inflow, fit_polynomial
-from casadi_shock.analysis.fit_result import AreaFit
-from casadi_shock.analysis.fitting import fit_area
-from casadi_shock.analysis.sensitivity import Sensitivities, sensitivities
-from casadi_shock.errors import CasadiShockError, ProblemError, SolverError
-from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.physics.parameters import Parameters
-from casadi_shock.problem.files import load_problem, write_problem
-from casadi_shock.problem.measurements import Trace, read_trace
-from casadi_shock.problem.problem import Problem
-from casadi_shock.problem.sections import Deployment, Inflation, Load, Measured, ModelConstants, Parachute
-from casadi_shock.solver.single import solve, solve_parameters
-from casadi_shock.solver.solution import Solution
-from casadi_shock.studies import Distribution, MonteCarlo, Table, monte_carlo, sweep
+import importlib
+from typing import Any
+
+#: Where each public name lives: imported on first use, so that a command imports only what
+#: it runs (the whole package takes a second or more to import, a solve a fraction of it).
+_HOMES = {
+    "AreaFit": "casadi_shock.analysis.fit_result",
+    "calibrate": "casadi_shock.analysis.calibration",
+    "Calibration": "casadi_shock.analysis.calibration",
+    "CasadiShockError": "casadi_shock.errors",
+    "Collocation": "casadi_shock.numerics.mesh",
+    "compare": "casadi_shock.analysis.compare",
+    "Comparison": "casadi_shock.analysis.compare",
+    "Deployment": "casadi_shock.problem.sections",
+    "Distribution": "casadi_shock.studies",
+    "extract_inflow": "casadi_shock.analysis.extraction",
+    "fit_area": "casadi_shock.analysis.fitting",
+    "fit_polynomial": "casadi_shock.analysis.extraction",
+    "handbook": "casadi_shock.analysis.handbook",
+    "Inflation": "casadi_shock.problem.sections",
+    "InflowExtraction": "casadi_shock.analysis.extraction",
+    "Load": "casadi_shock.problem.sections",
+    "load_problem": "casadi_shock.problem.files",
+    "Measured": "casadi_shock.problem.sections",
+    "ModelConstants": "casadi_shock.problem.sections",
+    "monte_carlo": "casadi_shock.studies",
+    "MonteCarlo": "casadi_shock.studies",
+    "Parachute": "casadi_shock.problem.sections",
+    "Parameters": "casadi_shock.physics.parameters",
+    "PolynomialFit": "casadi_shock.analysis.extraction",
+    "Problem": "casadi_shock.problem.problem",
+    "ProblemError": "casadi_shock.errors",
+    "read_trace": "casadi_shock.problem.measurements",
+    "Sensitivities": "casadi_shock.analysis.sensitivity",
+    "sensitivities": "casadi_shock.analysis.sensitivity",
+    "Solution": "casadi_shock.solver.solution",
+    "solve": "casadi_shock.solver.single",
+    "solve_parameters": "casadi_shock.solver.single",
+    "SolverError": "casadi_shock.errors",
+    "sweep": "casadi_shock.studies",
+    "Table": "casadi_shock.studies",
+    "Trace": "casadi_shock.problem.measurements",
+    "write_problem": "casadi_shock.problem.files",
+}
 
 __all__ = [
     "AreaFit",
@@ -61,3 +88,17 @@ __all__ = [
     "sweep",
     "write_problem",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    home = _HOMES.get(name)
+    if home is None:
+        raise AttributeError(f"module 'casadi_shock' has no attribute {name!r}")
+    module = importlib.import_module(home)
+    value = module if home.endswith("." + name) else getattr(module, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_HOMES])

@@ -100,8 +100,18 @@ def _march(
 
 
 def _rk4(rates: ca.Function, T: ca.SX, x: ca.SX, h: ca.SX, tf: ca.SX, p: ca.SX) -> ca.SX:
+    return _rk4_step(rates)(T, x, h, tf, p)
+
+
+@functools.lru_cache(maxsize=None)
+def _rk4_step(rates: ca.Function) -> ca.Function:
+    """(T, x, h, t_f, p) -> x one RK4 step of h later: one Function, inlined by each call in a
+    single step (writing the step's operations out in Python at every call took most of the
+    guess's build)."""
+    T, h, tf = ca.SX.sym("T"), ca.SX.sym("h"), ca.SX.sym("t_f")
+    x, p = ca.SX.sym("x", rates.size1_in(1)), ca.SX.sym("p", rates.size1_in(3))
     k1 = rates(T, x, tf, p)
     k2 = rates(T + h / 2, x + h / 2 * k1, tf, p)
     k3 = rates(T + h / 2, x + h / 2 * k2, tf, p)
     k4 = rates(T + h, x + h * k3, tf, p)
-    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("rk4_step", [T, x, h, tf, p], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])

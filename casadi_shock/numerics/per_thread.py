@@ -10,16 +10,22 @@ from typing import TypeVar
 
 Built = TypeVar("Built")
 
+#: Held while any thread builds: CasADi's symbolic expressions are shared (a transcription's
+#: NLP), and building Functions from them in several threads at once can abort the process.
+BUILDING = threading.RLock()
+
 
 def per_thread(builder: Callable[..., Built]) -> Callable[..., Built]:
-    """``builder`` remembered by its arguments, separately in every thread that calls it."""
+    """``builder`` remembered by its arguments, separately in every thread that calls it, and
+    run by one thread at a time."""
     local = threading.local()
 
     @functools.wraps(builder)
     def built(*args):
         cache = local.__dict__.setdefault("cache", {})
         if args not in cache:
-            cache[args] = builder(*args)
+            with BUILDING:
+                cache[args] = builder(*args)
         return cache[args]
 
     return built

@@ -67,7 +67,7 @@ class Transcription:
         )
         g = ca.vertcat(g_drag, g_inflation, end_inflation[2] - 1)  # Eq 27: Q(1) = 1
         forces = [self._forces_at_nodes(layout, w, tf, P, p) for layout in self.layouts]
-        self.node_force_function = ca.Function("node_forces", [w, p], [ca.cse(ca.vertcat(*forces))])
+        self.node_force_function = ca.Function("node_forces", [w, p], [ca.vertcat(*forces)])
         self.nlp = {"x": w, "p": p, "f": 0, "g": g}
         self.residuals = ca.Function("residuals", [w, p], [g])
 

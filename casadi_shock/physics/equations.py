@@ -253,8 +253,9 @@ def inflow_through(skirt: Any, inflow: Any, v: Any) -> Any:
 
 def continuity_quadrature(p: Parameters, T: Any, weights: Any, v: Any) -> Any:
     """The integral of Eq 27 (without its factor t_f) by a quadrature rule: the sum of
-    weights[i] (pi d^2 / 4) b(T[i]) v over the rule's points, at a constant speed v."""
-    return sum(w * continuity_integrand(p, T_i, v) for T_i, w in zip(T, weights))
+    weights[i] (pi d^2 / 4) b(T[i]) v over the rule's points, at a constant speed v (the
+    integrand evaluated on all the points at once, as a column)."""
+    return ca.dot(ca.vertcat(*weights), continuity_integrand(p, ca.vertcat(*T), v))
 
 
 def volume_to_fill(p: Parameters) -> Any:

@@ -27,11 +27,35 @@ def solve_nlp(
 def ipopt_solver(tr: Transcription, verbose: bool = False) -> ca.Function:
     """The NLP solver of a transcription, built once in each thread (an nlpsol keeps the stats of
     its last call), and once more, printing, for ``verbose``."""
-    return ca.nlpsol("filling_time", "ipopt", tr.nlp, ipopt_options(verbose))
+    return ca.nlpsol("filling_time", "ipopt", tr.nlp, ipopt_options(verbose, tr.nlp))
 
 
-def ipopt_options(verbose: bool) -> dict:
+def zero_hessian(nlp: dict) -> ca.Function:
+    """The Hessian of the Lagrangian of a square system, given to IPOPT as structurally zero.
+
+    With no objective, no bounds and a nonsingular Jacobian J, IPOPT's primal step solves
+    J dx = -g whatever the Hessian block is, and the KKT matrix [W, J^T; J, 0] has the inertia
+    IPOPT wants with W = 0 as well; the iterates are those of the exact Hessian to rounding (the
+    report's cases: the same iterations, x within 1e-14), and CasADi need not build the exact
+    Hessian (a third of the solver's build).
+    """
+    x, p = nlp["x"], nlp["p"]
+    n = x.shape[0]
+    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].shape[0])
+    return ca.Function(
+        "nlp_hess_l",
+        [x, p, lam_f, lam_g],
+        [ca.SX(n, n)],
+        ["x", "p", "lam_f", "lam_g"],
+        ["triu_hess_gamma_x_x"],
+    )
+
+
+def ipopt_options(verbose: bool, nlp: dict | None = None) -> dict:
+    """IPOPT's options for a square system (for ``nlp``'s, with its zero Hessian)."""
+    extra = {} if nlp is None else {"hess_lag": zero_hessian(nlp)}
     return {
+        **extra,
         "expand": True,
         "print_time": verbose,
         # a case that fails is reported in one line by the caller, not by CasADi's warnings
@@ -47,7 +71,8 @@ def ipopt_options(verbose: bool) -> dict:
             "max_wall_time": MAX_WALL_TIME,
             # The states are scaled already (v / v_s) and the problem is square: with no bounds
             # and a nonsingular Jacobian, the Newton step does not depend on the Hessian, so
-            # IPOPT evaluates it once. Both save time and change no answer.
+            # IPOPT evaluates it once (and it is zero: zero_hessian). Both save time and change
+            # no answer.
             "nlp_scaling_method": "none",
             "hessian_constant": "yes",
         },

@@ -148,7 +148,7 @@ def _worst_kinds(tr: StagedTranscription, p: np.ndarray, w: np.ndarray) -> tuple
 
 @per_thread
 def _ipopt_solver(tr: StagedTranscription, verbose: bool) -> ca.Function:
-    return ca.nlpsol("fill_times", "ipopt", tr.nlp, ipopt_options(verbose))
+    return ca.nlpsol("fill_times", "ipopt", tr.nlp, ipopt_options(verbose, tr.nlp))
 
 
 def _check_cutters(tr: StagedTranscription, w: np.ndarray, p: np.ndarray) -> None:

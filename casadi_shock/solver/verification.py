@@ -7,7 +7,7 @@ for its solutions).
 
 The check runs in two tiers, the same for a single solve and for every case of a batch:
 
-1. an explicit march with scipy's DOP853 tableau (order 8) in fixed steps, written out as one
+1. an explicit march with scipy's DOP853 tableau (order 8) in fixed steps, folded from one
    CasADi expression, and again with half the steps. The difference of the two (plus
    BOUND_FLOOR) estimates the finer march's error generously: for an order-8 method that error
    is about 2^8 times smaller than the coarser march's, which the difference measures. Where the
@@ -29,7 +29,7 @@ import numpy as np
 from scipy.integrate import DOP853
 
 from casadi_shock.numerics.per_thread import per_thread
-from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of
+from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of, vector_size
 from casadi_shock.physics.phases import Phase, phases
 
 #: A solution whose Eq 27 residual or velocity mismatch exceeds this is not returned.
@@ -192,8 +192,7 @@ def explicit_check(n_coefficients: int, multiplier: int = 1, tethered: bool = Fa
     ``bound`` is the larger of |Q(1) - Q_half(1)| and |v(1) - v_half(1)| / v_s, plus BOUND_FLOOR,
     where the ``half`` march takes half the steps.
     """
-    _, p = Parameters.symbolic(n_coefficients)
-    tf = ca.SX.sym("t_f")
+    p, tf = ca.MX.sym("p", vector_size(n_coefficients)), ca.MX.sym("t_f")
     ends = []
     for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
         x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
@@ -203,26 +202,35 @@ def explicit_check(n_coefficients: int, multiplier: int = 1, tethered: bool = Fa
     (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
     gap = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / p[SCALARS.index("velocity")])
     bound = gap + BOUND_FLOOR  # a sum, not fmax, so that a NaN stays a NaN
-    out = ca.vertcat(Q - 1, v, bound)
-    # Common subexpressions make every verification faster; the rescue's finer march is
-    # evaluated once per scan, where they would cost more to find (seconds) than they save.
-    return ca.Function("explicit_check", [tf, p], [ca.cse(out) if multiplier == 1 else out])
+    return ca.Function("explicit_check", [tf, p], [ca.vertcat(Q - 1, v, bound)]).expand()
 
 
-def march(phase: Phase, x: ca.SX, steps: int, tf: ca.SX, p: ca.SX, T_end: ca.SX | None = None) -> ca.SX:
+def march(phase: Phase, x: ca.MX, steps: int, tf: ca.MX, p: ca.MX, T_end: ca.MX | None = None) -> ca.MX:
     """The state at the end of a phase (or at ``T_end`` within it) after ``steps`` equal DOP853
-    steps from its start ``x``."""
-    A, B, C = DOP853.A, DOP853.B, DOP853.C
+    steps from its start ``x``: one step's Function (its common subexpressions merged) folded
+    ``steps`` times. The caller expands the result into one SX graph: built in a tenth of a
+    second, where the march written out step by step took seconds to build and to simplify, and
+    evaluated within 10-15% of that one's time."""
     T_start, phase_end = phase.span(p)
     h = ((phase_end if T_end is None else T_end) - T_start) / steps
-    for i in range(steps):
-        T = T_start + i * h
-        K = []
-        for stage in range(len(C)):
-            increment = sum(A[stage, j] * K[j] for j in range(stage) if A[stage, j] != 0)
-            K.append(phase.rates(T + C[stage] * h, x + h * increment, tf, p))
-        x = x + h * sum(B[stage] * K[stage] for stage in range(len(C)) if B[stage] != 0)
-    return x
+    end = _dop853_step(phase).fold(steps)(ca.vertcat(x, T_start), h, tf, p)
+    return end[: phase.n_states]
+
+
+@functools.lru_cache(maxsize=None)
+def _dop853_step(phase: Phase) -> ca.Function:
+    """([x; T], h, t_f, p) -> [x; T] one DOP853 step of h later."""
+    A, B, C = DOP853.A, DOP853.B, DOP853.C
+    state = ca.SX.sym("state", phase.n_states + 1)
+    h, tf = ca.SX.sym("h"), ca.SX.sym("t_f")
+    p = ca.SX.sym("p", phase.rates.size1_in(3))
+    x, T = state[: phase.n_states], state[phase.n_states]
+    K = []
+    for stage in range(len(C)):
+        increment = sum(A[stage, j] * K[j] for j in range(stage) if A[stage, j] != 0)
+        K.append(phase.rates(T + C[stage] * h, x + h * increment, tf, p))
+    x = x + h * sum(B[stage] * K[stage] for stage in range(len(C)) if B[stage] != 0)
+    return ca.Function("dop853_step", [state, h, tf, p], [ca.vertcat(x, T + h)], {"cse": True})
 
 
 @dataclass(frozen=True)
@@ -308,8 +316,8 @@ def peak_march(n_coefficients: int, phase: int, multiplier: int = 1, tethered: b
     along the motion re-integrated by DOP853 in ``multiplier`` times :data:`STEPS` fixed steps
     (the drag-only phase, then the inflation phase up to T). ``bound`` is |F - F_half| (the march
     with half the steps) plus BOUND_FLOOR F."""
-    _, p = Parameters.symbolic(n_coefficients)
-    tf, T = ca.SX.sym("t_f"), ca.SX.sym("T")
+    p = ca.MX.sym("p", vector_size(n_coefficients))
+    tf, T = ca.MX.sym("t_f"), ca.MX.sym("T")
     drag, inflation = phases(n_coefficients, tethered)
     slopes = _force_slopes(n_coefficients, phase, tethered)
     results = []
@@ -324,7 +332,7 @@ def peak_march(n_coefficients: int, phase: int, multiplier: int = 1, tethered: b
         results.append(slopes(T, x, tf, p))
     (F, slope, curvature), (F_half, _, _) = results
     bound = ca.fabs(F - F_half) + BOUND_FLOOR * ca.fabs(F)
-    return ca.Function("peak_march", [tf, p, T], [ca.cse(ca.vertcat(F, slope, curvature, bound))])
+    return ca.Function("peak_march", [tf, p, T], [ca.vertcat(F, slope, curvature, bound)]).expand()
 
 
 @functools.lru_cache(maxsize=32)

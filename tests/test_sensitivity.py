@@ -116,3 +116,15 @@ def test_normalised_sensitivities(g12d_sensitivities):
         weight * 2200.0 / g12d_sensitivities.values["max_force"], rel=1e-12
     )
     assert normal["load.weight"] > 0.1  # a heavier load decelerates less and pulls harder
+
+
+def test_the_force_history_derivatives_are_computed_on_first_access_and_pickle(g12d):
+    """Computed when first read, from what the sensitivities keep: the same numbers before and
+    after a pickle round trip (a Dask worker's result), and the solution's own grid."""
+    import pickle
+
+    found = sensitivities(g12d, ["load.weight", "deployment.velocity"])
+    copy = pickle.loads(pickle.dumps(found))
+    for key in ("load.weight", "deployment.velocity"):
+        np.testing.assert_array_equal(copy.force_history[key], found.force_history[key])
+    np.testing.assert_array_equal(copy.T, solve(g12d).history.T)

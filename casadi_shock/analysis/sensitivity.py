@@ -24,7 +24,7 @@ Inputs are named by their dotted problem-file keys, and derivatives are in the p
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -35,9 +35,9 @@ from casadi_shock.numerics.interpolation import force_derivatives, locate, sampl
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.peaks import held
-from casadi_shock.numerics.transcription import Transcription
+from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics import equations
-from casadi_shock.physics.parameters import SCALARS, Parameters
+from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of
 from casadi_shock.problem.keys import input_keys, parameter_derivative
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.single import Collocated, as_problem, collocate
@@ -58,8 +58,9 @@ class Sensitivities:
         ``derivatives[result][key]``: d result / d input, in the problem's units.
     force_history
         ``force_history[key]``: dF/d input at each point of the solution's history grid
-        (``Solution.history``). The grid is fixed in T but for ``model.drag_only_until``: T_0
-        moves the phases' points with it, and this is the derivative along the moving grid.
+        (``Solution.history``), computed on first access (empty for a reefed opening). The grid
+        is fixed in T but for ``model.drag_only_until``: T_0 moves the phases' points with it,
+        and this is the derivative along the moving grid.
     T
         The grid of the force history.
     peak_at_jump
@@ -69,9 +70,22 @@ class Sensitivities:
     values: dict[str, float]
     inputs: dict[str, float]
     derivatives: dict[str, dict[str, float]]
-    force_history: dict[str, np.ndarray]
-    T: np.ndarray
     peak_at_jump: bool
+    _history: HistoryDerivatives | None = field(default=None, repr=False, compare=False)
+
+    @functools.cached_property
+    def _force_history(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        return ({}, np.zeros(0)) if self._history is None else self._history.computed()
+
+    @property
+    def force_history(self) -> dict[str, np.ndarray]:
+        """dF/d input on the history grid, by key (computed on first access)."""
+        return self._force_history[0]
+
+    @property
+    def T(self) -> np.ndarray:
+        """The history grid (computed on first access, with ``force_history``)."""
+        return self._force_history[1]
 
     def normalised(self, result: str) -> dict[str, float]:
         """d ln y / d ln x for one result y over every input x (0 where x is 0)."""
@@ -123,16 +137,17 @@ def sensitivities(
     n = found.transcription.n_coefficients
     chains = [parameter_derivative(problem, key, n) for key in wrt]
     dp = np.column_stack([c[1] for c in chains]) if chains else np.zeros((len(found.p), 0))
-    scalars, history, T = _parameter_derivatives(found)
+    W = state_derivatives(found)
+    scalars = _parameter_derivatives(found, W)
     values = _values(found)
     derivatives = {result: dict(zip(wrt, scalars[result] @ dp)) for result in RESULTS}
+    tr = found.transcription
     return Sensitivities(
         values=values,
         inputs={key: c[0] for key, c in zip(wrt, chains)},
         derivatives=derivatives,
-        force_history=dict(zip(wrt, (history @ dp).T)),
-        T=T,
         peak_at_jump=_held(found),
+        _history=HistoryDerivatives(tr.collocation, tr.n_coefficients, found.p, found.w, W, tuple(wrt), dp),
     )
 
 
@@ -152,8 +167,6 @@ def _staged(problem: Problem, wrt: list[str], collocation) -> Sensitivities:
         values=staged_values(found, problem.parameters()),
         inputs={key: c[0] for key, c in zip(wrt, chains)},
         derivatives={result: dict(zip(wrt, gradient @ dp)) for result, gradient in gradients.items()},
-        force_history={},
-        T=np.zeros(0),
         peak_at_jump=found.peak.held,
     )
 
@@ -176,10 +189,9 @@ def _held(found: Collocated) -> bool:
     return held(found.transcription, peak.phase, peak.interval, peak.s)
 
 
-def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
-    """d result / dp for the scalar results, and dF/dp on the history grid."""
+def _parameter_derivatives(found: Collocated, W: np.ndarray) -> dict[str, np.ndarray]:
+    """d result / dp for the scalar results, from W = dw/dp."""
     tr, w, p, peak = found.transcription, found.w, found.p, found.peak
-    W = state_derivatives(found)
     tf, dtf = float(w[0]), W[0]
 
     Z = tr.layouts[peak.phase].nodes(w)[peak.interval].T
@@ -196,22 +208,42 @@ def _parameter_derivatives(found: Collocated) -> tuple[dict[str, np.ndarray], np
 
     drag, d_drag = _steady_drag(tr.n_coefficients, p)
     dX = dFmax / drag - peak.force * d_drag / drag**2
-
-    history_T, history_dF = [], []
-    for phase, count in enumerate(history_samples(tr.collocation)):
-        k, s = sample_positions(tr, phase, count)
-        gradients = mapped(force_derivatives(tr)[phase][1], len(s))
-        F_Z, F_tf, F_p, T = (v.full() for v in gradients(s, tr.layouts[phase].columns(w, k), k, tf, p))
-        history_T.append(T.ravel())
-        history_dF.append(_through_states(tr, W, phase, k, F_Z, F_tf, F_p))
-    scalars = {
+    return {
         "filling_time": dtf,
         "max_force": dFmax,
         "time_of_max_force": dtf * T_peak + tf * dT_peak,
         "final_velocity": dv1,
         "opening_shock_factor": dX,
     }
-    return scalars, np.concatenate(history_dF), np.concatenate(history_T)
+
+
+@dataclass(frozen=True)
+class HistoryDerivatives:
+    """What the force history's derivatives are computed from, on first access: the
+    discretisation, the case, the solution, W = dw/dp and the inputs' chain dp/d input."""
+
+    collocation: Collocation
+    n_coefficients: int
+    p: np.ndarray
+    w: np.ndarray
+    W: np.ndarray
+    keys: tuple[str, ...]
+    dp: np.ndarray
+
+    def computed(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """dF/d input by key on the history grid, and the grid."""
+        tr = transcription(self.collocation, self.n_coefficients, tethered_of(self.p))
+        tf = float(self.w[0])
+        history_T, history_dF = [], []
+        for phase, count in enumerate(history_samples(tr.collocation)):
+            k, s = sample_positions(tr, phase, count)
+            gradients = mapped(force_derivatives(tr)[phase][1], len(s))
+            columns = tr.layouts[phase].columns(self.w, k)
+            F_Z, F_tf, F_p, T = (v.full() for v in gradients(s, columns, k, tf, self.p))
+            history_T.append(T.ravel())
+            history_dF.append(_through_states(tr, self.W, phase, k, F_Z, F_tf, F_p))
+        dF = np.concatenate(history_dF) @ self.dp
+        return dict(zip(self.keys, dF.T)), np.concatenate(history_T)
 
 
 def state_derivatives(found: Collocated) -> np.ndarray:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import casadi as ca
 import numpy as np
 import scipy.sparse
@@ -17,9 +19,20 @@ def implicit_derivatives(tr: Transcription, w: np.ndarray, p: np.ndarray) -> np.
     dense solve would wake BLAS threads that keep spinning into the batch's own threads.
     """
     jac_w, jac_p = tr.jacobians(w, p)
-    columns, rows = jac_w.sparsity().get_ccs()
-    matrix = scipy.sparse.csc_matrix((np.asarray(jac_w.nonzeros()), rows, columns), shape=jac_w.shape)
-    return -scipy.sparse.linalg.splu(matrix).solve(dense(jac_p))
+    columns, rows, p_rows, p_columns = _structure(tr.jacobians)
+    matrix = scipy.sparse.csc_matrix((np.array(jac_w.nonzeros()), rows, columns), shape=jac_w.shape)
+    right = np.zeros(jac_p.shape)
+    right[p_rows, p_columns] = jac_p.nonzeros()
+    return -scipy.sparse.linalg.splu(matrix).solve(right)
+
+
+@functools.lru_cache(maxsize=64)
+def _structure(jacobians: ca.Function) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Where a (dg/dw, dg/dp) Function's nonzeros lie: dg/dw's column pointers and rows, dg/dp's
+    rows and columns (fixed by the discretisation, so found once)."""
+    columns, rows = (np.array(v) for v in jacobians.sparsity_out(0).get_ccs())
+    p_rows, p_columns = (np.array(v) for v in jacobians.sparsity_out(1).get_triplet())
+    return columns, rows, p_rows, p_columns
 
 
 def dense(m: ca.DM) -> np.ndarray:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import ambiance
 import numpy as np
 
@@ -45,11 +47,13 @@ def _remember_isa(densities: dict[float, float]) -> None:
     _ISA_DENSITIES.update(densities)
 
 
+@functools.lru_cache(maxsize=4096)
 def isa_density_slope(metres: float) -> float:
     """d rho / d altitude of the ICAO standard atmosphere at a geometric altitude, kg/m^4.
 
     Hydrostatic equilibrium of an ideal gas in geopotential height H: d rho/dH = -rho (g_0/(R T)
-    + beta/T), with beta the layer's temperature gradient; dH/dh = (r/(r + h))^2.
+    + beta/T), with beta the layer's temperature gradient; dH/dh = (r/(r + h))^2. Remembered
+    by altitude (``ambiance`` takes a millisecond or so for one altitude).
     """
     const = ambiance.CONST
     air = ambiance.Atmosphere(metres)

@@ -144,10 +144,26 @@ def fit_nlp(shape: FitShape) -> FitNLP:
             "print_time": False,
             "show_eval_warnings": False,  # IPOPT backs off steps that leave the canopy's shape
             "calc_lam_p": False,
-            "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-10, "mu_init": 1e-4, "max_iter": 500},
+            "ipopt": {
+                "print_level": 0,
+                "sb": "yes",
+                "tol": 1e-10,
+                "mu_init": 1e-4,
+                "max_iter": 500,
+                **_acceptable(shape),
+            },
         },
     )
     return FitNLP(solver, ca.Function("objective", [x, pi], [f]), g.shape[0])
+
+
+def _acceptable(shape: FitShape) -> dict:
+    """The misfit's stopping rule. A noisy trace's misfit seldom lets IPOPT's error reach 1e-10;
+    it then stopped after 15 iterations within IPOPT's acceptable level (1e-6), the answer no
+    longer moving. Three end it (a 2000-sample fit: 6 iterations instead of 18, t_f the same to
+    4e-13). A tighter acceptable level (1e-8) led an inflow fit astray; the guide keeps the
+    defaults."""
+    return {} if shape.slots is None else {"acceptable_iter": 3}
 
 
 def _padded(c, n: int):

@@ -115,7 +115,7 @@ class FastPath:
         self.case = ca.Function("case", [w0, pm], [stepped, *after(stepped, qm)])
         solved = newton(w0, qm)
         self.finish = ca.Function("finish", [w0, pm], [solved, *after(solved, qm)])
-        self.check = explicit_check(n_coefficients, 1, tethered)
+        self.check = explicit_check(n_coefficients, 1, tethered, merged=True)
         self._predictions: dict[int, ca.Function] = {}
 
     def prediction(self, count: int) -> ca.Function:
@@ -235,7 +235,7 @@ def _peak_checks(
         if not cases.size:
             continue
         columns = cases.tolist()
-        march = mapped(peak_march(n, phase, 1, tr.tethered), len(cases), threads())
+        march = mapped(peak_march(n, phase, 1, tr.tethered, merged=True), len(cases), threads())
         found = np.asarray(march(ca.DM(tf[cases]).T, P_dm[:, columns], ca.DM(peaks[0, cases]).T))
         for column, i in enumerate(cases):
             T, force, _, interval, s = peaks[:, i]

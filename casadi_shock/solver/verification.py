@@ -185,7 +185,9 @@ def verification_from_march(
 
 
 @functools.lru_cache(maxsize=32)
-def explicit_check(n_coefficients: int, multiplier: int = 1, tethered: bool = False) -> ca.Function:
+def explicit_check(
+    n_coefficients: int, multiplier: int = 1, tethered: bool = False, merged: bool = False
+) -> ca.Function:
     """(t_f, p) -> (Q(1) - 1, v(1), bound): the DOP853 march in ``multiplier`` times
     :data:`STEPS` fixed steps.
 
@@ -202,7 +204,13 @@ def explicit_check(n_coefficients: int, multiplier: int = 1, tethered: bool = Fa
     (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
     gap = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / p[SCALARS.index("velocity")])
     bound = gap + BOUND_FLOOR  # a sum, not fmax, so that a NaN stays a NaN
-    return ca.Function("explicit_check", [tf, p], [ca.vertcat(Q - 1, v, bound)]).expand()
+    return _expanded(ca.Function("explicit_check", [tf, p], [ca.vertcat(Q - 1, v, bound)]), merged)
+
+
+def _expanded(function: ca.Function, merged: bool) -> ca.Function:
+    """A march's Function as one SX graph; ``merged``: with its common subexpressions merged
+    across steps (a second or so to find, a third of the evaluation saved: for a batch)."""
+    return function.expand(function.name(), {"cse": True} if merged else {})
 
 
 def march(phase: Phase, x: ca.MX, steps: int, tf: ca.MX, p: ca.MX, T_end: ca.MX | None = None) -> ca.MX:
@@ -210,7 +218,8 @@ def march(phase: Phase, x: ca.MX, steps: int, tf: ca.MX, p: ca.MX, T_end: ca.MX 
     steps from its start ``x``: one step's Function (its common subexpressions merged) folded
     ``steps`` times. The caller expands the result into one SX graph: built in a tenth of a
     second, where the march written out step by step took seconds to build and to simplify, and
-    evaluated within 10-15% of that one's time."""
+    evaluated within 10-15% of that one's time (the same with its subexpressions merged:
+    :func:`_expanded`)."""
     T_start, phase_end = phase.span(p)
     h = ((phase_end if T_end is None else T_end) - T_start) / steps
     end = _dop853_step(phase).fold(steps)(ca.vertcat(x, T_start), h, tf, p)
@@ -311,7 +320,9 @@ def peak_verification_from_march(
 
 
 @functools.lru_cache(maxsize=64)
-def peak_march(n_coefficients: int, phase: int, multiplier: int = 1, tethered: bool = False) -> ca.Function:
+def peak_march(
+    n_coefficients: int, phase: int, multiplier: int = 1, tethered: bool = False, merged: bool = False
+) -> ca.Function:
     """(t_f, p, T) -> (F, dF/dT, d2F/dT2, bound) at T in ``phase`` (0: drag only, 1: inflation),
     along the motion re-integrated by DOP853 in ``multiplier`` times :data:`STEPS` fixed steps
     (the drag-only phase, then the inflation phase up to T). ``bound`` is |F - F_half| (the march
@@ -332,7 +343,7 @@ def peak_march(n_coefficients: int, phase: int, multiplier: int = 1, tethered: b
         results.append(slopes(T, x, tf, p))
     (F, slope, curvature), (F_half, _, _) = results
     bound = ca.fabs(F - F_half) + BOUND_FLOOR * ca.fabs(F)
-    return ca.Function("peak_march", [tf, p, T], [ca.vertcat(F, slope, curvature, bound)]).expand()
+    return _expanded(ca.Function("peak_march", [tf, p, T], [ca.vertcat(F, slope, curvature, bound)]), merged)
 
 
 @functools.lru_cache(maxsize=32)

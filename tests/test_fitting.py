@@ -176,3 +176,15 @@ def test_a_second_fit_of_the_same_shape_keeps_nothing_of_the_first(truth, start)
     assert in_turn[0].filling_time != in_turn[1].filling_time
     assert in_turn[1].area == pytest.approx(alone.area, rel=1e-9, abs=1e-12)
     assert in_turn[1].filling_time == pytest.approx(alone.filling_time, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_a_mesh_that_does_not_verify_is_refined_before_the_fit(truth):
+    """The start's solve refines a mesh that fails its verification; the fit is made on the
+    refined mesh (it once started IPOPT from the refined solve on the coarse mesh's NLP)."""
+    problem, _, trace = truth
+    coarse = cs.Collocation(drag_only_intervals=2, inflation_intervals=6, degree=5)
+    fit = fit_area(problem, trace, degree=4, collocation=coarse)
+    assert "refined where its error was largest" in fit.solution.solver.mesh
+    # solved afresh from the coarse mesh, refined perhaps elsewhere: within the verification's 1e-6
+    assert cs.solve(fit.problem, coarse).filling_time == pytest.approx(fit.filling_time, rel=1e-6)

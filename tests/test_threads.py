@@ -77,3 +77,24 @@ def test_a_dask_worker_with_several_threads_falls_back_to_ipopt_safely(g12d, mon
         cs.solve(g12d.with_value("deployment.velocity", v)).max_force for v in vary["deployment.velocity"]
     ]
     np.testing.assert_array_equal(table.results["max_force"], serial)
+
+
+@pytest.mark.slow
+def test_area_fits_from_several_threads(g12d):
+    """Each thread builds its fit's NLPs (one at a time) and solves them: the serial answers."""
+    collocation = cs.Collocation(drag_only_intervals=1, inflation_intervals=6, degree=6)
+    solution = cs.solve(g12d, collocation)
+    time = np.linspace(0.0, 1.1 * solution.filling_time, 80)
+    clean = solution.history_at(np.minimum(time / solution.filling_time, 1.0)).force
+    rng = np.random.default_rng(4)
+    traces = [cs.Trace(time, clean + rng.normal(0.0, 40.0, time.size)) for _ in range(2)]
+
+    def fit(trace):
+        found = cs.fit_area(g12d, trace, degree=3, collocation=collocation)
+        return found.filling_time, found.area
+
+    serial = [fit(trace) for trace in traces]
+    threaded = _in_threads(fit, traces, repeats=1)
+    for (tf, area), [(tf_thread, area_thread)] in zip(serial, threaded):
+        assert tf_thread == pytest.approx(tf, rel=1e-10)
+        np.testing.assert_allclose(area_thread, area, rtol=1e-8, atol=1e-10)

@@ -106,17 +106,18 @@ def fit_area(
     to_coefficients = {name: fit_problem.to_coefficients(len(start[name])) for name in fitted}
     params = problem.parameters()
     n = max(MIN_COEFFICIENTS, degree + 1, inflow_degree + 1, len(area0), len(inflow0))
-    collocation = collocation or FIT_COLLOCATION
+    # Start from the solve of the starting polynomials themselves, so that IPOPT starts feasible.
+    starting = {name: tuple(to_coefficients[name] @ start[name]) for name in fitted}
+    try:
+        found = collocate(problem.with_polynomials(**starting).parameters(), collocation or FIT_COLLOCATION)
+    except (ProblemError, SolverError) as error:
+        raise ProblemError(f"the starting polynomials of degree {degree} do not solve: {error}") from None
+    # The fit's mesh is the one the start verified on (a mesh that did not was refined).
+    collocation = found.transcription.collocation
     guide_shape = fit_problem.FitShape(
         collocation, n, bool(problem.load.tethered), tuple((name, len(start[name])) for name in fitted)
     )
     tr = guide_shape.transcription
-    # Start from the solve of the starting polynomials themselves, so that IPOPT starts feasible.
-    starting = {name: tuple(to_coefficients[name] @ start[name]) for name in fitted}
-    try:
-        found = collocate(problem.with_polynomials(**starting).parameters(), collocation)
-    except (ProblemError, SolverError) as error:
-        raise ProblemError(f"the starting polynomials of degree {degree} do not solve: {error}") from None
 
     head = np.concatenate([params.vector(n), [regularisation, 1.0]])
     x0 = np.concatenate([found.w, *(start[name] for name in fitted)])

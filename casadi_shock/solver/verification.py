@@ -8,10 +8,11 @@ for its solutions).
 The check runs in two tiers, the same for a single solve and for every case of a batch:
 
 1. an explicit march with scipy's DOP853 tableau (order 8) in fixed steps, folded from one
-   CasADi expression, and again with half the steps. The difference of the two (plus
-   BOUND_FLOOR) estimates the finer march's error generously: for an order-8 method that error
-   is about 2^8 times smaller than the coarser march's, which the difference measures. Where the
-   residuals, widened by that estimate, are clearly inside the tolerance, the check passes;
+   step's CasADi Function (:mod:`casadi_shock.numerics.dop853`), and again with half the steps.
+   The difference of the two (plus BOUND_FLOOR) estimates the finer march's error generously:
+   for an order-8 method that error is about 2^8 times smaller than the coarser march's, which
+   the difference measures. Where the residuals, widened by that estimate, are clearly inside
+   the tolerance, the check passes;
 2. otherwise CasADi's CVODES (adaptive Adams, 1e-10) decides: a failure is never decided by the
    fixed-step march alone, whose estimate can understate its error far from its asymptotic
    regime (a load that slows down a lot and turns over).
@@ -26,8 +27,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import DOP853
 
+from casadi_shock.numerics.dop853 import expanded, march
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of, vector_size
 from casadi_shock.physics.phases import Phase, phases
@@ -204,42 +205,7 @@ def explicit_check(
     (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
     gap = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / p[SCALARS.index("velocity")])
     bound = gap + BOUND_FLOOR  # a sum, not fmax, so that a NaN stays a NaN
-    return _expanded(ca.Function("explicit_check", [tf, p], [ca.vertcat(Q - 1, v, bound)]), merged)
-
-
-def _expanded(function: ca.Function, merged: bool) -> ca.Function:
-    """A march's Function as one SX graph; ``merged``: with its common subexpressions merged
-    across steps (a second or so to find, a third of the evaluation saved: for a batch)."""
-    return function.expand(function.name(), {"cse": True} if merged else {})
-
-
-def march(phase: Phase, x: ca.MX, steps: int, tf: ca.MX, p: ca.MX, T_end: ca.MX | None = None) -> ca.MX:
-    """The state at the end of a phase (or at ``T_end`` within it) after ``steps`` equal DOP853
-    steps from its start ``x``: one step's Function (its common subexpressions merged) folded
-    ``steps`` times. The caller expands the result into one SX graph: built in a tenth of a
-    second, where the march written out step by step took seconds to build and to simplify, and
-    evaluated within 10-15% of that one's time (the same with its subexpressions merged:
-    :func:`_expanded`)."""
-    T_start, phase_end = phase.span(p)
-    h = ((phase_end if T_end is None else T_end) - T_start) / steps
-    end = _dop853_step(phase).fold(steps)(ca.vertcat(x, T_start), h, tf, p)
-    return end[: phase.n_states]
-
-
-@functools.lru_cache(maxsize=None)
-def _dop853_step(phase: Phase) -> ca.Function:
-    """([x; T], h, t_f, p) -> [x; T] one DOP853 step of h later."""
-    A, B, C = DOP853.A, DOP853.B, DOP853.C
-    state = ca.SX.sym("state", phase.n_states + 1)
-    h, tf = ca.SX.sym("h"), ca.SX.sym("t_f")
-    p = ca.SX.sym("p", phase.rates.size1_in(3))
-    x, T = state[: phase.n_states], state[phase.n_states]
-    K = []
-    for stage in range(len(C)):
-        increment = sum(A[stage, j] * K[j] for j in range(stage) if A[stage, j] != 0)
-        K.append(phase.rates(T + C[stage] * h, x + h * increment, tf, p))
-    x = x + h * sum(B[stage] * K[stage] for stage in range(len(C)) if B[stage] != 0)
-    return ca.Function("dop853_step", [state, h, tf, p], [ca.vertcat(x, T + h)], {"cse": True})
+    return expanded(ca.Function("explicit_check", [tf, p], [ca.vertcat(Q - 1, v, bound)]), merged)
 
 
 @dataclass(frozen=True)
@@ -343,7 +309,7 @@ def peak_march(
         results.append(slopes(T, x, tf, p))
     (F, slope, curvature), (F_half, _, _) = results
     bound = ca.fabs(F - F_half) + BOUND_FLOOR * ca.fabs(F)
-    return _expanded(ca.Function("peak_march", [tf, p, T], [ca.vertcat(F, slope, curvature, bound)]), merged)
+    return expanded(ca.Function("peak_march", [tf, p, T], [ca.vertcat(F, slope, curvature, bound)]), merged)
 
 
 @functools.lru_cache(maxsize=32)

@@ -39,8 +39,8 @@ SPLINE_POINTS = 50
 #: Points on [T_0, 1] at which a fitted area must stay positive (and below a bound).
 AREA_CHECKS = 61
 SMALLEST_AREA = 1e-4
-#: Entries of the parameter vector before the stage's data: the case's vector, the
-#: regularisation weight and the objective's scale.
+#: Entries of the parameter vector between the case's vector and the stage's data
+#: (:func:`parameter_vector`).
 HEAD = ("regularisation", "inverse_scale")
 
 
@@ -76,6 +76,12 @@ class FitShape:
         return sum(3 * layout.intervals * slots for layout, slots in zip(layouts, self.slots))
 
 
+def parameter_vector(case: np.ndarray, regularisation: float, scale: float, data: np.ndarray) -> np.ndarray:
+    """The NLP's parameters: the case's vector, the regularisation weight, 1 / the objective's
+    scale, then the stage's data."""
+    return np.concatenate([case, [regularisation, 1.0 / scale], data])
+
+
 def chebyshev(degree: int) -> np.ndarray:
     """degree + 1 Chebyshev-Lobatto points of [0, 1]: where the fitted polynomials' values are
     the unknowns (well scaled, where monomial coefficients of degree 7 reach 1e5 and cancel)."""
@@ -97,11 +103,10 @@ def curvature(area, T0):
 
 @dataclass(frozen=True)
 class FitNLP:
-    """A built fit: its IPOPT solver, the objective alone and how many constraints it has."""
+    """A built fit: its IPOPT solver and the objective alone."""
 
     solver: ca.Function
     objective: ca.Function
-    n_constraints: int
 
 
 @per_thread
@@ -154,7 +159,7 @@ def fit_nlp(shape: FitShape) -> FitNLP:
             },
         },
     )
-    return FitNLP(solver, ca.Function("objective", [x, pi], [f]), g.shape[0])
+    return FitNLP(solver, ca.Function("objective", [x, pi], [f]))
 
 
 def _acceptable(shape: FitShape) -> dict:

@@ -119,7 +119,7 @@ def fit_area(
     )
     tr = guide_shape.transcription
 
-    head = np.concatenate([params.vector(n), [regularisation, 1.0]])
+    case = (params.vector(n), regularisation)
     x0 = np.concatenate([found.w, *(start[name] for name in fitted)])
     lbx = np.full(x0.size, -np.inf)
     ubx = np.full(x0.size, np.inf)
@@ -128,9 +128,9 @@ def fit_area(
     # Stage 1, to reach the optimum's basin: the calculated force against a spline through a
     # coarse average of the trace at t = t_f T. Smooth in t_f where the trace is, but through
     # noise the spline is rough in t_f, so it is only the way in.
-    guide = np.concatenate([head, objectives.guide_data(tr, params, trace, window)])
-    scale = _objective_at(guide_shape, x0, guide)
-    x0 = _minimise(guide_shape, x0, guide, scale, bounds)
+    guide = objectives.guide_data(tr, params, trace, window)
+    scale = _objective_at(guide_shape, x0, case, guide)
+    x0 = _minimise(guide_shape, x0, case, guide, scale, bounds)
     # Stage 2, the least-squares fit itself: the calculated force at the trace's own samples
     # (averaged in runs past MAX_POINTS), each on the interval it falls in at the last t_f.
     times, forces = objectives.binned(trace, MAX_POINTS)
@@ -146,10 +146,9 @@ def fit_area(
         assignment = current
         shape = dataclasses.replace(guide_shape, slots=objectives.slots_for(tr, assignment))
         data = objectives.misfit_data(shape, params, times, forces, assignment, float(x0[0]))
-        misfit = np.concatenate([head, data])
         if misfit_scale is None:  # one scale for every round: later ones start at the optimum, near 0
-            misfit_scale = max(_objective_at(shape, x0, misfit), scale * 1e-12)
-        x0 = _minimise(shape, x0, misfit, misfit_scale, bounds)
+            misfit_scale = max(_objective_at(shape, x0, case, data), scale * 1e-12)
+        x0 = _minimise(shape, x0, case, data, misfit_scale, bounds)
     solution_x = x0
     coefficients, offset = {}, tr.n_variables
     for name in fitted:
@@ -197,21 +196,22 @@ def _bounds(shape: fit_problem.FitShape, steady_end: bool, max_area: float | Non
     return {"lbx": x_bounds[0], "ubx": x_bounds[1], "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg)}
 
 
-def _objective_at(shape: fit_problem.FitShape, x0: np.ndarray, p: np.ndarray) -> float:
+def _objective_at(shape: fit_problem.FitShape, x0: np.ndarray, case: tuple, data: np.ndarray) -> float:
+    p = fit_problem.parameter_vector(*case, 1.0, data)
     return float(fit_problem.fit_nlp(shape).objective(x0, p))
 
 
 def _minimise(
-    shape: fit_problem.FitShape, x0: np.ndarray, p: np.ndarray, scale: float, bounds: tuple
+    shape: fit_problem.FitShape, x0: np.ndarray, case: tuple, data: np.ndarray, scale: float, bounds: tuple
 ) -> np.ndarray:
-    """IPOPT on the fit from x0 (w and the values), the objective divided by ``scale`` (its
-    value at a start).
+    """IPOPT on the fit from x0 (w and the values), with the case (its vector and the
+    regularisation weight) and the stage's data, the objective divided by ``scale`` (its value
+    at a start).
 
     Unscaled, a misfit of order 1e-3 would be outweighed by the barrier terms of the area's
     bounds, and IPOPT would push the area off the data.
     """
-    p = p.copy()
-    p[len(p) - shape.data_size() - 1] = 1.0 / scale
+    p = fit_problem.parameter_vector(*case, scale, data)
     nlp = fit_problem.fit_nlp(shape)
     result = nlp.solver(x0=x0, p=p, **_bounds(shape, *bounds))
     stats = nlp.solver.stats()

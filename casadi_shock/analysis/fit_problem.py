@@ -4,9 +4,9 @@ A shape (:class:`FitShape`) is what fixes the problem's structure: the discretis
 polynomial length, a free load or a tethered canopy, which polynomials are fitted and with how
 many values, and how many of the trace's samples an interval can hold. Every number of a fit (the
 case's scalars, the polynomial kept, the regularisation, the trace's samples and their weights)
-is a parameter, so a second fit of the same shape does no symbolic work and builds no solver:
-the NLPs are MX graphs of small SX Functions (one per interval, mapped), which CasADi
-differentiates once.
+is a parameter, so a second fit of the same shape does no symbolic work and builds no solver.
+Each NLP is written as MX calls of small SX Functions (one per interval, mapped) and expanded
+by ``nlpsol`` into one SX graph, whose exact Hessian is built once (most of the first fit).
 
 Per interval of each phase, the misfit holds ``slots`` samples: (t, F_measured, weight), a weight
 0 leaving a slot empty. A sample is evaluated on the polynomial of its interval, at the local
@@ -172,7 +172,7 @@ def _acceptable(shape: FitShape) -> dict:
 
 
 def _padded(c, n: int):
-    return ca.vertcat(c, ca.DM.zeros(n - c.shape[0])) if c.shape[0] < n else c[:n]
+    return ca.vertcat(c, ca.DM.zeros(n - c.shape[0]))
 
 
 def _area_checks(n: int) -> ca.Function:

@@ -94,13 +94,9 @@ def _march(
             for j in range(len(stops) - 1):
                 out.append(x / scale)
                 T = position(k, stops[j])
-                x = _rk4(phase.rates, T, x, h * (stops[j + 1] - stops[j]), tf, p)
+                x = _rk4_step(phase.rates)(T, x, h * (stops[j + 1] - stops[j]), tf, p)
         out.append(x / scale)
     return out, x[2]
-
-
-def _rk4(rates: ca.Function, T: ca.SX, x: ca.SX, h: ca.SX, tf: ca.SX, p: ca.SX) -> ca.SX:
-    return _rk4_step(rates)(T, x, h, tf, p)
 
 
 @functools.lru_cache(maxsize=None)

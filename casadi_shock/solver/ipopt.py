@@ -51,11 +51,10 @@ def zero_hessian(nlp: dict) -> ca.Function:
     )
 
 
-def ipopt_options(verbose: bool, nlp: dict | None = None) -> dict:
-    """IPOPT's options for a square system (for ``nlp``'s, with its zero Hessian)."""
-    extra = {} if nlp is None else {"hess_lag": zero_hessian(nlp)}
+def ipopt_options(verbose: bool, nlp: dict) -> dict:
+    """IPOPT's options for the square system ``nlp``, with its zero Hessian."""
     return {
-        **extra,
+        "hess_lag": zero_hessian(nlp),
         "expand": True,
         "print_time": verbose,
         # a case that fails is reported in one line by the caller, not by CasADi's warnings

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -11,6 +13,10 @@ from casadi_shock import Deployment, Inflation, Load, Parachute, Problem, load_p
 from casadi_shock.physics.published import COMBINATIONS
 
 ROOT = Path(__file__).resolve().parent.parent
+# The suite solves with CasADi's virtual machine, not with what `casadi-shock compile` left in
+# the user's cache (tests/test_compiled.py makes caches of its own): an empty folder of its own,
+# unless CASADI_SHOCK_CACHE names one (to run the suite on a compiled cache).
+os.environ.setdefault("CASADI_SHOCK_CACHE", tempfile.mkdtemp(prefix="casadi-shock-cache-"))
 #: The report's cases (unreefed), and the worked examples of reefed openings.
 PROBLEM_FILES = sorted(p for p in (ROOT / "problems").glob("*.toml") if "[[reefing]]" not in p.read_text())
 REEFED_FILES = sorted(p for p in (ROOT / "problems").glob("*.toml") if "[[reefing]]" in p.read_text())

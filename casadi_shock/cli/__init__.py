@@ -161,6 +161,13 @@ def _parser() -> argparse.ArgumentParser:
         batch.add_argument("--scheduler", metavar="ADDRESS", help="solve on a Dask cluster (tcp://host:port)")
         batch.set_defaults(run=run)
 
+    compile_cmd = commands.add_parser(
+        "compile", help="compile the solves' hottest Functions as C, once, for every later run"
+    )
+    compile_cmd.add_argument("problems", nargs="+", metavar="PROBLEM", help="problem files (TOML)")
+    compile_cmd.add_argument("--jobs", type=int, metavar="N", help="compilers at once (default: the CPUs)")
+    compile_cmd.set_defaults(run=handlers.compile_solvers)
+
     figures = commands.add_parser("figures", help="the report's figures, recomputed, as PNG files")
     figures.add_argument("--out", default="figures", metavar="DIR", help="output folder (default figures/)")
     figures.add_argument("--problems", metavar="DIR", help="the report's problem files (default problems/)")

@@ -242,6 +242,22 @@ def monte_carlo(args: argparse.Namespace) -> None:
     batch_output(args, study.table, lambda path: figure("monte_carlo_figure", path, study), text)
 
 
+def compile_solvers(args: argparse.Namespace) -> None:
+    from casadi_shock.numerics.compiled import cache_folder
+    from casadi_shock.solver.compiling import compile_solvers
+
+    if args.jobs is not None and args.jobs < 1:
+        raise ProblemError(f"--jobs must be 1 or more, got {args.jobs}")
+    problems = [load_problem(path) for path in args.problems]
+    try:
+        done = compile_solvers(problems, jobs=args.jobs)
+    except RuntimeError as error:
+        raise ProblemError(f"compile: {error}") from None
+    for key, seconds in done:
+        print(f"compiled {key.split('-')[1]:20s} {seconds:6.1f} s")
+    print(f"{len(done)} Functions compiled into {cache_folder()} (the others were there)")
+
+
 def figures(args: argparse.Namespace) -> None:
     from casadi_shock.figures import report_figures
 

@@ -14,6 +14,12 @@ def evaluate(function: ca.Function, *inputs: np.ndarray) -> list[np.ndarray]:
     into numpy arrays (``Function.buffer``): converting a DM's nonzeros through a Python list took
     longer than the evaluation itself (the implicit function theorem's Jacobians: about 0.6 ms of
     1.4 ms)."""
+    return evaluate_with_stats(function, *inputs)[0]
+
+
+def evaluate_with_stats(function: ca.Function, *inputs: np.ndarray) -> tuple[list[np.ndarray], dict]:
+    """:func:`evaluate`, and the Function's stats of that call (an nlpsol's return status and
+    iterations, as ``Function.stats`` gives them after a call)."""
     buffer, run = function.buffer()
     # alive until run(); a vector reads the same in either order
     arguments = [np.asarray(x, dtype=float).ravel(order="F") for x in inputs]
@@ -25,7 +31,7 @@ def evaluate(function: ca.Function, *inputs: np.ndarray) -> list[np.ndarray]:
     for i, output in enumerate(outputs):
         buffer.set_res(i, memoryview(output))
     run()
-    return outputs
+    return outputs, buffer.stats()
 
 
 def evaluate_dense(function: ca.Function, *inputs: np.ndarray) -> list[np.ndarray]:

@@ -7,6 +7,7 @@ import functools
 import casadi as ca
 import numpy as np
 
+from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.interpolation import evaluate
 from casadi_shock.numerics.parametric import split
 from casadi_shock.numerics.transcription import Transcription, state_scale
@@ -65,7 +66,7 @@ def initial_guess(tr: Transcription) -> ca.Function:
         sane = ca.logic_and(ca.logic_and(slope > 0, near), ca.logic_and(Q2 > 0, Q2 < 1e6))
         tf_before, Q_before, tf2 = tf2, Q2, ca.if_else(sane, tf3, tf2)
     w2, _ = _march(tr, P, p, tf2, np.append(basis.tau, 1.0))
-    return ca.Function("guess", [p], [ca.vertcat(tf2, *w2)])
+    return compiled(ca.Function("guess", [p], [ca.vertcat(tf2, *w2)]), *tr.identity)
 
 
 @functools.lru_cache(maxsize=16)

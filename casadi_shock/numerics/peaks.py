@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.interpolation import on_interval
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.transcription import Transcription
@@ -64,7 +65,8 @@ def refiners(tr: Transcription) -> tuple[ca.Function, ...]:
             s_i = ca.fmin(1, ca.fmax(0, s_i + step))
         T_i, F_i, _, _ = slopes(s_i, Z, k, tf, p)
         # cse: the unrolled steps would otherwise repeat every subexpression of p alone
-        out.append(ca.Function(f"refine_{layout.phase.name}", inputs, ca.cse([s_i, T_i, F_i])))
+        refine = ca.Function(f"refine_{layout.phase.name}", inputs, ca.cse([s_i, T_i, F_i]))
+        out.append(compiled(refine, *tr.identity))
     return tuple(out)
 
 

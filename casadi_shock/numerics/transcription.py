@@ -19,6 +19,8 @@ import casadi as ca
 import numpy as np
 
 from casadi_shock.numerics.basis import Basis
+from casadi_shock.numerics.buffers import evaluate_dense
+from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.mesh import Collocation, PhaseLayout
 from casadi_shock.numerics.parametric import split
 from casadi_shock.physics.parameters import SCALARS, Parameters
@@ -119,7 +121,17 @@ class Transcription:
     def node_forces(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Eq 28's force at every interval start, collocation point and phase end, both phases
         one after the other (:attr:`node_phase_split` is where the inflation's begin)."""
-        return np.asarray(self.node_force_function(w, p)).ravel()
+        return evaluate_dense(self._node_forces, w, p)[0].ravel()
+
+    @functools.cached_property
+    def _node_forces(self) -> ca.Function:
+        """:attr:`node_force_function`, compiled where the cache holds it."""
+        return compiled(self.node_force_function, *self.identity)
+
+    @property
+    def identity(self) -> tuple:
+        """What makes this transcription: :func:`transcription`'s arguments."""
+        return self.collocation, self.n_coefficients, self.tethered
 
     @property
     def node_phase_split(self) -> int:

@@ -29,6 +29,7 @@ import casadi as ca
 import numpy as np
 
 from casadi_shock.errors import CasadiShockError, ProblemError
+from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.guess import initial_guess
 from casadi_shock.numerics.implicit import implicit_derivatives
 from casadi_shock.numerics.mapped import mapped
@@ -118,7 +119,7 @@ class FastPath:
         for _ in range(PLAIN_NEWTON_STEPS):
             residual, jacobian = step_parts(stepped, qm)
             stepped = stepped - ca.solve(jacobian, residual, "qr")
-        self.case = ca.Function("case", [w0, pm], [stepped, *after(stepped, qm)])
+        self.case = compiled(ca.Function("case", [w0, pm], [stepped, *after(stepped, qm)]), *tr.identity)
         solved = newton(w0, qm)
         self.finish = ca.Function("finish", [w0, pm], [solved, *after(solved, qm)])
         self.check = explicit_check(n_coefficients, 1, tethered, merged=True)

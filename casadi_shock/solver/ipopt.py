@@ -5,6 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from casadi_shock.numerics.buffers import evaluate, evaluate_with_stats
+from casadi_shock.numerics.compiled import compiled_library
 from casadi_shock.numerics.guess import initial_guess
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import Transcription
@@ -19,15 +21,33 @@ def solve_nlp(
     """Solve the collocation equations for one parameter vector from ``start`` (default: the
     transcription's initial guess); returns the decision vector and IPOPT's stats."""
     solver = ipopt_solver(tr, verbose)
-    result = solver(x0=initial_guess(tr)(p) if start is None else start, p=p, lbg=0, ubg=0)
-    return np.asarray(result["x"]).ravel(), solver.stats()
+    x0 = evaluate(initial_guess(tr), p)[0] if start is None else start
+    n, m = tr.n_variables, tr.nlp["g"].shape[0]
+    # x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0, through numpy buffers: a call with keywords
+    # converted x0 and the result through DMs, 0.26 ms of a 2.1 ms call (measured 2026-12-17)
+    unbounded, zeros = np.full(n, np.inf), np.zeros(max(n, m))
+    inputs = (x0, p, -unbounded, unbounded, zeros[:m], zeros[:m], zeros[:n], zeros[:m])
+    outputs, stats = evaluate_with_stats(solver, *inputs)
+    return outputs[0], stats
 
 
 @per_thread
 def ipopt_solver(tr: Transcription, verbose: bool = False) -> ca.Function:
     """The NLP solver of a transcription, built once in each thread (an nlpsol keeps the stats of
-    its last call), and once more, printing, for ``verbose``."""
-    return ca.nlpsol("filling_time", "ipopt", tr.nlp, ipopt_options(verbose, tr.nlp))
+    its last call), and once more, printing, for ``verbose``; its Functions (the equations and
+    their Jacobian) compiled where the cache holds them (:mod:`casadi_shock.numerics.compiled`)."""
+    options = ipopt_options(verbose, tr.nlp)
+    solver = ca.nlpsol("filling_time", "ipopt", tr.nlp, options)
+    # the library holds what CasADi looks for in it: the NLP itself and its derivatives' Functions
+    functions = {name: solver.get_function(name) for name in solver.get_function()}
+    library = compiled_library("nlp", tr.identity, {"nlp": solver.oracle(), **functions})
+    if library is None:
+        return solver
+    options.pop("expand")  # the library's Functions are compiled SX already
+    try:
+        return ca.nlpsol("filling_time", "ipopt", str(library), options)
+    except RuntimeError:  # a library CasADi cannot take: the plain solver, not a failed solve
+        return solver
 
 
 def zero_hessian(nlp: dict) -> ca.Function:

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.dop853 import expanded, march
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of, vector_size
@@ -205,7 +206,8 @@ def explicit_check(
     (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
     gap = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / p[SCALARS.index("velocity")])
     bound = gap + BOUND_FLOOR  # a sum, not fmax, so that a NaN stays a NaN
-    return expanded(ca.Function("explicit_check", [tf, p], [ca.vertcat(Q - 1, v, bound)]), merged)
+    check = expanded(ca.Function("explicit_check", [tf, p], [ca.vertcat(Q - 1, v, bound)]), merged)
+    return compiled(check, n_coefficients, multiplier, tethered, merged)
 
 
 @dataclass(frozen=True)
@@ -309,7 +311,9 @@ def peak_march(
         results.append(slopes(T, x, tf, p))
     (F, slope, curvature), (F_half, _, _) = results
     bound = ca.fabs(F - F_half) + BOUND_FLOOR * ca.fabs(F)
-    return expanded(ca.Function("peak_march", [tf, p, T], [ca.vertcat(F, slope, curvature, bound)]), merged)
+    found = ca.Function("peak_march", [tf, p, T], [ca.vertcat(F, slope, curvature, bound)])
+    marched = expanded(found, merged)
+    return compiled(marched, n_coefficients, phase, multiplier, tethered, merged)
 
 
 @functools.lru_cache(maxsize=32)

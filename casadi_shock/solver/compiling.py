@@ -1,0 +1,33 @@
+"""Compiling the Functions that the solves of some problems evaluate: see
+:mod:`casadi_shock.numerics.compiled`."""
+
+from __future__ import annotations
+
+import os
+
+from casadi_shock.numerics import compiled
+from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.problem.problem import Problem
+from casadi_shock.solver import batch
+from casadi_shock.solver.single import as_problem, solve
+
+
+def compile_solvers(
+    problems: list[Problem | str | os.PathLike],
+    collocation: Collocation | None = None,
+    jobs: int | None = None,
+) -> list[tuple[str, float]]:
+    """Compile, into the cache, the Functions that a single solve and a batch of each problem
+    evaluate most (the guess, the verification's marches, the peak search, a batch's Newton
+    steps); the Functions compiled with the seconds each took (none where all were there).
+
+    Each problem is solved once, and twice as a batch, to find which Functions those are. Later
+    processes load them; see :mod:`casadi_shock.numerics.compiled`. Raises RuntimeError where
+    there is no cache folder or C compiler, and what a solve raises.
+    """
+    for given in problems:
+        problem = as_problem(given)
+        solve(problem, collocation)
+        if not problem.reefing:  # a reefed batch is single solves
+            batch.solve_many([problem, problem], collocation, batch=batch.SINGLE_SOLVES_BELOW)
+    return compiled.compile_wanted(jobs)

@@ -10,6 +10,7 @@ it, converting it to the model's units and differentiating that conversion all g
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import TYPE_CHECKING
 
@@ -57,8 +58,14 @@ NUMBER_SECTIONS = {
 def scalar_inputs(problem: Problem) -> dict[str, str]:
     """The problem's scalar inputs, dotted key -> Parameters field."""
     air = "altitude" if problem.deployment.altitude is not None else "density"
-    mass = units.mass_word(problem.units)
-    return {key.format(mass=mass, air=air): name for key, name in SCALAR_INPUTS}
+    return dict(_scalar_inputs(units.mass_word(problem.units), air))
+
+
+@functools.lru_cache(maxsize=None)
+def _scalar_inputs(mass: str, air: str) -> tuple[tuple[str, str], ...]:
+    """:data:`SCALAR_INPUTS` with ``{mass}`` and ``{air}`` put in (four kinds of problem), once
+    (a batch builds a problem per case)."""
+    return tuple((key.format(mass=mass, air=air), name) for key, name in SCALAR_INPUTS)
 
 
 #: The scalar keys of a reefing line, ``reefing.N.<name>`` (N from 1, in cutting order).

@@ -65,6 +65,8 @@ class Problem:
             check_stages(self.structure(), self.staged_vector())
 
     def _check_ranges(self) -> None:
+        if not self.ranges:  # most problems, and every case of a batch made from them
+            return
         known = keys.input_keys(self)
         for entry in self.ranges:
             if not (isinstance(entry, tuple) and len(entry) == 3):

@@ -121,7 +121,7 @@ class FastPath:
             stepped = stepped - ca.solve(jacobian, residual, "qr")
         self.case = compiled(ca.Function("case", [w0, pm], [stepped, *after(stepped, qm)]), *tr.identity)
         solved = newton(w0, qm)
-        self.finish = ca.Function("finish", [w0, pm], [solved, *after(solved, qm)])
+        self.finish = compiled(ca.Function("finish", [w0, pm], [solved, *after(solved, qm)]), *tr.identity)
         self.check = explicit_check(n_coefficients, 1, tethered, merged=True)
         self._predictions: dict[int, ca.Function] = {}
 

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import atexit
 import math
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -16,7 +18,9 @@ ROOT = Path(__file__).resolve().parent.parent
 # The suite solves with CasADi's virtual machine, not with what `casadi-shock compile` left in
 # the user's cache (tests/test_compiled.py makes caches of its own): an empty folder of its own,
 # unless CASADI_SHOCK_CACHE names one (to run the suite on a compiled cache).
-os.environ.setdefault("CASADI_SHOCK_CACHE", tempfile.mkdtemp(prefix="casadi-shock-cache-"))
+if "CASADI_SHOCK_CACHE" not in os.environ:
+    os.environ["CASADI_SHOCK_CACHE"] = _EMPTY_CACHE = tempfile.mkdtemp(prefix="casadi-shock-cache-")
+    atexit.register(shutil.rmtree, _EMPTY_CACHE, ignore_errors=True)
 #: The report's cases (unreefed), and the worked examples of reefed openings.
 PROBLEM_FILES = sorted(p for p in (ROOT / "problems").glob("*.toml") if "[[reefing]]" not in p.read_text())
 REEFED_FILES = sorted(p for p in (ROOT / "problems").glob("*.toml") if "[[reefing]]" in p.read_text())

@@ -110,6 +110,105 @@ def test_libraries_of_another_package_version_are_not_loaded_and_are_pruned(fold
     assert library.name.startswith("0" * 16 + "-")
 
 
+@needs_compiler
+def test_a_graph_of_another_size_is_another_function(folder):
+    cache.compiled(tiny(), "test")
+    cache.compile_wanted()
+    x, y = ca.SX.sym("x", 3), ca.SX.sym("y")
+    longer = ca.Function("tiny", [x, y], [ca.sin(x) * y + 2.0, ca.sqrt(x) - y * y], ["x", "y"], ["a", "b"])
+    assert cache.compiled(longer, "test") is longer  # not tiny's library
+    assert len(libraries(folder)) == 1  # which stays
+
+
+@needs_compiler
+def test_bad_entries_in_a_cache_that_cannot_be_changed_fall_back_without_an_error(folder, monkeypatch):
+    plain = tiny()
+    cache.compiled(plain, "test")
+    cache.compile_wanted()
+    (library,) = libraries(folder)
+    library.write_bytes(b"corrupt")
+    forget(monkeypatch)
+
+    def refused(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+
+    with monkeypatch.context() as read_only:
+        read_only.setattr(Path, "unlink", refused)
+        assert cache.compiled(plain, "test") is plain  # a read-only cache: kept, not loaded
+    assert libraries(folder) == [library]
+    library.unlink()
+    library.mkdir()  # a folder with a library's name
+    forget(monkeypatch)
+    assert cache.compiled(plain, "test") is plain
+
+
+@needs_compiler
+def test_compiling_leaves_other_files_of_the_folder_and_removes_old_scratch(folder):
+    (folder / "libmine.so").write_bytes(b"the user's own")
+    (folder / "notes.txt").write_text("kept")
+    old = folder / (cache.SCRATCH + "killed")
+    old.mkdir()
+    os.utime(old, (0, 0))
+    cache.compiled(tiny(), "test")
+    cache.compile_wanted()
+    names = sorted(path.name for path in folder.iterdir())
+    assert "libmine.so" in names and "notes.txt" in names and old.name not in names
+    assert not any(name.startswith(cache.SCRATCH) for name in names)
+
+
+COMPILERS = {
+    "writes nothing": ("#!/bin/sh\nexit 0\n", "wrote no library"),
+    "fails quietly": ("#!/bin/sh\nexit 7\n", "exit status 7"),
+    "fails": ("#!/bin/sh\necho 'fatal: out of memory' >&2\nexit 1\n", "fatal: out of memory"),
+    "writes garbage": (
+        '#!/bin/sh\nwhile [ "$1" != "-o" ]; do shift; done\necho junk > "$2"\n',
+        "does not load or agree",
+    ),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(COMPILERS))
+def test_a_compiler_that_fails_is_said_in_one_line_and_leaves_no_library(folder, monkeypatch, kind):
+    script, message = COMPILERS[kind]
+    fake = folder.parent / f"fake-cc-{kind.replace(' ', '-')}"
+    fake.write_text(script)
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", f"{fake} --some-option")  # a command with options, as a shell splits it
+    cache.compiled(tiny(), "test")
+    with pytest.raises(RuntimeError, match=message) as raised:
+        cache.compile_wanted()
+    assert "\n" not in str(raised.value)
+    assert libraries(folder) == [] and not list(folder.glob(cache.SCRATCH + "*"))
+
+
+def test_a_cache_folder_that_cannot_be_written_is_one_line_at_the_command(tmp_path, monkeypatch, capsys):
+    from casadi_shock.cli import main
+
+    taken = tmp_path / "a file"
+    taken.write_text("not a folder")
+    monkeypatch.setenv(cache.FOLDER_VARIABLE, str(taken))
+    monkeypatch.setattr(cache, "compiler", lambda: ["cc"])
+    monkeypatch.setattr(cache, "_wanted", type(cache._wanted)())
+    assert main(["compile", str(G12D)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "cannot write to" in err
+
+
+def test_a_solve_that_fails_while_compiling_is_a_failed_solve(folder, monkeypatch, capsys):
+    from casadi_shock.cli import main
+    from casadi_shock.errors import SolverError
+    from casadi_shock.solver import compiling
+
+    monkeypatch.setattr(cache, "compiler", lambda: ["cc"])
+
+    def failing(*args, **kwargs):
+        raise SolverError("IPOPT did not find a verified filling time")
+
+    monkeypatch.setattr(compiling, "solve", failing)
+    assert main(["compile", str(G12D)]) == 3
+    assert "solver failed" in capsys.readouterr().err
+
+
 def test_the_cache_can_be_turned_off(monkeypatch):
     monkeypatch.setenv(cache.FOLDER_VARIABLE, "off")
     plain = tiny()

@@ -9,7 +9,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from casadi_shock.errors import ProblemError
+from casadi_shock.errors import CasadiShockError, ProblemError
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.problem.files import load_problem
 from casadi_shock.problem.measurements import read_trace
@@ -251,10 +251,13 @@ def compile_solvers(args: argparse.Namespace) -> None:
     problems = [load_problem(path) for path in args.problems]
     try:
         done = compile_solvers(problems, jobs=args.jobs)
-    except RuntimeError as error:
+    except CasadiShockError:  # a problem's solve failed: said as a solve says it
+        raise
+    except RuntimeError as error:  # no compiler or cache folder, or a compile failed
         raise ProblemError(f"compile: {error}") from None
     for key, seconds in done:
-        print(f"compiled {key.split('-')[1]:20s} {seconds:6.1f} s")
+        _, name, variant = key.split("-")  # digest, the Function's name, its builder's arguments
+        print(f"compiled {name:20s} ({variant[:6]}) {seconds:6.1f} s")
     print(f"{len(done)} Functions compiled into {cache_folder()} (the others were there)")
 
 

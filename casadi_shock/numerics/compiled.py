@@ -3,22 +3,25 @@
 Optional: nothing is compiled until ``casadi-shock compile`` (:func:`compile_wanted`) runs, and
 where the cache holds no compiled Function, or no C compiler was found, CasADi's virtual machine
 evaluates the Function as before. The compiled code is CasADi's own C for the same expression
-graph, built without ``-ffast-math``: it gives the virtual machine's numbers (bit for bit on
-every Function measured).
+graph, built without ``-ffast-math`` or fused multiply-adds: it gives the virtual machine's
+numbers (bit for bit on every Function measured).
 
 Each compiled Function is one shared library in :func:`cache_folder`, named by
 
-- a digest of what the C depends on: this package's source files, CasADi's version, the
-  compiler and its flags (a changed package or CasADi does not find the old files);
-- the Function's name and the arguments of the builder that made it (its discretisation,
-  polynomial length, ...);
+- a digest of what the C depends on: this package's source files, CasADi's version and the
+  compiler's flags (a changed package or CasADi does not find the old files);
+- the Function's name, the arguments of the builder that made it (its discretisation,
+  polynomial length, ...) and the size of its graph (:func:`fingerprint`: a graph changed at run
+  time, a constant's steps for example, has another size);
 - the SHA-256 of the library itself.
 
 A library whose bytes do not give the SHA-256 in its name (corrupt, or cut short), or whose
-Function does not agree with the one built here at a probe input (stale), is deleted and never
-loaded; it is built again by the next ``casadi-shock compile``. A library is written to a
-temporary file and moved into place in one step, so processes that compile at once each leave a
-whole library (the same one: the compiler's output does not vary).
+Function does not agree with the one built here at a probe input, is deleted and never loaded
+(the probe's inputs are between 0.5 and 1.5: where a Function's outputs there are NaN, only the
+NaNs are compared); it is built again by the next ``casadi-shock compile``. A library is
+compiled in a scratch folder, loaded and checked there, and moved into place in one step, so
+processes that compile at once each leave a whole library (the same one: the compiler's output
+does not vary).
 """
 
 from __future__ import annotations
@@ -28,11 +31,14 @@ import concurrent.futures
 import functools
 import hashlib
 import os
+import re
+import shlex
 import shutil
 import subprocess
 import sys
 import tempfile
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -42,7 +48,7 @@ import numpy as np
 #: The cache folder, where set (default: the user's cache folder for casadi-shock, from
 #: platformdirs); "off": no cache, every Function evaluated by CasADi's virtual machine.
 FOLDER_VARIABLE = "CASADI_SHOCK_CACHE"
-#: The C compiler: $CC, else the first of these on the PATH.
+#: The C compiler: $CC (a command, which may hold options), else the first of these on the PATH.
 COMPILERS = ("cc", "gcc", "clang")
 #: -O1: within a few percent of -O2's speed here, in half the compile time (explicit_check:
 #: 3.2 s to compile, 52 us against 220 us in the virtual machine). No fused multiply-adds, which
@@ -51,23 +57,31 @@ FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
 #: Relative agreement a loaded library must show with the Function built here at the probe.
 AGREEMENT = 1e-12
 #: Functions remembered for the next compile_wanted(): the most recent ones.
-REMEMBERED = 64
+REMEMBERED = 256
+#: A library's file name: digest, Function name, its key's hash, the library's SHA-256. Only
+#: files of this form are loaded or removed: the folder may hold others.
+LIBRARY = re.compile(r"^[0-9a-f]{16}-\w+-[0-9a-f]{16}-[0-9a-f]{16}\.so$")
+#: Scratch folders of compiles, and how old one must be to be taken for a killed compile's.
+SCRATCH = "scratch-"
+SCRATCH_AGE = 3600.0
 
 _LOCK = threading.Lock()
 #: (folder, key) -> what was loaded from the key's library (None: nothing, or it was refused).
 _loaded: dict[tuple[str, str], object] = {}
-#: key -> the C source of its library, for compile_wanted().
-_wanted: collections.OrderedDict[str, Callable[[], str]] = collections.OrderedDict()
+#: key -> how to make its library's C source, and how to load (and check) a library of it.
+_wanted: collections.OrderedDict[str, tuple[Callable[[], str], Callable[[Path], object]]] = (
+    collections.OrderedDict()
+)
 
 
 def compiled(function: ca.Function, *identity) -> ca.Function:
     """``function`` compiled, where the cache holds it, else ``function`` itself.
 
-    ``identity``: the arguments of the builder that made ``function``; with its name they say
-    which Function it is. It is remembered for :func:`compile_wanted`.
+    ``identity``: the arguments of the builder that made ``function``; with its name and
+    :func:`fingerprint` they say which Function it is. It is remembered for :func:`compile_wanted`.
     """
-    name = function.name()
-    symbol = _symbol(function_key(name, identity))
+    key = function_key(function.name(), (identity, fingerprint(function)))
+    symbol = _symbol(key)
 
     def load(path: Path) -> ca.Function:
         external = ca.external(symbol, str(path))
@@ -75,32 +89,42 @@ def compiled(function: ca.Function, *identity) -> ca.Function:
             raise ValueError("stale")
         return external
 
-    found = _library(name, identity, lambda: _source({symbol: function}), load)
+    found = _library(key, lambda: _source({symbol: function}), load)
     return function if found is None else found
 
 
 def compiled_library(name: str, identity: tuple, functions: dict[str, ca.Function]) -> Path | None:
     """The path of a library that holds ``functions`` under their own names (an nlpsol's, which
     CasADi loads from a library by those names), where the cache holds it; else None."""
+    key = function_key(name, (identity, [fingerprint(f) for f in functions.values()]))
 
     def load(path: Path) -> Path:
         if not all(agrees(ca.external(symbol, str(path)), f) for symbol, f in functions.items()):
             raise ValueError("stale")
         return path
 
-    return _library(name, identity, lambda: _source(functions), load)
+    return _library(key, lambda: _source(functions), load)
 
 
-def _library(name: str, identity: tuple, source: Callable[[], str], load: Callable[[Path], object]):
-    """What ``load`` makes of the library of ``name`` and ``identity`` (None where the cache has
-    none, is off, or the library is corrupt or stale: then it is deleted); remembers ``source``
-    for compile_wanted()."""
+def fingerprint(function: ca.Function) -> tuple:
+    """The size of a Function's graph and of the Functions it calls, which a change to the
+    graph (more steps, another expression) almost always changes; found in microseconds."""
+    size = (function.class_name(), function.n_in(), function.n_out(), function.nnz_in(), function.nnz_out())
+    if function.is_a("SXFunction") or function.is_a("MXFunction"):
+        size += (function.n_instructions(), function.n_nodes())
+    called = tuple(fingerprint(function.get_function(name)) for name in function.get_function())
+    return size + called
+
+
+def _library(key: str, source: Callable[[], str], load: Callable[[Path], object]):
+    """What ``load`` makes of the key's library (None where the cache has none, is off, or the
+    library is corrupt or stale: then it is deleted); remembers ``source`` and ``load`` for
+    compile_wanted()."""
     folder = cache_folder()
     if folder is None:
         return None
-    key = function_key(name, identity)
     with _LOCK:
-        _wanted[key] = source
+        _wanted[key] = (source, load)
         _wanted.move_to_end(key)
         while len(_wanted) > REMEMBERED:
             _wanted.popitem(last=False)
@@ -121,53 +145,71 @@ def cache_folder() -> Path | None:
     return Path(platformdirs.user_cache_dir("casadi-shock")) / "compiled"
 
 
-def compiler() -> str | None:
-    """The C compiler's path, or None."""
-    given = os.environ.get("CC")
-    for name in (given,) if given else COMPILERS:
-        found = shutil.which(name)
+def compiler() -> list[str] | None:
+    """The C compiler's command (``$CC`` split as a shell would, its program found on the
+    PATH), or None."""
+    given = shlex.split(os.environ.get("CC", ""))
+    for command in [given] if given else [[name] for name in COMPILERS]:
+        found = shutil.which(command[0])
         if found:
-            return found
+            return [found, *command[1:]]
     return None
 
 
 @functools.lru_cache(maxsize=1)
 def source_digest() -> str:
     """What the generated C depends on, besides the Function: the package's source files,
-    CasADi's version, the compiler and its flags."""
+    CasADi's version, the platform and the compiler's flags (not which compiler: a cache may be
+    used where there is none)."""
     digest = hashlib.sha256()
     package = Path(__file__).resolve().parent.parent
     for path in sorted(package.rglob("*.py")):
         digest.update(path.relative_to(package).as_posix().encode())
         digest.update(path.read_bytes())
-    digest.update(f"{ca.__version__} {sys.platform} {compiler()} {' '.join(FLAGS)}".encode())
+    digest.update(f"{ca.__version__} {sys.platform} {' '.join(FLAGS)}".encode())
     return digest.hexdigest()[:16]
 
 
 def function_key(name: str, identity: tuple) -> str:
-    """A Function's file name stem: the source digest, its name and its builder's arguments."""
+    """A Function's file name stem: the source digest, its name, and a hash of ``identity``
+    (its builder's arguments and its graph's size)."""
     named = hashlib.sha256(f"{name} {identity!r}".encode()).hexdigest()[:16]
     return f"{source_digest()}-{name}-{named}"
 
 
-def _library_path(folder: Path, key: str) -> Path | None:
-    """The library of ``key`` in ``folder``, if there is one."""
-    return next(iter(sorted(folder.glob(f"{key}-*.so"))), None)
+def _libraries(folder: Path, key: str) -> list[Path]:
+    """The key's libraries in ``folder``: regular files named as :data:`LIBRARY` says."""
+    return sorted(p for p in folder.glob(f"{key}-*.so") if LIBRARY.match(p.name) and p.is_file())
 
 
 def _load(folder: Path, key: str, load: Callable[[Path], object]) -> object:
-    """``load`` of the key's library if the library is whole and ``load`` accepts it; otherwise
-    the library is deleted and None returned."""
-    path = _library_path(folder, key) if folder.is_dir() else None
-    if path is None:
-        return None
+    """``load`` of the key's first library that is whole and that ``load`` accepts; the others
+    tried are deleted where the folder allows. None where there is none (or the folder cannot
+    be read)."""
     try:
-        if hashlib.sha256(path.read_bytes()).hexdigest()[:16] != path.stem.rsplit("-", 1)[1]:
-            raise ValueError("corrupt")
-        return load(path)
-    except (OSError, RuntimeError, ValueError):
-        path.unlink(missing_ok=True)
+        candidates = _libraries(folder, key) if folder.is_dir() else []
+    except OSError:
         return None
+    for path in candidates:
+        try:
+            data = path.read_bytes()
+        except OSError:  # unreadable now (no file descriptors left, say): not known to be bad
+            continue
+        try:
+            if hashlib.sha256(data).hexdigest()[:16] != path.stem.rsplit("-", 1)[1]:
+                raise ValueError("corrupt")
+            return load(path)
+        except (RuntimeError, ValueError):
+            _remove(path)
+    return None
+
+
+def _remove(path: Path) -> None:
+    """Delete a file if the folder allows; a read-only cache keeps it (and is not loaded)."""
+    try:
+        path.unlink(missing_ok=True)
+    except OSError:
+        pass
 
 
 def agrees(external: ca.Function, function: ca.Function) -> bool:
@@ -200,42 +242,71 @@ def _symbol(key: str) -> str:
 
 
 def wanted() -> list[str]:
-    """The keys of the Functions this process has asked for, that the cache does not hold."""
+    """The keys of the Functions this process has asked for, of this source digest, that the
+    cache does not hold."""
     folder = cache_folder()
     if folder is None:
         return []
     with _LOCK:
-        keys = list(_wanted)
-    current = [key for key in keys if key.startswith(source_digest() + "-")]
-    return [key for key in current if not folder.is_dir() or _library_path(folder, key) is None]
+        keys = [key for key in _wanted if key.startswith(source_digest() + "-")]
+    try:
+        return [key for key in keys if not folder.is_dir() or not _libraries(folder, key)]
+    except OSError:
+        return keys
 
 
-def compile_wanted(jobs: int | None = None) -> list[tuple[str, float]]:
-    """Compile every Function of :func:`wanted` into the cache, ``jobs`` compilers at once
-    (default: the CPUs); the keys compiled, each with its compile time in seconds. Libraries of
-    other source digests (an older package or CasADi) are removed.
-
-    Raises RuntimeError where there is no cache folder or no C compiler, or a compile fails.
-    """
+def check_compilable() -> tuple[Path, list[str]]:
+    """The cache folder and the compiler's command; RuntimeError where either is missing."""
     folder, cc = cache_folder(), compiler()
     if folder is None:
         raise RuntimeError(f"the cache is off ({FOLDER_VARIABLE}=off)")
     if cc is None:
         raise RuntimeError("no C compiler found: set CC, or install cc, gcc or clang")
-    folder.mkdir(parents=True, exist_ok=True)
-    for old in folder.glob("*.so"):
-        if not old.name.startswith(source_digest() + "-"):
-            old.unlink(missing_ok=True)
-    missing = wanted()
-    with _LOCK:
-        makers = {key: _wanted[key] for key in missing if key in _wanted}
-    sources = {key: make() for key, make in makers.items()}
-    with concurrent.futures.ThreadPoolExecutor(jobs or os.cpu_count() or 1) as pool:
-        done = list(pool.map(lambda key: (key, _compile(cc, folder, key, sources[key])), sources))
+    return folder, cc
+
+
+def compile_wanted(jobs: int | None = None) -> list[tuple[str, float]]:
+    """Compile every Function of :func:`wanted` into the cache, ``jobs`` compilers at once
+    (default: the CPUs); the keys compiled, each with its compile time in seconds. Libraries of
+    other source digests (an older package or CasADi), and scratch folders of killed compiles,
+    are removed.
+
+    Raises RuntimeError where there is no cache folder or no C compiler, the folder cannot be
+    written, or a compile fails or gives a library that does not load or agree.
+    """
+    folder, cc = check_compilable()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        _tidy(folder)
+        missing = wanted()
+        with _LOCK:
+            makers = {key: _wanted[key] for key in missing if key in _wanted}
+        sources = {key: source() for key, (source, _) in makers.items()}
+        compilers = concurrent.futures.ThreadPoolExecutor(jobs or os.cpu_count() or 1)
+        with compilers as pool:
+            work = {
+                key: pool.submit(_compile, cc, folder, key, sources[key], makers[key][1]) for key in sources
+            }
+            done = [(key, future.result()) for key, future in work.items()]
+    except OSError as error:
+        raise RuntimeError(f"cannot write to {folder}: {error.strerror or error}") from None
     with _LOCK:  # the next compiled() call loads them
         for key in sources:
             _loaded.pop((str(folder), key), None)
     return done
+
+
+def _tidy(folder: Path) -> None:
+    """Remove the folder's libraries of other source digests and old scratch folders."""
+    for old in folder.glob("*.so"):
+        if LIBRARY.match(old.name) and not old.name.startswith(source_digest() + "-"):
+            _remove(old)
+    for scratch in folder.glob(SCRATCH + "*"):
+        try:
+            if scratch.is_dir() and time.time() - scratch.stat().st_mtime > SCRATCH_AGE:
+                shutil.rmtree(scratch, ignore_errors=True)
+        except OSError:
+            pass
 
 
 def _source(functions: dict[str, ca.Function]) -> str:
@@ -248,19 +319,26 @@ def _source(functions: dict[str, ca.Function]) -> str:
     return generator.dump()
 
 
-def _compile(cc: str, folder: Path, key: str, source: str) -> float:
-    """Compile one source into the folder's library of ``key``; the seconds it took."""
-    import time
-
+def _compile(cc: list[str], folder: Path, key: str, source: str, load: Callable[[Path], object]) -> float:
+    """Compile one source into the folder's library of ``key``, checked by ``load`` before it is
+    moved into place; the seconds it took."""
     began = time.perf_counter()
-    with tempfile.TemporaryDirectory(dir=folder) as scratch:
+    with tempfile.TemporaryDirectory(prefix=SCRATCH, dir=folder) as scratch:
         c_file, library = Path(scratch) / "function.c", Path(scratch) / "function.so"
         c_file.write_text(source)
         # relative names, so that the library's bytes do not depend on the scratch folder's
-        command = [cc, *FLAGS, "-o", library.name, c_file.name, "-lm"]
+        command = [*cc, *FLAGS, "-o", library.name, c_file.name, "-lm"]
         run = subprocess.run(command, capture_output=True, text=True, cwd=scratch)
+        name = key.split("-")[1]
         if run.returncode != 0:
-            raise RuntimeError(f"{cc} failed on {key}: {run.stderr.strip().splitlines()[-1:]}")
+            last = run.stderr.strip().splitlines()[-1:] or [f"exit status {run.returncode}"]
+            raise RuntimeError(f"{cc[0]} failed on {name}: {last[0]}")
+        if not library.is_file():
+            raise RuntimeError(f"{cc[0]} wrote no library for {name}")
+        try:
+            load(library)
+        except (RuntimeError, ValueError):
+            raise RuntimeError(f"the library {cc[0]} compiled for {name} does not load or agree") from None
         digest = hashlib.sha256(library.read_bytes()).hexdigest()[:16]
         os.replace(library, folder / f"{key}-{digest}.so")
     return time.perf_counter() - began

@@ -21,13 +21,17 @@ def compile_solvers(
     evaluate most (the guess, the verification's marches, the peak search, a batch's Newton
     steps); the Functions compiled with the seconds each took (none where all were there).
 
-    Each problem is solved once, and twice as a batch, to find which Functions those are. Later
-    processes load them; see :mod:`casadi_shock.numerics.compiled`. Raises RuntimeError where
-    there is no cache folder or C compiler, and what a solve raises.
+    Each problem is solved once, and twice as a batch, to find which Functions those are, and
+    they are compiled before the next problem's. Later processes load them; see
+    :mod:`casadi_shock.numerics.compiled`. Raises RuntimeError (before any solve) where there is
+    no cache folder or C compiler, or where a compile fails, and what a solve raises.
     """
+    compiled.check_compilable()
+    done = []
     for given in problems:
         problem = as_problem(given)
         solve(problem, collocation)
         if not problem.reefing:  # a reefed batch is single solves
             batch.solve_many([problem, problem], collocation, batch=batch.SINGLE_SOLVES_BELOW)
-    return compiled.compile_wanted(jobs)
+        done += compiled.compile_wanted(jobs)
+    return done

@@ -16,7 +16,7 @@ _HOMES = {
     "CasadiShockError": "casadi_shock.errors",
     "Collocation": "casadi_shock.numerics.mesh",
     "compare": "casadi_shock.analysis.compare",
-    "compile_solvers": "casadi_shock.solver.compiling",
+    "compile_solvers": "casadi_shock.analysis.compiling",
     "Comparison": "casadi_shock.analysis.compare",
     "Deployment": "casadi_shock.problem.sections",
     "Distribution": "casadi_shock.studies",

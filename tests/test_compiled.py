@@ -195,9 +195,9 @@ def test_a_cache_folder_that_cannot_be_written_is_one_line_at_the_command(tmp_pa
 
 
 def test_a_solve_that_fails_while_compiling_is_a_failed_solve(folder, monkeypatch, capsys):
+    from casadi_shock.analysis import compiling
     from casadi_shock.cli import main
     from casadi_shock.errors import SolverError
-    from casadi_shock.solver import compiling
 
     monkeypatch.setattr(cache, "compiler", lambda: ["cc"])
 
@@ -265,7 +265,10 @@ with ThreadPoolExecutor(4) as pool:
     singles = list(pool.map(cs.solve, cases * 3))
 batch.SINGLE_SOLVES_BELOW = 0
 many = batch.solve_many(cases)
+sens = cs.sensitivities(problem)
+chosen = (sens.derivatives["filling_time"], sens.derivatives["max_force"])
 print(json.dumps({
+    "derivatives": [of[key] for of in chosen for key in sorted(of)],
     "loaded": sorted(key.split("-")[1] for (_, key), found in cache._loaded.items() if found is not None),
     "single": [[s.filling_time, s.max_force, s.time_of_max_force, s.solver.iterations] for s in singles],
     "batch": [[r.filling_time, r.max_force, r.time_of_max_force, r.solved_by] for r in many],
@@ -276,8 +279,9 @@ print(json.dumps({
 @needs_compiler
 @pytest.mark.slow
 def test_a_problems_compiled_solves_give_the_plain_solves_numbers_from_several_threads(tmp_path):
-    """`casadi-shock compile`, then single solves in four threads and a batch in new processes:
-    the same t_f, F_max and its time as with the cache off, each library of the solve loaded."""
+    """`casadi-shock compile`, then single solves in four threads, a batch and the sensitivities
+    in new processes: the same t_f, F_max, its time and derivatives as with the cache off, each
+    library of the solve loaded."""
     run = {"cwd": ROOT, "capture_output": True, "text": True, "timeout": 600}
     compiled_env = {**os.environ, cache.FOLDER_VARIABLE: str(tmp_path)}
     command = [sys.executable, "-m", "casadi_shock.cli", "compile", str(G12D)]
@@ -290,10 +294,11 @@ def test_a_problems_compiled_solves_give_the_plain_solves_numbers_from_several_t
         assert solved.returncode == 0, solved.stderr
         found[label] = json.loads(solved.stdout)
     loaded = set(found["compiled"]["loaded"])
-    assert {"nlp", "guess", "explicit_check", "peak_march", "node_forces", "case"} <= loaded
+    assert {"nlp", "guess", "explicit_check", "peak_march", "node_forces", "case", "jacobians"} <= loaded
     assert found["plain"]["loaded"] == []
     for key in ("single", "batch"):
         for ours, theirs in zip(found["compiled"][key], found["plain"][key]):
             np.testing.assert_allclose(ours[:3], theirs[:3], rtol=1e-12)
             assert ours[3] == theirs[3]  # the same iterations; solved by Newton in both
     assert {row[3] for row in found["compiled"]["batch"]} == {"Newton"}
+    np.testing.assert_allclose(found["compiled"]["derivatives"], found["plain"]["derivatives"], rtol=1e-10)

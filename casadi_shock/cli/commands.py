@@ -243,8 +243,8 @@ def monte_carlo(args: argparse.Namespace) -> None:
 
 
 def compile_solvers(args: argparse.Namespace) -> None:
+    from casadi_shock.analysis.compiling import compile_solvers
     from casadi_shock.numerics.compiled import cache_folder
-    from casadi_shock.solver.compiling import compile_solvers
 
     if args.jobs is not None and args.jobs < 1:
         raise ProblemError(f"--jobs must be 1 or more, got {args.jobs}")

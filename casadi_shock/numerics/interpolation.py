@@ -8,6 +8,7 @@ import functools
 import casadi as ca
 import numpy as np
 
+from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.transcription import Transcription, state_scale
@@ -61,7 +62,7 @@ def force_derivatives(tr: Transcription) -> tuple[tuple[ca.Function, ca.Function
         outputs += [T, ca.jacobian(T, s), ca.jacobian(T, p)]
         full = ca.Function(f"force_derivatives_{phase.name}", inputs, outputs)
         gradients = ca.Function(f"force_gradients_{phase.name}", inputs, [outputs[i] for i in (3, 4, 5, 9)])
-        out.append((full, gradients))
+        out.append((compiled(full, *tr.identity), compiled(gradients, *tr.identity)))
     return tuple(out)
 
 

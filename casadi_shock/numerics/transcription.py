@@ -155,9 +155,11 @@ class Transcription:
 
     @functools.cached_property
     def jacobians(self) -> ca.Function:
-        """(w, p) -> (dg/dw, dg/dp) of the collocation equations, for the implicit function theorem."""
+        """(w, p) -> (dg/dw, dg/dp) of the collocation equations, for the implicit function theorem
+        (compiled where the cache holds it)."""
         w, p, g = self.nlp["x"], self.nlp["p"], self.nlp["g"]
-        return ca.Function("jacobians", [w, p], [ca.jacobian(g, w), ca.jacobian(g, p)])
+        jacobians = ca.Function("jacobians", [w, p], [ca.jacobian(g, w), ca.jacobian(g, p)])
+        return compiled(jacobians, *self.identity)
 
 
 def collocation_equations(

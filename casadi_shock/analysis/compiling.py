@@ -1,10 +1,11 @@
-"""Compiling the Functions that the solves of some problems evaluate: see
-:mod:`casadi_shock.numerics.compiled`."""
+"""Compiling the Functions that the solves, batches and sensitivities of some problems evaluate:
+see :mod:`casadi_shock.numerics.compiled`."""
 
 from __future__ import annotations
 
 import os
 
+from casadi_shock.analysis.sensitivity import sensitivities
 from casadi_shock.numerics import compiled
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.problem.problem import Problem
@@ -17,11 +18,13 @@ def compile_solvers(
     collocation: Collocation | None = None,
     jobs: int | None = None,
 ) -> list[tuple[str, float]]:
-    """Compile, into the cache, the Functions that a single solve and a batch of each problem
-    evaluate most (the guess, the verification's marches, the peak search, a batch's Newton
-    steps); the Functions compiled with the seconds each took (none where all were there).
+    """Compile, into the cache, the Functions that a single solve, a batch and the sensitivities
+    of each problem evaluate most (IPOPT's equations, the guess, the verification's marches, the
+    peak search, a batch's Newton steps, the implicit function theorem's Jacobians); the
+    Functions compiled with the seconds each took (none where all were there).
 
-    Each problem is solved once, and twice as a batch, to find which Functions those are, and
+    Each problem is solved once, twice as a batch and once for its sensitivities, to find which
+    Functions those are, and
     they are compiled before the next problem's. Later processes load them; see
     :mod:`casadi_shock.numerics.compiled`. Raises RuntimeError (before any solve) where there is
     no cache folder or C compiler, or where a compile fails, and what a solve raises.
@@ -33,5 +36,6 @@ def compile_solvers(
         solve(problem, collocation)
         if not problem.reefing:  # a reefed batch is single solves
             batch.solve_many([problem, problem], collocation, batch=batch.SINGLE_SOLVES_BELOW)
+            sensitivities(problem, collocation=collocation).force_history  # and the history's
         done += compiled.compile_wanted(jobs)
     return done

@@ -1,11 +1,12 @@
-"""Warm solves and a batch with the compiled cache, beside CasADi's virtual machine, in one run.
+"""Solves, sensitivities and a batch with the compiled cache, beside CasADi's virtual machine.
 
 ``casadi-shock compile`` first compiles, into a new temporary cache, the Functions of the report's
 (unreefed) problem files; its wall time is printed. Then new processes take turns, the cache
 off and on (``--rounds`` of each): each times warm single solves of every problem (the median
-over the problems of the median of ``--repeats`` solves) and a sweep of ``--side`` x ``--side``
-speeds and load weights of the G-12D by the batch fast path, and prints t_f and F_max, whose
-largest relative difference between the two is printed too.
+over the problems of the median of ``--repeats`` solves), the sensitivities of all inputs with
+their solve (as a ratio to the solve; the median over the problems) and a sweep of ``--side`` x
+``--side`` speeds and load weights of the G-12D by the batch fast path, and prints t_f and
+F_max, whose largest relative difference between the two is printed too.
 
     python benchmarks/compiled_speed.py [--rounds N] [--repeats N] [--side N]
 """
@@ -28,21 +29,25 @@ CHILD = """
 import json, statistics, sys, time
 import numpy as np
 sys.path.insert(0, {root!r})
-from casadi_shock import load_problem, solve
+from casadi_shock import load_problem, sensitivities, solve
 from casadi_shock.numerics import compiled
 from casadi_shock.solver import batch
 from casadi_shock.studies import sweep
 from tests.conftest import PROBLEM_FILES
 problems = [load_problem(path) for path in PROBLEM_FILES]
-medians, results = [], []
-for problem in problems:
-    solve(problem)  # builds
+def median_time(task):
+    task()  # builds
     times = []
     for _ in range({repeats}):
         began = time.perf_counter()
-        solution = solve(problem)
+        task()
         times.append(time.perf_counter() - began)
-    medians.append(statistics.median(times))
+    return statistics.median(times)
+medians, ratios, results = [], [], []
+for problem in problems:
+    medians.append(median_time(lambda: solve(problem)))
+    ratios.append(median_time(lambda: sensitivities(problem)) / medians[-1])
+    solution = solve(problem)
     results += [solution.filling_time, solution.max_force]
 g12d = load_problem({root!r} + "/problems/g12d-64ft-205fps.toml")
 vary = {{
@@ -56,7 +61,13 @@ table = sweep(g12d, vary, progress=False)
 rate = len(table) / (time.perf_counter() - began)
 results += list(table.results["filling_time"]) + list(table.results["max_force"])
 loaded = sum(found is not None for found in compiled._loaded.values())
-print(json.dumps({{"solve": statistics.median(medians), "rate": rate, "results": results, "loaded": loaded}}))
+print(json.dumps({{
+    "solve": statistics.median(medians),
+    "sensitivities": statistics.median(ratios),
+    "rate": rate,
+    "results": results,
+    "loaded": loaded,
+}}))
 """
 
 
@@ -94,12 +105,13 @@ def main() -> None:
     print(f"{'':34s} {'virtual machine':>16s} {'compiled':>10s} {'ratio':>7s}")
     for label, key, unit, scale in (
         ("warm single solve (median)", "solve", "ms", 1e3),
+        ("all sensitivities with the solve", "sensitivities", "solves", 1.0),
         (f"batch sweep of {args.side**2} cases", "rate", "cases/s", 1.0),
     ):
         a = statistics.median(run[key] for run in plain) * scale
         b = statistics.median(run[key] for run in fast) * scale
-        ratio = a / b if key == "solve" else b / a
-        print(f"{label + ' [' + unit + ']':34s} {a:16.2f} {b:10.2f} {ratio:6.2f}x")
+        ratio = {"rate": f"{b / a:6.2f}x", "solve": f"{a / b:6.2f}x"}.get(key, "")  # a ratio already
+        print(f"{label + ' [' + unit + ']':34s} {a:16.2f} {b:10.2f} {ratio}")
         spread = ", ".join(f"{one[key] * scale:.2f}/{two[key] * scale:.2f}" for one, two in zip(plain, fast))
         print(f"  each round (virtual machine/compiled): {spread}")
     worst = max(abs(x / y - 1) for x, y in zip(fast[0]["results"], plain[0]["results"]) if y)

@@ -75,15 +75,24 @@ REEFING_SCALARS = ("line_length", "area_ratio", "cutter_time")
 def input_keys(problem: Problem) -> list[str]:
     """Every scalar input of a problem and every coefficient of its polynomials, by dotted key
     (a reefed problem's lines too: ``reefing.N.cutter_time``, ``reefing.N.area.K``, ...)."""
-    area, inflow = problem.inflation.polynomials()
-    keys = list(scalar_inputs(problem))
-    keys += [f"inflation.area.{k}" for k in range(len(area))]
-    keys += [f"inflation.inflow.{k}" for k in range(len(inflow))]
-    for number, line in enumerate(problem.reefing, start=1):
+    air = "altitude" if problem.deployment.altitude is not None else "density"
+    lengths = tuple(len(c) for c in problem.inflation.polynomials())
+    lines = tuple((len(line.area or ()), len(line.inflow or ())) for line in problem.reefing)
+    return list(_input_keys(units.mass_word(problem.units), air, lengths, lines))
+
+
+@functools.lru_cache(maxsize=256)
+def _input_keys(mass: str, air: str, lengths: tuple[int, int], lines: tuple[tuple[int, int], ...]) -> tuple:
+    """:func:`input_keys` of a kind of problem (its words, polynomial lengths and reefing lines),
+    made once (a batch checks a problem per case)."""
+    keys = [key for key, _ in _scalar_inputs(mass, air)]
+    keys += [f"inflation.area.{k}" for k in range(lengths[0])]
+    keys += [f"inflation.inflow.{k}" for k in range(lengths[1])]
+    for number, line in enumerate(lines, start=1):
         keys += [f"reefing.{number}.{name}" for name in REEFING_SCALARS]
-        for which in ("area", "inflow"):
-            keys += [f"reefing.{number}.{which}.{k}" for k in range(len(getattr(line, which) or ()))]
-    return keys
+        for which, length in zip(("area", "inflow"), line):
+            keys += [f"reefing.{number}.{which}.{k}" for k in range(length)]
+    return tuple(keys)
 
 
 def _reefing_key(problem: Problem, key: str) -> tuple[int, str, int | None]:
@@ -201,6 +210,11 @@ def value(problem: Problem, key: str) -> float:
     word = units.mass_word(problem.units)
     if name.endswith(("weight", "mass")) and not name.endswith(word):  # the other system's word
         raise ProblemError(f"unknown input {key!r}: a problem with units = {problem.units!r} gives {word}s")
+    return given(problem, key, section, name)
+
+
+def given(problem: Problem, key: str, section: str, name: str) -> float:
+    """A scalar input known to exist (:func:`value` checks the key): as set, or its default."""
     found = getattr(getattr(problem, section), name)
     if found is not None:
         return float(found)

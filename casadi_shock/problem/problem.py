@@ -152,8 +152,8 @@ class Problem:
         return self._checked_parameters
 
     def _parameters(self) -> Parameters:
-        scalars = {
-            name: keys.converted(self, key, self.value(key))[0]
+        scalars = {  # the keys are the problem's own: read without checking them again
+            name: keys.converted(self, key, keys.given(self, key, *key.split(".")))[0]
             for key, name in keys.scalar_inputs(self).items()
         }
         area, inflow = self.inflation.polynomials()

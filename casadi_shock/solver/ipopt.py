@@ -34,18 +34,24 @@ def solve_nlp(
 @per_thread
 def ipopt_solver(tr: Transcription, verbose: bool = False) -> ca.Function:
     """The NLP solver of a transcription, built once in each thread (an nlpsol keeps the stats of
-    its last call), and once more, printing, for ``verbose``; its Functions (the equations and
-    their Jacobian) compiled where the cache holds them (:mod:`casadi_shock.numerics.compiled`)."""
-    options = ipopt_options(verbose, tr.nlp)
-    solver = ca.nlpsol("filling_time", "ipopt", tr.nlp, options)
+    its last call), and once more, printing, for ``verbose``."""
+    return square_solver("filling_time", tr.nlp, verbose, tr.identity)
+
+
+def square_solver(name: str, nlp: dict, verbose: bool, identity: tuple) -> ca.Function:
+    """IPOPT with :func:`ipopt_options` on the square system ``nlp`` (made by a builder called
+    with ``identity``), its Functions (the equations and their Jacobian) compiled where the cache
+    holds them (:mod:`casadi_shock.numerics.compiled`)."""
+    options = ipopt_options(verbose, nlp)
+    solver = ca.nlpsol(name, "ipopt", nlp, options)
     # the library holds what CasADi looks for in it: the NLP itself and its derivatives' Functions
-    functions = {name: solver.get_function(name) for name in solver.get_function()}
-    library = compiled_library("nlp", tr.identity, {"nlp": solver.oracle(), **functions})
+    functions = {part: solver.get_function(part) for part in solver.get_function()}
+    library = compiled_library(name, identity, {"nlp": solver.oracle(), **functions})
     if library is None:
         return solver
     options.pop("expand")  # the library's Functions are compiled SX already
     try:
-        return ca.nlpsol("filling_time", "ipopt", str(library), options)
+        return ca.nlpsol(name, "ipopt", str(library), options)
     except RuntimeError:  # a library CasADi cannot take: the plain solver, not a failed solve
         return solver
 

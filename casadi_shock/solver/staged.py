@@ -21,7 +21,7 @@ from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.staged import StagedMesh, StagedTranscription, staged_transcription
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.physics.stages import KINDS, Structure
-from casadi_shock.solver.ipopt import ipopt_options
+from casadi_shock.solver.ipopt import square_solver
 from casadi_shock.solver.staged_guess import march, staged_guess
 from casadi_shock.solver.verification import TOLERANCE
 
@@ -148,7 +148,7 @@ def _worst_kinds(tr: StagedTranscription, p: np.ndarray, w: np.ndarray) -> tuple
 
 @per_thread
 def _ipopt_solver(tr: StagedTranscription, verbose: bool) -> ca.Function:
-    return ca.nlpsol("fill_times", "ipopt", tr.nlp, ipopt_options(verbose, tr.nlp))
+    return square_solver("fill_times", tr.nlp, verbose, (tr.structure, tr.mesh))
 
 
 def _check_cutters(tr: StagedTranscription, w: np.ndarray, p: np.ndarray) -> None:

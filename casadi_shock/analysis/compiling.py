@@ -24,11 +24,9 @@ def compile_solvers(
     Functions compiled with the seconds each took (none where all were there).
 
     Each problem is solved once, twice as a batch and once for its sensitivities, to find which
-    Functions those are, and
-    they are compiled before the next problem's. Later processes load them; see
-    :mod:`casadi_shock.numerics.compiled`. Raises RuntimeError (before any solve) where there is
-    no cache folder or C compiler, or where a compile fails, and what a solve raises.
-    """
+    Functions those are, and they are compiled before the next problem's. Later processes load
+    them; see :mod:`casadi_shock.numerics.compiled`. Raises RuntimeError (before any solve) where
+    there is no cache folder or C compiler, or where a compile fails, and what a solve raises."""
     compiled.check_compilable()
     done = []
     for given in problems:

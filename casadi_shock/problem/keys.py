@@ -57,8 +57,14 @@ NUMBER_SECTIONS = {
 
 def scalar_inputs(problem: Problem) -> dict[str, str]:
     """The problem's scalar inputs, dotted key -> Parameters field."""
+    return dict(_scalar_inputs(*_words(problem)))
+
+
+def _words(problem: Problem) -> tuple[str, str]:
+    """What ``{mass}`` and ``{air}`` of :data:`SCALAR_INPUTS` are in a problem: "weight" or
+    "mass" by its units, "altitude" or "density", whichever it gives."""
     air = "altitude" if problem.deployment.altitude is not None else "density"
-    return dict(_scalar_inputs(units.mass_word(problem.units), air))
+    return units.mass_word(problem.units), air
 
 
 @functools.lru_cache(maxsize=None)
@@ -75,10 +81,9 @@ REEFING_SCALARS = ("line_length", "area_ratio", "cutter_time")
 def input_keys(problem: Problem) -> list[str]:
     """Every scalar input of a problem and every coefficient of its polynomials, by dotted key
     (a reefed problem's lines too: ``reefing.N.cutter_time``, ``reefing.N.area.K``, ...)."""
-    air = "altitude" if problem.deployment.altitude is not None else "density"
     lengths = tuple(len(c) for c in problem.inflation.polynomials())
     lines = tuple((len(line.area or ()), len(line.inflow or ())) for line in problem.reefing)
-    return list(_input_keys(units.mass_word(problem.units), air, lengths, lines))
+    return list(_input_keys(*_words(problem), lengths, lines))
 
 
 @functools.lru_cache(maxsize=256)

@@ -65,7 +65,7 @@ class Problem:
             check_stages(self.structure(), self.staged_vector())
 
     def _check_ranges(self) -> None:
-        if not self.ranges:  # most problems, and every case of a batch made from them
+        if not self.ranges:  # nothing to check, and no input keys to make
             return
         known = keys.input_keys(self)
         for entry in self.ranges:

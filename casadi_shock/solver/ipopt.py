@@ -25,9 +25,8 @@ def solve_nlp(
     n, m = tr.n_variables, tr.nlp["g"].shape[0]
     # x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0, through numpy buffers: a call with keywords
     # converted x0 and the result through DMs, 0.26 ms of a 2.1 ms call (measured 2026-12-17)
-    unbounded, zeros = np.full(n, np.inf), np.zeros(max(n, m))
-    inputs = (x0, p, -unbounded, unbounded, zeros[:m], zeros[:m], zeros[:n], zeros[:m])
-    outputs, stats = evaluate_with_stats(solver, *inputs)
+    bounds = (np.full(n, -np.inf), np.full(n, np.inf), np.zeros(m), np.zeros(m))
+    outputs, stats = evaluate_with_stats(solver, x0, p, *bounds, np.zeros(n), np.zeros(m))
     return outputs[0], stats
 
 

@@ -1,27 +1,31 @@
-"""Wall time of a cold ``casadi-shock solve``, beside the floor of the libraries it needs.
+"""Wall time of a cold ``casadi-shock solve``: on CasADi's virtual machine, and with the compiled
+cache, beside the floor of the libraries every solve needs.
 
-Each run is a new Python process. The floor is a process that only imports what any solve
-must (casadi, numpy, and ambiance for the standard atmosphere, which imports scipy.optimize);
-the command's figure is printed as a ratio to it, since this machine's speed varies from run to
-run. A second process times the command's stages in turn (importing the package, loading the
-problem, the first solve with its symbolic build, and a second, warm solve).
+Each run is a new Python process. The floor is a process that only imports casadi and numpy;
+each command's figure is also printed as a ratio to it, since this machine's speed varies from
+run to run. The three kinds of process take turns. The cache is a new folder that
+``casadi-shock compile`` fills first (a minute or two; ``--cache FOLDER`` uses one already
+compiled). A last pair of processes times the command's stages in turn (importing the package,
+loading the problem, the first solve, and a second, warm solve), with the cache off and on.
 
-    python benchmarks/cold_start.py [--repeats N] [--problem FILE]
+    python benchmarks/cold_start.py [--repeats N] [--problem FILE] [--cache FOLDER]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
-FLOOR = "import casadi, numpy, ambiance"
+FLOOR = "import casadi, numpy"
 STAGES = """
 import json, time
 began = time.perf_counter()
@@ -39,9 +43,9 @@ print(json.dumps({{"import": imported - began, "load": loaded - imported,
 """
 
 
-def wall(argv: list[str]) -> float:
+def wall(argv: list[str], env: dict) -> float:
     began = time.perf_counter()
-    subprocess.run(argv, check=True, capture_output=True)
+    subprocess.run(argv, check=True, capture_output=True, env=env)
     return time.perf_counter() - began
 
 
@@ -49,23 +53,47 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="processes of each kind")
     parser.add_argument("--problem", default=str(ROOT / "problems" / "g12d-64ft-205fps.toml"))
+    parser.add_argument("--cache", help="a cache folder already compiled for the problem")
     args = parser.parse_args()
 
-    command = [sys.executable, "-m", "casadi_shock.cli", "solve", args.problem]
-    floors, commands = [], []
-    for _ in range(args.repeats):  # interleaved, so that both see the same machine
-        floors.append(wall([sys.executable, "-c", FLOOR]))
-        commands.append(wall(command))
-    floor, cold = statistics.median(floors), statistics.median(commands)
-    script = STAGES.format(problem=args.problem)
-    found = subprocess.run([sys.executable, "-c", script], check=True, capture_output=True, text=True)
-    stages = json.loads(found.stdout)
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = args.cache or scratch
+        envs = {
+            "virtual machine": {**os.environ, "CASADI_SHOCK_CACHE": "off"},
+            "compiled": {**os.environ, "CASADI_SHOCK_CACHE": folder},
+        }
+        if args.cache is None:
+            compile_command = [sys.executable, "-m", "casadi_shock.cli", "compile", args.problem]
+            print(f"casadi-shock compile: {wall(compile_command, envs['compiled']):.1f} s")
+        command = [sys.executable, "-m", "casadi_shock.cli", "solve", args.problem]
+        floors, commands = [], {label: [] for label in envs}
+        for _ in range(args.repeats):  # interleaved, so that all see the same machine
+            floors.append(wall([sys.executable, "-c", FLOOR], envs["virtual machine"]))
+            for label, env in envs.items():
+                commands[label].append(wall(command, env))
+        script = STAGES.format(problem=args.problem)
+        stages = {}
+        for label, env in envs.items():
+            found = subprocess.run(
+                [sys.executable, "-c", script], check=True, capture_output=True, text=True, env=env
+            )
+            stages[label] = json.loads(found.stdout)
+
+    floor = statistics.median(floors)
     print(f"cold `casadi-shock solve {Path(args.problem).name}`, median of {args.repeats} processes")
-    print(f"  importing casadi, numpy and ambiance only: {floor:7.3f} s")
-    print(f"  the whole command:                         {cold:7.3f} s  ({cold / floor:.2f}x the floor)")
+    print(f"  importing casadi and numpy only: {floor:7.3f} s")
+    print(f"  {'':32s} {'virtual machine':>18s} {'compiled':>18s}")
+    cells = []
+    for label in envs:
+        cold = statistics.median(commands[label])
+        cells.append(f"{cold:7.3f} s ({cold / floor:4.2f}x)")
+    print(f"  {'the whole command':32s} {cells[0]:>18s} {cells[1]:>18s}")
     print("  its stages, in one process:")
-    for name, seconds in stages.items():
-        print(f"    {name:<12s} {seconds:7.3f} s")
+    for name in stages["virtual machine"]:
+        row = [f"{stages[label][name]:7.3f} s" for label in envs]
+        print(f"    {name:30s} {row[0]:>18s} {row[1]:>18s}")
+    every = ", ".join(f"{a:.2f}/{b:.2f}" for a, b in zip(*commands.values()))
+    print(f"  each command (virtual machine/compiled): {every} s")
 
 
 if __name__ == "__main__":

@@ -50,9 +50,10 @@ def main() -> None:
         found = collocate(problem.parameters())
         tr, p = found.transcription, found.p
         start = np.asarray(initial_guess(tr)(p)).ravel()
-        solvers = {"options": ca.nlpsol("options", "ipopt", tr.nlp, ipopt_options(False, tr.nlp))}
+        chosen = ipopt_options(False, tr.n_variables, tr.n_parameters)
+        solvers = {"options": ca.nlpsol("options", "ipopt", tr.nlp, chosen)}
         for name, removed in VARIANTS.items():
-            options = ipopt_options(False, tr.nlp)
+            options = ipopt_options(False, tr.n_variables, tr.n_parameters)
             for option in removed:
                 options["ipopt"].pop(option)
             solvers[name] = ca.nlpsol(name.replace(" ", "_"), "ipopt", tr.nlp, options)

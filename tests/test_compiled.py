@@ -1,7 +1,9 @@
-"""The compiled cache: a library is loaded only when whole and in agreement with the Function
-built here; corrupt, stale and other versions' libraries are refused; processes that compile at
-once leave one good library; and a problem's solves with its compiled Functions give the plain
-solves' numbers, from several threads too."""
+"""The compiled cache: a library is found by its name (the package's digest, the Function's name
+and identity) without building the Function, and loaded only when whole; corrupt and other
+versions' libraries are refused; a compile that gives a library that does not agree with the
+Function is refused; processes that compile at once leave one good library; and a problem's
+solves with its compiled Functions give the plain solves' numbers, from several threads too,
+with no symbolic work and no scipy.optimize in the process."""
 
 from __future__ import annotations
 
@@ -40,6 +42,10 @@ def probe(function: ca.Function) -> list[np.ndarray]:
     return [np.asarray(out) for out in function(np.array([0.3, -1.0, 2.0]), 0.7)]  # sqrt(-1): a NaN
 
 
+def unbuilt() -> ca.Function:
+    raise AssertionError("the builder of a Function the cache holds was called")
+
+
 def libraries(folder: Path) -> list[Path]:
     return sorted(folder.glob("*.so"))
 
@@ -49,9 +55,9 @@ def forget(monkeypatch) -> None:
     monkeypatch.setattr(cache, "_loaded", {})
 
 
-def test_nothing_is_compiled_until_asked_and_then_gives_the_same_numbers(folder, monkeypatch):
+def test_nothing_is_compiled_until_asked_and_then_gives_the_same_numbers_unbuilt(folder, monkeypatch):
     plain = tiny()
-    assert cache.compiled(plain, "test") is plain  # an empty cache: the Function itself
+    assert cache.compiled("tiny", lambda: plain, "test") is plain  # an empty cache: the Function built
     if cache.compiler() is None:
         with pytest.raises(RuntimeError, match="no C compiler"):
             cache.compile_wanted()
@@ -59,71 +65,76 @@ def test_nothing_is_compiled_until_asked_and_then_gives_the_same_numbers(folder,
     done = cache.compile_wanted()
     assert [key.split("-")[1] for key, _ in done] == ["tiny"] and len(libraries(folder)) == 1
     assert cache.compile_wanted() == []  # nothing left to compile
-    loaded = cache.compiled(plain, "test")
+    forget(monkeypatch)
+    loaded = cache.compiled("tiny", unbuilt, "test")  # found by its name: nothing is built
     assert loaded.class_name() == "External"
     for ours, theirs in zip(probe(plain), probe(loaded)):
         np.testing.assert_array_equal(ours, theirs)  # NaN where NaN, the rest bit for bit
-    # another builder argument is another Function: not the library of the first
-    assert cache.compiled(tiny(), "other") is not loaded
+
+
+@needs_compiler
+def test_another_identity_is_another_function(folder, monkeypatch):
+    # a module constant the builder reads, changed at run time, is part of the identity
+    cache.compiled("tiny", lambda: tiny(2.0), "test", 2.0)
+    cache.compile_wanted()
+    forget(monkeypatch)
+    other = tiny(3.0)
+    assert cache.compiled("tiny", lambda: other, "test", 3.0) is other  # not the first one's library
+    assert cache.compiled("tiny", unbuilt, "test", 2.0).class_name() == "External"
+    assert len(libraries(folder)) == 1  # which stays
 
 
 @needs_compiler
 @pytest.mark.parametrize("damage", ["garbage", "cut short"])
 def test_a_corrupt_library_is_deleted_never_loaded_and_built_again(folder, monkeypatch, damage):
     plain = tiny()
-    cache.compiled(plain, "test")
+    cache.compiled("tiny", lambda: plain, "test")
     cache.compile_wanted()
     (library,) = libraries(folder)
     data = library.read_bytes()
     library.write_bytes(b"not a library" if damage == "garbage" else data[: len(data) // 2])
     forget(monkeypatch)
-    assert cache.compiled(plain, "test") is plain
+    assert cache.compiled("tiny", lambda: plain, "test") is plain
     assert libraries(folder) == []
     assert len(cache.compile_wanted()) == 1
     forget(monkeypatch)
-    assert cache.compiled(plain, "test").class_name() == "External"
+    assert cache.compiled("tiny", unbuilt, "test").class_name() == "External"
 
 
 @needs_compiler
-def test_a_stale_library_that_disagrees_with_the_function_built_here_is_refused(folder, monkeypatch):
-    # a library built from another graph under the same name and builder arguments (as a change
-    # the source digest did not see would leave): the probe finds them different
-    cache.compiled(tiny(scale=3.0), "test")
+def test_a_library_that_does_not_load_is_deleted(folder, monkeypatch):
+    # whole (its SHA-256 is its name's) but not a library CasADi can load
+    cache.compiled("tiny", tiny, "test")
     cache.compile_wanted()
-    assert len(libraries(folder)) == 1
+    (library,) = libraries(folder)
+    data = b"not a library"
+    key = library.name.rsplit("-", 1)[0]
+    library.unlink()
+    forged = folder / f"{key}-{__import__('hashlib').sha256(data).hexdigest()[:16]}.so"
+    forged.write_bytes(data)
     forget(monkeypatch)
     plain = tiny()
-    assert cache.compiled(plain, "test") is plain
+    assert cache.compiled("tiny", lambda: plain, "test") is plain
     assert libraries(folder) == []
 
 
 @needs_compiler
 def test_libraries_of_another_package_version_are_not_loaded_and_are_pruned(folder, monkeypatch):
     plain = tiny()
-    cache.compiled(plain, "test")
+    cache.compiled("tiny", lambda: plain, "test")
     cache.compile_wanted()
     monkeypatch.setattr(cache, "source_digest", lambda: "0" * 16)  # the package changed
     forget(monkeypatch)
-    assert cache.compiled(plain, "test") is plain
+    assert cache.compiled("tiny", lambda: plain, "test") is plain
     cache.compile_wanted()
     (library,) = libraries(folder)
     assert library.name.startswith("0" * 16 + "-")
 
 
 @needs_compiler
-def test_a_graph_of_another_size_is_another_function(folder):
-    cache.compiled(tiny(), "test")
-    cache.compile_wanted()
-    x, y = ca.SX.sym("x", 3), ca.SX.sym("y")
-    longer = ca.Function("tiny", [x, y], [ca.sin(x) * y + 2.0, ca.sqrt(x) - y * y], ["x", "y"], ["a", "b"])
-    assert cache.compiled(longer, "test") is longer  # not tiny's library
-    assert len(libraries(folder)) == 1  # which stays
-
-
-@needs_compiler
 def test_bad_entries_in_a_cache_that_cannot_be_changed_fall_back_without_an_error(folder, monkeypatch):
     plain = tiny()
-    cache.compiled(plain, "test")
+    cache.compiled("tiny", lambda: plain, "test")
     cache.compile_wanted()
     (library,) = libraries(folder)
     library.write_bytes(b"corrupt")
@@ -134,12 +145,12 @@ def test_bad_entries_in_a_cache_that_cannot_be_changed_fall_back_without_an_erro
 
     with monkeypatch.context() as read_only:
         read_only.setattr(Path, "unlink", refused)
-        assert cache.compiled(plain, "test") is plain  # a read-only cache: kept, not loaded
+        assert cache.compiled("tiny", lambda: plain, "test") is plain  # a read-only cache: kept, not loaded
     assert libraries(folder) == [library]
     library.unlink()
     library.mkdir()  # a folder with a library's name
     forget(monkeypatch)
-    assert cache.compiled(plain, "test") is plain
+    assert cache.compiled("tiny", lambda: plain, "test") is plain
 
 
 @needs_compiler
@@ -149,7 +160,7 @@ def test_compiling_leaves_other_files_of_the_folder_and_removes_old_scratch(fold
     old = folder / (cache.SCRATCH + "killed")
     old.mkdir()
     os.utime(old, (0, 0))
-    cache.compiled(tiny(), "test")
+    cache.compiled("tiny", tiny, "test")
     cache.compile_wanted()
     names = sorted(path.name for path in folder.iterdir())
     assert "libmine.so" in names and "notes.txt" in names and old.name not in names
@@ -174,11 +185,24 @@ def test_a_compiler_that_fails_is_said_in_one_line_and_leaves_no_library(folder,
     fake.write_text(script)
     fake.chmod(0o755)
     monkeypatch.setenv("CC", f"{fake} --some-option")  # a command with options, as a shell splits it
-    cache.compiled(tiny(), "test")
+    cache.compiled("tiny", tiny, "test")
     with pytest.raises(RuntimeError, match=message) as raised:
         cache.compile_wanted()
     assert "\n" not in str(raised.value)
     assert libraries(folder) == [] and not list(folder.glob(cache.SCRATCH + "*"))
+
+
+@needs_compiler
+def test_a_library_that_does_not_agree_with_its_function_is_refused_at_the_compile(folder, monkeypatch):
+    # a compiler that miscompiles: the generated C's sines made cosines
+    fake = folder.parent / "miscompiling-cc"
+    fake.write_text(f"#!/bin/sh\nsed -i 's/sin(/cos(/g' function.c\nexec {cache.compiler()[0]} \"$@\"\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    cache.compiled("tiny", tiny, "test")
+    with pytest.raises(RuntimeError, match="does not load or agree"):
+        cache.compile_wanted()
+    assert libraries(folder) == []
 
 
 def test_a_cache_folder_that_cannot_be_written_is_one_line_at_the_command(tmp_path, monkeypatch, capsys):
@@ -212,7 +236,7 @@ def test_a_solve_that_fails_while_compiling_is_a_failed_solve(folder, monkeypatc
 def test_the_cache_can_be_turned_off(monkeypatch):
     monkeypatch.setenv(cache.FOLDER_VARIABLE, "off")
     plain = tiny()
-    assert cache.compiled(plain, "test") is plain
+    assert cache.compiled("tiny", lambda: plain, "test") is plain
     with pytest.raises(RuntimeError, match="off"):
         cache.compile_wanted()
 
@@ -231,7 +255,7 @@ import casadi as ca
 from casadi_shock.numerics import compiled as cache
 x = ca.SX.sym("x", 3)
 f = ca.Function("race", [x], [ca.cumsum(ca.exp(x) * ({terms}))])
-cache.compiled(f, "race")
+cache.compiled("race", lambda: f, "race")
 cache.compile_wanted()
 """
 
@@ -246,7 +270,7 @@ def test_processes_that_compile_at_once_leave_one_whole_library(folder):
     (library,) = libraries(folder)  # the compiler's output does not vary: one name, one library
     x = ca.SX.sym("x", 3)
     plain = ca.Function("race", [x], [ca.cumsum(ca.exp(x) * eval(terms))])
-    loaded = cache.compiled(plain, "race")
+    loaded = cache.compiled("race", unbuilt, "race")
     assert loaded.class_name() == "External"
     x0 = [0.1, 0.2, 0.3]
     np.testing.assert_allclose(np.asarray(loaded(x0)), np.asarray(plain(x0)), rtol=1e-14)
@@ -272,6 +296,22 @@ print(json.dumps({
     "loaded": sorted(key.split("-")[1] for (_, key), found in cache._loaded.items() if found is not None),
     "single": [[s.filling_time, s.max_force, s.time_of_max_force, s.solver.iterations] for s in singles],
     "batch": [[r.filling_time, r.max_force, r.time_of_max_force, r.solved_by] for r in many],
+}))
+"""
+
+
+COLD = """
+import json, sys
+import casadi_shock as cs
+from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.numerics.transcription import transcription
+problem = cs.load_problem(sys.argv[1])
+solution = cs.solve(problem)
+tr = transcription(Collocation(), problem.parameters().n_coefficients(), False)
+print(json.dumps({
+    "built": tr._built is not None,
+    "scipy": sorted(name for name in ("scipy.optimize", "scipy.integrate") if name in sys.modules),
+    "solution": [solution.filling_time, solution.max_force, solution.time_of_max_force],
 }))
 """
 
@@ -303,3 +343,12 @@ def test_a_problems_compiled_solves_give_the_plain_solves_numbers_from_several_t
             assert ours[3] == theirs[3]  # the same iterations; solved by Newton in both
     assert {row[3] for row in found["compiled"]["batch"]} == {"Newton"}
     np.testing.assert_allclose(found["compiled"]["derivatives"], found["plain"]["derivatives"], rtol=1e-10)
+    # a new process's solve: every Function from the cache, no symbolic work, no scipy.optimize
+    cold = {}
+    for label, env in (("compiled", compiled_env), ("plain", {**os.environ, cache.FOLDER_VARIABLE: "off"})):
+        solved = subprocess.run([sys.executable, "-c", COLD, str(G12D)], env=env, **run)
+        assert solved.returncode == 0, solved.stderr
+        cold[label] = json.loads(solved.stdout)
+    assert cold["compiled"]["built"] is False and cold["compiled"]["scipy"] == []
+    assert cold["plain"]["built"] is True
+    np.testing.assert_allclose(cold["compiled"]["solution"], cold["plain"]["solution"], rtol=1e-12)

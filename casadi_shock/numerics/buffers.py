@@ -14,12 +14,19 @@ def evaluate(function: ca.Function, *inputs: np.ndarray) -> list[np.ndarray]:
     into numpy arrays (``Function.buffer``): converting a DM's nonzeros through a Python list took
     longer than the evaluation itself (the implicit function theorem's Jacobians: about 0.6 ms of
     1.4 ms)."""
-    return evaluate_with_stats(function, *inputs)[0]
+    return _run(function, inputs)[0]
 
 
 def evaluate_with_stats(function: ca.Function, *inputs: np.ndarray) -> tuple[list[np.ndarray], dict]:
     """:func:`evaluate`, and the Function's stats of that call (an nlpsol's return status and
     iterations, as ``Function.stats`` gives them after a call)."""
+    outputs, buffer = _run(function, inputs)
+    return outputs, buffer.stats()
+
+
+def _run(function: ca.Function, inputs: tuple[np.ndarray, ...]) -> tuple[list[np.ndarray], ca.FunctionBuffer]:
+    """The outputs of one call through a buffer, and the buffer (an External Function never
+    called otherwise has no stats to give)."""
     buffer, run = function.buffer()
     # alive until run(); a vector reads the same in either order
     arguments = [np.asarray(x, dtype=float).ravel(order="F") for x in inputs]
@@ -31,7 +38,7 @@ def evaluate_with_stats(function: ca.Function, *inputs: np.ndarray) -> tuple[lis
     for i, output in enumerate(outputs):
         buffer.set_res(i, memoryview(output))
     run()
-    return outputs, buffer.stats()
+    return outputs, buffer
 
 
 def evaluate_dense(function: ca.Function, *inputs: np.ndarray) -> list[np.ndarray]:

@@ -6,22 +6,23 @@ evaluates the Function as before. The compiled code is CasADi's own C for the sa
 graph, built without ``-ffast-math`` or fused multiply-adds: it gives the virtual machine's
 numbers (bit for bit on every Function measured).
 
-Each compiled Function is one shared library in :func:`cache_folder`, named by
+Where the cache holds a Function, its builder is not called: a process whose Functions are all
+in the cache does no symbolic work (a cold command then takes a fraction of a second). So a
+library is found by its name alone, which says everything its graph depends on:
 
-- a digest of what the C depends on: this package's source files, CasADi's version and the
-  compiler's flags (a changed package or CasADi does not find the old files);
-- the Function's name, the arguments of the builder that made it (its discretisation,
-  polynomial length, ...) and the size of its graph (:func:`fingerprint`: a graph changed at run
-  time, a constant's steps for example, has another size);
+- a digest of this package's source files, CasADi's version, the platform and the compiler's
+  flags (a changed package or CasADi does not find the old files);
+- the Function's name, and its *identity*: its builder's arguments (discretisation, polynomial
+  length, ...) and the module constants the builder reads (steps of a march, tolerances), which
+  each caller passes (a constant changed at run time is another Function);
 - the SHA-256 of the library itself.
 
-A library whose bytes do not give the SHA-256 in its name (corrupt, or cut short), or whose
-Function does not agree with the one built here at a probe input, is deleted and never loaded
-(the probe's inputs are between 0.5 and 1.5: where a Function's outputs there are NaN, only the
-NaNs are compared); it is built again by the next ``casadi-shock compile``. A library is
-compiled in a scratch folder, loaded and checked there, and moved into place in one step, so
-processes that compile at once each leave a whole library (the same one: the compiler's output
-does not vary).
+A library whose bytes do not give the SHA-256 in its name (corrupt, or cut short), or that does
+not load, is deleted and never used; it is built again by the next ``casadi-shock compile``.
+A library is compiled in a scratch folder, loaded there and checked against the Function built
+in that process at a probe input (its inputs between 0.5 and 1.5; where its outputs there are
+NaN, only the NaNs are compared), and moved into place in one step, so processes that compile
+at once each leave a whole library (the same one: the compiler's output does not vary).
 """
 
 from __future__ import annotations
@@ -54,7 +55,7 @@ COMPILERS = ("cc", "gcc", "clang")
 #: 3.2 s to compile, 52 us against 220 us in the virtual machine). No fused multiply-adds, which
 #: the virtual machine does not make either.
 FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
-#: Relative agreement a loaded library must show with the Function built here at the probe.
+#: Relative agreement a new library must show with the Function it was compiled from.
 AGREEMENT = 1e-12
 #: Functions remembered for the next compile_wanted(): the most recent ones.
 REMEMBERED = 256
@@ -68,66 +69,54 @@ SCRATCH_AGE = 3600.0
 _LOCK = threading.Lock()
 #: (folder, key) -> what was loaded from the key's library (None: nothing, or it was refused).
 _loaded: dict[tuple[str, str], object] = {}
-#: key -> how to make its library's C source, and how to load (and check) a library of it.
-_wanted: collections.OrderedDict[str, tuple[Callable[[], str], Callable[[Path], object]]] = (
-    collections.OrderedDict()
-)
+#: key -> the Functions its library is to hold, by their C names.
+_wanted: collections.OrderedDict[str, dict[str, ca.Function]] = collections.OrderedDict()
 
 
-def compiled(function: ca.Function, *identity) -> ca.Function:
-    """``function`` compiled, where the cache holds it, else ``function`` itself.
+def compiled(name: str, build: Callable[[], ca.Function], *identity) -> ca.Function:
+    """The Function ``build()`` makes (called ``name``), compiled where the cache holds it, and
+    then ``build`` is not called; else ``build()``'s Function, remembered for
+    :func:`compile_wanted`.
 
-    ``identity``: the arguments of the builder that made ``function``; with its name and
-    :func:`fingerprint` they say which Function it is. It is remembered for :func:`compile_wanted`.
+    ``identity``: all that the graph depends on besides this package's source: the builder's
+    arguments and the module constants it reads.
     """
-    key = function_key(function.name(), (identity, fingerprint(function)))
+    key = function_key(name, identity)
     symbol = _symbol(key)
-
-    def load(path: Path) -> ca.Function:
-        external = ca.external(symbol, str(path))
-        if not agrees(external, function):
-            raise ValueError("stale")
-        return external
-
-    found = _library(key, lambda: _source({symbol: function}), load)
-    return function if found is None else found
+    found = _library(key, lambda path: ca.external(symbol, str(path)))
+    if found is not None:
+        return found
+    function = build()
+    remember(key, {symbol: function})
+    return function
 
 
-def compiled_library(name: str, identity: tuple, functions: dict[str, ca.Function]) -> Path | None:
-    """The path of a library that holds ``functions`` under their own names (an nlpsol's, which
-    CasADi loads from a library by those names), where the cache holds it; else None."""
-    key = function_key(name, (identity, [fingerprint(f) for f in functions.values()]))
-
-    def load(path: Path) -> Path:
-        if not all(agrees(ca.external(symbol, str(path)), f) for symbol, f in functions.items()):
-            raise ValueError("stale")
-        return path
-
-    return _library(key, lambda: _source(functions), load)
+def compiled_library(name: str, identity: tuple) -> Path | None:
+    """The path of the library of ``name`` and ``identity`` (an nlpsol's, which CasADi loads
+    from a library by its Functions' own names), where the cache holds it; else None. Its
+    Functions are given by :func:`remember`, with :func:`function_key`'s key."""
+    return _library(function_key(name, identity), lambda path: path)
 
 
-def fingerprint(function: ca.Function) -> tuple:
-    """The size of a Function's graph and of the Functions it calls, which a change to the
-    graph (more steps, another expression) almost always changes; found in microseconds."""
-    size = (function.class_name(), function.n_in(), function.n_out(), function.nnz_in(), function.nnz_out())
-    if function.is_a("SXFunction") or function.is_a("MXFunction"):
-        size += (function.n_instructions(), function.n_nodes())
-    called = tuple(fingerprint(function.get_function(name)) for name in function.get_function())
-    return size + called
+def remember(key: str, functions: dict[str, ca.Function]) -> None:
+    """Ask for a library of ``key`` holding ``functions`` (by their C names) at the next
+    :func:`compile_wanted`; the most recent REMEMBERED are kept."""
+    if cache_folder() is None:
+        return
+    with _LOCK:
+        _wanted[key] = functions
+        _wanted.move_to_end(key)
+        while len(_wanted) > REMEMBERED:
+            _wanted.popitem(last=False)
 
 
-def _library(key: str, source: Callable[[], str], load: Callable[[Path], object]):
-    """What ``load`` makes of the key's library (None where the cache has none, is off, or the
-    library is corrupt or stale: then it is deleted); remembers ``source`` and ``load`` for
-    compile_wanted()."""
+def _library(key: str, load: Callable[[Path], object]):
+    """What ``load`` makes of the key's library: None where the cache has none or is off, or
+    the library is corrupt or does not load (then it is deleted)."""
     folder = cache_folder()
     if folder is None:
         return None
     with _LOCK:
-        _wanted[key] = (source, load)
-        _wanted.move_to_end(key)
-        while len(_wanted) > REMEMBERED:
-            _wanted.popitem(last=False)
         if (str(folder), key) not in _loaded:
             _loaded[str(folder), key] = _load(folder, key, load)
         return _loaded[str(folder), key]
@@ -171,8 +160,7 @@ def source_digest() -> str:
 
 
 def function_key(name: str, identity: tuple) -> str:
-    """A Function's file name stem: the source digest, its name, and a hash of ``identity``
-    (its builder's arguments and its graph's size)."""
+    """A Function's file name stem: the source digest, its name, and a hash of ``identity``."""
     named = hashlib.sha256(f"{name} {identity!r}".encode()).hexdigest()[:16]
     return f"{source_digest()}-{name}-{named}"
 
@@ -183,9 +171,8 @@ def _libraries(folder: Path, key: str) -> list[Path]:
 
 
 def _load(folder: Path, key: str, load: Callable[[Path], object]) -> object:
-    """``load`` of the key's first library that is whole and that ``load`` accepts; the others
-    tried are deleted where the folder allows. None where there is none (or the folder cannot
-    be read)."""
+    """``load`` of the key's first library that is whole and loads; the others tried are
+    deleted where the folder allows. None where there is none (or the folder cannot be read)."""
     try:
         candidates = _libraries(folder, key) if folder.is_dir() else []
     except OSError:
@@ -280,13 +267,11 @@ def compile_wanted(jobs: int | None = None) -> list[tuple[str, float]]:
         _tidy(folder)
         missing = wanted()
         with _LOCK:
-            makers = {key: _wanted[key] for key in missing if key in _wanted}
-        sources = {key: source() for key, (source, _) in makers.items()}
+            held = {key: _wanted[key] for key in missing if key in _wanted}
+        sources = {key: _source(functions) for key, functions in held.items()}
         compilers = concurrent.futures.ThreadPoolExecutor(jobs or os.cpu_count() or 1)
         with compilers as pool:
-            work = {
-                key: pool.submit(_compile, cc, folder, key, sources[key], makers[key][1]) for key in sources
-            }
+            work = {key: pool.submit(_compile, cc, folder, key, sources[key], held[key]) for key in sources}
             done = [(key, future.result()) for key, future in work.items()]
     except OSError as error:
         raise RuntimeError(f"cannot write to {folder}: {error.strerror or error}") from None
@@ -319,9 +304,9 @@ def _source(functions: dict[str, ca.Function]) -> str:
     return generator.dump()
 
 
-def _compile(cc: list[str], folder: Path, key: str, source: str, load: Callable[[Path], object]) -> float:
-    """Compile one source into the folder's library of ``key``, checked by ``load`` before it is
-    moved into place; the seconds it took."""
+def _compile(cc: list[str], folder: Path, key: str, source: str, functions: dict[str, ca.Function]) -> float:
+    """Compile one source into the folder's library of ``key``, checked against ``functions``
+    before it is moved into place; the seconds it took."""
     began = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=SCRATCH, dir=folder) as scratch:
         c_file, library = Path(scratch) / "function.c", Path(scratch) / "function.so"
@@ -336,9 +321,11 @@ def _compile(cc: list[str], folder: Path, key: str, source: str, load: Callable[
         if not library.is_file():
             raise RuntimeError(f"{cc[0]} wrote no library for {name}")
         try:
-            load(library)
-        except (RuntimeError, ValueError):
-            raise RuntimeError(f"the library {cc[0]} compiled for {name} does not load or agree") from None
+            agreeing = all(agrees(ca.external(symbol, str(library)), f) for symbol, f in functions.items())
+        except RuntimeError:
+            agreeing = False
+        if not agreeing:
+            raise RuntimeError(f"the library {cc[0]} compiled for {name} does not load or agree")
         digest = hashlib.sha256(library.read_bytes()).hexdigest()[:16]
         os.replace(library, folder / f"{key}-{digest}.so")
     return time.perf_counter() - began

@@ -6,7 +6,6 @@ from __future__ import annotations
 import functools
 
 import casadi as ca
-from scipy.integrate import DOP853
 
 from casadi_shock.physics.phases import Phase
 
@@ -33,6 +32,10 @@ def march(phase: Phase, x: ca.MX, steps: int, tf: ca.MX, p: ca.MX, T_end: ca.MX 
 @functools.lru_cache(maxsize=None)
 def _dop853_step(phase: Phase) -> ca.Function:
     """([x; T], h, t_f, p) -> [x; T] one DOP853 step of h later."""
+    # not at import: scipy.integrate (with scipy.optimize) takes half a cold command, whose
+    # marches may all come from the compiled cache
+    from scipy.integrate import DOP853
+
     A, B, C = DOP853.A, DOP853.B, DOP853.C
     state = ca.SX.sym("state", phase.n_states + 1)
     h, tf = ca.SX.sym("h"), ca.SX.sym("t_f")

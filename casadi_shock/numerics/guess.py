@@ -33,8 +33,12 @@ def initial_guess(tr: Transcription) -> ca.Function:
     about 1e-5 of the collocation's (a step that is not sane keeps the t_f before it), and the
     states are marched point by point at that t_f: IPOPT then needs one iteration where it
     needed two or three (the report's cases; the t_f of the coarse secant step was 0.5% to 15%
-    off).
+    off). Compiled where the cache holds it (then nothing is built here).
     """
+    return compiled("guess", lambda: _guess(tr), *tr.identity, SECANT_STEPS, SECANT_MARCH)
+
+
+def _guess(tr: Transcription) -> ca.Function:
     P, p = tr.symbols
     second = tr.layouts[1]
     basis = tr.basis
@@ -66,7 +70,7 @@ def initial_guess(tr: Transcription) -> ca.Function:
         sane = ca.logic_and(ca.logic_and(slope > 0, near), ca.logic_and(Q2 > 0, Q2 < 1e6))
         tf_before, Q_before, tf2 = tf2, Q2, ca.if_else(sane, tf3, tf2)
     w2, _ = _march(tr, P, p, tf2, np.append(basis.tau, 1.0))
-    return compiled(ca.Function("guess", [p], [ca.vertcat(tf2, *w2)]), *tr.identity)
+    return ca.Function("guess", [p], [ca.vertcat(tf2, *w2)])
 
 
 @functools.lru_cache(maxsize=16)

@@ -50,20 +50,28 @@ def force_derivatives(tr: Transcription) -> tuple[tuple[ca.Function, ca.Function
     """
     out = []
     for layout in tr.layouts:
-        phase = layout.phase
-        inputs, T, _, outputs = on_interval(tr, layout)
-        s, Z, _, tf, p = inputs
-        F = outputs[0]
-        Fs = ca.jacobian(F, s)
-        z = ca.vec(Z)
-        outputs = [F, Fs, ca.jacobian(Fs, s)]
-        outputs += [ca.jacobian(F, z), ca.jacobian(F, tf), ca.jacobian(F, p)]
-        outputs += [ca.jacobian(Fs, z), ca.jacobian(Fs, tf), ca.jacobian(Fs, p)]
-        outputs += [T, ca.jacobian(T, s), ca.jacobian(T, p)]
-        full = ca.Function(f"force_derivatives_{phase.name}", inputs, outputs)
-        gradients = ca.Function(f"force_gradients_{phase.name}", inputs, [outputs[i] for i in (3, 4, 5, 9)])
-        out.append((compiled(full, *tr.identity), compiled(gradients, *tr.identity)))
+        name = layout.phase.name
+        both = functools.cache(lambda layout=layout: _force_derivatives(tr, layout))  # one build for the two
+        full = compiled(f"force_derivatives_{name}", lambda: both()[0], *tr.identity)
+        gradients = compiled(f"force_gradients_{name}", lambda: both()[1], *tr.identity)
+        out.append((full, gradients))
     return tuple(out)
+
+
+def _force_derivatives(tr: Transcription, layout: PhaseLayout) -> tuple[ca.Function, ca.Function]:
+    inputs, T, _, outputs = on_interval(tr, layout)
+    s, Z, _, tf, p = inputs
+    F = outputs[0]
+    Fs = ca.jacobian(F, s)
+    z = ca.vec(Z)
+    outputs = [F, Fs, ca.jacobian(Fs, s)]
+    outputs += [ca.jacobian(F, z), ca.jacobian(F, tf), ca.jacobian(F, p)]
+    outputs += [ca.jacobian(Fs, z), ca.jacobian(Fs, tf), ca.jacobian(Fs, p)]
+    outputs += [T, ca.jacobian(T, s), ca.jacobian(T, p)]
+    name = layout.phase.name
+    full = ca.Function(f"force_derivatives_{name}", inputs, outputs)
+    gradients = ca.Function(f"force_gradients_{name}", inputs, [outputs[i] for i in (3, 4, 5, 9)])
+    return full, gradients
 
 
 def sample_positions(tr: Transcription, phase: int, per_interval: int) -> tuple[np.ndarray, np.ndarray]:

@@ -17,6 +17,7 @@ import numpy as np
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.interpolation import on_interval
 from casadi_shock.numerics.mapped import mapped
+from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.transcription import Transcription
 
 #: Newton steps toward a maximum of the force on an interval's polynomial (quadratic
@@ -50,24 +51,28 @@ def held(tr: Transcription, phase: int, interval: int, s: float) -> bool:
 @functools.lru_cache(maxsize=16)
 def refiners(tr: Transcription) -> tuple[ca.Function, ...]:
     """Per phase: (s, Z, k, t_f, p) -> (s*, T*, F*), Newton's steps from s toward a maximum of
-    the force F(s) of Eq 28 on interval k, kept in [0, 1], standing still where F is not concave."""
-    out = []
-    for layout in tr.layouts:
-        inputs, T, _, outputs = on_interval(tr, layout)
-        s, Z, k, tf, p = inputs
-        force = outputs[0]
-        dF = ca.jacobian(force, s)
-        slopes = ca.Function("slopes", inputs, [T, force, dF, ca.jacobian(dF, s)])
-        s_i = s
-        for _ in range(REFINEMENT_STEPS):
-            _, _, dF_i, d2F_i = slopes(s_i, Z, k, tf, p)
-            step = ca.if_else(d2F_i < 0, -dF_i / d2F_i, 0)
-            s_i = ca.fmin(1, ca.fmax(0, s_i + step))
-        T_i, F_i, _, _ = slopes(s_i, Z, k, tf, p)
-        # cse: the unrolled steps would otherwise repeat every subexpression of p alone
-        refine = ca.Function(f"refine_{layout.phase.name}", inputs, ca.cse([s_i, T_i, F_i]))
-        out.append(compiled(refine, *tr.identity))
-    return tuple(out)
+    the force F(s) of Eq 28 on interval k, kept in [0, 1], standing still where F is not concave
+    (compiled where the cache holds them)."""
+    return tuple(
+        compiled(f"refine_{layout.phase.name}", lambda: _refiner(tr, layout), *tr.identity, REFINEMENT_STEPS)
+        for layout in tr.layouts  # compiled() calls its builder, where it does, before it returns
+    )
+
+
+def _refiner(tr: Transcription, layout: PhaseLayout) -> ca.Function:
+    inputs, T, _, outputs = on_interval(tr, layout)
+    s, Z, k, tf, p = inputs
+    force = outputs[0]
+    dF = ca.jacobian(force, s)
+    slopes = ca.Function("slopes", inputs, [T, force, dF, ca.jacobian(dF, s)])
+    s_i = s
+    for _ in range(REFINEMENT_STEPS):
+        _, _, dF_i, d2F_i = slopes(s_i, Z, k, tf, p)
+        step = ca.if_else(d2F_i < 0, -dF_i / d2F_i, 0)
+        s_i = ca.fmin(1, ca.fmax(0, s_i + step))
+    T_i, F_i, _, _ = slopes(s_i, Z, k, tf, p)
+    # cse: the unrolled steps would otherwise repeat every subexpression of p alone
+    return ca.Function(f"refine_{layout.phase.name}", inputs, ca.cse([s_i, T_i, F_i]))
 
 
 def locate_peak(tr: Transcription, w: np.ndarray, p: np.ndarray) -> Peak:

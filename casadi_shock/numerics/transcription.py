@@ -8,12 +8,15 @@ phases join by continuity of v and theta, Q starts at 0 at T_0, and Eq 27 is the
 that fixes t_f: Q(1) = 1. The system g(w, p) = 0 is square.
 
 The transcription is built once per discretisation and polynomial length (:func:`transcription`),
-with every number of a case as a parameter, so later solves do no symbolic work.
+with every number of a case as a parameter, so later solves do no symbolic work. Its equations
+are built on first use: where every Function a solve needs is in the compiled cache
+(:mod:`casadi_shock.numerics.compiled`), they are never built.
 """
 
 from __future__ import annotations
 
 import functools
+import threading
 
 import casadi as ca
 import numpy as np
@@ -23,7 +26,7 @@ from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.mesh import Collocation, PhaseLayout
 from casadi_shock.numerics.parametric import split
-from casadi_shock.physics.parameters import SCALARS, Parameters
+from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
 from casadi_shock.physics.phases import Phase, phases
 
 
@@ -43,6 +46,10 @@ class Transcription:
         (w, p) -> g, the collocation equations and Eq 27.
     node_force_function
         (w, p) -> Eq 28's force at every interval's points and each phase's end.
+    symbols
+        (P, p): the model's parameters as symbols, and their vector.
+
+    These four are built on first use, once (the layout, the sizes and the basis at once).
     """
 
     def __init__(self, collocation: Collocation, n_coefficients: int, tethered: bool = False) -> None:
@@ -58,9 +65,36 @@ class Transcription:
         )
         self.layouts = (first, second)
         self.n_variables = 1 + first.size + second.size
+        self.n_parameters = vector_size(n_coefficients)
+        self._lock = threading.Lock()
+        self._built: dict | None = None
 
-        P, p = Parameters.symbolic(n_coefficients)
-        self.symbols = (P, p)
+    @property
+    def nlp(self) -> dict:
+        return self._symbolic()["nlp"]
+
+    @property
+    def residuals(self) -> ca.Function:
+        return self._symbolic()["residuals"]
+
+    @property
+    def node_force_function(self) -> ca.Function:
+        return self._symbolic()["node_force_function"]
+
+    @property
+    def symbols(self) -> tuple[Parameters, ca.SX]:
+        return self._symbolic()["symbols"]
+
+    def _symbolic(self) -> dict:
+        """The equations, built on first use by one thread (the others wait for them)."""
+        with self._lock:
+            if self._built is None:
+                self._built = self._build()
+            return self._built
+
+    def _build(self) -> dict:
+        first, second = self.layouts
+        P, p = Parameters.symbolic(self.n_coefficients)
         w = ca.SX.sym("w", self.n_variables)
         tf = w[0]
         start = ca.vertcat(1, P.angle)
@@ -73,9 +107,12 @@ class Transcription:
         # and its derivatives (IPOPT's and the implicit function theorem's) shrink too
         g = ca.cse(ca.vertcat(g_drag, g_inflation, end_inflation[2] - 1))
         forces = [self._forces_at_nodes(layout, w, tf, P, p) for layout in self.layouts]
-        self.node_force_function = ca.Function("node_forces", [w, p], [ca.vertcat(*forces)])
-        self.nlp = {"x": w, "p": p, "f": 0, "g": g}
-        self.residuals = ca.Function("residuals", [w, p], [g])
+        return {
+            "symbols": (P, p),
+            "nlp": {"x": w, "p": p, "f": 0, "g": g},
+            "residuals": ca.Function("residuals", [w, p], [g]),
+            "node_force_function": ca.Function("node_forces", [w, p], [ca.vertcat(*forces)]),
+        }
 
     def _phase_equations(
         self,
@@ -126,7 +163,7 @@ class Transcription:
     @functools.cached_property
     def _node_forces(self) -> ca.Function:
         """:attr:`node_force_function`, compiled where the cache holds it."""
-        return compiled(self.node_force_function, *self.identity)
+        return compiled("node_forces", lambda: self.node_force_function, *self.identity)
 
     @property
     def identity(self) -> tuple:
@@ -157,9 +194,12 @@ class Transcription:
     def jacobians(self) -> ca.Function:
         """(w, p) -> (dg/dw, dg/dp) of the collocation equations, for the implicit function theorem
         (compiled where the cache holds it)."""
-        w, p, g = self.nlp["x"], self.nlp["p"], self.nlp["g"]
-        jacobians = ca.Function("jacobians", [w, p], [ca.jacobian(g, w), ca.jacobian(g, p)])
-        return compiled(jacobians, *self.identity)
+
+        def build() -> ca.Function:
+            w, p, g = self.nlp["x"], self.nlp["p"], self.nlp["g"]
+            return ca.Function("jacobians", [w, p], [ca.jacobian(g, w), ca.jacobian(g, p)])
+
+        return compiled("jacobians", build, *self.identity)
 
 
 def collocation_equations(

@@ -3,11 +3,41 @@
 from __future__ import annotations
 
 import functools
+import importlib
+import sys
+import types
 
-import ambiance
 import numpy as np
 
 from casadi_shock.errors import ProblemError
+
+
+class _DeferredOptimize(types.ModuleType):
+    """Stands in for scipy.optimize in ``ambiance``, which imports it with itself (with scipy.linalg
+    and more: 0.3 to 0.7 s, half a cold command) but calls it only to invert the atmosphere
+    (``from_density``, ``from_pressure``): the real module is imported at its first use."""
+
+    def __getattr__(self, name: str):
+        if sys.modules.get(self.__name__) is self:  # used while ambiance is being imported
+            del sys.modules[self.__name__]
+        return getattr(importlib.import_module(self.__name__), name)
+
+
+def _import_ambiance() -> types.ModuleType:
+    """``ambiance``, with scipy.optimize deferred where neither is imported yet (for ambiance's
+    import alone: later importers of scipy.optimize get the real module)."""
+    if "ambiance" in sys.modules or "scipy.optimize" in sys.modules:
+        return importlib.import_module("ambiance")
+    stand_in = _DeferredOptimize("scipy.optimize")
+    sys.modules["scipy.optimize"] = stand_in
+    try:
+        return importlib.import_module("ambiance")
+    finally:
+        if sys.modules.get("scipy.optimize") is stand_in:
+            del sys.modules["scipy.optimize"]
+
+
+ambiance = _import_ambiance()
 
 #: ISA densities already computed, by altitude in metres (a batch fills it in one call).
 _ISA_DENSITIES: dict[float, float] = {}

@@ -96,39 +96,18 @@ class FastPath:
     def __init__(self, collocation: Collocation, n_coefficients: int, tethered: bool = False) -> None:
         tr = transcription(collocation, n_coefficients, tethered)
         self.transcription = tr
-        w, p = tr.nlp["x"], tr.nlp["p"]
-        (g, forces), symbols, parametric = ca.extract_parametric(
-            ca.cse([tr.residuals(w, p), tr.node_force_function(w, p)]), p, {"extract_trivial": True}
-        )
-        q = ca.vertcat(*symbols)
-        newton = ca.rootfinder(
-            "newton",
-            "fast_newton",
-            {"x": w, "p": q, "g": g},
-            {"abstol": NEWTON_TOLERANCE, "abstolStep": 0.0, "max_iter": 20, "error_on_fail": False},
-        )
-        # |g|_inf drops NaNs: the sum of |g| says whether every equation is finite
-        after = ca.Function("after", [w, q], [ca.norm_inf(g), ca.sum1(ca.fabs(g)), forces])
-        step_parts = ca.Function("step_parts", [w, q], ca.cse([g, ca.jacobian(g, w)]))
-        # One case: (w_0, p) -> (w, largest residual, sum of |residuals|, Eq 28 at the nodes). ``case`` takes
-        # PLAIN_NEWTON_STEPS plain steps (a prediction from a near case needs no more), ``finish``
-        # iterates to NEWTON_TOLERANCE for the few that do.
-        w0, pm = ca.MX.sym("w0", w.shape[0]), ca.MX.sym("p", p.shape[0])
-        qm = ca.Function("per_case", [p], [ca.cse(ca.vertcat(*parametric))])(pm)
-        stepped = w0
-        for _ in range(PLAIN_NEWTON_STEPS):
-            residual, jacobian = step_parts(stepped, qm)
-            stepped = stepped - ca.solve(jacobian, residual, "qr")
-        self.case = compiled(ca.Function("case", [w0, pm], [stepped, *after(stepped, qm)]), *tr.identity)
-        solved = newton(w0, qm)
-        self.finish = compiled(ca.Function("finish", [w0, pm], [solved, *after(solved, qm)]), *tr.identity)
+        # compiled where the cache holds them: then nothing is built here
+        both = functools.cache(lambda: _newton_functions(tr))
+        identity = (*tr.identity, PLAIN_NEWTON_STEPS, NEWTON_TOLERANCE)
+        self.case = compiled("case", lambda: both()[0], *identity)
+        self.finish = compiled("finish", lambda: both()[1], *identity)
         self.check = explicit_check(n_coefficients, 1, tethered, merged=True)
         self._predictions: dict[int, ca.Function] = {}
 
     def prediction(self, count: int) -> ca.Function:
         """(P, dw/dp, w_0, p_0) -> w_0 + dw/dp (P - p_0) for ``count`` cases at once."""
         if count not in self._predictions:
-            n_w, n_p = self.transcription.n_variables, self.transcription.nlp["p"].shape[0]
+            n_w, n_p = self.transcription.n_variables, self.transcription.n_parameters
             P, S = ca.MX.sym("P", n_p, count), ca.MX.sym("S", n_w, n_p)
             w, p = ca.MX.sym("w", n_w), ca.MX.sym("p", n_p)
             predicted = ca.repmat(w, 1, count) + ca.mtimes(S, P - ca.repmat(p, 1, count))
@@ -138,6 +117,33 @@ class FastPath:
     def mapped(self, name: str, count: int) -> ca.Function:
         """``case``, ``finish`` or ``check`` mapped over ``count`` cases on :func:`threads` threads."""
         return mapped(getattr(self, name), count, threads())
+
+
+def _newton_functions(tr: Transcription) -> tuple[ca.Function, ca.Function]:
+    """One case's ``case`` and ``finish``: (w_0, p) -> (w, largest residual, sum of |residuals|,
+    Eq 28 at the nodes). ``case`` takes PLAIN_NEWTON_STEPS plain steps (a prediction from a near
+    case needs no more), ``finish`` iterates to NEWTON_TOLERANCE for the few that do."""
+    w, p = tr.nlp["x"], tr.nlp["p"]
+    (g, forces), symbols, parametric = ca.extract_parametric(
+        ca.cse([tr.residuals(w, p), tr.node_force_function(w, p)]), p, {"extract_trivial": True}
+    )
+    q = ca.vertcat(*symbols)
+    options = {"abstol": NEWTON_TOLERANCE, "abstolStep": 0.0, "max_iter": 20, "error_on_fail": False}
+    newton = ca.rootfinder("newton", "fast_newton", {"x": w, "p": q, "g": g}, options)
+    # |g|_inf drops NaNs: the sum of |g| says whether every equation is finite
+    after = ca.Function("after", [w, q], [ca.norm_inf(g), ca.sum1(ca.fabs(g)), forces])
+    step_parts = ca.Function("step_parts", [w, q], ca.cse([g, ca.jacobian(g, w)]))
+    w0, pm = ca.MX.sym("w0", w.shape[0]), ca.MX.sym("p", p.shape[0])
+    qm = ca.Function("per_case", [p], [ca.cse(ca.vertcat(*parametric))])(pm)
+    stepped = w0
+    for _ in range(PLAIN_NEWTON_STEPS):
+        residual, jacobian = step_parts(stepped, qm)
+        stepped = stepped - ca.solve(jacobian, residual, "qr")
+    solved = newton(w0, qm)
+    return (
+        ca.Function("case", [w0, pm], [stepped, *after(stepped, qm)]),
+        ca.Function("finish", [w0, pm], [solved, *after(solved, qm)]),
+    )
 
 
 def threads() -> int:

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import casadi as ca
 import numpy as np
 
 from casadi_shock.numerics.buffers import evaluate, evaluate_with_stats
-from casadi_shock.numerics.compiled import compiled_library
+from casadi_shock.numerics.compiled import compiled_library, function_key, remember
 from casadi_shock.numerics.guess import initial_guess
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import Transcription
@@ -22,7 +24,7 @@ def solve_nlp(
     transcription's initial guess); returns the decision vector and IPOPT's stats."""
     solver = ipopt_solver(tr, verbose)
     x0 = evaluate(initial_guess(tr), p)[0] if start is None else start
-    n, m = tr.n_variables, tr.nlp["g"].shape[0]
+    n = m = tr.n_variables  # the system is square
     # x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0, through numpy buffers: a call with keywords
     # converted x0 and the result through DMs, 0.26 ms of a 2.1 ms call (measured 2026-12-17)
     bounds = (np.full(n, -np.inf), np.full(n, np.inf), np.zeros(m), np.zeros(m))
@@ -34,29 +36,34 @@ def solve_nlp(
 def ipopt_solver(tr: Transcription, verbose: bool = False) -> ca.Function:
     """The NLP solver of a transcription, built once in each thread (an nlpsol keeps the stats of
     its last call), and once more, printing, for ``verbose``."""
-    return square_solver("filling_time", tr.nlp, verbose, tr.identity)
+    sizes = (tr.n_variables, tr.n_parameters)
+    return square_solver("filling_time", lambda: tr.nlp, sizes, verbose, tr.identity)
 
 
-def square_solver(name: str, nlp: dict, verbose: bool, identity: tuple) -> ca.Function:
-    """IPOPT with :func:`ipopt_options` on the square system ``nlp`` (made by a builder called
-    with ``identity``), its Functions (the equations and their Jacobian) compiled where the cache
-    holds them (:mod:`casadi_shock.numerics.compiled`)."""
-    options = ipopt_options(verbose, nlp)
-    solver = ca.nlpsol(name, "ipopt", nlp, options)
+def square_solver(
+    name: str, nlp: Callable[[], dict], sizes: tuple[int, int], verbose: bool, identity: tuple
+) -> ca.Function:
+    """IPOPT with :func:`ipopt_options` on a square system of ``sizes`` (unknowns, parameters),
+    its Functions (the equations and their Jacobian) loaded from the compiled cache where it holds
+    them (:mod:`casadi_shock.numerics.compiled`): then ``nlp()``, which builds the system, is not
+    called. ``identity``: what the system depends on besides the package's source."""
+    options = ipopt_options(verbose, *sizes)
+    library = compiled_library(name, identity)
+    if library is not None:
+        try:  # the library's Functions are compiled SX already: nothing to expand
+            return ca.nlpsol(name, "ipopt", str(library), {**options, "expand": False})
+        except RuntimeError:  # a library CasADi cannot take: the plain solver, not a failed solve
+            pass
+    solver = ca.nlpsol(name, "ipopt", nlp(), options)
     # the library holds what CasADi looks for in it: the NLP itself and its derivatives' Functions
     functions = {part: solver.get_function(part) for part in solver.get_function()}
-    library = compiled_library(name, identity, {"nlp": solver.oracle(), **functions})
-    if library is None:
-        return solver
-    options.pop("expand")  # the library's Functions are compiled SX already
-    try:
-        return ca.nlpsol(name, "ipopt", str(library), options)
-    except RuntimeError:  # a library CasADi cannot take: the plain solver, not a failed solve
-        return solver
+    remember(function_key(name, identity), {"nlp": solver.oracle(), **functions})
+    return solver
 
 
-def zero_hessian(nlp: dict) -> ca.Function:
-    """The Hessian of the Lagrangian of a square system, given to IPOPT as structurally zero.
+def zero_hessian(n: int, n_parameters: int) -> ca.Function:
+    """The Hessian of the Lagrangian of a square system of ``n`` equations in ``n`` unknowns, given
+    to IPOPT as structurally zero.
 
     With no objective, no bounds and a nonsingular Jacobian J, IPOPT's primal step solves
     J dx = -g whatever the Hessian block is, and the KKT matrix [W, J^T; J, 0] has the inertia
@@ -64,9 +71,8 @@ def zero_hessian(nlp: dict) -> ca.Function:
     report's cases: the same iterations, x within 1e-14), and CasADi need not build the exact
     Hessian (a third of the solver's build).
     """
-    x, p = nlp["x"], nlp["p"]
-    n = x.shape[0]
-    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", nlp["g"].shape[0])
+    x, p = ca.SX.sym("x", n), ca.SX.sym("p", n_parameters)
+    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n)
     return ca.Function(
         "nlp_hess_l",
         [x, p, lam_f, lam_g],
@@ -76,10 +82,11 @@ def zero_hessian(nlp: dict) -> ca.Function:
     )
 
 
-def ipopt_options(verbose: bool, nlp: dict) -> dict:
-    """IPOPT's options for the square system ``nlp``, with its zero Hessian."""
+def ipopt_options(verbose: bool, n: int, n_parameters: int) -> dict:
+    """IPOPT's options for a square system of ``n`` unknowns and ``n_parameters`` parameters,
+    with its zero Hessian."""
     return {
-        "hess_lag": zero_hessian(nlp),
+        "hess_lag": zero_hessian(n, n_parameters),
         "expand": True,
         "print_time": verbose,
         # a case that fails is reported in one line by the caller, not by CasADi's warnings

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from casadi_shock.errors import SolverError
 from casadi_shock.numerics.guess import guess_at
@@ -163,6 +162,8 @@ def _no_filling_time(
 def stall_point(p: np.ndarray, n_coefficients: int, filling_time: float) -> float | None:
     """The T at which the speed falls to STALL of the snatch speed with this t_f (None where it
     does not), by scipy's LSODA through both phases' rates, stopping at that event."""
+    from scipy.integrate import solve_ivp  # not at import: scipy.integrate takes half a cold command
+
     speed = p[SCALARS.index("velocity")]
     x = np.array([speed, p[SCALARS.index("angle")]])
     for phase in phases(n_coefficients, tethered_of(p)):

@@ -148,7 +148,8 @@ def _worst_kinds(tr: StagedTranscription, p: np.ndarray, w: np.ndarray) -> tuple
 
 @per_thread
 def _ipopt_solver(tr: StagedTranscription, verbose: bool) -> ca.Function:
-    return square_solver("fill_times", tr.nlp, verbose, (tr.structure, tr.mesh))
+    sizes = (tr.n_variables, tr.nlp["p"].shape[0])  # a staged transcription is built whole
+    return square_solver("fill_times", lambda: tr.nlp, sizes, verbose, (tr.structure, tr.mesh))
 
 
 def _check_cutters(tr: StagedTranscription, w: np.ndarray, p: np.ndarray) -> None:

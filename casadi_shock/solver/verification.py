@@ -194,8 +194,13 @@ def explicit_check(
     :data:`STEPS` fixed steps.
 
     ``bound`` is the larger of |Q(1) - Q_half(1)| and |v(1) - v_half(1)| / v_s, plus BOUND_FLOOR,
-    where the ``half`` march takes half the steps.
+    where the ``half`` march takes half the steps. Compiled where the cache holds it.
     """
+    identity = (n_coefficients, multiplier, tethered, merged, STEPS, BOUND_FLOOR)
+    return compiled("explicit_check", lambda: _explicit_check(*identity[:4]), *identity)
+
+
+def _explicit_check(n_coefficients: int, multiplier: int, tethered: bool, merged: bool) -> ca.Function:
     p, tf = ca.MX.sym("p", vector_size(n_coefficients)), ca.MX.sym("t_f")
     ends = []
     for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
@@ -206,8 +211,7 @@ def explicit_check(
     (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
     gap = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / p[SCALARS.index("velocity")])
     bound = gap + BOUND_FLOOR  # a sum, not fmax, so that a NaN stays a NaN
-    check = expanded(ca.Function("explicit_check", [tf, p], [ca.vertcat(Q - 1, v, bound)]), merged)
-    return compiled(check, n_coefficients, multiplier, tethered, merged)
+    return expanded(ca.Function("explicit_check", [tf, p], [ca.vertcat(Q - 1, v, bound)]), merged)
 
 
 @dataclass(frozen=True)
@@ -294,7 +298,14 @@ def peak_march(
     """(t_f, p, T) -> (F, dF/dT, d2F/dT2, bound) at T in ``phase`` (0: drag only, 1: inflation),
     along the motion re-integrated by DOP853 in ``multiplier`` times :data:`STEPS` fixed steps
     (the drag-only phase, then the inflation phase up to T). ``bound`` is |F - F_half| (the march
-    with half the steps) plus BOUND_FLOOR F."""
+    with half the steps) plus BOUND_FLOOR F. Compiled where the cache holds it."""
+    identity = (n_coefficients, phase, multiplier, tethered, merged, STEPS, BOUND_FLOOR)
+    return compiled("peak_march", lambda: _peak_march(*identity[:5]), *identity)
+
+
+def _peak_march(
+    n_coefficients: int, phase: int, multiplier: int, tethered: bool, merged: bool
+) -> ca.Function:
     p = ca.MX.sym("p", vector_size(n_coefficients))
     tf, T = ca.MX.sym("t_f"), ca.MX.sym("T")
     drag, inflation = phases(n_coefficients, tethered)
@@ -312,8 +323,7 @@ def peak_march(
     (F, slope, curvature), (F_half, _, _) = results
     bound = ca.fabs(F - F_half) + BOUND_FLOOR * ca.fabs(F)
     found = ca.Function("peak_march", [tf, p, T], [ca.vertcat(F, slope, curvature, bound)])
-    marched = expanded(found, merged)
-    return compiled(marched, n_coefficients, phase, multiplier, tethered, merged)
+    return expanded(found, merged)
 
 
 @functools.lru_cache(maxsize=32)

@@ -7,6 +7,8 @@ run to run. The three kinds of process take turns. The cache is a new folder tha
 ``casadi-shock compile`` fills first (a minute or two; ``--cache FOLDER`` uses one already
 compiled). A last pair of processes times the command's stages in turn (importing the package,
 loading the problem, the first solve, and a second, warm solve), with the cache off and on.
+Python keeps the package's bytecode, as it does by default (PYTHONDONTWRITEBYTECODE, where set,
+is unset for these processes: without bytecode each process compiles the package's sources).
 
     python benchmarks/cold_start.py [--repeats N] [--problem FILE] [--cache FOLDER]
 """
@@ -58,9 +60,10 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as scratch:
         folder = args.cache or scratch
+        default = {key: value for key, value in os.environ.items() if key != "PYTHONDONTWRITEBYTECODE"}
         envs = {
-            "virtual machine": {**os.environ, "CASADI_SHOCK_CACHE": "off"},
-            "compiled": {**os.environ, "CASADI_SHOCK_CACHE": folder},
+            "virtual machine": {**default, "CASADI_SHOCK_CACHE": "off"},
+            "compiled": {**default, "CASADI_SHOCK_CACHE": folder},
         }
         if args.cache is None:
             compile_command = [sys.executable, "-m", "casadi_shock.cli", "compile", args.problem]

@@ -95,8 +95,11 @@ def _inflow_checks(n_coefficients: int) -> tuple[ca.Function, np.ndarray]:
     T0 = P.drag_only_until
     T = [T0 + (1 - T0) * (x + 1) / 2 for x in nodes]
     integral = equations.continuity_quadrature(P, T, [(1 - T0) / 2 * w for w in weights], 1.0)
-    outputs = ca.cse(ca.vertcat(integral, equations.volume_to_fill(P)))
-    depends = np.flatnonzero([ca.depends_on(outputs, p[i]) for i in range(p.shape[0])])
+    # no cse, and one sparsity for the entries it depends on: 25 ms less of a cold command's
+    # loading of its problem (half the check's build), for a tenth more operations in each of
+    # its calls (one per distinct case, about 60 us with the call's own cost)
+    outputs = ca.vertcat(integral, equations.volume_to_fill(P))
+    depends = np.unique(ca.jacobian_sparsity(outputs, p).get_col())
     return ca.Function("inflow_checks", [p], [outputs]), depends
 
 

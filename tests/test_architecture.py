@@ -1,6 +1,7 @@
 """The layout: imports only downward, small modules, and what moving files must not break."""
 
 import ast
+import json
 import pickle
 import subprocess
 import sys
@@ -70,6 +71,23 @@ def test_importing_the_figures_leaves_the_matplotlib_backend_alone():
     )
     found = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
     assert found.stdout.strip() == "svg"
+
+
+def test_loading_a_problem_defers_scipy_optimize_which_ambiance_still_gets_on_first_use():
+    script = (
+        "import sys, json, casadi_shock as cs;"
+        f"cs.load_problem({str(G12D)!r});"
+        "before = 'scipy.optimize' in sys.modules;"
+        "from casadi_shock.problem.atmosphere import isa_altitude, isa_density;"
+        "altitude = isa_altitude(isa_density(1500.0));"  # ambiance's from_density: scipy's newton
+        "import scipy.optimize as optimize;"
+        "print(json.dumps([before, altitude, type(optimize).__name__, hasattr(optimize, 'brentq')]))"
+    )
+    found = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    before, altitude, kind, whole = json.loads(found.stdout)
+    assert before is False  # loading a problem imported ambiance, but not scipy.optimize
+    assert altitude == pytest.approx(1500.0, abs=0.01)
+    assert kind == "module" and whole  # the real module, not the stand-in
 
 
 def test_solve_parameters_refuses_what_a_problem_refuses():

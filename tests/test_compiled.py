@@ -118,6 +118,19 @@ def test_a_library_that_does_not_load_is_deleted(folder, monkeypatch):
     assert libraries(folder) == []
 
 
+@pytest.mark.parametrize("library", [ca, np, pytest.importorskip("scipy")], ids=lambda m: m.__name__)
+def test_another_version_of_casadi_numpy_or_scipy_is_another_digest(monkeypatch, library):
+    before = cache.source_digest()
+    monkeypatch.setattr(library, "__version__", "0.0.0")
+    cache.source_digest.cache_clear()
+    try:
+        assert cache.source_digest() != before
+    finally:
+        monkeypatch.undo()
+        cache.source_digest.cache_clear()
+    assert cache.source_digest() == before
+
+
 @needs_compiler
 def test_libraries_of_another_package_version_are_not_loaded_and_are_pruned(folder, monkeypatch):
     plain = tiny()

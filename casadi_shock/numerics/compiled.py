@@ -10,8 +10,8 @@ Where the cache holds a Function, its builder is not called: a process whose Fun
 in the cache does no symbolic work (a cold command then takes a fraction of a second). So a
 library is found by its name alone, which says everything its graph depends on:
 
-- a digest of this package's source files, CasADi's version, the platform and the compiler's
-  flags (a changed package or CasADi does not find the old files);
+- a digest of this package's source files, the versions of CasADi, numpy and scipy, the
+  platform and the compiler's flags (a changed package or library does not find the old files);
 - the Function's name, and its *identity*: its builder's arguments (discretisation, polynomial
   length, ...) and the module constants the builder reads (steps of a march, tolerances), which
   each caller passes (a constant changed at run time is another Function);
@@ -147,15 +147,19 @@ def compiler() -> list[str] | None:
 
 @functools.lru_cache(maxsize=1)
 def source_digest() -> str:
-    """What the generated C depends on, besides the Function: the package's source files,
-    CasADi's version, the platform and the compiler's flags (not which compiler: a cache may be
-    used where there is none)."""
+    """What the generated C depends on, besides the Function: the package's source files, the
+    versions of CasADi and of numpy and scipy (whose numbers some graphs hold: the collocation
+    basis, DOP853's tableau), the platform and the compiler's flags (not which compiler: a cache
+    may be used where there is none)."""
+    import scipy  # the package alone, which ambiance imports anyway
+
     digest = hashlib.sha256()
     package = Path(__file__).resolve().parent.parent
     for path in sorted(package.rglob("*.py")):
         digest.update(path.relative_to(package).as_posix().encode())
         digest.update(path.read_bytes())
-    digest.update(f"{ca.__version__} {sys.platform} {' '.join(FLAGS)}".encode())
+    versions = f"{ca.__version__} {np.__version__} {scipy.__version__}"
+    digest.update(f"{versions} {sys.platform} {' '.join(FLAGS)}".encode())
     return digest.hexdigest()[:16]
 
 

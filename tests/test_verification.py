@@ -96,3 +96,23 @@ def test_a_march_whose_bound_understates_its_error_does_not_fail_a_true_solution
     assert solution.solver.verified_by == "CVODES"
     assert solution.filling_time == pytest.approx(reference["filling_time"], rel=1e-6)
     assert solution.max_force == pytest.approx(reference["max_force"], rel=1e-6)
+
+
+def test_the_dop853_tableau_read_by_its_path_is_scipys_and_leaves_scipy_integrate_unimported():
+    import subprocess
+    import sys
+
+    from scipy.integrate import DOP853
+
+    from casadi_shock.numerics.dop853 import tableau
+
+    for ours, scipys in zip(tableau(), (DOP853.A, DOP853.B, DOP853.C)):
+        np.testing.assert_array_equal(ours, scipys)
+    script = (
+        "import sys; from casadi_shock.solver.verification import explicit_check; explicit_check(6);"
+        "print(sorted(m for m in ('scipy.integrate', 'scipy.optimize') if m in sys.modules))"
+    )
+    found = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    assert found.stdout.strip() == "[]"  # a march built: neither imported

@@ -4,8 +4,11 @@ the verification's independent re-integration (:mod:`casadi_shock.solver.verific
 from __future__ import annotations
 
 import functools
+import importlib.util
+from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from casadi_shock.physics.phases import Phase
 
@@ -32,11 +35,7 @@ def march(phase: Phase, x: ca.MX, steps: int, tf: ca.MX, p: ca.MX, T_end: ca.MX 
 @functools.lru_cache(maxsize=None)
 def _dop853_step(phase: Phase) -> ca.Function:
     """([x; T], h, t_f, p) -> [x; T] one DOP853 step of h later."""
-    # not at import: scipy.integrate (with scipy.optimize) takes half a cold command, whose
-    # marches may all come from the compiled cache
-    from scipy.integrate import DOP853
-
-    A, B, C = DOP853.A, DOP853.B, DOP853.C
+    A, B, C = tableau()
     state = ca.SX.sym("state", phase.n_states + 1)
     h, tf = ca.SX.sym("h"), ca.SX.sym("t_f")
     p = ca.SX.sym("p", phase.rates.size1_in(3))
@@ -47,3 +46,28 @@ def _dop853_step(phase: Phase) -> ca.Function:
         K.append(phase.rates(T + C[stage] * h, x + h * increment, tf, p))
     x = x + h * sum(B[stage] * K[stage] for stage in range(len(C)) if B[stage] != 0)
     return ca.Function("dop853_step", [state, h, tf, p], [ca.vertcat(x, T + h)], {"cse": True})
+
+
+@functools.lru_cache(maxsize=1)
+def tableau() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """DOP853's A, B and C as scipy's ``DOP853`` takes them from its coefficients' module
+    (``scipy/integrate/_ivp/dop853_coefficients.py``: the first N_STAGES rows and stages), that
+    module read by its path: importing scipy.integrate for them imports scipy.optimize,
+    scipy.linalg and more, 0.6 s of a cold command that builds its marches. Where the file is
+    missing or not of that form, scipy.integrate's ``DOP853`` itself (a test checks that both
+    give the same numbers)."""
+    try:
+        scipy = importlib.util.find_spec("scipy")
+        path = Path(scipy.origin).parent / "integrate" / "_ivp" / "dop853_coefficients.py"
+        spec = importlib.util.spec_from_file_location("_casadi_shock_dop853_coefficients", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        n = module.N_STAGES
+        A, B, C = (np.asarray(v, dtype=float) for v in (module.A[:n, :n], module.B, module.C[:n]))
+        if A.shape == (n, n) and B.shape == (n,) and C.shape == (n,):
+            return A, B, C
+    except (AttributeError, ImportError, OSError, TypeError, ValueError):
+        pass
+    from scipy.integrate import DOP853
+
+    return DOP853.A, DOP853.B, DOP853.C

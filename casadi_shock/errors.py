@@ -1,5 +1,7 @@
 """The package's errors: bad input (exit 2 at the command line) and failed solves (exit 3)."""
 
+import re
+
 
 class CasadiShockError(Exception):
     """Base of the package's errors."""
@@ -11,3 +13,15 @@ class ProblemError(CasadiShockError, ValueError):
 
 class SolverError(CasadiShockError, RuntimeError):
     """The solver did not converge, or its solution failed verification."""
+
+
+def reason(error: Exception) -> str:
+    """The one line that says why a CasADi call failed: the last line of its message (CasADi
+    puts the cause last, after the calls it passed through), without the source file and line
+    CasADi prefixes it with (``.../cvodes_interface.cpp:403: CVode returned ...``)."""
+    lines = [line.strip() for line in str(error).strip().splitlines() if line.strip()]
+    if not lines:
+        return type(error).__name__
+    last = lines[-1]
+    prefix = re.match(r"^\S*\.(?:cpp|hpp|c|h):\d+:\s*", last)
+    return last[prefix.end() :] if prefix and last[prefix.end() :] else last

@@ -264,3 +264,19 @@ def test_a_bad_command_line(name, capsys, tmp_path):
 
 def test_there_are_at_least_forty_kinds():
     assert len(FILES) + len(COMMANDS) >= 40
+
+
+def test_a_casadi_failure_is_said_by_its_cause_in_one_line():
+    import casadi as ca
+
+    from casadi_shock.errors import reason
+
+    x = ca.SX.sym("x")
+    blows_up = ca.integrator("blows_up", "cvodes", {"x": x, "ode": x**2}, 0.0, 2.0, {"max_num_steps": 50})
+    with pytest.raises(RuntimeError) as raised:
+        blows_up(x0=1.0)  # x = 1 / (1 - t): infinite at t = 1
+    message = str(raised.value)
+    assert "\n" in message  # CasADi's own: the calls it passed through, then the cause
+    said = reason(raised.value)
+    assert "\n" not in said and ".cpp:" not in said and "CV_" in said
+    assert said in message.splitlines()[-1]

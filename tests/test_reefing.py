@@ -8,6 +8,7 @@ import dataclasses
 import json
 from concurrent.futures import ThreadPoolExecutor
 
+import hypothesis
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -328,6 +329,11 @@ def test_the_unstaged_tools_say_so_for_a_reefed_problem(command, words, tmp_path
     weight=st.floats(100.0, 30000.0),
     speed=st.floats(60.0, 350.0),
     angle=st.floats(0.0, 135.0),
+)
+# found by hypothesis: CVODES gives up in the drag-only segment of the staged guess, whose
+# message was CasADi's of several lines
+@hypothesis.example(
+    line=10.0, ratio=0.125, cutters=2.0, weight=100.0, speed=60.0, angle=9.60604701577313e-153
 )
 def test_a_reefed_case_is_solved_and_verified_or_refused_in_one_line(
     example, line, ratio, cutters, weight, speed, angle

@@ -28,7 +28,7 @@ from casadi_shock.analysis import fit_objectives as objectives
 from casadi_shock.analysis import fit_problem
 from casadi_shock.analysis.extraction import MAX_DEGREE
 from casadi_shock.analysis.fit_result import AreaFit, fit_statistics
-from casadi_shock.errors import ProblemError, SolverError
+from casadi_shock.errors import ProblemError, SolverError, reason
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.physics.parameters import MIN_COEFFICIENTS
 from casadi_shock.problem.measurements import Trace, read_trace
@@ -239,7 +239,7 @@ def _minimise(
     try:
         result = nlp.solver(x0=x0, p=p, **_bounds(shape, *bounds))
     except RuntimeError as error:  # CasADi's refusal of the problem, e.g. crossed bounds
-        raise SolverError(f"the fit could not be solved: {str(error).strip().splitlines()[-1]}") from None
+        raise SolverError(f"the fit could not be solved: {reason(error)}") from None
     stats = nlp.solver.stats()
     if not stats["success"]:
         raise SolverError(

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from casadi_shock.errors import ProblemError, SolverError
+from casadi_shock.errors import ProblemError, SolverError, reason
 from casadi_shock.numerics.defects import interval_defects
 from casadi_shock.numerics.guess import from_solution
 from casadi_shock.numerics.mesh import MOST_GRADING, Collocation
@@ -251,7 +251,7 @@ def _ipopt(
     try:
         w, stats = solve_nlp(tr, p, verbose, start)
     except RuntimeError as error:
-        return np.full(tr.n_variables, np.nan), {}, f"IPOPT failed: {error}"
+        return np.full(tr.n_variables, np.nan), {}, f"IPOPT failed: {reason(error)}"
     if not stats["success"] or not np.all(np.isfinite(w)) or w[0] <= 0:
         hint = ""
         if stats["return_status"] == "Invalid_Number_Detected":
@@ -278,7 +278,7 @@ def _verified(
         at_end = held(tr, peak.phase, peak.interval, peak.s)
         peak_check = verify_peak(p, n, float(w[0]), peak.T, peak.phase, peak.force, at_end)
     except RuntimeError as error:
-        raise SolverError(f"verification: CVODES failed: {error}") from None
+        raise SolverError(f"verification: CVODES failed: {reason(error)}") from None
     if not peak_check.passed:
         return f"F_max off by {peak_check.force_error:.2e}, its time by {peak_check.time_error:.2e} of t_f"
     return Collocated(tr, params, p, w, stats, check, peak, peak_check, refinements)

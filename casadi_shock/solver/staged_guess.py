@@ -6,7 +6,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from casadi_shock.errors import ProblemError, SolverError
+from casadi_shock.errors import ProblemError, SolverError, reason
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.staged import StagedTranscription
 from casadi_shock.physics.parameters import SCALARS
@@ -48,7 +48,7 @@ def march(tr, index, start, bounds, p, grid, tolerance=CVODES_OPTIONS["reltol"])
         found = integrator(x0=start, p=np.concatenate([bounds, p]))["xf"]
     except RuntimeError as error:
         raise SolverError(
-            f"staged guess: CVODES failed in the {tr.segments[index].kind} segment: {error}"
+            f"staged guess: CVODES failed in the {tr.segments[index].kind} segment: {reason(error)}"
         ) from None
     return np.asarray(found)
 

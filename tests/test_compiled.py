@@ -73,6 +73,25 @@ def test_nothing_is_compiled_until_asked_and_then_gives_the_same_numbers_unbuilt
 
 
 @needs_compiler
+def test_functions_built_together_are_built_once_and_not_at_all_once_compiled(folder, monkeypatch):
+    calls = []
+
+    def both():
+        calls.append(1)
+        return tiny(2.0), tiny(3.0)
+
+    first = cache.compiled_together(("tiny", "other"), both, "test")
+    assert len(calls) == 1 and [f.class_name() for f in first] == ["SXFunction"] * 2
+    cache.compile_wanted()
+    forget(monkeypatch)
+    loaded = cache.compiled_together(("tiny", "other"), unbuilt, "test")
+    assert [f.class_name() for f in loaded] == ["External"] * 2
+    for plain, external in zip(first, loaded):
+        for ours, theirs in zip(probe(plain), probe(external)):
+            np.testing.assert_array_equal(ours, theirs)
+
+
+@needs_compiler
 def test_another_identity_is_another_function(folder, monkeypatch):
     # a module constant the builder reads, changed at run time, is part of the identity
     cache.compiled("tiny", lambda: tiny(2.0), "test", 2.0)

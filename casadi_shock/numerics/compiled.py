@@ -91,6 +91,15 @@ def compiled(name: str, build: Callable[[], ca.Function], *identity) -> ca.Funct
     return function
 
 
+def compiled_together(
+    names: tuple[str, ...], build: Callable[[], tuple[ca.Function, ...]], *identity
+) -> tuple[ca.Function, ...]:
+    """:func:`compiled` for Functions one builder makes together (``names``, in its order):
+    ``build`` is called once, and only where the cache does not hold them all."""
+    built = functools.cache(build)
+    return tuple(compiled(name, lambda i=i: built()[i], *identity) for i, name in enumerate(names))
+
+
 def compiled_library(name: str, identity: tuple) -> Path | None:
     """The path of the library of ``name`` and ``identity`` (an nlpsol's, which CasADi loads
     from a library by its Functions' own names), where the cache holds it; else None. Its

@@ -8,7 +8,7 @@ import functools
 import casadi as ca
 import numpy as np
 
-from casadi_shock.numerics.compiled import compiled
+from casadi_shock.numerics.compiled import compiled_together
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.transcription import Transcription, state_scale
@@ -50,11 +50,10 @@ def force_derivatives(tr: Transcription) -> tuple[tuple[ca.Function, ca.Function
     """
     out = []
     for layout in tr.layouts:
-        name = layout.phase.name
-        both = functools.cache(lambda layout=layout: _force_derivatives(tr, layout))  # one build for the two
-        full = compiled(f"force_derivatives_{name}", lambda: both()[0], *tr.identity)
-        gradients = compiled(f"force_gradients_{name}", lambda: both()[1], *tr.identity)
-        out.append((full, gradients))
+        names = (f"force_derivatives_{layout.phase.name}", f"force_gradients_{layout.phase.name}")
+        out.append(
+            compiled_together(names, lambda layout=layout: _force_derivatives(tr, layout), *tr.identity)
+        )
     return tuple(out)
 
 

@@ -29,7 +29,7 @@ import casadi as ca
 import numpy as np
 
 from casadi_shock.errors import CasadiShockError, ProblemError
-from casadi_shock.numerics.compiled import compiled
+from casadi_shock.numerics.compiled import compiled_together
 from casadi_shock.numerics.guess import initial_guess
 from casadi_shock.numerics.implicit import implicit_derivatives
 from casadi_shock.numerics.mapped import mapped
@@ -97,10 +97,10 @@ class FastPath:
         tr = transcription(collocation, n_coefficients, tethered)
         self.transcription = tr
         # compiled where the cache holds them: then nothing is built here
-        both = functools.cache(lambda: _newton_functions(tr))
         identity = (*tr.identity, PLAIN_NEWTON_STEPS, NEWTON_TOLERANCE)
-        self.case = compiled("case", lambda: both()[0], *identity)
-        self.finish = compiled("finish", lambda: both()[1], *identity)
+        self.case, self.finish = compiled_together(
+            ("case", "finish"), lambda: _newton_functions(tr), *identity
+        )
         self.check = explicit_check(n_coefficients, 1, tethered, merged=True)
         self._predictions: dict[int, ca.Function] = {}
 

@@ -43,9 +43,14 @@ def _run(function: ca.Function, inputs: tuple[np.ndarray, ...]) -> tuple[list[np
 
 def evaluate_dense(function: ca.Function, *inputs: np.ndarray) -> list[np.ndarray]:
     """``function``'s outputs as dense arrays of their shapes (:func:`evaluate`, each output's
-    nonzeros put in place by its sparsity, found once per Function)."""
+    nonzeros put in place by its sparsity, found once per Function). A mapped Function's
+    matrices go this way, not through ``DM``: converting a DM of 326 x 256 to numpy, or back,
+    takes about 10 ms here, longer than evaluating the collocation equations of 256 cases."""
     out = []
     for nonzeros, (shape, where) in zip(evaluate(function, *inputs), _places(function)):
+        if where is None:  # dense: the nonzeros are the matrix, column by column
+            out.append(nonzeros.reshape(shape, order="F"))
+            continue
         full = np.zeros(shape)
         full[where] = nonzeros
         out.append(full)
@@ -53,11 +58,16 @@ def evaluate_dense(function: ca.Function, *inputs: np.ndarray) -> list[np.ndarra
 
 
 @functools.lru_cache(maxsize=256)
-def _places(function: ca.Function) -> tuple[tuple[tuple[int, int], tuple[np.ndarray, np.ndarray]], ...]:
-    """Each output's shape and its nonzeros' (rows, columns)."""
+def _places(
+    function: ca.Function,
+) -> tuple[tuple[tuple[int, int], tuple[np.ndarray, np.ndarray] | None], ...]:
+    """Each output's shape and its nonzeros' (rows, columns); None for a dense output."""
     places = []
     for i in range(function.n_out()):
         sparsity = function.sparsity_out(i)
+        if sparsity.is_dense():
+            places.append((sparsity.shape, None))
+            continue
         rows, columns = (np.array(v, dtype=int) for v in sparsity.get_triplet())
         places.append((sparsity.shape, (rows, columns)))
     return tuple(places)

@@ -10,6 +10,7 @@ import scipy.sparse
 import scipy.sparse.linalg
 
 from casadi_shock.numerics.buffers import evaluate
+from casadi_shock.numerics.mapped import padded
 from casadi_shock.numerics.transcription import Transcription
 
 
@@ -23,9 +24,52 @@ def implicit_derivatives(tr: Transcription, w: np.ndarray, p: np.ndarray) -> np.
     jac_w, jac_p = evaluate(jacobians, w, p)
     columns, rows, p_rows, p_columns = _structure(jacobians)
     matrix = scipy.sparse.csc_matrix((jac_w, rows, columns), shape=jacobians.size_out(0))
+    return -scipy.sparse.linalg.splu(matrix).solve(_dense_p(jacobians, jac_p))
+
+
+class Linearised:
+    """The collocation equations linearised at a solution (w, p) of a case, solved against many
+    right-hand sides at once: a batch's prediction and its chord steps.
+
+    CasADi's sparse QR solves them (C++, about 12 us a right-hand side here, and 0.1 ms to
+    factor at each call), not SuperLU: SuperLU's solve with many right-hand sides calls BLAS,
+    whose threads then spin on the cores for a while after it and slowed the batch's own
+    threads' evaluations of the equations that follow each solve by half.
+    """
+
+    def __init__(self, tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:
+        self._jacobians = tr.jacobians
+        self._jac_w, jac_p = evaluate(self._jacobians, w, p)
+        self._jac_p = _dense_p(self._jacobians, jac_p)
+
+    def derivatives(self) -> np.ndarray:
+        """dw/dp = -(dg/dw)^-1 dg/dp: the implicit function theorem."""
+        return -self.solve(self._jac_p)
+
+    def solve(self, B: np.ndarray) -> np.ndarray:
+        """(dg/dw)^-1 B, for a matrix B of right-hand sides (a column each)."""
+        count = B.shape[1]
+        size = padded(count)
+        right = np.zeros((B.shape[0], size))
+        right[:, :count] = B
+        (x,) = evaluate(_solver(self._jacobians, size), self._jac_w, right)
+        return x.reshape(right.shape, order="F")[:, :count]
+
+
+@functools.lru_cache(maxsize=64)
+def _solver(jacobians: ca.Function, count: int) -> ca.Function:
+    """(nonzeros of A, B) -> A^-1 B for A of dg/dw's sparsity and B of ``count`` columns."""
+    sparsity = jacobians.sparsity_out(0)
+    A, B = ca.MX.sym("A", sparsity), ca.MX.sym("B", sparsity.size1(), count)
+    return ca.Function("linear_solve", [A, B], [ca.solve(A, B, "qr")])
+
+
+def _dense_p(jacobians: ca.Function, jac_p: np.ndarray) -> np.ndarray:
+    """dg/dp, dense, from its nonzeros."""
+    _, _, p_rows, p_columns = _structure(jacobians)
     right = np.zeros(jacobians.size_out(1))
     right[p_rows, p_columns] = jac_p
-    return -scipy.sparse.linalg.splu(matrix).solve(right)
+    return right
 
 
 @functools.lru_cache(maxsize=64)

@@ -5,6 +5,15 @@ from __future__ import annotations
 import functools
 
 import casadi as ca
+import numpy as np
+
+from casadi_shock.numerics.buffers import evaluate_dense
+
+#: Counts up to this are padded to a power of two by :func:`evaluate_columns`, larger ones to a
+#: multiple of it: a mapped Function takes about 5 ms to build here, a case's evaluation tens of
+#: microseconds, so a batch whose counts vary from call to call builds a few of them, not one per
+#: count.
+GRANULE = 32
 
 
 @functools.lru_cache(maxsize=None)
@@ -13,3 +22,27 @@ def mapped(function: ca.Function, count: int, threads: int | None = None) -> ca.
     if threads is None:
         return function.map(count)
     return function.map(count, "thread", threads)
+
+
+def evaluate_columns(function: ca.Function, threads: int | None, *inputs: np.ndarray) -> list[np.ndarray]:
+    """``function``'s outputs for each case (its outputs side by side, dense), where each input
+    holds the cases' inputs side by side (a case's input of k columns is k columns; a 1-D array
+    holds one number a case). One mapped call of :func:`padded` count, the inputs padded with
+    copies of their last case."""
+    flat = [np.asarray(x, dtype=float).ravel(order="F") for x in inputs]
+    count = flat[0].size // max(1, function.nnz_in(0))
+    size = padded(count)
+    if size > count:
+        flat = [
+            np.concatenate([x, np.tile(x[x.size - function.nnz_in(i) :], size - count)])
+            for i, x in enumerate(flat)
+        ]
+    outputs = evaluate_dense(mapped(function, size, threads), *flat)
+    return [out[:, : out.shape[1] // size * count] for out in outputs]
+
+
+def padded(count: int) -> int:
+    """The count a mapped call over ``count`` cases is made for: see :data:`GRANULE`."""
+    if count <= GRANULE:
+        return 1 << max(0, count - 1).bit_length()
+    return -(-count // GRANULE) * GRANULE

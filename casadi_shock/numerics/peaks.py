@@ -16,7 +16,7 @@ import numpy as np
 
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.interpolation import on_interval
-from casadi_shock.numerics.mapped import mapped
+from casadi_shock.numerics.mapped import evaluate_columns
 from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.transcription import Transcription
 
@@ -160,5 +160,5 @@ def _refine(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Newton's steps toward a maximum of the force on interval k[i] of a phase, for case[i]."""
     Z = tr.layouts[phase].columns(W, k, case)
-    out = mapped(refiners(tr)[phase], len(case), threads)(s, Z, k, W[0, case], P[:, case])
-    return tuple(np.asarray(v).ravel() for v in out)
+    out = evaluate_columns(refiners(tr)[phase], threads, s, Z, k, W[0, case], P[:, case])
+    return tuple(v.ravel() for v in out)

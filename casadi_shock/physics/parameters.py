@@ -106,8 +106,18 @@ class Parameters:
         n = self.n_coefficients() if n_coefficients is None else n_coefficients
         if n < max(len(self.area), len(self.inflow)):
             raise ValueError(f"a polynomial has more than {n} coefficients")
-        scalars = [float(getattr(self, name)) for name in SCALARS]
-        return np.concatenate([scalars, _padded(self.area, n), _padded(self.inflow, n)])
+        # one list, one array: a batch builds a vector per case
+        padding = [0.0] * n
+        return np.array(
+            [
+                *(float(getattr(self, name)) for name in SCALARS),
+                *self.area,
+                *padding[len(self.area) :],
+                *self.inflow,
+                *padding[len(self.inflow) :],
+            ],
+            dtype=float,
+        )
 
     def replace(self, **changes: Any) -> Parameters:
         """A copy with some fields changed."""
@@ -128,9 +138,3 @@ def vector_size(n_coefficients: int) -> int:
 def coefficient_index(polynomial: str, k: int, n_coefficients: int) -> int:
     """Where coefficient k of the "area" or the "inflow" polynomial lies in the parameter vector."""
     return len(SCALARS) + (0 if polynomial == "area" else n_coefficients) + k
-
-
-def _padded(coefficients: Any, n: int) -> np.ndarray:
-    out = np.zeros(n)
-    out[: len(coefficients)] = np.asarray(coefficients, dtype=float)
-    return out

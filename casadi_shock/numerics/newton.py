@@ -1,0 +1,123 @@
+"""Many cases' collocation equations solved at once: chord steps, then Newton for the few left.
+
+The cases of a batch lie close together, and their first-order prediction from one solved case
+(the anchor) is a few steps from each case's solution. Each case then takes chord steps:
+Newton's steps with the anchor's Jacobian (:class:`~casadi_shock.numerics.implicit.Linearised`)
+in place of its own. A step costs one evaluation of the equations and one solve with a
+factorisation shared by the whole batch (about 7 and 12 us a case here, compiled), where a
+Newton step evaluates and factors the case's own Jacobian. Chord steps converge linearly, at a
+rate set by how far the case lies from the anchor (about tenfold a step at the edges of a chunk
+of the G-12D's sweep, six steps in all); a case that has not reached CHORD_TOLERANCE within
+CHORD_STEPS, or whose residual stops falling, goes on with CasADi's ``fast_newton`` rootfinder
+(Newton with its own Jacobian) from there if it is not yet at NEWTON_TOLERANCE.
+
+For both the collocation equations are rewritten, once, by CasADi's ``extract_parametric``: the
+parts that depend on a case's numbers only (the polynomials at the nodes, V_max, the masses'
+scales) are evaluated once per case (``per_case``) instead of once per step. The equations are
+the same; only the order of evaluation changes.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import casadi as ca
+import numpy as np
+
+from casadi_shock.numerics.compiled import compiled_together
+from casadi_shock.numerics.implicit import Linearised
+from casadi_shock.numerics.mapped import evaluate_columns
+from casadi_shock.numerics.transcription import Transcription
+
+#: Convergence: the collocation equations' largest residual.
+NEWTON_TOLERANCE = 1e-10
+#: Where chord steps stop: below NEWTON_TOLERANCE, because they converge linearly. A case they
+#: take just under 1e-10 has t_f within about 1e-9 of the root, where Newton's last step (and
+#: IPOPT's) lands far below; at 1e-11 the batch keeps to single solves' t_f within about 1e-10.
+CHORD_TOLERANCE = 1e-11
+#: The most chord steps a case takes before Newton's own steps take over.
+CHORD_STEPS = 12
+#: Names of the Functions, in the order :func:`newton_functions` gives them.
+NAMES = ("per_case", "residual", "forces", "finish")
+
+
+class NewtonFunctions(NamedTuple):
+    """One case's Functions (compiled where the cache holds them):
+
+    - ``per_case``: p -> q, the equations' parts that depend on the case alone;
+    - ``residual``: (w, q) -> g, the collocation equations;
+    - ``forces``: (w, q) -> Eq 28 at the nodes;
+    - ``finish``: (w_0, q) -> (w, g, Eq 28 at the nodes), Newton from w_0 to NEWTON_TOLERANCE.
+    """
+
+    per_case: ca.Function
+    residual: ca.Function
+    forces: ca.Function
+    finish: ca.Function
+
+
+def newton_functions(tr: Transcription) -> NewtonFunctions:
+    """The Functions of a transcription's cases; built only where the cache lacks them."""
+    identity = (*tr.identity, NEWTON_TOLERANCE)
+    return NewtonFunctions(*compiled_together(NAMES, lambda: _build(tr), *identity))
+
+
+def _build(tr: Transcription) -> tuple[ca.Function, ...]:
+    w, p = tr.nlp["x"], tr.nlp["p"]
+    (g, forces), symbols, parametric = ca.extract_parametric(
+        ca.cse([tr.residuals(w, p), tr.node_force_function(w, p)]), p, {"extract_trivial": True}
+    )
+    q = ca.vertcat(*symbols)
+    options = {"abstol": NEWTON_TOLERANCE, "abstolStep": 0.0, "max_iter": 20, "error_on_fail": False}
+    newton = ca.rootfinder("newton", "fast_newton", {"x": w, "p": q, "g": g}, options)
+    settled = ca.Function("settled", [w, q], [g, forces])
+    w0, qm = ca.MX.sym("w0", w.shape[0]), ca.MX.sym("q", q.shape[0])
+    solved = newton(w0, qm)
+    return (
+        ca.Function("per_case", [p], [ca.cse(ca.vertcat(*parametric))]),
+        ca.Function("residual", [w, q], [g]),
+        ca.Function("forces", [w, q], [forces]),
+        ca.Function("finish", [w0, qm], [solved, *settled(solved, qm)]),
+    )
+
+
+def solve_cases(
+    functions: NewtonFunctions,
+    W0: np.ndarray,
+    Q: np.ndarray,
+    linearised: Linearised | None,
+    threads: int | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every case's solution (a column of W0 its start, of Q its ``per_case`` numbers), its
+    largest residual (inf where anything is not finite) and Eq 28 at its nodes.
+
+    Chord steps with ``linearised``'s dg/dw (a near case's; None: none), then
+    ``finish`` for the cases not yet at NEWTON_TOLERANCE. A case whose residual is not finite is
+    left so (inf), for the caller's fallback: Newton from there would not get anywhere.
+    """
+    count = W0.shape[1]
+    W, G = np.array(W0, dtype=float), np.empty((functions.residual.size1_out(0), count))
+    going, last = np.arange(count), np.full(count, np.inf)
+    for step in range(CHORD_STEPS + 1 if linearised is not None else 1):
+        (g,) = evaluate_columns(functions.residual, threads, W[:, going], Q[:, going])
+        G[:, going] = g  # each case's residual at its W: its last evaluation comes after its last step
+        largest = np.max(np.abs(g), axis=0)  # NaN where any residual is NaN
+        on = (largest >= CHORD_TOLERANCE) & (largest < last)  # falling, not there yet; False for NaN
+        if step == CHORD_STEPS or linearised is None or not on.any():
+            break
+        going, last = going[on], largest[on]
+        W[:, going] -= linearised.solve(g[:, on])
+    (forces,) = evaluate_columns(functions.forces, threads, W, Q)
+    largest = _largest(W, G, forces)
+    more = np.flatnonzero(np.isfinite(largest) & (largest >= NEWTON_TOLERANCE))
+    if more.size:
+        found = evaluate_columns(functions.finish, threads, W[:, more], Q[:, more])
+        W[:, more], forces[:, more] = found[0], found[2]
+        largest[more] = _largest(*found)
+    return W, largest, forces
+
+
+def _largest(W: np.ndarray, g: np.ndarray, forces: np.ndarray) -> np.ndarray:
+    """Each case's largest residual, inf where W, a residual or a node force is not finite."""
+    finite = np.all(np.isfinite(W), axis=0) & np.all(np.isfinite(g), axis=0)
+    return np.where(finite & np.all(np.isfinite(forces), axis=0), np.max(np.abs(g), axis=0), np.inf)

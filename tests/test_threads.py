@@ -1,6 +1,7 @@
 """Everything public is safe from several threads at once: the answers are the serial ones."""
 
 import dataclasses
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -55,6 +56,33 @@ def test_batches_from_several_threads(g12d):
     for together in runs:
         for found in together:
             np.testing.assert_array_equal(found, serial)
+
+
+def test_chunks_solved_side_by_side_give_the_table_of_one_at_a_time(g12d, monkeypatch):
+    """The local runner solves chunks on several threads (each with one-thread mapped calls):
+    the same table, to the last bit, as one chunk after another on one thread."""
+    from casadi_shock.solver import batch
+    from casadi_shock.studies import runner
+
+    monkeypatch.setattr(runner, "CHUNK", 8)  # 40 cases: five chunks, each with its own anchor
+    vary = {"deployment.velocity": np.linspace(150, 260, 8), "load.weight": np.linspace(1800, 2600, 5)}
+    monkeypatch.setattr(batch, "THREADS", 1)
+    alone = cs.sweep(g12d, vary, progress=False)
+    seen = set()
+    solve_chunk = runner._solve_chunk
+
+    def spying(*args, **kwargs):
+        seen.add(threading.current_thread().name)
+        return solve_chunk(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "_solve_chunk", spying)
+    monkeypatch.setattr(runner, "threads", lambda: 3)
+    together = cs.sweep(g12d, vary, progress=False)
+    assert len(seen) > 1 and all(name.startswith("casadi-shock") for name in seen)
+    assert set(together.solved_by) == {"Newton"}
+    for name in ("filling_time", "max_force", "time_of_max_force"):
+        np.testing.assert_array_equal(together.results[name], alone.results[name])
+    np.testing.assert_array_equal(together.verified_by, alone.verified_by)
 
 
 @pytest.mark.slow

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import os
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -107,13 +108,21 @@ def threads() -> int:
         return os.cpu_count() or 1
 
 
-@functools.lru_cache(maxsize=8)
 def fast_path(collocation: Collocation, n_coefficients: int, tethered: bool = False) -> FastPath:
     """The fast path of a discretisation, polynomial length and kind of load, built once per
-    process."""
+    process (by one thread: chunks solved side by side wait for it)."""
+    with _BUILDING:
+        return _fast_path(collocation, n_coefficients, tethered)
+
+
+@functools.lru_cache(maxsize=8)
+def _fast_path(collocation: Collocation, n_coefficients: int, tethered: bool) -> FastPath:
     built = FastPath(collocation, n_coefficients, tethered)
     _BUILT.add((collocation, n_coefficients, tethered))
     return built
+
+
+_BUILDING = threading.Lock()
 
 
 #: The (collocation, n_coefficients, tethered) whose fast path this process has built.
@@ -121,11 +130,16 @@ _BUILT: set[tuple[Collocation, int, bool]] = set()
 
 
 def solve_many(
-    problems: list[Problem], collocation: Collocation | None = None, batch: int | None = None
+    problems: list[Problem],
+    collocation: Collocation | None = None,
+    batch: int | None = None,
+    n_threads: int | None = None,
 ) -> list[CaseResult]:
     """Solve valid problems of a batch; the results in the same order. ``batch``: the size of
-    the whole batch these are part of (a chunk of it), by which it is small (default: these)."""
+    the whole batch these are part of (a chunk of it), by which it is small (default: these);
+    ``n_threads``: the threads of its mapped calls (default: :func:`threads`)."""
     collocation = collocation or Collocation()
+    n_threads = threads() if n_threads is None else n_threads
     results: list[CaseResult | None] = [None] * len(problems)
     groups: dict[tuple[int, bool], list[int]] = {}
     for index, problem in enumerate(problems):
@@ -139,33 +153,33 @@ def solve_many(
         if small and (collocation, n, tethered) not in _BUILT:
             solved = [_fallback(problem, collocation, solved_by="IPOPT (single)") for problem in group]
         else:
-            solved = _solve_group(group, collocation, n, tethered)
+            solved = _solve_group(group, collocation, n, tethered, n_threads)
         for index, result in zip(indices, solved):
             results[index] = result
     return results
 
 
 def _solve_group(
-    problems: list[Problem], collocation: Collocation, n: int, tethered: bool
+    problems: list[Problem], collocation: Collocation, n: int, tethered: bool, n_threads: int
 ) -> list[CaseResult]:
     fast = fast_path(collocation, n, tethered)
     tr = fast.transcription
     count = len(problems)
     params = [problem.parameters() for problem in problems]
     P = np.column_stack([par.vector(n) for par in params])
-    (Q,) = evaluate_columns(fast.newton.per_case, threads(), P)
-    W0, linearised = _predict(fast, params, P, Q, collocation)
-    W, residual, forces = solve_cases(fast.newton, W0, Q, linearised, threads())
+    (Q,) = evaluate_columns(fast.newton.per_case, n_threads, P)
+    W0, linearised = _predict(fast, params, P, Q, collocation, n_threads)
+    W, residual, forces = solve_cases(fast.newton, W0, Q, linearised, n_threads)
     tf = W[0]
     final = tr.final_velocity(W, P)
-    (checks,) = evaluate_columns(fast.check, threads(), tf, P)
+    (checks,) = evaluate_columns(fast.check, n_threads, tf, P)
     accepted = np.flatnonzero((residual < ACCEPTED) & (tf > 0))
     peaks = np.full((5, count), np.nan)  # T, F_max, phase, interval, s
     if accepted.size:
         peaks[:, accepted] = np.vstack(
-            locate_peaks(tr, W[:, accepted], P[:, accepted], forces[:, accepted], threads())
+            locate_peaks(tr, W[:, accepted], P[:, accepted], forces[:, accepted], n_threads)
         )
-    peak_checks = _peak_checks(tr, P, tf, peaks, accepted)
+    peak_checks = _peak_checks(tr, P, tf, peaks, accepted, n_threads)
     out = []
     for i, problem in enumerate(problems):
         check = None
@@ -195,7 +209,7 @@ def _solve_group(
 
 
 def _peak_checks(
-    tr: Transcription, P: np.ndarray, tf: np.ndarray, peaks: np.ndarray, accepted: np.ndarray
+    tr: Transcription, P: np.ndarray, tf: np.ndarray, peaks: np.ndarray, accepted: np.ndarray, n_threads: int
 ) -> dict[int, PeakVerification]:
     """Each accepted case's check of F_max and its time against the re-integrated motion, by the
     rules of a single solve: the marches mapped over the cases, and a case they leave undecided
@@ -207,7 +221,7 @@ def _peak_checks(
         if not cases.size:
             continue
         march = peak_march(n, phase, 1, tr.tethered, merged=True)
-        (found,) = evaluate_columns(march, threads(), tf[cases], P[:, cases], peaks[0, cases])
+        (found,) = evaluate_columns(march, n_threads, tf[cases], P[:, cases], peaks[0, cases])
         for column, i in enumerate(cases):
             T, force, _, interval, s = peaks[:, i]
             at_end = held(tr, phase, int(interval), float(s))
@@ -222,7 +236,7 @@ def _peak_checks(
 
 
 def _predict(
-    fast: FastPath, params: list, P: np.ndarray, Q: np.ndarray, collocation: Collocation
+    fast: FastPath, params: list, P: np.ndarray, Q: np.ndarray, collocation: Collocation, n_threads: int
 ) -> tuple[np.ndarray, Linearised | None]:
     """Newton's starting points, a first-order prediction from the case nearest the batch's
     centre, and the equations linearised at that case (the chord steps' Jacobian).
@@ -238,13 +252,13 @@ def _predict(
     anchor = int(np.argmin(np.sum(((P - centre) / scale) ** 2, axis=0)))
     p, q = P[:, anchor], Q[:, anchor : anchor + 1]
     (guess,) = evaluate_dense(initial_guess(tr), p)
-    w, residual, _ = solve_cases(fast.newton, guess, q, None, threads())
+    w, residual, _ = solve_cases(fast.newton, guess, q, None, n_threads)
     w = w.ravel()
     if not (residual[0] < ACCEPTED and w[0] > 0):
         try:
             w = collocate(params[anchor], collocation).w
         except CasadiShockError:
-            (W0,) = evaluate_columns(initial_guess(tr), threads(), P)
+            (W0,) = evaluate_columns(initial_guess(tr), n_threads, P)
             return W0, None
     linearised = Linearised(tr, w, p)
     # not P @ S: numpy's BLAS would wake threads that spin on into the batch's own (Linearised)

@@ -81,9 +81,25 @@ REEFING_SCALARS = ("line_length", "area_ratio", "cutter_time")
 def input_keys(problem: Problem) -> list[str]:
     """Every scalar input of a problem and every coefficient of its polynomials, by dotted key
     (a reefed problem's lines too: ``reefing.N.cutter_time``, ``reefing.N.area.K``, ...)."""
+    return list(_input_keys(*_kind_of_problem(problem)))
+
+
+def input_key_set(problem: Problem) -> frozenset[str]:
+    """:func:`input_keys` as a set, made once for a kind of problem (a batch checks its ranges'
+    keys against it case by case)."""
+    return _input_key_set(*_kind_of_problem(problem))
+
+
+def _kind_of_problem(problem: Problem) -> tuple:
+    """What a problem's input keys depend on: its words, polynomial lengths and reefing lines."""
     lengths = tuple(len(c) for c in problem.inflation.polynomials())
     lines = tuple((len(line.area or ()), len(line.inflow or ())) for line in problem.reefing)
-    return list(_input_keys(*_words(problem), lengths, lines))
+    return (*_words(problem), lengths, lines)
+
+
+@functools.lru_cache(maxsize=256)
+def _input_key_set(mass: str, air: str, lengths: tuple[int, int], lines: tuple[tuple[int, int], ...]):
+    return frozenset(_input_keys(mass, air, lengths, lines))
 
 
 @functools.lru_cache(maxsize=256)
@@ -126,15 +142,15 @@ def converted(
     Weights become masses (imperial: / g), degrees radians, and an altitude the ICAO standard
     atmosphere's density there (its derivative through the hydrostatic density gradient).
     """
-    section, name = key.split(".")
-    if section in ("load", "parachute") and name.endswith(("weight", "mass")):
+    kind = _kind(key)
+    if kind == "mass":
         if problem.units == "imperial":
             g = units.GRAVITY["imperial"]
             return value / g, 1 / g
         return value, 1.0
-    if key == "deployment.angle":
+    if kind == "angle":
         return math.radians(value), math.pi / 180
-    if key == "deployment.altitude":
+    if kind == "altitude":
         metres = units.metres(value, problem.units)
         low, high = (limit / units.metres(1.0, problem.units) for limit in isa_range())
         if not low <= value <= high:
@@ -149,6 +165,33 @@ def converted(
         slope = units.density_from_si(isa_density_slope(metres), problem.units)
         return density, slope * units.metres(1.0, problem.units)
     return value, 1.0
+
+
+@functools.lru_cache(maxsize=None)
+def _kind(key: str) -> str:
+    """How a scalar input is converted (:func:`converted`): "mass", "angle", "altitude", or
+    "same" (as given)."""
+    section, name = key.split(".")
+    if section in ("load", "parachute") and name.endswith(("weight", "mass")):
+        return "mass"
+    return {"deployment.angle": "angle", "deployment.altitude": "altitude"}.get(key, "same")
+
+
+def scalar_values(problem: Problem) -> dict[str, float]:
+    """Every scalar input of a problem in the model's units, by the Parameters field it sets:
+    :func:`converted` of :func:`given`, with the inputs that stay as given read straight (a
+    batch builds a problem per case)."""
+    out = {}
+    for key, section, name, field, kind in _plan(*_words(problem)):
+        value = given(problem, key, section, name)
+        out[field] = value if kind == "same" else converted(problem, key, value)[0]
+    return out
+
+
+@functools.lru_cache(maxsize=None)
+def _plan(mass: str, air: str) -> tuple[tuple[str, str, str, str, str], ...]:
+    """(key, section, name, Parameters field, kind) of each scalar input of a kind of problem."""
+    return tuple((key, *key.split("."), field, _kind(key)) for key, field in _scalar_inputs(mass, air))
 
 
 def parameter_derivative(problem: Problem, key: str, n_coefficients: int) -> tuple[float, np.ndarray]:

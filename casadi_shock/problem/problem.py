@@ -67,7 +67,7 @@ class Problem:
     def _check_ranges(self) -> None:
         if not self.ranges:  # nothing to check, and no input keys to make
             return
-        known = keys.input_keys(self)
+        known = keys.input_key_set(self)
         for entry in self.ranges:
             if not (isinstance(entry, tuple) and len(entry) == 3):
                 raise ProblemError(f"ranges must hold (key, low, high) entries, got {entry!r}")
@@ -152,10 +152,7 @@ class Problem:
         return self._checked_parameters
 
     def _parameters(self) -> Parameters:
-        scalars = {  # the keys are the problem's own: read without checking them again
-            name: keys.converted(self, key, keys.given(self, key, *key.split(".")))[0]
-            for key, name in keys.scalar_inputs(self).items()
-        }
+        scalars = keys.scalar_values(self)  # the keys are the problem's own: not checked again
         area, inflow = self.inflation.polynomials()
         return Parameters(
             **scalars,

@@ -1,10 +1,12 @@
 """Cases per second of a sweep: the batch fast path, single solves in a loop, the scipy reference.
 
-A 100 x 100 grid of snatch velocity and load weight on the G-12D problem, all three in one run:
-the batch path on every case, single solves (IPOPT) and the reference solver on evenly spaced
-subsets. The batch path's worst relative difference from the single solves on that subset is
-printed too, with how many cases the fast path handed to IPOPT and how many verifications CVODES
-had to decide. A Monte Carlo dispersion of as many cases (speed, weight and altitude) follows.
+A 100 x 100 grid of snatch velocity and load weight on the G-12D problem, all in one run: the
+batch path on every case (its chunks side by side on the process's threads, as sweeps run, and
+one chunk at a time with its mapped calls on those threads), single solves (IPOPT) and the
+reference solver on evenly spaced subsets. The batch path's worst relative difference from the
+single solves on that subset is printed too, with how many cases the fast path handed to IPOPT
+and how many verifications CVODES had to decide. A Monte Carlo dispersion of as many cases
+(speed, weight and altitude) follows.
 
     python benchmarks/batch_speed.py [--side N]
 """
@@ -24,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 from casadi_shock import load_problem, solve  # noqa: E402
 from casadi_shock.solver import batch  # noqa: E402
 from casadi_shock.solver.batch import SINGLE_SOLVES_BELOW  # noqa: E402
-from casadi_shock.studies import monte_carlo, sweep  # noqa: E402
+from casadi_shock.studies import monte_carlo, runner, sweep  # noqa: E402
 from tests.conftest import reference_case  # noqa: E402
 from tests.reference_solver import reference_solve  # noqa: E402
 
@@ -46,6 +48,13 @@ def main() -> None:
     start = time.perf_counter()
     table = sweep(problem, vary, progress=False)
     batch_rate = len(table) / (time.perf_counter() - start)
+    side_by_side = runner.threads
+    runner.threads = lambda: 1  # one chunk at a time; its mapped calls still on batch.threads()
+    start = time.perf_counter()
+    in_turn = sweep(problem, vary, progress=False)
+    in_turn_rate = len(in_turn) / (time.perf_counter() - start)
+    runner.threads = side_by_side
+    assert all(np.array_equal(in_turn.results[k], table.results[k]) for k in ("filling_time", "max_force"))
 
     subset = np.linspace(0, len(table) - 1, 200).astype(int)
     cases = [problem.with_values({key: float(table.inputs[key][i]) for key in vary}) for i in subset]
@@ -65,8 +74,9 @@ def main() -> None:
     reference_rate = len(few) / (time.perf_counter() - start)
 
     print(f"sweep of {len(table)} cases ({int(table.ok().sum())} solved), G-12D, velocity x load weight")
-    print(f"{'batch fast path':34s} {batch_rate:10.1f} cases/s")
+    print(f"{'batch fast path':34s} {batch_rate:10.1f} cases/s   ({batch.threads()} threads)")
     for label, rate in (
+        ("batch, one chunk at a time", in_turn_rate),
         ("single solves (IPOPT) in a loop", single_rate),
         ("scipy reference (rtol 1e-8)", reference_rate),
     ):

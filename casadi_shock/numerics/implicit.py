@@ -48,12 +48,12 @@ class Linearised:
 
     def solve(self, B: np.ndarray) -> np.ndarray:
         """(dg/dw)^-1 B, for a matrix B of right-hand sides (a column each)."""
-        count = B.shape[1]
+        rows, count = B.shape
         size = padded(count)
-        right = np.zeros((B.shape[0], size))
-        right[:, :count] = B
-        (x,) = evaluate(_solver(self._jacobians, size), self._jac_w, right)
-        return x.reshape(right.shape, order="F")[:, :count]
+        right = np.zeros((size, rows))  # a row a right-hand side: CasADi reads columns whole
+        right[:count] = B.T
+        (x,) = evaluate(_solver(self._jacobians, size), self._jac_w, right.ravel())
+        return x.reshape(size, rows)[:count].T
 
 
 @functools.lru_cache(maxsize=64)

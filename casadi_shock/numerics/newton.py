@@ -95,26 +95,38 @@ def solve_cases(
     ``finish`` for the cases not yet at NEWTON_TOLERANCE. A case whose residual is not finite is
     left so (inf), for the caller's fallback: Newton from there would not get anywhere.
     """
+    # case by case (a row each), so that a case's numbers lie together: taking some cases, and
+    # handing them to CasADi (which reads a case's column whole), copies whole rows
     count = W0.shape[1]
-    W, G = np.array(W0, dtype=float), np.empty((functions.residual.size1_out(0), count))
+    W, Qc = np.array(W0.T, dtype=float, order="C"), np.ascontiguousarray(Q.T, dtype=float)
+    G = np.empty((count, functions.residual.size1_out(0)))
     going, last = np.arange(count), np.full(count, np.inf)
     for step in range(CHORD_STEPS + 1 if linearised is not None else 1):
-        (g,) = evaluate_columns(functions.residual, threads, W[:, going], Q[:, going])
-        G[:, going] = g  # each case's residual at its W: its last evaluation comes after its last step
+        every = going.size == count
+        (g,) = evaluate_columns(functions.residual, threads, *_rows(W, Qc, None if every else going))
+        G[going] = g.T  # each case's residual at its W: its last evaluation comes after its last step
         largest = np.max(np.abs(g), axis=0)  # NaN where any residual is NaN
         on = (largest >= CHORD_TOLERANCE) & (largest < last)  # falling, not there yet; False for NaN
         if step == CHORD_STEPS or linearised is None or not on.any():
             break
         going, last = going[on], largest[on]
-        W[:, going] -= linearised.solve(g[:, on])
-    (forces,) = evaluate_columns(functions.forces, threads, W, Q)
+        W[going] -= linearised.solve(g[:, on]).T
+    (forces,) = evaluate_columns(functions.forces, threads, *_rows(W, Qc, None))
+    W, G = W.T, G.T  # back to a column a case
     largest = _largest(W, G, forces)
     more = np.flatnonzero(np.isfinite(largest) & (largest >= NEWTON_TOLERANCE))
     if more.size:
-        found = evaluate_columns(functions.finish, threads, W[:, more], Q[:, more])
+        found = evaluate_columns(functions.finish, threads, *_rows(W.T, Qc, more))
         W[:, more], forces[:, more] = found[0], found[2]
         largest[more] = _largest(*found)
     return W, largest, forces
+
+
+def _rows(W: np.ndarray, Q: np.ndarray, cases: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """The flat inputs of some cases (None: all), from matrices of a row a case."""
+    if cases is None:
+        return W.ravel(), Q.ravel()
+    return W[cases].ravel(), Q[cases].ravel()
 
 
 def _largest(W: np.ndarray, g: np.ndarray, forces: np.ndarray) -> np.ndarray:

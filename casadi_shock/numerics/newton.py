@@ -1,15 +1,17 @@
 """Many cases' collocation equations solved at once: chord steps, then Newton for the few left.
 
 The cases of a batch lie close together, and their first-order prediction from one solved case
-(the anchor) is a few steps from each case's solution. Each case then takes chord steps:
-Newton's steps with the anchor's Jacobian (:class:`~casadi_shock.numerics.implicit.Linearised`)
-in place of its own. A step costs one evaluation of the equations and one solve with a
-factorisation shared by the whole batch (about 7 and 12 us a case here, compiled), where a
-Newton step evaluates and factors the case's own Jacobian. Chord steps converge linearly, at a
-rate set by how far the case lies from the anchor (about tenfold a step at the edges of a chunk
-of the G-12D's sweep, six steps in all); a case that has not reached CHORD_TOLERANCE within
-CHORD_STEPS, or whose residual stops falling, goes on with CasADi's ``fast_newton`` rootfinder
-(Newton with its own Jacobian) from there if it is not yet at NEWTON_TOLERANCE.
+(the anchor) is a few steps from each case's solution. Each case then takes Broyden's steps from
+the anchor's Jacobian (:class:`~casadi_shock.numerics.implicit.Linearised`): chord steps (Newton's
+with the anchor's Jacobian in place of the case's own), each corrected by the steps taken before.
+A step costs one evaluation of the equations and one solve with a factorisation shared by the
+whole batch (about 9 and 15 us a case here, compiled), where a Newton step evaluates and factors
+the case's own Jacobian. They converge about tenfold a step at the edges of a chunk of the
+G-12D's sweep; a case that has not reached CHORD_TOLERANCE within CHORD_STEPS, or whose residual
+stops falling, goes on with CasADi's ``fast_newton`` rootfinder (Newton with its own Jacobian)
+from there if it is not yet at NEWTON_TOLERANCE. Over a 64 x 64 sweep of the G-12D's speed and
+load, a case took 5.1 solves and 6.0 evaluations (plain chord steps: 5.6 and 6.4); over 4,096
+cases of a dispersion of speed, load and altitude, 4.8 and 5.7 (5.1 and 6.0); none needed Newton.
 
 For both the collocation equations are rewritten, once, by CasADi's ``extract_parametric``: the
 parts that depend on a case's numbers only (the polynomials at the nodes, V_max, the masses'
@@ -37,6 +39,8 @@ NEWTON_TOLERANCE = 1e-10
 CHORD_TOLERANCE = 1e-11
 #: The most chord steps a case takes before Newton's own steps take over.
 CHORD_STEPS = 12
+#: A Broyden update whose denominator is smaller than this is left out (the plain chord step).
+DEGENERATE = 1e-8
 #: Names of the Functions, in the order :func:`newton_functions` gives them.
 NAMES = ("per_case", "residual", "forces", "finish")
 
@@ -101,6 +105,7 @@ def solve_cases(
     W, Qc = np.array(W0.T, dtype=float, order="C"), np.ascontiguousarray(Q.T, dtype=float)
     G = np.empty((count, functions.residual.size1_out(0)))
     going, last = np.arange(count), np.full(count, np.inf)
+    steps: list[tuple[np.ndarray, np.ndarray]] = []  # each step taken, and its squared length
     for step in range(CHORD_STEPS + 1 if linearised is not None else 1):
         every = going.size == count
         (g,) = evaluate_columns(functions.residual, threads, *_rows(W, Qc, None if every else going))
@@ -110,7 +115,8 @@ def solve_cases(
         if step == CHORD_STEPS or linearised is None or not on.any():
             break
         going, last = going[on], largest[on]
-        W[going] -= linearised.solve(g[:, on]).T
+        z = -linearised.solve(g[:, on]).T
+        W[going] += _broyden(z, steps, going, count)
     (forces,) = evaluate_columns(functions.forces, threads, *_rows(W, Qc, None))
     W, G = W.T, G.T  # back to a column a case
     largest = _largest(W, G, forces)
@@ -120,6 +126,23 @@ def solve_cases(
         W[:, more], forces[:, more] = found[0], found[2]
         largest[more] = _largest(*found)
     return W, largest, forces
+
+
+def _broyden(z: np.ndarray, steps: list, going: np.ndarray, count: int) -> np.ndarray:
+    """Broyden's step from the chord step ``z`` (rows of the ``going`` cases) and the steps
+    taken before (kept in ``steps``, with the new one): Kelley's Algorithm 7.3.1 (Iterative Methods
+    for Linear and Nonlinear Equations, 1995), which updates the anchor's inverse Jacobian by the
+    steps alone. Each case's numbers on its own row: a case's update is its own."""
+    for (s, norm), (following, _) in zip(steps, steps[1:]):
+        z += following[going] * (np.einsum("ij,ij->i", s[going], z) / norm[going])[:, None]
+    if steps:
+        s, norm = steps[-1]
+        denominator = 1 - np.einsum("ij,ij->i", s[going], z) / norm[going]
+        z /= np.where(np.abs(denominator) > DEGENERATE, denominator, 1.0)[:, None]
+    taken = np.zeros((count, z.shape[1]))
+    taken[going] = z
+    steps.append((taken, np.einsum("ij,ij->i", taken, taken)))
+    return z
 
 
 def _rows(W: np.ndarray, Q: np.ndarray, cases: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:

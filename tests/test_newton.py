@@ -92,9 +92,9 @@ def test_the_linearisation_agrees_with_superlu(cases):
     np.testing.assert_allclose(S, expected, rtol=1e-8, atol=1e-10 * np.abs(expected).max())
 
 
-def test_chord_steps_find_the_solutions_newton_finds(cases, monkeypatch):
-    """From a first-order prediction: chord steps with the anchor's Jacobian, against Newton with
-    each case's own (no linearisation), to the same roots; and with too few chord steps the rest
+def test_broyden_steps_find_the_solutions_newton_finds(cases, monkeypatch):
+    """From a first-order prediction: Broyden's steps from the anchor's Jacobian, against Newton
+    with each case's own (no linearisation), to the same roots; and with too few steps the rest
     is left to Newton, which still gets there."""
     tr, functions, P, Q, W0 = cases
     exact, largest, forces = solve_cases(functions, W0, Q, None, None)
@@ -122,3 +122,28 @@ def test_a_case_whose_equations_are_not_finite_is_left_for_the_fallback(cases):
     _, largest, _ = solve_cases(functions, W, Q[:, :3], linearised, None)
     assert largest[1] == np.inf
     assert np.all(largest[[0, 2]] < newton.NEWTON_TOLERANCE)
+
+
+def test_broyden_takes_fewer_evaluations_than_plain_chord_steps(cases, monkeypatch):
+    """The steps' corrections pay: fewer evaluations of the equations, to the same roots."""
+    tr, functions, P, Q, W0 = cases
+    exact, _, _ = solve_cases(functions, W0, Q, None, None)
+    linearised = Linearised(tr, exact[:, 0], P[:, 0])
+    prediction = exact[:, :1] + linearised.derivatives() @ (P - P[:, :1])
+    evaluated = []
+
+    def counting(function, threads, *inputs):
+        found = evaluate_columns(function, threads, *inputs)
+        evaluated.append(found[0].shape[1])
+        return found
+
+    monkeypatch.setattr(newton, "evaluate_columns", counting)
+    solved = {}
+    for name, broyden in (("Broyden", newton._broyden), ("chord", lambda z, *_: z)):
+        monkeypatch.setattr(newton, "_broyden", broyden)
+        evaluated.clear()
+        W, largest, _ = solve_cases(functions._replace(finish=None), prediction, Q, linearised, None)
+        assert np.all(largest < newton.NEWTON_TOLERANCE)
+        solved[name] = (sum(evaluated), W)
+    assert solved["Broyden"][0] < solved["chord"][0]
+    np.testing.assert_allclose(solved["Broyden"][1], solved["chord"][1], rtol=1e-8, atol=1e-9)

@@ -90,6 +90,18 @@ def test_loading_a_problem_defers_scipy_optimize_which_ambiance_still_gets_on_fi
     assert kind == "module" and whole  # the real module, not the stand-in
 
 
+def test_a_batch_asks_dask_for_its_worker_only_where_dask_is_imported():
+    """Importing distributed to ask whether this is a Dask worker took 0.8 s of a cold sweep."""
+    script = (
+        "import sys, casadi_shock as cs; from casadi_shock.solver import batch;"
+        f"problem = cs.load_problem({str(G12D)!r});"
+        "cs.sweep(problem, {'deployment.velocity': [180.0, 200.0]}, progress=False);"
+        "print(batch.threads() >= 1, 'distributed' in sys.modules)"
+    )
+    found = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert found.stdout.split() == ["True", "False"]
+
+
 def test_solve_parameters_refuses_what_a_problem_refuses():
     params = cs.load_problem(G12D).parameters()
     with pytest.raises(cs.ProblemError, match="parachute.line_length: the canopy shape"):

@@ -333,6 +333,8 @@ def test_a_dask_cluster_gives_the_local_results(g12d, grid, capsys, monkeypatch)
         distributed.Client(cluster) as client,
     ):
         client.run(_fast_path_for_every_batch)  # as in this process: the suite's batches are small
+        # a worker's own threads solve chunks side by side: its mapped calls take one each
+        assert client.submit(batch.threads, pure=False).result() == 1
         remote = sweep(g12d, vary, client=client)
         # by the scheduler's address, in chunks that a progress bar counts
         monkeypatch.setattr(studies, "CHUNK", 3)

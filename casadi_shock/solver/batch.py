@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import os
+import sys
 import threading
 from dataclasses import dataclass, field
 
@@ -95,13 +96,14 @@ def threads() -> int:
     """How many threads a mapped call uses: see :data:`THREADS`."""
     if THREADS is not None:
         return THREADS
-    try:
-        from distributed import get_worker
-
-        get_worker()
-        return 1
-    except (ImportError, ValueError):  # not on a Dask worker
-        pass
+    # a Dask worker has imported distributed; importing it to ask took 0.8 s of a cold sweep
+    distributed = sys.modules.get("distributed")
+    if distributed is not None:
+        try:
+            distributed.get_worker()
+            return 1
+        except (AttributeError, ValueError):  # not on a Dask worker
+            pass
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # no affinity on this platform

@@ -1,4 +1,4 @@
-"""Many cases' collocation equations solved at once: chord steps, then Newton for the few left.
+"""Many cases' collocation equations solved at once: Broyden's steps, then Newton for the few left.
 
 The cases of a batch lie close together, and their first-order prediction from one solved case
 (the anchor) is a few steps from each case's solution. Each case then takes Broyden's steps from
@@ -33,11 +33,12 @@ from casadi_shock.numerics.transcription import Transcription
 
 #: Convergence: the collocation equations' largest residual.
 NEWTON_TOLERANCE = 1e-10
-#: Where chord steps stop: below NEWTON_TOLERANCE, because they converge linearly. A case they
-#: take just under 1e-10 has t_f within about 1e-9 of the root, where Newton's last step (and
-#: IPOPT's) lands far below; at 1e-11 the batch keeps to single solves' t_f within about 1e-10.
+#: Where Broyden's steps stop: below NEWTON_TOLERANCE, because they converge about linearly. A
+#: case they take just under 1e-10 has t_f within about 1e-9 of the root, where Newton's last
+#: step (and IPOPT's) lands far below; at 1e-11 the batch keeps to single solves' t_f within
+#: about 1e-10.
 CHORD_TOLERANCE = 1e-11
-#: The most chord steps a case takes before Newton's own steps take over.
+#: The most Broyden steps a case takes before Newton's own steps take over.
 CHORD_STEPS = 12
 #: A Broyden update whose denominator is smaller than this is left out (the plain chord step).
 DEGENERATE = 1e-8
@@ -95,9 +96,9 @@ def solve_cases(
     """Every case's solution (a column of W0 its start, of Q its ``per_case`` numbers), its
     largest residual (inf where anything is not finite) and Eq 28 at its nodes.
 
-    Chord steps with ``linearised``'s dg/dw (a near case's; None: none), then
-    ``finish`` for the cases not yet at NEWTON_TOLERANCE. A case whose residual is not finite is
-    left so (inf), for the caller's fallback: Newton from there would not get anywhere.
+    Broyden's steps from ``linearised``'s dg/dw (a near case's; None: none), then ``finish`` for
+    the cases not yet at NEWTON_TOLERANCE. A case whose residual is not finite is left so (inf),
+    for the caller's fallback: Newton from there would not get anywhere.
     """
     # case by case (a row each), so that a case's numbers lie together: taking some cases, and
     # handing them to CasADi (which reads a case's column whole), copies whole rows

@@ -241,7 +241,7 @@ def _predict(
     fast: FastPath, params: list, P: np.ndarray, Q: np.ndarray, collocation: Collocation, n_threads: int
 ) -> tuple[np.ndarray, Linearised | None]:
     """Newton's starting points, a first-order prediction from the case nearest the batch's
-    centre, and the equations linearised at that case (the chord steps' Jacobian).
+    centre, and the equations linearised at that case (the Jacobian of Broyden's steps).
 
     That case is solved (Newton from the transcription's guess, or IPOPT where Newton does not
     get there) and differentiated (implicit function theorem); every other case starts at

@@ -318,11 +318,11 @@ def test_sweep_and_monte_carlo_commands(capsys, tmp_path):
     assert main(["sweep", str(G12D), "--vary", "deployment.velocity=180:240"]) == 2
 
 
-@pytest.mark.slow
 def _fast_path_for_every_batch() -> None:
     batch.SINGLE_SOLVES_BELOW = 0
 
 
+@pytest.mark.slow
 def test_a_dask_cluster_gives_the_local_results(g12d, grid, capsys, monkeypatch):
     distributed = pytest.importorskip("distributed")
     vary = {"deployment.velocity": [150.0, 180.0, 205.0, 240.0], "load.weight": [2000.0, 2400.0]}

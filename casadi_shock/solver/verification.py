@@ -23,6 +23,7 @@ The same holds for F_max and its time: Eq 28 on the re-integrated state at the t
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -175,7 +176,7 @@ def verification_from_march(
     snatch = p[SCALARS.index("velocity")]
     error = abs(velocity - final_velocity) / snatch
     worst = max(abs(continuity), error)
-    finite = np.all(np.isfinite([continuity, velocity, final_velocity, bound]))
+    finite = all(math.isfinite(v) for v in (continuity, velocity, final_velocity, bound))
     if finite and worst + bound <= TOLERANCE:
         return Verification(float(continuity), float(error), float(velocity), verified_by="DOP853")
     end = integrate(p, n_coefficients, filling_time)[:, -1]
@@ -284,7 +285,7 @@ def peak_verification_from_march(
     error = abs(F - force) / abs(force)
     widened = bound / abs(force)
     time_error = _time_error(held, slope, curvature)
-    if not np.isfinite([error, widened, time_error]).all():
+    if not all(math.isfinite(v) for v in (error, widened, time_error)):
         return None
     if error + widened <= TOLERANCE and time_error <= TOLERANCE:
         return PeakVerification(float(error), float(time_error))

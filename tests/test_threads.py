@@ -85,6 +85,27 @@ def test_chunks_solved_side_by_side_give_the_table_of_one_at_a_time(g12d, monkey
     np.testing.assert_array_equal(together.verified_by, alone.verified_by)
 
 
+def test_an_error_in_one_chunk_drops_the_chunks_not_begun(g12d, monkeypatch):
+    """A chunk that raises (or Ctrl-C) ends the batch: the chunks queued behind it are not
+    solved first (``Executor.map``'s results cancel the futures not yet begun)."""
+    from casadi_shock.studies import runner
+
+    monkeypatch.setattr(runner, "CHUNK", 1)
+    monkeypatch.setattr(runner, "threads", lambda: 2)
+    solve_chunk, begun = runner._solve_chunk, []
+
+    def failing(chunk, *args, **kwargs):
+        begun.append(chunk)
+        if len(begun) == 2:
+            raise KeyboardInterrupt
+        return solve_chunk(chunk, *args, **kwargs)
+
+    monkeypatch.setattr(runner, "_solve_chunk", failing)
+    with pytest.raises(KeyboardInterrupt):
+        cs.sweep(g12d, {"deployment.velocity": np.linspace(150, 260, 60)}, progress=False)
+    assert len(begun) < 30
+
+
 @pytest.mark.slow
 def test_a_dask_worker_with_several_threads_falls_back_to_ipopt_safely(g12d, monkeypatch):
     distributed = pytest.importorskip("distributed")

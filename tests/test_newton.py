@@ -59,6 +59,13 @@ def test_a_padded_mapped_call_gives_each_case_its_own_evaluation(cases, count):
         np.testing.assert_array_equal(together[:, i], alone)
 
 
+def test_a_mapped_call_of_no_cases_gives_no_columns(cases):
+    _, functions, _, _, _ = cases
+    finish = functions.finish
+    found = evaluate_columns(finish, 2, np.zeros((finish.size1_in(0), 0)), np.zeros((finish.size1_in(1), 0)))
+    assert [out.shape for out in found] == [(finish.size1_out(i), 0) for i in range(finish.n_out())]
+
+
 def test_a_padded_call_takes_a_case_of_several_columns(cases):
     """The peak refinement's interval states: a matrix of columns per case."""
     tr, _, P, _, W0 = cases

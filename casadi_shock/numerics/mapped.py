@@ -31,6 +31,8 @@ def evaluate_columns(function: ca.Function, threads: int | None, *inputs: np.nda
     copies of their last case."""
     flat = [np.asarray(x, dtype=float).ravel(order="F") for x in inputs]
     count = flat[0].size // max(1, function.nnz_in(0))
+    if count == 0:
+        return [np.zeros((function.size1_out(i), 0)) for i in range(function.n_out())]
     size = padded(count)
     if size > count:
         flat = [

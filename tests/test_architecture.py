@@ -90,6 +90,16 @@ def test_loading_a_problem_defers_scipy_optimize_which_ambiance_still_gets_on_fi
     assert kind == "module" and whole  # the real module, not the stand-in
 
 
+def test_a_reefed_solve_finds_its_kinks_without_scipy_optimize():
+    """Importing scipy.optimize for the guess's brentq took 0.6 to 0.9 s of a cold reefed command."""
+    reefed = G12D.parent / "g11a-100ft-4550lb-184fps-reefed.toml"
+    script = (
+        f"import sys, casadi_shock as cs; cs.solve({str(reefed)!r}); print('scipy.optimize' in sys.modules)"
+    )
+    found = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+    assert found.stdout.strip() == "False"
+
+
 def test_a_batch_asks_dask_for_its_worker_only_where_dask_is_imported():
     """Importing distributed to ask whether this is a Dask worker took 0.8 s of a cold sweep."""
     script = (

@@ -385,3 +385,52 @@ def test_a_problems_compiled_solves_give_the_plain_solves_numbers_from_several_t
     assert cold["compiled"]["built"] is False and cold["compiled"]["scipy"] == []
     assert cold["plain"]["built"] is True
     np.testing.assert_allclose(cold["compiled"]["solution"], cold["plain"]["solution"], rtol=1e-12)
+
+
+STAGED = """
+import json, sys
+import numpy as np
+import casadi_shock as cs
+from casadi_shock.numerics import compiled
+from casadi_shock.numerics.staged import StagedMesh, staged_transcription
+from casadi_shock.solver.staged import _ipopt_solver
+from casadi_shock.solver.staged_guess import staged_guess
+problem = cs.load_problem(sys.argv[1])
+p = problem.staged_vector()
+mesh = StagedMesh(drag_only=1, free=1, taut=2, hold=1, disreef=2, degree=3)  # compiled in seconds
+tr = staged_transcription(problem.structure(), mesh)
+start, _ = staged_guess(tr, p)
+w = np.asarray(_ipopt_solver(tr, False)(x0=start, p=p, lbg=0, ubg=0)["x"]).ravel()
+forces = np.asarray(tr.node_forces(w, p)).ravel()
+if sys.argv[2:] == ["compile"]:
+    compiled.compile_wanted()
+print(json.dumps({
+    "built": sorted(tr._built),
+    "loaded": sorted(key.split("-")[1] for (_, key), found in compiled._loaded.items() if found is not None),
+    "w": w.tolist(),
+    "forces": forces.tolist(),
+}))
+"""
+
+
+@needs_compiler
+@pytest.mark.slow
+def test_a_reefed_solves_compiled_nlp_and_node_forces_load_without_its_equations_being_built(tmp_path):
+    """A staged transcription builds its equations only where the cache lacks its NLP: a new
+    process with the cache loads IPOPT's Functions and the node forces, builds no equations, and
+    gets the plain process's numbers."""
+    run = {"cwd": ROOT, "capture_output": True, "text": True, "timeout": 600}
+    reefed = str(ROOT / "problems" / "g11a-100ft-4550lb-184fps-reefed.toml")
+    compiled_env = {**os.environ, cache.FOLDER_VARIABLE: str(tmp_path)}
+    made = subprocess.run([sys.executable, "-c", STAGED, reefed, "compile"], env=compiled_env, **run)
+    assert made.returncode == 0, made.stderr
+    found = {}
+    for label, env in (("compiled", compiled_env), ("plain", {**os.environ, cache.FOLDER_VARIABLE: "off"})):
+        solved = subprocess.run([sys.executable, "-c", STAGED, reefed], env=env, **run)
+        assert solved.returncode == 0, solved.stderr
+        found[label] = json.loads(solved.stdout)
+    assert found["compiled"]["loaded"] == ["fill_times", "staged_node_forces"]
+    assert "nlp" not in found["compiled"]["built"]
+    assert found["plain"]["loaded"] == [] and "nlp" in found["plain"]["built"]
+    for key in ("w", "forces"):
+        np.testing.assert_allclose(found["compiled"][key], found["plain"][key], rtol=1e-12, atol=1e-12)

@@ -13,13 +13,17 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scipy.optimize import brentq
 
 import casadi_shock as cs
 from casadi_shock.cli import main
 from casadi_shock.errors import ProblemError
+from casadi_shock.numerics.staged import StagedMesh, staged_transcription
 from casadi_shock.physics.parameters import SCALARS
+from casadi_shock.physics.stages import stage_geometry
 from casadi_shock.problem.files import problem_from_dict
 from casadi_shock.problem.sections import Inflation, Load, Reefing
+from casadi_shock.solver import staged_guess
 from casadi_shock.solver.staged import collocate_staged
 from tests.conftest import REEFED_FILES, ROOT, reference_case
 from tests.reference_solver import reference_staged
@@ -105,6 +109,22 @@ def test_every_stage_agrees_with_the_independent_solver(example, name):
     inside = np.diff(sampled.time, append=np.inf) > 0  # each boundary's later value
     times = np.minimum(sampled.time[inside], reference["stages"][-1]["end"])
     assert np.allclose(sampled.force[inside], reference["force"](times), rtol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["the G-11A example", "two lines", "every stage's functions given"])
+def test_the_guess_finds_each_kink_by_newton_in_its_bracket_or_else_by_brentq(example, name, monkeypatch):
+    problem = CASES[name](example)
+    structure, p = problem.structure(), problem.staged_vector()
+    tr = staged_transcription(structure, StagedMesh())
+    geometry = stage_geometry(structure)
+    kinks = staged_guess._kinks(tr, p)
+    for stage, T_r in enumerate(kinks):
+        low = p[SCALARS.index("drag_only_until")] if stage == 0 else 0.0
+        expected = brentq(lambda T, stage=stage: float(geometry(T, p)[2 * stage]), low, 1.0, xtol=1e-15)
+        assert T_r == pytest.approx(expected, abs=1e-13)
+    # where Newton's root leaves its bracket, brentq solves on the bracket
+    monkeypatch.setattr(staged_guess, "_kink_newton", lambda structure, stage: lambda start, p: -1.0)
+    np.testing.assert_allclose(staged_guess._kinks(tr, p), kinks, atol=1e-13)
 
 
 def test_every_worked_example_solves_and_verifies():

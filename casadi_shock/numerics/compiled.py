@@ -28,7 +28,6 @@ at once each leave a whole library (the same one: the compiler's output does not
 from __future__ import annotations
 
 import collections
-import concurrent.futures
 import functools
 import hashlib
 import os
@@ -282,6 +281,8 @@ def compile_wanted(jobs: int | None = None) -> list[tuple[str, float]]:
         with _LOCK:
             held = {key: _wanted[key] for key in missing if key in _wanted}
         sources = {key: _source(functions) for key, functions in held.items()}
+        import concurrent.futures  # here: a solve that loads the cache has no use for it
+
         compilers = concurrent.futures.ThreadPoolExecutor(jobs or os.cpu_count() or 1)
         with compilers as pool:
             work = {key: pool.submit(_compile, cc, folder, key, sources[key], held[key]) for key in sources}

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import threading
 from dataclasses import dataclass
 
 import casadi as ca
@@ -20,6 +21,7 @@ import numpy as np
 
 from casadi_shock.errors import ProblemError
 from casadi_shock.numerics.basis import Basis
+from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.mesh import SCHEMES, PhaseLayout
 from casadi_shock.numerics.transcription import collocation_equations, state_scale
 from casadi_shock.physics import equations
@@ -81,6 +83,9 @@ class StagedTranscription:
         stage's t_f (a hold's length in time), and the real time at T = 0 of its stage.
     node_forces
         (w, p) -> the force at every node of every segment, segment after segment.
+
+    The equations (``nlp``, ``residuals``, ``jacobians``) and ``node_forces`` are built on first
+    use; the layouts, sizes and ``timing`` at once.
     """
 
     def __init__(self, structure: Structure, mesh: StagedMesh) -> None:
@@ -99,42 +104,78 @@ class StagedTranscription:
         self.layouts = tuple(layouts)
         self.n_variables = offset
 
-        S = symbols(structure)
-        self.symbols = S
-        P, p = S.P, S.p
-        w = ca.SX.sym("w", offset)
+        self.symbols = symbols(structure)
+        self._w = ca.SX.sym("w", offset)
+        self._spans = self._segment_spans()
+        self.timing_expression = ca.horzcat(*(ca.vertcat(*span) for span in self._spans))
+        self.timing = ca.Function("timing", [self._w, self.symbols.p], [self.timing_expression])
+        self._lock = threading.RLock()  # the residuals' build asks for the NLP
+        self._built: dict[str, object] = {}
+
+    @property
+    def nlp(self) -> dict:
+        return self._once("nlp", self._equations)
+
+    @property
+    def residuals(self) -> ca.Function:
+        w, p = self._w, self.symbols.p
+        return self._once("residuals", lambda: ca.Function("residuals", [w, p], [self.nlp["g"]]))
+
+    @property
+    def node_forces(self) -> ca.Function:
+        """Compiled where the cache holds it (then its graph is never built)."""
+        identity = (self.structure, self.mesh)
+        return self._once("node_forces", lambda: compiled("staged_node_forces", self._node_forces, *identity))
+
+    def _once(self, name: str, build):
+        """A part built on first use, by one thread (the others wait for it): a cold solve whose
+        NLP the compiled cache holds builds no equations (1.4 s of a reefed command's 2)."""
+        with self._lock:
+            if name not in self._built:
+                self._built[name] = build()
+            return self._built[name]
+
+    def _segment_spans(self) -> list[tuple]:
+        """Per segment: (T_start, T_end, scale, origin), as :attr:`timing` gives them."""
+        S, w, lines = self.symbols, self._w, self.structure.n_lines
         fill = [w[i] for i in range(self.n_stages)]
         kinks = [w[self.n_stages + i] for i in range(lines)]
-        g, timing, forces = [], [], []
-        state = ca.vertcat(1, P.angle)
-        origin = 0.0
-        for segment, layout in zip(self.segments, self.layouts):
+        out, origin = [], 0.0
+        for segment in self.segments:
             stage = segment.stage
             scale = fill[stage]
-            T_start, T_end = segment_span(segment, P.drag_only_until, kinks)
+            T_start, T_end = segment_span(segment, S.P.drag_only_until, kinks)
             if segment.kind == "hold":
                 origin = origin + fill[stage]  # the hold starts where the stage's inflation ends
                 scale = S.lines[stage].cutter_time - origin
+            out.append((T_start, T_end, scale, origin))
+            if segment.kind == "hold":
+                origin = S.lines[stage].cutter_time
+        return out
+
+    def _equations(self) -> dict:
+        S, w, structure = self.symbols, self._w, self.structure
+        P, p = S.P, S.p
+        kinks = [w[self.n_stages + i] for i in range(structure.n_lines)]
+        g = []
+        state = ca.vertcat(1, P.angle)
+        for segment, layout, (T_start, T_end, scale, _) in zip(self.segments, self.layouts, self._spans):
             if segment.fills:
                 start = ca.vertcat(state[0], state[1], state[2] if segment.kind == "taut" else 0)
             else:
                 start = state[:2]
-            scaled = state_scale(P, segment)
-            ruler = layout.ruler(T_start, T_end)
 
             def rates(T, x, segment=segment, scale=scale):
                 return segment.rates(T, x, scale, p)
 
+            scaled = state_scale(P, segment)
+            ruler = layout.ruler(T_start, T_end)
             final, equations_ = collocation_equations(self.basis, layout, w, start, ruler, rates, scaled)
             g.append(equations_)
             if segment.kind in ("taut", "disreef"):
                 g.append(final[2] - 1)  # the stage's continuity equation: Q_i(1) = 1
-            timing.append(ca.vertcat(T_start, T_end, scale, origin))
-            forces.append(self._forces(segment, layout, w, ruler, scale, scaled, p))
             state = final
-            if segment.kind == "hold":
-                origin = S.lines[stage].cutter_time
-        for stage in range(lines):
+        for stage in range(structure.n_lines):
             if structure.taut_from_start(stage):  # on the line from the start: no free segment
                 g.append(kinks[stage] - (P.drag_only_until if stage == 0 else 0.0))
                 continue
@@ -142,12 +183,17 @@ class StagedTranscription:
             a = stage_area(structure, S, stage, kinks[stage])
             d = equations.inlet_diameter(P, equations.projected_diameter(P, a))
             g.append(d / S.lines[stage].diameter - 1)
-        self.nlp = {"x": w, "p": p, "f": 0, "g": ca.vertcat(*g)}
-        self.residuals = ca.Function("residuals", [w, p], [self.nlp["g"]])
-        self.timing_expression = ca.horzcat(*timing)
-        self.timing = ca.Function("timing", [w, p], [self.timing_expression])
-        self.node_forces = ca.Function("node_forces", [w, p], [ca.cse(ca.vertcat(*forces))])
-        self._w = w
+        return {"x": w, "p": p, "f": 0, "g": ca.vertcat(*g)}
+
+    def _node_forces(self) -> ca.Function:
+        P, p, w = self.symbols.P, self.symbols.p, self._w
+        forces = [
+            self._forces(segment, layout, w, layout.ruler(T_start, T_end), scale, state_scale(P, segment), p)
+            for segment, layout, (T_start, T_end, scale, _) in zip(self.segments, self.layouts, self._spans)
+        ]
+        # no cse: merging the common subexpressions took 0.42 s of a cold reefed command, to save
+        # 0.35 ms of each evaluation (one a solve) on the G-11A's (64k operations against 21k)
+        return ca.Function("node_forces", [w, p], [ca.vertcat(*forces)])
 
     def _forces(self, segment, layout, w, ruler, scale, scaled, p) -> ca.SX:
         position, _ = ruler

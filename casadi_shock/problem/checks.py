@@ -99,7 +99,8 @@ def _inflow_checks(n_coefficients: int) -> tuple[ca.Function, np.ndarray]:
     # loading of its problem (half the check's build), for a tenth more operations in each of
     # its calls (one per distinct case, about 60 us with the call's own cost)
     outputs = ca.vertcat(integral, equations.volume_to_fill(P))
-    depends = np.unique(ca.jacobian_sparsity(outputs, p).get_col())
+    # sorted by hand: np.unique imports numpy.ma, 20 to 35 ms of a cold command
+    depends = np.array(sorted(set(ca.jacobian_sparsity(outputs, p).get_col())), dtype=int)
     return ca.Function("inflow_checks", [p], [outputs]), depends
 
 

@@ -148,7 +148,7 @@ def _worst_kinds(tr: StagedTranscription, p: np.ndarray, w: np.ndarray) -> tuple
 
 @per_thread
 def _ipopt_solver(tr: StagedTranscription, verbose: bool) -> ca.Function:
-    sizes = (tr.n_variables, tr.nlp["p"].shape[0])  # a staged transcription is built whole
+    sizes = (tr.n_variables, tr.symbols.p.shape[0])  # the NLP is built only where the cache lacks it
     return square_solver("fill_times", lambda: tr.nlp, sizes, verbose, (tr.structure, tr.mesh))
 
 

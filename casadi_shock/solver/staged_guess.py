@@ -53,21 +53,54 @@ def march(tr, index, start, bounds, p, grid, tolerance=CVODES_OPTIONS["reltol"])
     return np.asarray(found)
 
 
-def _kinks(tr: StagedTranscription, p: np.ndarray) -> list[float]:
-    """T_r of each reefed stage: where Eq 18's skirt along a_i meets the line's circle."""
-    from scipy.optimize import brentq  # not at import: a cold command that solves no reefed case
+#: Points of the grid on which each reefed stage's kink is bracketed before Newton's steps.
+KINK_GRID = 201
 
+
+def _kinks(tr: StagedTranscription, p: np.ndarray) -> list[float]:
+    """T_r of each reefed stage: where Eq 18's skirt along a_i meets the line's circle.
+
+    The problem's checks hold that the skirt meets its line once (``check_stages``), so the
+    first sign change of the gap on a grid brackets T_r, and CasADi's Newton takes it from
+    there to rounding. Where Newton's root leaves the bracket, scipy's brentq solves on it (not
+    imported otherwise: scipy.optimize alone took 0.6 to 0.9 s of a cold reefed command)."""
     geometry = stage_geometry(tr.structure)
     out = []
     for stage in range(tr.structure.n_lines):
         low = float(p[SCALARS.index("drag_only_until")]) if stage == 0 else 0.0
+        if tr.structure.taut_from_start(stage):
+            out.append(low)
+            continue
+        T = np.linspace(low, 1.0, KINK_GRID)
+        gap = np.asarray(geometry(ca.DM(T).T, p))[2 * stage]
+        changes = np.flatnonzero(np.sign(gap[:-1]) * np.sign(gap[1:]) <= 0)
+        if not changes.size:  # the checks refuse such a case; the guess's own words, should one pass
+            raise SolverError(f"staged guess: the skirt of stage {stage + 1} never meets its line")
+        j = int(changes[0])
+        a, b = T[j], T[j + 1]
+        start = a if gap[j] == 0 else a - gap[j] * (b - a) / (gap[j + 1] - gap[j])
+        found = float(_kink_newton(tr.structure, stage)(start, p))
+        left = abs(float(geometry(found, p)[2 * stage]))
+        if not (a <= found <= b and left <= KINK_GAP * (1 + abs(gap[j]))):
+            from scipy.optimize import brentq
 
-        def gap(T, stage=stage):
-            return float(geometry(T, p)[2 * stage])
-
-        taut = tr.structure.taut_from_start(stage)
-        out.append(low if taut else brentq(gap, low, 1.0, xtol=1e-14))
+            found = brentq(lambda T_r: float(geometry(T_r, p)[2 * stage]), a, b, xtol=1e-14)
+        out.append(found)
     return out
+
+
+#: The largest gap (in the diameters' unit, relative to the bracket's) a kink may leave.
+KINK_GAP = 1e-10
+
+
+@per_thread
+def _kink_newton(structure, stage: int) -> ca.Function:
+    """(T_start, p) -> T_r: CasADi's Newton on the gap of :func:`_kinks`, to rounding."""
+    geometry = stage_geometry(structure)
+    T, p = ca.SX.sym("T"), ca.SX.sym("p", geometry.size1_in(1))
+    problem = {"x": T, "p": p, "g": geometry(T, p)[2 * stage]}
+    options = {"abstol": 0.0, "abstolStep": 1e-15, "max_iter": 50, "error_on_fail": False}
+    return ca.rootfinder("kink", "newton", problem, options)
 
 
 def _fluxes(tr: StagedTranscription, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -188,3 +188,36 @@ def test_per_thread_builders_are_built_once_per_thread_and_keep_the_recent_ones(
     assert build(1) is first[0] and build(3) is first[2] and calls == [1, 2, 3, 1, 4]
     build(2)
     assert calls == [1, 2, 3, 1, 4, 2]
+
+
+def test_each_thread_evaluates_a_function_through_its_own_kept_buffer(monkeypatch):
+    """A Function's buffer is made once per thread and reused; threads at once get their own
+    inputs' outputs, and a thread keeps only the BUFFERS most recently used."""
+    import casadi as ca
+
+    from casadi_shock.numerics import buffers
+
+    monkeypatch.setattr(buffers, "BUFFERS", 2)
+    x = ca.SX.sym("x", 3)
+    functions = [ca.Function(f"f{k}", [x], [ca.sin(x) * (k + 1), ca.sum1(x)]) for k in range(3)]
+    f = functions[0]
+    made = []
+    real = ca.Function.buffer
+    monkeypatch.setattr(ca.Function, "buffer", lambda self: made.append(self.name()) or real(self))
+
+    def evaluate(value):
+        inputs = np.array([value, 2 * value, 3 * value])
+        first, total = buffers.evaluate(f, inputs)
+        np.testing.assert_array_equal(first, np.sin(inputs))
+        assert total[0] == 6 * value
+        return first
+
+    for value in (0.1, 0.2):
+        evaluate(value)
+    assert made == ["f0"]  # made once, then reused
+    _in_threads(evaluate, [0.3, 0.4, 0.5, 0.6], 25)  # four threads at once, each its own buffer
+    assert made.count("f0") == 5
+    for g in functions[1:]:  # two more push f0 out of this thread's two
+        buffers.evaluate(g, np.zeros(3))
+    evaluate(0.7)
+    assert made.count("f0") == 6

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import collections
 import functools
+import threading
 
 import casadi as ca
 import numpy as np
@@ -27,18 +29,40 @@ def evaluate_with_stats(function: ca.Function, *inputs: np.ndarray) -> tuple[lis
 def _run(function: ca.Function, inputs: tuple[np.ndarray, ...]) -> tuple[list[np.ndarray], ca.FunctionBuffer]:
     """The outputs of one call through a buffer, and the buffer (an External Function never
     called otherwise has no stats to give)."""
-    buffer, run = function.buffer()
+    buffer, run, sizes_in, sizes_out = _buffer(function)
     # alive until run(); a vector reads the same in either order
     arguments = [np.asarray(x, dtype=float).ravel(order="F") for x in inputs]
-    outputs = [np.empty(function.nnz_out(i)) for i in range(function.n_out())]
-    for i, argument in enumerate(arguments):
-        if argument.size != function.nnz_in(i):
-            raise ValueError(f"{function.name()}: input {i} needs {function.nnz_in(i)} numbers")
+    outputs = [np.empty(size) for size in sizes_out]
+    for i, (argument, size) in enumerate(zip(arguments, sizes_in)):
+        if argument.size != size:
+            raise ValueError(f"{function.name()}: input {i} needs {size} numbers")
         buffer.set_arg(i, memoryview(argument))
     for i, output in enumerate(outputs):
         buffer.set_res(i, memoryview(output))
     run()
     return outputs, buffer
+
+
+#: Buffers each thread keeps, the most recently used last: a Function's buffer is made once per
+#: thread and reused, with its inputs' and outputs' sizes (making a buffer and asking its sizes
+#: took about 45 us of a call, against 3.4 us for the peak refinement's own compiled evaluation).
+BUFFERS = 64
+_local = threading.local()
+
+
+def _buffer(function: ca.Function) -> tuple:
+    """This thread's buffer of ``function``, its caller, and its inputs' and outputs' sizes."""
+    kept = _local.__dict__.setdefault("buffers", collections.OrderedDict())
+    found = kept.get(function)
+    if found is None:
+        sizes_in = tuple(function.nnz_in(i) for i in range(function.n_in()))
+        sizes_out = tuple(function.nnz_out(i) for i in range(function.n_out()))
+        found = kept[function] = (*function.buffer(), sizes_in, sizes_out)
+        while len(kept) > BUFFERS:
+            kept.popitem(last=False)
+    else:
+        kept.move_to_end(function)
+    return found
 
 
 def evaluate_dense(function: ca.Function, *inputs: np.ndarray) -> list[np.ndarray]:

@@ -215,7 +215,14 @@ def test_each_thread_evaluates_a_function_through_its_own_kept_buffer(monkeypatc
     for value in (0.1, 0.2):
         evaluate(value)
     assert made == ["f0"]  # made once, then reused
-    _in_threads(evaluate, [0.3, 0.4, 0.5, 0.6], 25)  # four threads at once, each its own buffer
+    together = threading.Barrier(4)  # four threads at once, each its own buffer
+
+    def at_once(value):
+        together.wait(timeout=60)
+        return [evaluate(value) for _ in range(25)]
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        list(pool.map(at_once, [0.3, 0.4, 0.5, 0.6]))
     assert made.count("f0") == 5
     for g in functions[1:]:  # two more push f0 out of this thread's two
         buffers.evaluate(g, np.zeros(3))

@@ -18,7 +18,10 @@ GRANULE = 32
 
 @functools.lru_cache(maxsize=None)
 def mapped(function: ca.Function, count: int, threads: int | None = None) -> ca.Function:
-    """``function`` evaluated ``count`` times in one call: in turn, or on ``threads`` threads."""
+    """``function`` evaluated ``count`` times in one call: in turn, or on ``threads`` threads
+    (one case: the function itself, whose call through a buffer took half the time of its map's)."""
+    if count == 1:
+        return function
     if threads is None:
         return function.map(count)
     return function.map(count, "thread", threads)

@@ -96,15 +96,14 @@ def locate_peaks(
     count = W.shape[1]
     points = len(tr.basis.tau)
     first = tr.node_phase_split
-    local = np.zeros(forces.shape, dtype=bool)
-    for rows in (slice(0, first), slice(first, None)):
-        F = forces[rows]
-        up = np.vstack([np.ones((1, count), bool), F[1:] >= F[:-1]])
-        down = np.vstack([F[:-1] >= F[1:], np.ones((1, count), bool)])
-        local[rows] = up & down
+    local = np.ones(forces.shape, dtype=bool)
+    for rows in (slice(0, first), slice(first, None)):  # no higher neighbour in its phase
+        F, mine = forces[rows], local[rows]
+        mine[1:] &= F[1:] >= F[:-1]
+        mine[:-1] &= F[:-1] >= F[1:]
     candidate = np.where(local, forces, -np.inf)
     order = np.argsort(-candidate, axis=0)[:PEAKS_REFINED]  # highest first
-    top = np.take_along_axis(candidate, order, axis=0)
+    top = candidate[order, np.arange(count)]
     chosen = top >= top[0] * (1 - PEAK_TIE)
     rank, case = np.nonzero(chosen)
     node = order[rank, case]

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from casadi_shock.numerics.buffers import evaluate
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.dop853 import expanded, march
 from casadi_shock.numerics.per_thread import per_thread
@@ -156,7 +157,7 @@ def verify(p: np.ndarray, n_coefficients: int, filling_time: float, final_veloci
 
     ``p`` is the parameter vector of :meth:`Parameters.vector` with ``n_coefficients`` terms.
     """
-    explicit = np.asarray(explicit_check(n_coefficients, 1, tethered_of(p))(filling_time, p)).ravel()
+    (explicit,) = evaluate(explicit_check(n_coefficients, 1, tethered_of(p)), filling_time, p)  # no DMs
     return verification_from_march(p, n_coefficients, filling_time, final_velocity, *explicit)
 
 
@@ -251,9 +252,7 @@ def verify_peak(
     undecided, CVODES."""
     tethered = tethered_of(p)
     for multiplier in (1, 4):
-        found = np.asarray(
-            peak_march(n_coefficients, phase, multiplier, tethered)(filling_time, p, T)
-        ).ravel()
+        (found,) = evaluate(peak_march(n_coefficients, phase, multiplier, tethered), filling_time, p, T)
         check = peak_verification_from_march(force, held, *found)
         if check is not None:
             return check

@@ -104,11 +104,14 @@ class Parameters:
     def vector(self, n_coefficients: int | None = None) -> np.ndarray:
         """The numeric parameter vector, polynomials padded with zeros to ``n_coefficients``."""
         n = self.n_coefficients() if n_coefficients is None else n_coefficients
+        kept = self.__dict__.get("_vector")  # made once: a case's checks and its batch both ask
+        if kept is not None and kept[0] == n:
+            return kept[1].copy()
         if n < max(len(self.area), len(self.inflow)):
             raise ValueError(f"a polynomial has more than {n} coefficients")
         # one list, one array: a batch builds a vector per case
         padding = [0.0] * n
-        return np.array(
+        vector = np.array(
             [
                 *(float(getattr(self, name)) for name in SCALARS),
                 *self.area,
@@ -118,6 +121,8 @@ class Parameters:
             ],
             dtype=float,
         )
+        object.__setattr__(self, "_vector", (n, vector))  # frozen: not a field, not compared
+        return vector.copy()
 
     def replace(self, **changes: Any) -> Parameters:
         """A copy with some fields changed."""

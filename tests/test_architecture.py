@@ -64,13 +64,18 @@ def test_a_solution_pickles_with_its_histories():
     np.testing.assert_array_equal(copy.history_at(T).velocity, solution.history_at(T).velocity)
 
 
+def in_a_new_process(script: str) -> str:
+    """What a new Python process running ``script`` prints."""
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True).stdout
+
+
 def test_importing_the_figures_leaves_the_matplotlib_backend_alone():
     script = (
         "import matplotlib; matplotlib.use('svg');"
         "import casadi_shock.figures, casadi_shock.cli; print(matplotlib.get_backend())"
     )
-    found = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
-    assert found.stdout.strip() == "svg"
+    found = in_a_new_process(script)
+    assert found.strip() == "svg"
 
 
 def test_loading_a_problem_defers_scipy_optimize_which_ambiance_still_gets_on_first_use():
@@ -83,8 +88,8 @@ def test_loading_a_problem_defers_scipy_optimize_which_ambiance_still_gets_on_fi
         "import scipy.optimize as optimize;"
         "print(json.dumps([before, altitude, type(optimize).__name__, hasattr(optimize, 'brentq')]))"
     )
-    found = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
-    before, altitude, kind, whole = json.loads(found.stdout)
+    found = in_a_new_process(script)
+    before, altitude, kind, whole = json.loads(found)
     assert before is False  # loading a problem imported ambiance, but not scipy.optimize
     assert altitude == pytest.approx(1500.0, abs=0.01)
     assert kind == "module" and whole  # the real module, not the stand-in
@@ -96,8 +101,8 @@ def test_a_reefed_solve_finds_its_kinks_without_scipy_optimize():
     script = (
         f"import sys, casadi_shock as cs; cs.solve({str(reefed)!r}); print('scipy.optimize' in sys.modules)"
     )
-    found = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
-    assert found.stdout.strip() == "False"
+    found = in_a_new_process(script)
+    assert found.strip() == "False"
 
 
 def test_a_batch_asks_dask_for_its_worker_only_where_dask_is_imported():
@@ -108,8 +113,8 @@ def test_a_batch_asks_dask_for_its_worker_only_where_dask_is_imported():
         "cs.sweep(problem, {'deployment.velocity': [180.0, 200.0]}, progress=False);"
         "print(batch.threads() >= 1, 'distributed' in sys.modules)"
     )
-    found = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
-    assert found.stdout.split() == ["True", "False"]
+    found = in_a_new_process(script)
+    assert found.split() == ["True", "False"]
 
 
 def test_solve_parameters_refuses_what_a_problem_refuses():

@@ -166,20 +166,6 @@ def test_unreadable_and_malformed_files_name_the_file(tmp_path):
         load_problem(wrong)
 
 
-def test_a_changed_section_is_made_once_per_distinct_change_and_still_checked():
-    """A batch's cases share their changed sections (a sweep's 100 speeds); the checks are the
-    same: True equals 1 but is no number to them, whether or not 1 came first."""
-    problem = problem_from_dict(G12D)
-    first = problem.with_values({"deployment.velocity": 1, "load.weight": 2100.0})
-    again = problem.with_values({"deployment.velocity": 1, "load.weight": 2000.0})
-    assert first.deployment is again.deployment and first.load is not again.load
-    assert first.deployment.velocity == 1.0 and again.load.weight == 2000.0
-    for bad, words in ((True, "must be a number"), (-1.0, "greater than 0"), ([1.0], "must be a number")):
-        for _ in range(2):
-            with pytest.raises(ProblemError, match=words):
-                problem.with_values({"deployment.velocity": bad})
-
-
 def test_a_parameter_vector_is_made_once_and_handed_out_as_a_copy():
     params = problem_from_dict(G12D).parameters()
     n = params.n_coefficients()

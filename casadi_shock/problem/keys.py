@@ -296,7 +296,7 @@ def with_values(problem: Problem, changes: dict[str, float]) -> Problem:
         else:
             sections.setdefault(section, {})[name] = new
     replaced = {
-        section: _replaced(getattr(problem, section), names)
+        section: dataclasses.replace(getattr(problem, section), **names)
         for section, names in sections.items()
         if section not in ("inflation", "reefing")
     }
@@ -307,18 +307,3 @@ def with_values(problem: Problem, changes: dict[str, float]) -> Problem:
     if "reefing" in sections:
         replaced["reefing"] = tuple(Reefing(**line) for line in lines)
     return dataclasses.replace(problem, **replaced)
-
-
-def _replaced(section, names: dict[str, float]):
-    """A section with some values changed (and checked), made once for each distinct change: a
-    sweep's cases share a few (100 speeds of a 100 x 100 grid of speed and load)."""
-    try:
-        return _replaced_once(section, tuple((name, type(new), new) for name, new in names.items()))
-    except TypeError:  # an unhashable value: the section's own check says what is wrong
-        return dataclasses.replace(section, **names)
-
-
-@functools.lru_cache(maxsize=4096)
-def _replaced_once(section, changes: tuple[tuple[str, type, float], ...]):
-    """:func:`_replaced` by the changes' names, types and values (True is not 1 to a check)."""
-    return dataclasses.replace(section, **{name: new for name, _, new in changes})

@@ -7,6 +7,7 @@ import dataclasses
 import math
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,7 +16,6 @@ from casadi_shock.numerics.defects import interval_defects
 from casadi_shock.numerics.guess import from_solution
 from casadi_shock.numerics.mesh import MOST_GRADING, Collocation
 from casadi_shock.numerics.peaks import Peak, held, locate_peak
-from casadi_shock.numerics.staged import StagedMesh
 from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters
@@ -25,9 +25,10 @@ from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.ipopt import solve_nlp
 from casadi_shock.solver.rescue import scan_filling_time, start_at
 from casadi_shock.solver.solution import Solution, SolverReport, Trajectory, shock_factor
-from casadi_shock.solver.staged import collocate_staged
-from casadi_shock.solver.staged_results import staged_solution
 from casadi_shock.solver.verification import PeakVerification, Verification, verify, verify_peak
+
+if TYPE_CHECKING:
+    from casadi_shock.numerics.staged import StagedMesh
 
 
 def solve(
@@ -60,7 +61,10 @@ def solve(
         IPOPT did not converge, or the solution failed its verification.
     """
     problem = as_problem(problem)
-    if problem.reefing:
+    if problem.reefing:  # the staged modules imported here: an unreefed command has no use for them
+        from casadi_shock.solver.staged import collocate_staged
+        from casadi_shock.solver.staged_results import staged_solution
+
         mesh = staged_mesh(collocation)
         found = collocate_staged(problem.structure(), problem.staged_vector(), mesh, verbose)
         solution = staged_solution(found, problem.parameters(), problem.units)
@@ -77,6 +81,8 @@ def solve(
 def staged_mesh(collocation: Collocation | StagedMesh | None) -> StagedMesh:
     """The mesh of a reefed opening: as given, or the default's with a Collocation's degree,
     scheme and intervals (drag-only, and inflation for the disreef stage)."""
+    from casadi_shock.numerics.staged import StagedMesh
+
     if collocation is None or isinstance(collocation, StagedMesh):
         return collocation or StagedMesh()
     if collocation.edges != (None, None) or collocation.drag_only_grading != 1:

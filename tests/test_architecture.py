@@ -105,6 +105,14 @@ def test_a_reefed_solve_finds_its_kinks_without_scipy_optimize():
     assert found.strip() == "False"
 
 
+def test_an_unreefed_solve_imports_no_staged_module():
+    script = (
+        f"import sys, casadi_shock as cs; cs.solve({str(G12D)!r});"
+        " print(sorted(m for m in sys.modules if 'staged' in m))"
+    )
+    assert in_a_new_process(script).strip() == "[]"
+
+
 def test_a_batch_asks_dask_for_its_worker_only_where_dask_is_imported():
     """Importing distributed to ask whether this is a Dask worker took 0.8 s of a cold sweep."""
     script = (

@@ -227,9 +227,12 @@ class StagedTranscription:
         of a segment, Z its (unscaled) node states as columns."""
         return _interval_function(self, segment)
 
-    @functools.cached_property
+    @property
     def jacobians(self) -> ca.Function:
         """(w, p) -> (dg/dw, dg/dp), for the implicit function theorem."""
+        return self._once("jacobians", self._jacobians)
+
+    def _jacobians(self) -> ca.Function:
         w, p, g = self.nlp["x"], self.nlp["p"], self.nlp["g"]
         return ca.Function("jacobians", [w, p], [ca.jacobian(g, w), ca.jacobian(g, p)])
 

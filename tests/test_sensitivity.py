@@ -11,7 +11,7 @@ import pytest
 import casadi_shock as cs
 from casadi_shock import load_problem, solve
 from casadi_shock.analysis.sensitivity import RESULTS, input_keys, sensitivities
-from tests.conftest import ROOT, SI_PROBLEM
+from tests.conftest import PROBLEM_FILES, ROOT, SI_PROBLEM
 
 PROBLEMS = ROOT / "problems"
 
@@ -133,3 +133,33 @@ def test_a_peak_at_snatch_is_said_to_be_there():
     assert math.isnan(found.normalised("time_of_max_force")["deployment.velocity"])
     assert "the force at snatch (t = 0)" in found.describe()
     assert "jump at T_0" not in found.describe()
+
+
+@pytest.mark.parametrize("path", PROBLEM_FILES, ids=lambda path: path.stem)
+def test_the_adjoint_gives_the_derivatives_of_the_whole_dw_dp(path):
+    """The scalar results' derivatives by the transposed solve for the four scalars of w they
+    need agree with those from all of dw/dp (one solve per parameter), to rounding."""
+    from casadi_shock.analysis.sensitivity import sensitivities_at, state_derivatives
+    from casadi_shock.solver.single import collocate
+
+    problem = load_problem(path)
+    found = collocate(problem.parameters())
+    keys = input_keys(problem)
+    adjoint = sensitivities_at(problem, found, keys)
+    whole = sensitivities_at(problem, found, keys, state_derivatives(found))
+    for result in RESULTS:
+        got, expected = (np.array(list(s.derivatives[result].values())) for s in (adjoint, whole))
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-11 * np.max(np.abs(expected)))
+
+
+def test_adjoint_rows_are_the_rows_of_dw_dp():
+    from casadi_shock.numerics.implicit import adjoint_rows, implicit_derivatives
+    from casadi_shock.solver.single import collocate
+
+    found = collocate(load_problem(PROBLEMS / "g12d-64ft-205fps.toml").parameters())
+    tr, w, p = found.transcription, found.w, found.p
+    C = np.random.default_rng(3).standard_normal((len(w), 3))
+    expected = C.T @ implicit_derivatives(tr, w, p)
+    np.testing.assert_allclose(
+        adjoint_rows(tr, w, p, C), expected, rtol=0, atol=1e-12 * np.abs(expected).max()
+    )

@@ -31,7 +31,7 @@ import numpy as np
 
 from casadi_shock.errors import ProblemError
 from casadi_shock.numerics.buffers import evaluate_dense
-from casadi_shock.numerics.implicit import dense, implicit_derivatives
+from casadi_shock.numerics.implicit import adjoint_rows, dense, implicit_derivatives
 from casadi_shock.numerics.interpolation import force_derivatives, locate, sample_positions
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import Collocation
@@ -142,24 +142,28 @@ def sensitivities(
     if problem.reefing:
         return _staged(problem, wrt, collocation)
     found = collocate(problem.parameters(), collocation)
-    return sensitivities_at(problem, found, wrt, state_derivatives(found))
+    return sensitivities_at(problem, found, wrt)
 
 
-def sensitivities_at(problem: Problem, found: Collocated, wrt: list[str], W: np.ndarray) -> Sensitivities:
-    """:func:`sensitivities` of an unreefed problem from its verified solve ``found`` and its
-    dw/dp ``W`` (:func:`state_derivatives`), for a caller that needs them too."""
+def sensitivities_at(
+    problem: Problem, found: Collocated, wrt: list[str], W: np.ndarray | None = None
+) -> Sensitivities:
+    """:func:`sensitivities` of an unreefed problem from its verified solve ``found``, and its
+    dw/dp ``W`` (:func:`state_derivatives`) where a caller has it: without, the scalar results'
+    derivatives come from an adjoint solve (:func:`~casadi_shock.numerics.implicit.adjoint_rows`)
+    and the force history's make W on first access."""
     n = found.transcription.n_coefficients
     inputs, dp = parameter_derivatives(problem, wrt, n)
-    scalars = _parameter_derivatives(found, W)
-    values = _values(found)
+    tr, w, p = found.transcription, found.w, found.p
+    rows = (lambda C: adjoint_rows(tr, w, p, C)) if W is None else (lambda C: C.T @ W)
+    scalars = _parameter_derivatives(found, rows)
     derivatives = {result: dict(zip(wrt, scalars[result] @ dp)) for result in RESULTS}
-    tr = found.transcription
     return Sensitivities(
-        values=values,
+        values=_values(found),
         inputs=dict(zip(wrt, inputs)),
         derivatives=derivatives,
         peak_at_jump=_held(found),
-        _history=HistoryDerivatives(tr.collocation, tr.n_coefficients, found.p, found.w, W, tuple(wrt), dp),
+        _history=HistoryDerivatives(tr.collocation, tr.n_coefficients, p, w, W, tuple(wrt), dp),
     )
 
 
@@ -200,22 +204,31 @@ def _held(found: Collocated) -> bool:
     return held(found.transcription, peak.phase, peak.interval, peak.s)
 
 
-def _parameter_derivatives(found: Collocated, W: np.ndarray) -> dict[str, np.ndarray]:
-    """d result / dp for the scalar results, from W = dw/dp."""
+def _parameter_derivatives(found: Collocated, rows) -> dict[str, np.ndarray]:
+    """d result / dp for the scalar results, from ``rows``: C -> C^T dw/dp for columns C.
+
+    Each result is a scalar of w (and p) at the solution: t_f, F_max and dF/ds at the peak's
+    interval, and v(1); their cotangents are the columns of C.
+    """
     tr, w, p, peak = found.transcription, found.w, found.p, found.peak
-    tf, dtf = float(w[0]), W[0]
+    tf = float(w[0])
 
     Z = tr.layouts[peak.phase].nodes(w)[peak.interval].T
     full = force_derivatives(tr)[peak.phase][0]
     out = evaluate_dense(full, peak.s, Z, peak.interval, tf, p)
     _, _, Fss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p = out
-    dFmax = _through_states(tr, W, peak.phase, [peak.interval], F_Z, F_tf, F_p)[0]
-    dFs = _through_states(tr, W, peak.phase, [peak.interval], Fs_Z, Fs_tf, Fs_p)[0]
+    final = tr.layouts[1].final_index
+    C = np.zeros((len(w), 4))  # t_f, F_max, dF/ds at the peak, z(1)
+    block = tr.layouts[peak.phase].block(peak.interval)
+    C[0, 0], C[final, 3] = 1.0, 1.0
+    for column, d_Z, d_tf in ((1, F_Z, F_tf), (2, Fs_Z, Fs_tf)):
+        C[block, column] = d_Z.ravel()
+        C[0, column] += d_tf.item()
+    dtf, dFmax, dFs, dz1 = rows(C)
+    dFmax, dFs = dFmax + F_p.ravel(), dFs + Fs_p.ravel()
     Fss, T_peak, T_s, T_p = Fss.item(), T.item(), T_s.item(), T_p.ravel()
     ds = np.zeros_like(dFs) if _held(found) else -dFs / Fss
     dT_peak = T_p + T_s * ds
-
-    dv1 = _through_final_velocity(tr, W, w, p)
 
     drag, d_drag = _steady_drag(tr.n_coefficients, p)
     dX = dFmax / drag - peak.force * d_drag / drag**2
@@ -223,7 +236,7 @@ def _parameter_derivatives(found: Collocated, W: np.ndarray) -> dict[str, np.nda
         "filling_time": dtf,
         "max_force": dFmax,
         "time_of_max_force": dtf * T_peak + tf * dT_peak,
-        "final_velocity": dv1,
+        "final_velocity": _through_final_velocity(tr, dz1, w, p),
         "opening_shock_factor": dX,
     }
 
@@ -231,19 +244,21 @@ def _parameter_derivatives(found: Collocated, W: np.ndarray) -> dict[str, np.nda
 @dataclass(frozen=True)
 class HistoryDerivatives:
     """What the force history's derivatives are computed from, on first access: the
-    discretisation, the case, the solution, W = dw/dp and the inputs' chain dp/d input."""
+    discretisation, the case, the solution, W = dw/dp (None: made on first access) and the
+    inputs' chain dp/d input."""
 
     collocation: Collocation
     n_coefficients: int
     p: np.ndarray
     w: np.ndarray
-    W: np.ndarray
+    W: np.ndarray | None  # None: made here, on first access
     keys: tuple[str, ...]
     dp: np.ndarray
 
     def computed(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """dF/d input by key on the history grid, and the grid."""
         tr = transcription(self.collocation, self.n_coefficients, tethered_of(self.p))
+        W = implicit_derivatives(tr, self.w, self.p) if self.W is None else self.W
         tf = float(self.w[0])
         history_T, history_dF = [], []
         for phase, count in enumerate(history_samples(tr.collocation)):
@@ -252,7 +267,7 @@ class HistoryDerivatives:
             columns = tr.layouts[phase].columns(self.w, k)
             F_Z, F_tf, F_p, T = (v.full() for v in gradients(s, columns, k, tf, self.p))
             history_T.append(T.ravel())
-            history_dF.append(_through_states(tr, self.W, phase, k, F_Z, F_tf, F_p))
+            history_dF.append(_through_states(tr, W, phase, k, F_Z, F_tf, F_p))
         dF = np.concatenate(history_dF) @ self.dp
         return dict(zip(self.keys, dF.T)), np.concatenate(history_T)
 
@@ -262,12 +277,12 @@ def state_derivatives(found: Collocated) -> np.ndarray:
     return implicit_derivatives(found.transcription, found.w, found.p)
 
 
-def _through_final_velocity(tr: Transcription, W: np.ndarray, w: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """dv(1)/dp of v(1) = v_s z(1), with z(1) the scaled velocity at T = 1."""
+def _through_final_velocity(tr: Transcription, dz1: np.ndarray, w: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """dv(1)/dp of v(1) = v_s z(1), with z(1) the scaled velocity at T = 1 and dz1 its dz(1)/dp."""
     velocity = np.zeros(len(p))
     velocity[SCALARS.index("velocity")] = 1.0
     z = tr.layouts[1].final(w)[0]
-    return p[SCALARS.index("velocity")] * W[tr.layouts[1].final_index] + z * velocity
+    return p[SCALARS.index("velocity")] * dz1 + z * velocity
 
 
 def force_at_times(

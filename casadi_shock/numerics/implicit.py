@@ -27,6 +27,30 @@ def implicit_derivatives(tr: Transcription, w: np.ndarray, p: np.ndarray) -> np.
     return -scipy.sparse.linalg.splu(matrix).solve(_dense_p(jacobians, jac_p))
 
 
+def adjoint_rows(tr: Transcription, w: np.ndarray, p: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """C^T dw/dp = -((dg/dw)^-T C)^T dg/dp for a few columns C (cotangents of w): the rows of the
+    implicit function theorem's dw/dp that a few scalars of w need, by one solve with the
+    transposed Jacobian per column where dw/dp itself takes one per parameter (CasADi's sparse QR,
+    C++: factoring and solving with four columns took about a tenth of SuperLU's factoring and
+    solving for all 37 of the G-12D's parameters)."""
+    jac_w, jac_p = evaluate(tr.jacobians, w, p)
+    count = C.shape[1]
+    (rows,) = evaluate(_adjoint(tr.jacobians, count), jac_w, jac_p, C)
+    return rows.reshape(count, -1, order="F")
+
+
+@functools.lru_cache(maxsize=64)
+def _adjoint(jacobians: ca.Function, count: int) -> ca.Function:
+    """(nonzeros of dg/dw and dg/dp, C) -> -((dg/dw)^-T C)^T dg/dp for C of ``count`` columns."""
+    sparsity = jacobians.sparsity_out(0)
+    A, B = ca.MX.sym("A", sparsity), ca.MX.sym("B", jacobians.sparsity_out(1))
+    C = ca.MX.sym("C", sparsity.size1(), count)
+    # the transposed solve of A's own factorisation: ca.solve(A.T, ...) factored A^T's pattern
+    # anew at each call (13 ms against 0.16)
+    solved = ca.Linsol("adjoint", "qr", sparsity).solve(A, C, True)
+    return ca.Function("adjoint_rows", [A, B, C], [-ca.mtimes(solved.T, ca.densify(B))])
+
+
 class Linearised:
     """The collocation equations linearised at a solution (w, p) of a case, solved against many
     right-hand sides at once: a batch's prediction and its chord steps.

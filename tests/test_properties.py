@@ -81,6 +81,53 @@ def test_an_invalid_input_is_refused_naming_its_key(change):
         G12D.with_value(key, value)
 
 
+#: Inputs changed by with_values, and values to change them to: valid ones and some not.
+CHANGES = {
+    "deployment.velocity": st.floats(-50.0, 400.0),
+    "deployment.angle": st.one_of(st.floats(-10.0, 200.0), st.integers(0, 180)),
+    "load.weight": st.floats(-100.0, 5000.0),
+    "parachute.line_length": st.floats(1.0, 90.0),
+    "inflation.area.2": st.floats(-5.0, 5.0),
+    "model.drag_only_until": st.floats(-0.1, 1.1),
+}
+
+
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(
+    st.dictionaries(st.sampled_from(sorted(CHANGES)), st.none(), min_size=1).flatmap(
+        lambda keys: st.fixed_dictionaries({key: CHANGES[key] for key in keys})
+    )
+)
+def test_with_values_makes_the_problem_built_and_checked_from_scratch(changes):
+    """with_values checks a changed problem without its ranges again: it gives the problem the
+    constructor gives (the same fields, parameters and ranges), or refuses it as the constructor
+    does, with the same reason."""
+    sections = {}
+    for key, value in changes.items():
+        section, name = key.split(".", 1)
+        sections.setdefault(section, {})[name] = value
+    try:
+        replaced = {}
+        for section, names in sections.items():
+            if section == "inflation":
+                area = list(G12D.inflation.polynomials()[0])
+                area[2] = names["area.2"]
+                replaced[section] = cs.Inflation(area=tuple(area), inflow=G12D.inflation.polynomials()[1])
+            else:
+                replaced[section] = dataclasses.replace(getattr(G12D, section), **names)
+        expected = dataclasses.replace(G12D, **replaced)
+    except cs.ProblemError as error:
+        with pytest.raises(cs.ProblemError) as refused:
+            G12D.with_values(changes)
+        assert str(refused.value) == str(error)
+        return
+    found = G12D.with_values(changes)
+    assert found == expected
+    assert found.parameters() == expected.parameters()
+    n = expected.parameters().n_coefficients()
+    np.testing.assert_array_equal(found.parameters().vector(n), expected.parameters().vector(n))
+
+
 @settings(max_examples=100, deadline=None, derandomize=True)
 @given(st.floats(0.05, 0.6))
 def test_lines_too_short_for_the_canopy_are_refused(share):

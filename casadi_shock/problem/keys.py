@@ -306,4 +306,4 @@ def with_values(problem: Problem, changes: dict[str, float]) -> Problem:
         replaced["inflation"] = Inflation(combination=combination, area=tuple(area), inflow=tuple(inflow))
     if "reefing" in sections:
         replaced["reefing"] = tuple(Reefing(**line) for line in lines)
-    return dataclasses.replace(problem, **replaced)
+    return problem._with_sections(**replaced)

@@ -55,14 +55,29 @@ class Problem:
             raise ProblemError(f"name must be a string, got {self.name!r}")
         if not isinstance(self.units, str) or self.units not in units.GRAVITY:
             raise ProblemError(f"units must be 'imperial' or 'SI', got {self.units!r}")
+        self._check_values()
+        self._check_ranges()
+
+    def _check_values(self) -> None:
+        """The checks a changed input's value can fail, and the model's parameters made."""
         self._check_units()
         params = self._parameters()
         object.__setattr__(self, "_checked_parameters", params)  # frozen: set once, here
         check_parameters(params)
-        self._check_ranges()
         if self.reefing:
             self._check_reefing()
             check_stages(self.structure(), self.staged_vector())
+
+    def _with_sections(self, **sections) -> Problem:
+        """The problem with some of its sections (``deployment=...``, ``reefing=...``) replaced by
+        others of the same inputs with other values (:func:`~casadi_shock.problem.keys.with_values`,
+        its one caller), checked as a new problem is but for its name, units and ranges: changed
+        values leave them, and the input keys the ranges name, as they were. A batch builds a
+        problem per case: checking its ranges again took about a tenth of that."""
+        changed = object.__new__(Problem)
+        changed.__dict__.update(self.__dict__, **sections)
+        changed._check_values()
+        return changed
 
     def _check_ranges(self) -> None:
         if not self.ranges:  # nothing to check, and no input keys to make

@@ -29,12 +29,13 @@ def _number(
     below: float | None = None,
 ) -> float:
     """``value`` as a float, or a ProblemError naming ``key``."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise ProblemError(f"{key} must be a number, got {value!r}")
-    try:
-        value = float(value)
-    except OverflowError:
-        raise ProblemError(f"{key} must be finite, got a whole number too large for a float") from None
+    if type(value) is not float:  # a float, as a batch's every value is, is one already
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+            raise ProblemError(f"{key} must be a number, got {value!r}")
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ProblemError(f"{key} must be finite, got a whole number too large for a float") from None
     if not math.isfinite(value):
         raise ProblemError(f"{key} must be finite, got {value}")
     if above is not None and not value > above:

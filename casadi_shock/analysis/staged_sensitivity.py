@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 from casadi_shock.numerics.buffers import evaluate_dense
-from casadi_shock.numerics.implicit import implicit_derivatives
+from casadi_shock.numerics.implicit import adjoint_rows
 from casadi_shock.numerics.staged import StagedTranscription
 from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
 from casadi_shock.solver.solution import RESULTS, shock_factor
@@ -45,29 +45,41 @@ def staged_values(found: StagedCollocated, params: Parameters) -> dict[str, floa
 
 
 def staged_parameter_derivatives(found: StagedCollocated) -> dict[str, np.ndarray]:
-    """d result / dp (the staged parameter vector) for every result of :func:`staged_values`."""
+    """d result / dp (the staged parameter vector) for every result of :func:`staged_values`.
+
+    Every result's derivative is c^T dw/dp + (its partial by p) for a cotangent c of w; the rows
+    c^T dw/dp of all of them come from one adjoint solve (one transposed solve per cotangent,
+    where dw/dp took one per parameter).
+    """
     tr, w, p = found.transcription, found.w, found.p
-    W = implicit_derivatives(tr, w, p)
     timing_w, timing_p = evaluate_dense(_timing_jacobians(tr), w, p)
-    n_segments = len(tr.segments)
-
-    def timing_derivative(row: int, segment: int) -> np.ndarray:
-        at = segment * 4 + row  # horzcat of 4-rows: column-major
-        return timing_w[at] @ W + timing_p[at]
-
-    last = n_segments - 1
-    out = {"filling_time": timing_derivative(3, last) + timing_derivative(2, last)}
-    v_s = p[SCALARS.index("velocity")]
+    last = len(tr.segments) - 1
     final = tr.layouts[-1].final_index
+    partials = {
+        stage.name: evaluate_dense(_peak_function(tr, stage.segment, stage.interval), stage.s, w, p)
+        for stage in found.stages
+    }
+    # the cotangents, in the order their rows are taken below
+    cotangents = [timing_w[last * 4 + 3], timing_w[last * 4 + 2], _unit(len(w), final)]
+    for stage in found.stages:
+        if stage.filling_time is not None:
+            cotangents.append(_unit(len(w), tr.segments[stage.segment].stage))
+        F_w, _, Fs_w, _, _, t_w, _, _ = partials[stage.name]
+        cotangents += [F_w.ravel(), Fs_w.ravel(), t_w.ravel()]
+    rows = iter(adjoint_rows(tr, w, p, np.column_stack(cotangents)))
+
+    # horzcat of 4-rows: column-major
+    out = {"filling_time": next(rows) + timing_p[last * 4 + 3] + next(rows) + timing_p[last * 4 + 2]}
+    v_s = p[SCALARS.index("velocity")]
     speed = np.zeros(len(p))
     speed[SCALARS.index("velocity")] = 1.0
-    out["final_velocity"] = v_s * W[final] + float(w[final]) * speed
+    out["final_velocity"] = v_s * next(rows) + float(w[final]) * speed
     peaks = {}
     for stage in found.stages:
         key = stage_key(stage)
         if stage.filling_time is not None:
-            out[f"{key}.filling_time"] = W[tr.segments[stage.segment].stage]
-        dF, dt = _peak_derivatives(tr, w, p, W, stage)
+            out[f"{key}.filling_time"] = next(rows)
+        dF, dt = _peak_derivatives(partials[stage.name], rows, stage)
         out[f"{key}.max_force"], out[f"{key}.time_of_max_force"] = dF, dt
         peaks[stage.name] = (dF, dt)
     dF, dt = peaks[found.peak.name]
@@ -78,15 +90,20 @@ def staged_parameter_derivatives(found: StagedCollocated) -> dict[str, np.ndarra
     return {**first, **out}
 
 
-def _peak_derivatives(tr, w, p, W, stage: StagePeak) -> tuple[np.ndarray, np.ndarray]:
-    function = _peak_function(tr, stage.segment, stage.interval)
-    F_w, F_p, Fs_w, Fs_p, F_ss, t_w, t_p, t_s = evaluate_dense(function, stage.s, w, p)
-    dF = (F_w @ W + F_p).ravel()
-    if stage.held:
-        ds = np.zeros(len(p))
-    else:
-        ds = -(Fs_w @ W + Fs_p).ravel() / F_ss.item()
-    dt = (t_w @ W + t_p).ravel() + t_s.item() * ds
+def _unit(size: int, index: int) -> np.ndarray:
+    unit = np.zeros(size)
+    unit[index] = 1.0
+    return unit
+
+
+def _peak_derivatives(partials: list, rows, stage: StagePeak) -> tuple[np.ndarray, np.ndarray]:
+    """A stage peak's dF/dp and dt/dp from its partial derivatives and the next three rows of
+    ``rows`` (those of F, dF/ds and the time by w, times dw/dp)."""
+    _, F_p, _, Fs_p, F_ss, _, t_p, t_s = partials
+    dF = next(rows) + F_p.ravel()
+    dFs = next(rows) + Fs_p.ravel()
+    ds = np.zeros(len(dF)) if stage.held else -dFs / F_ss.item()
+    dt = next(rows) + t_p.ravel() + t_s.item() * ds
     return dF, dt
 
 

@@ -36,7 +36,26 @@ def adjoint_rows(tr: Transcription, w: np.ndarray, p: np.ndarray, C: np.ndarray)
     jac_w, jac_p = evaluate(tr.jacobians, w, p)
     count = C.shape[1]
     (rows,) = evaluate(_adjoint(tr.jacobians, count), jac_w, jac_p, C)
-    return rows.reshape(count, -1, order="F")
+    rows = rows.reshape(count, -1, order="F")
+    # a row's entry whose every term is zero, whatever the numbers (a stage's fill time by a
+    # later cutter's time), is zero: the QR's rounding left some 1e-17 there
+    rows[np.einsum("ik,ij->kj", (C != 0).astype(float), _reach(tr.jacobians)) == 0] = 0.0
+    return rows
+
+
+@functools.lru_cache(maxsize=64)
+def _reach(jacobians: ca.Function) -> np.ndarray:
+    """Where dw/dp can be nonzero at all (1.0, else 0.0): -(dg/dw)^-1 dg/dp of random numbers on
+    their sparsities, by SuperLU, whose sparse solves leave an entry exactly zero where no term
+    reaches it (and a sum of nonzero random terms is zero with probability zero)."""
+    columns, rows, p_rows, p_columns = _structure(jacobians)
+    random = np.random.default_rng(0)
+    matrix = scipy.sparse.csc_matrix(
+        (random.uniform(1.0, 2.0, len(rows)), rows, columns), shape=jacobians.size_out(0)
+    )
+    right = np.zeros(jacobians.size_out(1))
+    right[p_rows, p_columns] = random.uniform(1.0, 2.0, len(p_rows))
+    return (scipy.sparse.linalg.splu(matrix).solve(right) != 0).astype(float)
 
 
 @functools.lru_cache(maxsize=64)

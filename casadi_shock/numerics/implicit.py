@@ -39,7 +39,8 @@ def adjoint_rows(tr: Transcription, w: np.ndarray, p: np.ndarray, C: np.ndarray)
     rows = rows.reshape(count, -1, order="F")
     # a row's entry whose every term is zero, whatever the numbers (a stage's fill time by a
     # later cutter's time), is zero: the QR's rounding left some 1e-17 there
-    rows[np.einsum("ik,ij->kj", (C != 0).astype(float), _reach(tr.jacobians)) == 0] = 0.0
+    used = np.flatnonzero(np.any(C != 0, axis=1))  # a few rows of w: a small product, on one thread
+    rows[np.abs(C[used]).T @ _reach(tr.jacobians)[used] == 0] = 0.0
     return rows
 
 

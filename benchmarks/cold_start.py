@@ -5,12 +5,14 @@ Each run is a new Python process. The floor is a process that only imports casad
 each command's figure is also printed as a ratio to it, since this machine's speed varies from
 run to run. The three kinds of process take turns. The cache is a new folder that
 ``casadi-shock compile`` fills first (a minute or two; ``--cache FOLDER`` uses one already
-compiled). A last pair of processes times the command's stages in turn (importing the package,
-loading the problem, the first solve, and a second, warm solve), with the cache off and on.
+compiled; ``--background`` times instead the first command into the empty folder, which
+compiles in the background, and waits for that). A last pair of processes times the command's
+stages in turn (importing the package, loading the problem, the first solve, and a second, warm
+solve), with the cache off and on.
 Python keeps the package's bytecode, as it does by default (PYTHONDONTWRITEBYTECODE, where set,
 is unset for these processes: without bytecode each process compiles the package's sources).
 
-    python benchmarks/cold_start.py [--repeats N] [--problem FILE] [--cache FOLDER]
+    python benchmarks/cold_start.py [--repeats N] [--problem FILE] [--cache FOLDER | --background]
 """
 
 from __future__ import annotations
@@ -56,6 +58,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5, help="processes of each kind")
     parser.add_argument("--problem", default=str(ROOT / "problems" / "g12d-64ft-205fps.toml"))
     parser.add_argument("--cache", help="a cache folder already compiled for the problem")
+    parser.add_argument(
+        "--background", action="store_true", help="fill the cache by a first command's background compile"
+    )
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as scratch:
@@ -65,10 +70,20 @@ def main() -> None:
             "virtual machine": {**default, "CASADI_SHOCK_CACHE": "off"},
             "compiled": {**default, "CASADI_SHOCK_CACHE": folder},
         }
-        if args.cache is None:
+        command = [sys.executable, "-m", "casadi_shock.cli", "solve", args.problem]
+        if args.background and args.cache is None:
+            first = wall(command, {**envs["compiled"], "CASADI_SHOCK_AUTOCOMPILE": "on"})
+            began = time.perf_counter()
+            markers = []
+            while not any(marker.read_text() for marker in markers):
+                time.sleep(1.0)
+                markers = list(Path(folder).glob("autocompile-*"))
+            waited = time.perf_counter() - began
+            print(f"first command {first:.2f} s; its background compile done {waited:.0f} s after it")
+            print(f"  it said: {markers[0].read_text().strip()}")
+        elif args.cache is None:
             compile_command = [sys.executable, "-m", "casadi_shock.cli", "compile", args.problem]
             print(f"casadi-shock compile: {wall(compile_command, envs['compiled']):.1f} s")
-        command = [sys.executable, "-m", "casadi_shock.cli", "solve", args.problem]
         floors, commands = [], {label: [] for label in envs}
         for _ in range(args.repeats):  # interleaved, so that all see the same machine
             floors.append(wall([sys.executable, "-c", FLOOR], envs["virtual machine"]))

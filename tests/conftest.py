@@ -17,7 +17,9 @@ from casadi_shock.physics.published import COMBINATIONS
 ROOT = Path(__file__).resolve().parent.parent
 # The suite solves with CasADi's virtual machine, not with what `casadi-shock compile` left in
 # the user's cache (tests/test_compiled.py makes caches of its own): an empty folder of its own,
-# unless CASADI_SHOCK_CACHE names one (to run the suite on a compiled cache).
+# unless CASADI_SHOCK_CACHE names one (to run the suite on a compiled cache). Nor does a solve of
+# the command line compile in the background (tests/test_compiled.py turns it on where it tests it).
+os.environ.setdefault("CASADI_SHOCK_AUTOCOMPILE", "off")
 if "CASADI_SHOCK_CACHE" not in os.environ:
     os.environ["CASADI_SHOCK_CACHE"] = _EMPTY_CACHE = tempfile.mkdtemp(prefix="casadi-shock-cache-")
     atexit.register(shutil.rmtree, _EMPTY_CACHE, ignore_errors=True)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 from collections.abc import Callable
 
 import numpy as np
@@ -30,6 +31,14 @@ def solve(args: argparse.Namespace) -> None:
 
         write(args.plot, lambda path: plot_solution(solution, path))
     print(json.dumps(solution.summary(), indent=2) if args.json else solution.describe())
+    from casadi_shock.cli.background import VARIABLE, compile_later
+
+    if compile_later(args.problem, args.combination, collocation):
+        print(
+            "casadi-shock: compiling this problem's Functions in the background, once (a minute or"
+            f" more); later runs load them ({VARIABLE}=off: never)",
+            file=sys.stderr,
+        )
 
 
 def extract(args: argparse.Namespace) -> None:

@@ -53,7 +53,7 @@ def test_a_solve_starts_one_detached_compile_and_says_so_in_one_line(started, tm
     assert len(started) == 1 and NOTICE not in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("why", ["turned off", "cache off", "no compiler", "nothing wanted"])
+@pytest.mark.parametrize("why", ["turned off", "cache off", "no compiler", "nothing wanted", "a fine mesh"])
 def test_no_compile_is_started_where_there_is_nothing_to_do_or_no_way_to_do_it(
     started, monkeypatch, why, capsys
 ):
@@ -63,9 +63,10 @@ def test_no_compile_is_started_where_there_is_nothing_to_do_or_no_way_to_do_it(
         monkeypatch.setenv(cache.FOLDER_VARIABLE, "off")
     elif why == "no compiler":
         monkeypatch.setattr(cache, "compiler", lambda: None)
-    else:
+    elif why == "nothing wanted":
         monkeypatch.setattr(cache, "wanted", lambda: [])
-    assert main(["solve", str(G12D), *MESH]) == 0
+    mesh = ["--intervals", "40"] if why == "a fine mesh" else MESH
+    assert main(["solve", str(G12D), *mesh]) == 0
     assert started == [] and NOTICE not in capsys.readouterr().err
 
 

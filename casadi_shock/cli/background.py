@@ -27,6 +27,9 @@ from casadi_shock.numerics.mesh import Collocation
 VARIABLE = "CASADI_SHOCK_AUTOCOMPILE"
 #: The marker files' names begin so; the rest is the source digest and the wanted set's hash.
 MARKER = "autocompile-"
+#: A mesh of more collocation points than this many times the default's is not compiled in
+#: the background (the default's Functions take about a minute here, a reefed problem's five).
+LARGEST = 2
 #: What a marker holds once its process has compiled everything.
 DONE = "compiled\n"
 
@@ -37,6 +40,8 @@ def compile_later(problem_path: str | os.PathLike, combination: int | None, coll
     functions, where given) on ``collocation``; True where it started one."""
     if os.environ.get(VARIABLE, "").strip().lower() in ("off", "0", "no", "false"):
         return False
+    if _points(collocation) > LARGEST * _points(Collocation()):
+        return False  # a mesh this fine would keep a compiler busy for long: `compile` is there
     folder = compiled.cache_folder()
     if folder is None or compiled.compiler() is None:
         return False
@@ -64,6 +69,10 @@ def compile_later(problem_path: str | os.PathLike, combination: int | None, coll
         start_new_session=True,
     )
     return True
+
+
+def _points(collocation: Collocation) -> int:
+    return sum(collocation.intervals) * (collocation.degree + 1)
 
 
 def main(argv: list[str]) -> int:

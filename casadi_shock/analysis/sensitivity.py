@@ -36,7 +36,7 @@ from casadi_shock.numerics.interpolation import force_derivatives, locate, sampl
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.peaks import held
-from casadi_shock.numerics.transcription import Transcription, transcription
+from casadi_shock.numerics.transcription import transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of
 from casadi_shock.problem.keys import input_keys, parameter_derivatives
@@ -236,7 +236,7 @@ def _parameter_derivatives(found: Collocated, rows) -> dict[str, np.ndarray]:
         "filling_time": dtf,
         "max_force": dFmax,
         "time_of_max_force": dtf * T_peak + tf * dT_peak,
-        "final_velocity": _through_final_velocity(tr, dz1, w, p),
+        "final_velocity": velocity_derivative(dz1, float(tr.layouts[1].final(w)[0]), p),
         "opening_shock_factor": dX,
     }
 
@@ -277,12 +277,11 @@ def state_derivatives(found: Collocated) -> np.ndarray:
     return implicit_derivatives(found.transcription, found.w, found.p)
 
 
-def _through_final_velocity(tr: Transcription, dz1: np.ndarray, w: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """dv(1)/dp of v(1) = v_s z(1), with z(1) the scaled velocity at T = 1 and dz1 its dz(1)/dp."""
+def velocity_derivative(dz1: np.ndarray, z1: float, p: np.ndarray) -> np.ndarray:
+    """dv(1)/dp of v(1) = v_s z(1), from the scaled velocity z(1) at the end and dz(1)/dp."""
     velocity = np.zeros(len(p))
     velocity[SCALARS.index("velocity")] = 1.0
-    z = tr.layouts[1].final(w)[0]
-    return p[SCALARS.index("velocity")] * dz1 + z * velocity
+    return p[SCALARS.index("velocity")] * dz1 + z1 * velocity
 
 
 def force_at_times(

@@ -20,6 +20,8 @@ import functools
 import casadi as ca
 import numpy as np
 
+from casadi_shock.analysis.sensitivity import _steady_drag as unreefed_steady_drag
+from casadi_shock.analysis.sensitivity import velocity_derivative
 from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.implicit import adjoint_rows
 from casadi_shock.numerics.staged import StagedTranscription
@@ -70,10 +72,7 @@ def staged_parameter_derivatives(found: StagedCollocated) -> dict[str, np.ndarra
 
     # horzcat of 4-rows: column-major
     out = {"filling_time": next(rows) + timing_p[last * 4 + 3] + next(rows) + timing_p[last * 4 + 2]}
-    v_s = p[SCALARS.index("velocity")]
-    speed = np.zeros(len(p))
-    speed[SCALARS.index("velocity")] = 1.0
-    out["final_velocity"] = v_s * next(rows) + float(w[final]) * speed
+    out["final_velocity"] = velocity_derivative(next(rows), float(w[final]), p)
     peaks = {}
     for stage in found.stages:
         key = stage_key(stage)
@@ -148,10 +147,8 @@ def _timing_jacobians(tr: StagedTranscription) -> ca.Function:
 
 def _steady_drag(tr: StagedTranscription, p: np.ndarray) -> tuple[float, np.ndarray]:
     """0.5 rho v_s^2 C_Dp S_pmax and its gradient in the staged vector."""
-    from casadi_shock.analysis.sensitivity import _steady_drag as unreefed
-
     n = tr.structure.n_coefficients
-    value, gradient = unreefed(n, p[: vector_size(n)])
+    value, gradient = unreefed_steady_drag(n, p[: vector_size(n)])
     full = np.zeros(len(p))
     full[: vector_size(n)] = gradient
     return value, full

@@ -53,6 +53,30 @@ def test_a_solve_starts_one_detached_compile_and_says_so_in_one_line(started, tm
     assert len(started) == 1 and NOTICE not in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["sensitivity", str(G12D), "--wrt", "load.weight"],
+        ["sweep", str(G12D), "--vary", "deployment.velocity=150:200:3", "--quiet"],
+        [
+            "monte-carlo",
+            str(G12D),
+            "--samples",
+            "3",
+            "--seed",
+            "1",
+            "--vary",
+            "load.weight=uniform(1800,2600)",
+        ],
+    ],
+    ids=["sensitivity", "sweep", "monte-carlo"],
+)
+def test_the_other_commands_of_a_problem_start_one_too(started, command, capsys):
+    assert main([*command, "--json"]) == 0
+    ((started_command, _),) = started
+    assert started_command[4] == str(G12D) and NOTICE in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("why", ["turned off", "cache off", "no compiler", "nothing wanted", "a fine mesh"])
 def test_no_compile_is_started_where_there_is_nothing_to_do_or_no_way_to_do_it(
     started, monkeypatch, why, capsys

@@ -1,14 +1,15 @@
 """A command's Functions compiled in the background, once, where the compiled cache lacks them.
 
-A ``casadi-shock solve`` whose process built Functions that the cache does not hold
-(:func:`casadi_shock.numerics.compiled.wanted`) starts ``casadi-shock compile``'s work for the
-same problem and discretisation in a detached process, and says so in one line on stderr: the
-command itself is not slowed, and every later one loads what that process compiled (a cold
-command then takes about a third of the time). Each set of wanted Functions is tried once per
-package version: a marker file in the cache folder, made before the process starts, keeps a
-later command from starting another while it runs, or after it has failed (``casadi-shock
-compile`` then says why). ``CASADI_SHOCK_AUTOCOMPILE=off`` turns it off; so do
-``CASADI_SHOCK_CACHE=off`` and the lack of a C compiler.
+A ``casadi-shock solve`` (or ``sensitivity``, ``sweep``, ``monte-carlo``) whose process built
+Functions that the cache does not hold (:func:`casadi_shock.numerics.compiled.wanted`) starts
+``casadi-shock compile``'s work for the same problem and discretisation in a detached process,
+after its output, and says so in one line on stderr: the command itself is not slowed, and
+every later one loads what that process compiled (a cold command then takes about a third of
+the time). Each set of wanted Functions is tried once per package version: a marker file in the
+cache folder, made before the process starts, keeps a later command from starting another
+while it runs, or after it has failed (``casadi-shock compile`` then says why).
+``CASADI_SHOCK_AUTOCOMPILE=off`` turns it off; so do ``CASADI_SHOCK_CACHE=off`` and the lack of
+a C compiler.
 """
 
 from __future__ import annotations

@@ -31,12 +31,20 @@ def solve(args: argparse.Namespace) -> None:
 
         write(args.plot, lambda path: plot_solution(solution, path))
     print(json.dumps(solution.summary(), indent=2) if args.json else solution.describe())
-    from casadi_shock.cli.background import VARIABLE, compile_later
+    compile_later(args.problem, args.combination, collocation)
 
-    if compile_later(args.problem, args.combination, collocation):
+
+def compile_later(
+    problem: str, combination: int | None = None, collocation: Collocation | None = None
+) -> None:
+    """After a command's output: compile in the background what it built and the cache lacks
+    (:mod:`casadi_shock.cli.background`), saying so in one line where that starts."""
+    from casadi_shock.cli import background
+
+    if background.compile_later(problem, combination, collocation or Collocation()):
         print(
             "casadi-shock: compiling this problem's Functions in the background, once (a minute or"
-            f" more); later runs load them ({VARIABLE}=off: never)",
+            f" more); later runs load them ({background.VARIABLE}=off: never)",
             file=sys.stderr,
         )
 
@@ -97,6 +105,7 @@ def sensitivity(args: argparse.Namespace) -> None:
 
         write(args.plot, lambda path: tornado_figure(path, found))
     print(json.dumps(found.summary(), indent=2) if args.json else found.describe())
+    compile_later(args.problem)
 
 
 def compare(args: argparse.Namespace) -> None:
@@ -233,6 +242,7 @@ def sweep(args: argparse.Namespace) -> None:
     )
     text = "" if args.json else table.describe()
     batch_output(args, table, lambda path: figure("sweep_figure", path, table), text)
+    compile_later(args.problem)
 
 
 def monte_carlo(args: argparse.Namespace) -> None:
@@ -249,6 +259,7 @@ def monte_carlo(args: argparse.Namespace) -> None:
     )
     text = "" if args.json else study.describe()
     batch_output(args, study.table, lambda path: figure("monte_carlo_figure", path, study), text)
+    compile_later(args.problem)
 
 
 def compile_solvers(args: argparse.Namespace) -> None:

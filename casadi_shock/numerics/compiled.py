@@ -1,11 +1,12 @@
 """The Functions a solve evaluates most, as generated C compiled once and kept on disk.
 
 Optional: nothing is compiled until ``casadi-shock compile`` (:func:`compile_wanted`) runs, or a
-``casadi-shock solve`` starts it in the background for its problem (:mod:`casadi_shock.cli.background`),
-and where the cache holds no compiled Function, or no C compiler was found, CasADi's virtual
-machine evaluates the Function as before. The compiled code is CasADi's own C for the same expression
-graph, built without ``-ffast-math`` or fused multiply-adds: it gives the virtual machine's
-numbers (bit for bit on every Function measured).
+command of the command line (``solve``, ``sensitivity``, ``sweep``, ``monte-carlo``) starts it in
+the background for its problem (:mod:`casadi_shock.cli.background`); where the cache holds no
+compiled Function, or no C compiler was found, CasADi's virtual machine evaluates the Function
+as before. The compiled code is CasADi's own C for the same expression graph, built without
+``-ffast-math`` or fused multiply-adds: it gives the virtual machine's numbers (bit for bit on
+every Function measured).
 
 Where the cache holds a Function, its builder is not called: a process whose Functions are all
 in the cache does no symbolic work (a cold command then takes a fraction of a second). So a

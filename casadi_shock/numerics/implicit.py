@@ -20,9 +20,13 @@ def implicit_derivatives(tr: Transcription, w: np.ndarray, p: np.ndarray) -> np.
     dg/dw is sparse (block bidiagonal with a t_f column); SuperLU factors it on one thread, where a
     dense solve would wake BLAS threads that keep spinning into the batch's own threads.
     """
-    jacobians = tr.jacobians
-    jac_w, jac_p = evaluate(jacobians, w, p)
-    columns, rows, p_rows, p_columns = _structure(jacobians)
+    jac_w, jac_p = evaluate(tr.jacobians, w, p)
+    return implicit_derivatives_of(tr.jacobians, jac_w, jac_p)
+
+
+def implicit_derivatives_of(jacobians: ca.Function, jac_w: np.ndarray, jac_p: np.ndarray) -> np.ndarray:
+    """-(dg/dw)^-1 dg/dp from the nonzeros of a (dg/dw, dg/dp) Function's outputs (SuperLU)."""
+    columns, rows, _, _ = _structure(jacobians)
     matrix = scipy.sparse.csc_matrix((jac_w, rows, columns), shape=jacobians.size_out(0))
     return -scipy.sparse.linalg.splu(matrix).solve(_dense_p(jacobians, jac_p))
 
@@ -49,14 +53,10 @@ def _reach(jacobians: ca.Function) -> np.ndarray:
     """Where dw/dp can be nonzero at all (1.0, else 0.0): -(dg/dw)^-1 dg/dp of random numbers on
     their sparsities, by SuperLU, whose sparse solves leave an entry exactly zero where no term
     reaches it (and a sum of nonzero random terms is zero with probability zero)."""
-    columns, rows, p_rows, p_columns = _structure(jacobians)
     random = np.random.default_rng(0)
-    matrix = scipy.sparse.csc_matrix(
-        (random.uniform(1.0, 2.0, len(rows)), rows, columns), shape=jacobians.size_out(0)
-    )
-    right = np.zeros(jacobians.size_out(1))
-    right[p_rows, p_columns] = random.uniform(1.0, 2.0, len(p_rows))
-    return (scipy.sparse.linalg.splu(matrix).solve(right) != 0).astype(float)
+    jac_w = random.uniform(1.0, 2.0, jacobians.nnz_out(0))
+    jac_p = random.uniform(1.0, 2.0, jacobians.nnz_out(1))
+    return (implicit_derivatives_of(jacobians, jac_w, jac_p) != 0).astype(float)
 
 
 @functools.lru_cache(maxsize=64)

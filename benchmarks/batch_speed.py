@@ -6,14 +6,17 @@ one chunk at a time with its mapped calls on those threads), single solves (IPOP
 reference solver on evenly spaced subsets. The batch path's worst relative difference from the
 single solves on that subset is printed too, with how many cases the fast path handed to IPOPT
 and how many verifications CVODES had to decide. A Monte Carlo dispersion of as many cases
-(speed, weight and altitude) follows.
+(speed, weight and altitude) follows. Both are timed beside the path before the batch's cases
+became columns of parameter vectors (a Problem made by ``with_values`` for every case), taking
+turns, with the same results to the last bit.
 
-    python benchmarks/batch_speed.py [--side N]
+    python benchmarks/batch_speed.py [--side N] [--rounds R]
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -24,16 +27,53 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from casadi_shock import load_problem, solve  # noqa: E402
+from casadi_shock.errors import ProblemError  # noqa: E402
 from casadi_shock.solver import batch  # noqa: E402
 from casadi_shock.solver.batch import SINGLE_SOLVES_BELOW  # noqa: E402
+from casadi_shock.solver.case_result import CaseResult  # noqa: E402
 from casadi_shock.studies import monte_carlo, runner, sweep  # noqa: E402
 from tests.conftest import reference_case  # noqa: E402
 from tests.reference_solver import reference_solve  # noqa: E402
 
 
+def problem_per_case(chunk, collocation, batch_size=None, n_threads=None):
+    """A chunk solved by the path before: each case a Problem (``with_values``), then the fast
+    path of a list of problems (``solve_many``)."""
+    problem, values = chunk
+    count = len(next(iter(values.values())))
+    built = []
+    for i in range(count):
+        try:
+            built.append(problem.with_values({key: float(column[i]) for key, column in values.items()}))
+        except ProblemError as error:
+            built.append(CaseResult(status="bad input", reason=str(error)))
+    valid = [case for case in built if not isinstance(case, CaseResult)]
+    solved = iter(batch.solve_many(valid, collocation, batch_size, n_threads) if valid else [])
+    return [case if isinstance(case, CaseResult) else next(solved) for case in built]
+
+
+def timed_in_turns(study, rounds: int) -> tuple[float, float, object]:
+    """Cases a second of a study by the columns and by a Problem per case, in turns (medians),
+    and the study's last result; the two paths' results are the same to the last bit."""
+    columns, per_case, last = [], [], {}
+    for _ in range(rounds):
+        for rates, chunk in ((columns, runner._solve_chunk), (per_case, problem_per_case)):
+            kept, runner._solve_chunk = runner._solve_chunk, chunk
+            start = time.perf_counter()
+            table = study()
+            rates.append(len(table) / (time.perf_counter() - start))
+            runner._solve_chunk = kept
+            for name in ("filling_time", "max_force", "opening_shock_factor"):
+                if name in last:
+                    assert np.array_equal(last[name], table.results[name], equal_nan=True)
+                last[name] = table.results[name]
+    return statistics.median(columns), statistics.median(per_case), table
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--side", type=int, default=100, help="grid points per input (cases: side^2)")
+    parser.add_argument("--rounds", type=int, default=3, help="timed studies per path, taken in turns")
     args = parser.parse_args()
     problem = load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
     vary = {
@@ -45,9 +85,7 @@ def main() -> None:
     batch.SINGLE_SOLVES_BELOW = SINGLE_SOLVES_BELOW
     solve(problem)  # and the single solve's IPOPT solver, built on its first call
 
-    start = time.perf_counter()
-    table = sweep(problem, vary, progress=False)
-    batch_rate = len(table) / (time.perf_counter() - start)
+    batch_rate, before_rate, table = timed_in_turns(lambda: sweep(problem, vary, progress=False), args.rounds)
     side_by_side = runner.threads
     runner.threads = lambda: 1  # one chunk at a time; its mapped calls still on batch.threads()
     start = time.perf_counter()
@@ -76,6 +114,7 @@ def main() -> None:
     print(f"sweep of {len(table)} cases ({int(table.ok().sum())} solved), G-12D, velocity x load weight")
     print(f"{'batch fast path':34s} {batch_rate:10.1f} cases/s   ({batch.threads()} threads)")
     for label, rate in (
+        ("batch, a Problem per case (before)", before_rate),
         ("batch, one chunk at a time", in_turn_rate),
         ("single solves (IPOPT) in a loop", single_rate),
         ("scipy reference (rtol 1e-8)", reference_rate),
@@ -92,13 +131,20 @@ def main() -> None:
         "load.weight": "normal(2200, 100)",
         "deployment.altitude": "uniform(0, 5000)",
     }
-    start = time.perf_counter()
-    study = monte_carlo(problem, dispersion, samples=len(table), seed=1, progress=False, linearised=False)
-    mc_rate = len(study.table) / (time.perf_counter() - start)
+    mc_rate, mc_before, mc_table = timed_in_turns(
+        lambda: (
+            monte_carlo(
+                problem, dispersion, samples=len(table), seed=1, progress=False, linearised=False
+            ).table
+        ),
+        args.rounds,
+    )
     print(
         f"{'Monte Carlo, batch fast path':34s} {mc_rate:10.1f} cases/s"
-        f"   ({len(study.table)} cases, {int(study.table.ok().sum())} solved; {', '.join(dispersion)})"
+        f"   ({len(mc_table)} cases, {int(mc_table.ok().sum())} solved; {', '.join(dispersion)})"
     )
+    label = "Monte Carlo, a Problem per case"
+    print(f"{label:34s} {mc_before:10.1f} cases/s   batch is {mc_rate / mc_before:5.1f} times faster")
 
 
 if __name__ == "__main__":

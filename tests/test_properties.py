@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 import casadi_shock as cs
 from casadi_shock.physics.published import COMBINATIONS
-from tests.conftest import ROOT, envelope_problem, reference_case
+from tests.conftest import ROOT, SI_PROBLEM, envelope_problem, reference_case
 from tests.reference_solver import reference_solve, reference_tethered
 
 G12D = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
@@ -153,3 +153,48 @@ def test_a_tethered_canopy_is_solved_as_the_closed_form_gives_it(problem):
     assert solution.filling_time == pytest.approx(truth["filling_time"], rel=1e-6)
     assert solution.max_force == pytest.approx(truth["max_force"], rel=1e-6)
     assert abs(solution.time_of_max_force - truth["time_of_max_force"]) <= 1e-6 * truth["filling_time"]
+
+
+#: Problems of each kind a batch's columns meet: imperial at an altitude, SI at an altitude with
+#: its line length left to default to the diameter, a tethered canopy with no load weight, and
+#: imperial at a given density.
+COLUMN_BASES = (
+    G12D,
+    dataclasses.replace(SI_PROBLEM, parachute=cs.Parachute(diameter=19.5)),
+    dataclasses.replace(G12D, load=cs.Load(tethered=True)),
+    envelope_problem(30.0, 0.5, 1.0, 0.05, 0.02, 0.01, 200.0, 45.0, 0.002, 4),
+)
+#: Shares of an input's value: in range, at its limits and beyond (-100 and 1000 take an
+#: altitude out of the standard atmosphere).
+SHARES = st.one_of(st.floats(-0.5, 4.0), st.sampled_from([0.0, 1.0, -100.0, 1000.0]))
+
+
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(st.data())
+def test_a_batchs_columns_are_the_cases_with_values_makes(data):
+    """A batch builds its cases as columns of parameter vectors, a column of values at a time:
+    each case's vector is, to the last bit, that of the Problem with_values makes of it, and a
+    case is refused exactly where with_values refuses it."""
+    from casadi_shock.problem import keys
+    from casadi_shock.problem.columns import columns
+
+    base = data.draw(st.sampled_from(COLUMN_BASES))
+    chosen = data.draw(
+        st.lists(st.sampled_from(sorted(keys.scalar_inputs(base))), min_size=1, max_size=3, unique=True)
+    )
+    count = data.draw(st.integers(1, 6))
+    values = {}
+    for key in chosen:
+        shares = np.array(data.draw(st.lists(SHARES, min_size=count, max_size=count)))
+        values[key] = shares * (base.value(key) or 10.0)
+    built = columns(base, values)
+    n = base.parameters().n_coefficients()
+    for case in range(count):
+        try:
+            made = base.with_values({key: float(column[case]) for key, column in values.items()})
+        except cs.ProblemError:
+            assert built.parameters[case] is None
+            continue
+        assert built.parameters[case] is not None
+        np.testing.assert_array_equal(built.vectors[:, case], made.parameters().vector(n))
+        np.testing.assert_array_equal(built.parameters[case].vector(n), made.parameters().vector(n))

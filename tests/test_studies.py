@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import statistics
@@ -272,6 +273,36 @@ def test_unknown_keys_are_refused_before_any_solve(g12d):
 def test_bad_batches_are_one_clear_line(g12d, call, words):
     with pytest.raises(cs.ProblemError, match=words):
         call(g12d)
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        {"deployment.velocity": [150.0, -5.0, 205.0, 240.0], "load.weight": [2000.0, 2400.0, 0.0, 2200.0]},
+        {"deployment.angle": [30.0, 190.0, 90.0], "deployment.altitude": [2000.0, 0.0, 1e6]},
+        {"deployment.velocity": [150.0, 240.0, 205.0], "inflation.area.2": [-6.5, -6.0, 60.0]},
+    ],
+    ids=["columns", "columns, refused", "a Problem per case"],
+)
+def test_a_batch_of_changed_inputs_solves_as_its_problems_do(g12d, values):
+    """A batch of one problem's cases with inputs changed (columns of parameter vectors, or a
+    Problem per case where a key needs one) gives, field for field, the results of the Problems
+    with_values makes solved as a batch; a refused case has with_values' reason."""
+    values = {key: np.array(column) for key, column in values.items()}
+    count = len(next(iter(values.values())))
+    expected = []
+    for case in range(count):
+        try:
+            expected.append(g12d.with_values({key: float(column[case]) for key, column in values.items()}))
+        except cs.ProblemError as error:
+            expected.append(batch.CaseResult(status="bad input", reason=str(error)))
+    valid = [case for case in expected if isinstance(case, cs.Problem)]
+    solved = iter(batch.solve_many(valid))
+    expected = [next(solved) if isinstance(case, cs.Problem) else case for case in expected]
+    found = batch.solve_varied(g12d, values)
+    assert [r.status for r in found] == [r.status for r in expected]
+    for got, wanted in zip(found, expected):
+        np.testing.assert_equal(dataclasses.astuple(got), dataclasses.astuple(wanted))
 
 
 def test_a_case_beyond_the_numbers_fails_alone(g12d):

@@ -97,6 +97,20 @@ class Parameters:
         inflow = p[start + n_coefficients : start + 2 * n_coefficients]
         return cls(**scalars, area=area, inflow=inflow)
 
+    @classmethod
+    def of_vector(cls, vector: np.ndarray, n_coefficients: int) -> Parameters:
+        """The numeric case of a parameter vector (its polynomials of ``n_coefficients`` terms, as
+        padded): the inverse of :meth:`vector`, made from many columns of a batch at once."""
+        values = vector.tolist()
+        start = len(SCALARS)
+        made = cls(
+            **dict(zip(SCALARS, values)),
+            area=tuple(values[start : start + n_coefficients]),
+            inflow=tuple(values[start + n_coefficients : start + 2 * n_coefficients]),
+        )
+        object.__setattr__(made, "_vector", (n_coefficients, np.array(vector, dtype=float)))
+        return made
+
     def n_coefficients(self) -> int:
         """How many coefficients the polynomials need once padded to a common length."""
         return max(MIN_COEFFICIENTS, len(self.area), len(self.inflow))

@@ -76,10 +76,20 @@ def prepare_isa_densities(metres: np.ndarray) -> None:
     """Compute the ISA densities of many altitudes in one vectorised ``ambiance`` call, so that
     the cases of a batch find them ready; altitudes outside the atmosphere are left for
     :func:`isa_density` to refuse one by one."""
-    metres = np.unique(np.asarray(metres, dtype=float))
+    metres = np.asarray(metres, dtype=float)
     inside = metres[(metres >= ambiance.CONST.h_min) & (metres <= ambiance.CONST.h_max)]
     if inside.size:
-        _remember_isa(dict(zip(inside.tolist(), ambiance.Atmosphere(inside).density.tolist())))
+        isa_densities(inside)
+
+
+def isa_densities(metres: np.ndarray) -> np.ndarray:
+    """ICAO standard atmosphere densities at many geometric altitudes inside it, kg/m^3, in one
+    vectorised ``ambiance`` call, remembered for :func:`isa_density`: a case of a batch solved
+    again alone takes the same number."""
+    distinct, where = np.unique(np.asarray(metres, dtype=float), return_inverse=True)
+    densities = ambiance.Atmosphere(distinct).density
+    _remember_isa(dict(zip(distinct.tolist(), densities.tolist())))
+    return densities[where.ravel()]
 
 
 def _remember_isa(densities: dict[float, float]) -> None:

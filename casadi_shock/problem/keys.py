@@ -4,14 +4,13 @@ Every scalar input of a problem file has a key (``load.weight``, ``deployment.al
 and sets one field of :class:`~casadi_shock.physics.parameters.Parameters`; a polynomial's
 coefficient K is ``inflation.area.K`` or ``inflation.inflow.K``. Reading a key's value, changing
 it, converting it to the model's units and differentiating that conversion all go through
-:data:`SCALAR_INPUTS` and :func:`converted`.
+:data:`SCALAR_INPUTS` and :func:`~casadi_shock.problem.conversion.converted`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -19,7 +18,7 @@ import numpy as np
 from casadi_shock.errors import ProblemError
 from casadi_shock.physics.parameters import SCALARS, coefficient_index, vector_size
 from casadi_shock.problem import units
-from casadi_shock.problem.atmosphere import isa_density, isa_density_slope, isa_range
+from casadi_shock.problem.conversion import converted, kind_of
 from casadi_shock.problem.sections import Deployment, Inflation, Load, ModelConstants, Parachute, Reefing
 
 if TYPE_CHECKING:
@@ -72,6 +71,19 @@ def _scalar_inputs(mass: str, air: str) -> tuple[tuple[str, str], ...]:
     """:data:`SCALAR_INPUTS` with ``{mass}`` and ``{air}`` put in (four kinds of problem), once
     (a batch builds a problem per case)."""
     return tuple((key.format(mass=mass, air=air), name) for key, name in SCALAR_INPUTS)
+
+
+#: The inputs that take another's value where they are not set: L_s is D_o.
+DEFAULTS_TO = {"parachute.line_length": "parachute.diameter"}
+
+
+def following(problem: Problem, key: str) -> list[str]:
+    """The inputs of a problem that are not set and take this one's value (:data:`DEFAULTS_TO`)."""
+    return [
+        unset
+        for unset, source in DEFAULTS_TO.items()
+        if source == key and getattr(getattr(problem, unset.split(".")[0]), unset.split(".")[1]) is None
+    ]
 
 
 #: The scalar keys of a reefing line, ``reefing.N.<name>`` (N from 1, in cutting order).
@@ -133,54 +145,10 @@ def _reefing_key(problem: Problem, key: str) -> tuple[int, str, int | None]:
     raise ProblemError(f"unknown input {key!r}")
 
 
-def converted(
-    problem: Problem, key: str, value: float, derivative: bool = False
-) -> tuple[float, float | None]:
-    """A scalar input's value in the model's units, and (where asked) the derivative of that by
-    the input.
-
-    Weights become masses (imperial: / g), degrees radians, and an altitude the ICAO standard
-    atmosphere's density there (its derivative through the hydrostatic density gradient).
-    """
-    kind = _kind(key)
-    if kind == "mass":
-        if problem.units == "imperial":
-            g = units.GRAVITY["imperial"]
-            return value / g, 1 / g
-        return value, 1.0
-    if kind == "angle":
-        return math.radians(value), math.pi / 180
-    if kind == "altitude":
-        metres = units.metres(value, problem.units)
-        low, high = (limit / units.metres(1.0, problem.units) for limit in isa_range())
-        if not low <= value <= high:
-            unit = "ft" if problem.units == "imperial" else "m"
-            raise ProblemError(
-                f"deployment.altitude is outside the standard atmosphere ({low:.6g} to {high:.6g} {unit}),"
-                f" got {value:g} {unit}"
-            )
-        density = units.density_from_si(isa_density(metres), problem.units)
-        if not derivative:
-            return density, None
-        slope = units.density_from_si(isa_density_slope(metres), problem.units)
-        return density, slope * units.metres(1.0, problem.units)
-    return value, 1.0
-
-
-@functools.lru_cache(maxsize=None)
-def _kind(key: str) -> str:
-    """How a scalar input is converted (:func:`converted`): "mass", "angle", "altitude", or
-    "same" (as given)."""
-    section, name = key.split(".")
-    if section in ("load", "parachute") and name.endswith(("weight", "mass")):
-        return "mass"
-    return {"deployment.angle": "angle", "deployment.altitude": "altitude"}.get(key, "same")
-
-
 def scalar_values(problem: Problem) -> dict[str, float]:
     """Every scalar input of a problem in the model's units, by the Parameters field it sets:
-    :func:`converted` of :func:`given`, with the inputs that stay as given read straight (a
-    batch builds a problem per case)."""
+    :func:`~casadi_shock.problem.conversion.converted` of :func:`given`, with the inputs that
+    stay as given read straight (a batch builds a problem per case)."""
     out = {}
     for key, section, name, field, kind in _plan(*_words(problem)):
         value = given(problem, key, section, name)
@@ -191,7 +159,7 @@ def scalar_values(problem: Problem) -> dict[str, float]:
 @functools.lru_cache(maxsize=None)
 def _plan(mass: str, air: str) -> tuple[tuple[str, str, str, str, str], ...]:
     """(key, section, name, Parameters field, kind) of each scalar input of a kind of problem."""
-    return tuple((key, *key.split("."), field, _kind(key)) for key, field in _scalar_inputs(mass, air))
+    return tuple((key, *key.split("."), field, kind_of(key)) for key, field in _scalar_inputs(mass, air))
 
 
 def parameter_derivative(problem: Problem, key: str, n_coefficients: int) -> tuple[float, np.ndarray]:
@@ -226,8 +194,8 @@ def parameter_derivatives(
         if key not in fields:
             raise ProblemError(f"unknown input {key!r}")
         column[SCALARS.index(fields[key])] = converted(problem, key, value, derivative=True)[1]
-        if key == "parachute.diameter" and problem.parachute.line_length is None:
-            column[SCALARS.index("line_length")] = 1.0
+        for follower in following(problem, key):
+            column[SCALARS.index(fields[follower])] = 1.0
     return values, dp
 
 
@@ -266,8 +234,9 @@ def given(problem: Problem, key: str, section: str, name: str) -> float:
     found = getattr(getattr(problem, section), name)
     if found is not None:
         return float(found)
-    if key == "parachute.line_length":
-        return problem.parachute.diameter
+    if key in DEFAULTS_TO:
+        source = DEFAULTS_TO[key]
+        return given(problem, source, *source.split("."))
     if name.endswith(("weight", "mass")):
         return 0.0
     raise ProblemError(f"{key} is not set in this problem")

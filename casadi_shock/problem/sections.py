@@ -49,8 +49,45 @@ def _number(
     return value
 
 
-def _optional(key: str, value: Any, **limits: float) -> float | None:
-    return None if value is None else _number(key, value, **limits)
+def within(key: str, values: np.ndarray) -> np.ndarray:
+    """Which of many values of a number ``key`` :func:`_number` takes by :data:`LIMITS` (a
+    batch's column of them, checked at once): the same comparisons, on an array."""
+    limits = LIMITS[key]
+    ok = np.isfinite(values)
+    if "above" in limits:
+        ok &= values > limits["above"]
+    if "minimum" in limits:
+        ok &= values >= limits["minimum"]
+    if "below" in limits:
+        ok &= values < limits["below"]
+    if "maximum" in limits:
+        ok &= values <= limits["maximum"]
+    return ok
+
+
+#: The limits of each number of the sections below, by dotted key: the one table by which a
+#: section checks its value (:func:`_number`) and a batch a column of values (:func:`within`).
+LIMITS: dict[str, dict[str, float]] = {
+    "parachute.diameter": {"above": 0},
+    "parachute.line_length": {"above": 0},
+    "parachute.weight": {"minimum": 0},
+    "parachute.suspension_weight": {"minimum": 0},
+    "parachute.mass": {"minimum": 0},
+    "parachute.suspension_mass": {"minimum": 0},
+    "load.weight": {"above": 0},
+    "load.mass": {"above": 0},
+    "load.drag_area": {"minimum": 0},
+    "deployment.velocity": {"above": 0},
+    "deployment.angle": {"minimum": 0, "maximum": 180},
+    "deployment.altitude": {},
+    "deployment.density": {"above": 0},
+    "model.drag_coefficient": {"above": 0},
+    "model.steady_area_ratio": {"above": 0, "maximum": 1},
+    "model.initial_drag_fraction": {"minimum": 0},
+    "model.drag_only_until": {"minimum": 0, "below": 1},
+    "measured.max_force": {"above": 0},
+    "measured.filling_time": {"above": 0},
+}
 
 
 def _coefficients(key: str, value: Any) -> tuple[float, ...] | None:
@@ -67,8 +104,17 @@ def _coefficients(key: str, value: Any) -> tuple[float, ...] | None:
 class _Section:
     """Sets checked values on a frozen dataclass."""
 
+    _key: str  # the section's name in the problem file
+
     def _set(self, name: str, value: Any) -> None:
         object.__setattr__(self, name, value)
+
+    def _check(self, *names: str, optional: bool = False) -> None:
+        """Each named field as a float within its :data:`LIMITS` (None left None where optional)."""
+        for name in names:
+            key = f"{self._key}.{name}"
+            value = getattr(self, name)
+            self._set(name, None if optional and value is None else _number(key, value, **LIMITS[key]))
 
 
 @dataclass(frozen=True)
@@ -83,11 +129,11 @@ class Parachute(_Section):
     mass: float | None = None
     suspension_mass: float | None = None
 
+    _key = "parachute"
+
     def __post_init__(self) -> None:
-        self._set("diameter", _number("parachute.diameter", self.diameter, above=0))
-        self._set("line_length", _optional("parachute.line_length", self.line_length, above=0))
-        for name in ("weight", "suspension_weight", "mass", "suspension_mass"):
-            self._set(name, _optional(f"parachute.{name}", getattr(self, name), minimum=0))
+        self._check("diameter")
+        self._check("line_length", "weight", "suspension_weight", "mass", "suspension_mass", optional=True)
 
 
 @dataclass(frozen=True)
@@ -102,10 +148,11 @@ class Load(_Section):
     drag_area: float = 0.0
     tethered: bool = False
 
+    _key = "load"
+
     def __post_init__(self) -> None:
-        self._set("weight", _optional("load.weight", self.weight, above=0))
-        self._set("mass", _optional("load.mass", self.mass, above=0))
-        self._set("drag_area", _number("load.drag_area", self.drag_area, minimum=0))
+        self._check("weight", "mass", optional=True)
+        self._check("drag_area")
         if not isinstance(self.tethered, (bool, np.bool_)):
             raise ProblemError(f"load.tethered must be true or false, got {self.tethered!r}")
         self._set("tethered", bool(self.tethered))
@@ -121,11 +168,11 @@ class Deployment(_Section):
     altitude: float | None = None
     density: float | None = None
 
+    _key = "deployment"
+
     def __post_init__(self) -> None:
-        self._set("velocity", _number("deployment.velocity", self.velocity, above=0))
-        self._set("angle", _number("deployment.angle", self.angle, minimum=0, maximum=180))
-        self._set("altitude", _optional("deployment.altitude", self.altitude))
-        self._set("density", _optional("deployment.density", self.density, above=0))
+        self._check("velocity", "angle")
+        self._check("altitude", "density", optional=True)
         if (self.altitude is None) == (self.density is None):
             raise ProblemError("deployment needs exactly one of altitude and density")
 
@@ -198,20 +245,10 @@ class ModelConstants(_Section):
     initial_drag_fraction: float = 0.01
     drag_only_until: float = 0.15
 
+    _key = "model"
+
     def __post_init__(self) -> None:
-        self._set("drag_coefficient", _number("model.drag_coefficient", self.drag_coefficient, above=0))
-        self._set(
-            "steady_area_ratio",
-            _number("model.steady_area_ratio", self.steady_area_ratio, above=0, maximum=1),
-        )
-        self._set(
-            "initial_drag_fraction",
-            _number("model.initial_drag_fraction", self.initial_drag_fraction, minimum=0),
-        )
-        self._set(
-            "drag_only_until",
-            _number("model.drag_only_until", self.drag_only_until, minimum=0, below=1),
-        )
+        self._check("drag_coefficient", "steady_area_ratio", "initial_drag_fraction", "drag_only_until")
 
 
 @dataclass(frozen=True)
@@ -221,6 +258,7 @@ class Measured(_Section):
     max_force: float | None = None
     filling_time: float | None = None
 
+    _key = "measured"
+
     def __post_init__(self) -> None:
-        self._set("max_force", _optional("measured.max_force", self.max_force, above=0))
-        self._set("filling_time", _optional("measured.filling_time", self.filling_time, above=0))
+        self._check("max_force", "filling_time", optional=True)

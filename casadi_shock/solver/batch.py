@@ -11,6 +11,12 @@ with threads, their matrices written straight into numpy arrays.
 A case the fast path does not verify (Newton not converged, or its Eq 27 residual too large) is
 solved again by :func:`casadi_shock.solve` (IPOPT, the solver of record); a case that fails there
 too, or whose inputs are bad, keeps its status and reason.
+
+A sweep's or a dispersion's cases (:func:`solve_varied`: one problem, some inputs changed) enter
+as columns of parameter vectors, built and checked a column at a time
+(:mod:`casadi_shock.problem.columns`); a Problem is made only for a case refused (for its
+reason) or solved again alone. Building a Problem per case took about a quarter of a case's
+time on one thread, under the GIL.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ import functools
 import os
 import sys
 import threading
-from dataclasses import dataclass, field
+from collections.abc import Callable
 
 import numpy as np
 
@@ -32,10 +38,12 @@ from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.newton import NewtonFunctions, newton_functions, solve_cases
 from casadi_shock.numerics.peaks import held, locate_peaks
 from casadi_shock.numerics.transcription import Transcription, transcription
+from casadi_shock.problem.atmosphere import prepare_isa_densities
+from casadi_shock.problem.columns import columns
 from casadi_shock.problem.problem import Problem
-from casadi_shock.solver.single import collocate, solve
+from casadi_shock.solver.case_result import CaseResult, single_result
+from casadi_shock.solver.single import collocate
 from casadi_shock.solver.solution import shock_factor
-from casadi_shock.solver.staged_results import stage_results
 from casadi_shock.solver.verification import (
     PeakVerification,
     explicit_check,
@@ -55,31 +63,6 @@ ACCEPTED = 1e-8
 #: it saves on so few (cold, a sweep of 10 cases took 1.42 s by the fast path and 0.61 s by
 #: single solves, of 200 cases 1.60 s and 1.42 s, of 400 cases 1.73 s and 2.36 s).
 SINGLE_SOLVES_BELOW = 200
-
-
-@dataclass(frozen=True)
-class CaseResult:
-    """One case of a batch: its results, or why there are none."""
-
-    status: str  # "ok", "bad input" or "solver failed"
-    reason: str = ""
-    filling_time: float = float("nan")
-    max_force: float = float("nan")
-    time_of_max_force: float = float("nan")
-    final_velocity: float = float("nan")
-    opening_shock_factor: float = float("nan")
-    #: "Newton" (the fast path), "IPOPT" (after the fast path did not verify it), "IPOPT (single)"
-    #: (a batch too small to build the fast path for: SINGLE_SOLVES_BELOW) or "IPOPT (reefed)"
-    #: (a reefed opening, solved case by case)
-    solved_by: str = ""
-    verified_by: str = ""  # "DOP853" or "CVODES": the integrator that decided the verification
-    #: A reefed case's results per stage, named as its sensitivities name them
-    #: ("disreef.max_force", "reefed_1.filling_time", ...).
-    stages: dict = field(default_factory=dict)
-
-    @property
-    def fallback(self) -> bool:
-        return self.solved_by == "IPOPT"  # a reefed case has no fast path to fall back from
 
 
 class FastPath:
@@ -146,29 +129,99 @@ def solve_many(
     groups: dict[tuple[int, bool], list[int]] = {}
     for index, problem in enumerate(problems):
         if problem.reefing:  # a reefed opening has no fast path: each case is a single solve
-            results[index] = _fallback(problem, collocation, solved_by="IPOPT (reefed)")
+            results[index] = single_result(problem, collocation, solved_by="IPOPT (reefed)")
             continue
         groups.setdefault((problem.parameters().n_coefficients(), problem.load.tethered), []).append(index)
     for (n, tethered), indices in groups.items():
         group = [problems[i] for i in indices]
-        small = (len(group) if batch is None else batch) < SINGLE_SOLVES_BELOW
-        if small and (collocation, n, tethered) not in _BUILT:
-            solved = [_fallback(problem, collocation, solved_by="IPOPT (single)") for problem in group]
+        if _small(len(group) if batch is None else batch, collocation, n, tethered):
+            solved = [single_result(problem, collocation, solved_by="IPOPT (single)") for problem in group]
         else:
-            solved = _solve_group(group, collocation, n, tethered, n_threads)
+            params = [problem.parameters() for problem in group]
+            P = np.column_stack([par.vector(n) for par in params])
+            solved = _solve_group(P, params, group.__getitem__, collocation, n, tethered, n_threads)
         for index, result in zip(indices, solved):
             results[index] = result
     return results
 
 
-def _solve_group(
-    problems: list[Problem], collocation: Collocation, n: int, tethered: bool, n_threads: int
+def solve_varied(
+    problem: Problem,
+    values: dict[str, np.ndarray],
+    collocation: Collocation | None = None,
+    batch: int | None = None,
+    n_threads: int | None = None,
 ) -> list[CaseResult]:
+    """The cases of one problem with the inputs named by dotted keys changed, each key's column
+    of values giving one value a case, solved in their order (``batch`` and ``n_threads`` as
+    :func:`solve_many`'s). The cases are columns of parameter vectors, built and checked a
+    column at a time (:func:`~casadi_shock.problem.columns.columns`), where the keys allow it;
+    a case is a Problem (:meth:`~casadi_shock.problem.problem.Problem.with_values`) only where
+    it is refused (for its reason) or solved again alone. A case with bad inputs keeps them as
+    its status and reason."""
+    collocation = collocation or Collocation()
+    n_threads = threads() if n_threads is None else n_threads
+
+    def case(i: int) -> Problem:
+        return problem.with_values({key: float(column[i]) for key, column in values.items()})
+
+    built = columns(problem, values)
+    count = len(next(iter(values.values())))
+    if built is None:  # a Problem per case
+        if "deployment.altitude" in values:
+            prepare_isa_densities(problem.altitude_in_metres(np.asarray(values["deployment.altitude"])))
+        made = [_made(case, i) for i in range(count)]
+        valid = [c for c in made if isinstance(c, Problem)]
+        solved = iter(solve_many(valid, collocation, batch, n_threads) if valid else [])
+        return [next(solved) if isinstance(c, Problem) else c for c in made]
+    results: list[CaseResult | None] = [None] * count
+    for i in np.flatnonzero(~built.taken).tolist():
+        made = _made(case, i)  # its reason, in with_values' words
+        results[i] = single_result(made, collocation) if isinstance(made, Problem) else made
+    taken = np.flatnonzero(built.taken)
+    params = [built.parameters[i] for i in taken.tolist()]
+    if params:
+        n, tethered = params[0].n_coefficients(), problem.load.tethered
+        if _small(count if batch is None else batch, collocation, n, tethered):
+            solved = [single_result(case(i), collocation, solved_by="IPOPT (single)") for i in taken.tolist()]
+        else:
+            P = np.ascontiguousarray(built.vectors[:, taken])  # as solve_many's: sums in one order
+            solved = _solve_group(
+                P, params, lambda j: case(int(taken[j])), collocation, n, tethered, n_threads
+            )
+        for i, result in zip(taken.tolist(), solved):
+            results[i] = result
+    return results
+
+
+def _small(batch: int, collocation: Collocation, n: int, tethered: bool) -> bool:
+    """Whether a batch of so many cases is solved case by case: see :data:`SINGLE_SOLVES_BELOW`."""
+    return batch < SINGLE_SOLVES_BELOW and (collocation, n, tethered) not in _BUILT
+
+
+def _made(case: Callable[[int], Problem], i: int) -> Problem | CaseResult:
+    """Case ``i`` as a Problem, or its refusal as a result."""
+    try:
+        return case(i)
+    except ProblemError as error:
+        return CaseResult(status="bad input", reason=str(error))
+
+
+def _solve_group(
+    P: np.ndarray,
+    params: list,
+    problem_of: Callable[[int], Problem],
+    collocation: Collocation,
+    n: int,
+    tethered: bool,
+    n_threads: int,
+) -> list[CaseResult]:
+    """Cases of one polynomial length and kind of load by the fast path: their parameter
+    vectors (columns of ``P``) and Parameters; ``problem_of(i)``: case i's Problem, made only
+    for a case solved again alone."""
     fast = fast_path(collocation, n, tethered)
     tr = fast.transcription
-    count = len(problems)
-    params = [problem.parameters() for problem in problems]
-    P = np.column_stack([par.vector(n) for par in params])
+    count = P.shape[1]
     (Q,) = evaluate_columns(fast.newton.per_case, n_threads, P)
     W0, linearised = _predict(fast, params, P, Q, collocation, n_threads)
     W, residual, forces = solve_cases(fast.newton, W0, Q, linearised, n_threads)
@@ -183,7 +236,7 @@ def _solve_group(
         )
     peak_checks = _peak_checks(tr, P, tf, peaks, accepted, n_threads)
     out = []
-    for i, problem in enumerate(problems):
+    for i in range(count):
         check = None
         if residual[i] < ACCEPTED and tf[i] > 0:  # the accepted cases
             try:
@@ -191,7 +244,7 @@ def _solve_group(
             except RuntimeError:  # CVODES failed where the explicit march was not decisive
                 pass
         if check is None or not check.passed or not peak_checks[i].passed:
-            out.append(_fallback(problem, collocation))
+            out.append(single_result(problem_of(i), collocation))
             continue
         T_peak, force = float(peaks[0][i]), float(peaks[1][i])
         factor = shock_factor(params[i], force)
@@ -265,26 +318,3 @@ def _predict(
     linearised = Linearised(tr, w, p)
     # not P @ S: numpy's BLAS would wake threads that spin on into the batch's own (Linearised)
     return w[:, None] + np.einsum("ij,jk->ik", linearised.derivatives(), P - p[:, None]), linearised
-
-
-def _fallback(problem: Problem, collocation: Collocation, solved_by: str = "IPOPT") -> CaseResult:
-    try:
-        solution = solve(problem, collocation)
-    except ProblemError as error:  # a reefed case whose cutters fire before its stage has filled
-        return CaseResult(status="bad input", reason=str(error))
-    except CasadiShockError as error:
-        return CaseResult(status="solver failed", reason=str(error))
-    except (ArithmeticError, ValueError) as error:  # numbers no case should reach: one case, not the batch
-        return CaseResult(status="solver failed", reason=f"{type(error).__name__}: {error}")
-    factor = solution.opening_shock_factor
-    return CaseResult(
-        status="ok",
-        filling_time=solution.filling_time,
-        max_force=solution.max_force,
-        time_of_max_force=solution.time_of_max_force,
-        final_velocity=solution.final_velocity,
-        opening_shock_factor=float("nan") if factor is None else factor,
-        solved_by=solved_by,
-        verified_by=solution.solver.verified_by,
-        stages=stage_results(solution.stages),
-    )

@@ -20,9 +20,9 @@ import numpy as np
 from casadi_shock.analysis.sensitivity import sensitivities
 from casadi_shock.errors import ProblemError
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.problem.atmosphere import prepare_isa_densities
 from casadi_shock.problem.problem import Problem
-from casadi_shock.solver.batch import CaseResult, solve_many, threads
+from casadi_shock.solver.batch import solve_varied, threads
+from casadi_shock.solver.case_result import CaseResult
 from casadi_shock.solver.solution import RESULTS
 from casadi_shock.studies.distributions import Distribution
 from casadi_shock.studies.table import MonteCarlo, Table
@@ -130,8 +130,10 @@ def run(
     for key in values:
         problem.value(key)
     order = neighbourly_order(values)
-    cases = [(problem, {key: float(values[key][i]) for key in values}) for i in order]
-    chunks = [cases[start : start + CHUNK] for start in range(0, count, CHUNK)]
+    chunks = [
+        (problem, {key: column[order[start : start + CHUNK]] for key, column in values.items()})
+        for start in range(0, count, CHUNK)
+    ]
     if client is not None:
         solved = _on_cluster(client, chunks, collocation, count, progress)
     else:
@@ -225,27 +227,17 @@ def _numbers(key: str, column) -> np.ndarray:
 
 
 def _solve_chunk(
-    chunk: list[tuple[Problem, dict[str, float]]],
+    chunk: tuple[Problem, dict[str, np.ndarray]],
     collocation: Collocation | None,
     batch: int | None = None,
     n_threads: int | None = None,
 ) -> list[CaseResult]:
-    """Build each case (bad inputs recorded) and solve the valid ones by the fast path; ``batch``:
-    the whole batch's size, by which it is small or not (:data:`batch.SINGLE_SOLVES_BELOW`);
-    ``n_threads``: the threads of its mapped calls (default: :func:`batch.threads`)."""
-    key = "deployment.altitude"
-    altitudes = [problem.altitude_in_metres(changes[key]) for problem, changes in chunk if key in changes]
-    if altitudes:
-        prepare_isa_densities(np.array(altitudes))
-    built: list[Problem | CaseResult] = []
-    for problem, changes in chunk:
-        try:
-            built.append(problem.with_values(changes))
-        except ProblemError as error:
-            built.append(CaseResult(status="bad input", reason=str(error)))
-    valid = [case for case in built if isinstance(case, Problem)]
-    solved = iter(solve_many(valid, collocation, batch, n_threads) if valid else [])
-    return [next(solved) if isinstance(case, Problem) else case for case in built]
+    """A chunk's cases (a problem and its inputs' columns of values), bad inputs recorded;
+    ``batch``: the whole batch's size, by which it is small or not
+    (:data:`batch.SINGLE_SOLVES_BELOW`); ``n_threads``: the threads of its mapped calls
+    (default: :func:`batch.threads`)."""
+    problem, values = chunk
+    return solve_varied(problem, values, collocation, batch, n_threads)
 
 
 def _progress(chunks, count: int, progress: bool | None, n_chunks: int | None = None):

@@ -1,0 +1,72 @@
+"""A batch's cases as columns of parameter vectors: one problem with some of its scalar inputs
+changed, case by case, built and checked at once instead of as a Problem per case.
+
+A case's column and verdict are those of :meth:`Problem.with_values` with its values: the
+changed values are checked by the sections' :data:`~casadi_shock.problem.sections.LIMITS`
+(:func:`~casadi_shock.problem.sections.within`) and converted to the model's units by
+:func:`~casadi_shock.problem.conversion.converted_values`, a column at a time, and each case's
+numbers then pass the model's checks (:func:`~casadi_shock.problem.checks.check_parameters`).
+A refused case's reason is :meth:`Problem.with_values`' own, asked of that case alone.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from casadi_shock.errors import ProblemError
+from casadi_shock.physics.parameters import SCALARS, Parameters
+from casadi_shock.problem import keys
+from casadi_shock.problem.checks import check_parameters
+from casadi_shock.problem.conversion import converted_values
+from casadi_shock.problem.sections import within
+
+if TYPE_CHECKING:
+    from casadi_shock.problem.problem import Problem
+
+
+@dataclass(frozen=True)
+class Columns:
+    """The cases of a batch: a parameter vector per case, and the Parameters of each case its
+    checks take (None for a refused one)."""
+
+    vectors: np.ndarray  # (parameter vector size, cases)
+    parameters: list[Parameters | None]
+
+    @property
+    def taken(self) -> np.ndarray:
+        """Which cases pass every check of their inputs."""
+        return np.array([p is not None for p in self.parameters], dtype=bool)
+
+
+def columns(problem: Problem, values: dict[str, np.ndarray]) -> Columns | None:
+    """The cases of ``problem`` with the inputs named by dotted keys set to each column's values
+    in turn (one entry of every column a case). None where that is not a job for columns: a
+    reefed problem, or a key that is not one of the problem's scalar inputs (its polynomials'
+    coefficients, the other unit system's word): then each case is a :meth:`Problem.with_values`.
+    """
+    fields = keys.scalar_inputs(problem)
+    if problem.reefing or not values or any(key not in fields for key in values):
+        return None
+    n = problem.parameters().n_coefficients()
+    count = len(next(iter(values.values())))
+    vectors = np.repeat(problem.parameters().vector(n)[:, None], count, axis=1)
+    taken = np.ones(count, dtype=bool)
+    for key, column in values.items():
+        column = np.asarray(column, dtype=float)
+        for name in (key, *(k for k in keys.following(problem, key) if k not in values)):
+            model, converted = converted_values(problem, name, column)
+            vectors[SCALARS.index(fields[name])] = model
+            taken &= converted
+        taken &= within(key, column)
+    parameters: list[Parameters | None] = [None] * count
+    for case in np.flatnonzero(taken).tolist():
+        made = Parameters.of_vector(vectors[:, case], n)
+        try:
+            check_parameters(made)
+        except ProblemError:
+            continue
+        parameters[case] = made
+    return Columns(vectors, parameters)

@@ -97,6 +97,8 @@ def test_the_linearisation_agrees_with_superlu(cases):
     np.testing.assert_allclose(linearised.solve(B), expected, rtol=1e-8, atol=1e-10 * np.abs(expected).max())
     S, expected = linearised.derivatives(), implicit_derivatives(tr, w, p)
     np.testing.assert_allclose(S, expected, rtol=1e-8, atol=1e-10 * np.abs(expected).max())
+    some = np.array([7, 2, 30])  # a batch's prediction asks for the inputs it varies only
+    np.testing.assert_array_equal(linearised.derivatives(some), S[:, some])
 
 
 def test_broyden_steps_find_the_solutions_newton_finds(cases, monkeypatch):

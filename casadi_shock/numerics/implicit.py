@@ -86,9 +86,10 @@ class Linearised:
         self._jac_w, jac_p = evaluate(self._jacobians, w, p)
         self._jac_p = _dense_p(self._jacobians, jac_p)
 
-    def derivatives(self) -> np.ndarray:
-        """dw/dp = -(dg/dw)^-1 dg/dp: the implicit function theorem."""
-        return -self.solve(self._jac_p)
+    def derivatives(self, columns: np.ndarray | None = None) -> np.ndarray:
+        """dw/dp = -(dg/dw)^-1 dg/dp: the implicit function theorem; ``columns``: only the
+        derivatives by those entries of p (all of them by default)."""
+        return -self.solve(self._jac_p if columns is None else self._jac_p[:, columns])
 
     def solve(self, B: np.ndarray) -> np.ndarray:
         """(dg/dw)^-1 B, for a matrix B of right-hand sides (a column each)."""

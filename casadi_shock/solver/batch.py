@@ -316,5 +316,8 @@ def _predict(
             (W0,) = evaluate_columns(initial_guess(tr), n_threads, P)
             return W0, None
     linearised = Linearised(tr, w, p)
+    step = P - p[:, None]
+    varied = np.flatnonzero(np.any(step != 0, axis=1))  # the inputs a batch varies: a few of p
     # not P @ S: numpy's BLAS would wake threads that spin on into the batch's own (Linearised)
-    return w[:, None] + np.einsum("ij,jk->ik", linearised.derivatives(), P - p[:, None]), linearised
+    prediction = np.einsum("ij,jk->ik", linearised.derivatives(varied), step[varied])
+    return w[:, None] + prediction, linearised

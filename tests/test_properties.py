@@ -172,22 +172,25 @@ SHARES = st.one_of(st.floats(-0.5, 4.0), st.sampled_from([0.0, 1.0, -100.0, 1000
 @settings(max_examples=150, deadline=None, derandomize=True)
 @given(st.data())
 def test_a_batchs_columns_are_the_cases_with_values_makes(data):
-    """A batch builds its cases as columns of parameter vectors, a column of values at a time:
-    each case's vector is, to the last bit, that of the Problem with_values makes of it, and a
-    case is refused exactly where with_values refuses it."""
+    """A batch builds its cases as columns of parameter vectors, a column of values at a time
+    (the scalar inputs and the polynomials' coefficients): each case's vector is, to the last
+    bit, that of the Problem with_values makes of it, and a case is refused exactly where
+    with_values refuses it."""
     from casadi_shock.problem import keys
     from casadi_shock.problem.columns import columns
 
     base = data.draw(st.sampled_from(COLUMN_BASES))
-    chosen = data.draw(
-        st.lists(st.sampled_from(sorted(keys.scalar_inputs(base))), min_size=1, max_size=3, unique=True)
-    )
+    area, inflow = (len(c) for c in base.inflation.polynomials())
+    inputs = [*keys.scalar_inputs(base), *(f"inflation.area.{k}" for k in range(area))]
+    inputs += [f"inflation.inflow.{k}" for k in range(inflow)]
+    chosen = data.draw(st.lists(st.sampled_from(sorted(inputs)), min_size=1, max_size=3, unique=True))
     count = data.draw(st.integers(1, 6))
     values = {}
     for key in chosen:
         shares = np.array(data.draw(st.lists(SHARES, min_size=count, max_size=count)))
         values[key] = shares * (base.value(key) or 10.0)
     built = columns(base, values)
+    assert built is not None  # every one of these keys is a job for columns
     n = base.parameters().n_coefficients()
     for case in range(count):
         try:

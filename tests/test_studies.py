@@ -281,8 +281,9 @@ def test_bad_batches_are_one_clear_line(g12d, call, words):
         {"deployment.velocity": [150.0, -5.0, 205.0, 240.0], "load.weight": [2000.0, 2400.0, 0.0, 2200.0]},
         {"deployment.angle": [30.0, 190.0, 90.0], "deployment.altitude": [2000.0, 0.0, 1e6]},
         {"deployment.velocity": [150.0, 240.0, 205.0], "inflation.area.2": [-6.5, -6.0, 60.0]},
+        {"deployment.velocity": [150.0, 240.0], "load.mass": [60.0, 70.0]},  # the other units' word
     ],
-    ids=["columns", "columns, refused", "a Problem per case"],
+    ids=["columns", "columns, refused", "columns, a coefficient", "a Problem per case"],
 )
 def test_a_batch_of_changed_inputs_solves_as_its_problems_do(g12d, values):
     """A batch of one problem's cases with inputs changed (columns of parameter vectors, or a

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from casadi_shock.errors import ProblemError
-from casadi_shock.physics.parameters import SCALARS, Parameters
+from casadi_shock.physics.parameters import SCALARS, Parameters, coefficient_index
 from casadi_shock.problem import keys
 from casadi_shock.problem.checks import check_parameters
 from casadi_shock.problem.conversion import converted_values
@@ -44,18 +44,24 @@ class Columns:
 def columns(problem: Problem, values: dict[str, np.ndarray]) -> Columns | None:
     """The cases of ``problem`` with the inputs named by dotted keys set to each column's values
     in turn (one entry of every column a case). None where that is not a job for columns: a
-    reefed problem, or a key that is not one of the problem's scalar inputs (its polynomials'
-    coefficients, the other unit system's word): then each case is a :meth:`Problem.with_values`.
+    reefed problem, or a key that is neither one of the problem's scalar inputs nor a
+    coefficient of its polynomials (the other unit system's word, an unknown key): then each
+    case is a :meth:`Problem.with_values`, which says what is wrong.
     """
     fields = keys.scalar_inputs(problem)
-    if problem.reefing or not values or any(key not in fields for key in values):
-        return None
     n = problem.parameters().n_coefficients()
+    coefficients = {key: _coefficient_row(problem, key, n) for key in values if key not in fields}
+    if problem.reefing or not values or None in coefficients.values():
+        return None
     count = len(next(iter(values.values())))
     vectors = np.repeat(problem.parameters().vector(n)[:, None], count, axis=1)
     taken = np.ones(count, dtype=bool)
     for key, column in values.items():
         column = np.asarray(column, dtype=float)
+        if key in coefficients:  # a polynomial's coefficient: any finite number, as given
+            vectors[coefficients[key]] = column
+            taken &= np.isfinite(column)
+            continue
         for name in (key, *(k for k in keys.following(problem, key) if k not in values)):
             model, converted = converted_values(problem, name, column)
             vectors[SCALARS.index(fields[name])] = model
@@ -70,3 +76,15 @@ def columns(problem: Problem, values: dict[str, np.ndarray]) -> Columns | None:
             continue
         parameters[case] = made
     return Columns(vectors, parameters)
+
+
+def _coefficient_row(problem: Problem, key: str, n_coefficients: int) -> int | None:
+    """Where the coefficient an ``inflation.area.K`` or ``inflation.inflow.K`` key names lies in
+    the parameter vector; None for any other key, or a coefficient the polynomial lacks."""
+    section, _, name = key.partition(".")
+    which, _, index = name.partition(".")
+    if section != "inflation" or which not in ("area", "inflow") or not index.isdigit():
+        return None
+    if int(index) >= len(problem.inflation.polynomials()[which == "inflow"]):
+        return None
+    return coefficient_index(which, int(index), n_coefficients)

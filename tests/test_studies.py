@@ -306,6 +306,12 @@ def test_a_batch_of_changed_inputs_solves_as_its_problems_do(g12d, values):
         np.testing.assert_equal(dataclasses.astuple(got), dataclasses.astuple(wanted))
 
 
+@pytest.mark.parametrize("values", [{}, {"deployment.velocity": [150.0, 240.0], "load.weight": [2000.0]}])
+def test_a_batch_needs_columns_of_one_length(g12d, values):
+    with pytest.raises(cs.ProblemError, match="columns? of values of one length"):
+        batch.solve_varied(g12d, values)
+
+
 def test_a_case_beyond_the_numbers_fails_alone(g12d):
     # a snatch speed of 1e300 ft/s once stopped the whole batch (a ValueError from the rescue's
     # march) or ground for minutes in it

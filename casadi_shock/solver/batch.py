@@ -159,6 +159,8 @@ def solve_varied(
     a case is a Problem (:meth:`~casadi_shock.problem.problem.Problem.with_values`) only where
     it is refused (for its reason) or solved again alone. A case with bad inputs keeps them as
     its status and reason."""
+    if len({len(column) for column in values.values()}) != 1:
+        raise ProblemError("name at least one input to vary, each with a column of values of one length")
     collocation = collocation or Collocation()
     n_threads = threads() if n_threads is None else n_threads
 

@@ -54,20 +54,22 @@ def problem_per_case(chunk, collocation, batch_size=None, n_threads=None):
 
 def timed_in_turns(study, rounds: int) -> tuple[float, float, object]:
     """Cases a second of a study by the columns and by a Problem per case, in turns (medians),
-    and the study's last result; the two paths' results are the same to the last bit."""
-    columns, per_case, last = [], [], {}
+    and the columns' table; every table's results, statuses and solvers are the same to the
+    last bit."""
+    columns, per_case, tables = [], [], []
     for _ in range(rounds):
         for rates, chunk in ((columns, runner._solve_chunk), (per_case, problem_per_case)):
             kept, runner._solve_chunk = runner._solve_chunk, chunk
             start = time.perf_counter()
-            table = study()
-            rates.append(len(table) / (time.perf_counter() - start))
+            tables.append(study())
+            rates.append(len(tables[-1]) / (time.perf_counter() - start))
             runner._solve_chunk = kept
-            for name in ("filling_time", "max_force", "opening_shock_factor"):
-                if name in last:
-                    assert np.array_equal(last[name], table.results[name], equal_nan=True)
-                last[name] = table.results[name]
-    return statistics.median(columns), statistics.median(per_case), table
+    for table in tables[1:]:
+        for name, column in tables[0].results.items():
+            assert np.array_equal(column, table.results[name], equal_nan=True), name
+        for name in ("status", "reason", "solved_by", "verified_by"):
+            assert np.array_equal(getattr(tables[0], name), getattr(table, name)), name
+    return statistics.median(columns), statistics.median(per_case), tables[0]
 
 
 def main() -> None:

@@ -87,6 +87,11 @@ FILES = {
         [],
         "must be positive",
     ),
+    "area coefficient beyond the numbers": (
+        _edit("combination = 11", "combination = 11\narea = [0.01, 0.0, 1e308]"),
+        [],
+        "a coefficient is too large to work with",
+    ),
     "no inflow": (
         _edit("combination = 11", "combination = 11\ninflow = [-1.0]"),
         [],

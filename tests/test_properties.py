@@ -176,7 +176,7 @@ def test_a_batchs_columns_are_the_cases_with_values_makes(data):
     (the scalar inputs and the polynomials' coefficients): each case's vector is, to the last
     bit, that of the Problem with_values makes of it, and a case is refused exactly where
     with_values refuses it."""
-    from casadi_shock.problem import keys
+    from casadi_shock.problem import atmosphere, keys
     from casadi_shock.problem.columns import columns
 
     base = data.draw(st.sampled_from(COLUMN_BASES))
@@ -193,6 +193,7 @@ def test_a_batchs_columns_are_the_cases_with_values_makes(data):
     assert built is not None  # every one of these keys is a job for columns
     n = base.parameters().n_coefficients()
     for case in range(count):
+        atmosphere._ISA_DENSITIES.clear()  # the case's density computed afresh, not the batch's
         try:
             made = base.with_values({key: float(column[case]) for key, column in values.items()})
         except cs.ProblemError:

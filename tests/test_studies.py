@@ -106,9 +106,11 @@ def test_cases_come_back_in_their_order_after_the_neighbourly_chunking(g12d, mon
         assert table.results["max_force"][i] == pytest.approx(cs.solve(case).max_force, rel=1e-7)
 
 
-def test_a_progress_bar_counts_the_cases(g12d, capsys, monkeypatch):
+@pytest.mark.parametrize("threads", [1, 2], ids=["chunks in turn", "chunks side by side"])
+def test_a_progress_bar_counts_the_cases(g12d, capsys, monkeypatch, threads):
     monkeypatch.setattr(studies, "CHUNK", 4)
     monkeypatch.setattr(studies, "PROGRESS_DELAY", 0.0)  # a real batch shows it after a second
+    monkeypatch.setattr(studies, "threads", lambda: threads)  # it counts chunks, or their results
     sweep(g12d, {"load.weight": np.linspace(2000.0, 2400.0, 10)}, progress=True)
     assert "10/10" in capsys.readouterr().err
     sweep(g12d, {"load.weight": np.linspace(2000.0, 2400.0, 10)}, progress=False)

@@ -123,7 +123,7 @@ class Parameters:
             return kept[1].copy()
         if n < max(len(self.area), len(self.inflow)):
             raise ValueError(f"a polynomial has more than {n} coefficients")
-        # one list, one array: a batch builds a vector per case
+        # one list, one array: a calibration's rounds make a vector per case
         padding = [0.0] * n
         vector = np.array(
             [

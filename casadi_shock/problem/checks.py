@@ -30,8 +30,13 @@ def check_parameters(params: Parameters) -> None:
 def _polynomial_extremes(area: tuple[float, ...], T0: float) -> tuple[float, float]:
     """Minimum and maximum of a(T) on [T_0, 1], at the ends or where a'(T) = 0."""
     a = np.polynomial.Polynomial(area)
+    with np.errstate(over="ignore", invalid="ignore"):
+        slope = a.deriv()
+    if not np.all(np.isfinite(slope.coef)):  # its roots could not be found
+        largest = max(abs(c) for c in area)
+        raise ProblemError(f"inflation.area: a coefficient is too large to work with, {largest:g}")
     candidates = [T0, 1.0]
-    for root in a.deriv().roots():
+    for root in slope.roots():
         if abs(root.imag) < 1e-12 and T0 < root.real < 1.0:
             candidates.append(root.real)
     values = a(np.array(candidates))

@@ -44,14 +44,18 @@ class Columns:
 def columns(problem: Problem, values: dict[str, np.ndarray]) -> Columns | None:
     """The cases of ``problem`` with the inputs named by dotted keys set to each column's values
     in turn (one entry of every column a case). None where that is not a job for columns: a
-    reefed problem, or a key that is neither one of the problem's scalar inputs nor a
-    coefficient of its polynomials (the other unit system's word, an unknown key): then each
-    case is a :meth:`Problem.with_values`, which says what is wrong.
+    reefed problem, a key that is neither one of the problem's scalar inputs nor a coefficient
+    of its polynomials (the other unit system's word, an unknown key), or two keys of one input
+    (``inflation.area.2`` and ``inflation.area.02``): then each case is a
+    :meth:`Problem.with_values`, which says what is wrong or takes the last of the two.
     """
     fields = keys.scalar_inputs(problem)
     n = problem.parameters().n_coefficients()
     coefficients = {key: _coefficient_row(problem, key, n) for key in values if key not in fields}
     if problem.reefing or not values or None in coefficients.values():
+        return None
+    rows = [*coefficients.values(), *(SCALARS.index(fields[key]) for key in values if key in fields)]
+    if len(set(rows)) < len(rows):
         return None
     count = len(next(iter(values.values())))
     vectors = np.repeat(problem.parameters().vector(n)[:, None], count, axis=1)

@@ -69,7 +69,7 @@ def _words(problem: Problem) -> tuple[str, str]:
 @functools.lru_cache(maxsize=None)
 def _scalar_inputs(mass: str, air: str) -> tuple[tuple[str, str], ...]:
     """:data:`SCALAR_INPUTS` with ``{mass}`` and ``{air}`` put in (four kinds of problem), once
-    (a batch builds a problem per case)."""
+    (a calibration's rounds and a reefed batch build a problem per case)."""
     return tuple((key.format(mass=mass, air=air), name) for key, name in SCALAR_INPUTS)
 
 
@@ -117,7 +117,7 @@ def _input_key_set(mass: str, air: str, lengths: tuple[int, int], lines: tuple[t
 @functools.lru_cache(maxsize=256)
 def _input_keys(mass: str, air: str, lengths: tuple[int, int], lines: tuple[tuple[int, int], ...]) -> tuple:
     """:func:`input_keys` of a kind of problem (its words, polynomial lengths and reefing lines),
-    made once (a batch checks a problem per case)."""
+    made once (a calibration's rounds and a reefed batch check a problem per case)."""
     keys = [key for key, _ in _scalar_inputs(mass, air)]
     keys += [f"inflation.area.{k}" for k in range(lengths[0])]
     keys += [f"inflation.inflow.{k}" for k in range(lengths[1])]
@@ -148,7 +148,7 @@ def _reefing_key(problem: Problem, key: str) -> tuple[int, str, int | None]:
 def scalar_values(problem: Problem) -> dict[str, float]:
     """Every scalar input of a problem in the model's units, by the Parameters field it sets:
     :func:`~casadi_shock.problem.conversion.converted` of :func:`given`, with the inputs that
-    stay as given read straight (a batch builds a problem per case)."""
+    stay as given read straight (a calibration's rounds build a problem per case)."""
     out = {}
     for key, section, name, field, kind in _plan(*_words(problem)):
         value = given(problem, key, section, name)

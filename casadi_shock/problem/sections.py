@@ -29,7 +29,7 @@ def _number(
     below: float | None = None,
 ) -> float:
     """``value`` as a float, or a ProblemError naming ``key``."""
-    if type(value) is not float:  # a float, as a batch's every value is, is one already
+    if type(value) is not float:  # a float, as a calibration's or a batch's every value is
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
             raise ProblemError(f"{key} must be a number, got {value!r}")
         try:
@@ -87,6 +87,10 @@ LIMITS: dict[str, dict[str, float]] = {
     "model.drag_only_until": {"minimum": 0, "below": 1},
     "measured.max_force": {"above": 0},
     "measured.filling_time": {"above": 0},
+    # each reefing line's, reefing.N.<name> in a file
+    "reefing.line_length": {"above": 0},
+    "reefing.area_ratio": {"above": 0, "below": 1},
+    "reefing.cutter_time": {"above": 0},
 }
 
 
@@ -228,9 +232,8 @@ class Reefing(_Section):
 
     def __post_init__(self) -> None:
         key = f"reefing.{self.number}"
-        self._set("line_length", _number(f"{key}.line_length", self.line_length, above=0))
-        self._set("area_ratio", _number(f"{key}.area_ratio", self.area_ratio, above=0, below=1))
-        self._set("cutter_time", _number(f"{key}.cutter_time", self.cutter_time, above=0))
+        for name in ("line_length", "area_ratio", "cutter_time"):
+            self._set(name, _number(f"{key}.{name}", getattr(self, name), **LIMITS[f"reefing.{name}"]))
         self._set("area", _coefficients(f"{key}.area", self.area))
         self._set("inflow", _coefficients(f"{key}.inflow", self.inflow))
 

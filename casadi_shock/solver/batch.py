@@ -179,12 +179,14 @@ def solve_varied(
     results: list[CaseResult | None] = [None] * count
     for i in np.flatnonzero(~built.taken).tolist():
         made = _made(case, i)  # its reason, in with_values' words
+        # a case the columns refuse and with_values takes is none known (a property test holds
+        # them to the same verdicts); were there one, it would be solved alone, not lost
         results[i] = single_result(made, collocation) if isinstance(made, Problem) else made
     taken = np.flatnonzero(built.taken)
     params = [built.parameters[i] for i in taken.tolist()]
     if params:
         n, tethered = params[0].n_coefficients(), problem.load.tethered
-        if _small(count if batch is None else batch, collocation, n, tethered):
+        if _small(len(params) if batch is None else batch, collocation, n, tethered):
             solved = [single_result(case(i), collocation, solved_by="IPOPT (single)") for i in taken.tolist()]
         else:
             P = np.ascontiguousarray(built.vectors[:, taken])  # as solve_many's: sums in one order

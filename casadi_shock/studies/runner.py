@@ -173,7 +173,7 @@ def _on_cluster(
     from distributed import as_completed
 
     futures = client.map(_solve_chunk, chunks, [collocation] * len(chunks), [count] * len(chunks), pure=False)
-    sizes = {future.key: len(chunk) for future, chunk in zip(futures, chunks)}
+    sizes = {future.key: _size(chunk) for future, chunk in zip(futures, chunks)}
     bar = _bar(len(chunks), count, progress)
     if bar is not None:
         with bar:
@@ -259,7 +259,13 @@ def _bar(n_chunks: int, count: int, progress: bool | None):
 
 
 def _counted(chunks: list, bar):
+    """The chunks (or their results), each counted by its cases once it is done with."""
     with bar:
         for chunk in chunks:
             yield chunk
-            bar.update(len(chunk))
+            bar.update(len(chunk) if isinstance(chunk, list) else _size(chunk))
+
+
+def _size(chunk: tuple[Problem, dict[str, np.ndarray]]) -> int:
+    """How many cases a chunk holds: the length of its columns of values."""
+    return len(next(iter(chunk[1].values())))

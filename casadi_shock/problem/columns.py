@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from casadi_shock.errors import ProblemError
-from casadi_shock.physics.parameters import SCALARS, Parameters, coefficient_index
+from casadi_shock.physics.parameters import Parameters
 from casadi_shock.problem import keys
 from casadi_shock.problem.checks import check_parameters
 from casadi_shock.problem.conversion import converted_values
@@ -49,26 +49,28 @@ def columns(problem: Problem, values: dict[str, np.ndarray]) -> Columns | None:
     (``inflation.area.2`` and ``inflation.area.02``): then each case is a
     :meth:`Problem.with_values`, which says what is wrong or takes the last of the two.
     """
-    fields = keys.scalar_inputs(problem)
+    if problem.reefing or not values:
+        return None
     n = problem.parameters().n_coefficients()
-    coefficients = {key: _coefficient_row(problem, key, n) for key in values if key not in fields}
-    if problem.reefing or not values or None in coefficients.values():
+    try:
+        rows = {key: keys.vector_index(problem, key, n) for key in values}
+    except ProblemError:
         return None
-    rows = [*coefficients.values(), *(SCALARS.index(fields[key]) for key in values if key in fields)]
-    if len(set(rows)) < len(rows):
+    if len(set(rows.values())) < len(rows):
         return None
+    fields = keys.scalar_inputs(problem)
     count = len(next(iter(values.values())))
     vectors = np.repeat(problem.parameters().vector(n)[:, None], count, axis=1)
     taken = np.ones(count, dtype=bool)
     for key, column in values.items():
         column = np.asarray(column, dtype=float)
-        if key in coefficients:  # a polynomial's coefficient: any finite number, as given
-            vectors[coefficients[key]] = column
+        if key not in fields:  # a polynomial's coefficient: any finite number, as given
+            vectors[rows[key]] = column
             taken &= np.isfinite(column)
             continue
         for name in (key, *(k for k in keys.following(problem, key) if k not in values)):
             model, converted = converted_values(problem, name, column)
-            vectors[SCALARS.index(fields[name])] = model
+            vectors[keys.vector_index(problem, name, n)] = model
             taken &= converted
         taken &= within(key, column)
     parameters: list[Parameters | None] = [None] * count
@@ -80,15 +82,3 @@ def columns(problem: Problem, values: dict[str, np.ndarray]) -> Columns | None:
             continue
         parameters[case] = made
     return Columns(vectors, parameters)
-
-
-def _coefficient_row(problem: Problem, key: str, n_coefficients: int) -> int | None:
-    """Where the coefficient an ``inflation.area.K`` or ``inflation.inflow.K`` key names lies in
-    the parameter vector; None for any other key, or a coefficient the polynomial lacks."""
-    section, _, name = key.partition(".")
-    which, _, index = name.partition(".")
-    if section != "inflation" or which not in ("area", "inflow") or not index.isdigit():
-        return None
-    if int(index) >= len(problem.inflation.polynomials()[which == "inflow"]):
-        return None
-    return coefficient_index(which, int(index), n_coefficients)

@@ -186,17 +186,30 @@ def parameter_derivatives(
             line, name, index = _reefing_key(problem, key)
             column[structure.line_index(line, name, index or 0)] = 1.0
             continue
-        section, name = split(key)
-        if section == "inflation":
-            which, _, index = name.partition(".")
-            column[coefficient_index(which, int(index), n_coefficients)] = 1.0
+        row = vector_index(problem, key, n_coefficients)
+        if key not in fields:  # a polynomial's coefficient, as given
+            column[row] = 1.0
             continue
-        if key not in fields:
-            raise ProblemError(f"unknown input {key!r}")
-        column[SCALARS.index(fields[key])] = converted(problem, key, value, derivative=True)[1]
+        column[row] = converted(problem, key, value, derivative=True)[1]
         for follower in following(problem, key):
             column[SCALARS.index(fields[follower])] = 1.0
     return values, dp
+
+
+def vector_index(problem: Problem, key: str, n_coefficients: int) -> int:
+    """Where the input a dotted key names lies in the parameter vector (its polynomials of
+    ``n_coefficients`` terms): a scalar input's field, or a coefficient's place. ProblemError
+    for any other key (a reefing line's inputs lie in the staged vector), or a coefficient the
+    polynomial lacks."""
+    section, name = split(key)
+    if section == "inflation":
+        value(problem, key)  # a coefficient the polynomial has
+        which, _, index = name.partition(".")
+        return coefficient_index(which, int(index), n_coefficients)
+    fields = scalar_inputs(problem)
+    if key not in fields:
+        raise ProblemError(f"unknown input {key!r}")
+    return SCALARS.index(fields[key])
 
 
 def split(key: str) -> tuple[str, str]:

@@ -19,16 +19,10 @@ from casadi_shock.errors import ProblemError
 from casadi_shock.physics.published import COMBINATIONS
 
 
-def _number(
-    key: str,
-    value: Any,
-    *,
-    minimum: float | None = None,
-    above: float | None = None,
-    maximum: float | None = None,
-    below: float | None = None,
-) -> float:
-    """``value`` as a float, or a ProblemError naming ``key``."""
+def _number(key: str, value: Any, bounds: tuple = (None, None, None, None)) -> float:
+    """``value`` as a float, or a ProblemError naming ``key``; ``bounds``: (above, minimum,
+    below, maximum), None where there is none (:data:`BOUNDS`)."""
+    above, minimum, below, maximum = bounds
     if type(value) is not float:  # a float, as a calibration's or a batch's every value is
         if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
             raise ProblemError(f"{key} must be a number, got {value!r}")
@@ -92,6 +86,12 @@ LIMITS: dict[str, dict[str, float]] = {
     "reefing.area_ratio": {"above": 0, "below": 1},
     "reefing.cutter_time": {"above": 0},
 }
+#: :data:`LIMITS` as :func:`_number` takes them, by section and name (a section checks its
+#: numbers at every construction: a batch's problem per case, a calibration's every round).
+BOUNDS: dict[tuple[str, str], tuple[str, tuple]] = {
+    tuple(key.split(".")): (key, tuple(limits.get(b) for b in ("above", "minimum", "below", "maximum")))
+    for key, limits in LIMITS.items()
+}
 
 
 def _coefficients(key: str, value: Any) -> tuple[float, ...] | None:
@@ -116,9 +116,10 @@ class _Section:
     def _check(self, *names: str, optional: bool = False) -> None:
         """Each named field as a float within its :data:`LIMITS` (None left None where optional)."""
         for name in names:
-            key = f"{self._key}.{name}"
             value = getattr(self, name)
-            self._set(name, None if optional and value is None else _number(key, value, **LIMITS[key]))
+            if not (optional and value is None):
+                key, bounds = BOUNDS[self._key, name]
+                self._set(name, _number(key, value, bounds))
 
 
 @dataclass(frozen=True)
@@ -233,7 +234,7 @@ class Reefing(_Section):
     def __post_init__(self) -> None:
         key = f"reefing.{self.number}"
         for name in ("line_length", "area_ratio", "cutter_time"):
-            self._set(name, _number(f"{key}.{name}", getattr(self, name), **LIMITS[f"reefing.{name}"]))
+            self._set(name, _number(f"{key}.{name}", getattr(self, name), BOUNDS["reefing", name][1]))
         self._set("area", _coefficients(f"{key}.area", self.area))
         self._set("inflow", _coefficients(f"{key}.inflow", self.inflow))
 

@@ -94,6 +94,59 @@ def test_no_compile_is_started_where_there_is_nothing_to_do_or_no_way_to_do_it(
     assert started == [] and NOTICE not in capsys.readouterr().err
 
 
+@pytest.fixture
+def ended() -> int:
+    """The id of a process that has ended (and been waited for)."""
+    process = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True)
+    return int(process.stdout)
+
+
+@pytest.mark.parametrize(
+    "left, again",
+    [
+        ("a process that ended", True),
+        ("a process that runs", False),
+        ("empty, made long ago", True),
+        ("empty, just made", False),
+        ("compiled", False),
+        ("failed", False),
+    ],
+)
+def test_a_compile_that_died_unfinished_is_started_again_once(ended, started, left, again, capsys):
+    """A marker naming a process that no longer runs (killed, its machine shut down), or one
+    left empty, is taken by the next command, which starts the compile again; a running, done
+    or failed one is not."""
+    assert main(["solve", str(G12D), *MESH]) == 0
+    marker = Path(started[0][0][3])
+    text = {
+        "a process that ended": f"{background.RUNNING}{ended}\n",
+        "a process that runs": f"{background.RUNNING}{os.getpid()}\n",
+        "compiled": background.DONE,
+        "failed": "ProblemError: no such file\n",
+    }.get(left, "")
+    marker.write_text(text)
+    if left == "empty, made long ago":
+        past = marker.stat().st_mtime - 2 * background.STARTING
+        os.utime(marker, (past, past))
+    capsys.readouterr()
+    assert main(["solve", str(G12D), *MESH]) == 0
+    assert len(started) == 1 + again and (NOTICE in capsys.readouterr().err) == again
+    if again:  # the new marker is the new process's, and no other command takes it
+        assert marker.read_text() == "" and [path.name for path in marker.parent.iterdir()] == [marker.name]
+        assert main(["solve", str(G12D), *MESH]) == 0 and len(started) == 2
+
+
+def test_the_background_process_names_itself_in_the_marker_while_it_compiles(tmp_path, monkeypatch):
+    from casadi_shock.analysis import compiling
+
+    marker, seen = tmp_path / "marker", []
+    marker.touch()
+    monkeypatch.setattr(compiling, "compile_solvers", lambda *arguments: seen.append(marker.read_text()))
+    mesh = json.dumps({"inflation_intervals": 3, "degree": 3})
+    assert background.main([str(marker), str(G12D), "null", mesh, "legendre"]) == 0
+    assert seen == [f"{background.RUNNING}{os.getpid()}\n"] and marker.read_text() == background.DONE
+
+
 def test_a_failed_background_compile_leaves_its_reason_in_the_marker(tmp_path):
     marker = tmp_path / "marker"
     marker.touch()

@@ -68,8 +68,9 @@ def test_a_solve_starts_one_detached_compile_and_says_so_in_one_line(started, tm
             "--vary",
             "load.weight=uniform(1800,2600)",
         ],
+        ["compare", str(G12D)],
     ],
-    ids=["sensitivity", "sweep", "monte-carlo"],
+    ids=["sensitivity", "sweep", "monte-carlo", "compare"],
 )
 def test_the_other_commands_of_a_problem_start_one_too(started, command, capsys):
     assert main([*command, "--json"]) == 0

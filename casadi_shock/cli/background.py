@@ -1,7 +1,8 @@
 """A command's Functions compiled in the background, once, where the compiled cache lacks them.
 
-A ``casadi-shock solve`` (or ``sensitivity``, ``sweep``, ``monte-carlo``) whose process built
-Functions that the cache does not hold (:func:`casadi_shock.numerics.compiled.wanted`) starts
+A ``casadi-shock solve`` (or ``sensitivity``, ``sweep``, ``monte-carlo``, ``compare`` of a
+problem) whose process built Functions that the cache does not hold
+(:func:`casadi_shock.numerics.compiled.wanted`) starts
 ``casadi-shock compile``'s work for the same problem and discretisation in a detached process,
 after its output, and says so in one line on stderr: the command itself is not slowed, and
 every later one loads what that process compiled (a cold command then takes about a third of

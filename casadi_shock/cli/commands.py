@@ -126,6 +126,7 @@ def compare(args: argparse.Namespace) -> None:
         raise ProblemError("compare: --plot draws the report's cases; use it with --report")
     comparison = compare(load_problem(args.problem), args.canopy, args.exponent)
     print(json.dumps(comparison.summary(), indent=2) if args.json else comparison.describe())
+    compile_later(args.problem)
 
 
 def fit(args: argparse.Namespace) -> None:

@@ -50,6 +50,9 @@ _HOMES = {
     "write_problem": "casadi_shock.problem.files",
 }
 
+#: The public names that are modules (their functions are taken from them, as handbook.pflanz).
+_MODULES = {"handbook"}
+
 __all__ = [
     "AreaFit",
     "Calibration",
@@ -97,7 +100,7 @@ def __getattr__(name: str) -> Any:
     if home is None:
         raise AttributeError(f"module 'casadi_shock' has no attribute {name!r}")
     module = importlib.import_module(home)
-    value = module if home.endswith("." + name) else getattr(module, name)
+    value = module if name in _MODULES else getattr(module, name)
     globals()[name] = value
     return value
 

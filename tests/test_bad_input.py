@@ -112,6 +112,16 @@ FILES = {
         [],
         "model.steady_area_ratio must be at most 1",
     ),
+    "initial drag over the steady drag": (
+        VALID + "\n[model]\ninitial_drag_fraction = 5.0\n",
+        [],
+        "model.initial_drag_fraction must be at most 1",
+    ),
+    "a load beyond the numbers": (
+        _edit("weight = 2200.0 ", "weight = 1e300 "),
+        [],
+        "beyond what double precision resolves",
+    ),
     "T_0 of 1": (
         VALID + "\n[model]\ndrag_only_until = 1.0\n",
         [],

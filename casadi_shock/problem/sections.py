@@ -77,7 +77,8 @@ LIMITS: dict[str, dict[str, float]] = {
     "deployment.density": {"above": 0},
     "model.drag_coefficient": {"above": 0},
     "model.steady_area_ratio": {"above": 0, "maximum": 1},
-    "model.initial_drag_fraction": {"minimum": 0},
+    # (C_D S)_i of Eq 29 as a share of the steady C_Dp S_pmax: more would open before inflating
+    "model.initial_drag_fraction": {"minimum": 0, "maximum": 1},
     "model.drag_only_until": {"minimum": 0, "below": 1},
     "measured.max_force": {"above": 0},
     "measured.filling_time": {"above": 0},

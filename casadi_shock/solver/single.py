@@ -281,6 +281,11 @@ def _verified(
             residual, mismatch = check.continuity_residual, check.velocity_error
             return f"Eq 27 residual {residual:.2e}, velocity mismatch {mismatch:.2e}"
         peak = locate_peak(tr, w, p)
+        if not (math.isfinite(peak.force) and peak.force > 0):
+            raise ProblemError(
+                f"the opening force comes out as {peak.force:.3g}, beyond what double precision"
+                " resolves: the inputs' magnitudes are out of any parachute's range"
+            )
         at_end = held(tr, peak.phase, peak.interval, peak.s)
         peak_check = verify_peak(p, n, float(w[0]), peak.T, peak.phase, peak.force, at_end)
     except RuntimeError as error:

@@ -266,7 +266,12 @@ def verify_peak(
     )["xf"]
     slopes = _force_slopes(n_coefficients, phase, tethered)
     F, slope, curvature = (float(v) for v in slopes(T, x, filling_time, p))
-    return PeakVerification(abs(F - force) / abs(force), _time_error(held, slope, curvature), "CVODES")
+    return PeakVerification(_relative(F, force), _time_error(held, slope, curvature), "CVODES")
+
+
+def _relative(value: float, truth: float) -> float:
+    """|value - truth| / |truth|; infinite where truth is 0 or not finite (nothing to compare)."""
+    return abs(value - truth) / abs(truth) if truth != 0 and math.isfinite(truth) else math.inf
 
 
 def _time_error(held: bool, slope: float, curvature: float) -> float:
@@ -281,8 +286,8 @@ def peak_verification_from_march(
 ) -> PeakVerification | None:
     """The peak's check from the march's (F, F', F'', bound) at its time where it passes with its
     bound to spare; None otherwise (CVODES decides)."""
-    error = abs(F - force) / abs(force)
-    widened = bound / abs(force)
+    error = _relative(F, force)
+    widened = bound / abs(force) if force else math.inf
     time_error = _time_error(held, slope, curvature)
     if not all(math.isfinite(v) for v in (error, widened, time_error)):
         return None

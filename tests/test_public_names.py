@@ -1,0 +1,26 @@
+"""Every public name of the package is what it says it is: the modules it names are modules,
+and each other name is the function or class of that name (``casadi_shock.compare`` is the
+comparison function, not the module it lives in)."""
+
+from __future__ import annotations
+
+import inspect
+
+import pytest
+
+import casadi_shock
+from tests.conftest import ROOT
+
+
+@pytest.mark.parametrize("name", casadi_shock.__all__)
+def test_a_public_name_is_the_object_of_that_name(name):
+    value = getattr(casadi_shock, name)
+    if name in casadi_shock._MODULES:
+        assert inspect.ismodule(value)
+    else:
+        assert not inspect.ismodule(value) and value.__name__ == name
+
+
+def test_compare_compares():
+    problem = casadi_shock.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+    assert isinstance(casadi_shock.compare(problem), casadi_shock.Comparison)

@@ -241,6 +241,20 @@ COMMANDS = {
         "the spread must be positive",
     ),
     "missing problems folder": (["table1", "--problems", "{tmp}/none"], "no problems directory"),
+    "figure of an unknown kind": (
+        ["solve", "{problem}", "--plot", "{tmp}/f.txt2"],
+        "a figure is written as one of",
+    ),
+    "sweep table into a missing folder": (
+        ["sweep", "{problem}", "--vary", "deployment.velocity=180:240:2", "--csv", "{tmp}/no/a.csv"],
+        "cannot write in the folder",
+    ),
+    "fitted problem into a missing folder": (
+        ["fit-area", "{problem}", "--trace", "{trace}", "--write-problem", "{tmp}/no/p.toml"],
+        "cannot write in the folder",
+    ),
+    "a blank file name": (["solve", "{problem}", "--csv", " "], "give the name of a file"),
+    "figures into a file": (["figures", "--out", "{trace}"], "a file is there, not a folder"),
 }
 
 

@@ -285,7 +285,11 @@ def compile_solvers(args: argparse.Namespace) -> None:
 def figures(args: argparse.Namespace) -> None:
     from casadi_shock.figures import report_figures
 
-    for path in report_figures(args.out, args.problems):
+    try:
+        found = report_figures(args.out, args.problems)
+    except OSError as error:
+        raise ProblemError(f"--out {args.out}: cannot write ({error.strerror})") from None
+    for path in found:
         print(path)
 
 

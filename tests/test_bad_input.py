@@ -255,6 +255,10 @@ COMMANDS = {
     ),
     "a blank file name": (["solve", "{problem}", "--csv", " "], "give the name of a file"),
     "figures into a file": (["figures", "--out", "{trace}"], "a file is there, not a folder"),
+    "fit the inflow too and only": (
+        ["fit-area", "{problem}", "--trace", "{trace}", "--fit-inflow", "--inflow-only"],
+        "not allowed with argument",
+    ),
 }
 
 

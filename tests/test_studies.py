@@ -16,7 +16,7 @@ from casadi_shock.solver import batch
 from casadi_shock.studies import Distribution, monte_carlo, neighbourly_order, sweep
 from casadi_shock.studies import runner as studies
 from casadi_shock.studies.table import PERCENTILES, MonteCarlo, Table
-from tests.conftest import ROOT
+from tests.conftest import ROOT, SI_PROBLEM
 
 G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
 RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
@@ -248,11 +248,22 @@ def test_percentile_intervals_cover_the_true_percentile_whatever_the_samples():
     assert "p99" in few and "none (too few samples)]" in few
 
 
+def test_a_study_takes_a_problem_file_as_solve_does(g12d):
+    path = ROOT / "problems" / "g12d-64ft-205fps.toml"
+    by_path = sweep(path, {"deployment.velocity": [190.0, 200.0]}, progress=False)
+    by_problem = sweep(g12d, {"deployment.velocity": [190.0, 200.0]}, progress=False)
+    assert by_path.results["filling_time"].tolist() == by_problem.results["filling_time"].tolist()
+    with pytest.raises(TypeError, match="expected a Problem or the path of a problem file, got NoneType"):
+        monte_carlo(None, {"load.weight": "normal(2200, 10)"}, samples=10, seed=1)
+
+
 def test_unknown_keys_are_refused_before_any_solve(g12d):
     with pytest.raises(cs.ProblemError, match="unknown input 'deployment.speed'"):
         monte_carlo(g12d, {"deployment.speed": "normal(1, 1)"}, samples=10, seed=1)
     with pytest.raises(cs.ProblemError, match="units = 'imperial' gives weights"):  # not 10 bad cases
         monte_carlo(g12d, {"load.mass": "normal(1000, 10)"}, samples=10, seed=1)
+    with pytest.raises(cs.ProblemError, match="units = 'SI' gives masses$"):
+        sweep(SI_PROBLEM, {"load.weight": [1.0, 2.0]})
 
 
 @pytest.mark.parametrize(

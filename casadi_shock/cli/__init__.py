@@ -137,8 +137,9 @@ def _parser() -> argparse.ArgumentParser:
     fit.add_argument(
         "--regularisation", type=float, default=0.0, help="weight of the a'' penalty (default 0)"
     )
-    fit.add_argument("--fit-inflow", action="store_true", help="fit the inflow polynomial too")
-    fit.add_argument("--inflow-only", action="store_true", help="fit the inflow polynomial instead")
+    inflow = fit.add_mutually_exclusive_group()
+    inflow.add_argument("--fit-inflow", action="store_true", help="fit the inflow polynomial too")
+    inflow.add_argument("--inflow-only", action="store_true", help="fit the inflow polynomial instead")
     fit.add_argument("--json", action="store_true", help="print one JSON object")
     fit.add_argument("--plot", metavar="FILE", help="trace, fit and residuals, PNG")
     fit.add_argument("--write-problem", metavar="FILE", help="write the problem with the fitted polynomials")

@@ -238,7 +238,10 @@ def value(problem: Problem, key: str) -> float:
         return float(coefficients[int(index)])
     word = units.mass_word(problem.units)
     if name.endswith(("weight", "mass")) and not name.endswith(word):  # the other system's word
-        raise ProblemError(f"unknown input {key!r}: a problem with units = {problem.units!r} gives {word}s")
+        given_as = {"mass": "masses", "weight": "weights"}[word]
+        raise ProblemError(
+            f"unknown input {key!r}: a problem with units = {problem.units!r} gives {given_as}"
+        )
     return given(problem, key, section, name)
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import concurrent.futures
 import itertools
 import math
+import os
 import sys
 from numbers import Integral
 
@@ -23,6 +24,7 @@ from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.batch import solve_varied, threads
 from casadi_shock.solver.case_result import CaseResult
+from casadi_shock.solver.single import as_problem
 from casadi_shock.solver.solution import RESULTS
 from casadi_shock.studies.distributions import Distribution
 from casadi_shock.studies.table import MonteCarlo, Table
@@ -38,14 +40,16 @@ PROGRESS_DELAY = 1.0
 
 
 def sweep(
-    problem: Problem,
+    problem: Problem | str | os.PathLike,
     vary: dict[str, list[float] | np.ndarray],
     *,
     client=None,
     progress: bool | None = None,
     collocation: Collocation | None = None,
 ) -> Table:
-    """A full grid over the given values of each named input (the last varies fastest)."""
+    """A full grid over the given values of each named input (the last varies fastest), about
+    a problem or the problem file at a path."""
+    problem = as_problem(problem)
     if not vary:
         raise ProblemError("sweep: name at least one input to vary")
     keys = list(vary)
@@ -59,7 +63,7 @@ def sweep(
 
 
 def monte_carlo(
-    problem: Problem,
+    problem: Problem | str | os.PathLike,
     distributions: dict[str, Distribution | str],
     samples: int,
     seed: int,
@@ -69,7 +73,9 @@ def monte_carlo(
     linearised: bool = True,
     collocation: Collocation | None = None,
 ) -> MonteCarlo:
-    """A dispersion: ``samples`` cases with the named inputs drawn independently (``seed``)."""
+    """A dispersion: ``samples`` cases with the named inputs drawn independently (``seed``),
+    about a problem or the problem file at a path."""
+    problem = as_problem(problem)
     if isinstance(samples, bool) or not isinstance(samples, Integral) or not 2 <= samples <= MOST_CASES:
         raise ProblemError(f"samples must be a whole number from 2 to {MOST_CASES:.3g}, got {samples!r}")
     if isinstance(seed, bool) or not isinstance(seed, Integral) or seed < 0:

@@ -29,6 +29,11 @@ FILES = {
         [],
         "load.tethered must be true or false",
     ),
+    "a range beyond an input's limits": (
+        _edit('"deployment.angle" = [60.0, 90.0]', '"deployment.angle" = [0.0, 500.0]'),
+        [],
+        "ranges.deployment.angle: [0, 500] reaches beyond the values",
+    ),
     "unknown section": (VALID + "\n[extra]\nx = 1\n", [], "unknown key 'extra'"),
     "section not a table": ('load = "heavy"\n[parachute]\ndiameter = 64.0\n', [], "load must be a table"),
     "missing diameter": (_edit("diameter = 64.0", ""), [], "missing key parachute.diameter"),

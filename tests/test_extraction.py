@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -35,6 +36,15 @@ def test_fit_of_noisy_samples_reports_the_noise():
     # Least squares with 10 parameters leaves (n - 10)/n of the noise variance.
     assert fit.rms == pytest.approx(noise * np.sqrt(1 - 10 / T.size), rel=0.05)
     assert np.max(np.abs(fit(T) - clean)) < 5 * noise / np.sqrt(T.size / 10)
+
+
+def test_the_rms_of_errors_near_the_largest_float_is_that_of_the_scaled_errors():
+    rng = np.random.default_rng(3)
+    T = np.linspace(0.0, 1.0, 50)
+    values = rng.normal(0.0, 1.0, T.size)
+    small, huge = fit_polynomial(T, values, 3), fit_polynomial(T, 1e300 * values, 3)
+    assert math.isfinite(huge.rms) and huge.rms == pytest.approx(1e300 * small.rms, rel=1e-9)
+    assert huge.max_error == pytest.approx(1e300 * small.max_error, rel=1e-9)
 
 
 def test_volume_rate_by_automatic_differentiation_matches_finite_differences():

@@ -14,12 +14,12 @@ from casadi_shock.solver.single import as_problem, solve
 
 
 def compile_solvers(
-    problems: list[Problem | str | os.PathLike],
+    problems: list[Problem | str | os.PathLike] | Problem | str | os.PathLike,
     collocation: Collocation | None = None,
     jobs: int | None = None,
 ) -> list[tuple[str, float]]:
     """Compile, into the cache, the Functions that a single solve, a batch and the sensitivities
-    of each problem evaluate most (IPOPT's equations, the guess, the verification's marches, the
+    of each problem (or of one) evaluate most (IPOPT's equations, the guess, the verification's marches, the
     peak search, a batch's Newton steps, the implicit function theorem's Jacobians); the
     Functions compiled with the seconds each took (none where all were there).
 
@@ -27,6 +27,8 @@ def compile_solvers(
     Functions those are, and they are compiled before the next problem's. Later processes load
     them; see :mod:`casadi_shock.numerics.compiled`. Raises RuntimeError (before any solve) where
     there is no cache folder or C compiler, or where a compile fails, and what a solve raises."""
+    if isinstance(problems, (Problem, str, os.PathLike)):  # one problem, not its path's letters
+        problems = [problems]
     compiled.check_compilable()
     done = []
     for given in problems:

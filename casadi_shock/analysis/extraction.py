@@ -56,6 +56,12 @@ def fit_polynomial(T: np.ndarray, values: np.ndarray, degree: int) -> Polynomial
     _check_degree("degree", degree)
     T = np.asarray(T, dtype=float)
     values = np.asarray(values, dtype=float)
+    if T.ndim != 1 or T.shape != values.shape:
+        raise ProblemError(
+            f"T and values must be two lists of one length, got shapes {T.shape} and {values.shape}"
+        )
+    if not (np.all(np.isfinite(T)) and np.all(np.isfinite(values))):
+        raise ProblemError("T and values must be finite numbers: a NaN or infinity is among them")
     if len(T) <= degree:
         raise ProblemError(f"a polynomial of degree {degree} needs more than {degree} points, got {len(T)}")
     fit = np.polynomial.Polynomial.fit(T, values, degree)
@@ -63,10 +69,13 @@ def fit_polynomial(T: np.ndarray, values: np.ndarray, degree: int) -> Polynomial
     converted = fit.convert().coef
     coefficients[: len(converted)] = converted
     residual = np.polynomial.polynomial.polyval(T, coefficients) - values
+    largest = float(np.max(np.abs(residual)))
+    # the rms in units of the largest error: the squares of errors near 1e300 overflow
+    scaled = residual / largest if largest > 0 else residual
     return PolynomialFit(
         coefficients=tuple(float(c) for c in coefficients),
-        rms=float(np.sqrt(np.mean(residual**2))),
-        max_error=float(np.max(np.abs(residual))),
+        rms=largest * float(np.sqrt(np.mean(scaled**2))) if largest > 0 else 0.0,
+        max_error=largest,
     )
 
 
@@ -207,7 +216,13 @@ def extract_inflow(
     inflow_velocity = np.array(
         [equations.net_inflow_velocity(params, t, rate, filling_time) for t, rate in zip(T, volume_rate)]
     )
-    ratio = inflow_velocity / velocity
+    with np.errstate(over="ignore", invalid="ignore"):
+        ratio = inflow_velocity / velocity
+    if not np.all(np.isfinite(ratio)):
+        raise ProblemError(
+            f"filling time {filling_time:g} s: the inflow that fills the canopy in it overflows a"
+            " float, out of any parachute's range"
+        )
     inflow = fit_polynomial(T, ratio, degree)
 
     roundtrip = solve(problem.with_polynomials(inflow=inflow.coefficients))

@@ -93,7 +93,7 @@ def fit_area(
         raise ProblemError("nothing to fit: fit the area, the inflow or both")
     area0, inflow0 = (np.array(c, dtype=float) for c in problem.inflation.polynomials())
     inflow_degree = len(inflow0) - 1 if inflow_degree is None else inflow_degree
-    _check_options(degree, inflow_degree, regularisation, max_area)
+    _check_options(degree, inflow_degree, regularisation, max_area, window)
     degree, inflow_degree, regularisation = int(degree), int(inflow_degree), float(regularisation)
     k = problem.model.steady_area_ratio
     if "area" in fitted and steady_end and max_area is not None and max_area < k:
@@ -189,7 +189,9 @@ def fit_area(
     )
 
 
-def _check_options(degree: int, inflow_degree: int, regularisation: float, max_area: float | None) -> None:
+def _check_options(
+    degree: int, inflow_degree: int, regularisation: float, max_area: float | None, window: float
+) -> None:
     for name, value in (("degree", degree), ("inflow degree", inflow_degree)):
         if isinstance(value, bool) or not isinstance(value, Integral) or not 1 <= value <= MAX_DEGREE:
             raise ProblemError(f"{name} must be a whole number from 1 to {MAX_DEGREE}, got {value!r}")
@@ -200,6 +202,8 @@ def _check_options(degree: int, inflow_degree: int, regularisation: float, max_a
         and regularisation >= 0
     ):
         raise ProblemError(f"regularisation must be a number >= 0, got {regularisation!r}")
+    if isinstance(window, bool) or not isinstance(window, Real) or not 0 <= window < 0.5:
+        raise ProblemError(f"window must be a half-width in T from 0 to less than 0.5, got {window!r}")
     if max_area is not None and not (math.isfinite(max_area) and max_area > fit_problem.SMALLEST_AREA):
         raise ProblemError(
             f"max_area must be a number above the smallest area {fit_problem.SMALLEST_AREA:g},"

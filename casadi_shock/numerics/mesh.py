@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -44,8 +45,9 @@ class Collocation:
     def __post_init__(self) -> None:
         for name in ("drag_only_intervals", "inflation_intervals", "degree"):
             value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+            if not isinstance(value, numbers.Integral) or isinstance(value, (bool, np.bool_)) or value < 1:
                 raise ProblemError(f"collocation {name} must be a positive integer, got {value!r}")
+            object.__setattr__(self, name, int(value))  # numpy's integers too, as a plain int
         grading = self.drag_only_grading
         if (
             isinstance(grading, bool)

@@ -13,9 +13,46 @@ from casadi_shock.errors import ProblemError
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters
 from casadi_shock.physics.stages import Structure, stage_geometry
+from casadi_shock.problem.sections import BOUNDS, _coefficients, _number
 
 #: Gauss-Legendre points of the inflow check's quadrature of Eq 27.
 INFLOW_CHECK_POINTS = 40
+
+
+#: The limits of each number of a :class:`Parameters` given directly (above, minimum, below,
+#: maximum): those of the problem-file input each is made from, but for the angle in radians,
+#: gravity and C_Dp, which may be 0 (the analytic limits of the tests take them so).
+PARAMETER_BOUNDS = {
+    "load_mass": BOUNDS["load", "mass"][1],
+    "suspension_mass": BOUNDS["parachute", "suspension_mass"][1],
+    "parachute_mass": BOUNDS["parachute", "mass"][1],
+    "load_drag_area": BOUNDS["load", "drag_area"][1],
+    "diameter": BOUNDS["parachute", "diameter"][1],
+    "line_length": BOUNDS["parachute", "line_length"][1],
+    "density": BOUNDS["deployment", "density"][1],
+    "velocity": BOUNDS["deployment", "velocity"][1],
+    "angle": (None, 0.0, None, math.pi),
+    "gravity": (None, 0.0, None, None),
+    "drag_coefficient": (None, 0.0, None, None),
+    "steady_area_ratio": BOUNDS["model", "steady_area_ratio"][1],
+    "initial_drag_fraction": BOUNDS["model", "initial_drag_fraction"][1],
+    "drag_only_until": BOUNDS["model", "drag_only_until"][1],
+}
+
+
+def check_numbers(params: Parameters) -> None:
+    """Refuse Parameters given directly whose numbers a problem's sections would refuse: each
+    a finite real within :data:`PARAMETER_BOUNDS`, ``tethered`` 0 or 1, each polynomial a
+    non-empty list of them (TypeError for what is not Parameters)."""
+    if not isinstance(params, Parameters):
+        raise TypeError(f"expected Parameters, got {type(params).__name__}")
+    for name, bounds in PARAMETER_BOUNDS.items():
+        _number(f"parameters.{name}", getattr(params, name), bounds)
+    if _number("parameters.tethered", params.tethered) not in (0.0, 1.0):
+        raise ProblemError(f"parameters.tethered must be 0 or 1, got {params.tethered!r}")
+    for name in ("area", "inflow"):
+        if _coefficients(f"parameters.{name}", getattr(params, name)) is None:
+            raise ProblemError(f"parameters.{name} must be a list of coefficients, got None")
 
 
 def check_parameters(params: Parameters) -> None:

@@ -134,6 +134,8 @@ def write_problem(problem: Problem, path: str | Path) -> None:
     """Write a problem as a problem file (TOML) that :func:`load_problem` reads."""
     import tomli_w
 
+    if not isinstance(problem, Problem):
+        raise TypeError(f"expected a Problem, got {type(problem).__name__}")
     data: dict = {"name": problem.name, "units": problem.units}
     for section in SECTIONS:
         values = {

@@ -225,6 +225,8 @@ def split(key: str) -> tuple[str, str]:
 def value(problem: Problem, key: str) -> float:
     """The input named by a dotted key; an unset weight or mass is 0 and an unset line length
     the diameter, their defaults."""
+    if not isinstance(key, str):
+        raise ProblemError(f"an input is named by a dotted key such as 'deployment.velocity', got {key!r}")
     if key.startswith("reefing."):
         line, name, index = _reefing_key(problem, key)
         found = getattr(problem.reefing[line], name)

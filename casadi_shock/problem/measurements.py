@@ -9,6 +9,7 @@ two columns are taken in order.
 from __future__ import annotations
 
 import csv
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -192,6 +193,8 @@ def read_columns(path: str | Path, what: str, names: tuple[str, ...], named: boo
     ``named``: the header must name the columns (others may stand beside them); otherwise the
     header is optional and the file has exactly these columns, in this order.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"{what}: expected the path of a CSV file, got {type(path).__name__}")
     path = Path(path)
     try:
         with open(path, newline="", encoding="utf-8-sig") as handle:  # a BOM is not a header's

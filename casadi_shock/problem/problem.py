@@ -18,6 +18,7 @@ from casadi_shock.physics.stages import Line, Structure, staged_vector
 from casadi_shock.problem import keys, units
 from casadi_shock.problem.checks import check_parameters, check_stages, taut_at_start
 from casadi_shock.problem.sections import (
+    LIMITS,
     Deployment,
     Inflation,
     Load,
@@ -25,7 +26,18 @@ from casadi_shock.problem.sections import (
     ModelConstants,
     Parachute,
     Reefing,
+    within,
 )
+
+#: The class of each section of a problem.
+SECTION_KINDS = {
+    "parachute": Parachute,
+    "load": Load,
+    "deployment": Deployment,
+    "inflation": Inflation,
+    "model": ModelConstants,
+    "measured": Measured,
+}
 
 
 @dataclass(frozen=True)
@@ -55,6 +67,11 @@ class Problem:
             raise ProblemError(f"name must be a string, got {self.name!r}")
         if not isinstance(self.units, str) or self.units not in units.GRAVITY:
             raise ProblemError(f"units must be 'imperial' or 'SI', got {self.units!r}")
+        for name, kind in SECTION_KINDS.items():
+            if not isinstance(getattr(self, name), kind):
+                raise TypeError(
+                    f"{name}: expected a {kind.__name__}, got {type(getattr(self, name)).__name__}"
+                )
         self._check_values()
         self._check_ranges()
 
@@ -95,6 +112,12 @@ class Problem:
             ):
                 raise ProblemError(
                     f"ranges.{key} must be [low, high] with low < high, got [{low!r}, {high!r}]"
+                )
+            section, *_, name = key.split(".")  # reefing.N.<name>'s limits are reefing.<name>'s
+            limits = f"{section}.{name}"
+            if limits in LIMITS and not within(limits, np.array([float(low), float(high)])).all():
+                raise ProblemError(
+                    f"ranges.{key}: [{low:g}, {high:g}] reaches beyond the values {key} may take"
                 )
 
     def _check_reefing(self) -> None:

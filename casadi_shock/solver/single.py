@@ -19,7 +19,8 @@ from casadi_shock.numerics.peaks import Peak, held, locate_peak
 from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters
-from casadi_shock.problem.checks import check_parameters, inflow_numbers
+from casadi_shock.problem import units as unit_systems
+from casadi_shock.problem.checks import check_numbers, check_parameters, inflow_numbers
 from casadi_shock.problem.files import load_problem
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.ipopt import solve_nlp
@@ -85,6 +86,10 @@ def staged_mesh(collocation: Collocation | StagedMesh | None) -> StagedMesh:
 
     if collocation is None or isinstance(collocation, StagedMesh):
         return collocation or StagedMesh()
+    if not isinstance(collocation, Collocation):
+        raise TypeError(
+            f"collocation: expected a Collocation or a StagedMesh, got {type(collocation).__name__}"
+        )
     if collocation.edges != (None, None) or collocation.drag_only_grading != 1:
         raise ProblemError(
             "a reefed opening takes equal intervals: give a StagedMesh or a Collocation without edges"
@@ -114,9 +119,13 @@ def solve_parameters(
 ) -> Solution:
     """Solve one case given as model parameters in consistent units.
 
-    The checks of a problem that need the model (a positive area, a real canopy shape, inflow
-    that fills the canopy) are made here too; the parameters' units are the caller's to keep.
+    The checks of a problem are made here too: each number's limits, and those that need the
+    model (a positive area, a real canopy shape, inflow that fills the canopy). The parameters'
+    units are the caller's to keep; ``units`` names them in the solution.
     """
+    check_numbers(params)
+    if not isinstance(units, str) or units not in unit_systems.GRAVITY:
+        raise ProblemError(f"units must be 'imperial' or 'SI', got {units!r}")
     check_parameters(params)
     return _solution(collocate(params, collocation, verbose), units)
 
@@ -160,6 +169,8 @@ def collocate(
     gives a verified solution.
     """
     collocation = collocation or Collocation()
+    if not isinstance(collocation, Collocation):
+        raise TypeError(f"collocation: expected a Collocation, got {type(collocation).__name__}")
     n = params.n_coefficients()
     p = params.vector(n)
     tried, previous, scanned = [], None, None

@@ -35,6 +35,13 @@ class Distribution:
             raise ProblemError(f"{self.kind}: the spread must be positive, got {b}")
         if self.kind == "uniform" and not b > a:
             raise ProblemError(f"uniform: high must exceed low, got {a}, {b}")
+        if self.kind != "truncnormal":  # its moments are scipy's, checked below
+            try:
+                finite = all(math.isfinite(m) for m in self.moments())
+            except OverflowError:
+                finite = False
+            if not finite:
+                raise ProblemError(f"{self.kind}{self.parameters}: its mean or spread overflows a float")
         if self.kind == "truncnormal":
             if not self.parameters[3] > self.parameters[2]:
                 raise ProblemError("truncnormal: high must exceed low")

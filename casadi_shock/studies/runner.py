@@ -222,11 +222,21 @@ def neighbourly_order(values: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def _numbers(key: str, column) -> np.ndarray:
-    """A column of an input's values as finite floats; ProblemError otherwise."""
+    """A column of an input's values (one number or a list of them) as finite floats;
+    ProblemError otherwise."""
     try:
-        out = np.asarray(column, dtype=float).ravel()
+        given = np.asarray(column)
+        out = given.astype(float).ravel()
     except (TypeError, ValueError):
         raise ProblemError(f"{key}: the values must be numbers") from None
+    if given.ndim > 1:
+        raise ProblemError(
+            f"{key}: the values must be one list of numbers, got an array of shape {given.shape}"
+        )
+    if given.dtype.kind == "b" or (
+        isinstance(column, (list, tuple)) and any(isinstance(v, (bool, np.bool_)) for v in column)
+    ):
+        raise ProblemError(f"{key}: the values must be numbers, not true or false")
     if not np.all(np.isfinite(out)):
         raise ProblemError(f"{key}: the values must be finite numbers, got {out[~np.isfinite(out)][0]}")
     return out

@@ -13,25 +13,11 @@ from pathlib import Path
 from typing import Any
 
 from casadi_shock.errors import ProblemError
-from casadi_shock.problem.problem import Problem
-from casadi_shock.problem.sections import (
-    Deployment,
-    Inflation,
-    Load,
-    Measured,
-    ModelConstants,
-    Parachute,
-    Reefing,
-)
+from casadi_shock.problem.problem import SECTION_KINDS, Problem
+from casadi_shock.problem.sections import Reefing
 
-SECTIONS = {
-    "parachute": Parachute,
-    "load": Load,
-    "deployment": Deployment,
-    "inflation": Inflation,
-    "model": ModelConstants,
-    "measured": Measured,
-}
+#: The sections of a problem file, each the class of a Problem's field of that name.
+SECTIONS = SECTION_KINDS
 REQUIRED_SECTIONS = ("parachute", "load", "deployment", "inflation")
 TOP_LEVEL = ("name", "units")
 

@@ -160,3 +160,15 @@ def test_sensitivity_refuses_an_unknown_input():
     done = run("sensitivity", G12D, "--wrt", "deployment.speed")
     assert done.returncode == 2
     assert "unknown input 'deployment.speed'" in done.stderr and done.stderr.count("\n") == 1
+
+
+def test_a_study_none_of_whose_cases_solves_says_so_after_its_table(capsys):
+    assert main(["sweep", G12D, "--vary", "model.steady_area_ratio=2:3:2", "--quiet"]) == 2
+    out, err = capsys.readouterr()
+    assert out.count("bad input: model.steady_area_ratio must be at most 1") == 2
+    assert err == (
+        "casadi-shock: error: none of the 2 cases solved; the first: bad input:"
+        " model.steady_area_ratio must be at most 1, got 2\n"
+    )
+    assert main(["sweep", G12D, "--vary", "model.steady_area_ratio=0.42:2:2", "--quiet"]) == 0
+    assert capsys.readouterr().out.count(" ok\n") == 1

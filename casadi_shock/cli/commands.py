@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from casadi_shock.errors import CasadiShockError, ProblemError
+from casadi_shock.errors import CasadiShockError, ProblemError, SolverError
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.problem.files import load_problem
 from casadi_shock.problem.measurements import read_trace
@@ -232,6 +232,9 @@ def batch_output(args: argparse.Namespace, table, plot, text: str) -> None:
     if args.plot:
         write(args.plot, plot)
     print(json.dumps(table.rows(), indent=2) if args.json else text)
+    if not table.ok().any():  # said after the table, whose rows give each case's reason
+        error = ProblemError if (table.status == "bad input").all() else SolverError
+        raise error(f"none of the {len(table)} cases solved; the first: {table.status[0]}: {table.reason[0]}")
 
 
 def sweep(args: argparse.Namespace) -> None:

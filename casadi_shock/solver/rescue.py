@@ -29,6 +29,11 @@ SCAN_MULTIPLIER = 4
 BISECTIONS = 24  # 1e-8 of t_f: IPOPT takes it from there
 #: A load stalls where its speed falls to this share of the snatch speed.
 STALL = 1e-6
+#: The rate evaluations that one scan's stall checks (:func:`stall_point`) may spend in all:
+#: LSODA grinds without end where the inputs' time scales lie hundreds of orders apart (a snatch
+#: speed of 1e-300 ft/s, whose flight-path angle turns at g/v_s), and the most that a scan of
+#: the tests' stalling cases spends is 7,882.
+STALL_EVALUATIONS = 50_000
 
 
 def scan_filling_time(p: np.ndarray, n_coefficients: int, estimate: float) -> float:
@@ -77,13 +82,13 @@ def _by_cvodes(p: np.ndarray, n_coefficients: int):
     CVODES grinds for long where the speed falls to zero; once a t_f has been unusable, each
     later one is first tried by :func:`stall_point`, which stops where the load does.
     """
-    stalled = False
+    stalled, spent = False, [0]
 
     def imbalance(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         nonlocal stalled
         values, usable = np.full(len(times), np.nan), np.zeros(len(times), bool)
         for i, time in enumerate(times):
-            if stalled and stall_point(p, n_coefficients, float(time)) is not None:
+            if stalled and stall_point(p, n_coefficients, float(time), spent) is not None:
                 continue
             try:
                 v, _, Q = integrate(p, n_coefficients, float(time))[:, -1]
@@ -94,6 +99,7 @@ def _by_cvodes(p: np.ndarray, n_coefficients: int):
             stalled = stalled or not usable[i]
         return values, usable
 
+    imbalance.spent = spent
     return imbalance
 
 
@@ -146,7 +152,7 @@ def _no_filling_time(
         stall = float(times[first])
         if first and usable[first - 1]:  # the shortest t_f at which the load stalls
             stall = _bisect(cvodes, float(times[first - 1]), stall, short=False)
-        where = stall_point(p, n_coefficients, stall)
+        where = stall_point(p, n_coefficients, stall, cvodes.spent)
         at = f" at t = {where * stall:.4g} s, T = {where:.4g}," if where is not None else ""
         return (
             f"no filling time exists: with t_f of {stall:.4g} s or more the load stalls (with that t_f"
@@ -159,9 +165,14 @@ def _no_filling_time(
     )
 
 
-def stall_point(p: np.ndarray, n_coefficients: int, filling_time: float) -> float | None:
+def stall_point(
+    p: np.ndarray, n_coefficients: int, filling_time: float, spent: list[int] | None = None
+) -> float | None:
     """The T at which the speed falls to STALL of the snatch speed with this t_f (None where it
-    does not), by scipy's LSODA through both phases' rates, stopping at that event."""
+    does not), by scipy's LSODA through both phases' rates, stopping at that event; ``spent``
+    counts the rate evaluations of a scan's calls, which may spend STALL_EVALUATIONS in all
+    (SolverError beyond)."""
+    spent = [0] if spent is None else spent
     from scipy.integrate import solve_ivp  # not at import: scipy.integrate takes half a cold command
 
     speed = p[SCALARS.index("velocity")]
@@ -173,6 +184,13 @@ def stall_point(p: np.ndarray, n_coefficients: int, filling_time: float) -> floa
             continue
 
         def rates(T, state, phase=phase):
+            spent[0] += 1
+            if spent[0] > STALL_EVALUATIONS:
+                raise SolverError(
+                    f"no filling time found: the motion with these inputs is too stiff to integrate"
+                    f" ({STALL_EVALUATIONS:,} evaluations of its rates spent by the scan's t_f of"
+                    f" {filling_time:.3g} s); an input may lie beyond any parachute's range"
+                )
             out = np.asarray(phase.rates(T, state, filling_time, p)).ravel()
             if not np.all(np.isfinite(out)):
                 raise _NotFinite  # LSODA would grind on (a snatch speed of 1e200 ft/s, its drag)

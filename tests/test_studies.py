@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import socket
 import statistics
 
 import numpy as np
@@ -419,6 +420,21 @@ def test_an_unreachable_scheduler_is_one_clear_line(capsys, monkeypatch):
     assert status == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "cannot reach the Dask scheduler" in err[0]
+
+
+def test_a_scheduler_that_takes_the_connection_and_never_answers_is_one_clear_line(capsys, monkeypatch):
+    pytest.importorskip("distributed")
+    monkeypatch.setattr(studies, "SCHEDULER_TIMEOUT", 0.5)
+    monkeypatch.setattr(studies, "SCHEDULER_GRACE", 0.5)
+    with socket.socket() as silent:  # listens, and the system takes connections: never a word
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(4)
+        address = "tcp://127.0.0.1:{}".format(silent.getsockname()[1])
+        status = main(["sweep", str(G12D), "--vary", "load.weight=2000:2400:2", "--scheduler", address])
+    assert status == 2
+    assert capsys.readouterr().err == (
+        f"casadi-shock: error: cannot reach the Dask scheduler at {address!r}: no answer in 0.5 s\n"
+    )
 
 
 def test_bad_batch_commands_are_one_clear_line(capsys):

@@ -14,6 +14,7 @@ import itertools
 import math
 import os
 import sys
+import threading
 from numbers import Integral
 
 import numpy as np
@@ -35,6 +36,8 @@ CHUNK = 256
 MOST_CASES = 10_000_000
 #: Seconds to wait for a Dask scheduler named by its address.
 SCHEDULER_TIMEOUT = 20.0
+#: Seconds more before a scheduler that took the connection and never answered is given up.
+SCHEDULER_GRACE = 5.0
 #: Seconds a batch runs before its progress bar appears.
 PROGRESS_DELAY = 1.0
 
@@ -166,15 +169,7 @@ def _on_cluster(
     """The chunks solved on a Dask cluster: ``client`` is a ``distributed.Client`` or the address
     of a scheduler (then a client is opened for this batch and closed after it)."""
     if isinstance(client, str):
-        try:
-            from distributed import Client
-        except ImportError:
-            raise ProblemError("a scheduler address needs Dask: pip install 'casadi-shock[dask]'") from None
-        try:
-            owned = Client(client, timeout=SCHEDULER_TIMEOUT)
-        except (OSError, TimeoutError, ValueError) as error:
-            raise ProblemError(f"cannot reach the Dask scheduler at {client!r}: {error}") from None
-        with owned:
+        with _client_of(client) as owned:
             return _on_cluster(owned, chunks, collocation, count, progress)
     from distributed import as_completed
 
@@ -186,6 +181,37 @@ def _on_cluster(
             for future in as_completed(futures):
                 bar.update(sizes[future.key])
     return client.gather(futures)
+
+
+def _client_of(address: str):
+    """A Dask client of the scheduler at ``address``, or a ProblemError within SCHEDULER_TIMEOUT
+    and a little more: it is opened on a thread of its own, since Dask's own timeout does not
+    end the wait on a server that takes the connection and never answers (dask/distributed
+    issue 8071), and such a thread is left to the process's end."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ProblemError("a scheduler address needs Dask: pip install 'casadi-shock[dask]'") from None
+    opened: list = []
+
+    def connect() -> None:
+        try:
+            opened.append(Client(address, timeout=SCHEDULER_TIMEOUT))
+        except Exception as error:  # said below, on the caller's thread
+            opened.append(error)
+
+    waiting = threading.Thread(target=connect, name="casadi-shock-dask-client", daemon=True)
+    waiting.start()
+    waiting.join(SCHEDULER_TIMEOUT + SCHEDULER_GRACE)
+    if not opened:
+        raise ProblemError(
+            f"cannot reach the Dask scheduler at {address!r}: no answer in {SCHEDULER_TIMEOUT:g} s"
+        )
+    if isinstance(opened[0], (OSError, TimeoutError, ValueError)):
+        raise ProblemError(f"cannot reach the Dask scheduler at {address!r}: {opened[0]}") from None
+    if isinstance(opened[0], Exception):
+        raise opened[0]
+    return opened[0]
 
 
 def _here(chunks: list, collocation: Collocation | None, count: int, progress: bool | None) -> list:

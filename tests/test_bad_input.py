@@ -143,6 +143,7 @@ FILES = {
     "intervals not a number": (None, ["--intervals", "many"], "argument --intervals: invalid int value"),
     "degree too high": (None, ["--degree", "12"], "degree must be 9 or less"),
     "unknown scheme": (None, ["--scheme", "chebyshev"], "argument --scheme: invalid choice"),
+    "a thousand intervals": (None, ["--intervals", "1000"], "collocation intervals must be at most 256"),
     "unknown option": (None, ["--colour", "red"], "unrecognized arguments: --colour red"),
     "csv into a missing folder": (None, ["--csv", "{tmp}/absent/out.csv"], "cannot write"),
 }

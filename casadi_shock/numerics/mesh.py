@@ -17,6 +17,9 @@ from casadi_shock.errors import ProblemError
 from casadi_shock.physics.phases import Phase
 
 SCHEMES = ("legendre", "radau")
+#: The most intervals a phase takes: twice the solver's refinements' last (128), whose mesh
+#: already takes seconds to build.
+MOST_INTERVALS = 256
 #: The largest ratio of the last drag-only interval's width to the first's.
 MOST_GRADING = 1e9
 
@@ -57,6 +60,11 @@ class Collocation:
         ):
             raise ProblemError(
                 f"collocation drag_only_grading must be a number from 1 to {MOST_GRADING:g}, got {grading!r}"
+            )
+        if max(self.intervals) > MOST_INTERVALS:
+            raise ProblemError(
+                f"collocation intervals must be at most {MOST_INTERVALS} a phase, got {max(self.intervals)}"
+                " (the default's 12 meet 1e-7; 128 take seconds to build, 1,000 took 75 s)"
             )
         if self.degree > 9:
             raise ProblemError(f"collocation degree must be 9 or less, got {self.degree}")

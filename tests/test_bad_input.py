@@ -190,6 +190,14 @@ COMMANDS = {
         ["sweep", "{problem}", "--vary", "deployment.velocity=180:240"],
         "KEY=START:STOP:COUNT",
     ),
+    "a sweep of more values than memory holds": (
+        ["sweep", "{problem}", "--vary", "deployment.velocity=1:2:100000000000"],
+        "1e+11 values are more than a batch takes",
+    ),
+    "a sweep to infinity": (
+        ["sweep", "{problem}", "--vary", "deployment.velocity=1:1e309:3"],
+        "START and STOP must be finite numbers",
+    ),
     "sweep of an unknown key": (
         ["sweep", "{problem}", "--vary", "load.colour=1:2:3"],
         "unknown input 'load.colour'",

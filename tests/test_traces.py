@@ -4,6 +4,7 @@ its own, a pre-snatch part with an offset and noise, and a post-opening part."""
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -162,6 +163,10 @@ def test_traces_a_spreadsheet_writes_and_traces_that_are_no_force(tmp_path):
         cs.Trace(np.linspace(0.0, 1.0, 20), -np.linspace(0.0, 7000.0, 20))
     with pytest.raises(ProblemError, match="the force is 0 everywhere"):
         cs.Trace(np.linspace(0.0, 1.0, 20), np.zeros(20))
+    for scale in (1e-300, 1e200):  # a fit of them overflowed (OverflowError) or divided by 0
+        words = re.escape(f"its peak force {7000 * scale:.3g} is beyond what double")
+        with pytest.raises(ProblemError, match=words):
+            cs.Trace(np.linspace(0.0, 1.0, 20), scale * np.linspace(0.0, 7000.0, 20))
 
 
 def test_a_trace_with_no_snatch(tmp_path):

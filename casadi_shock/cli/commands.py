@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 from collections.abc import Callable
 
@@ -211,6 +212,8 @@ def once(pairs: list[tuple[str, object]], option: str) -> dict:
 
 
 def grid(text: str) -> tuple[str, list[float]]:
+    from casadi_shock.studies.runner import MOST_CASES
+
     key, _, spec = text.partition("=")
     parts = spec.split(":")
     try:
@@ -223,6 +226,12 @@ def grid(text: str) -> tuple[str, list[float]]:
         raise ProblemError(f"--vary {text!r}: write KEY=START:STOP:COUNT with COUNT >= 1")
     if count == 1 and start != stop:
         raise ProblemError(f"--vary {text!r}: one value (COUNT 1) is START:START, not START:STOP")
+    if not (math.isfinite(start) and math.isfinite(stop)):
+        raise ProblemError(f"--vary {text!r}: START and STOP must be finite numbers")
+    if count > MOST_CASES:  # before the values are made: 1e11 of them would fill the memory
+        raise ProblemError(
+            f"--vary {text!r}: {count:.3g} values are more than a batch takes ({MOST_CASES:.3g})"
+        )
     return key, list(np.linspace(start, stop, count))
 
 

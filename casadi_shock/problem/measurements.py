@@ -19,6 +19,8 @@ from casadi_shock.errors import ProblemError
 
 #: The fewest samples a trace has (and a window or an origin keeps).
 FEWEST_SAMPLES = 10
+#: The range of a trace's peak force: its square, and that of its inverse, are floats.
+SMALLEST_PEAK, LARGEST_PEAK = 1e-100, 1e100
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,11 @@ class Trace:
                 "trace: the force must rise to a positive peak (a load's tension; is the sign flipped?)"
                 if np.any(force)
                 else "trace: the force is 0 everywhere"
+            )
+        if not SMALLEST_PEAK <= peak <= LARGEST_PEAK:  # a fit's weights take its square's inverse
+            raise ProblemError(
+                f"trace: its peak force {peak:.3g} is beyond what double precision resolves in a fit"
+                f" (from {SMALLEST_PEAK:g} to {LARGEST_PEAK:g}); is the unit of force right?"
             )
         object.__setattr__(self, "time", time)
         object.__setattr__(self, "force", force)

@@ -172,3 +172,14 @@ def test_a_study_none_of_whose_cases_solves_says_so_after_its_table(capsys):
     )
     assert main(["sweep", G12D, "--vary", "model.steady_area_ratio=0.42:2:2", "--quiet"]) == 0
     assert capsys.readouterr().out.count(" ok\n") == 1
+
+
+def test_a_short_time_is_written_in_significant_digits_not_as_zero():
+    import dataclasses
+
+    from casadi_shock.problem.units import seconds
+
+    assert [seconds(t) for t in (2.83771, 0.1, 0.0, 2e-5)] == ["2.8377", "0.1000", "0.0000", "2.000e-05"]
+    solution = solve(load_problem(G12D))
+    short = dataclasses.replace(solution, filling_time=2e-5, time_of_max_force=6e-6)
+    assert "t_f   = 2.000e-05 s" in short.describe() and "at t = 6.000e-06 s" in short.describe()

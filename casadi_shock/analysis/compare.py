@@ -19,6 +19,7 @@ from casadi_shock.analysis.report import load_cases
 from casadi_shock.errors import ProblemError
 from casadi_shock.physics import equations
 from casadi_shock.problem.problem import Problem
+from casadi_shock.problem.units import seconds
 from casadi_shock.solver.single import as_problem, solve
 
 #: The canopy type of the report's parachutes (the C-9, G-12D and G-11A are solid flat circular
@@ -76,10 +77,11 @@ class Comparison:
                 else f"{m.ballistic_parameter:9.4g} {m.force_reduction:7.4f}"
             )
             lines.append(
-                f"{m.method:38s} {m.filling_time:9.4f} {m.max_force:14.6g} {extra:>17s} {deviation:>12s}"
+                f"{m.method:38s} {seconds(m.filling_time, 9)} {m.max_force:14.6g}"
+                f" {extra:>17s} {deviation:>12s}"
             )
         if self.measured_max_force is not None or self.measured_filling_time is not None:
-            t = "" if self.measured_filling_time is None else f"{self.measured_filling_time:9.4f}"
+            t = "" if self.measured_filling_time is None else seconds(self.measured_filling_time, 9)
             F = "" if self.measured_max_force is None else f"{self.measured_max_force:14.6g}"
             lines.append(f"{'measured':38s} {t:>9s} {F:>14s}")
         return "\n".join(lines)

@@ -27,3 +27,11 @@ def metres(length: float, units: str) -> float:
 def density_from_si(rho: float, units: str) -> float:
     """A density in kg/m^3, in the problem's unit (slug/ft^3 or kg/m^3)."""
     return rho / SLUG_PER_CUBIC_FOOT if units == "imperial" else rho
+
+
+def seconds(value: float, width: int = 0) -> str:
+    """A time in seconds for text output: four decimals, or four significant digits below
+    0.1 s, where four decimals said 0.0000 s of a filling time of 2e-5 s."""
+    if value == 0 or abs(value) >= 0.1 or not abs(value) < float("inf"):
+        return f"{value:{width}.4f}"
+    return f"{value:#{width}.4g}"

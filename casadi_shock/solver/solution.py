@@ -16,6 +16,7 @@ from casadi_shock.numerics.transcription import transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters, tethered_of
 from casadi_shock.physics.phases import OUTPUTS
+from casadi_shock.problem.units import seconds
 
 #: The scalar results of a solve, as every result table and derivative names them.
 RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
@@ -268,15 +269,15 @@ class Solution:
         if self.stages:
             lines += self._describe_stages(force)
         if self.stages:
-            first = f"opening time        t     = {self.filling_time:.4f} s (snatch to full inflation)"
+            first = f"opening time        t     = {seconds(self.filling_time)} s (snatch to full inflation)"
             where = f" ({self.stages[self.stage_of_max_force].name})"
         else:
-            first = f"filling time        t_f   = {self.filling_time:.4f} s"
+            first = f"filling time        t_f   = {seconds(self.filling_time)} s"
             where = f" (T = {self.time_of_max_force / self.filling_time:.4f})"
         lines += [
             first,
             f"maximum force       F_max = {self.max_force:.6g} {force}"
-            f" at t = {self.time_of_max_force:.4f} s{where}",
+            f" at t = {seconds(self.time_of_max_force)} s{where}",
             f"velocity at T = 1   v     = {self.final_velocity:.5g} {speed}",
         ]
         if self.opening_shock_factor is not None:
@@ -304,10 +305,10 @@ class Solution:
     def _describe_stages(self, force: str) -> list[str]:
         lines = [f"{'stage':10s} {'from':>8s} {'to':>8s} {'fill time':>10s} {'F_max':>12s} {'at':>8s}"]
         for stage in self.stages:
-            fill = "" if stage.filling_time is None else f"{stage.filling_time:.4f} s"
+            fill = "" if stage.filling_time is None else f"{seconds(stage.filling_time)} s"
             lines.append(
-                f"{stage.name:10s} {stage.start:6.4f} s {stage.end:6.4f} s {fill:>10s}"
-                f" {stage.max_force:8.6g} {force} {stage.time_of_max_force:6.4f} s"
+                f"{stage.name:10s} {seconds(stage.start, 6)} s {seconds(stage.end, 6)} s {fill:>10s}"
+                f" {stage.max_force:8.6g} {force} {seconds(stage.time_of_max_force, 6)} s"
             )
         return lines
 

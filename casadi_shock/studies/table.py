@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from casadi_shock.problem.units import seconds
 from casadi_shock.studies.distributions import Distribution
 
 #: Percentiles summarised by a Monte Carlo study.
@@ -92,7 +93,8 @@ class Table:
             values = "  ".join(f"{row[k]:20.6g}" for k in keys)
             if row["status"] == "ok":
                 results = (
-                    f"{row['filling_time']:10.4f} {row['max_force']:12.6g} {row['time_of_max_force']:9.4f}"
+                    f"{seconds(row['filling_time'], 10)} {row['max_force']:12.6g}"
+                    f" {seconds(row['time_of_max_force'], 9)}"
                 )
                 lines.append(f"{values} {results}  ok")
             else:

@@ -149,3 +149,18 @@ def test_a_motion_too_stiff_to_integrate_is_said_in_one_line_within_the_scans_bu
     with pytest.raises(cs.SolverError, match="^no filling time found: the motion .* is too stiff"):
         cs.solve(G12D.with_value("deployment.velocity", 1e-300))
     assert spent and all(s is spent[0] for s in spent) and spent[0][0] == 3_001
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("velocity", [0.001, 0.005])
+def test_a_load_snatched_near_rest_across_gravity_is_solved_on_a_mesh_graded_to_its_turn(velocity):
+    # snatched horizontally at a few mm/s, gravity turns the path to the vertical within
+    # v_s / g = 3e-5 to 2e-4 s of a 0.58 s drag-only period: splitting the worst interval once a
+    # refinement did not reach it (no verified solution after 9 meshes); the drag-only phase
+    # graded to the turning time (equations.turning_time) does
+    problem = G12D.with_value("deployment.velocity", velocity)
+    solution = cs.solve(problem)
+    reference = reference_solve(reference_case(problem.parameters()), rtol=1e-10)
+    assert solution.filling_time == pytest.approx(reference["filling_time"], rel=1e-7)
+    assert solution.max_force == pytest.approx(reference["max_force"], rel=1e-7)
+    assert "the drag-only graded" in solution.solver.mesh

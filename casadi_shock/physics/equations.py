@@ -221,6 +221,14 @@ def deceleration_time(p: Parameters) -> Any:
     return 2 * physical_mass(p) / (p.density * p.velocity * drag_area)
 
 
+def turning_time(p: Parameters) -> float:
+    """v_s / (g |sin theta_s|): the time in which gravity turns the flight path at snatch
+    (Eq 21, dtheta/dt = -g sin theta / v, at v = v_s); infinite where gravity lies along the path.
+    A load snatched near rest is turned to the vertical in it."""
+    turning = abs(p.gravity * math.sin(p.angle))
+    return p.velocity / turning if turning > 0 else math.inf
+
+
 def inflation_rates(
     p: Parameters, v: Any, theta: Any, a: Any, added_mass_rate: Any, filling_time: Any
 ) -> tuple[Any, Any]:

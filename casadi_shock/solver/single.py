@@ -197,7 +197,9 @@ def collocate(
                 return found
             failure = f"failed verification: {found}"
             previous = (tr, w)
-            finer = _split_worst(tr, w, p)
+            finer = _resolving(collocation, params, float(w[0])) if not refinements else collocation
+            if finer == collocation:  # graded where the drag-only period asks, else split
+                finer = _split_worst(tr, w, p)
         else:
             previous, finer = None, collocation.refined()
         tried.append(f"{collocation.describe()}: {failure}")
@@ -225,13 +227,15 @@ MOST_INTERVALS = 128
 
 
 def _resolving(collocation: Collocation, params: Parameters, filling_time: float) -> Collocation:
-    """The mesh graded to follow the drag-only period where it is many deceleration times long:
-    a light load with a large drag area loses most of its speed in the first few tau (v = v_s /
-    (1 + t / tau) without gravity), which equal intervals cannot follow; geometric intervals,
-    their widths growing as t does, can."""
+    """The mesh graded to follow the drag-only period where it is many deceleration or turning
+    times long: a light load with a large drag area loses most of its speed in the first few
+    tau (v = v_s / (1 + t / tau) without gravity), and a load snatched near rest across gravity
+    is turned to the vertical in the first few v_s / (g sin theta_s), which equal intervals
+    cannot follow; geometric intervals, their widths growing as t does, can."""
     if params.tethered:  # the speed is held: nothing to follow
         return collocation
-    taus = params.drag_only_until * filling_time / float(equations.deceleration_time(params))
+    fastest = min(float(equations.deceleration_time(params)), equations.turning_time(params))
+    taus = params.drag_only_until * filling_time / fastest
     if taus <= TAUS_PER_INTERVAL * collocation.drag_only_intervals:
         return collocation
     intervals = max(GRADED_INTERVALS, collocation.drag_only_intervals)

@@ -125,7 +125,7 @@ FILES = {
     "a load beyond the numbers": (
         _edit("weight = 2200.0 ", "weight = 1e300 "),
         [],
-        "beyond what double precision resolves",
+        "the mass, m_s + m_ss + m_p comes out as 3.11e+298",
     ),
     "T_0 of 1": (
         VALID + "\n[model]\ndrag_only_until = 1.0\n",

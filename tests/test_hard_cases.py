@@ -138,7 +138,7 @@ def test_a_load_snatched_almost_at_rest_has_its_filling_time_found_by_the_scan()
 
 
 def test_a_motion_too_stiff_to_integrate_is_said_in_one_line_within_the_scans_budget(monkeypatch):
-    # snatched at 1e-300 ft/s, the flight-path angle turns at g/v_s: LSODA ground on for minutes
+    # snatched at 1e-20 ft/s, the flight-path angle turns at g/v_s: LSODA ground on for minutes
     # at every t_f of the scan; the scan's stall checks now share one budget of rate evaluations
     from casadi_shock.solver import rescue
 
@@ -147,8 +147,29 @@ def test_a_motion_too_stiff_to_integrate_is_said_in_one_line_within_the_scans_bu
     checked = rescue.stall_point
     monkeypatch.setattr(rescue, "stall_point", lambda *args: spent.append(args[3]) or checked(*args))
     with pytest.raises(cs.SolverError, match="^no filling time found: the motion .* is too stiff"):
-        cs.solve(G12D.with_value("deployment.velocity", 1e-300))
+        cs.solve(G12D.with_value("deployment.velocity", 1e-20))
     assert spent and all(s is spent[0] for s in spent) and spent[0][0] == 3_001
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "words"),
+    [
+        ("deployment.velocity", 1e-300, "the dynamic pressure at snatch, rho v_s^2 / 2 comes out as 0,"),
+        ("deployment.velocity", 1e300, "the dynamic pressure at snatch, rho v_s^2 / 2 comes out as inf"),
+        ("parachute.diameter", 1e-300, "the drag scale at snatch"),  # was: the inflow never fills it
+        ("load.weight", 1e-300, "the mass, m_s + m_ss + m_p comes out as 3.11e-302"),
+        ("load.drag_area", 1e300, "the drag scale at snatch, rho v_s^2 max(S_o, (C_D S)_s) / 2"),
+    ],
+)
+def test_magnitudes_beyond_double_precision_are_refused_before_any_solve(key, value, words):
+    with pytest.raises(cs.ProblemError, match=re.escape(words)):
+        G12D.with_value(key, value)
+
+
+def test_a_turn_faster_than_the_finest_graded_mesh_follows_is_said_at_once():
+    # 1e-10 ft/s: three meshes graded 1:1e9 took 58 s to fail IPOPT's 100 iterations
+    with pytest.raises(cs.SolverError, match=r"gravity turns the load's path in .* 3.11e-12 s, 5.3e-12 of"):
+        cs.solve(G12D.with_value("deployment.velocity", 1e-10))
 
 
 @pytest.mark.slow

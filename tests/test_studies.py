@@ -328,9 +328,9 @@ def test_a_batch_needs_columns_of_one_length(g12d, values):
 
 def test_a_case_beyond_the_numbers_fails_alone(g12d):
     # a snatch speed of 1e300 ft/s once stopped the whole batch (a ValueError from the rescue's
-    # march) or ground for minutes in it
+    # march) or ground for minutes in it; its magnitudes are now refused before any solve
     table = sweep(g12d, {"deployment.velocity": [205.0, 1e300]})
-    assert list(table.status) == ["ok", "solver failed"]
+    assert list(table.status) == ["ok", "bad input"] and "dynamic pressure" in table.reason[1]
     assert table.results["max_force"][0] == pytest.approx(cs.solve(g12d).max_force, rel=1e-7)
 
 

@@ -56,11 +56,47 @@ def check_numbers(params: Parameters) -> None:
 
 
 def check_parameters(params: Parameters) -> None:
-    """Refuse a case whose area, canopy shape or inflow leaves Eq 27 without a solution."""
+    """Refuse a case whose area, canopy shape or inflow leaves Eq 27 without a solution, or
+    whose magnitudes double precision does not hold."""
     lowest, highest = _polynomial_extremes(tuple(params.area), params.drag_only_until)
     _check_area(params, lowest)
     _check_geometry(params, highest)
+    _check_magnitudes(params)
     _check_inflow(params)
+
+
+#: The range of magnitudes a case's dynamic pressure, drag scale, mass, volume and deceleration
+#: may take: far beyond any parachute's, within which their products stay floats.
+MAGNITUDES = (1e-100, 1e100)
+
+
+def _check_magnitudes(params: Parameters) -> None:
+    """Each scale of the case within MAGNITUDES: a snatch speed of 1e300 ft/s overflowed its
+    drag (and was said to stall the load), a diameter of 1e-300 ft underflowed its volume (said
+    to have no inflow), and others kept the rescue's integrations grinding."""
+    v, D = float(params.velocity), float(params.diameter)  # products of floats go to inf, not raise
+    pressure = 0.5 * params.density * v * v
+    drag = pressure * max(math.pi / 4 * D * D, params.load_drag_area)
+    try:
+        volume = float(equations.max_volume(params))
+    except OverflowError:  # its powers of D_o
+        volume = math.inf
+    scales = {
+        "the dynamic pressure at snatch, rho v_s^2 / 2": pressure,
+        "the drag scale at snatch, rho v_s^2 max(S_o, (C_D S)_s) / 2": drag,
+        "the canopy's volume when full": volume,
+    }
+    if not params.tethered:  # a tethered canopy's load has no mass to speak of: it is held
+        mass = float(equations.physical_mass(params))
+        scales["the mass, m_s + m_ss + m_p"] = mass
+        scales["the deceleration scale at snatch, that drag over m"] = drag / mass if mass > 0 else math.inf
+    low, high = MAGNITUDES
+    for what, value in scales.items():
+        if not low <= value <= high:
+            raise ProblemError(
+                f"the inputs' magnitudes are out of any parachute's range: {what} comes out as"
+                f" {value:.3g}, where from {low:g} to {high:g} is worked with"
+            )
 
 
 @functools.lru_cache(maxsize=256)

@@ -234,14 +234,25 @@ def _resolving(collocation: Collocation, params: Parameters, filling_time: float
     cannot follow; geometric intervals, their widths growing as t does, can."""
     if params.tethered:  # the speed is held: nothing to follow
         return collocation
-    fastest = min(float(equations.deceleration_time(params)), equations.turning_time(params))
-    taus = params.drag_only_until * filling_time / fastest
+    tau, turning = float(equations.deceleration_time(params)), equations.turning_time(params)
+    taus = params.drag_only_until * filling_time / min(tau, turning)
     if taus <= TAUS_PER_INTERVAL * collocation.drag_only_intervals:
         return collocation
     intervals = max(GRADED_INTERVALS, collocation.drag_only_intervals)
     grading = max(10.0, collocation.drag_only_grading)
     while grading < MOST_GRADING and _first_width(intervals, grading) * taus > 1:
         grading *= 10
+    if _first_width(intervals, min(grading, MOST_GRADING)) * taus > 1:
+        how = (
+            f"gravity turns the load's path in v_s / (g sin theta_s) = {turning:.3g} s"
+            if turning < tau
+            else f"drag decelerates the load in tau = {tau:.3g} s"
+        )
+        raise SolverError(
+            f"no verified filling time: {how}, {1 / taus:.2g} of its drag-only period (t_f about"
+            f" {filling_time:.4g} s), less than the first interval of a mesh graded 1:{MOST_GRADING:g}"
+            " follows"
+        )
     # a drag-only phase split where its error was largest gives way to the graded one
     return dataclasses.replace(
         collocation,

@@ -284,8 +284,8 @@ def tornado_figure(path: Path, found, result: str = "max_force", count: int = 15
 def report_figures(out: str | Path, directory: str | Path | None = None) -> list[Path]:
     """Every figure above, as PNG files in ``out``; returns their paths."""
     out = Path(out)
+    cases = load_cases(directory)  # first: a bad problem folder leaves no empty --out behind
     out.mkdir(parents=True, exist_ok=True)
-    cases = load_cases(directory)
     g12d = cases["g12d-64ft-205fps"]
     g11a = {5410.0: cases["g11a-100ft-5410lb-156fps"], 4550.0: cases["g11a-100ft-4550lb-184fps"]}
     paths = [combinations_figure(out / "fig18-19-29-32-area-inflow.png")]

@@ -157,3 +157,9 @@ def test_compiling_one_problem_file_is_not_compiling_its_letters(monkeypatch):
     with pytest.raises(cs.ProblemError, match="stop before the solve"):
         cs.compile_solvers(str(G12D))
     assert given == [str(G12D)]
+
+
+def test_histories_at_times_outside_the_opening_are_bad_input():
+    solution = cs.solve(PROBLEM)
+    with pytest.raises(cs.ProblemError, match="T must be a one-dimensional array of times in \\[0, 1\\]"):
+        solution.history_at([0.5, 1.5])

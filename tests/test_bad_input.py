@@ -269,6 +269,10 @@ COMMANDS = {
     ),
     "a blank file name": (["solve", "{problem}", "--csv", " "], "give the name of a file"),
     "figures into a file": (["figures", "--out", "{trace}"], "a file is there, not a folder"),
+    "figures of a missing problems folder": (  # and no empty --out folder left behind
+        ["figures", "--out", "{tmp}/figures", "--problems", "{tmp}/absent"],
+        "no problems directory",
+    ),
     "fit the inflow too and only": (
         ["fit-area", "{problem}", "--trace", "{trace}", "--fit-inflow", "--inflow-only"],
         "not allowed with argument",

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from casadi_shock.errors import ProblemError
 from casadi_shock.numerics.interpolation import evaluate, sample
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.transcription import transcription
@@ -230,12 +231,12 @@ class Solution:
     def history_at(self, T: np.ndarray) -> History:
         """The histories at given dimensionless times T in [0, 1] (T_0 is taken after the jump)."""
         if self.stages:
-            raise ValueError(
+            raise ProblemError(
                 "a reefed opening's histories are on its own grid (history); T is each stage's own"
             )
         T = np.asarray(T, dtype=float)
         if T.ndim != 1 or np.any(~np.isfinite(T)) or np.any((T < 0) | (T > 1)):
-            raise ValueError("T must be a one-dimensional array of times in [0, 1]")
+            raise ProblemError("T must be a one-dimensional array of times in [0, 1]")
         return self._trajectory.history(T)
 
     def summary(self) -> dict:

@@ -27,6 +27,20 @@ import tempfile
 import time
 from pathlib import Path
 
+#: What a background compile's marker says while it runs (casadi_shock.cli.background.RUNNING,
+#: not imported: this process stays cold).
+RUNNING = "running "
+
+
+def _finished(marker: Path) -> bool:
+    """Whether a background compile's marker says it is done or failed: it is empty while the
+    compile starts and names its process while it runs."""
+    text = marker.read_text()
+    return bool(text) and not text.startswith(RUNNING)
+
+
+RUNNING = "running "  # casadi_shock.cli.background.RUNNING, not imported: this process stays cold
+
 ROOT = Path(__file__).resolve().parent.parent
 
 FLOOR = "import casadi, numpy"
@@ -74,8 +88,10 @@ def main() -> None:
         if args.background and args.cache is None:
             first = wall(command, {**envs["compiled"], "CASADI_SHOCK_AUTOCOMPILE": "on"})
             began = time.perf_counter()
-            markers = []
-            while not any(marker.read_text() for marker in markers):
+            markers = []  # the marker says "running <pid>" while it compiles, then done or failed
+            while not any(
+                marker.read_text() and not marker.read_text().startswith(RUNNING) for marker in markers
+            ):
                 time.sleep(1.0)
                 markers = list(Path(folder).glob("autocompile-*"))
             waited = time.perf_counter() - began

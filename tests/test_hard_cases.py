@@ -173,13 +173,23 @@ def test_a_turn_faster_than_the_finest_graded_mesh_follows_is_said_at_once():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("velocity", [0.001, 0.005])
-def test_a_load_snatched_near_rest_across_gravity_is_solved_on_a_mesh_graded_to_its_turn(velocity):
+@pytest.mark.parametrize(
+    ("stem", "velocity"),
+    [
+        ("g12d-64ft-205fps", 0.001),
+        ("g12d-64ft-205fps", 0.005),
+        ("c9-28ft-test01-225fps", 0.001),
+        ("model-3ft-test06-70fps", 0.001),
+    ],
+)
+def test_a_load_snatched_near_rest_across_gravity_is_solved(stem, velocity):
     # snatched horizontally at a few mm/s, gravity turns the path to the vertical within
-    # v_s / g = 3e-5 to 2e-4 s of a 0.58 s drag-only period: splitting the worst interval once a
-    # refinement did not reach it (no verified solution after 9 meshes); the drag-only phase
-    # graded to the turning time (equations.turning_time) does
-    problem = G12D.with_value("deployment.velocity", velocity)
+    # v_s / g = 3e-5 to 2e-4 s of a drag-only period of tenths of a second: splitting the worst
+    # interval once a refinement did not reach it (no verified solution after 9 meshes), so the
+    # drag-only phase is graded to the turning time (equations.turning_time); and the load then
+    # falls at many times v_s: its speed scaled by v_s reached 1e4 and IPOPT's steps stalled (the
+    # C-9 and the 3 ft model), scaled by sqrt(g D_o) (transcription.speed_scale) it does not
+    problem = cs.load_problem(ROOT / "problems" / f"{stem}.toml").with_value("deployment.velocity", velocity)
     solution = cs.solve(problem)
     reference = reference_solve(reference_case(problem.parameters()), rtol=1e-10)
     assert solution.filling_time == pytest.approx(reference["filling_time"], rel=1e-7)

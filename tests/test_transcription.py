@@ -5,6 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
 
 from casadi_shock import Collocation, ProblemError, SolverError, load_problem, solve
 from casadi_shock.numerics.defects import defect_functions, interval_defects
@@ -228,3 +230,28 @@ def test_the_defect_vanishes_at_the_collocation_points_and_falls_as_the_mesh_is_
     w2, _ = solve_nlp(finer, p)
     after = interval_defects(finer, w2, p)
     assert after[1].max() < before[1].max() / 8
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    velocity=st.floats(1e-3, 1e4),
+    gravity=st.floats(0.0, 40.0),
+    diameter=st.floats(0.1, 300.0),
+)
+def test_the_states_speed_scale_is_v_s_to_the_last_bit_where_it_is_the_larger(velocity, gravity, diameter):
+    from casadi_shock.numerics.transcription import speed_scale, speed_scale_gradient, speed_scale_of
+    from casadi_shock.physics.parameters import SCALARS, Parameters
+
+    p = np.zeros(len(SCALARS) + 2)
+    for name, value in (("velocity", velocity), ("gravity", gravity), ("diameter", diameter)):
+        p[SCALARS.index(name)] = value
+    numeric = float(speed_scale_of(p))
+    assert numeric == (velocity if velocity**2 >= gravity * diameter else np.sqrt(gravity * diameter))
+    symbols = ca.SX.sym("p", len(p))
+    P = Parameters.of_column(symbols, 1)
+    scale = speed_scale(P)
+    assert float(ca.Function("s", [symbols], [scale])(p)) == numeric
+    assume(velocity * velocity != gravity * diameter)  # the kink, where CasADi halves its derivative
+    exact = np.asarray(ca.Function("d", [symbols], [ca.jacobian(scale, symbols)])(p)).ravel()
+    np.testing.assert_allclose(speed_scale_gradient(p), exact, rtol=1e-14, atol=0)
+    assert np.all(np.isfinite(exact))  # at g = 0 too

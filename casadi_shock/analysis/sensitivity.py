@@ -36,9 +36,9 @@ from casadi_shock.numerics.interpolation import force_derivatives, locate, sampl
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.peaks import held
-from casadi_shock.numerics.transcription import transcription
+from casadi_shock.numerics.transcription import speed_scale_gradient, speed_scale_of, transcription
 from casadi_shock.physics import equations
-from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of
+from casadi_shock.physics.parameters import Parameters, tethered_of
 from casadi_shock.problem.keys import input_keys, parameter_derivatives
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.single import Collocated, as_problem, collocate
@@ -278,10 +278,9 @@ def state_derivatives(found: Collocated) -> np.ndarray:
 
 
 def velocity_derivative(dz1: np.ndarray, z1: float, p: np.ndarray) -> np.ndarray:
-    """dv(1)/dp of v(1) = v_s z(1), from the scaled velocity z(1) at the end and dz(1)/dp."""
-    velocity = np.zeros(len(p))
-    velocity[SCALARS.index("velocity")] = 1.0
-    return p[SCALARS.index("velocity")] * dz1 + z1 * velocity
+    """dv(1)/dp of v(1) = c z(1), c the states' speed scale, from the scaled velocity z(1) at
+    the end and dz(1)/dp."""
+    return speed_scale_of(p) * dz1 + z1 * speed_scale_gradient(p)
 
 
 def force_at_times(

@@ -25,7 +25,8 @@ from casadi_shock.analysis.sensitivity import velocity_derivative
 from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.implicit import adjoint_rows
 from casadi_shock.numerics.staged import StagedTranscription
-from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
+from casadi_shock.numerics.transcription import speed_scale
+from casadi_shock.physics.parameters import Parameters, vector_size
 from casadi_shock.solver.solution import RESULTS, shock_factor
 from casadi_shock.solver.staged import StagedCollocated, StagePeak
 from casadi_shock.solver.staged_results import stage_key, stage_results
@@ -117,7 +118,7 @@ def _peak_function(tr: StagedTranscription, segment: int, interval: int) -> ca.F
     points = layout.n_points
     start = layout.offset + interval * points * nx
     Z = ca.reshape(w[start : start + points * nx], nx, points)
-    Z = ca.vertcat(Z[0, :] * p[SCALARS.index("velocity")], Z[1:, :])
+    Z = ca.vertcat(Z[0, :] * speed_scale(tr.symbols.P), Z[1:, :])
     T_start, T_end, scale, origin = (tr.timing_expression[row, segment] for row in range(4))
     T, _, outputs, dF, d2F = tr.interval_function(segment)(s, Z, interval, T_start, T_end, scale, p)
     force = outputs[0]

@@ -10,9 +10,9 @@ import numpy as np
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.interpolation import evaluate
 from casadi_shock.numerics.parametric import split
-from casadi_shock.numerics.transcription import Transcription, state_scale
+from casadi_shock.numerics.transcription import Transcription, speed_scale_of, state_scale
 from casadi_shock.physics import equations
-from casadi_shock.physics.parameters import SCALARS, Parameters
+from casadi_shock.physics.parameters import Parameters
 
 #: Secant steps on log Q(1) against log t_f after the coarse one, each on a march of
 #: SECANT_MARCH RK4 steps per interval.
@@ -86,11 +86,11 @@ def from_solution(tr: Transcription, previous: Transcription, w: np.ndarray, p: 
     """A start for ``tr`` from a solution ``w`` of another transcription of the same case: its
     t_f, and its polynomials evaluated at ``tr``'s nodes (a warm start for a refined mesh)."""
     parts = [w[:1]]
-    velocity = p[SCALARS.index("velocity")]
+    scale = speed_scale_of(p)
     for phase, layout in enumerate(tr.layouts):
         T_start, T_end = (float(v) for v in layout.phase.span(p))
         found = evaluate(previous, w, p, T_start + (T_end - T_start) * tr.node_positions(phase))
-        states = [found["x"][0] / velocity, found["x"][1], found["filled_share"]][: layout.phase.n_states]
+        states = [found["x"][0] / scale, found["x"][1], found["filled_share"]][: layout.phase.n_states]
         parts.append(np.column_stack(states).ravel())
     return np.concatenate(parts)
 

@@ -23,7 +23,7 @@ from casadi_shock.errors import ProblemError
 from casadi_shock.numerics.basis import Basis
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.mesh import SCHEMES, PhaseLayout
-from casadi_shock.numerics.transcription import collocation_equations, state_scale
+from casadi_shock.numerics.transcription import collocation_equations, speed_scale, state_scale
 from casadi_shock.physics import equations
 from casadi_shock.physics.stages import KINDS, Structure, segment_span, segments, stage_area, symbols
 
@@ -158,7 +158,7 @@ class StagedTranscription:
         P, p = S.P, S.p
         kinks = [w[self.n_stages + i] for i in range(structure.n_lines)]
         g = []
-        state = ca.vertcat(1, P.angle)
+        state = ca.vertcat(P.velocity / speed_scale(P), P.angle)  # 1 where v_s is the scale
         for segment, layout, (T_start, T_end, scale, _) in zip(self.segments, self.layouts, self._spans):
             if segment.fills:
                 start = ca.vertcat(state[0], state[1], state[2] if segment.kind == "taut" else 0)

@@ -30,9 +30,37 @@ from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
 from casadi_shock.physics.phases import Phase, phases
 
 
+def speed_scale(P: Parameters) -> ca.SX:
+    """The speed the velocity state is scaled by: v_s, or where that is slower sqrt(g D_o), the
+    speed gravity gives a load over the canopy's size. A load snatched near rest speeds up to
+    many times v_s: scaled by v_s alone its states reached 1e4 and IPOPT's steps stalled (the
+    C-9 at 0.001 ft/s). Written sqrt(max(v_s^2, g D_o)), whose derivatives are finite at g = 0,
+    and which is v_s to the last bit where v_s is the larger."""
+    return ca.sqrt(ca.fmax(P.velocity * P.velocity, P.gravity * P.diameter))
+
+
+def speed_scale_of(p: np.ndarray) -> np.ndarray:
+    """:func:`speed_scale` of a numeric parameter vector (or of each column of a matrix of them)."""
+    v, g, D = (p[SCALARS.index(name)] for name in ("velocity", "gravity", "diameter"))
+    return np.sqrt(np.maximum(v * v, g * D))
+
+
+def speed_scale_gradient(p: np.ndarray) -> np.ndarray:
+    """d speed_scale / dp of a numeric parameter vector."""
+    v, g, D = (float(p[SCALARS.index(name)]) for name in ("velocity", "gravity", "diameter"))
+    out = np.zeros(len(p))
+    if v * v >= g * D:
+        out[SCALARS.index("velocity")] = 1.0
+    else:
+        scale = float(speed_scale_of(p))
+        out[SCALARS.index("gravity")] = D / (2 * scale)
+        out[SCALARS.index("diameter")] = g / (2 * scale)
+    return out
+
+
 def state_scale(P: Parameters, phase: Phase) -> ca.SX:
-    """States are solved for as (v / v_s, theta[, Q])."""
-    return ca.vertcat(P.velocity, *([1] * (phase.n_states - 1)))
+    """States are solved for as (v / speed_scale, theta[, Q])."""
+    return ca.vertcat(speed_scale(P), *([1] * (phase.n_states - 1)))
 
 
 class Transcription:
@@ -97,7 +125,7 @@ class Transcription:
         P, p = Parameters.symbolic(self.n_coefficients)
         w = ca.SX.sym("w", self.n_variables)
         tf = w[0]
-        start = ca.vertcat(1, P.angle)
+        start = ca.vertcat(P.velocity / speed_scale(P), P.angle)  # 1 where v_s is the scale
         end_drag, g_drag = self._phase_equations(first, w, tf, P, p, start)
         end_inflation, g_inflation = self._phase_equations(
             second, w, tf, P, p, ca.vertcat(end_drag[0], end_drag[1], 0)
@@ -188,7 +216,7 @@ class Transcription:
 
     def final_velocity(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
         """v at T = 1 of a decision vector (or of each column of a matrix of them)."""
-        return self.layouts[1].final(w)[0] * p[SCALARS.index("velocity")]
+        return self.layouts[1].final(w)[0] * speed_scale_of(p)
 
     @functools.cached_property
     def jacobians(self) -> ca.Function:

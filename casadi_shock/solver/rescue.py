@@ -16,7 +16,7 @@ import numpy as np
 from casadi_shock.errors import SolverError
 from casadi_shock.numerics.guess import guess_at
 from casadi_shock.numerics.mapped import mapped
-from casadi_shock.numerics.transcription import Transcription
+from casadi_shock.numerics.transcription import Transcription, speed_scale_of
 from casadi_shock.physics.parameters import SCALARS, tethered_of
 from casadi_shock.physics.phases import phases
 from casadi_shock.solver.verification import explicit_check, integrate, motion
@@ -132,7 +132,7 @@ def start_at(tr: Transcription, p: np.ndarray, filling_time: float) -> np.ndarra
     parts = [[filling_time]]
     for states in (first, second):
         scaled = states.copy()
-        scaled[0] /= velocity
+        scaled[0] /= speed_scale_of(p)
         parts.append(scaled.T.ravel())
     return np.concatenate(parts)
 

@@ -16,7 +16,7 @@ from casadi_shock.numerics.defects import interval_defects
 from casadi_shock.numerics.guess import from_solution
 from casadi_shock.numerics.mesh import MOST_GRADING, Collocation
 from casadi_shock.numerics.peaks import Peak, held, locate_peak
-from casadi_shock.numerics.transcription import Transcription, transcription
+from casadi_shock.numerics.transcription import Transcription, speed_scale_of, transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters
 from casadi_shock.problem import units as unit_systems
@@ -214,7 +214,7 @@ def _speed_scale(params: Parameters) -> float:
     speed a load falling from rest reaches over half the canopy's diameter, sqrt(g D_o) (a load
     snatched at 0.001 ft/s fills its canopy at the speed gravity gives it, and a scan about the
     snatch speed's t_f of 1e9 s missed it)."""
-    return max(params.velocity, math.sqrt(params.gravity * params.diameter))
+    return float(speed_scale_of(params.vector()))
 
 
 #: A drag-only period longer than this many deceleration times tau per interval is graded: its

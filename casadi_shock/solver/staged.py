@@ -19,6 +19,7 @@ import numpy as np
 from casadi_shock.errors import ProblemError, SolverError
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.staged import StagedMesh, StagedTranscription, staged_transcription
+from casadi_shock.numerics.transcription import speed_scale_of
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.physics.stages import KINDS, Structure
 from casadi_shock.solver.ipopt import square_solver
@@ -80,7 +81,7 @@ class StagedCollocated:
     @property
     def final_velocity(self) -> float:
         tr = self.transcription
-        return float(tr.layouts[-1].final(self.w)[0] * self.p[SCALARS.index("velocity")])
+        return float(tr.layouts[-1].final(self.w)[0] * speed_scale_of(self.p))
 
     @property
     def peak(self) -> StagePeak:
@@ -127,7 +128,7 @@ def _worst_kinds(tr: StagedTranscription, p: np.ndarray, w: np.ndarray) -> tuple
     collocated start, its end compared with the collocated end) is at least a tenth of the
     largest."""
     timing = np.asarray(tr.timing(w, p))
-    v_s = p[SCALARS.index("velocity")]
+    v_s = speed_scale_of(p)  # the states' scale
     errors: dict[str, float] = {}
     for index, (segment, layout) in enumerate(zip(tr.segments, tr.layouts)):
         start = np.asarray(layout.nodes(w)[0, 0], dtype=float).copy()
@@ -197,8 +198,8 @@ def _verified(tr, p, w, stats, refinements) -> StagedCollocated | str:
         except SolverError as error:
             raise SolverError(f"verification: {error}") from None
         collocated = np.asarray(layout.final(w), dtype=float).copy()
-        collocated[0] *= v_s
-        worst_v = max(worst_v, abs(end[0] - collocated[0]) / v_s)
+        collocated[0] *= speed_scale_of(p)
+        worst_v = max(worst_v, abs(end[0] - collocated[0]) / speed_scale_of(p))
         if segment.kind in ("taut", "disreef"):
             residuals.append(float(end[2] - 1))
         state = end
@@ -288,7 +289,7 @@ def _interval_states(tr, w, p, index, k) -> np.ndarray:
     """Interval k's node states of a segment, unscaled, as columns."""
     layout = tr.layouts[index]
     Z = np.asarray(layout.nodes(w)[k], dtype=float).T.copy()  # (states, points)
-    Z[0] *= p[SCALARS.index("velocity")]
+    Z[0] *= speed_scale_of(p)
     return Z
 
 

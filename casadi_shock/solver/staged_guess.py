@@ -9,6 +9,7 @@ import numpy as np
 from casadi_shock.errors import ProblemError, SolverError, reason
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.staged import StagedTranscription
+from casadi_shock.numerics.transcription import speed_scale_of
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.physics.stages import segment_span, stage_geometry
 from casadi_shock.solver.verification import CVODES_OPTIONS
@@ -161,7 +162,7 @@ def staged_guess(
         fills.append(tf)
         w[stage] = tf
         for index, block in blocks.items():
-            _place(tr, w, index, block, v_s)
+            _place(tr, w, index, block, speed_scale_of(p))
         state = end[:2]
         if stage < structure.n_lines:
             hold = next(i for i, s in enumerate(tr.segments) if s.kind == "hold" and s.stage == stage)
@@ -173,7 +174,7 @@ def staged_guess(
                     f" reefed inflation ends at about {origin + tf:.4g} s"
                 )
             block = _march_nodes(tr, hold, state, [0.0, 1.0, length], p)
-            _place(tr, w, hold, block, v_s)
+            _place(tr, w, hold, block, speed_scale_of(p))
             state = block[:, -1]
             origin = cutter
     return w, np.array(fills)
@@ -202,8 +203,8 @@ def _march_nodes(tr, index, start, bounds, p) -> np.ndarray:
     return np.column_stack([np.asarray(start, dtype=float), found])
 
 
-def _place(tr, w, index, block, v_s) -> None:
+def _place(tr, w, index, block, scale) -> None:
     layout = tr.layouts[index]
     scaled = block.copy()
-    scaled[0] /= v_s
+    scaled[0] /= scale
     w[layout.offset : layout.offset + layout.size] = scaled.T.ravel()

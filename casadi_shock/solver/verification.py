@@ -33,6 +33,7 @@ from casadi_shock.numerics.buffers import evaluate
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.dop853 import expanded, march
 from casadi_shock.numerics.per_thread import per_thread
+from casadi_shock.numerics.transcription import speed_scale, speed_scale_of
 from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of, vector_size
 from casadi_shock.physics.phases import Phase, phases
 
@@ -53,7 +54,8 @@ class Verification:
     continuity_residual
         Q(1) - 1: Eq 27's imbalance as a share of V_max - V(T_0).
     velocity_error
-        |v(1) re-integrated - v(1) of the collocation| / v_s.
+        |v(1) re-integrated - v(1) of the collocation| / v_s (by the states' speed scale,
+        sqrt(g D_o), where a load is snatched slower than that: near rest).
     final_velocity
         v(1) re-integrated.
     verified_by
@@ -174,8 +176,8 @@ def verification_from_march(
     its bound to spare; CVODES decides everything else (a failure too: where the motion is far
     from the march's asymptotic regime, a load that slows down and turns over, the bound can
     understate the march's own error)."""
-    snatch = p[SCALARS.index("velocity")]
-    error = abs(velocity - final_velocity) / snatch
+    scale = float(speed_scale_of(p))  # v_s, or sqrt(g D_o) for a load snatched near rest
+    error = abs(velocity - final_velocity) / scale
     worst = max(abs(continuity), error)
     finite = all(math.isfinite(v) for v in (continuity, velocity, final_velocity, bound))
     if finite and worst + bound <= TOLERANCE:
@@ -183,7 +185,7 @@ def verification_from_march(
     end = integrate(p, n_coefficients, filling_time)[:, -1]
     return Verification(
         continuity_residual=float(end[2] - 1.0),
-        velocity_error=float(abs(end[0] - final_velocity) / snatch),
+        velocity_error=float(abs(end[0] - final_velocity) / scale),
         final_velocity=float(end[0]),
     )
 
@@ -211,7 +213,8 @@ def _explicit_check(n_coefficients: int, multiplier: int, tethered: bool, merged
             x = march(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), multiplier * count, tf, p)
         ends.append(x)
     (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
-    gap = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / p[SCALARS.index("velocity")])
+    scale = speed_scale(Parameters.of_column(p, n_coefficients))
+    gap = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / scale)
     bound = gap + BOUND_FLOOR  # a sum, not fmax, so that a NaN stays a NaN
     return expanded(ca.Function("explicit_check", [tf, p], [ca.vertcat(Q - 1, v, bound)]), merged)
 

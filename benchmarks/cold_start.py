@@ -39,8 +39,6 @@ def _finished(marker: Path) -> bool:
     return bool(text) and not text.startswith(RUNNING)
 
 
-RUNNING = "running "  # casadi_shock.cli.background.RUNNING, not imported: this process stays cold
-
 ROOT = Path(__file__).resolve().parent.parent
 
 FLOOR = "import casadi, numpy"
@@ -88,10 +86,8 @@ def main() -> None:
         if args.background and args.cache is None:
             first = wall(command, {**envs["compiled"], "CASADI_SHOCK_AUTOCOMPILE": "on"})
             began = time.perf_counter()
-            markers = []  # the marker says "running <pid>" while it compiles, then done or failed
-            while not any(
-                marker.read_text() and not marker.read_text().startswith(RUNNING) for marker in markers
-            ):
+            markers = []
+            while not any(_finished(marker) for marker in markers):
                 time.sleep(1.0)
                 markers = list(Path(folder).glob("autocompile-*"))
             waited = time.perf_counter() - began

@@ -123,16 +123,16 @@ def test_a_load_snatched_almost_at_rest_has_its_filling_time_found_by_the_scan()
     # at 0.001 ft/s the snatch speed's t_f estimate is 1e9 s: a scan centred on it missed the
     # opening that gravity drives (and said that no filling time exists, after 27 s); centred on
     # sqrt(g D_o), the scan's t_f is the independent solver's
+    from casadi_shock.numerics.transcription import speed_scale_of
     from casadi_shock.problem.checks import inflow_numbers
     from casadi_shock.solver.rescue import scan_filling_time
-    from casadi_shock.solver.single import _speed_scale
 
     problem = G12D.with_value("deployment.velocity", 0.001)
     params = problem.parameters()
     n = params.n_coefficients()
     p = params.vector(n)
     inflow, to_fill = inflow_numbers(n, p)
-    scanned = scan_filling_time(p, n, to_fill / (inflow * _speed_scale(params)))
+    scanned = scan_filling_time(p, n, to_fill / (inflow * float(speed_scale_of(p))))
     reference = reference_solve(reference_case(params), rtol=1e-8)
     assert scanned == pytest.approx(reference["filling_time"], rel=1e-6)
 

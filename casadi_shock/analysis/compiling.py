@@ -19,9 +19,10 @@ def compile_solvers(
     jobs: int | None = None,
 ) -> list[tuple[str, float]]:
     """Compile, into the cache, the Functions that a single solve, a batch and the sensitivities
-    of each problem (or of one) evaluate most (IPOPT's equations, the guess, the verification's marches, the
-    peak search, a batch's Newton steps, the implicit function theorem's Jacobians); the
-    Functions compiled with the seconds each took (none where all were there).
+    of each problem (or of the one given) evaluate most (IPOPT's equations, the guess, the
+    verification's marches, the peak search, a batch's Newton steps, the implicit function
+    theorem's Jacobians); the Functions compiled with the seconds each took (none where all were
+    there).
 
     Each problem is solved once, twice as a batch and once for its sensitivities, to find which
     Functions those are, and they are compiled before the next problem's. Later processes load

@@ -74,13 +74,13 @@ def _check_magnitudes(params: Parameters) -> None:
     """Each scale of the case within MAGNITUDES: a snatch speed of 1e300 ft/s overflowed its
     drag (and was said to stall the load), a diameter of 1e-300 ft underflowed its volume (said
     to have no inflow), and others kept the rescue's integrations grinding."""
-    v, D = float(params.velocity), float(params.diameter)  # products of floats go to inf, not raise
+    v = float(params.velocity)  # a product of floats goes to inf, where a power raises
     pressure = 0.5 * params.density * v * v
-    drag = pressure * max(math.pi / 4 * D * D, params.load_drag_area)
     try:
-        volume = float(equations.max_volume(params))
-    except OverflowError:  # its powers of D_o
-        volume = math.inf
+        area, volume = float(equations.nominal_area(params)), float(equations.max_volume(params))
+    except OverflowError:  # their powers of D_o
+        area = volume = math.inf
+    drag = pressure * max(area, params.load_drag_area)
     scales = {
         "the dynamic pressure at snatch, rho v_s^2 / 2": pressure,
         "the drag scale at snatch, rho v_s^2 max(S_o, (C_D S)_s) / 2": drag,

@@ -126,13 +126,12 @@ def start_at(tr: Transcription, p: np.ndarray, filling_time: float) -> np.ndarra
         drag, inflation = motion(p, tr.n_coefficients, filling_time, drag_grid, grid)
     except RuntimeError:
         return np.asarray(guess_at(tr)(p, filling_time)).ravel()
-    velocity = p[SCALARS.index("velocity")]
-    first = np.column_stack([[velocity, p[SCALARS.index("angle")]], drag])
+    first = np.column_stack([[p[SCALARS.index("velocity")], p[SCALARS.index("angle")]], drag])
     second = np.column_stack([[*drag[:, -1], 0.0], inflation])
-    parts = [[filling_time]]
+    parts, speed = [[filling_time]], speed_scale_of(p)
     for states in (first, second):
         scaled = states.copy()
-        scaled[0] /= speed_scale_of(p)
+        scaled[0] /= speed
         parts.append(scaled.T.ravel())
     return np.concatenate(parts)
 

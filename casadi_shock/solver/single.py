@@ -185,7 +185,9 @@ def collocate(
         if failure and scanned is None:
             # IPOPT did not converge from the guess: find t_f by shooting first, then start again
             inflow, to_fill = inflow_numbers(n, p)
-            scanned = scan_filling_time(p, n, to_fill / (inflow * _speed_scale(params)))
+            # centred on the states' speed scale: a load snatched at 0.001 ft/s fills its canopy
+            # at the speed gravity gives it, and a scan about the snatch speed's t_f of 1e9 s missed it
+            scanned = scan_filling_time(p, n, to_fill / (inflow * float(speed_scale_of(p))))
             # a drag-only period many deceleration times long goes straight to a graded mesh
             resolved = _resolving(collocation, params, scanned)
             if resolved != collocation:
@@ -207,14 +209,6 @@ def collocate(
         if max(collocation.intervals) > MOST_INTERVALS:
             break  # a mesh this fine takes long to build, and has not helped a coarser one
     raise SolverError(f"IPOPT did not find a verified filling time on any mesh tried ({'; '.join(tried)})")
-
-
-def _speed_scale(params: Parameters) -> float:
-    """The speed that centres the scan's t_f: the snatch speed, or where that is slower the
-    speed a load falling from rest reaches over half the canopy's diameter, sqrt(g D_o) (a load
-    snatched at 0.001 ft/s fills its canopy at the speed gravity gives it, and a scan about the
-    snatch speed's t_f of 1e9 s missed it)."""
-    return float(speed_scale_of(params.vector()))
 
 
 #: A drag-only period longer than this many deceleration times tau per interval is graded: its

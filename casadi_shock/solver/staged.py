@@ -128,18 +128,18 @@ def _worst_kinds(tr: StagedTranscription, p: np.ndarray, w: np.ndarray) -> tuple
     collocated start, its end compared with the collocated end) is at least a tenth of the
     largest."""
     timing = np.asarray(tr.timing(w, p))
-    v_s = speed_scale_of(p)  # the states' scale
+    speed = speed_scale_of(p)  # the states' scale
     errors: dict[str, float] = {}
     for index, (segment, layout) in enumerate(zip(tr.segments, tr.layouts)):
         start = np.asarray(layout.nodes(w)[0, 0], dtype=float).copy()
         end = np.asarray(layout.final(w), dtype=float).copy()
-        start[0] *= v_s
-        end[0] *= v_s
+        start[0] *= speed
+        end[0] *= speed
         try:
             found = march(tr, index, start, timing[:3, index], p, (1.0,)).ravel()
         except SolverError:
             return KINDS
-        scale = np.array([v_s, 1.0, 1.0])[: segment.n_states]
+        scale = np.array([speed, 1.0, 1.0])[: segment.n_states]
         errors[segment.kind] = max(errors.get(segment.kind, 0.0), float(np.max(np.abs(found - end) / scale)))
     worst = max(errors.values())
     if not np.isfinite(worst) or worst == 0:
@@ -185,8 +185,8 @@ def result_stages(tr: StagedTranscription) -> list[tuple[str, str, tuple[int, ..
 def _verified(tr, p, w, stats, refinements) -> StagedCollocated | str:
     """The verified solution, or what failed its verification."""
     timing = np.asarray(tr.timing(w, p))
-    v_s = p[SCALARS.index("velocity")]
-    state = np.array([v_s, p[SCALARS.index("angle")]])
+    speed = speed_scale_of(p)  # the states' scale
+    state = np.array([p[SCALARS.index("velocity")], p[SCALARS.index("angle")]])
     starts, residuals, worst_v = [], [], 0.0
     for index, (segment, layout) in enumerate(zip(tr.segments, tr.layouts)):
         if segment.fills:
@@ -198,8 +198,8 @@ def _verified(tr, p, w, stats, refinements) -> StagedCollocated | str:
         except SolverError as error:
             raise SolverError(f"verification: {error}") from None
         collocated = np.asarray(layout.final(w), dtype=float).copy()
-        collocated[0] *= speed_scale_of(p)
-        worst_v = max(worst_v, abs(end[0] - collocated[0]) / speed_scale_of(p))
+        collocated[0] *= speed
+        worst_v = max(worst_v, abs(end[0] - collocated[0]) / speed)
         if segment.kind in ("taut", "disreef"):
             residuals.append(float(end[2] - 1))
         state = end

@@ -133,12 +133,12 @@ def staged_guess(
     first speed (or from ``fill``), and secant steps on log Q(1) against log t_f bring Q(1) to 1
     within GUESS_TOLERANCE."""
     structure = tr.structure
-    v_s = p[SCALARS.index("velocity")]
+    speed = speed_scale_of(p)  # the states' scale
     kinks = _kinks(tr, p)
     flux, to_fill = _fluxes(tr, p)
     w = np.zeros(tr.n_variables)
     w[tr.n_stages : tr.n_stages + structure.n_lines] = kinks
-    state = np.array([v_s, p[SCALARS.index("angle")]])
+    state = np.array([p[SCALARS.index("velocity")], p[SCALARS.index("angle")]])
     origin = 0.0
     fills = []
     for stage in range(tr.n_stages):
@@ -162,7 +162,7 @@ def staged_guess(
         fills.append(tf)
         w[stage] = tf
         for index, block in blocks.items():
-            _place(tr, w, index, block, speed_scale_of(p))
+            _place(tr, w, index, block, speed)
         state = end[:2]
         if stage < structure.n_lines:
             hold = next(i for i, s in enumerate(tr.segments) if s.kind == "hold" and s.stage == stage)
@@ -174,7 +174,7 @@ def staged_guess(
                     f" reefed inflation ends at about {origin + tf:.4g} s"
                 )
             block = _march_nodes(tr, hold, state, [0.0, 1.0, length], p)
-            _place(tr, w, hold, block, speed_scale_of(p))
+            _place(tr, w, hold, block, speed)
             state = block[:, -1]
             origin = cutter
     return w, np.array(fills)

@@ -1,6 +1,6 @@
 """Independent reference solver for the opening-shock model, used by the tests.
 
-This is an independent reference implementation, written from ``MODEL.md`` (the
+This is an independent reference implementation, written from ``docs/explanation/model.md`` (the
 project's reading of Heinrich, Noreen and Saari, *A Parachute Opening Shock
 Theory Based on Non-Linear Time Histories of Inflow Velocity and Projected
 Area*, Technical Report 75-10 AMEL, 1975) without looking at the package's code.
@@ -10,7 +10,7 @@ is the root of the continuity residual (Eq 27) found with
 ``scipy.optimize.brentq``, and the peak force (Eq 28) is refined as a root of
 its time derivative.  The tests compare the main solver against it.
 
-``reference_staged`` extends it to reefed openings (MODEL.md, "Reefed stages"): a chain of
+``reference_staged`` extends it to reefed openings (docs/explanation/model.md, "Reefed stages"): a chain of
 inflation stages and holds, each inflation with its own filling time and continuity equation.
 """
 
@@ -409,7 +409,7 @@ def _phase_peak(phase, rhs, force, t_f, samples):
 
 
 def reference_solve(case: dict, rtol: float = 1e-12) -> dict:
-    """Solve one opening with Eqs 15-29 of the report, as read in MODEL.md.
+    """Solve one opening with Eqs 15-29 of the report, as read in docs/explanation/model.md.
 
     Parameters
     ----------
@@ -473,7 +473,7 @@ def reference_solve(case: dict, rtol: float = 1e-12) -> dict:
 
 
 def reference_tethered(case: dict) -> dict:
-    """Solve the opening of a tethered canopy (MODEL.md, "Extensions beyond the report").
+    """Solve the opening of a tethered canopy (docs/explanation/model.md, "Extensions beyond the report").
 
     The canopy is held in a stream of constant speed: v = v_s throughout, so Eq 27 gives t_f in
     closed form, t_f = (V_max - V(T_0)) / (v_s * integral T_0..1 of (pi d^2/4) b dT), and the
@@ -519,7 +519,7 @@ def reference_tethered(case: dict) -> dict:
     return dict(filling_time=t_f, max_force=F_max, time_of_max_force=t_f * T_peak, force=force)
 
 
-# Reefed stages (MODEL.md, "Extensions beyond the report").
+# Reefed stages (docs/explanation/model.md, "Extensions beyond the report").
 
 
 class _Stage(_Model):
@@ -668,7 +668,7 @@ class _Segment:
 def _stage_functions(case, lines):
     """Return each stage's (area, inflow, skirt limit, T_begin, start ratio, target ratio).
 
-    Explicit polynomials win; otherwise MODEL.md's defaults from the base a(T), b(T): the first
+    Explicit polynomials win; otherwise the package's defaults from the base a(T), b(T): the first
     stage a_1 = (k_r1 / a(1)) a, b_1 = b (a, b themselves with no line), and a stage from k' to
     k'' the base functions at tau = T_0 + (1 - T_0) T, a rescaled to run from k' to k''.
     """
@@ -913,7 +913,7 @@ def _timeline(segments, t_end):
 
 
 def reference_staged(case: dict, lines: list[dict], rtol: float = 1e-12) -> dict:
-    """Solve a reefed opening (MODEL.md, "Extensions beyond the report", "Reefed stages").
+    """Solve a reefed opening (docs/explanation/model.md, "Extensions beyond the report", "Reefed stages").
 
     The stages follow in time: the first inflation (the drag-only period, then the reefed
     inflation to k_r1, t = t_f1 T), a hold at k_r1 until the first cutter time, the next

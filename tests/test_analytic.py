@@ -90,7 +90,7 @@ def test_every_combination_is_covered():
 
 
 def test_the_skirt_geometry_is_eq17_where_the_skirt_follows_eq18(g12d):
-    """MODEL.md's V(D_p; d_s): with d_s = d of Eq 18 the crown plus the frustum from the skirt is
+    """The model's V(D_p; d_s): with d_s = d of Eq 18 the crown plus the frustum from the skirt is
     Eq 17's crown plus outer cone less inner cone, at every D_p the canopy takes."""
     p = g12d
     for Dp in np.linspace(0.05, 1.0, 12) * float(equations.steady_projected_diameter(p)):

@@ -1,4 +1,4 @@
-"""Reefed stages (MODEL.md, "Extensions beyond the report"): every stage's fill time, force
+"""Reefed stages (docs/explanation/model.md, "Extensions beyond the report"): every stage's fill time, force
 maximum and its time against the independent scipy solver, the limits, the derivatives by
 finite differences, bad input, and the batch, CLI and thread paths."""
 

@@ -1,10 +1,10 @@
 """Self-tests of the reference solver's reefed stages (``reference_staged``), not of the package.
 
-Each test checks the reference against something computed here from MODEL.md ("Reefed stages",
-"A tethered canopy") with its own few lines of geometry: the continuity equation of every stage
-re-integrated by quad, the hold's closed form with gravity off, the tethered fill times in closed
-form, the heavy-load limit, and the skirt's kink.  The case is G-11A-like (100 ft, 4550 lb,
-184 ft/s) with one reefing line.
+Each test checks the reference against something computed here from docs/explanation/model.md
+("Reefed stages", "A tethered canopy") with its own few lines of geometry: the continuity
+equation of every stage re-integrated by quad, the hold's closed form with gravity off, the
+tethered fill times in closed form, the heavy-load limit, and the skirt's kink.  The case is
+G-11A-like (100 ft, 4550 lb, 184 ft/s) with one reefing line.
 """
 
 import math
@@ -71,7 +71,7 @@ def skirt_volume(case, D_p, d_s):
 
 
 def stage_functions(case, k_lo, k_hi, first):
-    """MODEL.md's default a_i(T), b_i(T), evaluated directly (no polynomial composition)."""
+    """The package's default a_i(T), b_i(T), evaluated directly (no polynomial composition)."""
     a, b, T_0 = case["area"], case["inflow"], case["drag_only_until"]
     if first:
         return (lambda T: k_hi / poly(a, 1.0) * poly(a, T)), (lambda T: poly(b, T))

@@ -14,7 +14,7 @@ from casadi_shock.cli import main
 from casadi_shock.physics.published import COMBINATIONS, TABLE_I, TABLE_I_CASES, TABLE_II
 from tests.conftest import ROOT
 
-# Table I as MODEL.md prints it (row-by-row reading), copied here as text: a second
+# Table I as docs/explanation/model.md prints it (row-by-row reading), copied here as text: a second
 # transcription for ``tables.TABLE_I`` to be checked against.
 MODEL_MD_TABLE_I = """
 | 1 | -3 | 16 | -11 | -23 | -25 | 93 | 106 | 72 | 4 | 8 | 1 | 16 |

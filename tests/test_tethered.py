@@ -1,4 +1,4 @@
-"""A canopy held in a stream of constant speed (MODEL.md's tethered canopy): t_f from Eq 27 with
+"""A canopy held in a stream of constant speed (an extension of the model): t_f from Eq 27 with
 v = v_s, the tether's force, and the limit of a free load as its mass grows."""
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Heinrich, Noreen and Saari, *A Parachute Opening Shock Theory Based on Non-Linear Time Histories
 of Inflow Velocity and Projected Area*, University of Minnesota TR 75-10 AMEL (1975), as read in
-the project's MODEL.md. Every function takes a :class:`~casadi_shock.physics.parameters.Parameters` and
+docs/explanation/model.md. Every function takes a :class:`~casadi_shock.physics.parameters.Parameters` and
 CasADi expressions or floats, so the same formula serves the symbolic transcription, the
 verifying integrator and numeric checks. Nothing else in the package writes a formula of the
 report.
@@ -63,7 +63,7 @@ def steady_projected_diameter(p: Parameters) -> Any:
 def slant_length(p: Parameters, Dp: Any) -> Any:
     """l = L_s + D_o/2 - 0.665 D_p, the cone's slant length in Eqs 17 and 18.
 
-    MODEL.md's reading: the OCR of Eqs 17 and 18 prints D_p/2; Eq 19 and the physics give D_o/2.
+    the package's reading: the OCR of Eqs 17 and 18 prints D_p/2; Eq 19 and the physics give D_o/2.
     """
     return p.line_length + p.diameter / 2 - CLOTH_IN_CROWN * Dp
 
@@ -85,7 +85,7 @@ def canopy_volume(p: Parameters, Dp: Any) -> Any:
 def skirt_volume(p: Parameters, Dp: Any, ds: Any) -> Any:
     """V(D_p; d_s) = pi/12 {0.661 D_p^3 + h (D_p^2 + D_p d_s + d_s^2)}, h = sqrt(s^2 - (D_p -
     d_s)^2 / 4), s = D_o/2 - 0.665 D_p: the crown and the frustum of cloth from a skirt of
-    diameter d_s to the widest circle (MODEL.md, "Extensions beyond the report": reefed
+    diameter d_s to the widest circle (docs/explanation/model.md, "Extensions beyond the report": reefed
     stages). With d_s = d of Eq 18 it is Eq 17: the frustum is the difference of its two cones.
     """
     h = ca.sqrt(frustum_margin(p, Dp, ds))
@@ -94,7 +94,7 @@ def skirt_volume(p: Parameters, Dp: Any, ds: Any) -> Any:
 
 def reefed_skirt_diameter(p: Parameters, Dp: Any, reefed_diameter: Any) -> Any:
     """d_s = min(L_s D_p / l, d_r): the skirt follows Eq 18 until it reaches the reefing line's
-    circle d_r = L_r / pi, and stays there (MODEL.md, reefed stages)."""
+    circle d_r = L_r / pi, and stays there (docs/explanation/model.md, reefed stages)."""
     return ca.fmin(inlet_diameter(p, Dp), reefed_diameter)
 
 
@@ -111,7 +111,7 @@ def frustum_margin(p: Parameters, Dp: Any, ds: Any) -> Any:
 
 def reefed_volume_to_fill(p: Parameters, start_area: Any, reefed_area: Any, reefed_diameter: Any) -> Any:
     """V(D_o sqrt(k_r); d_r) - V(D_p(start); d_s(start)), d_s = min(Eq 18's d, d_r): the left side
-    of a reefed stage's continuity equation (MODEL.md, reefed stages)."""
+    of a reefed stage's continuity equation (docs/explanation/model.md, reefed stages)."""
     full = skirt_volume(p, projected_diameter(p, reefed_area), reefed_diameter)
     start = projected_diameter(p, start_area)
     return full - skirt_volume(p, start, reefed_skirt_diameter(p, start, reefed_diameter))
@@ -119,7 +119,7 @@ def reefed_volume_to_fill(p: Parameters, start_area: Any, reefed_area: Any, reef
 
 def disreef_volume_to_fill(p: Parameters, reefed_area: Any) -> Any:
     """V_max - V(D_o sqrt(k_r)) with Eq 18's skirt: the left side of the disreef stage's
-    continuity equation (MODEL.md, reefed stages; the jump of the volume at the cut is not
+    continuity equation (docs/explanation/model.md, reefed stages; the jump of the volume at the cut is not
     inflow)."""
     return max_volume(p) - canopy_volume(p, projected_diameter(p, reefed_area))
 
@@ -130,20 +130,21 @@ def stage_time(p: Parameters, T: Any) -> Any:
 
 
 def first_stage_area(p: Parameters, reefed_area: Any, T: Any) -> Any:
-    """a_1(T) = (k_r1 / a(1)) a(T): the first reefed stage's default area function (MODEL.md)."""
+    """a_1(T) = (k_r1 / a(1)) a(T): the first reefed stage's default area function
+    (docs/explanation/model.md)."""
     return reefed_area / area_ratio(p, 1.0) * area_ratio(p, T)
 
 
 def later_stage_area(p: Parameters, start_area: Any, end_area: Any, T: Any) -> Any:
     """k' + (k'' - k') (a(tau) - a(T_0)) / (a(1) - a(T_0)): the default area function of a stage
-    from k' to k'' after a cut (MODEL.md; the disreef stage ends at k)."""
+    from k' to k'' after a cut (docs/explanation/model.md; the disreef stage ends at k)."""
     at_start = area_ratio(p, p.drag_only_until)
     shape = (area_ratio(p, stage_time(p, T)) - at_start) / (area_ratio(p, 1.0) - at_start)
     return start_area + (end_area - start_area) * shape
 
 
 def later_stage_inflow(p: Parameters, T: Any) -> Any:
-    """b(tau): the default inflow function of a stage after a cut (MODEL.md)."""
+    """b(tau): the default inflow function of a stage after a cut (docs/explanation/model.md)."""
     return inflow_ratio(p, stage_time(p, T))
 
 
@@ -296,8 +297,8 @@ def opening_force(p: Parameters, theta: Any, dv_dt: Any) -> Any:
 
 def tethered_force(p: Parameters, v: Any, drag_area: Any, added_mass_rate: Any, filling_time: Any) -> Any:
     """F = 0.5 rho v^2 (C_D S) + (v / t_f)(dm_i/dT + dm_a/dT): the force on the tether of a
-    canopy held in a stream of constant speed v = v_s (MODEL.md, "Extensions beyond the report":
-    a tethered canopy), the drag plus the momentum given to the captured and apparent air; the
+    canopy held in a stream of constant speed v = v_s (docs/explanation/model.md, a tethered
+    canopy), the drag plus the momentum given to the captured and apparent air; the
     limit of Eq 28 as the load's mass grows without bound."""
     return 0.5 * p.density * v**2 * drag_area + v / filling_time * added_mass_rate
 

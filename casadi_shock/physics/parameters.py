@@ -59,7 +59,7 @@ class Parameters:
     drag_coefficient, steady_area_ratio, initial_drag_fraction, drag_only_until
         C_Dp, k = S_pmax/S_o, the 0.01 of Eq 29 and T_0.
     tethered
-        1 for a canopy held in a stream of constant speed v_s (MODEL.md's extension), else 0.
+        1 for a canopy held in a stream of constant speed v_s (an extension of the model), else 0.
     area, inflow
         Coefficients of a(T) = S_p/S_o and b(T) = v_in*/v in ascending powers of T.
     """

@@ -3,7 +3,7 @@
 Source: H. G. Heinrich, R. A. Noreen and D. P. Saari, *A Parachute Opening Shock Theory Based on
 Non-Linear Time Histories of Inflow Velocity and Projected Area*, University of Minnesota,
 Technical Report 75-10 AMEL, 1975 (where the OCR of the text copy is garbled, the project's
-MODEL.md fixes the reading).
+docs/explanation/model.md fixes the reading).
 
 This module holds the report's numbers exactly as printed, with no rounding and no re-fitting:
 
@@ -24,14 +24,14 @@ This module holds the report's numbers exactly as printed, with no rounding and 
 * ``TABLE_II``: Table II, "Area and inflow function descriptions for combinations shown in
   Table I": for each of the 11 combinations, the area curve used and the system data (D_o, W,
   v_s, t_f) with which the inflow function was extracted. Combination 11 is the empirical
-  function; following MODEL.md it carries the data of the case it was built around (64 ft,
+  function; following docs/explanation/model.md it carries the data of the case it was built around (64 ft,
   2200 lb, 205 ft/s, 2.94 s).
 
 * ``TABLE_I_CASES`` and ``TABLE_I``: Table I, "Percent deviation from measured maximum forces,
   F_max, for various area-time and inflow-time functions": the twelve test cases (columns, named
   by the stems of the problem files in ``problems/``) and, for each combination 1..11, the
   percent deviation of the calculated from the measured F_max. The OCR shifted the row labels of
-  this table by two; the rows here are MODEL.md's row-by-row reading.
+  this table by two; the rows here are the package's row-by-row reading.
 """
 
 from dataclasses import dataclass
@@ -112,7 +112,7 @@ TABLE_II: dict[int, InflowSource] = {
         0.14,
     ),
     # Combination 11 is not extracted from one test: Table II's area-curve column reads
-    # "Empirical Function", and its row carries 64, 2200, 205, 2.94, which MODEL.md reads as
+    # "Empirical Function", and its row carries 64, 2200, 205, 2.94, which docs/explanation/model.md reads as
     # "empirical, built around 64, 2200, 205, 2.94": the 64 ft G-12D case with 2200 lb at
     # 205 ft/s and its average reported filling time 2.94 s (Section IV, Figs 18-21, Appendix).
     11: InflowSource(
@@ -283,7 +283,7 @@ COMBINATIONS: dict[int, Combination] = {
         ),
         source=(
             "Table II, combination 11: Empirical Function (Figs 18 and 19), not extracted from "
-            "a single test; built around the 64 ft G-12D case (MODEL.md reading of Table II: "
+            "a single test; built around the 64 ft G-12D case (the package's reading of Table II: "
             "D_o = 64 ft, W = 2200 lb, v_s = 205 ft/sec, average t_f = 2.94 sec)"
         ),
     ),
@@ -292,7 +292,7 @@ COMBINATIONS: dict[int, Combination] = {
 
 # --------------------------------------------------------------------------------------------
 # Table I. Percent deviation from measured maximum forces, F_max, for various area-time and
-# inflow-time functions (MODEL.md's row-by-row reading).
+# inflow-time functions (the package's row-by-row reading).
 # --------------------------------------------------------------------------------------------
 
 # Columns of Table I, in the report's order, named by the stems of the files in problems/:

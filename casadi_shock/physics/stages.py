@@ -1,4 +1,4 @@
-"""A reefed opening as a chain of stages (MODEL.md, "Extensions beyond the report": reefed stages).
+"""A reefed opening as a chain of stages (docs/explanation/model.md, reefed stages).
 
 Each reefing line adds a stage: the first holds the drag-only period and the reefed inflation,
 then the canopy holds its reefed area until the line is cut, then the next stage inflates; the
@@ -145,7 +145,7 @@ def symbols(structure: Structure) -> Symbols:
 
 
 def stage_area(structure: Structure, S: Symbols, stage: int, T: Any) -> Any:
-    """a_i(T) of stage ``stage`` (0 the first, n_lines the disreef): given, or MODEL.md's default."""
+    """a_i(T) of stage ``stage`` (0 the first, n_lines the disreef): given, or the package's default."""
     P, lines, last = S.P, S.lines, structure.n_lines
     if stage == last:
         if structure.final_given:
@@ -159,7 +159,7 @@ def stage_area(structure: Structure, S: Symbols, stage: int, T: Any) -> Any:
 
 
 def stage_inflow(structure: Structure, S: Symbols, stage: int, T: Any) -> Any:
-    """b_i(T) of a stage: given, or MODEL.md's default (b for the first, b(tau) after a cut)."""
+    """b_i(T) of a stage: given, or the package's default (b for the first, b(tau) after a cut)."""
     P, last = S.P, structure.n_lines
     if stage == last:
         if structure.final_given:
@@ -181,7 +181,7 @@ def start_area(structure: Structure, S: Symbols, stage: int) -> Any:
 
 
 def volume_to_fill(structure: Structure, S: Symbols, stage: int) -> Any:
-    """The left side of a stage's continuity equation (MODEL.md, reefed stages)."""
+    """The left side of a stage's continuity equation (docs/explanation/model.md, reefed stages)."""
     if stage == structure.n_lines:
         return equations.disreef_volume_to_fill(S.P, S.lines[-1].area_ratio)
     line = S.lines[stage]

@@ -190,7 +190,7 @@ STAGE_AREA_MATCH = 1e-3
 
 def check_stages(structure: Structure, p: np.ndarray) -> None:
     """Refuse a reefed case whose stages leave a continuity equation without a solution or its
-    canopy without a shape (MODEL.md, reefed stages): a line that is never taut, a skirt that
+    canopy without a shape (docs/explanation/model.md, reefed stages): a line that is never taut, a skirt that
     meets its line more than once or leaves it again, an imaginary frustum, an area that is not
     positive, a stage function that does not start and end where its stage does, or a stage with
     no inflow."""
@@ -257,7 +257,7 @@ def _check_line(stage: int, T, gap, margin, start: float, diameter: float) -> No
     if not np.all(margin[taut] > 0):
         raise ProblemError(
             f"{key}: the reefed canopy has no real shape: the cloth from the skirt on the line to"
-            " the widest circle is too short for the frustum of MODEL.md's V(D_p; d_s)"
+            " the widest circle is too short for the frustum of the model's V(D_p; d_s)"
         )
 
 

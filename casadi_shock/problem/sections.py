@@ -221,7 +221,7 @@ class Reefing(_Section):
     """``[[reefing]]``: one table per reefing line, in the order they are cut. ``line_length`` is
     L_r, the circumference the line allows the skirt (ft or m); ``area_ratio`` k_r, the steady
     reefed S_p/S_o; ``cutter_time`` t_c, s from snatch; optional ``area`` and ``inflow``
-    coefficients of the stage that ends at this line (default: MODEL.md's, from the
+    coefficients of the stage that ends at this line (default: the package's, from the
     combination)."""
 
     line_length: float

@@ -1,6 +1,8 @@
 """The package's errors: bad input (exit 2 at the command line) and failed solves (exit 3)."""
 
+import difflib
 import re
+from collections.abc import Iterable
 
 
 class CasadiShockError(Exception):
@@ -25,3 +27,9 @@ def reason(error: Exception) -> str:
     last = lines[-1]
     prefix = re.match(r"^\S*\.(?:cpp|hpp|c|h):\d+:\s*", last)
     return last[prefix.end() :] if prefix and last[prefix.end() :] else last
+
+
+def did_you_mean(word: str, known: Iterable[str]) -> str:
+    """'; did you mean X?' naming the known words closest to a misspelt one, else ''."""
+    close = difflib.get_close_matches(word, list(known), n=3, cutoff=0.75)
+    return f"; did you mean {' or '.join(close)}?" if close else ""

@@ -1,4 +1,10 @@
-"""Unit systems: a problem is imperial (ft, lbf, slug, s; weights) or SI (m, kg, N, s; masses)."""
+"""Unit systems: a problem is imperial (ft, lbf, slug, s; weights) or SI (m, kg, N, s; masses).
+
+Every number that leaves the package carries its unit: each is a kind of quantity
+(:data:`QUANTITIES`), whose unit depends on the problem's unit system; results and the columns
+of histories and tables have theirs in :data:`RESULT_QUANTITIES` and :data:`HISTORY_QUANTITIES`.
+A dimensionless number's unit is "1".
+"""
 
 from __future__ import annotations
 
@@ -7,6 +13,67 @@ GRAVITY = {"imperial": 32.174, "SI": 9.80665}
 #: 1 ft in m, and 1 slug/ft^3 in kg/m^3 (14.59390294 kg / 0.3048^3 m^3).
 FOOT = 0.3048
 SLUG_PER_CUBIC_FOOT = 14.59390294 / FOOT**3
+
+
+#: The unit of each kind of quantity: (imperial, SI).
+QUANTITIES: dict[str, tuple[str, str]] = {
+    "length": ("ft", "m"),
+    "area": ("ft^2", "m^2"),
+    "volume": ("ft^3", "m^3"),
+    "time": ("s", "s"),
+    "speed": ("ft/s", "m/s"),
+    "acceleration": ("ft/s^2", "m/s^2"),
+    "force": ("lbf", "N"),
+    "mass": ("slug", "kg"),
+    "density": ("slug/ft^3", "kg/m^3"),
+    "angle": ("deg", "deg"),
+    "number": ("1", "1"),
+}
+#: The scalar results of a solve (a reefed stage's too, as ``disreef.max_force``) and of its
+#: verification, by kind of quantity.
+RESULT_QUANTITIES: dict[str, str] = {
+    "filling_time": "time",
+    "max_force": "force",
+    "time_of_max_force": "time",
+    "final_velocity": "speed",
+    "opening_shock_factor": "number",
+}
+#: The columns of a solution's histories, by kind of quantity.
+HISTORY_QUANTITIES: dict[str, str] = {
+    "time": "time",
+    "T": "number",
+    "force": "force",
+    "velocity": "speed",
+    "angle": "angle",
+    "included_mass": "mass",
+    "apparent_mass": "mass",
+    "volume": "volume",
+    "inlet_diameter": "length",
+    "filled_share": "number",
+    "stage": "number",
+}
+
+
+def unit(quantity: str, system: str) -> str:
+    """The unit of a kind of quantity (:data:`QUANTITIES`) in a unit system."""
+    imperial, si = QUANTITIES[quantity]
+    return imperial if system == "imperial" else si
+
+
+def result_unit(result: str, system: str) -> str:
+    """The unit of a scalar result, by its name (a stage's ``disreef.max_force`` as
+    ``max_force``)."""
+    return unit(RESULT_QUANTITIES[result.rpartition(".")[2]], system)
+
+
+def per(numerator: str, denominator: str) -> str:
+    """The unit of a derivative: ``numerator`` per ``denominator`` ("lbf/(ft/s)", "s/lbf",
+    "1/deg"; a dimensionless denominator leaves the numerator)."""
+    if denominator == "1":
+        return numerator
+    if any(sign in denominator for sign in "/* "):
+        denominator = f"({denominator})"
+    return f"{'1' if numerator == '1' else numerator}/{denominator}"
 
 
 def mass_word(units: str) -> str:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import NoReturn
 
+from casadi_shock.cli import cache
 from casadi_shock.cli import commands as handlers
 from casadi_shock.numerics.mesh import SCHEMES, Collocation
 
@@ -163,6 +164,7 @@ def parser() -> argparse.ArgumentParser:
     compile_cmd.add_argument("problems", nargs="+", metavar="PROBLEM", help="problem files (TOML)")
     compile_cmd.add_argument("--jobs", type=int, metavar="N", help="compilers at once (default: the CPUs)")
     compile_cmd.set_defaults(run=handlers.compile_solvers)
+    cache.add_parser(commands)
 
     figures = commands.add_parser("figures", help="the report's figures, recomputed, as PNG files")
     figures.add_argument("--out", default="figures", metavar="DIR", help="output folder (default figures/)")

@@ -5,7 +5,7 @@ the integral continuity equation (Eq 27) as an equality constraint.
 """
 
 import importlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 #: Where each public name lives: imported on first use, so that a command imports only what
 #: it runs (the whole package takes a second or more to import, a solve a fraction of it).
@@ -16,8 +16,8 @@ _HOMES = {
     "CasadiShockError": "casadi_shock.errors",
     "Collocation": "casadi_shock.numerics.mesh",
     "compare": "casadi_shock.analysis.compare",
-    "compile_solvers": "casadi_shock.analysis.compiling",
     "Comparison": "casadi_shock.analysis.compare",
+    "compile_solvers": "casadi_shock.analysis.compiling",
     "Deployment": "casadi_shock.problem.sections",
     "Distribution": "casadi_shock.studies",
     "example_names": "casadi_shock.problem.examples",
@@ -27,6 +27,7 @@ _HOMES = {
     "fit_area": "casadi_shock.analysis.fitting",
     "fit_polynomial": "casadi_shock.analysis.extraction",
     "handbook": "casadi_shock.analysis.handbook",
+    "History": "casadi_shock.solver.history",
     "Inflation": "casadi_shock.problem.sections",
     "InflowExtraction": "casadi_shock.analysis.extraction",
     "Load": "casadi_shock.problem.sections",
@@ -51,6 +52,7 @@ _HOMES = {
     "sweep": "casadi_shock.studies",
     "Table": "casadi_shock.studies",
     "Trace": "casadi_shock.problem.measurements",
+    "ValidityWarning": "casadi_shock.errors",
     "write_problem": "casadi_shock.problem.files",
 }
 
@@ -61,12 +63,13 @@ __all__ = [
     "AreaFit",
     "Calibration",
     "CasadiShockError",
-    "Comparison",
     "Collocation",
+    "Comparison",
     "Deployment",
     "Distribution",
-    "InflowExtraction",
+    "History",
     "Inflation",
+    "InflowExtraction",
     "Load",
     "Measured",
     "ModelConstants",
@@ -77,10 +80,11 @@ __all__ = [
     "Problem",
     "ProblemError",
     "Sensitivities",
-    "Trace",
     "Solution",
-    "Table",
     "SolverError",
+    "Table",
+    "Trace",
+    "ValidityWarning",
     "calibrate",
     "compare",
     "compile_solvers",
@@ -88,9 +92,9 @@ __all__ = [
     "example_path",
     "examples_folder",
     "extract_inflow",
-    "handbook",
     "fit_area",
     "fit_polynomial",
+    "handbook",
     "load_example",
     "load_problem",
     "monte_carlo",
@@ -102,8 +106,61 @@ __all__ = [
     "write_problem",
 ]
 
+if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_public_names.py)
+    from casadi_shock.analysis import handbook as handbook
+    from casadi_shock.analysis.calibration import calibrate as calibrate
+    from casadi_shock.analysis.calibration_result import Calibration as Calibration
+    from casadi_shock.analysis.compare import Comparison as Comparison
+    from casadi_shock.analysis.compare import compare as compare
+    from casadi_shock.analysis.compiling import compile_solvers as compile_solvers
+    from casadi_shock.analysis.extraction import InflowExtraction as InflowExtraction
+    from casadi_shock.analysis.extraction import PolynomialFit as PolynomialFit
+    from casadi_shock.analysis.extraction import extract_inflow as extract_inflow
+    from casadi_shock.analysis.extraction import fit_polynomial as fit_polynomial
+    from casadi_shock.analysis.fit_result import AreaFit as AreaFit
+    from casadi_shock.analysis.fitting import fit_area as fit_area
+    from casadi_shock.analysis.sensitivity import Sensitivities as Sensitivities
+    from casadi_shock.analysis.sensitivity import sensitivities as sensitivities
+    from casadi_shock.errors import CasadiShockError as CasadiShockError
+    from casadi_shock.errors import ProblemError as ProblemError
+    from casadi_shock.errors import SolverError as SolverError
+    from casadi_shock.errors import ValidityWarning as ValidityWarning
+    from casadi_shock.numerics.mesh import Collocation as Collocation
+    from casadi_shock.physics.parameters import Parameters as Parameters
+    from casadi_shock.problem.examples import example_names as example_names
+    from casadi_shock.problem.examples import example_path as example_path
+    from casadi_shock.problem.examples import examples_folder as examples_folder
+    from casadi_shock.problem.examples import load_example as load_example
+    from casadi_shock.problem.files import load_problem as load_problem
+    from casadi_shock.problem.files import write_problem as write_problem
+    from casadi_shock.problem.measurements import Trace as Trace
+    from casadi_shock.problem.measurements import read_trace as read_trace
+    from casadi_shock.problem.problem import Problem as Problem
+    from casadi_shock.problem.sections import Deployment as Deployment
+    from casadi_shock.problem.sections import Inflation as Inflation
+    from casadi_shock.problem.sections import Load as Load
+    from casadi_shock.problem.sections import Measured as Measured
+    from casadi_shock.problem.sections import ModelConstants as ModelConstants
+    from casadi_shock.problem.sections import Parachute as Parachute
+    from casadi_shock.solver.history import History as History
+    from casadi_shock.solver.single import solve as solve
+    from casadi_shock.solver.single import solve_parameters as solve_parameters
+    from casadi_shock.solver.solution import Solution as Solution
+    from casadi_shock.studies import Distribution as Distribution
+    from casadi_shock.studies import MonteCarlo as MonteCarlo
+    from casadi_shock.studies import Table as Table
+    from casadi_shock.studies import monte_carlo as monte_carlo
+    from casadi_shock.studies import sweep as sweep
+
 
 def __getattr__(name: str) -> Any:
+    if name == "__version__":
+        from importlib import metadata
+
+        try:
+            return metadata.version("casadi-shock")
+        except metadata.PackageNotFoundError:  # a source tree that was never installed
+            return "0+unknown"
     home = _HOMES.get(name)
     if home is None:
         raise AttributeError(f"module 'casadi_shock' has no attribute {name!r}")
@@ -114,4 +171,4 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_HOMES})
+    return sorted({"__version__", *__all__})

@@ -1,4 +1,5 @@
-"""The package's errors: bad input (exit 2 at the command line) and failed solves (exit 3)."""
+"""The package's errors: bad input (exit 2 at the command line) and failed solves (exit 3); and its
+warning of a case beyond the model's validity."""
 
 import difflib
 import re
@@ -33,3 +34,9 @@ def did_you_mean(word: str, known: Iterable[str]) -> str:
     """'; did you mean X?' naming the known words closest to a misspelt one, else ''."""
     close = difflib.get_close_matches(word, list(known), n=3, cutoff=0.75)
     return f"; did you mean {' or '.join(close)}?" if close else ""
+
+
+class ValidityWarning(UserWarning):
+    """A case lies beyond what the model describes (a Mach number at snatch above 0.3, a canopy
+    loading or diameter far outside the report's tests): it is solved and verified, but the
+    model may not hold there."""

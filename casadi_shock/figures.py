@@ -19,7 +19,7 @@ from casadi_shock.errors import CasadiShockError, ProblemError
 from casadi_shock.physics.published import COMBINATIONS
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.single import solve
-from casadi_shock.solver.solution import HISTORY_UNITS, Solution
+from casadi_shock.solver.solution import Solution
 
 #: Individual G-11A drops of Figs 23-27: (load weight lb, snatch velocity ft/s).
 G11A_DROPS = ((5410.0, 136.0), (5410.0, 177.0), (4550.0, 168.0), (4550.0, 187.0), (4550.0, 197.0))
@@ -42,53 +42,18 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def plot_solution(solution: Solution, path: str | Path) -> None:
-    """Force-time history (with the measured F_max, where known) and v(t), as a PNG."""
-    history = solution.history
-    column = 0 if solution.units == "imperial" else 1
-    force_unit = HISTORY_UNITS["force"][column]
-    speed_unit = HISTORY_UNITS["velocity"][column]
+def plot_solution(path: str | Path, solution: Solution) -> Path:
+    """Force-time history (with the measured F_max and t_f, where known, and a reefed opening's
+    stages) over v(t)."""
     fig, (top, bottom) = _figure(2, 1, sharex=True, figsize=(7, 6))
-    top.plot(history.time, history.force, color="C0", label="calculated")
-    top.plot(
-        solution.time_of_max_force,
-        solution.max_force,
-        "o",
-        color="C0",
-        label=f"F_max = {solution.max_force:.4g} {force_unit}",
-    )
-    if solution.measured_max_force is not None:
-        top.axhline(
-            solution.measured_max_force,
-            color="C3",
-            linestyle="--",
-            label=f"measured F_max = {solution.measured_max_force:.4g} {force_unit}",
-        )
-    if solution.measured_filling_time is not None:
-        for axis in (top, bottom):
-            axis.axvline(solution.measured_filling_time, color="C3", linestyle=":", linewidth=1)
-    _mark_stages(solution, top, bottom)
-    top.set_ylabel(f"force [{force_unit}]")
-    top.set_title(solution.name or "opening shock")
-    top.legend(loc="best", fontsize="small")
-    top.grid(alpha=0.3)
-    bottom.plot(history.time, history.velocity, color="C1")
-    bottom.set_ylabel(f"velocity [{speed_unit}]")
+    solution.plot(ax=top)
+    top.set_xlabel("")
+    solution.history.plot("velocity", ax=bottom, color="C1")
+    for stage in solution.stages[1:]:
+        bottom.axvline(stage.start, color="0.5", linestyle="--", linewidth=0.8)
     total = "opening time" if solution.stages else "t_f"
     bottom.set_xlabel(f"time after snatch [s]   ({total} = {solution.filling_time:.3f} s)")
-    bottom.grid(alpha=0.3)
-    fig.savefig(path, dpi=120)
-
-
-def _mark_stages(solution: Solution, top, bottom) -> None:
-    """A reefed opening's stages: a line where each begins, its name, and its force maximum."""
-    for number, stage in enumerate(solution.stages):
-        if number:
-            for axis in (top, bottom):
-                axis.axvline(stage.start, color="0.5", linestyle="--", linewidth=0.8)
-        where = {"xycoords": ("data", "axes fraction"), "xytext": (3, -12), "textcoords": "offset points"}
-        top.annotate(stage.name, (stage.start, 1.0), **where, fontsize="x-small", color="0.3")
-        top.plot(stage.time_of_max_force, stage.max_force, "v", color="0.3", markersize=4)
+    return _save(fig, Path(path))
 
 
 def combinations_figure(path: Path, drag_only_until: float = 0.15) -> Path:
@@ -200,19 +165,16 @@ def extraction_figure(path: Path, extraction: InflowExtraction) -> Path:
 
 def fit_figure(path: Path, fit) -> Path:
     """A fitted force history over the trace, the residuals, and the fitted area with its band."""
-    solution = fit.solution
     fig, (top, middle, bottom) = _figure(3, 1, figsize=(7, 8), gridspec_kw={"height_ratios": [3, 1, 2]})
-    top.plot(fit.trace.time, fit.trace.force, ".", markersize=2, color="grey", label="trace")
-    top.plot(solution.history.time, solution.history.force, color="C0", label="fit")
-    top.set_ylabel("force")
+    fit.plot(ax=top)
+    force = fit.solution.unit("max_force")
     top.set_title(
-        f"t_f = {fit.filling_time:.4g} +- {fit.filling_time_error:.2g} s, F_max = {solution.max_force:.5g},"
-        f" rms residual {fit.rms_residual:.3g}"
+        f"t_f = {fit.filling_time:.4g} +- {fit.filling_time_error:.2g} s,"
+        f" F_max = {fit.solution.max_force:.5g} {force}, rms residual {fit.rms_residual:.3g} {force}"
     )
-    top.legend()
     middle.plot(fit.trace.time[fit.used], fit.residuals, ".", markersize=2)
     middle.axhline(0, color="black", linewidth=0.8)
-    middle.set(ylabel="residual", xlabel="time after snatch [s]")
+    middle.set(ylabel=f"residual [{force}]", xlabel="time after snatch [s]")
     T = np.linspace(0, 1, 201)
     a = np.polynomial.polynomial.polyval(T, fit.area)
     band = 2 * fit.area_error(T)
@@ -220,28 +182,18 @@ def fit_figure(path: Path, fit) -> Path:
     bottom.fill_between(T, a - band, a + band, color="C1", alpha=0.3, label="+- 2 standard errors")
     bottom.set(xlabel="T = t / t_f", ylabel="S_p / S_o")
     bottom.legend()
-    _grid(top, middle, bottom)
+    _grid(middle, bottom)
     return _save(fig, path)
 
 
 def sweep_figure(path: Path, table) -> Path:
     """F_max and t_f over the first varied input, one line per value of the others."""
-    keys = list(table.inputs)
-    first = table.inputs[keys[0]]
-    rest = [table.inputs[k] for k in keys[1:]]
-    others = [tuple(row) for row in zip(*rest)] if rest else [()] * len(first)
     fig, (top, bottom) = _figure(2, 1, sharex=True, figsize=(7, 6))
-    for index, group in enumerate(dict.fromkeys(others)):
-        chosen = np.array([o == group for o in others])
-        label = ", ".join(f"{k} = {v:g}" for k, v in zip(keys[1:], group)) or None
-        top.plot(first[chosen], table.results["max_force"][chosen], "o-", color=f"C{index}", label=label)
-        bottom.plot(first[chosen], table.results["filling_time"][chosen], "o-", color=f"C{index}")
-    top.set_ylabel("F_max")
-    bottom.set_ylabel("t_f [s]")
-    bottom.set_xlabel(keys[0])
-    if len(keys) > 1:
-        top.legend(fontsize="small")
-    _grid(top, bottom)
+    table.plot("max_force", ax=top)
+    top.set_xlabel("")
+    table.plot("filling_time", ax=bottom)
+    if bottom.get_legend() is not None:
+        bottom.get_legend().remove()
     return _save(fig, path)
 
 
@@ -249,35 +201,29 @@ def monte_carlo_figure(path: Path, study) -> Path:
     """Histogram and exceedance probability of F_max over a Monte Carlo study."""
     forces = np.sort(study.table.results["max_force"][study.table.ok()])
     fig, (left, right) = _figure(1, 2, figsize=(11, 4))
-    left.hist(forces, bins=min(60, max(10, len(forces) // 20)), color="C0")
-    left.set(xlabel="F_max", ylabel="cases")
+    study.plot(ax=left)
+    left.set_title("")
     exceed = 1 - np.arange(len(forces)) / len(forces)
     right.semilogy(forces, exceed, color="C0")
-    right.set(xlabel="F_max", ylabel="probability of exceedance")
+    right.set(xlabel=left.get_xlabel(), ylabel="probability of exceedance")
     right.grid(alpha=0.3, which="both")
     fig.suptitle(f"Monte Carlo, {len(forces)} solved cases, seed {study.seed}")
     return _save(fig, path)
 
 
 def tornado_figure(path: Path, found, result: str = "max_force", count: int = 15) -> Path:
-    """The largest normalised sensitivities d ln y / d ln x of one result, as a tornado chart.
+    """The inputs that move one result most, as a tornado chart (:meth:`Sensitivities.plot`)."""
+    bars = min(count, len(found.derivatives[result]))
+    fig, axis = _figure(figsize=(8, 0.35 * bars + 1.5))
+    found.plot(result, ax=axis, count=count)
+    return _save(fig, path)
 
-    Polynomial coefficients are left out where other inputs are there: with coefficients up to
-    1e5 that cancel, their normalised sensitivities are huge and say little on their own.
-    """
-    normal = found.normalised(result)
-    physical = {key: value for key, value in normal.items() if not key.startswith("inflation.")}
-    normal = physical or normal
-    ranked = sorted(normal.items(), key=lambda item: abs(item[1]), reverse=True)[:count][::-1]
-    fig, axis = _figure(figsize=(7, 0.35 * len(ranked) + 1.5))
-    values = [value for _, value in ranked]
-    axis.barh([key for key, _ in ranked], values, color=["C3" if v < 0 else "C0" for v in values])
-    axis.axvline(0, color="black", linewidth=0.8)
-    axis.set(
-        xlabel=f"d ln {result} / d ln input",
-        title=f"Normalised sensitivities of {result} = {found.values[result]:.5g}",
-    )
-    axis.grid(axis="x", alpha=0.3)
+
+def calibration_figure(path: Path, calibration) -> Path:
+    """Each measurement against the calibrated solve's (:meth:`Calibration.plot`)."""
+    shown = sum(not label.startswith("trace") for label, *_ in calibration.residuals)
+    fig, axis = _figure(figsize=(7, 0.4 * shown + 1.5))
+    calibration.plot(ax=axis)
     return _save(fig, path)
 
 

@@ -15,8 +15,8 @@ import casadi_shock as cs
 PACKAGE = Path(cs.__file__).parent
 G12D = Path(__file__).resolve().parent.parent / "problems" / "g12d-64ft-205fps.toml"
 #: The layers, lowest first: a module may import from its own layer and those before it.
-LAYERS = ("errors", "physics", "problem", "numerics", "solver", "analysis", "studies", "faces")
-FACES = ("cli", "figures")
+LAYERS = ("errors", "plotting", "physics", "problem", "numerics", "solver", "analysis", "studies", "faces")
+FACES = ("cli", "figures", "__main__")
 
 
 def _layer(module: str) -> int:

@@ -74,7 +74,7 @@ FILES = {
         [],
         "units must be 'imperial' or 'SI'",
     ),
-    "mass in an imperial file": (_edit("weight = 2200.0", "mass = 1000.0"), [], "load.mass is not used"),
+    "mass in an imperial file": (_edit("weight = 2200.0", "mass = 1000.0"), [], "load.mass: masses are given in SI problems"),
     "unpublished combination": (
         _edit("combination = 11", "combination = 2"),
         [],
@@ -150,8 +150,8 @@ FILES = {
 
 #: (command line with {problem}, {test44}, {tmp} and {trace} to fill in, words in the message)
 COMMANDS = {
-    "missing problem file": (["solve", "{tmp}/absent.toml"], "cannot read the problem file"),
-    "no command": ([], "the following arguments are required: command"),
+    "missing problem file": (["solve", "{tmp}/absent.toml"], "absent.toml: no such problem file, nor an installed example"),
+    "no command": ([], "the following arguments are required: COMMAND"),
     "unknown command": (["simulate", "{problem}"], "invalid choice: 'simulate'"),
     "negative filling time": (
         ["extract-inflow", "{test44}", "--filling-time", "-1"],
@@ -254,7 +254,7 @@ COMMANDS = {
         ],
         "the spread must be positive",
     ),
-    "missing problems folder": (["table1", "--problems", "{tmp}/none"], "no problems directory"),
+    "missing problems folder": (["table1", "--problems", "{tmp}/none"], "not a folder of the report's 12 test cases"),
     "figure of an unknown kind": (
         ["solve", "{problem}", "--plot", "{tmp}/f.txt2"],
         "a figure is written as one of",
@@ -271,7 +271,7 @@ COMMANDS = {
     "figures into a file": (["figures", "--out", "{trace}"], "a file is there, not a folder"),
     "figures of a missing problems folder": (  # and no empty --out folder left behind
         ["figures", "--out", "{tmp}/figures", "--problems", "{tmp}/absent"],
-        "no problems directory",
+        "not a folder of the report's 12 test cases",
     ),
     "fit the inflow too and only": (
         ["fit-area", "{problem}", "--trace", "{trace}", "--fit-inflow", "--inflow-only"],

@@ -148,8 +148,8 @@ def test_what_one_test_cannot_tell_apart_is_flagged_whatever_the_units():
         found = calibrate(case, {"parachute.weight": (0.0, 40.0), air[0]: air[1]})
         assert not any(found.identifiable.values()), air[0]
         assert all(e == float("inf") for e in found.standard_errors.values())
-        assert found.summary()["standard_errors"] == {"parachute.weight": None, air[0]: None}
-        json.dumps(found.summary(), allow_nan=False)  # null, not Infinity or NaN
+        assert found.to_dict()["standard_errors"] == {"parachute.weight": None, air[0]: None}
+        json.dumps(found.to_dict(), allow_nan=False)  # null, not Infinity or NaN
 
 
 def test_the_covariance_drops_no_direction_the_verdict_keeps():
@@ -203,8 +203,8 @@ def test_a_traces_samples_that_do_not_count_are_left_out_of_its_residuals():
     T = time / estimate.filling_time  # the opening's samples, but those within the fit's window at T_0
     inside = (T <= 1) & (np.abs(T - problem.model.drag_only_until) >= WINDOW)
     assert 30 < len(kept) == np.count_nonzero(inside) < len(time) / 2
-    assert found.summary()["trace_rms"] == pytest.approx(np.sqrt(np.mean(np.square(kept))))
-    assert found.summary()["trace_rms"] > 0.1  # the 1% noise over the 5% uncertainty, not diluted
+    assert found.to_dict()["trace_rms"] == pytest.approx(np.sqrt(np.mean(np.square(kept))))
+    assert found.to_dict()["trace_rms"] > 0.1  # the 1% noise over the 5% uncertainty, not diluted
 
 
 @pytest.mark.slow

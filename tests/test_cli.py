@@ -48,7 +48,7 @@ def test_json_output_has_the_results_of_a_python_solve(capsys):
     expected = solve(load_problem(G12D))
     for key in ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor"):
         assert out[key] == pytest.approx(getattr(expected, key), rel=1e-9)
-    assert out["units"] == "imperial"
+    assert out["unit_system"] == "imperial" and out["units"]["max_force"] == "lbf"
     assert set(out["solver"]) >= {"status", "iterations", "continuity_residual"}
     assert out["measured"]["max_force"] == 6356.0
 
@@ -68,7 +68,7 @@ def test_csv_and_plot_files(tmp_path):
     done = run("solve", G12D, "--csv", str(csv_path), "--plot", str(png_path))
     assert done.returncode == 0, done.stderr
     lines = csv_path.read_text().splitlines()
-    assert lines[0].startswith("time [s],T [-],force [lbf],velocity [ft/s]")
+    assert lines[0].startswith("time [s],T [1],force [lbf],velocity [ft/s]")
     rows = [list(map(float, line.split(","))) for line in lines[1:]]
     assert len(rows) > 200
     assert rows[0][1] == 0.0 and rows[-1][1] == 1.0
@@ -135,8 +135,8 @@ def test_extract_inflow_refuses_a_bad_filling_time():
 
 def test_sensitivity_json_is_keyed_by_result_and_input(capsys):
     wrt = ["deployment.velocity", "load.weight", "inflation.area.2"]
-    assert main(["sensitivity", G12D, "--wrt", *wrt, "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
+    assert main(["sensitivity", G12D, *(f"--wrt={key}" for key in wrt), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)["results"]
     assert set(out) == {
         "filling_time",
         "max_force",
@@ -144,8 +144,11 @@ def test_sensitivity_json_is_keyed_by_result_and_input(capsys):
         "final_velocity",
         "opening_shock_factor",
     }
-    assert set(out["max_force"]) == set(wrt)
-    assert out["max_force"]["deployment.velocity"] > 0
+    rows = {row["input"]: row for row in out["max_force"]["derivatives"]}
+    assert list(rows) == wrt
+    assert rows["deployment.velocity"]["derivative"] > 0
+    assert out["max_force"]["value"] == pytest.approx(7268.29, rel=1e-6) and out["max_force"]["unit"] == "lbf"
+    assert rows["deployment.velocity"]["value"] == 205.0 and rows["inflation.area.2"]["unit"] == "1"
 
 
 def test_sensitivity_table_and_tornado(tmp_path):

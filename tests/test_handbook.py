@@ -104,7 +104,7 @@ def test_a_tethered_canopy_has_no_force_reduction():
     for row in found.methods[1:]:
         assert row.force_reduction == 1.0
     # its infinite ballistic parameter is null in JSON (it was the invalid token Infinity)
-    summary = json.loads(json.dumps(found.summary(), allow_nan=False))
+    summary = json.loads(json.dumps(found.to_dict(), allow_nan=False))
     assert all(row["ballistic_parameter"] is None for row in summary["methods"][1:])
 
 

@@ -144,9 +144,11 @@ def test_table_ii_case_takes_the_series_assumptions():
 def test_table1_command_json(capsys):
     assert main(["table1", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert len(out) == 60
+    assert len(out["cells"]) == 60
     keys = {"combination", "case", "paper_deviation", "computed_deviation", "measured_max_force"}
-    assert keys | {"computed_max_force", "filling_time"} <= set(out[0])
+    assert keys | {"computed_max_force", "filling_time"} <= set(out["cells"][0])
+    assert out["units"]["computed_max_force"] == "lbf" and out["units"]["paper_deviation"] == "%"
+    assert out["summary"]["cells"] == 60
 
 
 def test_table_commands_print_their_summaries(capsys, tmp_path):

@@ -36,7 +36,7 @@ def g12d():
 
 @pytest.fixture(scope="module")
 def g12d_sensitivities(g12d):
-    return sensitivities(g12d)
+    return sensitivities(g12d, coefficients=True)
 
 
 @pytest.mark.parametrize("key", input_keys(load_problem(PROBLEMS / "g12d-64ft-205fps.toml")))
@@ -93,6 +93,13 @@ def test_diameter_moves_a_defaulted_line_length_with_it(g12d):
         "max_force"
     ]
     assert both["parachute.diameter"] == pytest.approx(in_file + both["parachute.line_length"], rel=1e-9)
+
+
+def test_the_default_inputs_are_the_physical_ones_and_the_coefficients_are_asked_for(g12d):
+    physical = sensitivities(g12d).inputs
+    every = input_keys(g12d)
+    assert list(physical) == [key for key in every if not key.startswith("inflation.")]
+    assert list(sensitivities(g12d, coefficients=True).inputs) == every
 
 
 def test_unknown_inputs_are_refused(g12d):

@@ -66,7 +66,7 @@ def test_masses_and_volume_reach_their_steady_values_where_a_reaches_k():
 
 
 def test_the_results_of_a_summary_are_finite_numbers():
-    summary = cs.solve(cs.load_problem(G12D)).summary()
+    summary = cs.solve(cs.load_problem(G12D)).to_dict()
     for key in ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor"):
         assert np.isfinite(summary[key]) and summary[key] > 0
 

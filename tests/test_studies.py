@@ -156,7 +156,7 @@ def test_table_outputs(grid, tmp_path):
     path = tmp_path / "sweep.csv"
     grid.write_csv(path)
     lines = path.read_text().splitlines()
-    assert lines[0].split(",")[:3] == ["deployment.velocity", "load.weight", "filling_time"]
+    assert lines[0].split(",")[:3] == ["deployment.velocity [ft/s]", "load.weight [lbf]", "filling_time [s]"]
     assert len(lines) == 9
     frame = grid.to_pandas()
     assert frame.shape[0] == 8 and frame["max_force"].iloc[0] == grid.results["max_force"][0]
@@ -350,7 +350,7 @@ def test_a_large_batch_with_bad_tails_takes_the_fast_path(g12d, monkeypatch):
 
 def test_sweep_and_monte_carlo_commands(capsys, tmp_path):
     assert main(["sweep", str(G12D), "--vary", "deployment.velocity=180:240:3", "--json", "--quiet"]) == 0
-    rows = json.loads(capsys.readouterr().out)
+    rows = json.loads(capsys.readouterr().out)["cases"]
     assert [row["deployment.velocity"] for row in rows] == [180.0, 210.0, 240.0]
     assert {"filling_time", "max_force", "status"} <= set(rows[0])
     plot = tmp_path / "mc.png"
@@ -404,7 +404,7 @@ def test_a_dask_cluster_gives_the_local_results(g12d, grid, capsys, monkeypatch)
             + ["--scheduler", cluster.scheduler_address]
         )
         assert status == 0
-        rows = json.loads(capsys.readouterr().out)
+        rows = json.loads(capsys.readouterr().out)["cases"]
     for name in RESULTS:
         np.testing.assert_allclose(remote.results[name], grid.results[name], rtol=1e-12)
     single = cs.solve(g12d.with_value("deployment.velocity", 180.0))

@@ -149,7 +149,8 @@ def calibrate(
 
         found = least_squares(model.residuals, start, jac=model.jacobian, bounds=(low, high), x_scale="jac")
         x, evaluations, status = found.x, int(found.nfev), status + str(found.message)
-    return calibration_result(names, np.clip(x, low, high), model, high - low, (evaluations, status, method))
+    how = (evaluations, status, method)
+    return calibration_result(names, np.clip(x, low, high), model, high - low, how, problems[0].units)
 
 
 def _layout(problems, unknowns, separate, traced):

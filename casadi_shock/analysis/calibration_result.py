@@ -16,6 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from casadi_shock import plotting
+from casadi_shock.analysis.calibration_rounds import ORIGIN
+from casadi_shock.problem import units as unit_systems
+from casadi_shock.problem.catalogue import input_unit
+
 #: Singular values of the weighted Jacobian below this share of the largest leave a direction of
 #: the unknowns undetermined.
 IDENTIFIABLE = 1e-8
@@ -41,6 +46,8 @@ class Calibration:
         least-squares search's function evaluations; and the method's last status.
     method
         ``ipopt`` or ``least-squares``.
+    units
+        The tests' unit system: :meth:`unit` gives each unknown's unit.
     """
 
     values: dict[str, float]
@@ -52,17 +59,36 @@ class Calibration:
     evaluations: int
     status: str
     method: str = "ipopt"
+    units: str = "imperial"
 
-    def summary(self) -> dict:
+    def unit(self, name: str) -> str:
+        """The unit of an unknown by its name (``key`` or ``key[i]``; a trace's snatch instant
+        in s)."""
+        key = name.partition("[")[0]
+        return "s" if key == ORIGIN else input_unit(key, self.units)
+
+    def measurement_unit(self, label: str) -> str:
+        """The unit of a measurement by its label ("max_force of test 1", "trace 2 at 0.5 s")."""
+        result = "max_force" if label.startswith("trace") else label.partition(" of ")[0]
+        return unit_systems.result_unit(result, self.units)
+
+    def to_dict(self) -> dict:
         """The result as JSON-ready values (an infinite standard error and a NaN correlation are
-        null)."""
+        null), each estimate and measurement with its unit."""
         return {
             "values": self.values,
             "standard_errors": {name: _finite(e) for name, e in self.standard_errors.items()},
+            "value_units": {name: self.unit(name) for name in self.values},
             "correlation": [[_finite(c) for c in row] for row in self.correlation.tolist()],
             "identifiable": self.identifiable,
             "residuals": [
-                {"measurement": label, "measured": a, "computed": b, "weighted": r}
+                {
+                    "measurement": label,
+                    "measured": a,
+                    "computed": b,
+                    "unit": self.measurement_unit(label),
+                    "weighted": r,
+                }
                 for label, a, b, r in self.residuals
                 if not label.startswith("trace")
             ],
@@ -71,17 +97,22 @@ class Calibration:
             "evaluations": self.evaluations,
             "status": self.status,
             "method": self.method,
+            "unit_system": self.units,
+            "units": {"weighted": "1", "trace_rms": "1", "cost": "1", "evaluations": "1", "correlation": "1"},
         }
 
     def describe(self) -> str:
-        lines = [f"{'unknown':32s} {'estimate':>12s} {'std. error':>12s}"]
+        lines = [f"{'unknown':32s} {'estimate':>12s} {'std. error':>12s} {'unit':8s}"]
         for name, value in self.values.items():
             note = "" if self.identifiable[name] else "   not identifiable from these measurements"
-            lines.append(f"{name:32s} {value:12.6g} {self.standard_errors[name]:12.3g}{note}")
-        lines.append(f"{'measurement':32s} {'measured':>12s} {'computed':>12s} {'weighted':>9s}")
+            lines.append(
+                f"{name:32s} {value:12.6g} {self.standard_errors[name]:12.3g} {self.unit(name):8s}{note}"
+            )
+        lines.append(f"{'measurement':32s} {'measured':>12s} {'computed':>12s} {'unit':8s} {'weighted':>9s}")
         for label, measured, computed, weighted in self.residuals:
             if not label.startswith("trace"):
-                lines.append(f"{label:32s} {measured:12.6g} {computed:12.6g} {weighted:9.3f}")
+                unit = self.measurement_unit(label)
+                lines.append(f"{label:32s} {measured:12.6g} {computed:12.6g} {unit:8s} {weighted:9.3f}")
         rms = _trace_rms(self.residuals)
         if rms is not None:
             lines.append(f"force traces: rms weighted residual {rms:.3f}")
@@ -90,6 +121,24 @@ class Calibration:
         steps = "IPOPT iterations" if self.method == "ipopt" else "evaluations"
         lines.append(f"cost {self.cost:.4g} after {self.evaluations} {steps} ({self.status})")
         return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        values = ", ".join(f"{name} = {value:.6g} {self.unit(name)}" for name, value in self.values.items())
+        return f"<Calibration ({self.method}): {values}>"
+
+    def plot(self, ax=None):
+        """Each measured F_max and t_f beside the calibrated solve's, as a share of the
+        measured, on ``ax`` (a new figure's where None); returns the Axes."""
+        rows = [(label, a, b) for label, a, b, _ in self.residuals if not label.startswith("trace")]
+        ax = plotting.axes(ax)
+        positions = np.arange(len(rows))
+        ax.barh(positions, [b / a - 1 if a else np.nan for _, a, b in rows], color="C0")
+        ax.set_yticks(positions, [label for label, _, _ in rows])
+        ax.axvline(0, color="black", linewidth=0.8)
+        ax.set_xlabel("computed / measured - 1")
+        ax.set_title("calibrated solves against the measurements")
+        ax.grid(axis="x", alpha=0.3)
+        return ax
 
 
 def _finite(value: float) -> float | None:
@@ -119,7 +168,7 @@ def _covariance(J: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return covariance, weak
 
 
-def calibration_result(names, x, model, widths: np.ndarray, how: tuple) -> Calibration:
+def calibration_result(names, x, model, widths: np.ndarray, how: tuple, units: str) -> Calibration:
     """The estimate x solved and verified test by test (``model``: the calibration's residuals and
     Jacobian from the verified solves), with its statistics; ``how``: (evaluations, status,
     method)."""
@@ -156,4 +205,5 @@ def calibration_result(names, x, model, widths: np.ndarray, how: tuple) -> Calib
         evaluations=int(evaluations),
         status=str(status),
         method=method,
+        units=units,
     )

@@ -18,6 +18,7 @@ from casadi_shock.analysis import handbook
 from casadi_shock.analysis.report import load_cases
 from casadi_shock.errors import ProblemError
 from casadi_shock.physics import equations
+from casadi_shock.problem import units as unit_systems
 from casadi_shock.problem.problem import Problem
 from casadi_shock.problem.units import seconds
 from casadi_shock.solver.single import as_problem, solve
@@ -50,17 +51,34 @@ class Comparison:
     measured_max_force: float | None = None
     measured_filling_time: float | None = None
 
-    def summary(self) -> dict:
-        """The comparison as JSON-ready values (a tethered canopy's infinite A is null)."""
+    def to_dict(self) -> dict:
+        """The comparison as JSON-ready values (a tethered canopy's infinite A is null), with
+        ``units``, the unit of every number by its field's name."""
         out = asdict(self)
         out["methods"] = [
             {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in asdict(m).items()}
             for m in self.methods
         ]
+        out["unit_system"] = out.pop("units")
+        force = unit_systems.result_unit("max_force", self.units)
+        out["units"] = {
+            "filling_time": "s",
+            "max_force": force,
+            "measured_max_force": force,
+            "measured_filling_time": "s",
+            **dict.fromkeys(("exponent", "ballistic_parameter", "force_reduction"), "1"),
+        }
         return out
 
+    def __repr__(self) -> str:
+        force = unit_systems.result_unit("max_force", self.units)
+        found = ", ".join(
+            f"{m.method.split(' (')[0].split(',')[0]} {m.max_force:.4g}" for m in self.methods[:3]
+        )
+        return f"<Comparison {self.name!r}: F_max [{force}] {found}, ...>"
+
     def describe(self) -> str:
-        force = "lbf" if self.units == "imperial" else "N"
+        force = unit_systems.result_unit("max_force", self.units)
         lines = [
             self.name,
             f"canopy type {self.canopy!r} (Pflanz's exponent j = {self.exponent:g}); {handbook.SOURCE}",

@@ -116,13 +116,16 @@ class InflowExtraction:
     inflow: PolynomialFit
     roundtrip_filling_time: float
     volume_mismatch: float
+    units: str = "imperial"
 
     @property
     def roundtrip_error(self) -> float:
         """Relative difference of the round trip's t_f from the t_f that went in."""
         return self.roundtrip_filling_time / self.filling_time - 1
 
-    def summary(self) -> dict:
+    def to_dict(self) -> dict:
+        """The extraction as JSON-ready values, with ``units``, the unit of every number by its
+        field's name."""
         out = {
             "filling_time": self.filling_time,
             "inflow": list(self.inflow.coefficients),
@@ -135,7 +138,20 @@ class InflowExtraction:
         }
         if self.area_fit is not None:
             out["area_fit_rms"] = self.area_fit.rms
+        out["unit_system"] = self.units
+        out["units"] = {
+            "filling_time": "s",
+            "roundtrip_filling_time": "s",
+            **dict.fromkeys(("inflow", "fit_rms", "fit_max_error", "roundtrip_error", "area"), "1"),
+            **dict.fromkeys(("volume_mismatch", "area_fit_rms"), "1"),
+        }
         return out
+
+    def __repr__(self) -> str:
+        return (
+            f"<InflowExtraction at t_f = {self.filling_time:g} s: degree {self.inflow.degree},"
+            f" round trip t_f = {self.roundtrip_filling_time:.5g} s>"
+        )
 
     def describe(self) -> str:
         """The extracted inflow function, its fit and its round trip, as text."""
@@ -239,4 +255,5 @@ def extract_inflow(
         inflow=inflow,
         roundtrip_filling_time=roundtrip.filling_time,
         volume_mismatch=float(end_volume / equations.max_volume(params) - 1),
+        units=problem.units,
     )

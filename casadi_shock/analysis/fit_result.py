@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from casadi_shock import plotting
 from casadi_shock.analysis.fit_objectives import used_samples
 from casadi_shock.analysis.sensitivity import force_at_times, state_derivatives
 from casadi_shock.numerics.mesh import Collocation
@@ -69,9 +70,14 @@ class AreaFit:
         powers = np.vander(np.atleast_1d(T), len(self.area), increasing=True)
         return np.linalg.norm(powers @ self.factor[: len(self.area)], axis=1)
 
-    def summary(self) -> dict:
+    def to_dict(self) -> dict:
+        """The fit as JSON-ready values, with ``units``, the unit of every number by its field's
+        name (the coefficients are dimensionless)."""
         n = len(self.area) if "area" in self.fitted else 0
         errors = list(self.standard_errors)
+        force = self.solution.unit("max_force")
+        units = {"area": "1", "inflow": "1", "filling_time": "s", "filling_time_error": "s"}
+        units.update(rms_residual=force, max_force=force, time_of_max_force="s", samples="1")
         return {
             "area": list(self.area),
             "inflow": list(self.inflow),
@@ -83,11 +89,14 @@ class AreaFit:
             "time_of_max_force": self.solution.time_of_max_force,
             "standard_errors": {"area": errors[:n], "inflow": errors[n:]},
             "samples": int(self.used.sum()),
+            "unit_system": self.problem.units,
+            "units": units,
         }
 
     def describe(self) -> str:
         """The fitted coefficients with their standard errors, t_f, F_max and the residual."""
-        summary = self.summary()
+        summary = self.to_dict()
+        force = self.solution.unit("max_force")
         lines = [f"fitted {', '.join(self.fitted)} to {summary['samples']} samples of the trace"]
         for name in self.fitted:
             errors = summary["standard_errors"][name]
@@ -96,9 +105,33 @@ class AreaFit:
                 f"  T^{n:<2d} {c: .8g}  +- {e:.2g}" for n, (c, e) in enumerate(zip(summary[name], errors))
             ]
         lines.append(f"filling time t_f = {self.filling_time:.5g} s +- {self.filling_time_error:.2g} s")
-        lines.append(f"F_max = {self.solution.max_force:.6g} at t = {self.solution.time_of_max_force:.4g} s")
-        lines.append(f"rms residual {self.rms_residual:.4g}")
+        lines.append(
+            f"F_max = {self.solution.max_force:.6g} {force} at t = {self.solution.time_of_max_force:.4g} s"
+        )
+        lines.append(f"rms residual {self.rms_residual:.4g} {force}")
         return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        force = self.solution.unit("max_force")
+        return (
+            f"<AreaFit of {', '.join(self.fitted)} to {int(self.used.sum())} samples:"
+            f" t_f = {self.filling_time:.5g} s, rms residual {self.rms_residual:.4g} {force}>"
+        )
+
+    def plot(self, ax=None):
+        """The trace's samples and the fitted force history over time after snatch, on ``ax``
+        (a new figure's where None); returns the Axes."""
+        force = self.solution.unit("max_force")
+        ax = plotting.axes(ax)
+        ax.plot(self.trace.time, self.trace.force, ".", markersize=2, color="grey", label="trace")
+        history = self.solution.history
+        ax.plot(history.time, history.force, color="C0", label=f"fit, t_f = {self.filling_time:.4g} s")
+        ax.set_xlabel(plotting.label("time after snatch", "s"))
+        ax.set_ylabel(plotting.label("force", force))
+        ax.set_title(f"rms residual {self.rms_residual:.3g} {force}")
+        ax.legend()
+        ax.grid(alpha=0.3)
+        return ax
 
 
 def fit_statistics(

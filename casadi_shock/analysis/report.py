@@ -22,31 +22,55 @@ import numpy as np
 from casadi_shock.analysis.extraction import extract_inflow
 from casadi_shock.errors import CasadiShockError, ProblemError
 from casadi_shock.physics.published import COMBINATIONS, TABLE_I, TABLE_I_CASES, TABLE_II
+from casadi_shock.problem.examples import examples_folder
 from casadi_shock.problem.files import load_problem
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.single import solve
 
 #: Table I calls a calculation a fit when it is within this many percent of the measured F_max.
 FIT_PERCENT = 10.0
+#: The units of the tables' numbers, by field (the report's cases are imperial); a deviation is
+#: in percent of the measured F_max.
+UNITS = {
+    "combination": "1",
+    "paper_deviation": "%",
+    "computed_deviation": "%",
+    "difference": "%",
+    "low": "%",
+    "high": "%",
+    "measured_max_force": "lbf",
+    "computed_max_force": "lbf",
+    "filling_time": "s",
+    "cases": "1",
+    "solved": "1",
+    "diameter": "ft",
+    "weight": "lbf",
+    "velocity": "ft/s",
+    "paper_filling_time": "s",
+    "computed_filling_time": "s",
+    "extracted_inflow": "1",
+    "inflow_difference": "1",
+    "roundtrip_filling_time": "s",
+    "cells": "1",
+    "within_10_points": "1",
+    "median_difference": "%",
+    "median_absolute_difference": "%",
+    "paper_fits": "1",
+    "computed_fits": "1",
+}
 
 
 def problems_directory(directory: str | Path | None = None) -> Path:
-    """The problem files: ``directory``, else the source tree's ``problems/``, else ./problems."""
-    candidates = (
-        [Path(directory)]
-        if directory is not None
-        else [
-            Path(__file__).resolve().parents[2] / "problems",
-            Path.cwd() / "problems",
-        ]
-    )
-    for candidate in candidates:
-        if all((candidate / f"{case}.toml").is_file() for case in TABLE_I_CASES):
-            return candidate
-    raise ProblemError(
-        f"no problems directory with the report's {len(TABLE_I_CASES)} test cases at"
-        f" {', '.join(str(c) for c in candidates)}; pass --problems DIR"
-    )
+    """The folder of the report's problem files: ``directory``, else those installed with the
+    package (:func:`~casadi_shock.problem.examples.examples_folder`)."""
+    candidate = Path(directory) if directory is not None else examples_folder()
+    missing = [case for case in TABLE_I_CASES if not (candidate / f"{case}.toml").is_file()]
+    if missing:
+        raise ProblemError(
+            f"{candidate}: not a folder of the report's {len(TABLE_I_CASES)} test cases"
+            f" ({missing[0]}.toml is missing); pass --problems DIR"
+        )
+    return candidate
 
 
 def load_cases(directory: str | Path | None = None) -> dict[str, Problem]:
@@ -269,7 +293,7 @@ def describe_table1(cells: list[TableICell]) -> str:
     summary = table1_summary(cells)
     lines = [
         f"{'comb':>4s}  {'case':26s} {'paper %':>8s} {'computed %':>10s} {'diff':>6s}"
-        f" {'measured F_max':>14s} {'computed F_max':>14s} {'t_f [s]':>8s}"
+        f" {'measured [lbf]':>14s} {'computed [lbf]':>14s} {'t_f [s]':>8s}"
     ]
     for cell in cells:
         if cell.computed_deviation is None:
@@ -295,13 +319,13 @@ def describe_table1(cells: list[TableICell]) -> str:
 def describe_table2(rows: list[TableIIRow]) -> str:
     """Table II as text: each combination's filling time, published and computed."""
     lines = [
-        f"{'comb':>4s}  {'case (series file)':24s} {'D_o':>4s} {'W':>6s} {'v_s':>5s}"
-        f" {'Table II t_f':>12s} {'computed t_f':>12s} {'re-extracted b vs published':>28s}"
+        f"{'comb':>4s}  {'case (series file)':24s} {'D_o [ft]':>8s} {'W [lbf]':>8s} {'v_s [ft/s]':>10s}"
+        f" {'Table II t_f [s]':>16s} {'computed t_f [s]':>16s} {'re-extracted b vs published':>28s}"
     ]
     for row in rows:
         lines.append(
-            f"{row.combination:4d}  {row.case:24s} {row.diameter:4g} {row.weight:6g} {row.velocity:5g}"
-            f" {row.paper_filling_time:12.4g} {row.computed_filling_time:12.4g}"
+            f"{row.combination:4d}  {row.case:24s} {row.diameter:8g} {row.weight:8g} {row.velocity:10g}"
+            f" {row.paper_filling_time:16.4g} {row.computed_filling_time:16.4g}"
             f" {100 * row.inflow_difference:26.1f} %"
         )
     return "\n".join(lines)

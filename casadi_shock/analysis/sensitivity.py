@@ -24,12 +24,13 @@ Inputs are named by their dotted problem-file keys, and derivatives are in the p
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from casadi_shock.errors import ProblemError
+from casadi_shock.analysis.sensitivity_result import Sensitivities, is_coefficient
+from casadi_shock.errors import ProblemError, did_you_mean
 from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.implicit import adjoint_rows, dense, implicit_derivatives
 from casadi_shock.numerics.interpolation import force_derivatives, locate, sample_positions
@@ -39,92 +40,32 @@ from casadi_shock.numerics.peaks import held
 from casadi_shock.numerics.transcription import speed_scale_gradient, speed_scale_of, transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters, tethered_of
+from casadi_shock.problem import validity
 from casadi_shock.problem.keys import input_keys, parameter_derivatives
 from casadi_shock.problem.problem import Problem
+from casadi_shock.solver.history import history_samples
 from casadi_shock.solver.single import Collocated, as_problem, collocate
-from casadi_shock.solver.solution import RESULTS, history_samples, shock_factor
-
-
-@dataclass(frozen=True)
-class Sensitivities:
-    """Derivatives of a solve's results with respect to named inputs.
-
-    Attributes
-    ----------
-    values
-        The results themselves (``RESULTS``).
-    inputs
-        The inputs' values, by dotted key.
-    derivatives
-        ``derivatives[result][key]``: d result / d input, in the problem's units.
-    force_history
-        ``force_history[key]``: dF/d input at each point of the solution's history grid
-        (``Solution.history``), computed on first access (empty for a reefed opening). The grid
-        is fixed in T but for ``model.drag_only_until``: T_0 moves the phases' points with it,
-        and this is the derivative along the moving grid.
-    T
-        The grid of the force history.
-    peak_at_jump
-        True where F_max is the force just after T_0, so its time does not move with the inputs.
-    """
-
-    values: dict[str, float]
-    inputs: dict[str, float]
-    derivatives: dict[str, dict[str, float]]
-    peak_at_jump: bool
-    _history: HistoryDerivatives | None = field(default=None, repr=False, compare=False)
-
-    @functools.cached_property
-    def _force_history(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
-        return ({}, np.zeros(0)) if self._history is None else self._history.computed()
-
-    @property
-    def force_history(self) -> dict[str, np.ndarray]:
-        """dF/d input on the history grid, by key (computed on first access)."""
-        return self._force_history[0]
-
-    @property
-    def T(self) -> np.ndarray:
-        """The history grid (computed on first access, with ``force_history``)."""
-        return self._force_history[1]
-
-    def normalised(self, result: str) -> dict[str, float]:
-        """d ln y / d ln x for one result y over every input x (0 where x is 0; NaN where y is
-        0, which has no relative change: the time of a maximum at snatch)."""
-        y = self.values[result]
-        if y == 0:
-            return dict.fromkeys(self.derivatives[result], float("nan"))
-        return {key: d * self.inputs[key] / y for key, d in self.derivatives[result].items()}
-
-    def summary(self) -> dict[str, dict[str, float]]:
-        return {result: dict(values) for result, values in self.derivatives.items()}
-
-    def describe(self) -> str:
-        """Every derivative of every result, with the input's value and the normalised form."""
-        lines = []
-        for result in self.derivatives:
-            normal = self.normalised(result)
-            lines.append(f"{result} = {self.values[result]:.6g}")
-            lines.append(f"  {'input':26s} {'value':>14s} {'derivative':>14s} {'d ln y/d ln x':>14s}")
-            for key, derivative in self.derivatives[result].items():
-                lines.append(f"  {key:26s} {self.inputs[key]:14.6g} {derivative:14.6g} {normal[key]:14.4f}")
-        at = self.values["time_of_max_force"]
-        if self.peak_at_jump and at == 0:
-            lines.append("F_max is the force at snatch (t = 0): its time does not move")
-        elif self.peak_at_jump and at == self.values["filling_time"]:
-            lines.append("F_max is the force at full inflation (T = 1): its time moves with t_f")
-        elif self.peak_at_jump:
-            lines.append(
-                "F_max is the force just after the jump at T_0: its time moves only with t_f and T_0"
-            )
-        return "\n".join(lines)
+from casadi_shock.solver.solution import RESULTS, shock_factor
 
 
 def sensitivities(
-    problem: Problem, wrt: list[str] | None = None, collocation: Collocation | None = None
+    problem: Problem | str,
+    wrt: list[str] | str | None = None,
+    collocation: Collocation | None = None,
+    coefficients: bool = False,
 ) -> Sensitivities:
     """Exact derivatives of t_f, F_max, its time, v(1), the opening-shock factor and the force
-    history with respect to the inputs ``wrt`` (dotted keys; all of :func:`input_keys` if None).
+    history with respect to inputs of a problem (or of the problem file at a path).
+
+    Parameters
+    ----------
+    wrt
+        The inputs by dotted key (``"deployment.velocity"``); None: every physical input and
+        constant of the model, and with ``coefficients`` every polynomial coefficient too.
+    collocation
+        The discretisation to start from (default ``Collocation()``).
+    coefficients
+        With ``wrt`` None, the polynomials' coefficients (``inflation.area.K``, ...) too.
 
     Raises
     ------
@@ -134,11 +75,17 @@ def sensitivities(
         The solve itself failed.
     """
     problem = as_problem(problem)
+    validity.check(problem.parameters(), problem.units)
     known = input_keys(problem)
-    wrt = known if wrt is None else [wrt] if isinstance(wrt, str) else list(wrt)
+    if wrt is None:
+        wrt = [key for key in known if coefficients or not is_coefficient(key)]
+    else:
+        wrt = [wrt] if isinstance(wrt, str) else list(wrt)
     for key in wrt:
         if key not in known:
-            raise ProblemError(f"unknown input {key!r}; inputs are {', '.join(known)}")
+            raise ProblemError(
+                f"unknown input {key!r}{did_you_mean(str(key), known)} (`casadi-shock keys` lists them)"
+            )
     if problem.reefing:
         return _staged(problem, wrt, collocation)
     found = collocate(problem.parameters(), collocation)
@@ -163,6 +110,7 @@ def sensitivities_at(
         inputs=dict(zip(wrt, inputs)),
         derivatives=derivatives,
         peak_at_jump=_held(found),
+        units=problem.units,
         _history=HistoryDerivatives(tr.collocation, tr.n_coefficients, p, w, W, tuple(wrt), dp),
     )
 
@@ -183,6 +131,7 @@ def _staged(problem: Problem, wrt: list[str], collocation) -> Sensitivities:
         inputs=dict(zip(wrt, inputs)),
         derivatives={result: dict(zip(wrt, gradient @ dp)) for result, gradient in gradients.items()},
         peak_at_jump=found.peak.held,
+        units=problem.units,
     )
 
 

@@ -1,6 +1,8 @@
 """The ``casadi-shock`` command.
 
-Exit status: 0 on success, 2 for bad input (one line on stderr), 3 when the solver fails.
+Exit status: 0 on success, 2 for bad input, 3 when no verified solution exists, 4 for an internal
+error of the package's own; each failure is one line on stderr (``--debug`` adds the traceback),
+and under ``--json`` a JSON error object on stdout too.
 """
 
 from __future__ import annotations
@@ -8,11 +10,14 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import traceback
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
-from casadi_shock.cli.parser import BAD_INPUT, SOLVER_FAILED, parser
-from casadi_shock.errors import ProblemError, SolverError
+from casadi_shock.cli import output
+from casadi_shock.cli.parser import BAD_INPUT, INTERNAL_ERROR, SOLVER_FAILED, parser
+from casadi_shock.errors import ProblemError, SolverError, ValidityWarning
 
 #: The options that name a file a command writes.
 OUTPUTS = ("csv", "plot", "write_problem")
@@ -45,26 +50,83 @@ def check_outputs(args: argparse.Namespace) -> None:
         raise ProblemError(f"--out {out}: a file is there, not a folder")
 
 
+#: The kind of each failure, and its exit status.
+FAILURES = {ProblemError: ("bad input", BAD_INPUT), SolverError: ("solver failed", SOLVER_FAILED)}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit status."""
     try:
         args = parser().parse_args(argv)
-    except SystemExit as done:  # --help, or a usage error already reported in one line
+    except SystemExit as done:  # --help, --version, or a usage error already said in one line
         return done.code if isinstance(done.code, int) else BAD_INPUT
+    as_json = getattr(args, "json", False)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ValidityWarning)
+        try:
+            check_outputs(args)
+            reply = args.run(args)
+        except BrokenPipeError:
+            return _quietly()
+        except KeyboardInterrupt:
+            print("casadi-shock: interrupted", file=sys.stderr)
+            return 130
+        except Exception as error:
+            return _failed(args, error, as_json, _said(caught))
+    said = _said(caught)
     try:
-        check_outputs(args)
-        args.run(args)
+        for line in said:
+            print(f"casadi-shock: warning: {line}", file=sys.stderr)
+        if as_json:
+            print(output.dumps(output.document(args.command, reply.document, reply.inputs, said)))
+        elif reply.text:
+            print(reply.text)
+        sys.stdout.flush()
+        if reply.error is not None:
+            return _failed(args, reply.error, False, [])
+        if reply.then is not None:
+            reply.then()
     except BrokenPipeError:  # the reader of stdout went away (e.g. `| head`): stop quietly
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
-    except ProblemError as error:
-        print(f"casadi-shock: error: {error}", file=sys.stderr)
-        return BAD_INPUT
-    except SolverError as error:
-        print(f"casadi-shock: solver failed: {error}", file=sys.stderr)
-        return SOLVER_FAILED
-    except Exception as error:  # a defect of the package's own: still one line, never a traceback
+        return _quietly()
+    return 0
+
+
+def _said(caught: list) -> list[str]:
+    """The validity warnings, once each; any other warning is shown as Python shows it."""
+    said: list[str] = []
+    for found in caught:
+        if issubclass(found.category, ValidityWarning):
+            if str(found.message) not in said:
+                said.append(str(found.message))
+        else:
+            warnings.showwarning(found.message, found.category, found.filename, found.lineno)
+    return said
+
+
+def _failed(args: argparse.Namespace, error: Exception, as_json: bool, said: list[str]) -> int:
+    """Say why a command failed, in one line on stderr (and as JSON under --json); its status."""
+    kind, status = next(
+        (found for cls, found in FAILURES.items() if isinstance(error, cls)),
+        ("internal error", INTERNAL_ERROR),
+    )
+    if getattr(args, "debug", False):
+        traceback.print_exception(error, file=sys.stderr)
+    for line in said:
+        print(f"casadi-shock: warning: {line}", file=sys.stderr)
+    if kind == "internal error":  # a defect of the package's own: still one line
         first = str(error).strip().splitlines()[0] if str(error).strip() else ""
-        print(f"casadi-shock: internal error ({type(error).__name__}): {first}", file=sys.stderr)
-        return SOLVER_FAILED
+        message = f"{type(error).__name__}: {first}"
+        print(f"casadi-shock: internal error ({message}); --debug shows where", file=sys.stderr)
+    else:
+        message = str(error)
+        print(
+            f"casadi-shock: {'error' if status == BAD_INPUT else 'solver failed'}: {message}", file=sys.stderr
+        )
+    if as_json:
+        print(output.dumps(output.error_document(getattr(args, "command", None), kind, message, status)))
+    return status
+
+
+def _quietly() -> int:
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0

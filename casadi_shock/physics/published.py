@@ -32,8 +32,11 @@ This module holds the report's numbers exactly as printed, with no rounding and 
   by the stems of the problem files in ``problems/``) and, for each combination 1..11, the
   percent deviation of the calculated from the measured F_max. The OCR shifted the row labels of
   this table by two; the rows here are the package's row-by-row reading.
+* ``TESTED_DIAMETERS``, ``TESTED_VELOCITIES``, ``TESTED_LOADINGS``: the ranges the report's
+  tests span.
 """
 
+import math
 from dataclasses import dataclass
 
 __all__ = [
@@ -43,6 +46,9 @@ __all__ = [
     "TABLE_II",
     "TABLE_I_CASES",
     "TABLE_I",
+    "TESTED_DIAMETERS",
+    "TESTED_VELOCITIES",
+    "TESTED_LOADINGS",
 ]
 
 
@@ -329,3 +335,10 @@ TABLE_I: dict[int, tuple[int, ...]] = {
     10: (-12, 5, -19, -16, -21, 77, 89, 57, 22, 40, 7, 16),
     11: (17, 39, 7, -22, -24, 128, 144, 103, 1, 17, -2, 17),
 }
+
+# The ranges the report's tests span (Tables I and II, the figures' captions): canopies of 3 to
+# 100 ft, snatch speeds of 50 to 306 ft/s, and canopy loadings W/S_o from the 0.5 lb models on
+# 3 ft canopies (0.0707 lb/ft^2) to the 439 lb loads on 28 ft ones (0.713 lb/ft^2).
+TESTED_DIAMETERS = (3.0, 100.0)  # ft
+TESTED_VELOCITIES = (50.0, 306.0)  # ft/s
+TESTED_LOADINGS = (0.5 / (math.pi * 3.0**2 / 4), 439.0 / (math.pi * 28.0**2 / 4))  # lb/ft^2

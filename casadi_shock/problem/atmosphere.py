@@ -111,3 +111,18 @@ def isa_density_slope(metres: float) -> float:
     rho, T = float(air.density[0]), float(air.temperature[0])
     beta = const.LAYER_DICTS[int(air.layer_nums[0])]["beta"]
     return -rho * (const.g_0 / (const.R * T) + beta / T) * (const.r / (const.r + metres)) ** 2
+
+
+@functools.lru_cache(maxsize=1)
+def _isa_table() -> tuple[np.ndarray, np.ndarray]:
+    """log density and speed of sound on a grid of the standard atmosphere's altitudes."""
+    low, high = isa_range()
+    air = ambiance.Atmosphere(np.linspace(low, high, 4001))
+    return np.log(air.density)[::-1], air.speed_of_sound[::-1]
+
+
+def isa_speed_of_sound(density: np.ndarray) -> np.ndarray:
+    """The speed of sound (m/s) of the ICAO standard atmosphere where its density (kg/m^3) is
+    the one given, interpolated on a grid of 4001 altitudes (the edges' beyond them)."""
+    log_density, speed = _isa_table()
+    return np.interp(np.log(np.asarray(density, dtype=float)), log_density, speed)

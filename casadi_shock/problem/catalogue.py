@@ -75,10 +75,10 @@ ENTRIES: tuple[Entry, ...] = (
     Entry("reefing.area_ratio", "k_r, the steady reefed S_p/S_o", "number"),
     Entry("reefing.cutter_time", "t_c, when the cutters release the line, after snatch", "time"),
     Entry(
-        "reefing.area", "a_i(T) of the stage that ends at this line (default: derived)", kind="coefficients"
+        "reefing.area", "a_i(T) of the stage that ends at this line", kind="coefficients"
     ),
     Entry(
-        "reefing.inflow", "b_i(T) of the stage that ends at this line (default: derived)", kind="coefficients"
+        "reefing.inflow", "b_i(T) of the stage that ends at this line", kind="coefficients"
     ),
     Entry("model.drag_coefficient", "C_Dp, the drag coefficient on the projected area", "number"),
     Entry("model.steady_area_ratio", "k = S_pmax/S_o, the steady projected-area ratio", "number"),
@@ -119,11 +119,13 @@ def default(key: str) -> str:
     if key in DEFAULTS_TO:
         return f"= {DEFAULTS_TO[key]}"
     if key in ("deployment.altitude", "deployment.density"):
-        return "one of the two must be given"
+        return "none: give altitude or density"
     if key == "inflation.combination":
         return "none: then both area and inflow"
     if key in ("inflation.area", "inflation.inflow"):
         return "the combination's"
+    if key in ("reefing.area", "reefing.inflow"):
+        return "derived from [inflation]'s functions"
     found = _field(key)
     value = None if found is None else found.default
     if value is None and key.endswith(("weight", "mass")):
@@ -196,3 +198,24 @@ def input_unit(key: str, system: str) -> str:
     if entry is None or entry.quantity is None:
         raise KeyError(key)
     return units.unit(entry.quantity, system)
+
+
+def given(problem, key: str) -> str:
+    """The key's value in a problem, as text ("" where it is not set; a reefing key's value of
+    every line)."""
+    section, _, name = key.rpartition(".")
+    if not section:
+        return str(getattr(problem, key))
+    if section == "reefing":
+        return ", ".join(_text(getattr(line, name)) for line in problem.reefing)
+    return _text(getattr(getattr(problem, section), name))
+
+
+def _text(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, tuple):
+        return "[" + ", ".join(f"{v:g}" for v in value) + "]"
+    return f"{value:g}" if isinstance(value, float) else str(value)

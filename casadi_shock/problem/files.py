@@ -8,11 +8,12 @@ are refused with one line naming the key.
 from __future__ import annotations
 
 import dataclasses
+import os
 import tomllib
 from pathlib import Path
 from typing import Any
 
-from casadi_shock.errors import ProblemError
+from casadi_shock.errors import ProblemError, did_you_mean
 from casadi_shock.problem.problem import SECTION_KINDS, Problem
 from casadi_shock.problem.sections import Reefing
 
@@ -48,6 +49,15 @@ def load_problem(path: str | Path) -> Problem:
         raise ProblemError(f"{path}: {error}") from None
 
 
+def as_problem(problem: Problem | str | os.PathLike) -> Problem:
+    """A Problem as given, or read from the problem file at a path; TypeError for anything else."""
+    if isinstance(problem, Problem):
+        return problem
+    if isinstance(problem, (str, os.PathLike)):
+        return load_problem(problem)
+    raise TypeError(f"expected a Problem or the path of a problem file, got {type(problem).__name__}")
+
+
 def problem_from_dict(data: dict[str, Any]) -> Problem:
     """A problem from the nested dict of a parsed problem file."""
     for key, value in data.items():
@@ -55,12 +65,14 @@ def problem_from_dict(data: dict[str, Any]) -> Problem:
             if not isinstance(value, dict):
                 raise ProblemError(f"{key} must be a table ([{key}]), got {value!r}")
         elif key not in (*TOP_LEVEL, "reefing", "ranges"):
-            raise ProblemError(f"unknown key {key!r}")
+            known = (*TOP_LEVEL, *SECTIONS, "reefing", "ranges")
+            raise ProblemError(f"unknown key {key!r}{did_you_mean(key, known)}")
     for name, cls in SECTIONS.items():
         known = {f.name for f in dataclasses.fields(cls)}
         for key in data.get(name, {}):
             if key not in known:
-                raise ProblemError(f"unknown key {name}.{key}")
+                hint = did_you_mean(f"{name}.{key}", (f"{name}.{k}" for k in known))
+                raise ProblemError(f"unknown key {name}.{key}{hint}")
     for name in REQUIRED_SECTIONS:
         if name not in data:
             raise ProblemError(f"missing section [{name}]")
@@ -95,7 +107,10 @@ def _reefing(tables: Any) -> tuple[Reefing, ...]:
     for number, table in enumerate(tables, start=1):
         for key in table:
             if key not in REEFING_KEYS:
-                raise ProblemError(f"unknown key reefing.{number}.{key}")
+                hint = did_you_mean(
+                    f"reefing.{number}.{key}", (f"reefing.{number}.{k}" for k in REEFING_KEYS)
+                )
+                raise ProblemError(f"unknown key reefing.{number}.{key}{hint}")
         for key in ("line_length", "area_ratio", "cutter_time"):
             if key not in table:
                 raise ProblemError(f"missing key reefing.{number}.{key}")
@@ -116,10 +131,9 @@ def _fields(line: Reefing) -> dict[str, Any]:
     return {key: getattr(line, key) for key in REEFING_KEYS}
 
 
-def write_problem(problem: Problem, path: str | Path) -> None:
-    """Write a problem as a problem file (TOML) that :func:`load_problem` reads."""
-    import tomli_w
-
+def problem_dict(problem: Problem) -> dict:
+    """A problem as the nested dict of its problem file (what :func:`write_problem` writes and
+    :func:`problem_from_dict` reads)."""
     if not isinstance(problem, Problem):
         raise TypeError(f"expected a Problem, got {type(problem).__name__}")
     data: dict = {"name": problem.name, "units": problem.units}
@@ -139,4 +153,11 @@ def write_problem(problem: Problem, path: str | Path) -> None:
             {k: list(v) if isinstance(v, tuple) else v for k, v in _fields(line).items() if v is not None}
             for line in problem.reefing
         ]
-    Path(path).write_text(tomli_w.dumps(data), encoding="utf-8")
+    return data
+
+
+def write_problem(problem: Problem, path: str | Path) -> None:
+    """Write a problem as a problem file (TOML) that :func:`load_problem` reads."""
+    import tomli_w
+
+    Path(path).write_text(tomli_w.dumps(problem_dict(problem)), encoding="utf-8")

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from casadi_shock.errors import ProblemError
+from casadi_shock.errors import ProblemError, did_you_mean
 from casadi_shock.physics.parameters import SCALARS, coefficient_index, vector_size
 from casadi_shock.problem import units
 from casadi_shock.problem.conversion import converted, kind_of
@@ -218,7 +218,8 @@ def split(key: str) -> tuple[str, str]:
     if section == "inflation" and name.partition(".")[0] in ("area", "inflow"):
         return section, name
     if name not in NUMBER_SECTIONS.get(section, ()):
-        raise ProblemError(f"unknown input {key!r}")
+        known = (f"{s}.{n}" for s, names in NUMBER_SECTIONS.items() for n in names)
+        raise ProblemError(f"unknown input {key!r}{did_you_mean(key, known)}")
     return section, name
 
 

@@ -179,10 +179,7 @@ class Problem:
         for section, names in (("parachute", ("", "suspension_")), ("load", ("",))):
             for prefix in names:
                 if getattr(getattr(self, section), prefix + other) is not None:
-                    raise ProblemError(
-                        f"{section}.{prefix}{other} is not used with units = {self.units!r};"
-                        f" give {section}.{prefix}{given}"
-                    )
+                    raise ProblemError(f"{section}.{prefix}{other}: {_unit_hint(self.units)}")
         if getattr(self.load, given) is None and not self.load.tethered:
             raise ProblemError(f"missing key load.{given}")
 
@@ -240,3 +237,16 @@ class Problem:
             inflow=tuple(own_inflow if inflow is None else inflow),
         )
         return dataclasses.replace(self, inflation=chosen)
+
+
+def _unit_hint(system: str) -> str:
+    """What to do about a key of the other unit system."""
+    if system == "imperial":
+        return (
+            'masses are given in SI problems, and this problem is imperial (the default): add units = "SI"'
+            " at the top of the file, or give weights in lbf"
+        )
+    return (
+        'weights are given in imperial problems, and this one is SI: remove units = "SI",'
+        " or give masses in kg"
+    )

@@ -71,6 +71,8 @@ def per(numerator: str, denominator: str) -> str:
     "1/deg"; a dimensionless denominator leaves the numerator)."""
     if denominator == "1":
         return numerator
+    if numerator == denominator:
+        return "1"
     if any(sign in denominator for sign in "/* "):
         denominator = f"({denominator})"
     return f"{'1' if numerator == '1' else numerator}/{denominator}"
@@ -102,3 +104,40 @@ def seconds(value: float, width: int = 0) -> str:
     if value == 0 or abs(value) >= 0.1 or not abs(value) < float("inf"):
         return f"{value:{width}.4f}"
     return f"{value:#{width}.4g}"
+
+
+def header(name: str, unit: str) -> str:
+    """A CSV column's header: ``name [unit]``, or the name alone for a column of text."""
+    return f"{name} [{unit}]" if unit else name
+
+
+def write_table(path, columns: dict, units: dict[str, str]) -> None:
+    """Write columns of equal length as CSV: a header of ``name [unit]`` (:func:`header`), then
+    one row per entry, numbers to the last bit (``repr``) and text as it is."""
+    import csv
+
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow([header(name, units.get(name, "")) for name in columns])
+        for row in zip(*columns.values()):
+            writer.writerow([_cell(value) for value in row])
+
+
+def _cell(value) -> str:
+    if isinstance(value, (bool, str)) or value is None:
+        return "" if value is None else str(value)
+    try:
+        return repr(float(value))
+    except (TypeError, ValueError):
+        return str(value)
+
+
+def to_frame(columns: dict, units: dict[str, str]):
+    """Columns as a pandas DataFrame with their units in ``frame.attrs["units"]``."""
+    try:
+        import pandas
+    except ImportError:
+        raise ImportError("to_pandas needs pandas: pip install pandas") from None
+    frame = pandas.DataFrame(columns)
+    frame.attrs["units"] = {name: units[name] for name in columns if name in units}
+    return frame

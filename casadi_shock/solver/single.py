@@ -20,12 +20,14 @@ from casadi_shock.numerics.transcription import Transcription, speed_scale_of, t
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters
 from casadi_shock.problem import units as unit_systems
+from casadi_shock.problem import validity
 from casadi_shock.problem.checks import check_numbers, check_parameters, inflow_numbers
-from casadi_shock.problem.files import load_problem
+from casadi_shock.problem.files import as_problem
 from casadi_shock.problem.problem import Problem
+from casadi_shock.solver.history import Trajectory
 from casadi_shock.solver.ipopt import solve_nlp
 from casadi_shock.solver.rescue import scan_filling_time, start_at
-from casadi_shock.solver.solution import Solution, SolverReport, Trajectory, shock_factor
+from casadi_shock.solver.solution import Solution, SolverReport, shock_factor
 from casadi_shock.solver.verification import PeakVerification, Verification, verify, verify_peak
 
 if TYPE_CHECKING:
@@ -62,6 +64,15 @@ def solve(
         IPOPT did not converge, or the solution failed its verification.
     """
     problem = as_problem(problem)
+    validity.check(problem.parameters(), problem.units)
+    return solve_case(problem, collocation, verbose)
+
+
+def solve_case(
+    problem: Problem, collocation: Collocation | StagedMesh | None = None, verbose: bool = False
+) -> Solution:
+    """:func:`solve` of a Problem without the validity warning (a batch warns of all its cases
+    at once)."""
     if problem.reefing:  # the staged modules imported here: an unreefed command has no use for them
         from casadi_shock.solver.staged import collocate_staged
         from casadi_shock.solver.staged_results import staged_solution
@@ -102,15 +113,6 @@ def staged_mesh(collocation: Collocation | StagedMesh | None) -> StagedMesh:
     )
 
 
-def as_problem(problem: Problem | str | os.PathLike) -> Problem:
-    """A Problem as given, or read from the problem file at a path; TypeError for anything else."""
-    if isinstance(problem, Problem):
-        return problem
-    if isinstance(problem, (str, os.PathLike)):
-        return load_problem(problem)
-    raise TypeError(f"expected a Problem or the path of a problem file, got {type(problem).__name__}")
-
-
 def solve_parameters(
     params: Parameters,
     collocation: Collocation | None = None,
@@ -127,6 +129,7 @@ def solve_parameters(
     if not isinstance(units, str) or units not in unit_systems.GRAVITY:
         raise ProblemError(f"units must be 'imperial' or 'SI', got {units!r}")
     check_parameters(params)
+    validity.check(params, units)
     return _solution(collocate(params, collocation, verbose), units)
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import csv
+import dataclasses
 import functools
 import math
 from dataclasses import asdict, dataclass, field
@@ -10,101 +10,25 @@ from pathlib import Path
 
 import numpy as np
 
+from casadi_shock import plotting
 from casadi_shock.errors import ProblemError
-from casadi_shock.numerics.interpolation import evaluate, sample
-from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.transcription import transcription
 from casadi_shock.physics import equations
-from casadi_shock.physics.parameters import Parameters, tethered_of
-from casadi_shock.physics.phases import OUTPUTS
+from casadi_shock.physics.parameters import Parameters
+from casadi_shock.problem import units as unit_systems
 from casadi_shock.problem.units import seconds
+from casadi_shock.solver.history import History, Trajectory
 
 #: The scalar results of a solve, as every result table and derivative names them.
 RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
-#: Samples per phase for the histories (the drag-only phase is short and smooth).
-HISTORY_SAMPLES = (40, 200)
-
-#: Columns of :class:`History`, in CSV order, with their units by unit system.
-HISTORY_UNITS = {
-    "time": ("s", "s"),
-    "T": ("-", "-"),
-    "force": ("lbf", "N"),
-    "velocity": ("ft/s", "m/s"),
-    "angle": ("deg", "deg"),
-    "included_mass": ("slug", "kg"),
-    "apparent_mass": ("slug", "kg"),
-    "volume": ("ft^3", "m^3"),
-    "inlet_diameter": ("ft", "m"),
-    "filled_share": ("-", "-"),
-    "stage": ("-", "-"),
-}
-
-
-@dataclass(frozen=True)
-class History:
-    """The opening on a dense grid of dimensionless time.
-
-    T_0 appears twice: once as the end of the drag-only phase and once as the start of the
-    inflation, so that the force's jump at T_0 shows. Before T_0 the canopy only drags: the
-    included and apparent masses, volume and inlet diameter are zero there. ``filled_share`` is
-    Q(T), the share of V_max - V(T_0) brought in by the inflow (Eq 27 says Q(1) = 1).
-    """
-
-    time: np.ndarray
-    T: np.ndarray
-    force: np.ndarray
-    velocity: np.ndarray
-    angle: np.ndarray
-    included_mass: np.ndarray
-    apparent_mass: np.ndarray
-    volume: np.ndarray
-    inlet_diameter: np.ndarray
-    filled_share: np.ndarray
-    #: A reefed opening's stage of every sample (1, 2, ... in the order of ``Solution.stages``);
-    #: None for an unreefed one. Its T is then the stage's own, its inlet diameter the skirt's.
-    stage: np.ndarray | None = None
-
-    def columns(self) -> dict[str, np.ndarray]:
-        return {name: getattr(self, name) for name in HISTORY_UNITS if getattr(self, name) is not None}
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """What the histories are computed from: the discretisation, the case's parameter vector
-    (polynomials of ``n_coefficients`` terms) and the solution's decision vector."""
-
-    collocation: Collocation
-    n_coefficients: int
-    p: np.ndarray
-    w: np.ndarray
-
-    def history(self, T: np.ndarray | None = None) -> History:
-        """The histories on the default grid (T None) or at the given dimensionless times."""
-        tr = transcription(self.collocation, self.n_coefficients, tethered_of(self.p))
-        filling_time = float(self.w[0])
-        if T is None:
-            phases = sample(tr, self.w, self.p, history_samples(self.collocation))
-            states = [phase["x"] for phase in phases]
-            T = np.concatenate([phase["T"] for phase in phases])
-            x = np.concatenate([states[0], states[1][:2]], axis=1)
-            outputs = np.concatenate([phase["outputs"] for phase in phases], axis=1)
-            share = np.concatenate([np.zeros(states[0].shape[1]), states[1][2]])
-        else:
-            found = evaluate(tr, self.w, self.p, T)
-            x, outputs, share = found["x"], found["outputs"], found["filled_share"]
-        return History(
-            time=filling_time * T,
-            T=T,
-            velocity=x[0],
-            angle=np.degrees(x[1]),
-            filled_share=share,
-            **dict(zip(OUTPUTS, outputs)),
-        )
-
-
-def history_samples(collocation: Collocation) -> tuple[int, int]:
-    """Samples per interval, by phase, of the histories' grid."""
-    return tuple(max(4, math.ceil(total / n)) for total, n in zip(HISTORY_SAMPLES, collocation.intervals))
+#: The numbers of a solve's report of itself, all dimensionless.
+REPORT_NUMBERS = (
+    "iterations",
+    "continuity_residual",
+    "velocity_error",
+    "max_force_error",
+    "time_of_max_force_error",
+    "refinements",
+)
 
 
 @dataclass(frozen=True)
@@ -190,7 +114,8 @@ class Solution:
     opening_shock_factor
         X = F_max / (0.5 rho v_s^2 C_Dp S_pmax); None when the steady drag is zero.
     units
-        "imperial" or "SI".
+        The unit system, "imperial" (ft, lbf, slug, s) or "SI" (m, kg, N, s): :meth:`unit`
+        gives each result's unit.
     solver
         Status, iterations and verification.
     history
@@ -223,10 +148,14 @@ class Solution:
             return None
         return max(range(len(self.stages)), key=lambda i: self.stages[i].max_force)
 
+    def unit(self, result: str) -> str:
+        """The unit of a result by its name (``"max_force"``: "lbf" or "N")."""
+        return unit_systems.result_unit(result, self.units)
+
     @functools.cached_property
     def history(self) -> History:
         """The dense histories, evaluated on the collocation polynomials at first use."""
-        return self._trajectory.history()
+        return dataclasses.replace(self._trajectory.history(), units=self.units)
 
     def history_at(self, T: np.ndarray) -> History:
         """The histories at given dimensionless times T in [0, 1] (T_0 is taken after the jump)."""
@@ -237,10 +166,20 @@ class Solution:
         T = np.asarray(T, dtype=float)
         if T.ndim != 1 or np.any(~np.isfinite(T)) or np.any((T < 0) | (T > 1)):
             raise ProblemError("T must be a one-dimensional array of times in [0, 1]")
-        return self._trajectory.history(T)
+        return dataclasses.replace(self._trajectory.history(T), units=self.units)
 
-    def summary(self) -> dict:
-        """The scalar results as a JSON-ready dict."""
+    def units_of_fields(self) -> dict[str, str]:
+        """The unit of every number of :meth:`to_dict`, by its field's name."""
+        out = {result: self.unit(result) for result in RESULTS}
+        out.update(dict.fromkeys(REPORT_NUMBERS, "1"))
+        if self.stages:
+            out.update(start="s", end="s")
+        return out
+
+    def to_dict(self) -> dict:
+        """The results as a JSON-ready dict: the scalar results, the solver's report, the measured
+        values and stages where there are any, the unit system and ``units``, the unit of every
+        number by its field's name."""
         out = {
             "name": self.name,
             "filling_time": self.filling_time,
@@ -248,7 +187,7 @@ class Solution:
             "time_of_max_force": self.time_of_max_force,
             "final_velocity": self.final_velocity,
             "opening_shock_factor": self.opening_shock_factor,
-            "units": self.units,
+            "unit_system": self.units,
             "solver": asdict(self.solver),
         }
         measured = {
@@ -260,12 +199,12 @@ class Solution:
         if self.stages:
             out["stages"] = [asdict(stage) for stage in self.stages]
             out["stage_of_max_force"] = self.stages[self.stage_of_max_force].name
+        out["units"] = self.units_of_fields()
         return out
 
     def describe(self) -> str:
         """A short human summary."""
-        force, _ = _unit_pair("force", self.units)
-        speed, _ = _unit_pair("velocity", self.units)
+        force, speed = self.unit("max_force"), self.unit("final_velocity")
         lines = [self.name] if self.name else []
         if self.stages:
             lines += self._describe_stages(force)
@@ -313,20 +252,66 @@ class Solution:
             )
         return lines
 
+    def __repr__(self) -> str:
+        name = f" {self.name!r}" if self.name else ""
+        kind = "opening time" if self.stages else "t_f"
+        return (
+            f"<Solution{name}: {kind} = {seconds(self.filling_time)} s, F_max = {self.max_force:.6g}"
+            f" {self.unit('max_force')} at {seconds(self.time_of_max_force)} s>"
+        )
+
+    def _repr_html_(self) -> str:
+        force = self.unit("max_force")
+        rows = [
+            ("opening time" if self.stages else "filling time t_f", f"{seconds(self.filling_time)} s"),
+            ("maximum force F_max", f"{self.max_force:.6g} {force}"),
+            ("time of F_max", f"{seconds(self.time_of_max_force)} s"),
+            ("velocity at full inflation", f"{self.final_velocity:.5g} {self.unit('final_velocity')}"),
+        ]
+        if self.opening_shock_factor is not None:
+            rows.append(("opening-shock factor X", f"{self.opening_shock_factor:.4f}"))
+        rows += [(f"{stage.name}: F_max", f"{stage.max_force:.6g} {force}") for stage in self.stages]
+        rows.append(("solver", f"{self.solver.status}, verified by {self.solver.verified_by}"))
+        return plotting.html_table(self.name or "Solution", rows)
+
+    def plot(self, ax=None, measured: bool = True):
+        """The force history over time after snatch, with F_max marked (and the measured F_max
+        and t_f where the problem has them, a reefed opening's stages), on ``ax`` (a new
+        figure's where None); returns the Axes."""
+        history = self.history
+        ax = history.plot("force", ax=ax, color="C0", label="calculated")
+        force = self.unit("max_force")
+        ax.plot(
+            self.time_of_max_force,
+            self.max_force,
+            "o",
+            color="C0",
+            label=f"F_max = {self.max_force:.4g} {force}",
+        )
+        if measured and self.measured_max_force is not None:
+            ax.axhline(
+                self.measured_max_force,
+                color="C3",
+                linestyle="--",
+                label=f"measured F_max = {self.measured_max_force:.4g} {force}",
+            )
+        if measured and self.measured_filling_time is not None:
+            ax.axvline(
+                self.measured_filling_time, color="C3", linestyle=":", linewidth=1, label="measured t_f"
+            )
+        for number, stage in enumerate(self.stages):
+            if number:
+                ax.axvline(stage.start, color="0.5", linestyle="--", linewidth=0.8)
+            where = {"xycoords": ("data", "axes fraction"), "xytext": (3, -12), "textcoords": "offset points"}
+            ax.annotate(stage.name, (stage.start, 1.0), **where, fontsize="x-small", color="0.3")
+            ax.plot(stage.time_of_max_force, stage.max_force, "v", color="0.3", markersize=4)
+        ax.set_title(self.name or "opening shock")
+        ax.legend(loc="best", fontsize="small")
+        return ax
+
     def write_csv(self, path: str | Path) -> None:
         """Write the histories, one row per time, units in the header."""
-        columns = self.history.columns()
-        header = [f"{name} [{_unit_pair(name, self.units)[0]}]" for name in columns]
-        with open(path, "w", newline="") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(header)
-            for row in zip(*columns.values()):
-                writer.writerow([repr(float(value)) for value in row])
-
-
-def _unit_pair(column: str, units: str) -> tuple[str, str]:
-    imperial, si = HISTORY_UNITS[column]
-    return (imperial, si) if units == "imperial" else (si, imperial)
+        self.history.write_csv(path)
 
 
 def shock_factor(params: Parameters, max_force: float) -> float | None:

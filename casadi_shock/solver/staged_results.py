@@ -10,7 +10,8 @@ import numpy as np
 from casadi_shock.numerics.staged import StagedTranscription
 from casadi_shock.physics.parameters import Parameters
 from casadi_shock.physics.phases import OUTPUTS
-from casadi_shock.solver.solution import History, Solution, SolverReport, Stage, shock_factor
+from casadi_shock.solver.history import History
+from casadi_shock.solver.solution import Solution, SolverReport, Stage, shock_factor
 from casadi_shock.solver.staged import StagedCollocated, _interval_states, result_stages
 
 #: Samples per interval of a staged opening's histories.

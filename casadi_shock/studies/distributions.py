@@ -53,6 +53,9 @@ class Distribution:
                     " in the tail of the normal distribution to sample"
                 )
 
+    def __str__(self) -> str:
+        return f"{self.kind}({', '.join(f'{v:g}' for v in self.parameters)})"
+
     @classmethod
     def parse(cls, text: str) -> Distribution:
         """``normal(205, 10)`` and the like."""

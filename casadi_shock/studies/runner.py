@@ -22,6 +22,7 @@ import numpy as np
 from casadi_shock.analysis.sensitivity import sensitivities
 from casadi_shock.errors import ProblemError
 from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.problem import validity
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.batch import solve_varied, threads
 from casadi_shock.solver.case_result import CaseResult
@@ -138,6 +139,7 @@ def run(
         raise ProblemError("the inputs' columns of values must be of one length")
     for key in values:
         problem.value(key)
+    validity.check_columns(problem, values, stacklevel=5)
     order = neighbourly_order(values)
     chunks = [
         (problem, {key: column[order[start : start + CHUNK]] for key, column in values.items()})
@@ -160,6 +162,7 @@ def run(
         reason=np.array([r.reason for r in results]),
         solved_by=np.array([r.solved_by for r in results]),
         verified_by=np.array([r.verified_by for r in results]),
+        units=problem.units,
     )
 
 

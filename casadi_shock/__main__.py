@@ -1,0 +1,7 @@
+"""``python -m casadi_shock``: the ``casadi-shock`` command."""
+
+import sys
+
+from casadi_shock.cli import main
+
+sys.exit(main())

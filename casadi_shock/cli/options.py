@@ -1,0 +1,112 @@
+"""What the commands' parsers share: exit statuses, the parser class, and the options that mean
+the same on every command that has them (the mesh, ``--json``, ``--csv``, ``--plot``, a trace's
+columns), each with its help."""
+
+from __future__ import annotations
+
+import argparse
+from importlib import metadata
+from typing import NoReturn
+
+from casadi_shock.numerics.mesh import SCHEMES, Collocation
+
+#: Exit statuses: bad input, a solve with no verified solution, a defect of the package's own.
+BAD_INPUT = 2
+SOLVER_FAILED = 3
+INTERNAL_ERROR = 4
+#: What PROBLEM may be, on every command that takes one.
+PROBLEM = "a problem file (TOML), or the name of an installed example (casadi-shock examples)"
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr (and exit 2), as every other bad input."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(BAD_INPUT, f"casadi-shock: error: {message} (see {self.prog} --help)\n")
+
+
+def version() -> str:
+    try:
+        own, casadi = metadata.version("casadi-shock"), metadata.version("casadi")
+    except metadata.PackageNotFoundError:  # a source tree that was never installed
+        return "casadi-shock (version unknown: the package is not installed)"
+    return f"casadi-shock {own} (CasADi {casadi})"
+
+
+def factory(commands):
+    """A function that adds a command with its help, examples and the shared ``--debug``."""
+
+    def new(name: str, text: str, run, uses: list[str]) -> argparse.ArgumentParser:
+        command = commands.add_parser(
+            name,
+            help=text,
+            description=text[0].upper() + text[1:] + ".",
+            epilog=examples(*uses),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        command.add_argument(
+            "--debug",
+            action="store_true",
+            default=argparse.SUPPRESS,
+            help="on an error, show the traceback too",
+        )
+        command.set_defaults(run=run)
+        return command
+
+    return new
+
+
+def examples(*lines: str) -> str:
+    return "examples:\n" + "\n".join(f"  {line}" for line in lines)
+
+
+def mesh(command: argparse.ArgumentParser) -> None:
+    """The discretisation to start from (refinement goes on from it where verification asks)."""
+    defaults = Collocation()
+    group = command.add_argument_group("mesh")
+    group.add_argument(
+        "--intervals",
+        type=int,
+        metavar="N",
+        default=defaults.inflation_intervals,
+        help=f"collocation intervals of the inflation phase (default {defaults.inflation_intervals})",
+    )
+    group.add_argument(
+        "--degree",
+        type=int,
+        default=defaults.degree,
+        metavar="N",
+        help=f"collocation degree (default {defaults.degree})",
+    )
+    group.add_argument(
+        "--scheme",
+        choices=SCHEMES,
+        default=defaults.scheme,
+        help=f"collocation points (default {defaults.scheme})",
+    )
+
+
+def outputs(command: argparse.ArgumentParser, csv: str | None = None, plot: str | None = None) -> None:
+    """``--json``, and where the command has them ``--csv FILE`` and ``--plot FILE``."""
+    group = command.add_argument_group("output")
+    group.add_argument("--json", action="store_true", help="print one JSON object (with units and versions)")
+    if csv:
+        group.add_argument("--csv", metavar="FILE", help=csv)
+    if plot:
+        group.add_argument("--plot", metavar="FILE", help=f"{plot} (PNG, SVG, PDF, ... by FILE's extension)")
+
+
+def trace_options(command: argparse.ArgumentParser) -> None:
+    """How to read a trace as a load cell or an accelerometer gives it (see ``read_trace``)."""
+    group = command.add_argument_group("trace columns, units and window")
+    group.add_argument("--time-column", default="time", metavar="NAME", help="time column, s (default time)")
+    group.add_argument("--force-column", default="force", metavar="NAME", help="force column (default force)")
+    group.add_argument("--acceleration-column", metavar="NAME", help="the load's deceleration in g instead")
+    group.add_argument(
+        "--origin", metavar="S|snatch", help="snatch on the trace's clock, or found ('snatch')"
+    )
+    group.add_argument(
+        "--window",
+        metavar="START:END",
+        help="the samples kept, on the trace's clock (a negative START: --window=-0.1:2)",
+    )

@@ -1,0 +1,36 @@
+"""What the results' ``plot(ax=None)`` methods share: the Axes to draw on, and how a small
+table of results shows in a notebook (``_repr_html_``).
+
+matplotlib is imported only when something is drawn; ``pyplot`` only where no Axes is given
+(a notebook's figure), so that the command line's figures leave every backend alone.
+"""
+
+from __future__ import annotations
+
+import html
+from collections.abc import Iterable
+
+
+def axes(ax=None):
+    """``ax``, or the Axes of a new pyplot figure where None."""
+    if ax is not None:
+        return ax
+    import matplotlib.pyplot as plt
+
+    _, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    return ax
+
+
+def label(name: str, unit: str) -> str:
+    """An axis label: ``name [unit]``, or the name alone for a dimensionless number."""
+    return name if unit in ("", "1") else f"{name} [{unit}]"
+
+
+def html_table(title: str, rows: Iterable[tuple[str, str]]) -> str:
+    """A two-column HTML table under a title, for a result's ``_repr_html_``."""
+    cells = "".join(
+        f"<tr><td style='text-align:left'>{html.escape(name)}</td>"
+        f"<td style='text-align:right'>{html.escape(value)}</td></tr>"
+        for name, value in rows
+    )
+    return f"<div><strong>{html.escape(title)}</strong><table>{cells}</table></div>"

@@ -1,0 +1,132 @@
+"""A solution's histories: the opening on a dense grid of dimensionless time, each column with
+its unit, for printing, CSV, pandas and plots."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from casadi_shock import plotting
+from casadi_shock.numerics.interpolation import evaluate, sample
+from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.numerics.transcription import transcription
+from casadi_shock.physics.parameters import tethered_of
+from casadi_shock.physics.phases import OUTPUTS
+from casadi_shock.problem import units as unit_systems
+
+#: Samples per phase for the histories (the drag-only phase is short and smooth).
+HISTORY_SAMPLES = (40, 200)
+
+
+@dataclass(frozen=True)
+class History:
+    """The opening on a dense grid of dimensionless time.
+
+    T_0 appears twice: once as the end of the drag-only phase and once as the start of the
+    inflation, so that the force's jump at T_0 shows. Before T_0 the canopy only drags: the
+    included and apparent masses, volume and inlet diameter are zero there. ``filled_share`` is
+    Q(T), the share of V_max - V(T_0) brought in by the inflow (Eq 27 says Q(1) = 1). Each
+    column's unit, in the problem's unit system ``units``, is :meth:`unit`'s.
+    """
+
+    time: np.ndarray
+    T: np.ndarray
+    force: np.ndarray
+    velocity: np.ndarray
+    angle: np.ndarray
+    included_mass: np.ndarray
+    apparent_mass: np.ndarray
+    volume: np.ndarray
+    inlet_diameter: np.ndarray
+    filled_share: np.ndarray
+    #: A reefed opening's stage of every sample (1, 2, ... in the order of ``Solution.stages``);
+    #: None for an unreefed one. Its T is then the stage's own, its inlet diameter the skirt's.
+    stage: np.ndarray | None = None
+    #: The problem's unit system, "imperial" or "SI".
+    units: str = "imperial"
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The columns by name, in CSV order."""
+        return {
+            name: getattr(self, name)
+            for name in unit_systems.HISTORY_QUANTITIES
+            if getattr(self, name) is not None
+        }
+
+    def unit(self, column: str) -> str:
+        """The unit of a column ("1" for a dimensionless one)."""
+        return unit_systems.unit(unit_systems.HISTORY_QUANTITIES[column], self.units)
+
+    def units_of_columns(self) -> dict[str, str]:
+        """Every column's unit, by name."""
+        return {name: self.unit(name) for name in self.columns()}
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+    def __repr__(self) -> str:
+        columns = ", ".join(f"{name} [{unit}]" for name, unit in self.units_of_columns().items())
+        span = f"t {self.time[0]:.4g} to {self.time[-1]:.4g} s" if len(self) else "empty"
+        return f"<History: {len(self)} samples, {span}; {columns}>"
+
+    def to_pandas(self):
+        """The histories as a pandas DataFrame, one column per history, the units in
+        ``frame.attrs["units"]`` (pandas must be installed)."""
+        return unit_systems.to_frame(self.columns(), self.units_of_columns())
+
+    def write_csv(self, path) -> None:
+        """Write the histories, one row per sample, each column's unit in the header."""
+        unit_systems.write_table(path, self.columns(), self.units_of_columns())
+
+    def plot(self, column: str = "force", ax=None, **style):
+        """One history over time after snatch on ``ax`` (a new figure's where None); returns
+        the Axes."""
+        if column not in self.columns() or column == "time":
+            raise ValueError(f"no history {column!r}: plot one of {', '.join(list(self.columns())[1:])}")
+        ax = plotting.axes(ax)
+        ax.plot(self.time, getattr(self, column), **style)
+        ax.set_xlabel(plotting.label("time after snatch", "s"))
+        ax.set_ylabel(plotting.label(column.replace("_", " "), self.unit(column)))
+        ax.grid(alpha=0.3)
+        return ax
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """What the histories are computed from: the discretisation, the case's parameter vector
+    (polynomials of ``n_coefficients`` terms) and the solution's decision vector."""
+
+    collocation: Collocation
+    n_coefficients: int
+    p: np.ndarray
+    w: np.ndarray
+
+    def history(self, T: np.ndarray | None = None) -> History:
+        """The histories on the default grid (T None) or at the given dimensionless times."""
+        tr = transcription(self.collocation, self.n_coefficients, tethered_of(self.p))
+        filling_time = float(self.w[0])
+        if T is None:
+            phases = sample(tr, self.w, self.p, history_samples(self.collocation))
+            states = [phase["x"] for phase in phases]
+            T = np.concatenate([phase["T"] for phase in phases])
+            x = np.concatenate([states[0], states[1][:2]], axis=1)
+            outputs = np.concatenate([phase["outputs"] for phase in phases], axis=1)
+            share = np.concatenate([np.zeros(states[0].shape[1]), states[1][2]])
+        else:
+            found = evaluate(tr, self.w, self.p, T)
+            x, outputs, share = found["x"], found["outputs"], found["filled_share"]
+        return History(
+            time=filling_time * T,
+            T=T,
+            velocity=x[0],
+            angle=np.degrees(x[1]),
+            filled_share=share,
+            **dict(zip(OUTPUTS, outputs)),
+        )
+
+
+def history_samples(collocation: Collocation) -> tuple[int, int]:
+    """Samples per interval, by phase, of the histories' grid."""
+    return tuple(max(4, math.ceil(total / n)) for total, n in zip(HISTORY_SAMPLES, collocation.intervals))

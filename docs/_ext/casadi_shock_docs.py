@@ -188,12 +188,23 @@ class ApiGroup(SphinxDirective):
             lines.append(f".. {directive}:: {target}")
             if directive in ("autoclass", "automodule", "autoexception"):
                 lines.append("   :members:")
-            if directive == "autoclass":
+            if directive == "autoexception":
                 lines.append("   :show-inheritance:")
             lines.append("")
         container = nodes.container()
         self.state.nested_parse(StringList(lines, source=self.get_source_info()[0]), 0, container)
         return container.children
+
+
+#: Docstrings whose plain ``|x - y|`` (an absolute value) reStructuredText reads as a substitution
+#: reference, an error that fails the build: their bars are escaped while they are read, until
+#: the docstrings write the absolute values otherwise.
+ESCAPE_BARS = frozenset({"casadi_shock.solver.solution.SolverReport"})
+
+
+def _escape_bars(app: Sphinx, what: str, name: str, obj, options, lines: list[str]) -> None:
+    if name in ESCAPE_BARS:
+        lines[:] = [line.replace("|", "\\|") for line in lines]
 
 
 # -- Tables ----------------------------------------------------------------------------------
@@ -253,32 +264,40 @@ def shown_key(key: str) -> str:
 
 
 def key_rows(section: str) -> list[dict[str, str]]:
-    """The keys of one section of the catalogue ("" top-level), the imperial and SI rows merged:
-    key (as a reader names it), meaning, imperial unit, SI unit, default, values."""
+    """The keys of one section of the catalogue ("" top-level), in the catalogue's order, the
+    imperial and SI rows merged: key (as a reader names it), meaning, imperial unit, SI unit,
+    default ("required" where a file must give it), values."""
     from casadi_shock.problem import catalogue
 
-    merged: dict[str, dict[str, str]] = {}
+    units: dict[str, dict[str, str]] = {}
+    found: dict[str, dict[str, str]] = {}
     for system in ("imperial", "SI"):
         for row in catalogue.rows(system):
-            if row["key"].rpartition(".")[0] != section:
-                continue
-            entry = merged.setdefault(
-                row["key"],
-                {
-                    "key": shown_key(row["key"]),
-                    "meaning": row["meaning"],
-                    "imperial": "—",
-                    "SI": "—",
-                    "default": row["default"],
-                    "values": row["values"],
-                },
-            )
-            entry[system] = row["unit"] or "—"
-    for key, entry in merged.items():
-        system = catalogue.BY_KEY[key].system
-        if system is not None:
-            entry["meaning"] += f" ({system} files only)"
-    return list(merged.values())
+            found.setdefault(row["key"], row)
+            units.setdefault(row["key"], {})[system] = row["unit"] or "—"
+    out = []
+    for entry in catalogue.ENTRIES:
+        if entry.key.rpartition(".")[0] != section:
+            continue
+        row = found[entry.key]
+        meaning = row["meaning"]
+        if entry.system is not None:
+            meaning += f" ({entry.system} files only)"
+        if catalogue.required(entry.key):
+            default = "required, unless tethered" if entry.key.startswith("load.") else "required"
+        else:
+            default = row["default"] or "—"
+        out.append(
+            {
+                "key": shown_key(entry.key),
+                "meaning": meaning,
+                "imperial": units[entry.key].get("imperial", "—"),
+                "SI": units[entry.key].get("SI", "—"),
+                "default": default,
+                "values": row["values"],
+            }
+        )
+    return out
 
 
 class ProblemFileKeys(SphinxDirective):
@@ -297,7 +316,7 @@ class ProblemFileKeys(SphinxDirective):
         shown.setdefault(self.env.docname, set()).add(section)
         self.env.casadi_shock_sections = shown
         rows = [
-            [("code", r["key"]), r["meaning"], r["imperial"], r["SI"], r["default"] or "required", r["values"]]
+            [("code", r["key"]), r["meaning"], r["imperial"], r["SI"], r["default"], r["values"]]
             for r in key_rows(section)
         ]
         header = ["key", "meaning", "unit (imperial)", "unit (SI)", "default", "values"]
@@ -543,4 +562,5 @@ def setup(app: Sphinx) -> dict:
     app.connect("env-purge-doc", _purge_sections)
     app.connect("env-merge-info", _merge_sections)
     app.connect("env-check-consistency", _check_consistency)
+    app.connect("autodoc-process-docstring", _escape_bars)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}

@@ -112,8 +112,9 @@ def test_the_recorder_refuses_a_benchmark_that_does_not_exist(capsys):
 @pytest.mark.slow
 def test_the_site_builds_with_warnings_as_errors(tmp_path):
     pytest.importorskip("myst_nb")
+    command = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html"]
     done = subprocess.run(
-        [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", str(DOCS), str(tmp_path / "html")],
+        [*command, str(DOCS), str(tmp_path / "html")],
         capture_output=True,
         text=True,
         timeout=1800,

@@ -36,8 +36,8 @@ import os
 import shlex
 import subprocess
 import sys
-from pathlib import Path
 from collections.abc import Iterable, Sequence
+from pathlib import Path
 
 from docutils import nodes
 from docutils.statemachine import StringList
@@ -445,9 +445,10 @@ def report_case_rows() -> list[list]:
     for stem in TABLE_I_CASES:
         problem = casadi_shock.load_example(stem)
         deployment = problem.deployment
-        air = (
-            f"{deployment.altitude:g} ft" if deployment.altitude is not None else f"{deployment.density:g} slug/ft^3"
-        )
+        if deployment.altitude is not None:
+            air = f"{deployment.altitude:g} ft"
+        else:
+            air = f"{deployment.density:g} slug/ft^3"
         rows.append(
             [
                 ("code", stem),
@@ -507,7 +508,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def executing() -> bool:
     """Whether the build runs code (the notebooks and the commands): CASADI_SHOCK_DOCS_EXECUTE."""
-    return os.environ.get("CASADI_SHOCK_DOCS_EXECUTE", "force").strip().lower() not in ("off", "0", "no", "false")
+    setting = os.environ.get("CASADI_SHOCK_DOCS_EXECUTE", "force").strip().lower()
+    return setting not in ("off", "0", "no", "false")
 
 
 def command_output(arguments: Sequence[str], timeout: float = 600.0) -> tuple[int, str]:

@@ -20,6 +20,7 @@ _HOMES = {
     "compile_solvers": "casadi_shock.analysis.compiling",
     "Deployment": "casadi_shock.problem.sections",
     "Distribution": "casadi_shock.studies",
+    "equations": "casadi_shock.physics.equations",
     "example_names": "casadi_shock.problem.examples",
     "example_path": "casadi_shock.problem.examples",
     "examples_folder": "casadi_shock.problem.examples",
@@ -42,7 +43,9 @@ _HOMES = {
     "PolynomialFit": "casadi_shock.analysis.extraction",
     "Problem": "casadi_shock.problem.problem",
     "ProblemError": "casadi_shock.errors",
+    "published": "casadi_shock.physics.published",
     "read_trace": "casadi_shock.problem.measurements",
+    "report_figures": "casadi_shock.figures",
     "Sensitivities": "casadi_shock.analysis.sensitivity",
     "sensitivities": "casadi_shock.analysis.sensitivity",
     "Solution": "casadi_shock.solver.solution",
@@ -51,13 +54,18 @@ _HOMES = {
     "SolverError": "casadi_shock.errors",
     "sweep": "casadi_shock.studies",
     "Table": "casadi_shock.studies",
+    "table1": "casadi_shock.analysis.report",
+    "table1_bands": "casadi_shock.analysis.report",
+    "table1_summary": "casadi_shock.analysis.report",
+    "table2": "casadi_shock.analysis.report",
     "Trace": "casadi_shock.problem.measurements",
     "ValidityWarning": "casadi_shock.errors",
     "write_problem": "casadi_shock.problem.files",
 }
 
-#: The public names that are modules (their functions are taken from them, as handbook.pflanz).
-_MODULES = {"handbook"}
+#: The public names that are modules: the report's equations and published tables, and the
+#: handbook methods (their functions are taken from them, as ``handbook.pflanz``).
+_MODULES = {"equations", "handbook", "published"}
 
 __all__ = [
     "AreaFit",
@@ -88,6 +96,7 @@ __all__ = [
     "calibrate",
     "compare",
     "compile_solvers",
+    "equations",
     "example_names",
     "example_path",
     "examples_folder",
@@ -98,15 +107,21 @@ __all__ = [
     "load_example",
     "load_problem",
     "monte_carlo",
+    "published",
     "read_trace",
+    "report_figures",
     "sensitivities",
     "solve",
     "solve_parameters",
     "sweep",
+    "table1",
+    "table1_bands",
+    "table1_summary",
+    "table2",
     "write_problem",
 ]
 
-if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_public_names.py)
+if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_faces.py)
     from casadi_shock.analysis import handbook as handbook
     from casadi_shock.analysis.calibration import calibrate as calibrate
     from casadi_shock.analysis.calibration_result import Calibration as Calibration
@@ -119,13 +134,20 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_p
     from casadi_shock.analysis.extraction import fit_polynomial as fit_polynomial
     from casadi_shock.analysis.fit_result import AreaFit as AreaFit
     from casadi_shock.analysis.fitting import fit_area as fit_area
+    from casadi_shock.analysis.report import table1 as table1
+    from casadi_shock.analysis.report import table1_bands as table1_bands
+    from casadi_shock.analysis.report import table1_summary as table1_summary
+    from casadi_shock.analysis.report import table2 as table2
     from casadi_shock.analysis.sensitivity import Sensitivities as Sensitivities
     from casadi_shock.analysis.sensitivity import sensitivities as sensitivities
     from casadi_shock.errors import CasadiShockError as CasadiShockError
     from casadi_shock.errors import ProblemError as ProblemError
     from casadi_shock.errors import SolverError as SolverError
     from casadi_shock.errors import ValidityWarning as ValidityWarning
+    from casadi_shock.figures import report_figures as report_figures
     from casadi_shock.numerics.mesh import Collocation as Collocation
+    from casadi_shock.physics import equations as equations
+    from casadi_shock.physics import published as published
     from casadi_shock.physics.parameters import Parameters as Parameters
     from casadi_shock.problem.examples import example_names as example_names
     from casadi_shock.problem.examples import example_path as example_path

@@ -201,7 +201,7 @@ def parser() -> argparse.ArgumentParser:
         handlers.compile_solvers,
         [
             "casadi-shock compile g12d-64ft-205fps",
-            "casadi-shock compile problems/*.toml --jobs 2",
+            "casadi-shock compile g12d-64ft-205fps g11a-100ft-4550lb-184fps-reefed --jobs 2",
         ],
     )
     compile_command.add_argument("problems", nargs="+", metavar="PROBLEM", help=PROBLEM)

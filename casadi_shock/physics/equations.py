@@ -223,7 +223,7 @@ def deceleration_time(p: Parameters) -> Any:
 
 
 def turning_time(p: Parameters) -> float:
-    """v_s / (g |sin theta_s|): the time in which gravity turns the flight path at snatch
+    """v_s / (g abs(sin theta_s)): the time in which gravity turns the flight path at snatch
     (Eq 21, dtheta/dt = -g sin theta / v, at v = v_s); infinite where gravity lies along the path.
     A load snatched near rest is turned to the vertical in it."""
     turning = abs(p.gravity * math.sin(p.angle))

@@ -71,13 +71,15 @@ class SolverReport:
     continuity_residual
         Eq 27's residual, Q(1) - 1, from the independent re-integration at the solution's t_f.
     velocity_error
-        |v(1) re-integrated - v(1) by collocation| / v_s.
+        abs(v(1) re-integrated - v(1) by collocation) / v_s (or by sqrt(g D_o) where that is
+        larger: the states' speed scale).
     verified_by
         The integrator that decided the check: "DOP853" (the explicit march in fixed steps) or
         "CVODES" (where the march's error bound left it undecided); see
         :mod:`casadi_shock.solver.verification`.
     max_force_error
-        |F_max re-integrated - F_max| / F_max: Eq 28 on the re-integrated state at the time of F_max.
+        abs(F_max re-integrated - F_max) / F_max: Eq 28 on the re-integrated state at the time
+        of F_max.
     time_of_max_force_error
         How far the re-integrated force's maximum lies from the time of F_max, a share of t_f.
     mesh

@@ -56,7 +56,7 @@ API_GROUPS: dict[str, tuple[str, tuple[str, ...]]] = {
             "solve",
             "solve_parameters",
             "Solution",
-            "casadi_shock.solver.solution.History",
+            "History",
             "casadi_shock.solver.solution.Stage",
             "casadi_shock.solver.solution.SolverReport",
             "Collocation",
@@ -103,14 +103,19 @@ API_GROUPS: dict[str, tuple[str, tuple[str, ...]]] = {
         ),
     ),
     "studies": ("Studies", ("sweep", "monte_carlo", "Table", "MonteCarlo", "Distribution")),
+    "report": (
+        "The report",
+        ("table1", "table2", "table1_bands", "table1_summary", "report_figures", "equations", "published"),
+    ),
     "compiling": ("Compiling", ("compile_solvers",)),
     "errors": ("Errors and warnings", ("CasadiShockError", "ProblemError", "SolverError", "ValidityWarning")),
 }
-#: Names the reference lists before the package exports them (being added); while a name here
-#: is not in ``__all__`` it is left out of its page without a warning.
-PENDING: frozenset[str] = frozenset({"ValidityWarning"})
 #: Public names that are modules, documented by their real module path.
-MODULES = {"handbook": "casadi_shock.analysis.handbook"}
+MODULES = {
+    "handbook": "casadi_shock.analysis.handbook",
+    "equations": "casadi_shock.physics.equations",
+    "published": "casadi_shock.physics.published",
+}
 
 
 def public_names() -> list[str]:
@@ -138,7 +143,7 @@ def grouping_problems(names: Iterable[str] | None = None) -> list[str]:
         elif len(groups) > 1:
             problems.append(f"casadi_shock.{name} is in several groups of the API reference: {groups}")
     for member in where:
-        if "." not in member and member not in names and member not in PENDING:
+        if "." not in member and member not in names:
             problems.append(
                 f"the API reference's group {where[member][0]!r} names {member}, which casadi_shock"
                 " does not export (not in __all__)"
@@ -150,7 +155,6 @@ def api_entries(group: str) -> list[tuple[str, str]]:
     """(directive, target) of each object of a group, in the group's order."""
     import casadi_shock
 
-    public = set(public_names())
     out = []
     for member in API_GROUPS[group][1]:
         if "." in member:
@@ -159,8 +163,6 @@ def api_entries(group: str) -> list[tuple[str, str]]:
             target = member
         elif member in MODULES:
             out.append(("automodule", MODULES[member]))
-            continue
-        elif member not in public:  # pending: not exported yet
             continue
         else:
             obj = getattr(casadi_shock, member)
@@ -194,17 +196,6 @@ class ApiGroup(SphinxDirective):
         container = nodes.container()
         self.state.nested_parse(StringList(lines, source=self.get_source_info()[0]), 0, container)
         return container.children
-
-
-#: Docstrings whose plain ``|x - y|`` (an absolute value) reStructuredText reads as a substitution
-#: reference, an error that fails the build: their bars are escaped while they are read, until
-#: the docstrings write the absolute values otherwise.
-ESCAPE_BARS = frozenset({"casadi_shock.solver.solution.SolverReport"})
-
-
-def _escape_bars(app: Sphinx, what: str, name: str, obj, options, lines: list[str]) -> None:
-    if name in ESCAPE_BARS:
-        lines[:] = [line.replace("|", "\\|") for line in lines]
 
 
 # -- Tables ----------------------------------------------------------------------------------
@@ -564,5 +555,4 @@ def setup(app: Sphinx) -> dict:
     app.connect("env-purge-doc", _purge_sections)
     app.connect("env-merge-info", _merge_sections)
     app.connect("env-check-consistency", _check_consistency)
-    app.connect("autodoc-process-docstring", _escape_bars)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}

@@ -1,7 +1,10 @@
 """A command-line solve compiles what the cache lacks in the background, once: it starts one
 detached process and says so in one line; it starts none where it has started one before, where
 the cache holds everything, where it is turned off, or where there is no compiler; and what that
-process compiles is everything a later solve of the same problem and mesh wants."""
+process compiles is everything a later solve of the same problem and mesh wants. The process is
+niced (its compilers too), runs one compiler at a time unless CASADI_SHOCK_COMPILE_JOBS asks for
+more, and its marker says how far it is; Python starts the same process with
+compile_solvers(..., background=True)."""
 
 from __future__ import annotations
 
@@ -13,8 +16,13 @@ from pathlib import Path
 
 import pytest
 
+from casadi_shock import load_problem
 from casadi_shock.cli import background, main
+from casadi_shock.errors import ProblemError
+from casadi_shock.numerics import cache_contents as contents
 from casadi_shock.numerics import compiled as cache
+from casadi_shock.numerics import libraries
+from casadi_shock.numerics.mesh import Collocation
 
 ROOT = Path(__file__).resolve().parent.parent
 G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
@@ -32,7 +40,7 @@ def started(tmp_path, monkeypatch):
     monkeypatch.setattr(cache, "wanted", lambda: ["b-key", "a-key"])
     commands = []
     monkeypatch.setattr(
-        background.subprocess, "Popen", lambda command, **options: commands.append((command, options))
+        contents.subprocess, "Popen", lambda command, **options: commands.append((command, options))
     )
     return commands
 
@@ -78,17 +86,22 @@ def test_the_other_commands_of_a_problem_start_one_too(started, command, capsys)
     assert started_command[4] == str(G12D) and NOTICE in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("why", ["turned off", "cache off", "no compiler", "nothing wanted", "a fine mesh"])
-def test_no_compile_is_started_where_there_is_nothing_to_do_or_no_way_to_do_it(
-    started, monkeypatch, why, capsys
-):
+def rule_out(why: str, monkeypatch) -> None:
+    """Turn background compiles off, the cache off, or take the compiler away, as ``why`` says."""
     if why == "turned off":
         monkeypatch.setenv(background.VARIABLE, "off")
     elif why == "cache off":
         monkeypatch.setenv(cache.FOLDER_VARIABLE, "off")
     elif why == "no compiler":
         monkeypatch.setattr(cache, "compiler", lambda: None)
-    elif why == "nothing wanted":
+
+
+@pytest.mark.parametrize("why", ["turned off", "cache off", "no compiler", "nothing wanted", "a fine mesh"])
+def test_no_compile_is_started_where_there_is_nothing_to_do_or_no_way_to_do_it(
+    started, monkeypatch, why, capsys
+):
+    rule_out(why, monkeypatch)
+    if why == "nothing wanted":
         monkeypatch.setattr(cache, "wanted", lambda: [])
     mesh = ["--intervals", "40"] if why == "a fine mesh" else MESH
     assert main(["solve", str(G12D), *mesh]) == 0
@@ -142,7 +155,9 @@ def test_the_background_process_names_itself_in_the_marker_while_it_compiles(tmp
 
     marker, seen = tmp_path / "marker", []
     marker.touch()
-    monkeypatch.setattr(compiling, "compile_solvers", lambda *arguments: seen.append(marker.read_text()))
+    monkeypatch.setattr(
+        compiling, "compile_solvers", lambda *arguments, **options: seen.append(marker.read_text())
+    )
     mesh = json.dumps({"inflation_intervals": 3, "degree": 3})
     assert background.main([str(marker), str(G12D), "null", mesh, "legendre"]) == 0
     assert seen == [f"{background.RUNNING}{os.getpid()}\n"] and marker.read_text() == background.DONE
@@ -158,8 +173,9 @@ def test_a_failed_background_compile_leaves_its_reason_in_the_marker(tmp_path):
 
 RECORD = """
 import json, sys
-from casadi_shock.cli import background, main
-background.subprocess.Popen = lambda command, **options: print(json.dumps(command))
+from casadi_shock.cli import main
+from casadi_shock.numerics import cache_contents
+cache_contents.subprocess.Popen = lambda command, **options: print(json.dumps(command))
 sys.exit(main(sys.argv[1:]))
 """
 
@@ -182,3 +198,233 @@ def test_what_the_background_process_compiles_is_all_a_later_solve_wants(tmp_pat
     later = subprocess.run([sys.executable, "-m", "casadi_shock.cli", "solve", str(G12D), *MESH], **run)
     assert later.returncode == 0 and later.stderr == ""
     assert later.stdout.strip().splitlines() == printed
+
+
+@pytest.fixture
+def recorded(tmp_path, monkeypatch):
+    """What background.main passes compile_solvers (its arguments, and the marker as each call
+    of its progress callback leaves it), none of it compiled; the marker made, as
+    compile_later makes it."""
+    from casadi_shock.analysis import compiling
+
+    calls = []
+
+    def record(problems, collocation=None, jobs=None, *, progress=None, background=False):
+        seen = []
+        for done in range(3):
+            progress(done, 2)
+            seen.append(marker.read_text())
+        calls.append({"problems": problems, "collocation": collocation, "jobs": jobs, "seen": seen})
+        return []
+
+    monkeypatch.setattr(compiling, "compile_solvers", record)
+    monkeypatch.delenv(libraries.JOBS_VARIABLE, raising=False)
+    marker = tmp_path / f"{contents.MARKER}{cache.source_digest()}-{'0' * 16}"
+    marker.touch()
+    return marker, calls
+
+
+MESH_ARGUMENTS = [str(G12D), "null", json.dumps({"inflation_intervals": 3, "degree": 3}), "legendre"]
+
+
+def test_the_marker_says_how_far_the_background_process_is(recorded):
+    marker, calls = recorded
+    assert background.main([str(marker), *MESH_ARGUMENTS]) == 0
+    running = f"{background.RUNNING}{os.getpid()}\n"
+    assert calls[0]["seen"] == [f"{running}{done} of 2 Functions compiled\n" for done in range(3)]
+    assert marker.read_text() == background.DONE
+    assert [path.name for path in marker.parent.iterdir()] == [marker.name]  # replaced in one step
+
+
+@pytest.mark.parametrize("given, jobs", [(None, 1), ("3", 3), ("lots", 1), ("0", 1), ("-2", 1), ("", 1)])
+def test_the_background_process_runs_one_compiler_unless_the_variable_asks_for_more(
+    recorded, monkeypatch, given, jobs
+):
+    """A bad value is ignored: nobody watches this process, and it must not fail on it."""
+    marker, calls = recorded
+    if given is not None:
+        monkeypatch.setenv(libraries.JOBS_VARIABLE, given)
+    assert background.main([str(marker), *MESH_ARGUMENTS]) == 0
+    assert calls[0]["jobs"] == jobs and marker.read_text() == background.DONE
+
+
+def test_a_running_marker_with_its_progress_is_not_taken_for_abandoned(tmp_path, ended):
+    marker = tmp_path / "marker"
+    marker.write_text(f"{background.RUNNING}{os.getpid()}\n3 of 18 Functions compiled\n")
+    assert not contents.abandoned(marker)
+    marker.write_text(f"{background.RUNNING}{ended}\n3 of 18 Functions compiled\n")
+    assert contents.abandoned(marker)
+
+
+def run_detached(script: str, marker: Path, **env: str) -> subprocess.CompletedProcess:
+    """``script``, then the detached process as it is run (the module as __main__), on the
+    marker and a problem; CASADI_SHOCK_COMPILE_JOBS unset, ``env`` set."""
+    environment = {key: value for key, value in os.environ.items() if key != libraries.JOBS_VARIABLE}
+    run_as_main = 'sys.argv = ["background", *sys.argv[1:]]\n'
+    run_as_main += 'runpy.run_module("casadi_shock.cli.background", run_name="__main__")\n'
+    return subprocess.run(
+        [sys.executable, "-c", script + run_as_main, str(marker), *MESH_ARGUMENTS],
+        cwd=ROOT,
+        env={**environment, **env},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+NICED = """
+import json, os, runpy, sys
+from casadi_shock.analysis import compiling
+
+def record(problems, collocation=None, jobs=None, *, progress=None, background=False):
+    print(json.dumps({"niceness": os.nice(0), "jobs": jobs}))
+    return []
+
+compiling.compile_solvers = record
+"""
+
+
+@pytest.mark.skipif(not hasattr(os, "nice"), reason="no os.nice here")
+def test_the_detached_process_is_niced(tmp_path):
+    """Run as the detached process is (as the module's __main__), it lowers its priority first;
+    the in-process calls above do not (they would lower pytest's)."""
+    marker = tmp_path / "marker"
+    marker.touch()
+    run = run_detached(NICED, marker)
+    assert run.returncode == 0, run.stderr
+    assert json.loads(run.stdout) == {"niceness": min(19, os.nice(0) + background.NICENESS), "jobs": 1}
+    assert marker.read_text() == background.DONE
+
+
+def test_the_foreground_compile_is_not_niced(monkeypatch, capsys):
+    from casadi_shock.analysis import compiling
+
+    seen = []
+    monkeypatch.setattr(compiling, "compile_solvers", lambda *a, **k: seen.append(os.nice(0)) or [])
+    before = os.nice(0)
+    assert main(["compile", str(G12D)]) == 0
+    assert seen == [before] and os.nice(0) == before
+
+
+SOLVES_TINY = """
+import json, os, runpy, sys
+import casadi as ca
+from casadi_shock.analysis import compiling
+from casadi_shock.numerics import compiled
+
+def solve(problem, collocation=None):  # three small Functions in place of a problem's
+    for scale in (1.0, 2.0, 3.0):
+        x = ca.SX.sym("x", 3)
+        compiled.compiled("tiny", lambda: ca.Function("tiny", [x], [ca.sin(x) * scale]), "test", scale)
+
+class Batch:
+    SINGLE_SOLVES_BELOW = 0
+    solve_many = staticmethod(lambda *arguments, **options: None)
+
+class Sensitivities:
+    force_history = None
+
+compiling.solve, compiling.batch = solve, Batch
+compiling.sensitivities = lambda *arguments, **options: Sensitivities()
+"""
+
+#: A compiler that records its niceness and when it ran, then runs the real one.
+LOGGING_CC = """#!{python}
+import os, subprocess, sys, time
+began = time.time()
+ran = subprocess.run([{real!r}, *sys.argv[1:]]).returncode
+with open({log!r}, "a") as log:
+    log.write(f"{{os.nice(0)}} {{began}} {{time.time()}}\\n")
+sys.exit(ran)
+"""
+
+
+@pytest.mark.skipif(
+    cache.compiler() is None or not hasattr(os, "nice"), reason="no C compiler, or no os.nice"
+)
+def test_the_background_compilers_are_niced_and_run_one_at_a_time(tmp_path):
+    folder, log, fake = tmp_path / "cache", tmp_path / "compilers.log", tmp_path / "logging-cc"
+    fake.write_text(LOGGING_CC.format(python=sys.executable, real=cache.compiler()[0], log=str(log)))
+    fake.chmod(0o755)
+    folder.mkdir()
+    marker = folder / f"{contents.MARKER}{cache.source_digest()}-{'0' * 16}"
+    marker.touch()
+    run = run_detached(SOLVES_TINY, marker, **{cache.FOLDER_VARIABLE: str(folder), "CC": str(fake)})
+    assert run.returncode == 0 and marker.read_text() == background.DONE, (run.stderr, marker.read_text())
+    assert len(list(folder.glob("*.so"))) == 3
+    compilers = sorted(tuple(float(word) for word in line.split()) for line in log.read_text().splitlines())
+    assert len(compilers) == 3
+    assert {int(niceness) for niceness, _, _ in compilers} == {min(19, os.nice(0) + background.NICENESS)}
+    for (_, _, ended), (_, began, _) in zip(compilers, compilers[1:]):
+        assert ended <= began  # one compiler at a time
+
+
+def test_the_line_a_command_prints_says_how_to_follow_the_compile():
+    assert NOTICE in background.STARTED and "`casadi-shock cache`" in background.STARTED
+    assert "\n" not in background.STARTED
+
+
+def test_python_starts_the_same_detached_compile_once_and_returns_at_once(started, tmp_path, monkeypatch):
+    """compile_solvers(..., background=True) solves nothing here: it starts the detached process
+    on the problems and mesh given (which that process reads from a file beside its marker), and
+    not again while it runs or after it has compiled."""
+    from casadi_shock import compile_solvers
+    from casadi_shock.analysis import compiling
+
+    def unsolved(*arguments, **options):
+        raise AssertionError("a background compile solved in the calling process")
+
+    monkeypatch.setattr(compiling, "solve", unsolved)
+    mesh = Collocation(inflation_intervals=5, degree=4, drag_only_grading=2.0)
+    assert compile_solvers([G12D, str(G12D)], mesh, background=True) == []
+    ((command, options),) = started
+    assert command[:3] == [sys.executable, "-m", "casadi_shock.cli.background"]
+    marker, job = (Path(word) for word in command[3:])
+    assert marker.parent == tmp_path and marker.read_text() == "" and job.is_file()
+    assert options["start_new_session"] and options["stdout"] == subprocess.DEVNULL
+    assert compile_solvers([G12D, str(G12D)], mesh, background=True) == [] and len(started) == 1
+
+    calls = []
+    monkeypatch.setattr(compiling, "compile_solvers", lambda *arguments, **options: calls.append(arguments))
+    assert background.main(command[3:]) == 0
+    ((problems, collocation),) = [call[:2] for call in calls]
+    assert problems == [load_problem(G12D)] * 2 and collocation == mesh
+    assert marker.read_text() == background.DONE and not job.exists()
+    assert compile_solvers([G12D, str(G12D)], mesh, background=True) == [] and len(started) == 1
+    assert compile_solvers(G12D, background=True) == [] and len(started) == 2  # another mesh
+
+
+def test_python_asks_the_background_compile_for_more_compilers(started, monkeypatch):
+    from casadi_shock import compile_solvers
+    from casadi_shock.analysis import compiling
+
+    compile_solvers(G12D, background=True, jobs=3)
+    ((command, _),) = started
+    calls = []
+    monkeypatch.setattr(compiling, "compile_solvers", lambda *arguments, **options: calls.append(options))
+    assert background.main(command[3:]) == 0 and calls[0]["jobs"] == 3
+
+
+@pytest.mark.parametrize("why", ["turned off", "cache off", "no compiler", "bad jobs", "bad problem"])
+def test_python_is_told_why_no_background_compile_starts(started, monkeypatch, tmp_path, why):
+    from casadi_shock import compile_solvers
+
+    problem, jobs, error, message = G12D, None, RuntimeError, why.split()[-1]
+    rule_out(why, monkeypatch)
+    if why == "bad jobs":
+        jobs, error, message = 0, ProblemError, "jobs must be a positive whole number"
+    elif why == "bad problem":
+        problem, error, message = tmp_path / "missing.toml", ProblemError, "missing.toml"
+    with pytest.raises(error, match=message):
+        compile_solvers(problem, jobs=jobs, background=True)
+    assert started == [] and not list(tmp_path.glob(contents.MARKER + "*"))
+
+
+def test_a_marker_cleared_while_its_process_runs_is_not_made_again(tmp_path, monkeypatch):
+    """`casadi-shock cache --clear --force` removed it: a later command may start afresh."""
+    from casadi_shock.analysis import compiling
+
+    marker = tmp_path / "marker"
+    monkeypatch.setattr(compiling, "compile_solvers", lambda *arguments, progress, **options: progress(1, 2))
+    assert background.main([str(marker), *MESH_ARGUMENTS]) == 0
+    assert list(tmp_path.iterdir()) == []

@@ -3,7 +3,9 @@ and identity) without building the Function, and loaded only when whole; corrupt
 versions' libraries are refused; a compile that gives a library that does not agree with the
 Function is refused; processes that compile at once leave one good library; and a problem's
 solves with its compiled Functions give the plain solves' numbers, from several threads too,
-with no symbolic work and no scipy.optimize in the process."""
+with no symbolic work and no scipy.optimize in the process. A compile runs as many compilers as
+it is asked for (CASADI_SHOCK_COMPILE_JOBS, where not told), says how far it is, and stops at
+its first failure."""
 
 from __future__ import annotations
 
@@ -11,13 +13,16 @@ import json
 import os
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
 
+from casadi_shock.errors import ProblemError
 from casadi_shock.numerics import compiled as cache
+from casadi_shock.numerics import libraries as building
 
 ROOT = Path(__file__).resolve().parent.parent
 G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
@@ -282,8 +287,85 @@ def test_the_command_says_in_one_line_that_there_is_no_compiler(folder, monkeypa
     assert err.count("\n") == 0 and "no C compiler" in err
 
 
+@needs_compiler
+def test_a_compile_says_how_far_it_is_in_the_calling_thread(folder):
+    for scale in (1.0, 2.0, 3.0):
+        cache.compiled("tiny", lambda: tiny(scale), "test", scale)
+    calls = []
+    done = cache.compile_wanted(1, lambda *counts: calls.append((counts, threading.get_ident())))
+    assert [counts for counts, _ in calls] == [(0, 3), (1, 3), (2, 3), (3, 3)] and len(done) == 3
+    assert {thread for _, thread in calls} == {threading.get_ident()}
+    calls.clear()
+    assert cache.compile_wanted(1, lambda *counts: calls.append(counts)) == [] and calls == []
+
+
+def test_a_failed_compile_stops_the_compiles_not_begun(folder, monkeypatch):
+    """One compiler at a time: the failure is said at once, not after every other compile."""
+    log = folder.parent / "compilers.log"
+    fake = folder.parent / "failing-cc"
+    fake.write_text(f"#!/bin/sh\necho ran >> {log}\necho 'fatal: no' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    for scale in range(6):
+        cache.compiled("tiny", lambda: tiny(scale), "test", scale)
+    calls = []
+    with pytest.raises(RuntimeError, match="fatal: no"):
+        cache.compile_wanted(1, lambda *counts: calls.append(counts))
+    # the failed one, and at most the one its compiler's thread took up as it ended
+    assert log.read_text().splitlines() in (["ran"], ["ran", "ran"]) and calls == [(0, 6)]
+    assert libraries(folder) == [] and not list(folder.glob(cache.SCRATCH + "*"))
+
+
+@pytest.mark.parametrize(
+    "given, jobs, variable, expected",
+    [
+        (None, None, None, "cpus"),
+        (None, None, "3", 3),
+        (None, None, " 2 ", 2),
+        (None, 4, None, 4),
+        (5, None, "3", 5),  # asked for: the variable does not override it
+        (5, 1, "lots", 5),
+    ],
+)
+def test_a_compile_runs_the_compilers_asked_for(monkeypatch, given, jobs, variable, expected):
+    monkeypatch.delenv(building.JOBS_VARIABLE, raising=False)
+    if variable is not None:
+        monkeypatch.setenv(building.JOBS_VARIABLE, variable)
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    assert building.compile_jobs(given, default=jobs) == (cpus if expected == "cpus" else expected)
+
+
+@pytest.mark.parametrize("variable", ["0", "-1", "two", "1.5", "\u00b2", "3 4"])
+def test_a_bad_number_of_compilers_in_the_variable_is_refused(monkeypatch, variable):
+    monkeypatch.setenv(building.JOBS_VARIABLE, variable)
+    with pytest.raises(RuntimeError, match=building.JOBS_VARIABLE):
+        building.compile_jobs()
+
+
+@pytest.mark.parametrize("jobs", [0, -2, 1.5, True, "2"])
+def test_a_bad_number_of_compilers_asked_for_is_refused(jobs):
+    with pytest.raises(ProblemError, match="jobs must be a positive whole number"):
+        building.compile_jobs(jobs)
+
+
+def test_the_compile_command_refuses_a_bad_variable_in_one_line_before_any_solve(folder, monkeypatch, capsys):
+    from casadi_shock.analysis import compiling
+    from casadi_shock.cli import main
+
+    def unsolved(*arguments, **options):
+        raise AssertionError("solved before the variable was checked")
+
+    monkeypatch.setattr(cache, "compiler", lambda: ["cc"])
+    monkeypatch.setattr(compiling, "solve", unsolved)
+    monkeypatch.setenv(building.JOBS_VARIABLE, "lots")
+    assert main(["compile", str(G12D)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and f"{building.JOBS_VARIABLE} must be a positive whole number" in err
+
+
 RACE = """
 import casadi as ca
+from casadi_shock.errors import ProblemError
 from casadi_shock.numerics import compiled as cache
 x = ca.SX.sym("x", 3)
 f = ca.Function("race", [x], [ca.cumsum(ca.exp(x) * ({terms}))])
@@ -313,6 +395,7 @@ import json, sys
 from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import casadi_shock as cs
+from casadi_shock.errors import ProblemError
 from casadi_shock.numerics import compiled as cache
 from casadi_shock.solver import batch
 problem = cs.load_problem(sys.argv[1])

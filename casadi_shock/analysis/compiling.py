@@ -3,10 +3,13 @@ see :mod:`casadi_shock.numerics.compiled`."""
 
 from __future__ import annotations
 
+import hashlib
 import os
+import pickle
+from collections.abc import Callable
 
 from casadi_shock.analysis.sensitivity import sensitivities
-from casadi_shock.numerics import compiled
+from casadi_shock.numerics import cache_contents, compiled, libraries
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver import batch
@@ -17,26 +20,96 @@ def compile_solvers(
     problems: list[Problem | str | os.PathLike] | Problem | str | os.PathLike,
     collocation: Collocation | None = None,
     jobs: int | None = None,
+    *,
+    background: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[tuple[str, float]]:
     """Compile, into the cache, the Functions that a single solve, a batch and the sensitivities
-    of each problem (or of the one given) evaluate most (IPOPT's equations, the guess, the
-    verification's marches, the peak search, a batch's Newton steps, the implicit function
-    theorem's Jacobians); the Functions compiled with the seconds each took (none where all were
-    there).
+    of each problem evaluate most (IPOPT's equations, the guess, the verification's marches, the
+    peak search, a batch's Newton steps, the implicit function theorem's Jacobians).
 
     Each problem is solved once, twice as a batch and once for its sensitivities, to find which
     Functions those are, and they are compiled before the next problem's. Later processes load
-    them; see :mod:`casadi_shock.numerics.compiled`. Raises RuntimeError (before any solve) where
-    there is no cache folder or C compiler, or where a compile fails, and what a solve raises."""
+    them; see :mod:`casadi_shock.numerics.compiled`.
+
+    Parameters
+    ----------
+    problems
+        Problems, or paths of problem files, or one of either.
+    collocation
+        The discretisation the solves use (default: :class:`Collocation`'s).
+    jobs
+        Compilers at once (default: ``CASADI_SHOCK_COMPILE_JOBS``'s number, else the CPUs; in
+        the background, else 1).
+    background
+        Compile in a detached process, as a command of the command line does after its first
+        run, and return at once: the process runs at a lower priority, one compiler at a time
+        unless ``jobs`` or ``CASADI_SHOCK_COMPILE_JOBS`` say more, and outlives this one. The
+        same problems and discretisation are compiled so once per package version (a second
+        call starts nothing while the first runs, or after it compiled or failed);
+        ``casadi-shock cache`` (:func:`~casadi_shock.numerics.compiled.cache_report`) shows
+        how far it is, or why it failed.
+    progress
+        Called as ``progress(done, total)`` while compiling: the Functions compiled so far and
+        those found so far (:func:`~casadi_shock.numerics.compiled.compile_wanted`'s counts,
+        added up over the problems). Not called with ``background``.
+
+    Returns
+    -------
+    list of (str, float)
+        The Functions compiled, with the seconds each took (none where all were there, and none
+        with ``background``: another process compiles them).
+
+    Raises
+    ------
+    RuntimeError
+        Before any solve: where there is no cache folder or C compiler,
+        ``CASADI_SHOCK_COMPILE_JOBS`` is not a positive whole number (not with ``background``:
+        there it is ignored), or, with ``background``, where ``CASADI_SHOCK_AUTOCOMPILE=off``
+        turns background compiles off. Later: where a compile fails.
+    ProblemError
+        Where ``jobs`` is not a positive whole number, or a problem file is not valid; and what a
+        solve raises.
+    """
     if isinstance(problems, (Problem, str, os.PathLike)):  # one problem, not its path's letters
         problems = [problems]
     compiled.check_compilable()
-    done = []
+    if background:
+        jobs = None if jobs is None else libraries.compile_jobs(jobs)
+        _compile_detached([as_problem(given) for given in problems], collocation, jobs)
+        return []
+    jobs = libraries.compile_jobs(jobs)
+    done: list[tuple[str, float]] = []
     for given in problems:
         problem = as_problem(given)
         solve(problem, collocation)
         if not problem.reefing:  # a reefed batch is single solves
             batch.solve_many([problem, problem], collocation, batch=batch.SINGLE_SOLVES_BELOW)
             sensitivities(problem, collocation=collocation).force_history  # and the history's
-        done += compiled.compile_wanted(jobs)
+        before = len(done)
+        counted = None if progress is None else lambda d, t, before=before: progress(before + d, before + t)
+        done += compiled.compile_wanted(jobs, counted)
     return done
+
+
+def _compile_detached(problems: list[Problem], collocation: Collocation | None, jobs: int | None) -> bool:
+    """Start :func:`compile_solvers` of ``problems`` in the detached process a command starts
+    (:mod:`casadi_shock.cli.background`), which reads them from a file beside its marker; True
+    where it started, False where the same problems and discretisation were asked for before.
+    RuntimeError where background compiles are off, or the cache folder cannot be written."""
+    if cache_contents.turned_off():
+        raise RuntimeError(f"background compiles are off ({cache_contents.VARIABLE}=off)")
+    folder, _ = compiled.check_compilable()
+    request = pickle.dumps((problems, collocation, jobs))
+    # what is compiled (a dataclass's repr holds its fields only), not how many compilers at once
+    asked = hashlib.sha256(repr((problems, collocation)).encode()).hexdigest()[:16]
+    marker = folder / f"{cache_contents.MARKER}{compiled.source_digest()}-{asked}"
+    try:
+        if not cache_contents.claim(marker):
+            return False
+        job = cache_contents.job_file(marker)
+        job.write_bytes(request)
+    except OSError as error:
+        raise RuntimeError(f"cannot write to {folder}: {error.strerror or error}") from None
+    cache_contents.spawn(marker, [str(job)])
+    return True

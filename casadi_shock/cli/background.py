@@ -4,13 +4,21 @@ A ``casadi-shock solve`` (or ``sensitivity``, ``sweep``, ``monte-carlo``, ``comp
 problem) whose process built Functions that the cache does not hold
 (:func:`casadi_shock.numerics.compiled.wanted`) starts
 ``casadi-shock compile``'s work for the same problem and discretisation in a detached process,
-after its output, and says so in one line on stderr: the command itself is not slowed, and
-every later one loads what that process compiled (a cold command then takes about a third of
-the time). Each set of wanted Functions is tried once per package version: a marker file in the
-cache folder, made before the process starts, keeps a later command from starting another
-while it runs, or after it has failed (``casadi-shock compile`` then says why). A process that
-died before it finished (killed, or its machine shut down) leaves its marker naming a process
-that no longer runs: the next command starts the compile again.
+after its output, and says so in one line on stderr (:data:`STARTED`): the command itself is
+not slowed, and every later one loads what that process compiled (a cold command then takes
+about a third of the time). The process runs at a lower priority (:data:`NICENESS`, which its
+compilers inherit) and one compiler at a time, unless ``CASADI_SHOCK_COMPILE_JOBS`` asks for
+more (a value that is not a positive whole number is ignored): the user's own work keeps the
+CPUs. From Python, ``compile_solvers(problems, background=True)`` starts the same process for
+the problems given.
+
+Each set of wanted Functions is tried once per package version: a marker file in the cache
+folder, made before the process starts, keeps a later command from starting another while it
+runs, or after it has failed (``casadi-shock compile`` then says why). While the process runs
+its marker's first line names it and its second says how far it is; ``casadi-shock cache``
+shows every marker's state (:mod:`casadi_shock.numerics.cache_contents`). A process that died
+before it finished (killed, or its machine shut down) leaves its marker naming a process that
+no longer runs: the next command starts the compile again.
 ``CASADI_SHOCK_AUTOCOMPILE=off`` turns it off; so do ``CASADI_SHOCK_CACHE=off`` and the lack of
 a C compiler.
 """
@@ -20,35 +28,34 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import subprocess
+import pickle
 import sys
-import time
 from pathlib import Path
 
-from casadi_shock.numerics import compiled
+from casadi_shock.numerics import cache_contents, compiled
+from casadi_shock.numerics.cache_contents import DONE, MARKER, RUNNING, STARTING, VARIABLE  # noqa: F401 (here too)
 from casadi_shock.numerics.mesh import Collocation
 
-#: Set to "off" (or 0, no, false) to never compile in the background.
-VARIABLE = "CASADI_SHOCK_AUTOCOMPILE"
-#: The marker files' names begin so; the rest is the source digest and the wanted set's hash.
-MARKER = "autocompile-"
 #: A mesh of more collocation points than this many times the default's is not compiled in
 #: the background (the default's Functions take about a minute here, a reefed problem's five).
 LARGEST = 2
-#: What a marker holds once its process has compiled everything.
-DONE = "compiled\n"
-#: What a marker holds while its process compiles: this, then the process's id.
-RUNNING = "running "
-#: A marker still empty this many seconds after it was made names no process (the process it
-#: was made for never began): a later command starts the compile again.
-STARTING = 120.0
+#: How much the background process lowers its priority (os.nice's increment): it takes the
+#: CPUs only where nothing else wants them.
+NICENESS = 10
+#: Compilers at once in the background, where CASADI_SHOCK_COMPILE_JOBS does not say.
+JOBS = 1
+#: What a command says, in one line on stderr, where it has started a background compile.
+STARTED = (
+    "compiling this problem's Functions in the background, once, niced (a few minutes); later runs"
+    f" load them; `casadi-shock cache` shows how far it is ({VARIABLE}=off: never)"
+)
 
 
 def compile_later(problem_path: str | os.PathLike, combination: int | None, collocation: Collocation) -> bool:
     """Start compiling, in a detached process, what this process built and the cache lacks, for
     the problem file at ``problem_path`` (with the report's ``combination`` in place of its own
     functions, where given) on ``collocation``; True where it started one."""
-    if os.environ.get(VARIABLE, "").strip().lower() in ("off", "0", "no", "false"):
+    if cache_contents.turned_off():
         return False
     if _points(collocation) > LARGEST * _points(Collocation()):
         return False  # a mesh this fine would keep a compiler busy for long: `compile` is there
@@ -58,99 +65,88 @@ def compile_later(problem_path: str | os.PathLike, combination: int | None, coll
     missing = sorted(compiled.wanted())
     if not missing:
         return False
-    digest = compiled.source_digest()
     wanted = hashlib.sha256("\n".join(missing).encode()).hexdigest()[:16]
-    marker = folder / f"{MARKER}{digest}-{wanted}"
+    marker = folder / f"{MARKER}{compiled.source_digest()}-{wanted}"
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        for old in folder.glob(MARKER + "*"):  # an older package's: its libraries are gone too
-            if not old.name.startswith(MARKER + digest):
-                old.unlink(missing_ok=True)
-        if not _claimed(marker):  # started before, and not abandoned: not again
+        if not cache_contents.claim(marker):
             return False
     except OSError:  # the folder cannot be written
         return False
     mesh = {"inflation_intervals": collocation.inflation_intervals, "degree": collocation.degree}
     arguments = [str(Path(problem_path).resolve()), json.dumps(combination), json.dumps(mesh)]
-    subprocess.Popen(
-        [sys.executable, "-m", __name__, str(marker), *arguments, collocation.scheme],
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        start_new_session=True,
-    )
+    cache_contents.spawn(marker, [*arguments, collocation.scheme])
     return True
-
-
-def _claimed(marker: Path) -> bool:
-    """Whether this process made ``marker``, where none was, or in place of an abandoned one
-    (:func:`_abandoned`). Of several processes that find the same abandoned marker, the one
-    whose rename takes it makes the new one (O_EXCL: any other then finds it made)."""
-    try:
-        os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
-        return True
-    except FileExistsError:
-        if not _abandoned(marker):
-            return False
-    taken = marker.with_name(f"{marker.name}.{os.getpid()}")
-    try:
-        os.rename(marker, taken)
-    except OSError:  # another process took it first
-        return False
-    taken.unlink(missing_ok=True)
-    try:
-        os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
-    except FileExistsError:
-        return False
-    return True
-
-
-def _abandoned(marker: Path) -> bool:
-    """Whether ``marker``'s compile died unfinished: it names a process that no longer runs, or
-    it is still empty STARTING seconds after it was made. A marker that says the compile is done
-    or failed is not abandoned (a failure would fail again)."""
-    try:
-        text = marker.read_text()
-        age = time.time() - marker.stat().st_mtime
-    except OSError:
-        return False
-    if not text:
-        return age > STARTING
-    if not text.startswith(RUNNING) or os.name == "nt":  # Windows' os.kill would end the process
-        return False
-    try:
-        os.kill(int(text[len(RUNNING) :]), 0)  # signal 0: only whether the process exists
-    except ProcessLookupError:
-        return True
-    except (ValueError, OSError):  # not a process id, or one of another user's
-        return False
-    return False
 
 
 def _points(collocation: Collocation) -> int:
     return sum(collocation.intervals) * (collocation.degree + 1)
 
 
-def main(argv: list[str]) -> int:
-    """The detached process: compile as ``casadi-shock compile`` does; the marker says what
-    happens (RUNNING and this process's id while it runs, then "compiled", or the error in one
-    line)."""
-    marker, problem_path, combination, mesh, scheme = argv
-    Path(marker).write_text(f"{RUNNING}{os.getpid()}\n")
-    from casadi_shock.analysis.compiling import compile_solvers
-    from casadi_shock.problem.files import load_problem
+def background_jobs() -> int:
+    """Compilers at once in the background: CASADI_SHOCK_COMPILE_JOBS's number, where it is a
+    positive whole number, else :data:`JOBS` (a bad value must not fail a process that nobody
+    watches)."""
+    from casadi_shock.numerics import libraries  # here: a command that starts no compile has no use for it
 
     try:
-        problem = load_problem(problem_path)
-        if json.loads(combination) is not None:
-            problem = problem.with_combination(json.loads(combination))
-        compile_solvers([problem], Collocation(**json.loads(mesh), scheme=scheme))
+        return libraries.compile_jobs(None, default=JOBS)
+    except RuntimeError:
+        return JOBS
+
+
+def lower_priority() -> None:
+    """Lower this process's priority by :data:`NICENESS`, where the platform can (the compilers
+    it starts inherit it)."""
+    if hasattr(os, "nice"):
+        try:
+            os.nice(NICENESS)
+        except OSError:  # not allowed here: the compile runs as it is
+            pass
+
+
+def _request(arguments: list[str]) -> tuple[list, Collocation | None, int | None]:
+    """The problems, discretisation and compilers at once a detached process is given: a
+    command's problem file, combination, mesh and scheme, or the file of a Python request
+    (:func:`casadi_shock.numerics.cache_contents.job_file`)."""
+    if len(arguments) == 1:
+        job = Path(arguments[0])
+        try:
+            problems, collocation, jobs = pickle.loads(job.read_bytes())
+        finally:
+            job.unlink(missing_ok=True)
+        return problems, collocation, jobs
+    from casadi_shock.problem.files import load_problem
+
+    problem_path, combination, mesh, scheme = arguments
+    problem = load_problem(problem_path)
+    if json.loads(combination) is not None:
+        problem = problem.with_combination(json.loads(combination))
+    return [problem], Collocation(**json.loads(mesh), scheme=scheme), None
+
+
+def main(argv: list[str]) -> int:
+    """The detached process: compile as ``casadi-shock compile`` does; the marker says what
+    happens (RUNNING and this process's id while it runs, with a second line saying how far it
+    is once it knows what to compile; then "compiled", or the error in one line). Run as a
+    module, the process first lowers its priority (:func:`lower_priority`)."""
+    marker = Path(argv[0])
+    running = f"{RUNNING}{os.getpid()}\n"
+    cache_contents.write(marker, running)
+    from casadi_shock.analysis.compiling import compile_solvers
+
+    def progress(done: int, total: int) -> None:
+        cache_contents.write(marker, running + cache_contents.PROGRESS.format(done=done, total=total) + "\n")
+
+    try:
+        problems, collocation, jobs = _request(argv[1:])
+        compile_solvers(problems, collocation, jobs=jobs or background_jobs(), progress=progress)
     except Exception as error:  # kept for whoever looks; nothing waits on this process
-        Path(marker).write_text(f"{type(error).__name__}: {error}\n")
+        cache_contents.write(marker, f"{type(error).__name__}: {error}\n")
         return 1
-    Path(marker).write_text(DONE)
+    cache_contents.write(marker, DONE)
     return 0
 
 
 if __name__ == "__main__":
+    lower_priority()
     sys.exit(main(sys.argv[1:]))

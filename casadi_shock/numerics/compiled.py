@@ -2,11 +2,14 @@
 
 Optional: nothing is compiled until ``casadi-shock compile`` (:func:`compile_wanted`) runs, or a
 command of the command line (``solve``, ``sensitivity``, ``sweep``, ``monte-carlo``) starts it in
-the background for its problem (:mod:`casadi_shock.cli.background`); where the cache holds no
-compiled Function, or no C compiler was found, CasADi's virtual machine evaluates the Function
-as before. The compiled code is CasADi's own C for the same expression graph, built without
-``-ffast-math`` or fused multiply-adds: it gives the virtual machine's numbers (bit for bit on
-every Function measured).
+the background for its problem (:mod:`casadi_shock.cli.background`; from Python,
+``compile_solvers(..., background=True)``); where the cache holds no compiled Function, or no C
+compiler was found, CasADi's virtual machine evaluates the Function as before. The compiled
+code is CasADi's own C for the same expression graph, built without ``-ffast-math`` or fused
+multiply-adds: it gives the virtual machine's numbers (bit for bit on every Function measured).
+Compiling is :mod:`casadi_shock.numerics.libraries`'s, which only a compile imports;
+:mod:`casadi_shock.numerics.cache_contents` says what the cache holds (what ``casadi-shock
+cache`` prints), follows the background compiles and clears the cache.
 
 Where the cache holds a Function, its builder is not called: a process whose Functions are all
 in the cache does no symbolic work (a cold command then takes a fraction of a second). So a
@@ -36,11 +39,8 @@ import os
 import re
 import shlex
 import shutil
-import subprocess
 import sys
-import tempfile
 import threading
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -56,8 +56,6 @@ COMPILERS = ("cc", "gcc", "clang")
 #: 3.2 s to compile, 52 us against 220 us in the virtual machine). No fused multiply-adds, which
 #: the virtual machine does not make either.
 FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
-#: Relative agreement a new library must show with the Function it was compiled from.
-AGREEMENT = 1e-12
 #: Functions remembered for the next compile_wanted(): the most recent ones.
 REMEMBERED = 256
 #: A library's file name: digest, Function name, its key's hash, the library's SHA-256. Only
@@ -213,30 +211,6 @@ def _remove(path: Path) -> None:
         pass
 
 
-def agrees(external: ca.Function, function: ca.Function) -> bool:
-    """Do two Functions of the same signature give the same outputs at a probe input (every
-    entry between 0.5 and 1.5), NaNs where the other has NaNs?"""
-    if external.n_in() != function.n_in() or external.n_out() != function.n_out():
-        return False
-    if any(external.sparsity_in(i) != function.sparsity_in(i) for i in range(function.n_in())):
-        return False
-    if any(external.sparsity_out(i) != function.sparsity_out(i) for i in range(function.n_out())):
-        return False
-    rng = np.random.default_rng(0)
-    probe = [
-        ca.DM(function.sparsity_in(i), rng.uniform(0.5, 1.5, function.nnz_in(i)))
-        for i in range(function.n_in())
-    ]
-    for ours, theirs in zip(function.call(probe), external.call(probe)):
-        a, b = np.asarray(ca.densify(ours)), np.asarray(ca.densify(theirs))
-        if not np.array_equal(np.isnan(a), np.isnan(b)):
-            return False
-        finite = ~np.isnan(a)
-        if not np.allclose(a[finite], b[finite], rtol=AGREEMENT, atol=0.0):
-            return False
-    return True
-
-
 def _symbol(key: str) -> str:
     """The C name of a key's Function."""
     return "casadi_shock_" + key.replace("-", "_")
@@ -266,82 +240,38 @@ def check_compilable() -> tuple[Path, list[str]]:
     return folder, cc
 
 
-def compile_wanted(jobs: int | None = None) -> list[tuple[str, float]]:
-    """Compile every Function of :func:`wanted` into the cache, ``jobs`` compilers at once
-    (default: the CPUs); the keys compiled, each with its compile time in seconds. Libraries of
-    other source digests (an older package or CasADi), and scratch folders of killed compiles,
-    are removed.
+def compile_wanted(
+    jobs: int | None = None, progress: Callable[[int, int], None] | None = None
+) -> list[tuple[str, float]]:
+    """Compile every Function of :func:`wanted` into the cache, each library checked against its
+    Function before it is moved into place.
 
-    Raises RuntimeError where there is no cache folder or no C compiler, the folder cannot be
-    written, or a compile fails or gives a library that does not load or agree.
+    Libraries of other source digests (an older package or CasADi), and scratch folders of
+    killed compiles, are removed first.
+
+    Parameters
+    ----------
+    jobs
+        Compilers at once (default: ``CASADI_SHOCK_COMPILE_JOBS``'s number, else the CPUs; see
+        :func:`~casadi_shock.numerics.libraries.compile_jobs`).
+    progress
+        Called, in this thread, as ``progress(done, total)``: with 0 once the libraries to
+        compile are known, then as each is in place (not at all where there is nothing to do).
+
+    Returns
+    -------
+    list of (str, float)
+        The keys compiled, each with its compile time in seconds.
+
+    Raises
+    ------
+    RuntimeError
+        Where there is no cache folder or no C compiler, ``CASADI_SHOCK_COMPILE_JOBS`` is not a
+        positive whole number, the folder cannot be written, or a compile fails or gives a
+        library that does not load or agree (the compiles not yet begun are then dropped).
+    ProblemError
+        Where ``jobs`` is not a positive whole number.
     """
-    folder, cc = check_compilable()
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        _tidy(folder)
-        missing = wanted()
-        with _LOCK:
-            held = {key: _wanted[key] for key in missing if key in _wanted}
-        sources = {key: _source(functions) for key, functions in held.items()}
-        import concurrent.futures  # here: a solve that loads the cache has no use for it
+    from casadi_shock.numerics import libraries  # here: a solve that loads the cache has no use for it
 
-        compilers = concurrent.futures.ThreadPoolExecutor(jobs or os.cpu_count() or 1)
-        with compilers as pool:
-            work = {key: pool.submit(_compile, cc, folder, key, sources[key], held[key]) for key in sources}
-            done = [(key, future.result()) for key, future in work.items()]
-    except OSError as error:
-        raise RuntimeError(f"cannot write to {folder}: {error.strerror or error}") from None
-    with _LOCK:  # the next compiled() call loads them
-        for key in sources:
-            _loaded.pop((str(folder), key), None)
-    return done
-
-
-def _tidy(folder: Path) -> None:
-    """Remove the folder's libraries of other source digests and old scratch folders."""
-    for old in folder.glob("*.so"):
-        if LIBRARY.match(old.name) and not old.name.startswith(source_digest() + "-"):
-            _remove(old)
-    for scratch in folder.glob(SCRATCH + "*"):
-        try:
-            if scratch.is_dir() and time.time() - scratch.stat().st_mtime > SCRATCH_AGE:
-                shutil.rmtree(scratch, ignore_errors=True)
-        except OSError:
-            pass
-
-
-def _source(functions: dict[str, ca.Function]) -> str:
-    """CasADi's C for ``functions``, each under its key's name."""
-    generator = ca.CodeGenerator("library.c", {"with_header": False})
-    for symbol, function in functions.items():
-        inputs = function.sx_in() if function.is_a("SXFunction") else function.mx_in()
-        outputs = function.call(inputs)
-        generator.add(ca.Function(symbol, inputs, outputs, function.name_in(), function.name_out()))
-    return generator.dump()
-
-
-def _compile(cc: list[str], folder: Path, key: str, source: str, functions: dict[str, ca.Function]) -> float:
-    """Compile one source into the folder's library of ``key``, checked against ``functions``
-    before it is moved into place; the seconds it took."""
-    began = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix=SCRATCH, dir=folder) as scratch:
-        c_file, library = Path(scratch) / "function.c", Path(scratch) / "function.so"
-        c_file.write_text(source)
-        # relative names, so that the library's bytes do not depend on the scratch folder's
-        command = [*cc, *FLAGS, "-o", library.name, c_file.name, "-lm"]
-        run = subprocess.run(command, capture_output=True, text=True, cwd=scratch)
-        name = key.split("-")[1]
-        if run.returncode != 0:
-            last = run.stderr.strip().splitlines()[-1:] or [f"exit status {run.returncode}"]
-            raise RuntimeError(f"{cc[0]} failed on {name}: {last[0]}")
-        if not library.is_file():
-            raise RuntimeError(f"{cc[0]} wrote no library for {name}")
-        try:
-            agreeing = all(agrees(ca.external(symbol, str(library)), f) for symbol, f in functions.items())
-        except RuntimeError:
-            agreeing = False
-        if not agreeing:
-            raise RuntimeError(f"the library {cc[0]} compiled for {name} does not load or agree")
-        digest = hashlib.sha256(library.read_bytes()).hexdigest()[:16]
-        os.replace(library, folder / f"{key}-{digest}.so")
-    return time.perf_counter() - began
+    return libraries.compile_libraries(jobs, progress)

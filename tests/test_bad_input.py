@@ -74,7 +74,11 @@ FILES = {
         [],
         "units must be 'imperial' or 'SI'",
     ),
-    "mass in an imperial file": (_edit("weight = 2200.0", "mass = 1000.0"), [], "load.mass: masses are given in SI problems"),
+    "mass in an imperial file": (
+        _edit("weight = 2200.0", "mass = 1000.0"),
+        [],
+        "load.mass: masses are given in SI problems",
+    ),
     "unpublished combination": (
         _edit("combination = 11", "combination = 2"),
         [],
@@ -150,7 +154,10 @@ FILES = {
 
 #: (command line with {problem}, {test44}, {tmp} and {trace} to fill in, words in the message)
 COMMANDS = {
-    "missing problem file": (["solve", "{tmp}/absent.toml"], "absent.toml: no such problem file, nor an installed example"),
+    "missing problem file": (
+        ["solve", "{tmp}/absent.toml"],
+        "absent.toml: no such problem file, nor an installed example",
+    ),
     "no command": ([], "the following arguments are required: COMMAND"),
     "unknown command": (["simulate", "{problem}"], "invalid choice: 'simulate'"),
     "negative filling time": (
@@ -254,7 +261,10 @@ COMMANDS = {
         ],
         "the spread must be positive",
     ),
-    "missing problems folder": (["table1", "--problems", "{tmp}/none"], "not a folder of the report's 12 test cases"),
+    "missing problems folder": (
+        ["table1", "--problems", "{tmp}/none"],
+        "not a folder of the report's 12 test cases",
+    ),
     "figure of an unknown kind": (
         ["solve", "{problem}", "--plot", "{tmp}/f.txt2"],
         "a figure is written as one of",

@@ -80,6 +80,7 @@ def run_json(capsys, *args: str) -> dict:
         ["extract-inflow", str(ROOT / "problems" / "c9-28ft-test44-255fps.toml"), "--filling-time", "0.93"],
         ["keys", G12D],
         ["examples"],
+        ["cache"],
     ],
     ids=lambda args: args[0],
 )

@@ -5,9 +5,9 @@ clearing it (:func:`casadi_shock.numerics.cache_contents.cache_report`,
 from __future__ import annotations
 
 import argparse
-import json
 import os
 
+from casadi_shock.cli.output import Reply
 from casadi_shock.errors import ProblemError
 from casadi_shock.numerics import cache_contents, compiled
 
@@ -48,18 +48,20 @@ def add_parser(commands) -> argparse.ArgumentParser:
         help="with --clear: clear even while a background compile runs (what it still finishes"
         " stays; a later command compiles the rest)",
     )
+    command.add_argument(
+        "--debug", action="store_true", default=argparse.SUPPRESS, help="on an error, show the traceback too"
+    )
     command.set_defaults(run=run)
     return command
 
 
-def run(args: argparse.Namespace) -> None:
+def run(args: argparse.Namespace) -> Reply:
     if args.force and not args.clear:
         raise ProblemError("--force is for --clear: give both, or neither")
     if args.clear:
-        clear(args)
-        return
+        return clear(args)
     report = {**cache_contents.cache_report(), "background": settings()}
-    print(json.dumps(report, indent=2) if args.json else describe(report))
+    return Reply(describe(report), report)
 
 
 def settings() -> dict:
@@ -111,17 +113,12 @@ def describe(report: dict) -> str:
     return "\n".join(lines)
 
 
-def clear(args: argparse.Namespace) -> None:
+def clear(args: argparse.Namespace) -> Reply:
     """Clear the cache and say what was removed."""
     folder = compiled.cache_folder()
     if folder is None:
         message = f"the cache is off ({compiled.FOLDER_VARIABLE}=off): nothing to clear"
-        print(
-            json.dumps({"folder": None, "removed": [], "size": 0, "units": {"size": "B"}})
-            if args.json
-            else message
-        )
-        return
+        return Reply(message, {"folder": None, "removed": [], "size": 0, "units": {"size": "B"}})
     report = cache_contents.cache_report()
     running = [s["pid"] for s in report["compiles"] if s["state"] == "running"]
     try:
@@ -131,19 +128,20 @@ def clear(args: argparse.Namespace) -> None:
     except RuntimeError as error:  # a file that cannot be removed
         raise ProblemError(f"cache --clear: {error}") from None
     size = report["libraries"]["size"] + report["stale"]["size"]  # as they were just before
-    if args.json:
-        names = [path.name for path in removed]
-        print(json.dumps({"folder": str(folder), "removed": names, "size": size, "units": {"size": "B"}}))
-        return
+    names = [path.name for path in removed]
+    document = {"folder": str(folder), "removed": names, "size": size, "units": {"size": "B"}}
     libraries = sum(1 for path in removed if compiled.LIBRARY.match(path.name))
     markers = sum(1 for path in removed if path.name.lstrip(".").startswith(cache_contents.MARKER))
     scratch = len(removed) - libraries - markers
-    print(
+    lines = [
         f"removed from {folder}: {_plural(libraries, 'library', 'libraries')} ({_size(size)}),"
         f" {_plural(markers, 'compile marker')}, {_plural(scratch, 'scratch folder')}"
-    )
+    ]
     for pid in running:
-        print(f"process {pid} was compiling: what it still finishes stays; a later command compiles the rest")
+        lines.append(
+            f"process {pid} was compiling: what it still finishes stays; a later command compiles the rest"
+        )
+    return Reply("\n".join(lines), document)
 
 
 def _count(held: dict) -> str:

@@ -38,11 +38,7 @@ def compile_later(
     from casadi_shock.cli import background
 
     if background.compile_later(problem, combination, collocation or Collocation()):
-        print(
-            "casadi-shock: compiling this problem's Functions in the background, once (a minute or"
-            f" more); later runs load them ({background.VARIABLE}=off: never)",
-            file=sys.stderr,
-        )
+        print(f"casadi-shock: {background.STARTED}", file=sys.stderr)
 
 
 def report_inputs(directory: str | None) -> dict:

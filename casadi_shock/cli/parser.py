@@ -206,7 +206,10 @@ def parser() -> argparse.ArgumentParser:
     )
     compile_command.add_argument("problems", nargs="+", metavar="PROBLEM", help=PROBLEM)
     compile_command.add_argument(
-        "--jobs", type=int, metavar="N", help="compilers at once (default: the CPUs)"
+        "--jobs",
+        type=int,
+        metavar="N",
+        help="compilers at once (default: $CASADI_SHOCK_COMPILE_JOBS, else the CPUs)",
     )
     mesh(compile_command)
     cache.add_parser(commands)

@@ -228,7 +228,15 @@ def cache_report() -> dict:
         "stale": {"count": 0, "size": 0},
         "scratch": 0,
         "compiles": [],
-        "units": {"size": "B", "age": "s"},
+        "units": {
+            "size": "B",
+            "age": "s",
+            "count": "1",
+            "scratch": "1",
+            "pid": "1",
+            "jobs": "1",
+            "niceness": "1",
+        },
     }
     if folder is None or not folder.is_dir():
         return report

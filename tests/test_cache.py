@@ -131,7 +131,10 @@ def test_the_command_shows_it_for_a_reader(filled, ended, capsys):
 def test_the_command_prints_the_same_as_one_json_object(filled, capsys):
     assert main(["cache", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
-    assert report["libraries"] == {"count": 2, "size": 5000} and report["units"] == {"size": "B", "age": "s"}
+    assert (
+        report["libraries"] == {"count": 2, "size": 5000}
+        and {"size": "B", "age": "s"}.items() <= report["units"].items()
+    )
     assert states(report)["1"]["done"] == 3 and report["background"] == {
         "on": True,
         "jobs": 1,

@@ -16,8 +16,7 @@ from tests.conftest import ROOT
 def test_the_listed_packages_are_every_folder_of_the_package():
     listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
     found = {
-        ".".join(path.parent.relative_to(ROOT).parts)
-        for path in (ROOT / "casadi_shock").rglob("__init__.py")
+        ".".join(path.parent.relative_to(ROOT).parts) for path in (ROOT / "casadi_shock").rglob("__init__.py")
     }
     assert listed == found | {"casadi_shock.problems"}
 

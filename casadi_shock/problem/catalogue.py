@@ -74,12 +74,8 @@ ENTRIES: tuple[Entry, ...] = (
     Entry("reefing.line_length", "L_r, the circumference the reefing line allows the skirt", "length"),
     Entry("reefing.area_ratio", "k_r, the steady reefed S_p/S_o", "number"),
     Entry("reefing.cutter_time", "t_c, when the cutters release the line, after snatch", "time"),
-    Entry(
-        "reefing.area", "a_i(T) of the stage that ends at this line", kind="coefficients"
-    ),
-    Entry(
-        "reefing.inflow", "b_i(T) of the stage that ends at this line", kind="coefficients"
-    ),
+    Entry("reefing.area", "a_i(T) of the stage that ends at this line", kind="coefficients"),
+    Entry("reefing.inflow", "b_i(T) of the stage that ends at this line", kind="coefficients"),
     Entry("model.drag_coefficient", "C_Dp, the drag coefficient on the projected area", "number"),
     Entry("model.steady_area_ratio", "k = S_pmax/S_o, the steady projected-area ratio", "number"),
     Entry("model.initial_drag_fraction", "(C_D S)_i as a share of C_Dp S_pmax (Eq 29)", "number"),

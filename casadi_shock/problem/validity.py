@@ -29,10 +29,10 @@ BEYOND = 3.0
 PASCALS_PER_PSF = 4.4482216152605 / units.FOOT**2
 
 
-def concerns(velocity, density, load_mass, diameter, gravity, tethered, system: str) -> list[str]:
+def concerns(velocity, density, load_mass, diameter, tethered, system: str) -> list[str]:
     """What lies beyond the model's validity, for cases given by columns (or single numbers) in
     the model's units of ``system``: one line per kind, naming how many cases where there are
-    several."""
+    several. The canopy loading is the load's weight at standard gravity over S_o."""
     velocity, density, mass, diameter = np.broadcast_arrays(
         *(np.atleast_1d(np.asarray(v, dtype=float)) for v in (velocity, density, load_mass, diameter))
     )
@@ -42,7 +42,7 @@ def concerns(velocity, density, load_mass, diameter, gravity, tethered, system: 
     mach = speed_si / isa_speed_of_sound(density_si)
     feet = diameter / (units.FOOT if not imperial else 1.0)
     area = math.pi * diameter**2 / 4
-    loading = mass * gravity / area  # lbf/ft^2 or Pa
+    loading = mass * units.GRAVITY[system] / area  # lbf/ft^2 or Pa
     loading_psf = loading if imperial else loading / PASCALS_PER_PSF
     out = []
     fast = mach > MACH
@@ -95,7 +95,7 @@ def check(params, system: str, stacklevel: int = 4) -> None:
     speed = params.velocity * (units.FOOT if imperial else 1.0)
     density = params.density * (units.SLUG_PER_CUBIC_FOOT if imperial else 1.0)
     feet = params.diameter / (1.0 if imperial else units.FOOT)
-    loading = params.load_mass * params.gravity / (math.pi * params.diameter**2 / 4)
+    loading = params.load_mass * units.GRAVITY[system] / (math.pi * params.diameter**2 / 4)
     psf = loading if imperial else loading / PASCALS_PER_PSF
     inside = TESTED_DIAMETERS[0] / BEYOND <= feet <= TESTED_DIAMETERS[1] * BEYOND and (
         params.tethered or TESTED_LOADINGS[0] / BEYOND <= psf <= TESTED_LOADINGS[1] * BEYOND
@@ -103,7 +103,7 @@ def check(params, system: str, stacklevel: int = 4) -> None:
     if inside and (speed <= MACH * _SLOWEST_SOUND or speed <= MACH * float(isa_speed_of_sound(density))):
         return
     found = (params.velocity, params.density, params.load_mass, params.diameter)
-    warn(concerns(*found, params.gravity, bool(params.tethered), system), stacklevel)
+    warn(concerns(*found, bool(params.tethered), system), stacklevel)
 
 
 #: The slowest speed of sound of the standard atmosphere, m/s: a case slower than MACH times it
@@ -116,9 +116,8 @@ _FIELDS = ("velocity", "density", "load_mass", "diameter")
 
 
 def check_columns(problem, values: dict[str, np.ndarray], stacklevel: int = 4) -> None:
-    """Warn of what lies beyond the model's validity in a batch's cases: ``problem`` with the
-    inputs named by dotted keys set to each column's values in turn (cases whose values cannot
-    be converted are left to the batch to refuse)."""
+    """Warn of what lies beyond the model's validity in a batch's solved cases: ``problem`` with
+    the inputs named by dotted keys set to each column's values in turn."""
     from casadi_shock.problem.conversion import converted_values
     from casadi_shock.problem.keys import scalar_inputs
 
@@ -133,4 +132,4 @@ def check_columns(problem, values: dict[str, np.ndarray], stacklevel: int = 4) -
     known = np.all([np.isfinite(column) for column in found], axis=0)
     if known.any():
         kept = [column[known] for column in found]
-        warn(concerns(*kept, params.gravity, bool(params.tethered), problem.units), stacklevel)
+        warn(concerns(*kept, bool(params.tethered), problem.units), stacklevel)

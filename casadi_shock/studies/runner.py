@@ -139,7 +139,6 @@ def run(
         raise ProblemError("the inputs' columns of values must be of one length")
     for key in values:
         problem.value(key)
-    validity.check_columns(problem, values, stacklevel=5)
     order = neighbourly_order(values)
     chunks = [
         (problem, {key: column[order[start : start + CHUNK]] for key, column in values.items()})
@@ -155,6 +154,8 @@ def run(
     staged = list(dict.fromkeys(name for r in results for name in r.stages))  # reefed: per stage
     columns = {name: np.array([getattr(r, name) for r in results]) for name in RESULTS}
     columns.update({name: np.array([r.stages.get(name, np.nan) for r in results]) for name in staged})
+    ok = np.array([r.status == "ok" for r in results], dtype=bool)
+    validity.check_columns(problem, {key: column[ok] for key, column in values.items()}, stacklevel=5)
     return Table(
         inputs={key: np.asarray(values[key], dtype=float) for key in values},
         results=columns,

@@ -11,7 +11,6 @@ from casadi_shock.cli import common as c
 from casadi_shock.cli.output import Reply
 from casadi_shock.errors import ProblemError, did_you_mean
 from casadi_shock.problem import units as unit_systems
-from casadi_shock.problem.measurements import read_trace
 
 
 def extract(args: argparse.Namespace) -> Reply:
@@ -206,6 +205,8 @@ def fit(args: argparse.Namespace) -> Reply:
 
 def trace_of(args: argparse.Namespace, path: str, problem) -> object:
     """A trace read with the command's column, unit, origin and window options."""
+    from casadi_shock.problem.measurements import read_trace  # here: only a fit or calibration reads one
+
     origin = args.origin
     if origin not in (None, "snatch"):
         try:

@@ -9,7 +9,6 @@ import os
 
 from casadi_shock.cli.output import Reply
 from casadi_shock.errors import ProblemError
-from casadi_shock.numerics import cache_contents, compiled
 
 EPILOG = """\
 examples:
@@ -56,6 +55,8 @@ def add_parser(commands) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> Reply:
+    from casadi_shock.numerics import cache_contents  # here: the parser imports this module
+
     if args.force and not args.clear:
         raise ProblemError("--force is for --clear: give both, or neither")
     if args.clear:
@@ -68,6 +69,7 @@ def settings() -> dict:
     """How a command compiles in the background: whether it does, and how many compilers."""
     # imported here, not at the top: `python -m casadi_shock.cli.background` runs it as __main__
     from casadi_shock.cli import background
+    from casadi_shock.numerics import cache_contents
 
     return {
         "on": not cache_contents.turned_off(),
@@ -78,6 +80,8 @@ def settings() -> dict:
 
 def describe(report: dict) -> str:
     """The report in lines, for a reader."""
+    from casadi_shock.numerics import cache_contents, compiled  # here: the parser imports this module
+
     folder = report["folder"]
     if folder is None:
         folder = f"none (the cache is off: {compiled.FOLDER_VARIABLE}=off)"
@@ -115,6 +119,8 @@ def describe(report: dict) -> str:
 
 def clear(args: argparse.Namespace) -> Reply:
     """Clear the cache and say what was removed."""
+    from casadi_shock.numerics import cache_contents, compiled  # here: the parser imports this module
+
     folder = compiled.cache_folder()
     if folder is None:
         message = f"the cache is off ({compiled.FOLDER_VARIABLE}=off): nothing to clear"

@@ -45,7 +45,7 @@ def solve(args: argparse.Namespace) -> Reply:
         solution.describe(),
         solution.to_dict(),
         then=lambda: compile_later(path, args.combination, collocation),
-        inputs=inputs_of(problem),
+        inputs=lambda: inputs_of(problem),  # made for --json only
     )
 
 

@@ -5,7 +5,6 @@ columns), each with its help."""
 from __future__ import annotations
 
 import argparse
-from importlib import metadata
 from typing import NoReturn
 
 from casadi_shock.numerics.mesh import SCHEMES, Collocation
@@ -25,7 +24,21 @@ class Parser(argparse.ArgumentParser):
         self.exit(BAD_INPUT, f"casadi-shock: error: {message} (see {self.prog} --help)\n")
 
 
+class Version(argparse.Action):
+    """``--version``: print the versions and exit (read from the package metadata only then)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version())
+        parser.exit(0)
+
+
 def version() -> str:
+    """What ``--version`` prints: this package's version and CasADi's."""
+    from importlib import metadata
+
     try:
         own, casadi = metadata.version("casadi-shock"), metadata.version("casadi")
     except metadata.PackageNotFoundError:  # a source tree that was never installed

@@ -6,17 +6,16 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import platform
 from collections.abc import Callable
 from dataclasses import dataclass
-from importlib import metadata
 
 
 @dataclass
 class Reply:
     """A command's answer: ``text`` to print, ``document`` to print as JSON under ``--json``
     (without versions and warnings, which :func:`document` adds), what to do after printing
-    (``then``), and an error to raise once printed (a study none of whose cases solved)."""
+    (``then``), an error to raise once printed (a study none of whose cases solved), and the
+    ``inputs`` it solved (or a function that makes them, called under ``--json`` only)."""
 
     text: str
     document: dict
@@ -27,6 +26,9 @@ class Reply:
 
 def versions() -> dict[str, str]:
     """The versions of this package, CasADi, NumPy, SciPy and Python."""
+    import platform
+    from importlib import metadata  # here: 30 ms of a cold command that prints no JSON
+
     out = {}
     for name in ("casadi-shock", "casadi", "numpy", "scipy"):
         try:
@@ -40,6 +42,7 @@ def versions() -> dict[str, str]:
 def document(command: str, body: dict, inputs: object, warnings: list[str]) -> dict:
     """A command's JSON document: its results (with their ``units``), then ``warnings``, the
     ``inputs`` it solved, the command and the ``versions``."""
+    inputs = inputs() if callable(inputs) else inputs
     return {**body, "warnings": warnings, "inputs": inputs, "command": command, "versions": versions()}
 
 

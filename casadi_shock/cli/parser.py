@@ -18,11 +18,11 @@ from casadi_shock.cli.options import (
     PROBLEM,
     SOLVER_FAILED,
     Parser,
+    Version,
     examples,
     factory,
     mesh,
     outputs,
-    version,
 )
 
 __all__ = ["BAD_INPUT", "INTERNAL_ERROR", "SOLVER_FAILED", "parser"]
@@ -41,7 +41,7 @@ def parser() -> argparse.ArgumentParser:
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    top.add_argument("--version", action="version", version=version(), help="print the versions and exit")
+    top.add_argument("--version", action=Version, help="print the versions and exit")
     top.add_argument("--debug", action="store_true", help="on an error, show the traceback too")
     commands = top.add_subparsers(dest="command", required=True, metavar="COMMAND")
     new = factory(commands)

@@ -109,14 +109,14 @@ def test_examples_are_listed_and_solved_by_name_from_any_folder(tmp_path):
 @pytest.mark.slow
 def test_table1_runs_from_an_empty_folder(tmp_path):
     done = subprocess.run(
-        [sys.executable, "-m", "casadi_shock", "table2"],
+        [sys.executable, "-m", "casadi_shock", "table1"],
         capture_output=True,
         text=True,
         cwd=tmp_path,
         timeout=600,
     )
     assert done.returncode == 0, done.stderr
-    assert "Table II t_f [s]" in done.stdout
+    assert " of 60 cells agree within 10 points" in done.stdout
 
 
 @pytest.mark.parametrize(

@@ -49,6 +49,7 @@ def test_a_solution_repr_is_short_and_has_units(solution, reefed):
     assert repr(solution).startswith("<Solution 'G-12D")
     assert "opening time" in repr(reefed)
     assert len(repr(solution.history)) < 400 and "force [lbf]" in repr(solution.history)
+    assert "force [lbf]" in solution.history._repr_html_()
 
 
 def test_a_solutions_html_lists_its_results_with_units(solution, reefed):
@@ -121,8 +122,9 @@ def test_reprs_of_the_other_results(study):
     assert repr(table).startswith("<Table: 12 cases") and "deployment.velocity [ft/s]" in repr(table)
     assert repr(study) == "<MonteCarlo: 12 cases, 12 solved, seed 3>"
     assert "<table>" in table._repr_html_()
+    assert "max_force: mean" in study._repr_html_() and " lbf</td>" in study._repr_html_()
     found = cs.sensitivities(cs.load_problem(G12D), wrt=["load.weight"])
-    assert "F_max = 7268.29 lbf" in repr(found)
+    assert "F_max = 7268.29 lbf" in repr(found) and "d ln F_max / d ln load.weight" in found._repr_html_()
 
 
 def test_python_m_casadi_shock_runs_the_command():

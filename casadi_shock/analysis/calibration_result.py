@@ -126,6 +126,14 @@ class Calibration:
         values = ", ".join(f"{name} = {value:.6g} {self.unit(name)}" for name, value in self.values.items())
         return f"<Calibration ({self.method}): {values}>"
 
+    def _repr_html_(self) -> str:
+        rows = []
+        for name, value in self.values.items():
+            note = "" if self.identifiable[name] else " (not identifiable)"
+            rows.append((name, f"{value:.6g} +- {self.standard_errors[name]:.3g} {self.unit(name)}{note}"))
+        rows.append(("method", f"{self.method}: {self.status}"))
+        return plotting.html_table("Calibration", rows)
+
     def plot(self, ax=None):
         """Each measured F_max and t_f beside the calibrated solve's, as a share of the
         measured, on ``ax`` (a new figure's where None); returns the Axes."""

@@ -118,6 +118,17 @@ class AreaFit:
             f" t_f = {self.filling_time:.5g} s, rms residual {self.rms_residual:.4g} {force}>"
         )
 
+    def _repr_html_(self) -> str:
+        force = self.solution.unit("max_force")
+        rows = [
+            ("fitted", ", ".join(self.fitted)),
+            ("samples", str(int(self.used.sum()))),
+            ("filling time t_f", f"{self.filling_time:.5g} +- {self.filling_time_error:.2g} s"),
+            ("F_max", f"{self.solution.max_force:.6g} {force}"),
+            ("rms residual", f"{self.rms_residual:.4g} {force}"),
+        ]
+        return plotting.html_table("AreaFit", rows)
+
     def plot(self, ax=None):
         """The trace's samples and the fitted force history over time after snatch, on ``ax``
         (a new figure's where None); returns the Axes."""

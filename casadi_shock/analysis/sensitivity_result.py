@@ -179,6 +179,12 @@ class Sensitivities:
             f" ({self.units}): F_max = {self.values['max_force']:.6g} {self.result_unit('max_force')}>"
         )
 
+    def _repr_html_(self) -> str:
+        normal = self.normalised("max_force")
+        ranked = sorted(self.inputs, key=lambda key: -abs(normal[key]) if self.inputs[key] else 0.0)
+        rows = [(f"d ln F_max / d ln {key}", f"{normal[key]:+.4f}") for key in ranked[:8] if self.inputs[key]]
+        return plotting.html_table(repr(self).strip("<>"), rows)
+
     def plot(self, result: str = "max_force", ax=None, count: int = 15):
         """A tornado chart of the inputs that move ``result`` most: d ln y / d ln x for an input
         whose value is not 0, and (hatched) d ln y / dx, per unit of the input, for one whose

@@ -71,6 +71,14 @@ class History:
         span = f"t {self.time[0]:.4g} to {self.time[-1]:.4g} s" if len(self) else "empty"
         return f"<History: {len(self)} samples, {span}; {columns}>"
 
+    def _repr_html_(self) -> str:
+        rows = [("samples", str(len(self)))]
+        rows += [
+            (f"{name} [{unit}]", f"{getattr(self, name).min():.5g} to {getattr(self, name).max():.5g}")
+            for name, unit in self.units_of_columns().items()
+        ]
+        return plotting.html_table("History", rows)
+
     def to_pandas(self):
         """The histories as a pandas DataFrame, one column per history, the units in
         ``frame.attrs["units"]`` (pandas must be installed)."""

@@ -229,6 +229,18 @@ class MonteCarlo:
     def __repr__(self) -> str:
         return f"<MonteCarlo: {len(self.table)} cases, {int(self.table.ok().sum())} solved, seed {self.seed}>"
 
+    def _repr_html_(self) -> str:
+        summary = self.summary()
+        rows = [("cases", f"{summary['samples']} ({summary['solved']} solved), seed {self.seed}")]
+        for result in ("max_force", "filling_time"):
+            entry, unit = summary[result], self.table.unit(result)
+            if "mean" in entry:
+                rows.append((f"{result}: mean", f"{entry['mean']:.6g} {unit}"))
+                if "std" in entry:
+                    rows.append((f"{result}: standard deviation", f"{entry['std']:.4g} {unit}"))
+                rows.append((f"{result}: 99th percentile", f"{entry['p99']['value']:.6g} {unit}"))
+        return plotting.html_table("MonteCarlo", rows)
+
     def plot(self, result: str = "max_force", ax=None):
         """The histogram of a result over the solved cases, on ``ax`` (a new figure's where
         None); returns the Axes."""

@@ -58,9 +58,7 @@ def sensitivity(args: argparse.Namespace) -> Reply:
         c.figure("tornado_figure", args.plot, found, args.result)
     if args.csv:
         rows = found.rows()
-        c.write(
-            args.csv, lambda target: c.write_table(target, {k: [r[k] for r in rows] for k in rows[0]}, {})
-        )
+        c.write(args.csv, lambda target: c.write_rows(target, rows, list(rows[0])))
     return Reply(
         found.describe(), found.to_dict(), then=lambda: c.compile_later(path), inputs=c.inputs_of(problem)
     )
@@ -91,9 +89,7 @@ def compare(args: argparse.Namespace) -> Reply:
             for method in comparison.methods
         ]
         units = next(iter(found.values())).to_dict()["units"]
-        c.write(
-            args.csv, lambda target: c.write_table(target, {k: [r[k] for r in rows] for k in rows[0]}, units)
-        )
+        c.write(args.csv, lambda target: c.write_rows(target, rows, list(rows[0]), units))
     if args.report:
         first = next(iter(found.values())).to_dict()
         body = {
@@ -146,9 +142,7 @@ def calibrate(args: argparse.Namespace) -> Reply:
         c.figure("calibration_figure", args.plot, found)
     if args.csv:
         rows = found.to_dict()["residuals"]
-        c.write(
-            args.csv, lambda target: c.write_table(target, {k: [r[k] for r in rows] for k in rows[0]}, {})
-        )
+        c.write(args.csv, lambda target: c.write_rows(target, rows, list(rows[0])))
     inputs = {
         "problems": [c.inputs_of(problem) for problem in problems],
         "unknowns": {key: list(bounds) for key, bounds in unknowns.items()},

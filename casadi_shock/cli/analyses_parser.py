@@ -3,7 +3,7 @@ calibration and area fitting."""
 
 from __future__ import annotations
 
-from casadi_shock.cli import commands as handlers
+from casadi_shock.cli import analyses as handlers
 from casadi_shock.cli.options import PROBLEM, mesh, outputs, trace_options
 
 

@@ -1,5 +1,6 @@
 """The commands of the command line: each parses nothing, calls the package and returns what to
-print (:class:`~casadi_shock.cli.output.Reply`); the analyses' are in :mod:`.analyses`."""
+print (:class:`~casadi_shock.cli.output.Reply`); the analyses' are in :mod:`.analyses`, what
+both share in :mod:`.common`."""
 
 from __future__ import annotations
 
@@ -9,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 
-from casadi_shock.cli.analyses import calibrate, compare, extract, fit, sensitivity
 from casadi_shock.cli.common import (
     collocation_of,
     compile_later,
@@ -25,8 +25,6 @@ from casadi_shock.cli.output import Reply
 from casadi_shock.errors import CasadiShockError, ProblemError, SolverError
 from casadi_shock.problem.examples import example_names, example_path, examples_folder
 from casadi_shock.problem.files import load_problem
-
-__all__ = ["calibrate", "compare", "extract", "fit", "sensitivity"]  # with the commands below
 
 
 def solve(args: argparse.Namespace) -> Reply:

@@ -12,6 +12,7 @@ from casadi_shock.errors import ProblemError, did_you_mean
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.problem.examples import example_names, example_path
 from casadi_shock.problem.files import load_problem
+from casadi_shock.problem.units import write_table
 
 
 def problem_of(text: str) -> tuple[object, Path]:
@@ -75,16 +76,7 @@ def write(path: str, writer: Callable[[str], object]) -> None:
 
 def write_rows(path: str, rows: list[dict], columns, units: dict[str, str] | None = None) -> None:
     """Rows of dicts as CSV, the given columns, each number's unit in the header."""
-    from casadi_shock.problem.units import write_table
-
     write_table(path, {name: [row[name] for row in rows] for name in columns}, units or {})
-
-
-def write_table(path: str, columns: dict, units: dict[str, str]) -> None:
-    """Columns as CSV, each number's unit in the header (:func:`~casadi_shock.problem.units.write_table`)."""
-    from casadi_shock.problem.units import write_table as written
-
-    written(path, columns, units)
 
 
 def inputs_of(problem, keys=(), **numbers) -> dict:

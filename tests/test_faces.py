@@ -85,11 +85,19 @@ def test_plot_without_axes_makes_a_figure_of_its_own(solution):
 
 
 def test_the_tornado_draws_an_input_whose_value_is_0_by_its_derivative():
-    found = cs.sensitivities(cs.load_problem(G12D), wrt=["deployment.velocity", "load.drag_area"])
+    found = cs.sensitivities(
+        cs.load_problem(G12D), wrt=["deployment.velocity", "load.drag_area", "load.weight"]
+    )
     ax = found.plot("max_force", ax=axes())
     labels = [tick.get_text() for tick in ax.get_yticklabels()]
-    assert "load.drag_area (per ft^2)" in labels and "deployment.velocity" in labels
-    widths = {label: patch.get_width() for label, patch in zip(labels, ax.patches)}
+    assert set(labels) == {"load.drag_area (per ft^2)", "deployment.velocity", "load.weight"}
+    widths, hatched = {}, set()
+    for drawn in ax.figure.axes:  # the per-unit bars on a twin axis of their own scale
+        for patch in drawn.patches:
+            label = labels[round(patch.get_y() + patch.get_height() / 2)]
+            widths[label] = patch.get_width()
+            if patch.get_hatch():
+                hatched.add(label)
     y = found.values["max_force"]
     assert widths["load.drag_area (per ft^2)"] == pytest.approx(
         found.derivatives["max_force"]["load.drag_area"] / y
@@ -97,6 +105,7 @@ def test_the_tornado_draws_an_input_whose_value_is_0_by_its_derivative():
     assert widths["deployment.velocity"] == pytest.approx(
         found.normalised("max_force")["deployment.velocity"]
     )
+    assert hatched == {"load.drag_area (per ft^2)"} and len(ax.figure.axes) == 2
     with pytest.raises(ValueError, match="no result"):
         found.plot("maximum_force", ax=axes())
 

@@ -94,7 +94,8 @@ class Sensitivities:
 
     def rows(self) -> list[dict]:
         """One row per result and input: the result's value, the input's, the derivative and
-        d ln y / d ln x (None where it has no value), each number with its unit."""
+        d ln y / d ln x (None where it has no value: an input of value 0, a result of 0), each
+        number with its unit."""
         out = []
         for result, derivatives in self.derivatives.items():
             normal = self.normalised(result)
@@ -109,7 +110,9 @@ class Sensitivities:
                         "input_unit": self.input_unit(key),
                         "derivative": derivative,
                         "derivative_unit": self.derivative_unit(result, key),
-                        "normalised": normal[key] if math.isfinite(normal[key]) else None,
+                        "normalised": normal[key]
+                        if self.inputs[key] and math.isfinite(normal[key])
+                        else None,
                     }
                 )
         return out
@@ -186,10 +189,10 @@ class Sensitivities:
         return plotting.html_table(repr(self).strip("<>"), rows)
 
     def plot(self, result: str = "max_force", ax=None, count: int = 15):
-        """A tornado chart of the inputs that move ``result`` most: d ln y / d ln x for an input
-        whose value is not 0, and (hatched) d ln y / dx, per unit of the input, for one whose
-        value is 0 (which has no relative change); on ``ax`` (a new figure's where None).
-        Returns the Axes."""
+        """A tornado chart of the ``count`` inputs that move ``result`` most, by d ln y / d ln x,
+        and of every input whose value is 0 (which has no relative change) by d ln y / dx, per
+        unit of the input, hatched, on an axis of its own at the top; on ``ax`` (a new figure's
+        where None). Returns the Axes."""
         if result not in self.derivatives:
             raise ValueError(f"no result {result!r}: plot one of {', '.join(self.derivatives)}")
         y = self.values[result]
@@ -199,15 +202,30 @@ class Sensitivities:
                 bars.append((key, derivative * self.inputs[key] / y if y else math.nan, False))
             else:
                 bars.append((f"{key} (per {self.input_unit(key)})", derivative / y if y else math.nan, True))
-        ranked = sorted(
-            (bar for bar in bars if math.isfinite(bar[1])), key=lambda bar: abs(bar[1]), reverse=True
-        )[:count][::-1]
+        finite = [bar for bar in bars if math.isfinite(bar[1])]  # each kind ranked on its own scale
+        relative = sorted((bar for bar in finite if not bar[2]), key=lambda bar: abs(bar[1]), reverse=True)
+        by_unit = sorted((bar for bar in finite if bar[2]), key=lambda bar: abs(bar[1]), reverse=True)
+        ranked = (relative[:count] + by_unit)[::-1]
         ax = plotting.axes(ax)
-        for name, value, per_unit in ranked:
-            ax.barh(name, value, color="C3" if value < 0 else "C0", hatch="//" if per_unit else None)
+        per_unit = ax.twiny() if any(bar[2] for bar in ranked) else None
+        for position, (name, value, by_unit) in enumerate(ranked):
+            (per_unit if by_unit else ax).barh(
+                position, value, color="C3" if value < 0 else "C0", hatch="//" if by_unit else None
+            )
+        ax.set_yticks(range(len(ranked)), [name for name, _, _ in ranked])
         ax.axvline(0, color="black", linewidth=0.8)
-        ax.set_xlabel(f"d ln {result} / d ln input  (hatched: d ln {result} / d input)")
-        ax.set_title(f"Sensitivities of {result} = {y:.5g} {self.result_unit(result)}")
+        ax.set_xlabel(f"d ln {result} / d ln input")
+        if per_unit is not None:  # its own scale: a derivative per unit of the input
+            per_unit.set_xlabel(f"hatched: d ln {result} / d input, per the input's unit")
+            low, high = per_unit.get_xlim()
+            edge = max(abs(low), abs(high))
+            per_unit.set_xlim(-edge, edge)
+            low, high = ax.get_xlim()
+            edge = max(abs(low), abs(high))
+            ax.set_xlim(-edge, edge)
+        ax.set_title(
+            f"Sensitivities of {result} = {y:.5g} {self.result_unit(result)}", pad=24 if per_unit else 6
+        )
         ax.grid(axis="x", alpha=0.3)
         return ax
 

@@ -30,6 +30,12 @@ class Trace:
     time: np.ndarray
     force: np.ndarray
 
+    def __repr__(self) -> str:
+        return (
+            f"<Trace: {len(self.time)} samples, t {self.time[0]:.4g} to {self.time[-1]:.4g} s,"
+            f" peak force {float(np.max(self.force)):.6g}>"
+        )
+
     def __post_init__(self) -> None:
         time = np.asarray(self.time, dtype=float)
         force = np.asarray(self.force, dtype=float)

@@ -276,26 +276,22 @@ class Solution:
         rows.append(("solver", f"{self.solver.status}, verified by {self.solver.verified_by}"))
         return plotting.html_table(self.name or "Solution", rows)
 
-    def plot(self, ax=None, measured: bool = True):
+    def plot(self, ax=None, measured: bool = True, **style):
         """The force history over time after snatch, with F_max marked (and the measured F_max
         and t_f where the problem has them, a reefed opening's stages), on ``ax`` (a new
-        figure's where None); returns the Axes."""
-        history = self.history
-        ax = history.plot("force", ax=ax, color="C0", label="calculated")
+        figure's where None); ``style`` goes to the history's line (``label``, ``color``, ...).
+        Returns the Axes."""
+        style = {"color": "C0", "label": "calculated", **style}
+        ax = self.history.plot("force", ax=ax, **style)
         force = self.unit("max_force")
-        ax.plot(
-            self.time_of_max_force,
-            self.max_force,
-            "o",
-            color="C0",
-            label=f"F_max = {self.max_force:.4g} {force}",
-        )
+        label = f"F_max = {self.max_force:.6g} {force}"
+        ax.plot(self.time_of_max_force, self.max_force, "o", color=style["color"], label=label)
         if measured and self.measured_max_force is not None:
             ax.axhline(
                 self.measured_max_force,
                 color="C3",
                 linestyle="--",
-                label=f"measured F_max = {self.measured_max_force:.4g} {force}",
+                label=f"measured F_max = {self.measured_max_force:.6g} {force}",
             )
         if measured and self.measured_filling_time is not None:
             ax.axvline(

@@ -106,9 +106,10 @@ class Table:
                 rows.append((result, f"{found.min():.6g} to {found.max():.6g} {self.unit(result)}"))
         return plotting.html_table("Table", rows)
 
-    def plot(self, result: str = "max_force", ax=None):
+    def plot(self, result: str = "max_force", ax=None, **style):
         """A result over the first varied input, one line per value of the others (the failed
-        cases left out), on ``ax`` (a new figure's where None); returns the Axes."""
+        cases left out), on ``ax`` (a new figure's where None); ``style`` goes to the lines
+        (``label`` and ``color`` to a table of one line). Returns the Axes."""
         keys = list(self.inputs)
         first, rest = self.inputs[keys[0]], [self.inputs[k] for k in keys[1:]]
         others = [tuple(row) for row in zip(*rest)] if rest else [()] * len(first)
@@ -117,10 +118,11 @@ class Table:
         for index, group in enumerate(dict.fromkeys(others)):
             chosen = np.array([o == group for o in others]) & ok
             label = ", ".join(f"{k} = {v:g} {self.unit(k)}" for k, v in zip(keys[1:], group)) or None
-            ax.plot(first[chosen], self.results[result][chosen], "o-", color=f"C{index}", label=label)
+            line = {"color": f"C{index}", "label": label, "marker": "o", **style}
+            ax.plot(first[chosen], self.results[result][chosen], **line)
         ax.set_xlabel(plotting.label(keys[0], self.unit(keys[0])))
         ax.set_ylabel(plotting.label(result, self.unit(result)))
-        if len(keys) > 1:
+        if len(keys) > 1 or "label" in style:
             ax.legend(fontsize="small")
         ax.grid(alpha=0.3)
         return ax

@@ -46,7 +46,7 @@ def median_time(task):
 medians, ratios, results = [], [], []
 for problem in problems:
     medians.append(median_time(lambda: solve(problem)))
-    ratios.append(median_time(lambda: sensitivities(problem)) / medians[-1])
+    ratios.append(median_time(lambda: sensitivities(problem, coefficients=True)) / medians[-1])
     solution = solve(problem)
     results += [solution.filling_time, solution.max_force]
 g12d = load_problem({root!r} + "/problems/g12d-64ft-205fps.toml")

@@ -49,10 +49,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=20)
     args = parser.parse_args()
     problems = [load_problem(path) for path in sorted((ROOT / "problems").glob("*.toml"))]
-    sensitivities(problems[0])  # builds the transcription and its derivative functions
+    sensitivities(problems[0], coefficients=True)  # builds the transcription and its derivative functions
     solves, full, before, ratios, ratios_before = [], [], [], [], []
     for problem in problems:
-        tasks = [lambda: solve(problem), lambda: sensitivities(problem)]
+        tasks = [lambda: solve(problem), lambda: sensitivities(problem, coefficients=True)]
         if not problem.reefing:
             tasks.append(lambda: whole_dw_dp(problem))
         medians = median_times(tasks, args.repeats)

@@ -5,6 +5,7 @@ hint, ``--debug``, the exit status of an internal error and JSON errors."""
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import subprocess
 import sys
@@ -30,6 +31,7 @@ def test_every_option_has_help_and_every_command_examples(name):
     command = subcommands()[name]
     missing = [a.dest for a in command._actions if not a.help]
     assert missing == [], f"{name}: options without help: {missing}"
+    assert "--json" in command._option_string_actions and "--debug" in command._option_string_actions
     assert "examples:" in (command.epilog or "") and f"casadi-shock {name}" in command.epilog
 
 
@@ -165,6 +167,26 @@ def test_a_json_failure_prints_an_error_object(tmp_path, capsys):
     error = json.loads(captured.out)["error"]
     assert error["kind"] == "bad input" and error["exit_status"] == 2 and "missing.toml" in error["message"]
     assert captured.err.startswith("casadi-shock: error: ")
+
+
+def test_csv_writes_whole_numbers_and_truth_values_as_they_are(tmp_path, capsys):
+    path = tmp_path / "bands.csv"
+    assert main(["table2", "--csv", str(path)]) == 0
+    capsys.readouterr()
+    rows = list(csv.DictReader(path.open()))
+    assert rows[0]["combination [1]"] == "1" and float(rows[0]["paper_filling_time [s]"]) > 0
+    from casadi_shock.problem.units import write_table
+
+    write_table(tmp_path / "t.csv", {"used": [True, False], "count": [3, 4], "x": [0.5, 1.0]}, {"x": "s"})
+    assert (tmp_path / "t.csv").read_text().splitlines() == ["used,count,x [s]", "True,3,0.5", "False,4,1.0"]
+
+
+def test_keys_of_a_problem_documents_it_as_every_command_does(capsys):
+    assert main(["keys", G12D, "--json"]) == 0
+    inputs = json.loads(capsys.readouterr().out)["inputs"]
+    assert (
+        inputs["problem"]["parachute"]["diameter"] == 64.0 and inputs["units"]["parachute.diameter"] == "ft"
+    )
 
 
 def test_sweep_json_is_one_object_with_its_cases(capsys):

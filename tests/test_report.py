@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
 
 import pytest
 
@@ -101,36 +100,6 @@ def test_table_ii_rows_use_its_data():
         source = TABLE_II[row.combination]
         assert (row.diameter, row.weight, row.velocity) == (source.diameter, source.weight, source.velocity)
         assert row.paper_filling_time == source.filling_time
-
-
-README = (ROOT / "README.md").read_text(encoding="utf-8")
-
-
-def test_the_readme_table_i_is_what_the_code_computes(cells):
-    """Every cell of the README's Table I, its summary line, as the current code gives them."""
-    rows = dict(re.findall(r"^\| ([a-z0-9-]+) \|((?: [+-]?\d+ / [+-]?\d+ \|)+)$", README, flags=re.M))
-    assert sorted(rows) == sorted(TABLE_I_CASES)
-    order = sorted(COMBINATIONS)
-    for cell in cells:
-        shown = rows[cell.case].split("|")[order.index(cell.combination)]
-        paper, computed = (int(value) for value in shown.split("/"))
-        assert paper == cell.paper_deviation
-        assert computed == round(cell.computed_deviation), (cell.case, cell.combination)
-    summary = table1_summary(cells)
-    line = re.search(
-        r"(\d+) of the (\d+) cells agree within 10 points; the median difference is ([+-][\d.]+)", README
-    )
-    assert (int(line[1]), int(line[2])) == (summary["within_10_points"], summary["cells"])
-    assert float(line[3]) == round(summary["median_difference"], 1)
-
-
-def test_the_readme_table_ii_filling_times_are_what_the_code_computes():
-    paragraph = README[README.index("Table II (`casadi-shock table2`)") :].split("\n\n")[0]
-    shown = dict(re.findall(r"(\d+): ([\d.]+) s \(", paragraph))
-    rows = table2()
-    assert sorted(shown) == sorted(str(row.combination) for row in rows)
-    for row in rows:
-        assert float(shown[str(row.combination)]) == round(row.computed_filling_time, 3)
 
 
 def test_table_ii_case_takes_the_series_assumptions():

@@ -47,7 +47,7 @@ def compile_solvers(
         unless ``jobs`` or ``CASADI_SHOCK_COMPILE_JOBS`` say more, and outlives this one. The
         same problems and discretisation are compiled so once per package version (a second
         call starts nothing while the first runs, or after it compiled or failed);
-        ``casadi-shock cache`` (:func:`~casadi_shock.numerics.compiled.cache_report`) shows
+        ``casadi-shock cache`` (:func:`~casadi_shock.numerics.cache_contents.cache_report`) shows
         how far it is, or why it failed.
     progress
         Called as ``progress(done, total)`` while compiling: the Functions compiled so far and

@@ -63,7 +63,8 @@ def keys(args: argparse.Namespace) -> Reply:
     lines = ["  ".join(f"{name:{widths.get(name, 0)}s}" for name in columns)]
     lines += ["  ".join(f"{row[name]:{widths.get(name, 0)}s}" for name in columns) for row in rows]
     lines.append("[[reefing]] keys are given per line, in a table of their own: reefing.N.<name> as inputs")
-    return Reply("\n".join(lines), {"keys": rows, "unit_system": system, "units": {}}, inputs=args.problem)
+    inputs = None if problem is None else (lambda: inputs_of(problem))
+    return Reply("\n".join(lines), {"keys": rows, "unit_system": system, "units": {}}, inputs=inputs)
 
 
 def init(args: argparse.Namespace) -> Reply:

@@ -101,6 +101,7 @@ def parser() -> argparse.ArgumentParser:
         "--units", choices=("imperial", "SI"), default="imperial", help="the unit system (default imperial)"
     )
     init.add_argument("--force", action="store_true", help="overwrite FILE where it exists")
+    outputs(init)
 
     listing = new(
         "examples",
@@ -212,6 +213,7 @@ def parser() -> argparse.ArgumentParser:
         help="compilers at once (default: $CASADI_SHOCK_COMPILE_JOBS, else the CPUs)",
     )
     mesh(compile_command)
+    outputs(compile_command)
     cache.add_parser(commands)
 
     figures = new(
@@ -230,4 +232,5 @@ def parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="a folder of the report's problem files (default: the installed ones)",
     )
+    outputs(figures)
     return top

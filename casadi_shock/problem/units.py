@@ -8,6 +8,10 @@ A dimensionless number's unit is "1".
 
 from __future__ import annotations
 
+import numbers
+
+import numpy as np
+
 #: Standard gravity by unit system, ft/s^2 and m/s^2.
 GRAVITY = {"imperial": 32.174, "SI": 9.80665}
 #: 1 ft in m, and 1 slug/ft^3 in kg/m^3 (14.59390294 kg / 0.3048^3 m^3).
@@ -124,8 +128,10 @@ def write_table(path, columns: dict, units: dict[str, str]) -> None:
 
 
 def _cell(value) -> str:
-    if isinstance(value, (bool, str)) or value is None:
-        return "" if value is None else str(value)
+    if isinstance(value, (bool, str, np.bool_)) or value is None:
+        return "" if value is None else str(value if isinstance(value, str) else bool(value))
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
     try:
         return repr(float(value))
     except (TypeError, ValueError):

@@ -46,7 +46,7 @@ _HOMES = {
     "published": "casadi_shock.physics.published",
     "read_trace": "casadi_shock.problem.measurements",
     "report_figures": "casadi_shock.figures",
-    "Sensitivities": "casadi_shock.analysis.sensitivity",
+    "Sensitivities": "casadi_shock.analysis.sensitivity_result",
     "sensitivities": "casadi_shock.analysis.sensitivity",
     "Solution": "casadi_shock.solver.solution",
     "solve": "casadi_shock.solver.single",
@@ -138,8 +138,8 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_f
     from casadi_shock.analysis.report import table1_bands as table1_bands
     from casadi_shock.analysis.report import table1_summary as table1_summary
     from casadi_shock.analysis.report import table2 as table2
-    from casadi_shock.analysis.sensitivity import Sensitivities as Sensitivities
     from casadi_shock.analysis.sensitivity import sensitivities as sensitivities
+    from casadi_shock.analysis.sensitivity_result import Sensitivities as Sensitivities
     from casadi_shock.errors import CasadiShockError as CasadiShockError
     from casadi_shock.errors import ProblemError as ProblemError
     from casadi_shock.errors import SolverError as SolverError

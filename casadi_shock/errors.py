@@ -1,7 +1,6 @@
 """The package's errors: bad input (exit 2 at the command line) and failed solves (exit 3); and its
 warning of a case beyond the model's validity."""
 
-import difflib
 import re
 from collections.abc import Iterable
 
@@ -32,6 +31,8 @@ def reason(error: Exception) -> str:
 
 def did_you_mean(word: str, known: Iterable[str]) -> str:
     """'; did you mean X?' naming the known words closest to a misspelt one, else ''."""
+    import difflib  # here: only a refusal asks
+
     close = difflib.get_close_matches(word, list(known), n=3, cutoff=0.75)
     return f"; did you mean {' or '.join(close)}?" if close else ""
 

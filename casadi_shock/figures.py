@@ -213,7 +213,8 @@ def monte_carlo_figure(path: Path, study) -> Path:
 
 def tornado_figure(path: Path, found, result: str = "max_force", count: int = 15) -> Path:
     """The inputs that move one result most, as a tornado chart (:meth:`Sensitivities.plot`)."""
-    bars = min(count, len(found.derivatives[result]))
+    zero = sum(value == 0 for key, value in found.inputs.items() if key in found.derivatives[result])
+    bars = min(count, len(found.derivatives[result]) - zero) + zero  # (Sensitivities.plot adds these)
     fig, axis = _figure(figsize=(8, 0.35 * bars + 1.5))
     found.plot(result, ax=axis, count=count)
     return _save(fig, path)

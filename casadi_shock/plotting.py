@@ -7,8 +7,11 @@ matplotlib is imported only when something is drawn; ``pyplot`` only where no Ax
 
 from __future__ import annotations
 
-import html
+import threading
 from collections.abc import Iterable
+
+#: pyplot's figures are global state: one thread makes one at a time.
+_PYPLOT = threading.Lock()
 
 
 def axes(ax=None):
@@ -17,7 +20,8 @@ def axes(ax=None):
         return ax
     import matplotlib.pyplot as plt
 
-    _, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    with _PYPLOT:
+        _, ax = plt.subplots(figsize=(7, 4), layout="constrained")
     return ax
 
 
@@ -28,6 +32,8 @@ def label(name: str, unit: str) -> str:
 
 def html_table(title: str, rows: Iterable[tuple[str, str]]) -> str:
     """A two-column HTML table under a title, for a result's ``_repr_html_``."""
+    import html
+
     cells = "".join(
         f"<tr><td style='text-align:left'>{html.escape(name)}</td>"
         f"<td style='text-align:right'>{html.escape(value)}</td></tr>"

@@ -161,6 +161,46 @@ def test_an_internal_error_has_its_own_status_and_debug_shows_its_traceback(monk
     assert "in broken" in capsys.readouterr().err
 
 
+FAILING = """
+import sys, warnings
+from casadi_shock.cli import commands, main
+from casadi_shock.errors import SolverError
+
+def failing(args):
+    warnings.warn("divide by zero", RuntimeWarning)
+    raise SolverError("no verified solution")
+
+commands.solve = failing
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_failure_after_another_warning_is_said_once():
+    """A warning other than the validity's (numpy's, say) is shown as Python shows it, and the
+    failure after it in one line (the recorded warnings were once shown into the record itself,
+    which grew without end)."""
+    done = subprocess.run(
+        [sys.executable, "-c", FAILING, "solve", G12D], capture_output=True, text=True, timeout=120
+    )
+    assert done.returncode == 3
+    assert "RuntimeWarning: divide by zero" in done.stderr
+    assert done.stderr.strip().endswith("casadi-shock: solver failed: no verified solution")
+
+
+def test_keys_of_a_problem_take_its_unit_system(capsys):
+    assert main(["keys", G12D, "--units", "SI"]) == 2
+    assert "is a problem in imperial units" in capsys.readouterr().err
+
+
+def test_an_empty_wrt_is_refused_in_one_line(capsys):
+    assert main(["sensitivity", G12D, "--wrt", ","]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "casadi-shock: error: --wrt: name an input, e.g. --wrt deployment.velocity"
+    )
+    with pytest.raises(cs.ProblemError, match="name at least one input"):
+        cs.sensitivities(cs.load_problem(G12D), wrt=[])
+
+
 def test_a_json_failure_prints_an_error_object(tmp_path, capsys):
     assert main(["solve", str(tmp_path / "missing.toml"), "--json"]) == 2
     captured = capsys.readouterr()

@@ -37,7 +37,7 @@ def test_mach_0_3_at_snatch_is_where_the_warning_begins():
     sound = float(ambiance.Atmosphere(1000 * units.FOOT).speed_of_sound[0]) / units.FOOT  # ft/s
     assert concerns_of(problem.with_value("deployment.velocity", 0.299 * sound)) == []
     found = concerns_of(problem.with_value("deployment.velocity", 0.302 * sound))
-    assert len(found) == 1 and found[0].startswith("Mach 0.3 at snatch") and "incompressible" in found[0]
+    assert len(found) == 1 and found[0].startswith("Mach 0.302 at snatch") and "incompressible" in found[0]
     # the same density given as such: the same speed of sound
     dense = problem.with_values({"deployment.velocity": 0.302 * sound})
     given = cs.Problem(

@@ -32,8 +32,8 @@ from casadi_shock.analysis.calibration_rounds import ORIGIN
 from casadi_shock.analysis.fit_objectives import WINDOW, used_samples
 from casadi_shock.analysis.sensitivity import (
     force_at_times,
-    sensitivities,
     sensitivities_at,
+    sensitivities_of,
     state_derivatives,
 )
 from casadi_shock.errors import ProblemError, SolverError
@@ -273,7 +273,7 @@ def _computed(problem: Problem, keys: list[str], rows, shift: float) -> tuple[np
     whether each counts: one verified solve and one dw/dp for all of them."""
     try:
         if problem.reefing:
-            found = sensitivities(problem, wrt=keys)
+            found = sensitivities_of(problem, wrt=keys)
         else:
             collocated = collocate(problem.parameters())
             W = state_derivatives(collocated)

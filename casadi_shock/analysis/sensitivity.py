@@ -76,11 +76,24 @@ def sensitivities(
     """
     problem = as_problem(problem)
     validity.check(problem.parameters(), problem.units)
+    return sensitivities_of(problem, wrt, collocation, coefficients)
+
+
+def sensitivities_of(
+    problem: Problem,
+    wrt: list[str] | str | None = None,
+    collocation: Collocation | None = None,
+    coefficients: bool = False,
+) -> Sensitivities:
+    """:func:`sensitivities` of a Problem without the validity warning (a batch's linearisation
+    and a calibration's steps ask for them case after case)."""
     known = input_keys(problem)
     if wrt is None:
         wrt = [key for key in known if coefficients or not is_coefficient(key)]
     else:
         wrt = [wrt] if isinstance(wrt, str) else list(wrt)
+    if not wrt:
+        raise ProblemError("sensitivities: name at least one input (wrt)")
     for key in wrt:
         if key not in known:
             raise ProblemError(

@@ -2,7 +2,8 @@
 
 Exit status: 0 on success, 2 for bad input, 3 when no verified solution exists, 4 for an internal
 error of the package's own; each failure is one line on stderr (``--debug`` adds the traceback),
-and under ``--json`` a JSON error object on stdout too.
+and under ``--json`` a JSON error object on stdout where the command printed no document (a
+study none of whose cases solved prints its document, with each case's reason).
 """
 
 from __future__ import annotations
@@ -10,7 +11,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import traceback
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -61,6 +61,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as done:  # --help, --version, or a usage error already said in one line
         return done.code if isinstance(done.code, int) else BAD_INPUT
     as_json = getattr(args, "json", False)
+    failure = reply = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ValidityWarning)
         try:
@@ -72,22 +73,28 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("casadi-shock: interrupted", file=sys.stderr)
             return 130
         except Exception as error:
-            return _failed(args, error, as_json, _said(caught))
-    said = _said(caught)
+            failure = error
+    said = _said(caught)  # out of the recording: other warnings are shown as Python shows them
+    if failure is not None:
+        return _failed(args, failure, as_json, said)
     try:
         for line in said:
             print(f"casadi-shock: warning: {line}", file=sys.stderr)
         if as_json:
             print(output.dumps(output.document(args.command, reply.document, reply.inputs, said)))
-        elif reply.text:
-            print(reply.text)
+        else:
+            text = reply.text() if callable(reply.text) else reply.text
+            if text:
+                print(text)
         sys.stdout.flush()
-        if reply.error is not None:
+        if reply.error is not None:  # said after the output, whose rows give each case's reason
             return _failed(args, reply.error, False, [])
         if reply.then is not None:
             reply.then()
     except BrokenPipeError:  # the reader of stdout went away (e.g. `| head`): stop quietly
         return _quietly()
+    except Exception as error:  # in the output or what follows it: still one line
+        return _failed(args, error, False, [])
     return 0
 
 
@@ -110,6 +117,8 @@ def _failed(args: argparse.Namespace, error: Exception, as_json: bool, said: lis
         ("internal error", INTERNAL_ERROR),
     )
     if getattr(args, "debug", False):
+        import traceback
+
         traceback.print_exception(error, file=sys.stderr)
     for line in said:
         print(f"casadi-shock: warning: {line}", file=sys.stderr)

@@ -42,13 +42,14 @@ def sensitivity(args: argparse.Namespace) -> Reply:
 
     problem, path = c.problem_of(args.problem)
     wrt = None if args.wrt is None else [key for text in args.wrt for key in text.split(",") if key]
+    if wrt == []:
+        raise ProblemError("--wrt: name an input, e.g. --wrt deployment.velocity")
     if wrt is not None and args.coefficients:
         raise ProblemError(
             "sensitivity: --coefficients adds to every input; with --wrt name the coefficients"
         )
-    found = sensitivities(
-        problem, wrt=wrt, collocation=c.collocation_of(args), coefficients=args.coefficients
-    )
+    collocation = c.collocation_of(args)
+    found = sensitivities(problem, wrt=wrt, collocation=collocation, coefficients=args.coefficients)
     if args.result not in found.derivatives:
         hint = did_you_mean(args.result, found.derivatives)
         raise ProblemError(
@@ -60,7 +61,10 @@ def sensitivity(args: argparse.Namespace) -> Reply:
         rows = found.rows()
         c.write(args.csv, lambda target: c.write_rows(target, rows, list(rows[0])))
     return Reply(
-        found.describe(), found.to_dict(), then=lambda: c.compile_later(path), inputs=c.inputs_of(problem)
+        found.describe,
+        found.to_dict,
+        then=lambda: c.compile_later(path, None, collocation),
+        inputs=lambda: c.inputs_of(problem),
     )
 
 

@@ -5,8 +5,8 @@ problem) whose process built Functions that the cache does not hold
 (:func:`casadi_shock.numerics.compiled.wanted`) starts
 ``casadi-shock compile``'s work for the same problem and discretisation in a detached process,
 after its output, and says so in one line on stderr (:data:`STARTED`): the command itself is
-not slowed, and every later one loads what that process compiled (a cold command then takes
-about a third of the time). The process runs at a lower priority (:data:`NICENESS`, which its
+not slowed, and every later one loads what that process compiled (and builds no symbolic
+expression). The process runs at a lower priority (:data:`NICENESS`, which its
 compilers inherit) and one compiler at a time, unless ``CASADI_SHOCK_COMPILE_JOBS`` asks for
 more (a value that is not a positive whole number is ignored): the user's own work keeps the
 CPUs. From Python, ``compile_solvers(problems, background=True)`` starts the same process for

@@ -23,7 +23,6 @@ from casadi_shock.cli.common import (
 )
 from casadi_shock.cli.output import Reply
 from casadi_shock.errors import CasadiShockError, ProblemError, SolverError
-from casadi_shock.problem.examples import example_names, example_path, examples_folder
 from casadi_shock.problem.files import load_problem
 
 
@@ -51,6 +50,8 @@ def keys(args: argparse.Namespace) -> Reply:
     from casadi_shock.problem import catalogue
 
     problem = problem_of(args.problem)[0] if args.problem else None
+    if problem is not None and args.units not in (None, problem.units):
+        raise ProblemError(f"--units {args.units}: {args.problem} is a problem in {problem.units} units")
     system = args.units or (problem.units if problem is not None else None)
     rows = catalogue.rows(system)
     if problem is not None:
@@ -82,6 +83,8 @@ def init(args: argparse.Namespace) -> Reply:
 
 def examples(args: argparse.Namespace) -> Reply:
     import tomllib
+
+    from casadi_shock.problem.examples import example_names, example_path, examples_folder
 
     found = []
     for name in example_names():
@@ -140,15 +143,12 @@ def sweep(args: argparse.Namespace) -> Reply:
 
     problem, path = problem_of(args.problem)
     vary = once([grid(text) for text in args.vary], "--vary")
-    table = sweep(
-        problem,
-        vary,
-        client=args.scheduler,
-        progress=False if args.quiet else None,
-        collocation=collocation_of(args),
-    )
+    collocation = collocation_of(args)
+    progress = False if args.quiet else None
+    table = sweep(problem, vary, client=args.scheduler, progress=progress, collocation=collocation)
     inputs = {**inputs_of(problem, vary), "vary": {key: list(map(float, v)) for key, v in vary.items()}}
-    return _study(args, table, table.to_dict(), table.describe(), "sweep_figure", table, path, inputs)
+    made = (table.to_dict, table.describe)
+    return _study(args, table, made, "sweep_figure", table, (path, collocation), inputs)
 
 
 def monte_carlo(args: argparse.Namespace) -> Reply:
@@ -156,6 +156,7 @@ def monte_carlo(args: argparse.Namespace) -> Reply:
 
     problem, path = problem_of(args.problem)
     vary = once([text.partition("=")[::2] for text in args.vary], "--vary")
+    collocation = collocation_of(args)
     study = monte_carlo(
         problem,
         vary,
@@ -163,16 +164,17 @@ def monte_carlo(args: argparse.Namespace) -> Reply:
         seed=args.seed,
         client=args.scheduler,
         progress=False if args.quiet else None,
-        collocation=collocation_of(args),
+        collocation=collocation,
     )
-    inputs = {**inputs_of(problem, samples=args.samples, seed=args.seed), "vary": vary}
-    return _study(
-        args, study.table, study.to_dict(), study.describe(), "monte_carlo_figure", study, path, inputs
-    )
+    inputs = {**inputs_of(problem, vary, samples=args.samples, seed=args.seed), "vary": vary}
+    made = (study.to_dict, study.describe)
+    return _study(args, study.table, made, "monte_carlo_figure", study, (path, collocation), inputs)
 
 
-def _study(args, table, body: dict, text: str, plot: str, shown, path: Path, inputs: dict) -> Reply:
-    """A study's reply: its files written, and the error said after its table where no case solved."""
+def _study(args, table, made: tuple, plot: str, shown, compiled: tuple, inputs: dict) -> Reply:
+    """A study's reply: its document and text (``made``: the functions that make them, called
+    for the one printed), its files written, the error said after its table where no case
+    solved, and the compile of its problem file on its mesh (``compiled``) after it."""
     if args.csv:
         write(args.csv, table.write_csv)
     if args.plot:
@@ -183,7 +185,9 @@ def _study(args, table, body: dict, text: str, plot: str, shown, path: Path, inp
         error = kind(
             f"none of the {len(table)} cases solved; the first: {table.status[0]}: {table.reason[0]}"
         )
-    return Reply(text, body, then=lambda: compile_later(path), error=error, inputs=inputs)
+    body, text = made
+    path, collocation = compiled
+    return Reply(text, body, then=lambda: compile_later(path, None, collocation), error=error, inputs=inputs)
 
 
 def grid(text: str) -> tuple[str, list[float]]:

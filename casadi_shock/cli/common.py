@@ -10,7 +10,6 @@ from pathlib import Path
 
 from casadi_shock.errors import ProblemError, did_you_mean
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.problem.examples import example_names, example_path
 from casadi_shock.problem.files import load_problem
 from casadi_shock.problem.units import write_table
 
@@ -18,11 +17,13 @@ from casadi_shock.problem.units import write_table
 def problem_of(text: str) -> tuple[object, Path]:
     """The problem a command names (a file, or an installed example by name) and its file."""
     path = Path(text)
-    if not path.exists() and text.removesuffix(".toml") in example_names():
+    if not path.exists():  # an installed example's name (importlib.resources: only then)
+        from casadi_shock.problem.examples import example_names, example_path
+
+        if text.removesuffix(".toml") not in example_names():
+            hint = did_you_mean(text.removesuffix(".toml"), example_names())
+            raise ProblemError(f"{text}: no such problem file, nor an installed example of that name{hint}")
         path = example_path(text)
-    elif not path.exists():
-        hint = did_you_mean(text.removesuffix(".toml"), example_names())
-        raise ProblemError(f"{text}: no such problem file, nor an installed example of that name{hint}")
     return load_problem(path), path
 
 
@@ -61,7 +62,7 @@ def once(pairs: list[tuple[str, object]], option: str) -> dict:
 
 def figure(name: str, path: str, *what) -> None:
     """A figure of :mod:`casadi_shock.figures` written to ``path``, matplotlib imported only
-    when one is asked for (it is 0.45 s of a cold command)."""
+    when one is asked for (a cold command that draws nothing has no use for it)."""
     from casadi_shock import figures
 
     write(path, lambda target: getattr(figures, name)(target, *what))

@@ -37,13 +37,10 @@ class Version(argparse.Action):
 
 def version() -> str:
     """What ``--version`` prints: this package's version and CasADi's."""
-    from importlib import metadata
+    from casadi_shock.cli.output import versions
 
-    try:
-        own, casadi = metadata.version("casadi-shock"), metadata.version("casadi")
-    except metadata.PackageNotFoundError:  # a source tree that was never installed
-        return "casadi-shock (version unknown: the package is not installed)"
-    return f"casadi-shock {own} (CasADi {casadi})"
+    found = versions()
+    return f"casadi-shock {found['casadi-shock']} (CasADi {found['casadi']})"
 
 
 def factory(commands):

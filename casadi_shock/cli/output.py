@@ -15,10 +15,11 @@ class Reply:
     """A command's answer: ``text`` to print, ``document`` to print as JSON under ``--json``
     (without versions and warnings, which :func:`document` adds), what to do after printing
     (``then``), an error to raise once printed (a study none of whose cases solved), and the
-    ``inputs`` it solved (or a function that makes them, called under ``--json`` only)."""
+    ``inputs`` it solved. The text, the document and the inputs may each be a function that
+    makes them, called only where they are printed (a batch's rows are made case by case)."""
 
-    text: str
-    document: dict
+    text: str | Callable[[], str]
+    document: dict | Callable[[], dict]
     then: Callable[[], None] | None = None
     error: Exception | None = None
     inputs: object = None
@@ -27,7 +28,7 @@ class Reply:
 def versions() -> dict[str, str]:
     """The versions of this package, CasADi, NumPy, SciPy and Python."""
     import platform
-    from importlib import metadata  # here: 30 ms of a cold command that prints no JSON
+    from importlib import metadata  # here: a command that prints no JSON has no use for it
 
     out = {}
     for name in ("casadi-shock", "casadi", "numpy", "scipy"):
@@ -43,6 +44,7 @@ def document(command: str, body: dict, inputs: object, warnings: list[str]) -> d
     """A command's JSON document: its results (with their ``units``), then ``warnings``, the
     ``inputs`` it solved, the command and the ``versions``."""
     inputs = inputs() if callable(inputs) else inputs
+    body = body() if callable(body) else body
     return {**body, "warnings": warnings, "inputs": inputs, "command": command, "versions": versions()}
 
 

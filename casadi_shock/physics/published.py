@@ -32,7 +32,7 @@ This module holds the report's numbers exactly as printed, with no rounding and 
   by the stems of the problem files in ``problems/``) and, for each combination 1..11, the
   percent deviation of the calculated from the measured F_max. The OCR shifted the row labels of
   this table by two; the rows here are the package's row-by-row reading.
-* ``TESTED_DIAMETERS``, ``TESTED_VELOCITIES``, ``TESTED_LOADINGS``: the ranges the report's
+* ``TESTED_DIAMETERS``, ``TESTED_LOADINGS``: the ranges of diameter and canopy loading the report's
   tests span.
 """
 
@@ -47,7 +47,6 @@ __all__ = [
     "TABLE_I_CASES",
     "TABLE_I",
     "TESTED_DIAMETERS",
-    "TESTED_VELOCITIES",
     "TESTED_LOADINGS",
 ]
 
@@ -337,8 +336,7 @@ TABLE_I: dict[int, tuple[int, ...]] = {
 }
 
 # The ranges the report's tests span (Tables I and II, the figures' captions): canopies of 3 to
-# 100 ft, snatch speeds of 50 to 306 ft/s, and canopy loadings W/S_o from the 0.5 lb models on
+# 100 ft (at snatch speeds of 50 to 306 ft/s), and canopy loadings W/S_o from the 0.5 lb models on
 # 3 ft canopies (0.0707 lb/ft^2) to the 439 lb loads on 28 ft ones (0.713 lb/ft^2).
 TESTED_DIAMETERS = (3.0, 100.0)  # ft
-TESTED_VELOCITIES = (50.0, 306.0)  # ft/s
 TESTED_LOADINGS = (0.5 / (math.pi * 3.0**2 / 4), 439.0 / (math.pi * 28.0**2 / 4))  # lb/ft^2

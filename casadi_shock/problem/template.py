@@ -63,7 +63,8 @@ def template(system: str) -> str:
             lines.append(f"{name} = {case[key]}")
         elif where == "reefing" or row["unit"] == "" and row["values"] == "a list of numbers":
             value = _example(key, row["default"], system) if row["values"] != "a list of numbers" else ""
-            lines.append(f"# {name} = {value or '[a0, a1, a2, ...]'}")
+            placeholder = "[b0, b1, b2, ...]" if name == "inflow" else "[a0, a1, a2, ...]"
+            lines.append(f"# {name} = {value or placeholder}")
         else:
             lines.append(f"# {name} = {_example(key, row['default'], system)}")
     return "\n".join(line for line in lines if line is not None) + "\n"

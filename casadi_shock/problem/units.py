@@ -79,7 +79,7 @@ def per(numerator: str, denominator: str) -> str:
         return "1"
     if any(sign in denominator for sign in "/* "):
         denominator = f"({denominator})"
-    return f"{'1' if numerator == '1' else numerator}/{denominator}"
+    return f"{numerator}/{denominator}"
 
 
 def mass_word(units: str) -> str:
@@ -104,7 +104,7 @@ def density_from_si(rho: float, units: str) -> float:
 
 def seconds(value: float, width: int = 0) -> str:
     """A time in seconds for text output: four decimals, or four significant digits below
-    0.1 s, where four decimals said 0.0000 s of a filling time of 2e-5 s."""
+    0.1 s (a filling time of 2e-5 s is 2.000e-05, not 0.0000)."""
     if value == 0 or abs(value) >= 0.1 or not abs(value) < float("inf"):
         return f"{value:{width}.4f}"
     return f"{value:#{width}.4g}"

@@ -29,43 +29,59 @@ BEYOND = 3.0
 PASCALS_PER_PSF = 4.4482216152605 / units.FOOT**2
 
 
+def _measures(velocity, density, load_mass, diameter, system: str):
+    """What the ranges are stated in, for one case or for columns of cases in the model's units
+    of ``system``: the speed in m/s, the density in kg/m^3, the diameter in ft, and the canopy
+    loading (the load's weight at standard gravity over S_o) in the system's unit and in lbf/ft^2."""
+    imperial = system == "imperial"
+    speed = velocity * (units.FOOT if imperial else 1.0)
+    rho = density * (units.SLUG_PER_CUBIC_FOOT if imperial else 1.0)
+    feet = diameter / (1.0 if imperial else units.FOOT)
+    loading = load_mass * units.GRAVITY[system] / (math.pi * diameter**2 / 4)
+    return speed, rho, feet, loading, loading if imperial else loading / PASCALS_PER_PSF
+
+
+def _odd_diameter(feet):
+    low, high = TESTED_DIAMETERS
+    return (feet < low / BEYOND) | (feet > high * BEYOND)
+
+
+def _odd_loading(psf, tethered: bool):
+    low, high = TESTED_LOADINGS
+    return ((psf < low / BEYOND) | (psf > high * BEYOND)) & (not tethered)
+
+
 def concerns(velocity, density, load_mass, diameter, tethered, system: str) -> list[str]:
     """What lies beyond the model's validity, for cases given by columns (or single numbers) in
     the model's units of ``system``: one line per kind, naming how many cases where there are
-    several. The canopy loading is the load's weight at standard gravity over S_o."""
+    several."""
     velocity, density, mass, diameter = np.broadcast_arrays(
         *(np.atleast_1d(np.asarray(v, dtype=float)) for v in (velocity, density, load_mass, diameter))
     )
+    speed, rho, feet, loading, psf = _measures(velocity, density, mass, diameter, system)
+    mach = speed / isa_speed_of_sound(rho)
     imperial = system == "imperial"
-    speed_si = velocity * (units.FOOT if imperial else 1.0)
-    density_si = density * (units.SLUG_PER_CUBIC_FOOT if imperial else 1.0)
-    mach = speed_si / isa_speed_of_sound(density_si)
-    feet = diameter / (units.FOOT if not imperial else 1.0)
-    area = math.pi * diameter**2 / 4
-    loading = mass * units.GRAVITY[system] / area  # lbf/ft^2 or Pa
-    loading_psf = loading if imperial else loading / PASCALS_PER_PSF
     out = []
     fast = mach > MACH
     if fast.any():
-        speed = units.unit("speed", system)
+        unit = units.unit("speed", system)
         most = "up to " if fast.sum() > 1 else ""
         out.append(
-            f"{_cases(fast)}Mach {most}{mach[fast].max():.2g} at snatch ({most}{velocity[fast].max():.6g}"
-            f" {speed}): the model is incompressible, valid below about Mach {MACH:g}"
+            f"{_cases(fast)}Mach {most}{mach[fast].max():.3g} at snatch ({most}{velocity[fast].max():.6g}"
+            f" {unit}): the model is incompressible, valid below about Mach {MACH:g}"
         )
-    low, high = TESTED_DIAMETERS
-    odd = (feet < low / BEYOND) | (feet > high * BEYOND)
+    odd = _odd_diameter(feet)
     if odd.any():
-        length = units.unit("length", system)
-        scale = 1.0 if imperial else units.FOOT
+        length, scale = units.unit("length", system), 1.0 if imperial else units.FOOT
+        low, high = TESTED_DIAMETERS
         out.append(
             f"{_cases(odd)}parachute.diameter {_span(diameter[odd])} {length} lies far outside the"
             f" report's tests ({low * scale:g} to {high * scale:g} {length})"
         )
-    low, high = TESTED_LOADINGS
-    heavy = ((loading_psf < low / BEYOND) | (loading_psf > high * BEYOND)) & (not tethered)
+    heavy = _odd_loading(psf, tethered)
     if heavy.any():
         unit, scale = ("lbf/ft^2", 1.0) if imperial else ("Pa", PASCALS_PER_PSF)
+        low, high = TESTED_LOADINGS
         out.append(
             f"{_cases(heavy)}the canopy loading W/S_o = {_span(loading[heavy])} {unit} lies far outside"
             f" the report's tests ({low * scale:.2g} to {high * scale:.2g} {unit})"
@@ -89,20 +105,14 @@ def warn(lines: list[str], stacklevel: int = 3) -> None:
 
 
 def check(params, system: str, stacklevel: int = 4) -> None:
-    """Warn of what lies beyond the model's validity in one case's Parameters (a few
-    microseconds where nothing does: a warm solve takes about two milliseconds)."""
-    imperial = system == "imperial"
-    speed = params.velocity * (units.FOOT if imperial else 1.0)
-    density = params.density * (units.SLUG_PER_CUBIC_FOOT if imperial else 1.0)
-    feet = params.diameter / (1.0 if imperial else units.FOOT)
-    loading = params.load_mass * units.GRAVITY[system] / (math.pi * params.diameter**2 / 4)
-    psf = loading if imperial else loading / PASCALS_PER_PSF
-    inside = TESTED_DIAMETERS[0] / BEYOND <= feet <= TESTED_DIAMETERS[1] * BEYOND and (
-        params.tethered or TESTED_LOADINGS[0] / BEYOND <= psf <= TESTED_LOADINGS[1] * BEYOND
-    )
-    if inside and (speed <= MACH * _SLOWEST_SOUND or speed <= MACH * float(isa_speed_of_sound(density))):
-        return
+    """Warn of what lies beyond the model's validity in one case's Parameters (where nothing
+    is, without the atmosphere's table: a solve calls it every time)."""
     found = (params.velocity, params.density, params.load_mass, params.diameter)
+    speed, rho, feet, _, psf = _measures(*found, system)
+    if not (_odd_diameter(feet) or _odd_loading(psf, bool(params.tethered))) and (
+        speed <= MACH * _SLOWEST_SOUND or speed <= MACH * float(isa_speed_of_sound(rho))
+    ):
+        return
     warn(concerns(*found, bool(params.tethered), system), stacklevel)
 
 
@@ -116,8 +126,11 @@ _FIELDS = ("velocity", "density", "load_mass", "diameter")
 
 
 def check_columns(problem, values: dict[str, np.ndarray], stacklevel: int = 4) -> None:
-    """Warn of what lies beyond the model's validity in a batch's solved cases: ``problem`` with
-    the inputs named by dotted keys set to each column's values in turn."""
+    """Warn of what lies beyond the model's validity in a batch's cases: ``problem`` with the
+    inputs named by dotted keys set to each column's values in turn (the caller gives the
+    solved cases' values; none where no case solved)."""
+    if not values or not min(len(np.atleast_1d(column)) for column in values.values()):
+        return
     from casadi_shock.problem.conversion import converted_values
     from casadi_shock.problem.keys import scalar_inputs
 

@@ -37,7 +37,7 @@ class CaseResult:
 
 
 def single_result(problem: Problem, collocation: Collocation, solved_by: str = "IPOPT") -> CaseResult:
-    """A case solved alone (:func:`~casadi_shock.solver.single.solve`, IPOPT) as a batch's result:
+    """A case solved alone (:func:`~casadi_shock.solver.single.solve_case`, IPOPT) as a batch's result:
     its failure, too, a result of the case, not an exception of the batch."""
     try:
         solution = solve_case(problem, collocation)

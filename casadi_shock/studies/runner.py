@@ -19,7 +19,7 @@ from numbers import Integral
 
 import numpy as np
 
-from casadi_shock.analysis.sensitivity import sensitivities
+from casadi_shock.analysis.sensitivity import sensitivities_of
 from casadi_shock.errors import ProblemError
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.problem import validity
@@ -106,7 +106,7 @@ def _linearised(
     """First-order moments: y at the inputs' means, sd from the sensitivities there."""
     try:
         nominal = problem.with_values({key: d.moments()[0] for key, d in distributions.items()})
-        found = sensitivities(nominal, wrt=list(distributions))
+        found = sensitivities_of(nominal, wrt=list(distributions))
     except Exception:  # the nominal case itself may not solve; then there is no estimate
         return None
     out = {}

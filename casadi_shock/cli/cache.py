@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import os
 
+from casadi_shock.cli.options import debug
 from casadi_shock.cli.output import Reply
 from casadi_shock.errors import ProblemError
 
@@ -47,9 +48,7 @@ def add_parser(commands) -> argparse.ArgumentParser:
         help="with --clear: clear even while a background compile runs (what it still finishes"
         " stays; a later command compiles the rest)",
     )
-    command.add_argument(
-        "--debug", action="store_true", default=argparse.SUPPRESS, help="on an error, show the traceback too"
-    )
+    debug(command)
     command.set_defaults(run=run)
     return command
 

@@ -43,6 +43,14 @@ def version() -> str:
     return f"casadi-shock {found['casadi-shock']} (CasADi {found['casadi']})"
 
 
+def debug(command: argparse.ArgumentParser) -> None:
+    """A command's ``--debug``, which leaves the top-level option's value alone where it is not
+    given after the command."""
+    command.add_argument(
+        "--debug", action="store_true", default=argparse.SUPPRESS, help="on an error, show the traceback too"
+    )
+
+
 def factory(commands):
     """A function that adds a command with its help, examples and the shared ``--debug``."""
 
@@ -54,12 +62,7 @@ def factory(commands):
             epilog=examples(*uses),
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
-        command.add_argument(
-            "--debug",
-            action="store_true",
-            default=argparse.SUPPRESS,
-            help="on an error, show the traceback too",
-        )
+        debug(command)
         command.set_defaults(run=run)
         return command
 

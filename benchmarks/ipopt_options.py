@@ -27,6 +27,7 @@ sys.path.insert(0, str(ROOT))
 from casadi_shock import load_problem  # noqa: E402
 from casadi_shock.numerics.guess import initial_guess  # noqa: E402
 from casadi_shock.solver.ipopt import ipopt_options  # noqa: E402
+from casadi_shock.solver.options import IpoptOptions  # noqa: E402
 from casadi_shock.solver.single import collocate  # noqa: E402
 
 #: Each variant: the IPOPT options it removes from the solver's own (MUMPS's defaults then).
@@ -50,10 +51,10 @@ def main() -> None:
         found = collocate(problem.parameters())
         tr, p = found.transcription, found.p
         start = np.asarray(initial_guess(tr)(p)).ravel()
-        chosen = ipopt_options(False, tr.n_variables, tr.n_parameters)
+        chosen = ipopt_options(IpoptOptions(), tr.n_variables, tr.n_parameters)
         solvers = {"options": ca.nlpsol("options", "ipopt", tr.nlp, chosen)}
         for name, removed in VARIANTS.items():
-            options = ipopt_options(False, tr.n_variables, tr.n_parameters)
+            options = ipopt_options(IpoptOptions(), tr.n_variables, tr.n_parameters)
             for option in removed:
                 options["ipopt"].pop(option)
             solvers[name] = ca.nlpsol(name.replace(" ", "_"), "ipopt", tr.nlp, options)

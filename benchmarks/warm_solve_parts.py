@@ -57,9 +57,9 @@ def main() -> None:
     tf, final = float(w[0]), float(tr.final_velocity(w, p))
     parts = {
         "warm solve (all of it)": lambda: solve(problem),
-        "IPOPT from the solution": lambda: solve_nlp(tr, p, start=w),
-        "IPOPT from the guess": lambda: solve_nlp(tr, p, start=guess),
-        "IPOPT from 10 x farther": lambda: solve_nlp(tr, p, start=farther),
+        "IPOPT from the solution": lambda: solve_nlp(tr, p, None, start=w),
+        "IPOPT from the guess": lambda: solve_nlp(tr, p, None, start=guess),
+        "IPOPT from 10 x farther": lambda: solve_nlp(tr, p, None, start=farther),
         "the guess": lambda: evaluate(initial_guess(tr), p),
         "the verification's march": lambda: verify(p, tr.n_coefficients, tf, final),
         "the peak search": lambda: locate_peak(tr, w, p),
@@ -69,9 +69,9 @@ def main() -> None:
         "the Solution": lambda: _solution(found, problem.units),
     }
     iterations = {
-        "IPOPT from the solution": solve_nlp(tr, p, start=w)[1]["iter_count"],
-        "IPOPT from the guess": solve_nlp(tr, p, start=guess)[1]["iter_count"],
-        "IPOPT from 10 x farther": solve_nlp(tr, p, start=farther)[1]["iter_count"],
+        "IPOPT from the solution": solve_nlp(tr, p, None, start=w)[1]["iter_count"],
+        "IPOPT from the guess": solve_nlp(tr, p, None, start=guess)[1]["iter_count"],
+        "IPOPT from 10 x farther": solve_nlp(tr, p, None, start=farther)[1]["iter_count"],
     }
     for task in parts.values():  # warm: every Function and buffer built
         task()

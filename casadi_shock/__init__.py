@@ -31,6 +31,7 @@ _HOMES = {
     "History": "casadi_shock.solver.history",
     "Inflation": "casadi_shock.problem.sections",
     "InflowExtraction": "casadi_shock.analysis.extraction",
+    "IpoptOptions": "casadi_shock.solver.options",
     "Load": "casadi_shock.problem.sections",
     "load_example": "casadi_shock.problem.examples",
     "load_problem": "casadi_shock.problem.files",
@@ -45,13 +46,17 @@ _HOMES = {
     "ProblemError": "casadi_shock.errors",
     "published": "casadi_shock.physics.published",
     "read_trace": "casadi_shock.problem.measurements",
+    "Reefing": "casadi_shock.problem.sections",
+    "RefinementOptions": "casadi_shock.solver.options",
     "report_figures": "casadi_shock.figures",
     "Sensitivities": "casadi_shock.analysis.sensitivity_result",
     "sensitivities": "casadi_shock.analysis.sensitivity",
     "Solution": "casadi_shock.solver.solution",
     "solve": "casadi_shock.solver.single",
     "solve_parameters": "casadi_shock.solver.single",
+    "SolveOptions": "casadi_shock.solver.options",
     "SolverError": "casadi_shock.errors",
+    "StagedMesh": "casadi_shock.numerics.staged",
     "sweep": "casadi_shock.studies",
     "Table": "casadi_shock.studies",
     "table1": "casadi_shock.analysis.report",
@@ -60,6 +65,7 @@ _HOMES = {
     "table2": "casadi_shock.analysis.report",
     "Trace": "casadi_shock.problem.measurements",
     "ValidityWarning": "casadi_shock.errors",
+    "VerificationOptions": "casadi_shock.solver.options",
     "write_problem": "casadi_shock.problem.files",
 }
 
@@ -78,6 +84,7 @@ __all__ = [
     "History",
     "Inflation",
     "InflowExtraction",
+    "IpoptOptions",
     "Load",
     "Measured",
     "ModelConstants",
@@ -87,12 +94,17 @@ __all__ = [
     "PolynomialFit",
     "Problem",
     "ProblemError",
+    "Reefing",
+    "RefinementOptions",
     "Sensitivities",
     "Solution",
+    "SolveOptions",
     "SolverError",
+    "StagedMesh",
     "Table",
     "Trace",
     "ValidityWarning",
+    "VerificationOptions",
     "calibrate",
     "compare",
     "compile_solvers",
@@ -146,6 +158,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_f
     from casadi_shock.errors import ValidityWarning as ValidityWarning
     from casadi_shock.figures import report_figures as report_figures
     from casadi_shock.numerics.mesh import Collocation as Collocation
+    from casadi_shock.numerics.staged import StagedMesh as StagedMesh
     from casadi_shock.physics import equations as equations
     from casadi_shock.physics import published as published
     from casadi_shock.physics.parameters import Parameters as Parameters
@@ -164,7 +177,12 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_f
     from casadi_shock.problem.sections import Measured as Measured
     from casadi_shock.problem.sections import ModelConstants as ModelConstants
     from casadi_shock.problem.sections import Parachute as Parachute
+    from casadi_shock.problem.sections import Reefing as Reefing
     from casadi_shock.solver.history import History as History
+    from casadi_shock.solver.options import IpoptOptions as IpoptOptions
+    from casadi_shock.solver.options import RefinementOptions as RefinementOptions
+    from casadi_shock.solver.options import SolveOptions as SolveOptions
+    from casadi_shock.solver.options import VerificationOptions as VerificationOptions
     from casadi_shock.solver.single import solve as solve
     from casadi_shock.solver.single import solve_parameters as solve_parameters
     from casadi_shock.solver.solution import Solution as Solution

@@ -108,11 +108,11 @@ def _lowest_speed(model, filling_time: float) -> float:
 def test_a_split_mesh_that_needs_grading_is_graded():
     """IPOPT may first fail on a mesh already split where its error was largest; the rescue's
     graded drag-only phase then replaces the split one (its edges dropped, the inflation's kept)."""
-    from casadi_shock.solver.single import _resolving
+    from casadi_shock.solver.refinement import resolving
 
     params = HARD["draggier"].parameters()
     split = cs.Collocation().split((np.array([True, False]), np.eye(12, dtype=bool)[3]))
-    graded = _resolving(split, params, 212.7)
+    graded = resolving(split, params, 212.7)
     assert graded.drag_only_intervals == 16 and graded.drag_only_grading > 1
     assert graded.edges == (None, split.edges[1])
     assert graded.inflation_intervals == 13

@@ -16,6 +16,7 @@ from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.peaks import locate_peak
 from casadi_shock.numerics.transcription import transcription
 from casadi_shock.solver.ipopt import ipopt_solver, solve_nlp
+from casadi_shock.solver.options import IpoptOptions
 from tests.conftest import ROOT, reference_case
 from tests.reference_solver import reference_solve
 
@@ -29,7 +30,7 @@ def g12d():
 
 def test_the_system_is_square_with_t_f_a_decision_variable(g12d):
     tr = transcription(Collocation(), 11)
-    solver = ipopt_solver(tr)
+    solver = ipopt_solver(tr, IpoptOptions())
     assert solver.size_in("x0") == solver.size_out("g")
     assert tr.n_variables == solver.size_in("x0")[0]
     # at the solution, the equations fix every unknown, t_f (the first) among them

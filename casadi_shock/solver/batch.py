@@ -42,6 +42,7 @@ from casadi_shock.problem.atmosphere import prepare_isa_densities
 from casadi_shock.problem.columns import columns
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.case_result import CaseResult, single_result
+from casadi_shock.solver.options import SolveOptions, solve_options
 from casadi_shock.solver.single import collocate
 from casadi_shock.solver.solution import shock_factor
 from casadi_shock.solver.verification import (
@@ -119,27 +120,30 @@ def solve_many(
     collocation: Collocation | None = None,
     batch: int | None = None,
     n_threads: int | None = None,
+    options: SolveOptions | None = None,
 ) -> list[CaseResult]:
     """Solve valid problems of a batch; the results in the same order. ``batch``: the size of
     the whole batch these are part of (a chunk of it), by which it is small (default: these);
-    ``n_threads``: the threads of its mapped calls (default: :func:`threads`)."""
+    ``n_threads``: the threads of its mapped calls (default: :func:`threads`); ``options``: as
+    :func:`~casadi_shock.solve`'s."""
     collocation = collocation or Collocation()
+    options = solve_options(options)
     n_threads = threads() if n_threads is None else n_threads
     results: list[CaseResult | None] = [None] * len(problems)
     groups: dict[tuple[int, bool], list[int]] = {}
     for index, problem in enumerate(problems):
         if problem.reefing:  # a reefed opening has no fast path: each case is a single solve
-            results[index] = single_result(problem, collocation, solved_by="IPOPT (reefed)")
+            results[index] = single_result(problem, collocation, "IPOPT (reefed)", options)
             continue
         groups.setdefault((problem.parameters().n_coefficients(), problem.load.tethered), []).append(index)
     for (n, tethered), indices in groups.items():
         group = [problems[i] for i in indices]
         if _small(len(group) if batch is None else batch, collocation, n, tethered):
-            solved = [single_result(problem, collocation, solved_by="IPOPT (single)") for problem in group]
+            solved = [single_result(problem, collocation, "IPOPT (single)", options) for problem in group]
         else:
             params = [problem.parameters() for problem in group]
             P = np.column_stack([par.vector(n) for par in params])
-            solved = _solve_group(P, params, group.__getitem__, collocation, n, tethered, n_threads)
+            solved = _solve_group(P, params, group.__getitem__, collocation, n, tethered, n_threads, options)
         for index, result in zip(indices, solved):
             results[index] = result
     return results
@@ -151,6 +155,7 @@ def solve_varied(
     collocation: Collocation | None = None,
     batch: int | None = None,
     n_threads: int | None = None,
+    options: SolveOptions | None = None,
 ) -> list[CaseResult]:
     """The cases of one problem with the inputs named by dotted keys changed, each key's column
     of values giving one value a case, solved in their order (``batch`` and ``n_threads`` as
@@ -162,6 +167,7 @@ def solve_varied(
     if len({len(column) for column in values.values()}) != 1:
         raise ProblemError("name at least one input to vary, each with a column of values of one length")
     collocation = collocation or Collocation()
+    options = solve_options(options)
     n_threads = threads() if n_threads is None else n_threads
 
     def case(i: int) -> Problem:
@@ -174,24 +180,24 @@ def solve_varied(
             prepare_isa_densities(problem.altitude_in_metres(np.asarray(values["deployment.altitude"])))
         made = [_made(case, i) for i in range(count)]
         valid = [c for c in made if isinstance(c, Problem)]
-        solved = iter(solve_many(valid, collocation, batch, n_threads) if valid else [])
+        solved = iter(solve_many(valid, collocation, batch, n_threads, options) if valid else [])
         return [next(solved) if isinstance(c, Problem) else c for c in made]
     results: list[CaseResult | None] = [None] * count
     for i in np.flatnonzero(~built.taken).tolist():
         made = _made(case, i)  # its reason, in with_values' words
         # a case the columns refuse and with_values takes is none known (a property test holds
         # them to the same verdicts); were there one, it would be solved alone, not lost
-        results[i] = single_result(made, collocation) if isinstance(made, Problem) else made
+        results[i] = single_result(made, collocation, options=options) if isinstance(made, Problem) else made
     taken = np.flatnonzero(built.taken)
     params = [built.parameters[i] for i in taken.tolist()]
     if params:
         n, tethered = params[0].n_coefficients(), problem.load.tethered
         if _small(len(params) if batch is None else batch, collocation, n, tethered):
-            solved = [single_result(case(i), collocation, solved_by="IPOPT (single)") for i in taken.tolist()]
+            solved = [single_result(case(i), collocation, "IPOPT (single)", options) for i in taken.tolist()]
         else:
             P = np.ascontiguousarray(built.vectors[:, taken])  # as solve_many's: sums in one order
             solved = _solve_group(
-                P, params, lambda j: case(int(taken[j])), collocation, n, tethered, n_threads
+                P, params, lambda j: case(int(taken[j])), collocation, n, tethered, n_threads, options
             )
         for i, result in zip(taken.tolist(), solved):
             results[i] = result
@@ -219,6 +225,7 @@ def _solve_group(
     n: int,
     tethered: bool,
     n_threads: int,
+    options: SolveOptions,
 ) -> list[CaseResult]:
     """Cases of one polynomial length and kind of load by the fast path: their parameter
     vectors (columns of ``P``) and Parameters; ``problem_of(i)``: case i's Problem, made only
@@ -227,7 +234,7 @@ def _solve_group(
     tr = fast.transcription
     count = P.shape[1]
     (Q,) = evaluate_columns(fast.newton.per_case, n_threads, P)
-    W0, linearised = _predict(fast, params, P, Q, collocation, n_threads)
+    W0, linearised = _predict(fast, params, P, Q, collocation, n_threads, options)
     W, residual, forces = solve_cases(fast.newton, W0, Q, linearised, n_threads)
     tf = W[0]
     final = tr.final_velocity(W, P)
@@ -238,17 +245,20 @@ def _solve_group(
         peaks[:, accepted] = np.vstack(
             locate_peaks(tr, W[:, accepted], P[:, accepted], forces[:, accepted], n_threads)
         )
-    peak_checks = _peak_checks(tr, P, tf, peaks, accepted, n_threads)
+    tolerance = options.tolerance
+    peak_checks = _peak_checks(tr, P, tf, peaks, accepted, n_threads, tolerance)
     out = []
     for i in range(count):
         check = None
         if residual[i] < ACCEPTED and tf[i] > 0:  # the accepted cases
             try:
-                check = verification_from_march(P[:, i], n, float(tf[i]), float(final[i]), *checks[:, i])
+                check = verification_from_march(
+                    P[:, i], n, float(tf[i]), float(final[i]), *checks[:, i], tolerance
+                )
             except RuntimeError:  # CVODES failed where the explicit march was not decisive
                 pass
         if check is None or not check.passed or not peak_checks[i].passed:
-            out.append(single_result(problem_of(i), collocation))
+            out.append(single_result(problem_of(i), collocation, options=options))
             continue
         T_peak, force = float(peaks[0][i]), float(peaks[1][i])
         factor = shock_factor(params[i], force)
@@ -268,7 +278,13 @@ def _solve_group(
 
 
 def _peak_checks(
-    tr: Transcription, P: np.ndarray, tf: np.ndarray, peaks: np.ndarray, accepted: np.ndarray, n_threads: int
+    tr: Transcription,
+    P: np.ndarray,
+    tf: np.ndarray,
+    peaks: np.ndarray,
+    accepted: np.ndarray,
+    n_threads: int,
+    tolerance: float,
 ) -> dict[int, PeakVerification]:
     """Each accepted case's check of F_max and its time against the re-integrated motion, by the
     rules of a single solve: the marches mapped over the cases, and a case they leave undecided
@@ -284,10 +300,12 @@ def _peak_checks(
         for column, i in enumerate(cases):
             T, force, _, interval, s = peaks[:, i]
             at_end = held(tr, phase, int(interval), float(s))
-            check = peak_verification_from_march(force, at_end, *found[:, column])
+            check = peak_verification_from_march(force, at_end, *found[:, column], tolerance)
             if check is None:
                 try:
-                    check = verify_peak(P[:, i], n, float(tf[i]), float(T), phase, float(force), at_end)
+                    check = verify_peak(
+                        P[:, i], n, float(tf[i]), float(T), phase, float(force), at_end, tolerance
+                    )
                 except RuntimeError:  # CVODES failed: the case goes to IPOPT like any other failure
                     check = PeakVerification(float("inf"), float("inf"))
             out[int(i)] = check
@@ -295,7 +313,13 @@ def _peak_checks(
 
 
 def _predict(
-    fast: FastPath, params: list, P: np.ndarray, Q: np.ndarray, collocation: Collocation, n_threads: int
+    fast: FastPath,
+    params: list,
+    P: np.ndarray,
+    Q: np.ndarray,
+    collocation: Collocation,
+    n_threads: int,
+    options: SolveOptions,
 ) -> tuple[np.ndarray, Linearised | None]:
     """Newton's starting points, a first-order prediction from the case nearest the batch's
     centre, and the equations linearised at that case (the Jacobian of Broyden's steps).
@@ -315,7 +339,7 @@ def _predict(
     w = w.ravel()
     if not (residual[0] < ACCEPTED and w[0] > 0):
         try:
-            w = collocate(params[anchor], collocation).w
+            w = collocate(params[anchor], collocation, options).w
         except CasadiShockError:
             (W0,) = evaluate_columns(initial_guess(tr), n_threads, P)
             return W0, None

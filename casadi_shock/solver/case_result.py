@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 from casadi_shock.errors import CasadiShockError, ProblemError
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.problem.problem import Problem
+from casadi_shock.solver.options import SolveOptions
 from casadi_shock.solver.single import solve_case
 from casadi_shock.solver.staged_results import stage_results
 
@@ -36,11 +37,13 @@ class CaseResult:
         return self.solved_by == "IPOPT"  # a reefed case has no fast path to fall back from
 
 
-def single_result(problem: Problem, collocation: Collocation, solved_by: str = "IPOPT") -> CaseResult:
+def single_result(
+    problem: Problem, collocation: Collocation, solved_by: str = "IPOPT", options: SolveOptions | None = None
+) -> CaseResult:
     """A case solved alone (:func:`~casadi_shock.solver.single.solve_case`, IPOPT) as a batch's result:
     its failure, too, a result of the case, not an exception of the batch."""
     try:
-        solution = solve_case(problem, collocation)
+        solution = solve_case(problem, collocation, options)
     except ProblemError as error:  # a reefed case whose cutters fire before its stage has filled
         return CaseResult(status="bad input", reason=str(error))
     except CasadiShockError as error:

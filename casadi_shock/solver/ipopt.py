@@ -12,42 +12,43 @@ from casadi_shock.numerics.compiled import compiled_library, function_key, remem
 from casadi_shock.numerics.guess import initial_guess
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import Transcription
-
-#: Seconds IPOPT may take on one solve (a warm default solve takes milliseconds).
-MAX_WALL_TIME = 20.0
+from casadi_shock.solver.options import IpoptOptions
 
 
 def solve_nlp(
-    tr: Transcription, p: np.ndarray, verbose: bool = False, start: np.ndarray | None = None
+    tr: Transcription,
+    p: np.ndarray,
+    options: IpoptOptions | None = None,
+    start: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Solve the collocation equations for one parameter vector from ``start`` (default: the
     transcription's initial guess); returns the decision vector and IPOPT's stats."""
-    solver = ipopt_solver(tr, verbose)
+    solver = ipopt_solver(tr, options or IpoptOptions())
     x0 = evaluate(initial_guess(tr), p)[0] if start is None else start
     n = m = tr.n_variables  # the system is square
     # x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0, through numpy buffers: a call with keywords
-    # converted x0 and the result through DMs, 0.26 ms of a 2.1 ms call (measured 2026-12-17)
+    # converts x0 and the result through DMs
     bounds = (np.full(n, -np.inf), np.full(n, np.inf), np.zeros(m), np.zeros(m))
     outputs, stats = evaluate_with_stats(solver, x0, p, *bounds, np.zeros(n), np.zeros(m))
     return outputs[0], stats
 
 
 @per_thread
-def ipopt_solver(tr: Transcription, verbose: bool = False) -> ca.Function:
+def ipopt_solver(tr: Transcription, options: IpoptOptions) -> ca.Function:
     """The NLP solver of a transcription, built once in each thread (an nlpsol keeps the stats of
-    its last call), and once more, printing, for ``verbose``."""
+    its last call) for each set of options."""
     sizes = (tr.n_variables, tr.n_parameters)
-    return square_solver("filling_time", lambda: tr.nlp, sizes, verbose, tr.identity)
+    return square_solver("filling_time", lambda: tr.nlp, sizes, options, tr.identity)
 
 
 def square_solver(
-    name: str, nlp: Callable[[], dict], sizes: tuple[int, int], verbose: bool, identity: tuple
+    name: str, nlp: Callable[[], dict], sizes: tuple[int, int], options: IpoptOptions, identity: tuple
 ) -> ca.Function:
     """IPOPT with :func:`ipopt_options` on a square system of ``sizes`` (unknowns, parameters),
     its Functions (the equations and their Jacobian) loaded from the compiled cache where it holds
     them (:mod:`casadi_shock.numerics.compiled`): then ``nlp()``, which builds the system, is not
     called. ``identity``: what the system depends on besides the package's source."""
-    options = ipopt_options(verbose, *sizes)
+    options = ipopt_options(options, *sizes)
     library = compiled_library(name, identity)
     if library is not None:
         try:  # the library's Functions are compiled SX already: nothing to expand
@@ -82,38 +83,24 @@ def zero_hessian(n: int, n_parameters: int) -> ca.Function:
     )
 
 
-def ipopt_options(verbose: bool, n: int, n_parameters: int) -> dict:
-    """IPOPT's options for a square system of ``n`` unknowns and ``n_parameters`` parameters,
+def ipopt_options(options: IpoptOptions, n: int, n_parameters: int) -> dict:
+    """nlpsol's options for a square system of ``n`` unknowns and ``n_parameters`` parameters,
     with its zero Hessian."""
     return {
         "hess_lag": zero_hessian(n, n_parameters),
-        "expand": True,
-        "print_time": verbose,
-        # a case that fails is reported in one line by the caller, not by CasADi's warnings
-        "show_eval_warnings": verbose,
-        "calc_lam_p": False,
-        "ipopt": {
-            "print_level": 5 if verbose else 0,
-            "sb": "yes",
-            "tol": 1e-10,
-            "constr_viol_tol": 1e-10,
-            "max_iter": 100,
-            # a hard case on a fine mesh can crawl; it is then refused in one line, not waited on
-            "max_wall_time": MAX_WALL_TIME,
+        **options.nlpsol(
             # The states are scaled already (v / v_s) and the problem is square: with no bounds
             # and a nonsingular Jacobian, the Newton step does not depend on the Hessian, so
             # IPOPT evaluates it once (and it is zero: zero_hessian). Both save time and change
             # no answer.
-            "nlp_scaling_method": "none",
-            "hessian_constant": "yes",
+            nlp_scaling_method="none",
+            hessian_constant="yes",
             # MUMPS's own scaling of the KKT matrix buys nothing on these scaled equations and
-            # costs 12-14% of each solve: over 300 cases of the test envelope, the same
-            # iterations and refinements, results within 5e-14 (measured 2026-12-17)
-            "mumps_scaling": 0,
-            "mumps_permuting_scaling": 0,
+            # costs part of each solve (benchmarks/ipopt_options.py), the answers the same
+            mumps_scaling=0,
+            mumps_permuting_scaling=0,
             # MUMPS's approximate minimum degree ordering (AMD) of the KKT matrix: its default
-            # choice spends 6% more of each solve on the ordering (the same 300 cases: the same
-            # iterations, results within 3e-13; measured 2026-12-17)
-            "mumps_pivot_order": 0,
-        },
+            # choice spends more of each solve on the ordering
+            mumps_pivot_order=0,
+        ),
     }

@@ -12,20 +12,20 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from casadi_shock.errors import ProblemError, SolverError, reason
-from casadi_shock.numerics.defects import interval_defects
 from casadi_shock.numerics.guess import from_solution
-from casadi_shock.numerics.mesh import MOST_GRADING, Collocation
+from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.peaks import Peak, held, locate_peak
 from casadi_shock.numerics.transcription import Transcription, speed_scale_of, transcription
-from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters
 from casadi_shock.problem import units as unit_systems
 from casadi_shock.problem import validity
 from casadi_shock.problem.checks import check_numbers, check_parameters, inflow_numbers
 from casadi_shock.problem.files import as_problem
 from casadi_shock.problem.problem import Problem
+from casadi_shock.solver import refinement
 from casadi_shock.solver.history import Trajectory
 from casadi_shock.solver.ipopt import solve_nlp
+from casadi_shock.solver.options import SolveOptions, solve_options
 from casadi_shock.solver.rescue import scan_filling_time, start_at
 from casadi_shock.solver.solution import Solution, SolverReport, shock_factor
 from casadi_shock.solver.verification import PeakVerification, Verification, verify, verify_peak
@@ -38,6 +38,7 @@ def solve(
     problem: Problem | str | os.PathLike,
     collocation: Collocation | StagedMesh | None = None,
     verbose: bool = False,
+    options: SolveOptions | None = None,
 ) -> Solution:
     """Solve a problem for its filling time, force history and peak force.
 
@@ -51,7 +52,10 @@ def solve(
         Collocation's degree, scheme and intervals; its every stage's fill time is solved for at
         once (:mod:`casadi_shock.solver.staged`).
     verbose
-        Let IPOPT print its iterations.
+        Let IPOPT print its iterations (``options.ipopt.verbose`` too).
+    options
+        IPOPT's options, the verification's tolerance and the refinement's limits
+        (:class:`~casadi_shock.SolveOptions`); the defaults where None.
 
     Returns
     -------
@@ -65,11 +69,11 @@ def solve(
     """
     problem = as_problem(problem)
     validity.check(problem.parameters(), problem.units)
-    return solve_case(problem, collocation, verbose)
+    return solve_case(problem, collocation, solve_options(options, verbose))
 
 
 def solve_case(
-    problem: Problem, collocation: Collocation | StagedMesh | None = None, verbose: bool = False
+    problem: Problem, collocation: Collocation | StagedMesh | None = None, options: SolveOptions | None = None
 ) -> Solution:
     """:func:`solve` of a Problem without the validity warning (a batch warns of all its cases
     at once)."""
@@ -78,10 +82,10 @@ def solve_case(
         from casadi_shock.solver.staged_results import staged_solution
 
         mesh = staged_mesh(collocation)
-        found = collocate_staged(problem.structure(), problem.staged_vector(), mesh, verbose)
+        found = collocate_staged(problem.structure(), problem.staged_vector(), mesh, options)
         solution = staged_solution(found, problem.parameters(), problem.units)
     else:
-        solution = _solution(collocate(problem.parameters(), collocation, verbose), problem.units)
+        solution = _solution(collocate(problem.parameters(), collocation, options), problem.units)
     return dataclasses.replace(
         solution,
         name=problem.name,
@@ -118,6 +122,7 @@ def solve_parameters(
     collocation: Collocation | None = None,
     verbose: bool = False,
     units: str = "imperial",
+    options: SolveOptions | None = None,
 ) -> Solution:
     """Solve one case given as model parameters in consistent units.
 
@@ -130,14 +135,7 @@ def solve_parameters(
         raise ProblemError(f"units must be 'imperial' or 'SI', got {units!r}")
     check_parameters(params)
     validity.check(params, units)
-    return _solution(collocate(params, collocation, verbose), units)
-
-
-#: A mesh that fails verification is refined at most this many times, each refined solve
-#: starting from the coarser solution: the intervals whose defect is at least SPLIT_SHARE of the
-#: largest are split in two (twice the intervals in both phases where IPOPT found no solution).
-REFINEMENTS = 8
-SPLIT_SHARE = 0.1
+    return _solution(collocate(params, collocation, solve_options(options, verbose)), units)
 
 
 @dataclass(frozen=True)
@@ -160,125 +158,66 @@ class Collocated:
 
 
 def collocate(
-    params: Parameters, collocation: Collocation | None = None, verbose: bool = False
+    params: Parameters, collocation: Collocation | None = None, options: SolveOptions | None = None
 ) -> Collocated:
     """Solve and verify one case given as model parameters; locate the force's maximum.
 
     A solution whose t_f (Eq 27), v(1), F_max or time of F_max fails its check against the
-    re-integrated motion is not returned: the mesh is refined up to REFINEMENTS times, each solve
-    warm-started from the last. Where IPOPT does not converge from the transcription's guess, t_f
-    is found by shooting first (:mod:`casadi_shock.solver.rescue`, which says why where no filling
-    time exists) and IPOPT starts again from there. A SolverError says what was tried if no mesh
-    gives a verified solution.
+    re-integrated motion is not returned: the mesh is refined (:mod:`casadi_shock.solver.refinement`)
+    as ``options.refinement`` allows, each solve warm-started from the last. Where IPOPT does not
+    converge from the transcription's guess, t_f is found by shooting first
+    (:mod:`casadi_shock.solver.rescue`, which says why where no filling time exists) and IPOPT
+    starts again from there. A SolverError says what was tried if no mesh gives a verified solution.
     """
     collocation = collocation or Collocation()
     if not isinstance(collocation, Collocation):
         raise TypeError(f"collocation: expected a Collocation, got {type(collocation).__name__}")
+    options = solve_options(options)
+    limits = options.refinement
     n = params.n_coefficients()
     p = params.vector(n)
     tried, previous, scanned = [], None, None
-    for refinements in range(REFINEMENTS + 1):
+    for refinements in range(limits.refinements + 1):
         tr = transcription(collocation, n, bool(params.tethered))
         start = None
         if previous is not None:
             start = from_solution(tr, *previous, p)
         elif scanned is not None:
             start = start_at(tr, p, scanned)
-        w, stats, failure = _ipopt(tr, p, verbose, start)
+        w, stats, failure = _ipopt(tr, p, options, start)
         if failure and scanned is None:
             # IPOPT did not converge from the guess: find t_f by shooting first, then start again
             inflow, to_fill = inflow_numbers(n, p)
-            # centred on the states' speed scale: a load snatched at 0.001 ft/s fills its canopy
-            # at the speed gravity gives it, and a scan about the snatch speed's t_f of 1e9 s missed it
+            # centred on the states' speed scale: a load snatched near rest fills its canopy at
+            # the speed gravity gives it, far from the snatch speed's t_f
             scanned = scan_filling_time(p, n, to_fill / (inflow * float(speed_scale_of(p))))
             # a drag-only period many deceleration times long goes straight to a graded mesh
-            resolved = _resolving(collocation, params, scanned)
+            resolved = refinement.resolving(collocation, params, scanned)
             if resolved != collocation:
                 collocation, tr = resolved, transcription(resolved, n, bool(params.tethered))
-            w, stats, failure = _ipopt(tr, p, verbose, start_at(tr, p, scanned))
+            w, stats, failure = _ipopt(tr, p, options, start_at(tr, p, scanned))
         if not failure:
-            found = _verified(tr, params, p, w, stats, refinements)
+            found = _verified(tr, params, p, w, stats, refinements, options.tolerance)
             if not isinstance(found, str):
                 return found
             failure = f"failed verification: {found}"
             previous = (tr, w)
-            finer = _resolving(collocation, params, float(w[0])) if not refinements else collocation
-            if finer == collocation:  # graded where the drag-only period asks, else split
-                finer = _split_worst(tr, w, p)
+            finer = refinement.finer(collocation, params, tr, w, p, not refinements, limits.split_share)
         else:
             previous, finer = None, collocation.refined()
         tried.append(f"{collocation.describe()}: {failure}")
         collocation = finer
-        if max(collocation.intervals) > MOST_INTERVALS:
+        if max(collocation.intervals) > limits.most_intervals:
             break  # a mesh this fine takes long to build, and has not helped a coarser one
     raise SolverError(f"IPOPT did not find a verified filling time on any mesh tried ({'; '.join(tried)})")
 
 
-#: A drag-only period longer than this many deceleration times tau per interval is graded: its
-#: intervals (at least GRADED_INTERVALS) grow geometrically from a first one no wider than tau,
-#: the grading a power of ten so that few transcriptions are built. A mesh takes at most
-#: MOST_INTERVALS intervals in a phase.
-TAUS_PER_INTERVAL = 32
-GRADED_INTERVALS = 16
-MOST_INTERVALS = 128
-
-
-def _resolving(collocation: Collocation, params: Parameters, filling_time: float) -> Collocation:
-    """The mesh graded to follow the drag-only period where it is many deceleration or turning
-    times long: a light load with a large drag area loses most of its speed in the first few
-    tau (v = v_s / (1 + t / tau) without gravity), and a load snatched near rest across gravity
-    is turned to the vertical in the first few v_s / (g sin theta_s), which equal intervals
-    cannot follow; geometric intervals, their widths growing as t does, can."""
-    if params.tethered:  # the speed is held: nothing to follow
-        return collocation
-    tau, turning = float(equations.deceleration_time(params)), equations.turning_time(params)
-    taus = params.drag_only_until * filling_time / min(tau, turning)
-    if taus <= TAUS_PER_INTERVAL * collocation.drag_only_intervals:
-        return collocation
-    intervals = max(GRADED_INTERVALS, collocation.drag_only_intervals)
-    grading = max(10.0, collocation.drag_only_grading)
-    while grading < MOST_GRADING and _first_width(intervals, grading) * taus > 1:
-        grading *= 10
-    if _first_width(intervals, min(grading, MOST_GRADING)) * taus > 1:
-        how = (
-            f"gravity turns the load's path in v_s / (g sin theta_s) = {turning:.3g} s"
-            if turning < tau
-            else f"drag decelerates the load in tau = {tau:.3g} s"
-        )
-        raise SolverError(
-            f"no verified filling time: {how}, {1 / taus:.2g} of its drag-only period (t_f about"
-            f" {filling_time:.4g} s), less than the first interval of a mesh graded 1:{MOST_GRADING:g}"
-            " follows"
-        )
-    # a drag-only phase split where its error was largest gives way to the graded one
-    return dataclasses.replace(
-        collocation,
-        drag_only_intervals=intervals,
-        drag_only_grading=min(grading, MOST_GRADING),
-        edges=(None, collocation.edges[1]),
-    )
-
-
-def _first_width(intervals: int, grading: float) -> float:
-    """The first interval's share of a drag-only phase of ``intervals`` intervals graded 1:``grading``."""
-    return Collocation(drag_only_intervals=intervals, drag_only_grading=grading).phase_edges(0)[1]
-
-
-def _split_worst(tr: Transcription, w: np.ndarray, p: np.ndarray) -> Collocation:
-    """The mesh with its intervals split where the solution's defect is largest."""
-    defects = interval_defects(tr, w, p)
-    worst = max(float(np.nanmax(d)) for d in defects)
-    if not np.isfinite(worst) or worst == 0:
-        return tr.collocation.refined()
-    return tr.collocation.split(tuple(~(d < SPLIT_SHARE * worst) for d in defects))
-
-
 def _ipopt(
-    tr: Transcription, p: np.ndarray, verbose: bool, start: np.ndarray | None
+    tr: Transcription, p: np.ndarray, options: SolveOptions, start: np.ndarray | None
 ) -> tuple[np.ndarray, dict, str]:
     """IPOPT's solution and stats, and why it is none ("" where it is one)."""
     try:
-        w, stats = solve_nlp(tr, p, verbose, start)
+        w, stats = solve_nlp(tr, p, options.ipopt, start)
     except RuntimeError as error:
         return np.full(tr.n_variables, np.nan), {}, f"IPOPT failed: {reason(error)}"
     if not stats["success"] or not np.all(np.isfinite(w)) or w[0] <= 0:
@@ -294,12 +233,18 @@ def _ipopt(
 
 
 def _verified(
-    tr: Transcription, params: Parameters, p: np.ndarray, w: np.ndarray, stats: dict, refinements: int
+    tr: Transcription,
+    params: Parameters,
+    p: np.ndarray,
+    w: np.ndarray,
+    stats: dict,
+    refinements: int,
+    tolerance: float,
 ) -> Collocated | str:
     """The verified solution, or what failed its verification."""
     n = tr.n_coefficients
     try:
-        check = verify(p, n, float(w[0]), float(tr.final_velocity(w, p)))
+        check = verify(p, n, float(w[0]), float(tr.final_velocity(w, p)), tolerance)
         if not check.passed:
             residual, mismatch = check.continuity_residual, check.velocity_error
             return f"Eq 27 residual {residual:.2e}, velocity mismatch {mismatch:.2e}"
@@ -310,7 +255,7 @@ def _verified(
                 " resolves: the inputs' magnitudes are out of any parachute's range"
             )
         at_end = held(tr, peak.phase, peak.interval, peak.s)
-        peak_check = verify_peak(p, n, float(w[0]), peak.T, peak.phase, peak.force, at_end)
+        peak_check = verify_peak(p, n, float(w[0]), peak.T, peak.phase, peak.force, at_end, tolerance)
     except RuntimeError as error:
         raise SolverError(f"verification: CVODES failed: {reason(error)}") from None
     if not peak_check.passed:

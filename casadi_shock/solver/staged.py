@@ -5,7 +5,8 @@ digits by secant steps on its continuity equation; IPOPT then solves the whole c
 (:mod:`casadi_shock.numerics.staged`). The solution is verified as an unreefed one is: every
 segment is integrated again by CVODES at the solution's fill times, and each stage's continuity
 residual, the velocity at every boundary and each stage's force maximum and its time are
-checked. A mesh that fails is refined (twice the intervals) up to REFINEMENTS times.
+checked. A mesh that fails is refined (twice the intervals in the segments whose error is
+largest) as the options' refinement allows.
 """
 
 from __future__ import annotations
@@ -23,21 +24,19 @@ from casadi_shock.numerics.transcription import speed_scale_of
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.physics.stages import KINDS, Structure
 from casadi_shock.solver.ipopt import square_solver
+from casadi_shock.solver.options import IpoptOptions, SolveOptions, solve_options
 from casadi_shock.solver.staged_guess import march, staged_guess
-from casadi_shock.solver.verification import TOLERANCE
 
-REFINEMENTS = 3
 #: Secant steps of the guess on each stage's continuity equation, and the share of Q(1) - 1 at
 #: which it stops.
 GUESS_STEPS = 8
 GUESS_TOLERANCE = 1e-4
 #: Newton steps toward a force maximum on an interval's polynomial. A maximum inside a segment
-#: must beat the segment's ends by more than END_TIE (a share, the verification's tolerance) to be
-#: taken over them: a long hold's force approaches the load's weight, flat to the last digits,
-#: where the time of a maximum inside means nothing and the end's value is the maximum to within
-#: what is verified.
+#: must beat the segment's ends by more than the verification's tolerance (a share) to be taken
+#: over them: a long hold's force approaches the load's weight, flat to the last digits, where the
+#: time of a maximum inside means nothing and the end's value is the maximum to within what is
+#: verified.
 PEAK_STEPS = 10
-END_TIE = TOLERANCE
 
 
 @dataclass(frozen=True)
@@ -90,22 +89,24 @@ class StagedCollocated:
 
 
 def collocate_staged(
-    structure: Structure, p: np.ndarray, mesh: StagedMesh | None = None, verbose: bool = False
+    structure: Structure, p: np.ndarray, mesh: StagedMesh | None = None, options: SolveOptions | None = None
 ) -> StagedCollocated:
     """Solve and verify a staged case (its staged parameter vector ``p``)."""
     mesh = mesh or StagedMesh()
+    options = solve_options(options)
+    limits = options.refinement
     tried = []
     fill = None
-    for refinements in range(REFINEMENTS + 1):
+    for refinements in range(limits.refinements + 1):
         tr = staged_transcription(structure, mesh)
         start, fill = staged_guess(tr, p, fill)
-        solver = _ipopt_solver(tr, verbose)
+        solver = _ipopt_solver(tr, options.ipopt)
         result = solver(x0=start, p=p, lbg=0, ubg=0)
         stats = solver.stats()
         w = np.asarray(result["x"]).ravel()
         if stats["success"] and np.all(np.isfinite(w)):
             _check_cutters(tr, w, p)
-            found = _verified(tr, p, w, stats, refinements)
+            found = _verified(tr, p, w, stats, refinements, options.tolerance)
             if not isinstance(found, str):
                 return found
             tried.append(f"{mesh.describe()}: failed verification: {found}")
@@ -114,13 +115,9 @@ def collocate_staged(
         else:
             tried.append(f"{mesh.describe()}: IPOPT stopped with {stats['return_status']}")
             mesh = mesh.refined()
-        if mesh.most_intervals > MOST_INTERVALS:
+        if mesh.most_intervals > limits.most_intervals:
             break  # a mesh this fine takes long to build, and has not helped a coarser one
     raise SolverError(f"IPOPT did not find verified fill times on any mesh tried ({'; '.join(tried)})")
-
-
-#: A staged mesh takes at most this many intervals in a segment.
-MOST_INTERVALS = 96
 
 
 def _worst_kinds(tr: StagedTranscription, p: np.ndarray, w: np.ndarray) -> tuple[str, ...]:
@@ -148,9 +145,9 @@ def _worst_kinds(tr: StagedTranscription, p: np.ndarray, w: np.ndarray) -> tuple
 
 
 @per_thread
-def _ipopt_solver(tr: StagedTranscription, verbose: bool) -> ca.Function:
+def _ipopt_solver(tr: StagedTranscription, options: IpoptOptions) -> ca.Function:
     sizes = (tr.n_variables, tr.symbols.p.shape[0])  # the NLP is built only where the cache lacks it
-    return square_solver("fill_times", lambda: tr.nlp, sizes, verbose, (tr.structure, tr.mesh))
+    return square_solver("fill_times", lambda: tr.nlp, sizes, options, (tr.structure, tr.mesh))
 
 
 def _check_cutters(tr: StagedTranscription, w: np.ndarray, p: np.ndarray) -> None:
@@ -182,7 +179,7 @@ def result_stages(tr: StagedTranscription) -> list[tuple[str, str, tuple[int, ..
     return out
 
 
-def _verified(tr, p, w, stats, refinements) -> StagedCollocated | str:
+def _verified(tr, p, w, stats, refinements, tolerance) -> StagedCollocated | str:
     """The verified solution, or what failed its verification."""
     timing = np.asarray(tr.timing(w, p))
     speed = speed_scale_of(p)  # the states' scale
@@ -205,8 +202,8 @@ def _verified(tr, p, w, stats, refinements) -> StagedCollocated | str:
         state = end
     if (
         not np.all(np.isfinite(residuals))
-        or max(abs(r) for r in residuals) > TOLERANCE
-        or worst_v > TOLERANCE
+        or max(abs(r) for r in residuals) > tolerance
+        or worst_v > tolerance
     ):
         listed = ", ".join(f"{r:.2e}" for r in residuals)
         return f"continuity residuals {listed}, velocity mismatch {worst_v:.2e}"
@@ -214,10 +211,10 @@ def _verified(tr, p, w, stats, refinements) -> StagedCollocated | str:
     forces = np.asarray(tr.node_forces(w, p)).ravel()
     slices = tr.node_slices()
     for name, kind, indices in result_stages(tr):
-        peak = _stage_peak(tr, w, p, timing, forces, slices, indices)
+        peak = _stage_peak(tr, w, p, timing, forces, slices, indices, tolerance)
         index, k, s, T, F, held = peak
         error, time_error = _peak_check(tr, p, timing, starts[index], index, T, F, held)
-        if error > TOLERANCE or time_error > TOLERANCE:
+        if error > tolerance or time_error > tolerance:
             return f"{name}: force maximum off by {error:.2e}, its time by {time_error:.2e}"
         first, last = indices[0], indices[-1]
         start = timing[3, first] + timing[2, first] * timing[0, first]
@@ -244,7 +241,7 @@ def _verified(tr, p, w, stats, refinements) -> StagedCollocated | str:
     return StagedCollocated(tr, p, w, stats, tuple(stages), tuple(residuals), worst_v, refinements)
 
 
-def _stage_peak(tr, w, p, timing, forces, slices, indices):
+def _stage_peak(tr, w, p, timing, forces, slices, indices, tie):
     """The force maximum over a stage's segments: (segment, interval, s, T, F, held)."""
     best = None
     d1 = len(tr.basis.tau)
@@ -260,7 +257,7 @@ def _stage_peak(tr, w, p, timing, forces, slices, indices):
             candidates.append((k - 1, 1.0, True))
         for k, s, refined in candidates:
             found = _refine(tr, w, p, timing, index, k, s, PEAK_STEPS if refined else 0)
-            if best is None or found[3] > best[4] + END_TIE * abs(best[4]):
+            if best is None or found[3] > best[4] + tie * abs(best[4]):
                 held = (k == 0 and found[0] == 0.0) or (k == m - 1 and found[0] == 1.0)
                 best = (index, k, found[0], found[1], found[3], held)
     return best

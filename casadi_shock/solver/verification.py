@@ -36,11 +36,12 @@ from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import speed_scale, speed_scale_of
 from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of, vector_size
 from casadi_shock.physics.phases import Phase, phases
+from casadi_shock.solver.options import VerificationOptions
 
-#: A solution whose Eq 27 residual or velocity mismatch exceeds this is not returned.
-TOLERANCE = 1e-6
+#: The verification's default tolerance (:class:`~casadi_shock.solver.options.VerificationOptions`).
+TOLERANCE = VerificationOptions().tolerance
 #: Fixed steps of the explicit march, (drag-only, inflation); the error estimate halves them.
-STEPS = (4, 16)
+STEPS = (6, 24)
 #: Added to the error estimate: under it, the two marches differ by rounding.
 BOUND_FLOOR = 1e-9
 
@@ -60,16 +61,19 @@ class Verification:
         v(1) re-integrated.
     verified_by
         The integrator that decided: "DOP853" (the explicit march) or "CVODES".
+    tolerance
+        What both must meet.
     """
 
     continuity_residual: float
     velocity_error: float
     final_velocity: float
     verified_by: str = "CVODES"  # or "DOP853", the explicit march, where it decided
+    tolerance: float = TOLERANCE
 
     @property
     def passed(self) -> bool:
-        return abs(self.continuity_residual) <= TOLERANCE and self.velocity_error <= TOLERANCE
+        return abs(self.continuity_residual) <= self.tolerance and self.velocity_error <= self.tolerance
 
 
 #: CVODES, adaptive Adams: the motion is not stiff; Adams is about twice as fast as BDF here and
@@ -154,13 +158,19 @@ def motion(
     return drag_states, np.asarray(inflation(x0=[end_drag[0], end_drag[1], 0.0], p=params)["xf"])
 
 
-def verify(p: np.ndarray, n_coefficients: int, filling_time: float, final_velocity: float) -> Verification:
+def verify(
+    p: np.ndarray,
+    n_coefficients: int,
+    filling_time: float,
+    final_velocity: float,
+    tolerance: float = TOLERANCE,
+) -> Verification:
     """Integrate both phases at ``filling_time`` and compare with the collocation's v(1).
 
     ``p`` is the parameter vector of :meth:`Parameters.vector` with ``n_coefficients`` terms.
     """
     (explicit,) = evaluate(explicit_check(n_coefficients, 1, tethered_of(p)), filling_time, p)  # no DMs
-    return verification_from_march(p, n_coefficients, filling_time, final_velocity, *explicit)
+    return verification_from_march(p, n_coefficients, filling_time, final_velocity, *explicit, tolerance)
 
 
 def verification_from_march(
@@ -171,6 +181,7 @@ def verification_from_march(
     continuity: float,
     velocity: float,
     bound: float,
+    tolerance: float = TOLERANCE,
 ) -> Verification:
     """The check from the explicit march's (Q(1) - 1, v(1), error bound) where it passes with
     its bound to spare; CVODES decides everything else (a failure too: where the motion is far
@@ -180,13 +191,14 @@ def verification_from_march(
     error = abs(velocity - final_velocity) / scale
     worst = max(abs(continuity), error)
     finite = all(math.isfinite(v) for v in (continuity, velocity, final_velocity, bound))
-    if finite and worst + bound <= TOLERANCE:
-        return Verification(float(continuity), float(error), float(velocity), verified_by="DOP853")
+    if finite and worst + bound <= tolerance:
+        return Verification(float(continuity), float(error), float(velocity), "DOP853", tolerance)
     end = integrate(p, n_coefficients, filling_time)[:, -1]
     return Verification(
         continuity_residual=float(end[2] - 1.0),
         velocity_error=float(abs(end[0] - final_velocity) / scale),
         final_velocity=float(end[0]),
+        tolerance=tolerance,
     )
 
 
@@ -234,19 +246,29 @@ class PeakVerification:
         just after the jump, or at T = 0 or 1).
     verified_by
         The integrator that decided: "DOP853" (the march) or "CVODES".
+    tolerance
+        What both must meet.
     """
 
     force_error: float
     time_error: float
     verified_by: str = "DOP853"
+    tolerance: float = TOLERANCE
 
     @property
     def passed(self) -> bool:
-        return self.force_error <= TOLERANCE and self.time_error <= TOLERANCE
+        return self.force_error <= self.tolerance and self.time_error <= self.tolerance
 
 
 def verify_peak(
-    p: np.ndarray, n_coefficients: int, filling_time: float, T: float, phase: int, force: float, held: bool
+    p: np.ndarray,
+    n_coefficients: int,
+    filling_time: float,
+    T: float,
+    phase: int,
+    force: float,
+    held: bool,
+    tolerance: float = TOLERANCE,
 ) -> PeakVerification:
     """Re-integrate to the time of F_max and compare Eq 28 there with F_max.
 
@@ -256,7 +278,7 @@ def verify_peak(
     tethered = tethered_of(p)
     for multiplier in (1, 4):
         (found,) = evaluate(peak_march(n_coefficients, phase, multiplier, tethered), filling_time, p, T)
-        check = peak_verification_from_march(force, held, *found)
+        check = peak_verification_from_march(force, held, *found, tolerance)
         if check is not None:
             return check
     start = [p[SCALARS.index("velocity")], p[SCALARS.index("angle")]]
@@ -269,7 +291,7 @@ def verify_peak(
     )["xf"]
     slopes = _force_slopes(n_coefficients, phase, tethered)
     F, slope, curvature = (float(v) for v in slopes(T, x, filling_time, p))
-    return PeakVerification(_relative(F, force), _time_error(held, slope, curvature), "CVODES")
+    return PeakVerification(_relative(F, force), _time_error(held, slope, curvature), "CVODES", tolerance)
 
 
 def _relative(value: float, truth: float) -> float:
@@ -285,7 +307,13 @@ def _time_error(held: bool, slope: float, curvature: float) -> float:
 
 
 def peak_verification_from_march(
-    force: float, held: bool, F: float, slope: float, curvature: float, bound: float
+    force: float,
+    held: bool,
+    F: float,
+    slope: float,
+    curvature: float,
+    bound: float,
+    tolerance: float = TOLERANCE,
 ) -> PeakVerification | None:
     """The peak's check from the march's (F, F', F'', bound) at its time where it passes with its
     bound to spare; None otherwise (CVODES decides)."""
@@ -294,8 +322,8 @@ def peak_verification_from_march(
     time_error = _time_error(held, slope, curvature)
     if not all(math.isfinite(v) for v in (error, widened, time_error)):
         return None
-    if error + widened <= TOLERANCE and time_error <= TOLERANCE:
-        return PeakVerification(float(error), float(time_error))
+    if error + widened <= tolerance and time_error <= tolerance:
+        return PeakVerification(float(error), float(time_error), tolerance=tolerance)
     return None
 
 

@@ -1,0 +1,88 @@
+"""Where a mesh whose solution fails its verification is refined: grading the drag-only phase
+where it is many deceleration or turning times long, else splitting the intervals whose
+collocation defect is largest."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from casadi_shock.errors import SolverError
+from casadi_shock.numerics.defects import interval_defects
+from casadi_shock.numerics.mesh import MOST_GRADING, Collocation
+from casadi_shock.numerics.transcription import Transcription
+from casadi_shock.physics import equations
+from casadi_shock.physics.parameters import Parameters
+
+#: A drag-only period longer than this many deceleration times tau per interval is graded: its
+#: intervals (at least GRADED_INTERVALS) grow geometrically from a first one no wider than tau,
+#: the grading a power of ten so that few transcriptions are built.
+TAUS_PER_INTERVAL = 32
+GRADED_INTERVALS = 16
+
+
+def resolving(collocation: Collocation, params: Parameters, filling_time: float) -> Collocation:
+    """The mesh graded to follow the drag-only period where it is many deceleration or turning
+    times long: a light load with a large drag area loses most of its speed in the first few
+    tau (v = v_s / (1 + t / tau) without gravity), and a load snatched near rest across gravity
+    is turned to the vertical in the first few v_s / (g sin theta_s), which equal intervals
+    cannot follow; geometric intervals, their widths growing as t does, can."""
+    if params.tethered:  # the speed is held: nothing to follow
+        return collocation
+    tau, turning = float(equations.deceleration_time(params)), equations.turning_time(params)
+    taus = params.drag_only_until * filling_time / min(tau, turning)
+    if taus <= TAUS_PER_INTERVAL * collocation.drag_only_intervals:
+        return collocation
+    intervals = max(GRADED_INTERVALS, collocation.drag_only_intervals)
+    grading = max(10.0, collocation.drag_only_grading)
+    while grading < MOST_GRADING and _first_width(intervals, grading) * taus > 1:
+        grading *= 10
+    if _first_width(intervals, min(grading, MOST_GRADING)) * taus > 1:
+        how = (
+            f"gravity turns the load's path in v_s / (g sin theta_s) = {turning:.3g} s"
+            if turning < tau
+            else f"drag decelerates the load in tau = {tau:.3g} s"
+        )
+        raise SolverError(
+            f"no verified filling time: {how}, {1 / taus:.2g} of its drag-only period (t_f about"
+            f" {filling_time:.4g} s), less than the first interval of a mesh graded 1:{MOST_GRADING:g}"
+            " follows"
+        )
+    # a drag-only phase split where its error was largest gives way to the graded one
+    return dataclasses.replace(
+        collocation,
+        drag_only_intervals=intervals,
+        drag_only_grading=min(grading, MOST_GRADING),
+        edges=(None, collocation.edges[1]),
+    )
+
+
+def _first_width(intervals: int, grading: float) -> float:
+    """The first interval's share of a drag-only phase of ``intervals`` intervals graded 1:``grading``."""
+    return Collocation(drag_only_intervals=intervals, drag_only_grading=grading).phase_edges(0)[1]
+
+
+def split_worst(tr: Transcription, w: np.ndarray, p: np.ndarray, share: float) -> Collocation:
+    """The mesh with its intervals split where the solution's defect is at least ``share`` of
+    the largest (every interval where the defects say nothing)."""
+    defects = interval_defects(tr, w, p)
+    worst = max(float(np.nanmax(d)) for d in defects)
+    if not np.isfinite(worst) or worst == 0:
+        return tr.collocation.refined()
+    return tr.collocation.split(tuple(~(d < share * worst) for d in defects))
+
+
+def finer(
+    collocation: Collocation,
+    params: Parameters,
+    tr: Transcription,
+    w: np.ndarray,
+    p: np.ndarray,
+    first: bool,
+    share: float,
+) -> Collocation:
+    """The next mesh after a solution that failed its verification: graded where the drag-only
+    period asks (judged after the first mesh only), else split where its defect is largest."""
+    graded = resolving(collocation, params, float(w[0])) if first else collocation
+    return graded if graded != collocation else split_worst(tr, w, p, share)

@@ -168,13 +168,12 @@ def test_calibrations_from_several_threads(g12d):
         assert values == pytest.approx([value, value], rel=1e-10)
 
 
-def test_per_thread_builders_are_built_once_per_thread_and_keep_the_recent_ones(monkeypatch):
-    from casadi_shock.numerics import per_thread as module
+def test_per_thread_builders_are_built_once_per_thread_and_keep_the_recent_ones():
+    from casadi_shock.numerics import memo
 
-    monkeypatch.setattr(module, "REMEMBERED", 3)
     calls = []
 
-    @module.per_thread
+    @memo.per_thread(3)
     def build(key):
         calls.append(key)
         return object()
@@ -188,6 +187,51 @@ def test_per_thread_builders_are_built_once_per_thread_and_keep_the_recent_ones(
     assert build(1) is first[0] and build(3) is first[2] and calls == [1, 2, 3, 1, 4]
     build(2)
     assert calls == [1, 2, 3, 1, 4, 2]
+
+
+def test_a_shared_builder_builds_once_for_all_threads_one_thread_at_a_time():
+    import threading
+    import time
+
+    from casadi_shock.numerics import memo
+
+    inside, most, calls = [0], [0], []
+    lock = threading.Lock()
+
+    @memo.built(8)
+    def build(key):
+        with lock:
+            inside[0] += 1
+            most[0] = max(most[0], inside[0])
+        time.sleep(0.01)
+        calls.append(key)
+        with lock:
+            inside[0] -= 1
+        return object()
+
+    @memo.built(8)
+    def other(key):  # another builder, which builds in turn: it takes the same lock again
+        return build(key + 10)
+
+    results = [r[0] for r in _in_threads(lambda k: (build(k % 3), other(k % 3)), list(range(12)), 1)]
+    assert most[0] == 1  # never two builds at once, across builders
+    assert sorted(calls) == [0, 1, 2, 10, 11, 12]  # each built once, for every thread
+    for k, (mine, theirs) in enumerate(results):
+        assert mine is results[k % 3][0] and theirs is build(k % 3 + 10)
+    build.cache.clear()
+    assert len(build.cache) == 0
+
+
+def test_the_lru_forgets_the_least_recently_used():
+    from casadi_shock.numerics.memo import LRU
+
+    cache = LRU(2)
+    cache.put("a", 1)
+    cache.put("b", 2)
+    assert cache.get("a") == 1  # a is now the most recent
+    cache.put("c", 3)
+    assert cache.get("b", None) is None and cache.get("a") == 1 and cache.get("c") == 3
+    assert len(cache) == 2
 
 
 def test_each_thread_evaluates_a_function_through_its_own_kept_buffer(monkeypatch):
@@ -228,3 +272,36 @@ def test_each_thread_evaluates_a_function_through_its_own_kept_buffer(monkeypatc
         buffers.evaluate(g, np.zeros(3))
     evaluate(0.7)
     assert made.count("f0") == 6
+
+
+FIRST_SOLVES_IN_THREADS = """
+import json, sys
+from concurrent.futures import ThreadPoolExecutor
+import casadi_shock as cs
+problems = [cs.load_problem(path) for path in sys.argv[1:]] * 2
+def solve(problem):
+    s = cs.solve(problem)
+    return [s.filling_time, s.max_force, s.time_of_max_force] + [st.max_force for st in s.stages]
+with ThreadPoolExecutor(max_workers=4) as pool:  # the process's first builds, four at once
+    threaded = list(pool.map(solve, problems))
+print(json.dumps({"threaded": threaded, "serial": [solve(p) for p in problems]}))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("run", range(3))
+def test_first_reefed_and_unreefed_solves_from_four_threads_of_a_fresh_process(run):
+    """Each process builds its transcriptions, solvers and checks from four threads at once."""
+    import json
+    import subprocess
+    import sys
+
+    from tests.conftest import REEFED_FILES, ROOT
+
+    paths = [str(REEFED_FILES[0]), str(ROOT / "problems" / "g12d-64ft-205fps.toml")]
+    done = subprocess.run(
+        [sys.executable, "-c", FIRST_SOLVES_IN_THREADS, *paths], capture_output=True, text=True, timeout=600
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    found = json.loads(done.stdout)
+    assert found["threaded"] == found["serial"]

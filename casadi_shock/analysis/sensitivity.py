@@ -23,7 +23,6 @@ Inputs are named by their dotted problem-file keys, and derivatives are in the p
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -35,6 +34,7 @@ from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.implicit import adjoint_rows, dense, implicit_derivatives
 from casadi_shock.numerics.interpolation import force_derivatives, locate, sample_positions
 from casadi_shock.numerics.mapped import mapped
+from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.peaks import held
 from casadi_shock.numerics.transcription import speed_scale_gradient, speed_scale_of, transcription
@@ -297,7 +297,7 @@ def _steady_drag(n: int, p: np.ndarray) -> tuple[float, np.ndarray]:
     return value.item(), gradient.ravel()
 
 
-@functools.lru_cache(maxsize=None)
+@built(64)
 def _steady_drag_function(n: int) -> ca.Function:
     P, symbols = Parameters.symbolic(n)
     drag = equations.snatch_steady_drag(P)

@@ -15,8 +15,6 @@ stage's name ("reefed_1", "hold_1", "disreef").
 
 from __future__ import annotations
 
-import functools
-
 import casadi as ca
 import numpy as np
 
@@ -24,6 +22,7 @@ from casadi_shock.analysis.sensitivity import _steady_drag as unreefed_steady_dr
 from casadi_shock.analysis.sensitivity import velocity_derivative
 from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.implicit import adjoint_rows
+from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.staged import StagedTranscription
 from casadi_shock.numerics.transcription import speed_scale
 from casadi_shock.physics.parameters import Parameters, vector_size
@@ -107,7 +106,7 @@ def _peak_derivatives(partials: list, rows, stage: StagePeak) -> tuple[np.ndarra
     return dF, dt
 
 
-@functools.lru_cache(maxsize=64)
+@built(64)
 def _peak_function(tr: StagedTranscription, segment: int, interval: int) -> ca.Function:
     """(s, w, p) -> the partial derivatives of F and dF/ds at s on an interval, of the real time
     of s, and d2F/ds2: what the envelope theorem and ds*/dp need."""
@@ -139,7 +138,7 @@ def _peak_function(tr: StagedTranscription, segment: int, interval: int) -> ca.F
     )
 
 
-@functools.lru_cache(maxsize=16)
+@built(16)
 def _timing_jacobians(tr: StagedTranscription) -> ca.Function:
     w, p = tr.decision, tr.symbols.p
     flat = ca.vec(tr.timing_expression)

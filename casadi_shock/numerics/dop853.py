@@ -10,6 +10,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from casadi_shock.numerics.memo import built
 from casadi_shock.physics.phases import Phase
 
 
@@ -32,7 +33,7 @@ def march(phase: Phase, x: ca.MX, steps: int, tf: ca.MX, p: ca.MX, T_end: ca.MX 
     return end[: phase.n_states]
 
 
-@functools.lru_cache(maxsize=None)
+@built(64)
 def _dop853_step(phase: Phase) -> ca.Function:
     """([x; T], h, t_f, p) -> [x; T] one DOP853 step of h later."""
     A, B, C = tableau()

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import functools
-
 import casadi as ca
 import numpy as np
 
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.interpolation import evaluate
+from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.parametric import split
 from casadi_shock.numerics.transcription import Transcription, speed_scale_of, state_scale
 from casadi_shock.physics import equations
@@ -20,7 +19,7 @@ SECANT_STEPS = 3
 SECANT_MARCH = 3
 
 
-@functools.lru_cache(maxsize=16)
+@built(16)
 def initial_guess(tr: Transcription) -> ca.Function:
     """p -> w_0: t_f from Eq 27, and the states marched through the grid by RK4.
 
@@ -73,7 +72,7 @@ def _guess(tr: Transcription) -> ca.Function:
     return ca.Function("guess", [p], [ca.vertcat(tf2, *w2)])
 
 
-@functools.lru_cache(maxsize=16)
+@built(16)
 def guess_at(tr: Transcription) -> ca.Function:
     """(p, t_f) -> w_0: the states marched by RK4 through the grid at a given t_f."""
     P, p = tr.symbols
@@ -124,7 +123,7 @@ def _march(
     return out, x[2]
 
 
-@functools.lru_cache(maxsize=None)
+@built(64)
 def _rk4_step(rates: ca.Function) -> ca.Function:
     """(T, x, h, t_f, p) -> x one RK4 step of h later: one Function, inlined by each call in a
     single step (writing the step's operations out in Python at every call took most of the

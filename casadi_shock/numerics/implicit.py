@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import functools
-
 import casadi as ca
 import numpy as np
 import scipy.sparse
@@ -11,6 +9,7 @@ import scipy.sparse.linalg
 
 from casadi_shock.numerics.buffers import evaluate
 from casadi_shock.numerics.mapped import padded
+from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.transcription import Transcription
 
 
@@ -48,7 +47,7 @@ def adjoint_rows(tr: Transcription, w: np.ndarray, p: np.ndarray, C: np.ndarray)
     return rows
 
 
-@functools.lru_cache(maxsize=64)
+@built(64)
 def _reach(jacobians: ca.Function) -> np.ndarray:
     """Where dw/dp can be nonzero at all (1.0, else 0.0): -(dg/dw)^-1 dg/dp of random numbers on
     their sparsities, by SuperLU, whose sparse solves leave an entry exactly zero where no term
@@ -59,7 +58,7 @@ def _reach(jacobians: ca.Function) -> np.ndarray:
     return (implicit_derivatives_of(jacobians, jac_w, jac_p) != 0).astype(float)
 
 
-@functools.lru_cache(maxsize=64)
+@built(64)
 def _adjoint(jacobians: ca.Function, count: int) -> ca.Function:
     """(nonzeros of dg/dw and dg/dp, C) -> -((dg/dw)^-T C)^T dg/dp for C of ``count`` columns."""
     sparsity = jacobians.sparsity_out(0)
@@ -101,7 +100,7 @@ class Linearised:
         return x.reshape(size, rows)[:count].T
 
 
-@functools.lru_cache(maxsize=64)
+@built(64)
 def _solver(jacobians: ca.Function, count: int) -> ca.Function:
     """(nonzeros of A, B) -> A^-1 B for A of dg/dw's sparsity and B of ``count`` columns."""
     sparsity = jacobians.sparsity_out(0)
@@ -117,7 +116,7 @@ def _dense_p(jacobians: ca.Function, jac_p: np.ndarray) -> np.ndarray:
     return right
 
 
-@functools.lru_cache(maxsize=64)
+@built(64)
 def _structure(jacobians: ca.Function) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Where a (dg/dw, dg/dp) Function's nonzeros lie: dg/dw's column pointers and rows, dg/dp's
     rows and columns (fixed by the discretisation, so found once)."""

@@ -3,13 +3,12 @@ at any local position s of an interval, and the grids the histories are sampled 
 
 from __future__ import annotations
 
-import functools
-
 import casadi as ca
 import numpy as np
 
 from casadi_shock.numerics.compiled import compiled_together
 from casadi_shock.numerics.mapped import mapped
+from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.transcription import Transcription, state_scale
 from casadi_shock.physics.phases import OUTPUTS
@@ -29,7 +28,7 @@ def on_interval(tr: Transcription, layout: PhaseLayout) -> tuple[list, ca.SX, ca
     return [s, Z, k, tf, p], T, x, phase.outputs(T, x, tf, p)
 
 
-@functools.lru_cache(maxsize=16)
+@built(16)
 def interpolants(tr: Transcription) -> tuple[ca.Function, ...]:
     """Per phase, inside interval k at local position s in [0, 1]: (s, Z, k, t_f, p) -> (T, x,
     outputs), with Z the interval's scaled states."""
@@ -40,7 +39,7 @@ def interpolants(tr: Transcription) -> tuple[ca.Function, ...]:
     return tuple(out)
 
 
-@functools.lru_cache(maxsize=16)
+@built(16)
 def force_derivatives(tr: Transcription) -> tuple[tuple[ca.Function, ca.Function], ...]:
     """Per phase: (s, Z, k, t_f, p) -> the force of Eq 28 on interval k and its derivatives, and
     the same inputs to F_Z, F_tf, F_p and T only.

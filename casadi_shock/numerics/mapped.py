@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import functools
-
 import casadi as ca
 import numpy as np
 
 from casadi_shock.numerics.buffers import evaluate_dense
+from casadi_shock.numerics.memo import built
 
 #: Counts up to this are padded to a power of two by :func:`evaluate_columns`, larger ones to a
 #: multiple of it: a mapped Function takes about 5 ms to build here, a case's evaluation tens of
@@ -16,7 +15,7 @@ from casadi_shock.numerics.buffers import evaluate_dense
 GRANULE = 32
 
 
-@functools.lru_cache(maxsize=None)
+@built(64)
 def mapped(function: ca.Function, count: int, threads: int | None = None) -> ca.Function:
     """``function`` evaluated ``count`` times in one call: in turn, or on ``threads`` threads
     (one case: the function itself, whose call through a buffer took half the time of its map's)."""

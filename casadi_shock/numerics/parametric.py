@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import functools
-
 import casadi as ca
 
+from casadi_shock.numerics.memo import built
 
-@functools.lru_cache(maxsize=None)
+
+@built(64)
 def split(function: ca.Function) -> tuple[ca.Function, ca.Function]:
     """A phase's rates or outputs f(T, x, t_f, p) as constants(p) -> q and reduced(T, x, t_f, q).
 

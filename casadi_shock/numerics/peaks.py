@@ -8,7 +8,6 @@ inner end of its interval goes on in the neighbour, round after round.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import casadi as ca
@@ -17,6 +16,7 @@ import numpy as np
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.interpolation import on_interval
 from casadi_shock.numerics.mapped import evaluate_columns
+from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.transcription import Transcription
 
@@ -48,7 +48,7 @@ def held(tr: Transcription, phase: int, interval: int, s: float) -> bool:
     return bool(at_start or at_end)
 
 
-@functools.lru_cache(maxsize=16)
+@built(16)
 def refiners(tr: Transcription) -> tuple[ca.Function, ...]:
     """Per phase: (s, Z, k, t_f, p) -> (s*, T*, F*), Newton's steps from s toward a maximum of
     the force F(s) of Eq 28 on interval k, kept in [0, 1], standing still where F is not concave

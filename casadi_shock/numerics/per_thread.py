@@ -1,42 +1,19 @@
-"""Builders whose CasADi Functions keep state between calls (an nlpsol's stats, an integrator's
-memory), so that each thread gets its own."""
+"""Builders remembered in each thread (:func:`casadi_shock.numerics.memo.per_thread`), as a
+decorator without arguments."""
 
 from __future__ import annotations
 
-import collections
-import functools
-import threading
 from collections.abc import Callable
 from typing import TypeVar
 
+from casadi_shock.numerics.memo import BUILDING
+from casadi_shock.numerics.memo import per_thread as _per_thread
+
 Built = TypeVar("Built")
 
-#: Held while any thread builds: CasADi's symbolic expressions are shared (a transcription's
-#: NLP), and building Functions from them in several threads at once can abort the process.
-BUILDING = threading.RLock()
-
-
-#: What each thread remembers of one builder, the most recently used first: a long-lived
-#: worker that fits or calibrates many shapes (an NLP may hold hundreds of MB) does not grow
-#: without bound.
-REMEMBERED = 32
+__all__ = ["BUILDING", "per_thread"]
 
 
 def per_thread(builder: Callable[..., Built]) -> Callable[..., Built]:
-    """``builder`` remembered by its arguments (the REMEMBERED most recently used), separately
-    in every thread that calls it, and run by one thread at a time."""
-    local = threading.local()
-
-    @functools.wraps(builder)
-    def built(*args):
-        cache = local.__dict__.setdefault("cache", collections.OrderedDict())
-        if args in cache:
-            cache.move_to_end(args)
-            return cache[args]
-        with BUILDING:
-            cache[args] = found = builder(*args)
-        while len(cache) > REMEMBERED:
-            cache.popitem(last=False)
-        return found
-
-    return built
+    """``builder`` remembered by its arguments (the 32 most recently used) in every thread."""
+    return _per_thread(32)(builder)

@@ -12,8 +12,6 @@ stage structure and mesh with every number a parameter.
 from __future__ import annotations
 
 import dataclasses
-import functools
-import threading
 from dataclasses import dataclass
 
 import casadi as ca
@@ -22,6 +20,7 @@ import numpy as np
 from casadi_shock.errors import ProblemError
 from casadi_shock.numerics.basis import Basis
 from casadi_shock.numerics.compiled import compiled
+from casadi_shock.numerics.memo import BUILDING, built
 from casadi_shock.numerics.mesh import SCHEMES, PhaseLayout
 from casadi_shock.numerics.transcription import collocation_equations, speed_scale, state_scale
 from casadi_shock.physics import equations
@@ -109,7 +108,6 @@ class StagedTranscription:
         self._spans = self._segment_spans()
         self.timing_expression = ca.horzcat(*(ca.vertcat(*span) for span in self._spans))
         self.timing = ca.Function("timing", [self._w, self.symbols.p], [self.timing_expression])
-        self._lock = threading.RLock()  # the residuals' build asks for the NLP
         self._built: dict[str, object] = {}
 
     @property
@@ -130,7 +128,7 @@ class StagedTranscription:
     def _once(self, name: str, build):
         """A part built on first use, by one thread (the others wait for it): a cold solve whose
         NLP the compiled cache holds builds no equations (1.4 s of a reefed command's 2)."""
-        with self._lock:
+        with BUILDING:
             if name not in self._built:
                 self._built[name] = build()
             return self._built[name]
@@ -241,7 +239,7 @@ class StagedTranscription:
         return self._w
 
 
-@functools.lru_cache(maxsize=64)
+@built(64)
 def _interval_function(tr: StagedTranscription, index: int) -> ca.Function:
     segment, layout = tr.segments[index], tr.layouts[index]
     s = ca.SX.sym("s")
@@ -260,7 +258,7 @@ def _interval_function(tr: StagedTranscription, index: int) -> ca.Function:
     )
 
 
-@functools.lru_cache(maxsize=16)
+@built(16)
 def staged_transcription(structure: Structure, mesh: StagedMesh) -> StagedTranscription:
     """The staged transcription of a structure and mesh, built on first use and kept."""
     return StagedTranscription(structure, mesh)

@@ -15,15 +15,13 @@ are built on first use: where every Function a solve needs is in the compiled ca
 
 from __future__ import annotations
 
-import functools
-import threading
-
 import casadi as ca
 import numpy as np
 
 from casadi_shock.numerics.basis import Basis
 from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.compiled import compiled
+from casadi_shock.numerics.memo import BUILDING, built, built_once
 from casadi_shock.numerics.mesh import Collocation, PhaseLayout
 from casadi_shock.numerics.parametric import split
 from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
@@ -94,7 +92,6 @@ class Transcription:
         self.layouts = (first, second)
         self.n_variables = 1 + first.size + second.size
         self.n_parameters = vector_size(n_coefficients)
-        self._lock = threading.Lock()
         self._built: dict | None = None
 
     @property
@@ -115,7 +112,7 @@ class Transcription:
 
     def _symbolic(self) -> dict:
         """The equations, built on first use by one thread (the others wait for them)."""
-        with self._lock:
+        with BUILDING:
             if self._built is None:
                 self._built = self._build()
             return self._built
@@ -188,7 +185,7 @@ class Transcription:
         one after the other (:attr:`node_phase_split` is where the inflation's begin)."""
         return evaluate_dense(self._node_forces, w, p)[0].ravel()
 
-    @functools.cached_property
+    @built_once
     def _node_forces(self) -> ca.Function:
         """:attr:`node_force_function`, compiled where the cache holds it."""
         return compiled("node_forces", lambda: self.node_force_function, *self.identity)
@@ -218,7 +215,7 @@ class Transcription:
         """v at T = 1 of a decision vector (or of each column of a matrix of them)."""
         return self.layouts[1].final(w)[0] * speed_scale_of(p)
 
-    @functools.cached_property
+    @built_once
     def jacobians(self) -> ca.Function:
         """(w, p) -> (dg/dw, dg/dp) of the collocation equations, for the implicit function theorem
         (compiled where the cache holds it)."""
@@ -268,7 +265,7 @@ def collocation_equations(
     return final, ca.vertcat(*g)
 
 
-@functools.lru_cache(maxsize=16)
+@built(16)
 def transcription(collocation: Collocation, n_coefficients: int, tethered: bool = False) -> Transcription:
     """The transcription of a discretisation (of a free load or a tethered canopy), built on
     first use and kept."""

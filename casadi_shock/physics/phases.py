@@ -9,11 +9,11 @@ equations are written once, in :mod:`casadi_shock.physics.equations`.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import casadi as ca
 
+from casadi_shock.numerics.memo import built
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters
 
@@ -32,7 +32,7 @@ class Phase:
     outputs: ca.Function  # (T, x, t_f, p) -> OUTPUTS
 
 
-@functools.lru_cache(maxsize=None)
+@built(64)
 def phases(n_coefficients: int, tethered: bool = False) -> tuple[Phase, Phase]:
     """The drag-only and the inflation phase for polynomials of ``n_coefficients`` terms, of a
     free load or (``tethered``) of a canopy held in a stream of constant speed: then the rates
@@ -43,7 +43,7 @@ def phases(n_coefficients: int, tethered: bool = False) -> tuple[Phase, Phase]:
     return _drag_only(P, p, T, tf, tethered), _inflation(P, p, T, tf, tethered)
 
 
-@functools.lru_cache(maxsize=None)
+@built(64)
 def canopy(n_coefficients: int) -> ca.Function:
     """(T, p) -> (a, V, dV/dT): the projected-area ratio and Eq 17's volume along a(T)."""
     P, p = Parameters.symbolic(n_coefficients)

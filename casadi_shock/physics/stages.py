@@ -26,6 +26,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from casadi_shock.numerics.memo import built
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters, vector_size
 from casadi_shock.physics.phases import OUTPUTS, phases
@@ -235,7 +236,7 @@ def segment_kinds(n_lines: int) -> tuple[tuple[str, int], ...]:
     return tuple(out)
 
 
-@functools.lru_cache(maxsize=None)
+@built(64)
 def segments(structure: Structure) -> tuple[Segment, ...]:
     """Every segment's Functions, in time order."""
     S = symbols(structure)
@@ -295,7 +296,7 @@ def _built(kind, stage, T, x, scale, p, rates, outputs) -> Segment:
     )
 
 
-@functools.lru_cache(maxsize=None)
+@built(64)
 def stage_geometry(structure: Structure) -> ca.Function:
     """(T, p) -> per reefed stage i: Eq 18's inlet diameter along a_i minus d_ri, the frustum
     margin with the skirt on the line, a_i, b_i; and per stage (the disreef last): the

@@ -10,6 +10,7 @@ import casadi as ca
 import numpy as np
 
 from casadi_shock.errors import ProblemError
+from casadi_shock.numerics.memo import built
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters
 from casadi_shock.physics.stages import Structure, stage_geometry
@@ -164,7 +165,7 @@ def _inflow_numbers_of(n_coefficients: int, inputs: tuple[float, ...]) -> tuple[
     return tuple(float(v) for v in np.asarray(function(p)).ravel())
 
 
-@functools.lru_cache(maxsize=None)
+@built(64)
 def _inflow_checks(n_coefficients: int) -> tuple[ca.Function, np.ndarray]:
     """p -> (Eq 27's inflow integral at unit speed by Gauss-Legendre, V_max - V(T_0)), and the
     entries of p they depend on."""

@@ -21,10 +21,8 @@ time on one thread, under the GIL.
 
 from __future__ import annotations
 
-import functools
 import os
 import sys
-import threading
 from collections.abc import Callable
 
 import numpy as np
@@ -34,6 +32,7 @@ from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.guess import initial_guess
 from casadi_shock.numerics.implicit import Linearised
 from casadi_shock.numerics.mapped import evaluate_columns
+from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.newton import NewtonFunctions, newton_functions, solve_cases
 from casadi_shock.numerics.peaks import held, locate_peaks
@@ -97,18 +96,14 @@ def threads() -> int:
 def fast_path(collocation: Collocation, n_coefficients: int, tethered: bool = False) -> FastPath:
     """The fast path of a discretisation, polynomial length and kind of load, built once per
     process (by one thread: chunks solved side by side wait for it)."""
-    with _BUILDING:
-        return _fast_path(collocation, n_coefficients, tethered)
+    return _fast_path(collocation, n_coefficients, tethered)
 
 
-@functools.lru_cache(maxsize=8)
+@built(8)
 def _fast_path(collocation: Collocation, n_coefficients: int, tethered: bool) -> FastPath:
     built = FastPath(collocation, n_coefficients, tethered)
     _BUILT.add((collocation, n_coefficients, tethered))
     return built
-
-
-_BUILDING = threading.Lock()
 
 
 #: The (collocation, n_coefficients, tethered) whose fast path this process has built.

@@ -11,13 +11,13 @@ largest) as the options' refinement allows.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from casadi_shock.errors import ProblemError, SolverError
+from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.staged import StagedMesh, StagedTranscription, staged_transcription
 from casadi_shock.numerics.transcription import speed_scale_of
@@ -308,7 +308,7 @@ def _peak_check(tr, p, timing, start, index, T, F, held) -> tuple[float, float]:
     return error, abs(slope / curvature) if curvature < 0 else float("inf")
 
 
-@functools.lru_cache(maxsize=64)
+@built(64)
 def _slopes(tr: StagedTranscription, index: int) -> ca.Function:
     """(T, x, scale, p) -> (F, dF/dT, d2F/dT2) along the motion of a segment."""
     segment = tr.segments[index]

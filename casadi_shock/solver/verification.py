@@ -22,7 +22,6 @@ The same holds for F_max and its time: Eq 28 on the re-integrated state at the t
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass
 
@@ -32,6 +31,7 @@ import numpy as np
 from casadi_shock.numerics.buffers import evaluate
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.dop853 import expanded, march
+from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import speed_scale, speed_scale_of
 from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of, vector_size
@@ -202,7 +202,7 @@ def verification_from_march(
     )
 
 
-@functools.lru_cache(maxsize=32)
+@built(32)
 def explicit_check(
     n_coefficients: int, multiplier: int = 1, tethered: bool = False, merged: bool = False
 ) -> ca.Function:
@@ -327,7 +327,7 @@ def peak_verification_from_march(
     return None
 
 
-@functools.lru_cache(maxsize=64)
+@built(64)
 def peak_march(
     n_coefficients: int, phase: int, multiplier: int = 1, tethered: bool = False, merged: bool = False
 ) -> ca.Function:
@@ -362,7 +362,7 @@ def _peak_march(
     return expanded(found, merged)
 
 
-@functools.lru_cache(maxsize=32)
+@built(32)
 def _force_slopes(n_coefficients: int, phase_index: int, tethered: bool = False) -> ca.Function:
     """(T, x, t_f, p) -> Eq 28's force and its first and second T-derivatives along the motion
     in a phase (0: drag only, 1: inflation), built once."""

@@ -1,4 +1,5 @@
-"""Shared fixtures: the problem files of ``problems/`` and the report's combinations."""
+"""Shared fixtures: the problem files of ``problems/`` and the report's combinations, and the
+``slow`` tests left out unless ``--slow`` is given or ``CI`` is set (CI runs them)."""
 
 from __future__ import annotations
 
@@ -23,9 +24,17 @@ os.environ.setdefault("CASADI_SHOCK_AUTOCOMPILE", "off")
 if "CASADI_SHOCK_CACHE" not in os.environ:
     os.environ["CASADI_SHOCK_CACHE"] = _EMPTY_CACHE = tempfile.mkdtemp(prefix="casadi-shock-cache-")
     atexit.register(shutil.rmtree, _EMPTY_CACHE, ignore_errors=True)
+#: The problem files, and those the tests name: the G-12D at 205 ft/s (the tests' usual case),
+#: C-9 Test 44 (Table II's extraction), the reefed G-11A and the two unreefed G-11A cases.
+PROBLEMS = ROOT / "problems"
+G12D_205 = PROBLEMS / "g12d-64ft-205fps.toml"
+C9_TEST44 = PROBLEMS / "c9-28ft-test44-255fps.toml"
+G11A_REEFED = PROBLEMS / "g11a-100ft-4550lb-184fps-reefed.toml"
+G11A_184 = PROBLEMS / "g11a-100ft-4550lb-184fps.toml"
+G11A_156 = PROBLEMS / "g11a-100ft-5410lb-156fps.toml"
 #: The report's cases (unreefed), and the worked examples of reefed openings.
-PROBLEM_FILES = sorted(p for p in (ROOT / "problems").glob("*.toml") if "[[reefing]]" not in p.read_text())
-REEFED_FILES = sorted(p for p in (ROOT / "problems").glob("*.toml") if "[[reefing]]" in p.read_text())
+PROBLEM_FILES = sorted(p for p in PROBLEMS.glob("*.toml") if "[[reefing]]" not in p.read_text())
+REEFED_FILES = sorted(p for p in PROBLEMS.glob("*.toml") if "[[reefing]]" in p.read_text())
 #: A problem in SI units: a 19.5 m canopy, 1000 kg, 62.5 m/s at 1500 m.
 SI_PROBLEM = Problem(
     units="SI",
@@ -34,6 +43,76 @@ SI_PROBLEM = Problem(
     deployment=Deployment(velocity=62.5, altitude=1500.0),
     inflation=Inflation(combination=11),
 )
+
+
+#: Values of the environment variable CI that do not mean "in CI".
+NOT_CI = ("", "0", "false")
+
+
+def pytest_addoption(parser):
+    parser.addoption(
+        "--slow",
+        action="store_true",
+        default=False,
+        help="run the tests marked slow too (left out by default; CI runs them: CI set, not 0 or false)",
+    )
+
+
+def runs_slow_tests(config) -> bool:
+    """Whether the ``slow`` tests run: with ``--slow``, in CI (the environment variable CI set to
+    anything but "0" or "false"), or when ``-m`` names the marker (``-m slow``, ``-m "not slow"``:
+    the expression chooses)."""
+    return (
+        config.getoption("--slow")
+        or os.environ.get("CI", "").strip().lower() not in NOT_CI
+        or "slow" in (config.getoption("markexpr") or "")
+    )
+
+
+def pytest_report_header(config):
+    if not runs_slow_tests(config):
+        return "slow tests: deselected (run them with --slow, as CI does with CI=1)"
+    return None
+
+
+def pytest_collection_modifyitems(config, items):
+    """Deselects the ``slow`` tests on a developer's machine (pytest's summary counts them)."""
+    if runs_slow_tests(config):
+        return
+    slow = [item for item in items if item.get_closest_marker("slow") is not None]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if item.get_closest_marker("slow") is None]
+
+
+#: Whether xdist's controller has counted the workers' deselected tests already.
+_DESELECTIONS_COUNTED = pytest.StashKey[bool]()
+
+
+class _Deselected:
+    """A test an xdist worker deselected, by its node id: what the controller's summary counts
+    (and other plugins' summaries read as a report, with a ``__dict__``)."""
+
+    def __init__(self, nodeid: str) -> None:
+        self.nodeid = nodeid
+
+
+def pytest_deselected(items):
+    """In an xdist worker, the tests it deselected (by the hook above, by -m or -k) for the
+    controller, whose summary would otherwise not count them: the worker collects, not it."""
+    config = getattr(items[0], "config", None) if items else None  # none in the controller's
+    if config is not None and hasattr(config, "workeroutput"):
+        config.workeroutput.setdefault("deselected", []).extend(item.nodeid for item in items)
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):
+    """xdist's controller: the deselected tests of the first worker that finishes (each worker
+    collects the whole suite and deselects the same), counted in the summary."""
+    deselected = getattr(node, "workeroutput", {}).get("deselected")
+    if deselected and not node.config.stash.get(_DESELECTIONS_COUNTED, False):
+        node.config.stash[_DESELECTIONS_COUNTED] = True
+        node.config.hook.pytest_deselected(items=[_Deselected(nodeid) for nodeid in deselected])
 
 
 def envelope_problem(
@@ -85,3 +164,40 @@ def problem(request):
 @pytest.fixture(params=sorted(COMBINATIONS))
 def combination(request) -> int:
     return request.param
+
+
+@pytest.fixture(scope="session")
+def g12d_path() -> Path:
+    """The G-12D's problem file at 205 ft/s, the tests' usual case."""
+    return G12D_205
+
+
+@pytest.fixture(scope="session")
+def g12d_problem(g12d_path) -> Problem:
+    """The G-12D's problem at 205 ft/s, loaded once: a Problem is a frozen dataclass of frozen
+    sections and tuples, so the tests share it (``with_value`` and the like make new ones)."""
+    return load_problem(g12d_path)
+
+
+@pytest.fixture(scope="session")
+def c9_path() -> Path:
+    """C-9 Test 44's problem file (255 ft/s), the case of Table II's inflow extraction."""
+    return C9_TEST44
+
+
+@pytest.fixture(scope="session")
+def c9_problem(c9_path) -> Problem:
+    """C-9 Test 44's problem, loaded once (shared, as :func:`g12d_problem`)."""
+    return load_problem(c9_path)
+
+
+@pytest.fixture(scope="session")
+def reefed_path() -> Path:
+    """The reefed G-11A's problem file (4550 lb at 184 ft/s, one reefing line)."""
+    return G11A_REEFED
+
+
+@pytest.fixture(scope="session")
+def reefed_problem(reefed_path) -> Problem:
+    """The reefed G-11A's problem, loaded once (shared, as :func:`g12d_problem`)."""
+    return load_problem(reefed_path)

@@ -35,8 +35,8 @@ def test_collocation_matches_the_reference_solver(path, combination):
     assert lag < 10 * RELATIVE
 
 
-def test_force_history_matches_the_reference_between_nodes():
-    path = next(p for p in PROBLEM_FILES if p.stem == "g12d-64ft-205fps")
+def test_force_history_matches_the_reference_between_nodes(g12d_path):
+    path = g12d_path
     expected = reference(path, 11)["history"]
     history = solve(load_problem(path)).history
     inflating = history.T > 0.15

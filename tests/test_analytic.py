@@ -22,12 +22,8 @@ RELATIVE = 1e-7
 
 
 @pytest.fixture
-def g12d(combination):
-    from casadi_shock.problem.files import load_problem
-    from tests.conftest import ROOT
-
-    problem = load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
-    return problem.with_combination(combination).parameters()
+def g12d(combination, g12d_problem):
+    return g12d_problem.with_combination(combination).parameters()
 
 
 def drag_only_phase(solution, T0):

@@ -13,7 +13,6 @@ import pytest
 import casadi_shock as cs
 
 PACKAGE = Path(cs.__file__).parent
-G12D = Path(__file__).resolve().parent.parent / "problems" / "g12d-64ft-205fps.toml"
 #: The layers, lowest first: a module may import from its own layer and those before it.
 LAYERS = ("errors", "plotting", "physics", "problem", "numerics", "solver", "analysis", "studies", "faces")
 FACES = ("cli", "figures", "__main__")
@@ -55,8 +54,8 @@ def test_every_module_is_small():
     assert max(sizes.values()) <= 350, sizes
 
 
-def test_a_solution_pickles_with_its_histories():
-    solution = cs.solve(cs.load_problem(G12D))
+def test_a_solution_pickles_with_its_histories(g12d_problem):
+    solution = cs.solve(g12d_problem)
     copy = pickle.loads(pickle.dumps(solution))
     assert copy == solution
     np.testing.assert_array_equal(copy.history.force, solution.history.force)
@@ -78,10 +77,10 @@ def test_importing_the_figures_leaves_the_matplotlib_backend_alone():
     assert found.strip() == "svg"
 
 
-def test_loading_a_problem_defers_scipy_optimize_which_ambiance_still_gets_on_first_use():
+def test_loading_a_problem_defers_scipy_optimize_which_ambiance_still_gets_on_first_use(g12d_path):
     script = (
         "import sys, json, casadi_shock as cs;"
-        f"cs.load_problem({str(G12D)!r});"
+        f"cs.load_problem({str(g12d_path)!r});"
         "before = 'scipy.optimize' in sys.modules;"
         "from casadi_shock.problem.atmosphere import isa_altitude, isa_density;"
         "altitude = isa_altitude(isa_density(1500.0));"  # ambiance's from_density: scipy's newton
@@ -95,29 +94,29 @@ def test_loading_a_problem_defers_scipy_optimize_which_ambiance_still_gets_on_fi
     assert kind == "module" and whole  # the real module, not the stand-in
 
 
-def test_a_reefed_solve_finds_its_kinks_without_scipy_optimize():
+def test_a_reefed_solve_finds_its_kinks_without_scipy_optimize(reefed_path):
     """Importing scipy.optimize for the guess's brentq took 0.6 to 0.9 s of a cold reefed command."""
-    reefed = G12D.parent / "g11a-100ft-4550lb-184fps-reefed.toml"
     script = (
-        f"import sys, casadi_shock as cs; cs.solve({str(reefed)!r}); print('scipy.optimize' in sys.modules)"
+        f"import sys, casadi_shock as cs; cs.solve({str(reefed_path)!r});"
+        " print('scipy.optimize' in sys.modules)"
     )
     found = in_a_new_process(script)
     assert found.strip() == "False"
 
 
-def test_an_unreefed_solve_imports_no_staged_module():
+def test_an_unreefed_solve_imports_no_staged_module(g12d_path):
     script = (
-        f"import sys, casadi_shock as cs; cs.solve({str(G12D)!r});"
+        f"import sys, casadi_shock as cs; cs.solve({str(g12d_path)!r});"
         " print(sorted(m for m in sys.modules if 'staged' in m))"
     )
     assert in_a_new_process(script).strip() == "[]"
 
 
-def test_a_batch_asks_dask_for_its_worker_only_where_dask_is_imported():
+def test_a_batch_asks_dask_for_its_worker_only_where_dask_is_imported(g12d_path):
     """Importing distributed to ask whether this is a Dask worker took 0.8 s of a cold sweep."""
     script = (
         "import sys, casadi_shock as cs; from casadi_shock.solver import batch;"
-        f"problem = cs.load_problem({str(G12D)!r});"
+        f"problem = cs.load_problem({str(g12d_path)!r});"
         "cs.sweep(problem, {'deployment.velocity': [180.0, 200.0]}, progress=False);"
         "print(batch.threads() >= 1, 'distributed' in sys.modules)"
     )
@@ -125,8 +124,8 @@ def test_a_batch_asks_dask_for_its_worker_only_where_dask_is_imported():
     assert found.split() == ["True", "False"]
 
 
-def test_solve_parameters_refuses_what_a_problem_refuses():
-    params = cs.load_problem(G12D).parameters()
+def test_solve_parameters_refuses_what_a_problem_refuses(g12d_problem):
+    params = g12d_problem.parameters()
     with pytest.raises(cs.ProblemError, match="parachute.line_length: the canopy shape"):
         cs.solve_parameters(params.replace(line_length=10.0))
     with pytest.raises(cs.ProblemError, match="a\\(T\\) = S_p/S_o must be positive"):

@@ -23,9 +23,9 @@ from casadi_shock.numerics import cache_contents as contents
 from casadi_shock.numerics import compiled as cache
 from casadi_shock.numerics import libraries
 from casadi_shock.numerics.mesh import Collocation
+from tests.conftest import G12D_205 as G12D
+from tests.conftest import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
-G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
 MESH = ["--intervals", "6", "--degree", "7"]  # small (about 50 s to compile), and verified unrefined
 NOTICE = "compiling this problem's Functions in the background"
 

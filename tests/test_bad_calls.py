@@ -11,10 +11,9 @@ import numpy as np
 import pytest
 
 import casadi_shock as cs
-from tests.conftest import ROOT
+from tests.conftest import G12D_205
 
-G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
-PROBLEM = cs.load_problem(G12D)
+PROBLEM = cs.load_problem(G12D_205)
 PARAMETERS = PROBLEM.parameters()
 TRACE = cs.Trace(np.linspace(0.0, 5.0, 51), np.linspace(0.0, 5000.0, 51))
 
@@ -143,7 +142,7 @@ def test_a_mesh_takes_numpys_integers_as_whole_numbers():
         cs.Collocation(degree=True)
 
 
-def test_compiling_one_problem_file_is_not_compiling_its_letters(monkeypatch):
+def test_compiling_one_problem_file_is_not_compiling_its_letters(monkeypatch, g12d_path):
     from casadi_shock.analysis import compiling
 
     given = []
@@ -155,8 +154,8 @@ def test_compiling_one_problem_file_is_not_compiling_its_letters(monkeypatch):
     monkeypatch.setattr(compiling.compiled, "check_compilable", lambda: None)
     monkeypatch.setattr(compiling, "as_problem", first)
     with pytest.raises(cs.ProblemError, match="stop before the solve"):
-        cs.compile_solvers(str(G12D))
-    assert given == [str(G12D)]
+        cs.compile_solvers(str(g12d_path))
+    assert given == [str(g12d_path)]
 
 
 def test_histories_at_times_outside_the_opening_are_bad_input():

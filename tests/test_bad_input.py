@@ -6,11 +6,9 @@ from __future__ import annotations
 import pytest
 
 from casadi_shock.cli import main
-from tests.conftest import ROOT
+from tests.conftest import G12D_205
 
-G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
-TEST44 = ROOT / "problems" / "c9-28ft-test44-255fps.toml"
-VALID = G12D.read_text(encoding="utf-8")
+VALID = G12D_205.read_text(encoding="utf-8")
 TRACE = "time,force\n" + "".join(f"{0.05 * i},{100.0 * i}\n" for i in range(40))
 
 
@@ -301,9 +299,9 @@ def _expect_one_clear_line(argv: list[str], words: str, capsys, tmp_path) -> Non
 
 
 @pytest.mark.parametrize("name", FILES)
-def test_a_bad_problem_file_or_solve_option(name, capsys, tmp_path):
+def test_a_bad_problem_file_or_solve_option(name, capsys, tmp_path, g12d_path):
     contents, options, words = FILES[name]
-    path = G12D
+    path = g12d_path
     if contents is not None:
         path = tmp_path / "problem.toml"
         (path.write_bytes if isinstance(contents, bytes) else path.write_text)(contents)
@@ -313,12 +311,12 @@ def test_a_bad_problem_file_or_solve_option(name, capsys, tmp_path):
 
 
 @pytest.mark.parametrize("name", COMMANDS)
-def test_a_bad_command_line(name, capsys, tmp_path):
+def test_a_bad_command_line(name, capsys, tmp_path, g12d_path, c9_path):
     argv, words = COMMANDS[name]
     files = {"trace": TRACE, "badtrace": "t,force\n0,1\n", "area": "T,area\n0.1,0.2\n0.3\n"}
     for key, text in files.items():
         (tmp_path / f"{key}.csv").write_text(text)
-    fill = {"problem": str(G12D), "test44": str(TEST44), "tmp": str(tmp_path)}
+    fill = {"problem": str(g12d_path), "test44": str(c9_path), "tmp": str(tmp_path)}
     fill.update({key: str(tmp_path / f"{key}.csv") for key in files})
     _expect_one_clear_line([part.format(**fill) for part in argv], words, capsys, tmp_path)
 

@@ -20,7 +20,7 @@ from casadi_shock.cli import main
 from casadi_shock.errors import ProblemError
 from casadi_shock.problem.atmosphere import isa_altitude, isa_density
 from casadi_shock.problem.measurements import Trace
-from tests.conftest import ROOT, SI_PROBLEM, reference_case
+from tests.conftest import G11A_156, G11A_184, PROBLEMS, SI_PROBLEM, reference_case
 from tests.reference_solver import reference_solve
 
 SERIES = ("c9-28ft-test01-225fps", "c9-28ft-test09-306fps", "c9-28ft-test44-255fps")
@@ -32,7 +32,7 @@ def measured_by_reference(truth: dict[str, float], noise: float = 0.0, seed: int
     rng = np.random.default_rng(seed)
     out = []
     for name in SERIES:
-        problem = cs.load_problem(ROOT / "problems" / f"{name}.toml")
+        problem = cs.load_problem(PROBLEMS / f"{name}.toml")
         found = reference_solve(reference_case(problem.with_values(truth).parameters()))
         force, time = (found[k] * (1 + noise * rng.standard_normal()) for k in ("max_force", "filling_time"))
         out.append(dataclasses.replace(problem, measured=cs.Measured(max_force=force, filling_time=time)))
@@ -79,7 +79,7 @@ def test_the_one_problem_and_the_least_squares_search_find_the_same_estimate():
 def test_a_maximum_held_at_the_jump_at_t0():
     # the G-11A at 184 ft/s with combination 5 peaks just after the jump: F_max is the force there,
     # with no stationary point to hold
-    problem = cs.load_problem(ROOT / "problems" / "g11a-100ft-4550lb-184fps.toml").with_combination(5)
+    problem = cs.load_problem(G11A_184).with_combination(5)
     truth = problem.with_value("deployment.velocity", 190.0)
     assert cs.sensitivities(truth, wrt=["deployment.velocity"]).peak_at_jump
     found = reference_solve(reference_case(truth.parameters()))
@@ -103,7 +103,7 @@ def test_an_altitude_in_metres():
 def test_a_separate_unknown_per_test():
     problems = []
     for name, angle in zip(SERIES, (70.0, 80.0, 60.0)):
-        problem = cs.load_problem(ROOT / "problems" / f"{name}.toml")
+        problem = cs.load_problem(PROBLEMS / f"{name}.toml")
         found = reference_solve(reference_case(problem.with_value("deployment.angle", angle).parameters()))
         measured = cs.Measured(max_force=found["max_force"], filling_time=found["filling_time"])
         problems.append(dataclasses.replace(problem, measured=measured))
@@ -112,8 +112,8 @@ def test_a_separate_unknown_per_test():
         assert found.values[f"deployment.angle[{i}]"] == pytest.approx(angle, abs=1e-3)
 
 
-def test_a_force_trace_is_a_measurement():
-    problem = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+def test_a_force_trace_is_a_measurement(g12d_problem):
+    problem = g12d_problem
     truth = problem.with_value("deployment.altitude", 2500.0)
     reference = reference_solve(reference_case(truth.parameters()))
     time = np.linspace(0.05, 0.95, 60) * reference["filling_time"]
@@ -167,10 +167,10 @@ def test_the_covariance_drops_no_direction_the_verdict_keeps():
     np.testing.assert_allclose(covariance, inverse @ inverse.T, rtol=1e-6)
 
 
-def test_bounds_are_checked_with_the_other_unknowns_at_their_starts():
+def test_bounds_are_checked_with_the_other_unknowns_at_their_starts(g12d_problem):
     # the file's 64 ft diameter lies outside the diameter's bounds: line lengths down to 18 ft
     # suit every diameter within them, and were refused against the file's
-    problem = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+    problem = g12d_problem
     found = calibrate(problem, {"parachute.diameter": (50.0, 60.0), "parachute.line_length": (18.0, 64.0)})
     assert 50.0 <= found.values["parachute.diameter"] <= 60.0
 
@@ -188,8 +188,8 @@ def test_an_unknown_that_nothing_measures_is_not_identifiable():
         assert np.isfinite(found.standard_errors["deployment.angle[1]"])
 
 
-def test_a_traces_samples_that_do_not_count_are_left_out_of_its_residuals():
-    problem = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+def test_a_traces_samples_that_do_not_count_are_left_out_of_its_residuals(g12d_problem):
+    problem = g12d_problem
     truth = problem.with_value("deployment.altitude", 2500.0)
     reference = reference_solve(reference_case(truth.parameters()))
     tf = reference["filling_time"]
@@ -211,7 +211,7 @@ def test_a_traces_samples_that_do_not_count_are_left_out_of_its_residuals():
 def test_where_the_one_problem_does_not_settle_the_search_takes_over():
     # the G-11A's F_max switches between a peak early in the opening and one at its end near the
     # estimate: the one IPOPT problem follows one peak's interval and does not settle
-    path = ROOT / "problems" / "g11a-100ft-5410lb-156fps.toml"
+    path = G11A_156
     unknowns = {"deployment.velocity": (109.2, 202.8), "deployment.angle": (30.0, 120.0)}
     found = calibrate(path, unknowns)
     assert found.method == "least-squares" and "did not settle" in found.status
@@ -220,7 +220,7 @@ def test_where_the_one_problem_does_not_settle_the_search_takes_over():
         calibrate(path, unknowns, method="ipopt")
 
 
-def test_bad_calibrations_are_one_clear_line(capsys):
+def test_bad_calibrations_are_one_clear_line(capsys, reefed_problem):
     problems = measured_by_reference({})
     with pytest.raises(ProblemError, match="needs bounds LOW < HIGH"):
         calibrate(problems, {"parachute.weight": (5.0, 1.0)})
@@ -231,7 +231,7 @@ def test_bad_calibrations_are_one_clear_line(capsys):
         calibrate([unmeasured], {"parachute.weight": (0.0, 1.0)})
     with pytest.raises(ProblemError, match="the method is one of ipopt, least-squares"):
         calibrate(problems, {"parachute.weight": (0.0, 1.0)}, method="newton")
-    reefed = cs.load_problem(ROOT / "problems" / "g11a-100ft-4550lb-184fps-reefed.toml")
+    reefed = reefed_problem
     with pytest.raises(ProblemError, match="use least-squares for reefed ones"):
         calibrate(reefed, {"load.weight": (4000.0, 5000.0)}, method="ipopt")
     trace = Trace(np.linspace(0.0, 1.0, 20), np.ones(20))
@@ -262,7 +262,7 @@ def test_bad_calibrations_are_one_clear_line(capsys):
     for method in METHODS:
         with pytest.raises(ProblemError, match="no samples within the opening"):
             calibrate(problems[0], {"parachute.weight": (0.0, 1.0)}, traces=[late], method=method)
-    path = str(ROOT / "problems" / f"{SERIES[0]}.toml")
+    path = str(PROBLEMS / f"{SERIES[0]}.toml")
     assert (
         main(["calibrate", path, "--unknown", "parachute.weight=0:1", "--unknown", "parachute.weight=0:2"])
         == 2
@@ -294,7 +294,7 @@ def test_bad_calibrations_are_one_clear_line(capsys):
 
 
 def test_calibrate_from_the_command_line(capsys):
-    paths = [str(ROOT / "problems" / f"{name}.toml") for name in SERIES]
+    paths = [str(PROBLEMS / f"{name}.toml") for name in SERIES]
     # a repeated option adds its values to the earlier ones
     unknowns = ["--unknown", "parachute.weight=0:60", "--unknown", "deployment.altitude=0:8000"]
     assert main(["calibrate", *paths, *unknowns, "--json"]) == 0

@@ -9,11 +9,11 @@ import sys
 
 import pytest
 
-from casadi_shock import load_problem, solve
+from casadi_shock import solve
 from casadi_shock.cli import main
-from tests.conftest import ROOT
+from tests.conftest import G12D_205
 
-G12D = str(ROOT / "problems" / "g12d-64ft-205fps.toml")
+G12D = str(G12D_205)
 VALID = """
 [parachute]
 diameter = 64.0
@@ -42,10 +42,10 @@ def test_solve_prints_a_summary():
     assert "measured F_max" in done.stdout
 
 
-def test_json_output_has_the_results_of_a_python_solve(capsys):
+def test_json_output_has_the_results_of_a_python_solve(capsys, g12d_problem):
     assert main(["solve", G12D, "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    expected = solve(load_problem(G12D))
+    expected = solve(g12d_problem)
     for key in ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor"):
         assert out[key] == pytest.approx(getattr(expected, key), rel=1e-9)
     assert out["unit_system"] == "imperial" and out["units"]["max_force"] == "lbf"
@@ -53,12 +53,12 @@ def test_json_output_has_the_results_of_a_python_solve(capsys):
     assert out["measured"]["max_force"] == 6356.0
 
 
-def test_combination_option_replaces_the_files(capsys):
+def test_combination_option_replaces_the_files(capsys, g12d_problem):
     main(["solve", G12D, "--json"])
     own = json.loads(capsys.readouterr().out)
     main(["solve", G12D, "--json", "--combination", "4"])
     other = json.loads(capsys.readouterr().out)
-    expected = solve(load_problem(G12D).with_combination(4))
+    expected = solve(g12d_problem.with_combination(4))
     assert other["max_force"] == pytest.approx(expected.max_force, rel=1e-9)
     assert other["max_force"] != pytest.approx(own["max_force"], rel=1e-3)
 
@@ -115,8 +115,8 @@ def test_solver_failure_exits_3_with_one_line():
     assert done.stderr.count("\n") == 1 and "Traceback" not in done.stderr
 
 
-def test_extract_inflow_json(capsys, tmp_path):
-    test44 = str(ROOT / "problems" / "c9-28ft-test44-255fps.toml")
+def test_extract_inflow_json(capsys, tmp_path, c9_path):
+    test44 = str(c9_path)
     plot = tmp_path / "inflow.png"
     assert main(["extract-inflow", test44, "--filling-time", "0.93", "--json", "--plot", str(plot)]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -126,8 +126,8 @@ def test_extract_inflow_json(capsys, tmp_path):
     assert plot.read_bytes()[:4] == b"\x89PNG"
 
 
-def test_extract_inflow_refuses_a_bad_filling_time():
-    test44 = str(ROOT / "problems" / "c9-28ft-test44-255fps.toml")
+def test_extract_inflow_refuses_a_bad_filling_time(c9_path):
+    test44 = str(c9_path)
     done = run("extract-inflow", test44, "--filling-time", "-0.5")
     assert done.returncode == 2
     assert "filling time must be a positive number" in done.stderr
@@ -177,12 +177,12 @@ def test_a_study_none_of_whose_cases_solves_says_so_after_its_table(capsys):
     assert capsys.readouterr().out.count(" ok\n") == 1
 
 
-def test_a_short_time_is_written_in_significant_digits_not_as_zero():
+def test_a_short_time_is_written_in_significant_digits_not_as_zero(g12d_problem):
     import dataclasses
 
     from casadi_shock.problem.units import seconds
 
     assert [seconds(t) for t in (2.83771, 0.1, 0.0, 2e-5)] == ["2.8377", "0.1000", "0.0000", "2.000e-05"]
-    solution = solve(load_problem(G12D))
+    solution = solve(g12d_problem)
     short = dataclasses.replace(solution, filling_time=2e-5, time_of_max_force=6e-6)
     assert "t_f   = 2.000e-05 s" in short.describe() and "at t = 6.000e-06 s" in short.describe()

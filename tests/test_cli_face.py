@@ -16,9 +16,9 @@ import casadi_shock as cs
 from casadi_shock.cli import commands, main
 from casadi_shock.cli.parser import INTERNAL_ERROR, parser
 from casadi_shock.problem import catalogue
-from tests.conftest import ROOT
+from tests.conftest import G12D_205
 
-G12D = str(ROOT / "problems" / "g12d-64ft-205fps.toml")
+G12D = str(G12D_205)
 
 
 def subcommands() -> dict[str, argparse.ArgumentParser]:
@@ -192,13 +192,13 @@ def test_keys_of_a_problem_take_its_unit_system(capsys):
     assert "is a problem in imperial units" in capsys.readouterr().err
 
 
-def test_an_empty_wrt_is_refused_in_one_line(capsys):
+def test_an_empty_wrt_is_refused_in_one_line(capsys, g12d_problem):
     assert main(["sensitivity", G12D, "--wrt", ","]) == 2
     assert capsys.readouterr().err.strip() == (
         "casadi-shock: error: --wrt: name an input, e.g. --wrt deployment.velocity"
     )
     with pytest.raises(cs.ProblemError, match="name at least one input"):
-        cs.sensitivities(cs.load_problem(G12D), wrt=[])
+        cs.sensitivities(g12d_problem, wrt=[])
 
 
 def test_a_json_failure_prints_an_error_object(tmp_path, capsys):

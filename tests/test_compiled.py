@@ -23,9 +23,9 @@ import pytest
 from casadi_shock.errors import ProblemError
 from casadi_shock.numerics import compiled as cache
 from casadi_shock.numerics import libraries as building
+from tests.conftest import G12D_205 as G12D
+from tests.conftest import ROOT
 
-ROOT = Path(__file__).resolve().parent.parent
-G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
 needs_compiler = pytest.mark.skipif(cache.compiler() is None, reason="no C compiler")
 
 
@@ -498,12 +498,14 @@ print(json.dumps({
 
 @needs_compiler
 @pytest.mark.slow
-def test_a_reefed_solves_compiled_nlp_and_node_forces_load_without_its_equations_being_built(tmp_path):
+def test_a_reefed_solves_compiled_nlp_and_node_forces_load_without_its_equations_being_built(
+    tmp_path, reefed_path
+):
     """A staged transcription builds its equations only where the cache lacks its NLP: a new
     process with the cache loads IPOPT's Functions and the node forces, builds no equations, and
     gets the plain process's numbers."""
     run = {"cwd": ROOT, "capture_output": True, "text": True, "timeout": 600}
-    reefed = str(ROOT / "problems" / "g11a-100ft-4550lb-184fps-reefed.toml")
+    reefed = str(reefed_path)
     compiled_env = {**os.environ, cache.FOLDER_VARIABLE: str(tmp_path)}
     made = subprocess.run([sys.executable, "-c", STAGED, reefed, "compile"], env=compiled_env, **run)
     assert made.returncode == 0, made.stderr

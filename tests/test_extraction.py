@@ -14,9 +14,7 @@ from casadi_shock.physics import equations
 from casadi_shock.physics.phases import canopy
 from casadi_shock.physics.published import COMBINATIONS
 from casadi_shock.problem.measurements import read_area_csv
-from tests.conftest import ROOT
-
-PROBLEMS = ROOT / "problems"
+from tests.conftest import PROBLEMS
 
 
 def test_fit_recovers_a_polynomial_from_its_own_samples():
@@ -47,8 +45,8 @@ def test_the_rms_of_errors_near_the_largest_float_is_that_of_the_scaled_errors()
     assert huge.max_error == pytest.approx(1e300 * small.max_error, rel=1e-9)
 
 
-def test_volume_rate_by_automatic_differentiation_matches_finite_differences():
-    params = load_problem(PROBLEMS / "g12d-64ft-205fps.toml").parameters()
+def test_volume_rate_by_automatic_differentiation_matches_finite_differences(g12d_problem):
+    params = g12d_problem.parameters()
     n = params.n_coefficients()
     f = canopy(n)
     p = params.vector(n)
@@ -82,25 +80,25 @@ def test_round_trip_gives_back_the_filling_time(stem, combination, filling_time)
     assert extraction.inflow.rms < 0.01 * np.sqrt(np.mean(extraction.inflow_ratio**2))
 
 
-def test_round_trip_with_the_report_k_where_the_area_reaches_it():
+def test_round_trip_with_the_report_k_where_the_area_reaches_it(c9_problem):
     # Combinations 1, 4, 5 share an area curve ending at a(1) = 0.41986, k = 0.42.
-    problem = load_problem(PROBLEMS / "c9-28ft-test44-255fps.toml").with_combination(5)
+    problem = c9_problem.with_combination(5)
     extraction = extract_inflow(problem, 0.93)
     assert abs(extraction.volume_mismatch) < 1e-3
     assert abs(extraction.roundtrip_error) < 1e-3
 
 
-def test_round_trip_is_off_by_the_volume_an_overinflated_area_curve_adds():
+def test_round_trip_is_off_by_the_volume_an_overinflated_area_curve_adds(g12d_problem):
     # Combination 11's area ends at a(1) = 0.456 > k = 0.42: the inflow extracted with it brings
     # in V(1) - V(T_0) > V_max - V(T_0), so Eq 27 is met sooner.
-    problem = load_problem(PROBLEMS / "g12d-64ft-205fps.toml")
+    problem = g12d_problem
     extraction = extract_inflow(problem, 2.94)
     assert extraction.volume_mismatch > 0.03
     assert extraction.roundtrip_error < -0.01
 
 
-def test_measured_area_points_are_fitted_first(tmp_path):
-    problem = load_problem(PROBLEMS / "c9-28ft-test44-255fps.toml").with_combination(5)
+def test_measured_area_points_are_fitted_first(tmp_path, c9_problem):
+    problem = c9_problem.with_combination(5)
     T = np.linspace(0.0, 1.0, 41)
     path = tmp_path / "area.csv"
     values = np.polynomial.polynomial.polyval(T, COMBINATIONS[5].area)
@@ -139,7 +137,7 @@ def test_bad_area_files_are_refused(tmp_path, contents, words):
         ({"filling_time": 0.93, "degree": 11}, "degree must be a whole number from 0 to 10"),
     ],
 )
-def test_bad_extraction_options_are_refused(options, words):
-    problem = load_problem(PROBLEMS / "c9-28ft-test44-255fps.toml")
+def test_bad_extraction_options_are_refused(options, words, c9_problem):
+    problem = c9_problem
     with pytest.raises(ProblemError, match=words):
         extract_inflow(problem, **options)

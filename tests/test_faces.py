@@ -18,23 +18,22 @@ from casadi_shock.solver.solution import RESULTS
 from tests.conftest import ROOT
 
 matplotlib.use("Agg")
-G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
 
 
 @pytest.fixture(scope="module")
-def solution():
-    return cs.solve(cs.load_problem(G12D))
+def solution(g12d_problem):
+    return cs.solve(g12d_problem)
 
 
 @pytest.fixture(scope="module")
-def reefed():
-    return cs.solve(cs.load_problem(ROOT / "problems" / "g11a-100ft-4550lb-184fps-reefed.toml"))
+def reefed(reefed_problem):
+    return cs.solve(reefed_problem)
 
 
 @pytest.fixture(scope="module")
-def study():
+def study(g12d_problem):
     return cs.monte_carlo(
-        cs.load_problem(G12D), {"deployment.velocity": "normal(205, 5)"}, samples=12, seed=3, progress=False
+        g12d_problem, {"deployment.velocity": "normal(205, 5)"}, samples=12, seed=3, progress=False
     )
 
 
@@ -58,8 +57,8 @@ def test_a_solutions_html_lists_its_results_with_units(solution, reefed):
     assert "disreef: F_max" in reefed._repr_html_()
 
 
-def test_plot_draws_on_the_axes_given_and_returns_them(solution, reefed, study):
-    sensitivities = cs.sensitivities(cs.load_problem(G12D), wrt=["deployment.velocity", "load.drag_area"])
+def test_plot_draws_on_the_axes_given_and_returns_them(solution, reefed, study, g12d_problem):
+    sensitivities = cs.sensitivities(g12d_problem, wrt=["deployment.velocity", "load.drag_area"])
     for draw in (
         solution.plot,
         reefed.plot,
@@ -84,10 +83,8 @@ def test_plot_without_axes_makes_a_figure_of_its_own(solution):
     plt.close("all")
 
 
-def test_the_tornado_draws_an_input_whose_value_is_0_by_its_derivative():
-    found = cs.sensitivities(
-        cs.load_problem(G12D), wrt=["deployment.velocity", "load.drag_area", "load.weight"]
-    )
+def test_the_tornado_draws_an_input_whose_value_is_0_by_its_derivative(g12d_problem):
+    found = cs.sensitivities(g12d_problem, wrt=["deployment.velocity", "load.drag_area", "load.weight"])
     ax = found.plot("max_force", ax=axes())
     labels = [tick.get_text() for tick in ax.get_yticklabels()]
     assert set(labels) == {"load.drag_area (per ft^2)", "deployment.velocity", "load.weight"}
@@ -110,29 +107,29 @@ def test_the_tornado_draws_an_input_whose_value_is_0_by_its_derivative():
         found.plot("maximum_force", ax=axes())
 
 
-def test_every_result_plots_any_result_name_it_has(study):
-    found = cs.sensitivities(cs.load_problem(G12D), wrt=["deployment.velocity"])
+def test_every_result_plots_any_result_name_it_has(study, g12d_problem):
+    found = cs.sensitivities(g12d_problem, wrt=["deployment.velocity"])
     for result in found.derivatives:
         assert found.plot(result, ax=axes()).has_data()
 
 
-def test_to_pandas_keeps_every_column(solution, study):
+def test_to_pandas_keeps_every_column(solution, study, g12d_problem):
     frame = solution.history.to_pandas()
     assert list(frame.columns) == list(solution.history.columns())
     table = study.table.to_pandas()
     assert len(table) == 12 and "status" in table.columns
-    rows = cs.sensitivities(cs.load_problem(G12D), wrt=["load.weight"]).to_pandas()
+    rows = cs.sensitivities(g12d_problem, wrt=["load.weight"]).to_pandas()
     assert set(rows["result"]) == set(RESULTS)
     assert (rows["input_unit"] == "lbf").all()
 
 
-def test_reprs_of_the_other_results(study):
+def test_reprs_of_the_other_results(study, g12d_problem):
     table = study.table
     assert repr(table).startswith("<Table: 12 cases") and "deployment.velocity [ft/s]" in repr(table)
     assert repr(study) == "<MonteCarlo: 12 cases, 12 solved, seed 3>"
     assert "<table>" in table._repr_html_()
     assert "max_force: mean" in study._repr_html_() and " lbf</td>" in study._repr_html_()
-    found = cs.sensitivities(cs.load_problem(G12D), wrt=["load.weight"])
+    found = cs.sensitivities(g12d_problem, wrt=["load.weight"])
     assert "F_max = 7268.29 lbf" in repr(found) and "d ln F_max / d ln load.weight" in found._repr_html_()
 
 

@@ -13,16 +13,15 @@ from casadi_shock.analysis.fitting import FIT_COLLOCATION, Trace, fit_area, read
 from casadi_shock.cli import main
 from casadi_shock.physics import equations
 from casadi_shock.physics.published import COMBINATIONS
-from tests.conftest import ROOT
 
 DEGREE = 7  # the known area: the Test 44 curve of combinations 1, 4 and 5
 NOISE = 50.0  # lbf, about 0.8% of F_max
 
 
 @pytest.fixture(scope="module")
-def truth():
+def truth(g12d_problem):
     """The G-12D with the Test 44 area curve, k = its own a(1), and the trace it makes."""
-    problem = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml").with_combination(4)
+    problem = g12d_problem.with_combination(4)
     steady = equations.area_ratio(problem.parameters(), 1.0)
     problem = dataclasses.replace(problem, model=cs.ModelConstants(steady_area_ratio=steady))
     solution = cs.solve(problem, FIT_COLLOCATION)

@@ -19,9 +19,7 @@ from casadi_shock.analysis.compare import compare, compare_report, describe_repo
 from casadi_shock.cli import main
 from casadi_shock.errors import ProblemError
 from casadi_shock.figures import comparison_figure
-from tests.conftest import ROOT
-
-G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
+from tests.conftest import PROBLEMS
 
 
 def pflanz_by_integration(A: float, j: float) -> float:
@@ -76,8 +74,8 @@ def test_knacke_force_fill_constant_and_ballistic_parameter():
         assert 0 < low <= high < 2 and row.opening_force_coefficient >= 1 and row.source
 
 
-def test_the_comparison_holds_each_method_to_its_formula():
-    problem = cs.load_problem(G12D)
+def test_the_comparison_holds_each_method_to_its_formula(g12d_problem):
+    problem = g12d_problem
     found = compare(problem)
     solution = cs.solve(problem)
     ours, *handbook_rows = found.methods
@@ -97,8 +95,8 @@ def test_the_comparison_holds_each_method_to_its_formula():
     assert found.measured_max_force == problem.measured.max_force
 
 
-def test_a_tethered_canopy_has_no_force_reduction():
-    problem = cs.load_problem(G12D)
+def test_a_tethered_canopy_has_no_force_reduction(g12d_problem):
+    problem = g12d_problem
     tethered = dataclasses.replace(problem, load=cs.Load(tethered=True))
     found = compare(tethered)
     for row in found.methods[1:]:
@@ -109,7 +107,7 @@ def test_a_tethered_canopy_has_no_force_reduction():
 
 
 def test_a_report_case_without_a_measured_force_keeps_its_row(tmp_path):
-    for path in (ROOT / "problems").glob("*.toml"):
+    for path in PROBLEMS.glob("*.toml"):
         text = path.read_text()
         if path.stem == "g12d-64ft-205fps":
             text = text.split("[measured]")[0]  # (and [ranges] after it)
@@ -121,8 +119,8 @@ def test_a_report_case_without_a_measured_force_keeps_its_row(tmp_path):
     comparison_figure(tmp_path / "report.png", found)  # the measured cases only
 
 
-def test_compare_from_the_command_line(capsys, tmp_path):
-    assert main(["compare", str(G12D), "--json"]) == 0
+def test_compare_from_the_command_line(capsys, tmp_path, g12d_path):
+    assert main(["compare", str(g12d_path), "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["methods"][0]["method"].startswith("casadi-shock")
     plot = tmp_path / "compare.png"
@@ -131,5 +129,5 @@ def test_compare_from_the_command_line(capsys, tmp_path):
     assert "g11a-100ft-4550lb-184fps" in out and plot.stat().st_size > 0
     assert main(["compare"]) == 2
     assert "give a problem file or --report" in capsys.readouterr().err
-    assert main(["compare", str(G12D), "--canopy", "parasail"]) == 2
+    assert main(["compare", str(g12d_path), "--canopy", "parasail"]) == 2
     assert "unknown canopy type" in capsys.readouterr().err

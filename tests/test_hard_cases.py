@@ -10,10 +10,10 @@ import pytest
 from scipy.optimize import brentq
 
 import casadi_shock as cs
-from tests.conftest import ROOT, reference_case
+from tests.conftest import G12D_205, PROBLEMS, reference_case
 from tests.reference_solver import _integrate, _Model, _residual, reference_solve
 
-G12D = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+G12D = cs.load_problem(G12D_205)
 
 
 def _case(diameter, lines, chute, suspension, load, drag, speed, angle, density, combination):
@@ -189,7 +189,7 @@ def test_a_load_snatched_near_rest_across_gravity_is_solved(stem, velocity):
     # drag-only phase is graded to the turning time (equations.turning_time); and the load then
     # falls at many times v_s: its speed scaled by v_s reached 1e4 and IPOPT's steps stalled (the
     # C-9 and the 3 ft model), scaled by sqrt(g D_o) (transcription.speed_scale) it does not
-    problem = cs.load_problem(ROOT / "problems" / f"{stem}.toml").with_value("deployment.velocity", velocity)
+    problem = cs.load_problem(PROBLEMS / f"{stem}.toml").with_value("deployment.velocity", velocity)
     solution = cs.solve(problem)
     reference = reference_solve(reference_case(problem.parameters()), rtol=1e-10)
     assert solution.filling_time == pytest.approx(reference["filling_time"], rel=1e-7)

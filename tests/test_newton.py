@@ -8,7 +8,7 @@ import pytest
 import scipy.sparse
 import scipy.sparse.linalg
 
-from casadi_shock import Collocation, load_problem
+from casadi_shock import Collocation
 from casadi_shock.numerics import newton
 from casadi_shock.numerics.buffers import evaluate, evaluate_dense
 from casadi_shock.numerics.guess import initial_guess
@@ -17,14 +17,13 @@ from casadi_shock.numerics.mapped import evaluate_columns, padded
 from casadi_shock.numerics.newton import newton_functions, solve_cases
 from casadi_shock.numerics.peaks import refiners
 from casadi_shock.numerics.transcription import transcription
-from tests.conftest import ROOT
 
 
 @pytest.fixture(scope="module")
-def cases():
+def cases(g12d_problem):
     """The G-12D's transcription and 40 cases around its deployment: their parameters, per-case
     numbers and initial guesses."""
-    problem = load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+    problem = g12d_problem
     n = problem.parameters().n_coefficients()
     tr = transcription(Collocation(), n)
     rng = np.random.default_rng(3)

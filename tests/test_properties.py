@@ -14,10 +14,10 @@ from hypothesis import strategies as st
 
 import casadi_shock as cs
 from casadi_shock.physics.published import COMBINATIONS
-from tests.conftest import ROOT, SI_PROBLEM, envelope_problem, reference_case
+from tests.conftest import G12D_205, SI_PROBLEM, envelope_problem, reference_case
 from tests.reference_solver import reference_solve, reference_tethered
 
-G12D = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+G12D = cs.load_problem(G12D_205)
 
 
 @st.composite

@@ -9,7 +9,6 @@ import inspect
 import pytest
 
 import casadi_shock
-from tests.conftest import ROOT
 
 
 @pytest.mark.parametrize("name", casadi_shock.__all__)
@@ -21,6 +20,5 @@ def test_a_public_name_is_the_object_of_that_name(name):
         assert not inspect.ismodule(value) and value.__name__ == name
 
 
-def test_compare_compares():
-    problem = casadi_shock.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
-    assert isinstance(casadi_shock.compare(problem), casadi_shock.Comparison)
+def test_compare_compares(g12d_problem):
+    assert isinstance(casadi_shock.compare(g12d_problem), casadi_shock.Comparison)

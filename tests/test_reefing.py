@@ -25,16 +25,15 @@ from casadi_shock.problem.files import problem_from_dict
 from casadi_shock.problem.sections import Inflation, Load, Reefing
 from casadi_shock.solver import staged_guess
 from casadi_shock.solver.staged import collocate_staged
-from tests.conftest import REEFED_FILES, ROOT, reference_case
+from tests.conftest import G11A_REEFED as EXAMPLE
+from tests.conftest import REEFED_FILES, reference_case
 from tests.reference_solver import reference_staged
-
-EXAMPLE = ROOT / "problems" / "g11a-100ft-4550lb-184fps-reefed.toml"
-UNREEFED = ROOT / "problems" / "g12d-64ft-205fps.toml"
 
 
 @pytest.fixture(scope="module")
-def example() -> cs.Problem:
-    return cs.load_problem(EXAMPLE)
+def example(reefed_problem) -> cs.Problem:
+    """The reefed G-11A: conftest's ``reefed_problem``, by this module's name for it."""
+    return reefed_problem
 
 
 def with_lines(problem: cs.Problem, *lines: tuple) -> cs.Problem:
@@ -271,8 +270,8 @@ def test_a_written_reefed_problem_reads_back(example, tmp_path):
     assert again.staged_vector().tolist() == explicit(example).staged_vector().tolist()
 
 
-def test_no_reefing_leaves_the_unreefed_problem_as_it_was():
-    problem = cs.load_problem(UNREEFED)
+def test_no_reefing_leaves_the_unreefed_problem_as_it_was(g12d_problem):
+    problem = g12d_problem
     assert problem.reefing == () and problem.structure() is None
     assert cs.solve(problem).stages == ()
 

@@ -11,7 +11,7 @@ from casadi_shock import load_problem, solve
 from casadi_shock.analysis.report import load_cases, table1, table1_summary, table2, table2_case
 from casadi_shock.cli import main
 from casadi_shock.physics.published import COMBINATIONS, TABLE_I, TABLE_I_CASES, TABLE_II
-from tests.conftest import ROOT
+from tests.conftest import PROBLEMS
 
 # Table I as docs/explanation/model.md prints it (row-by-row reading), copied here as text: a second
 # transcription for ``tables.TABLE_I`` to be checked against.
@@ -80,7 +80,7 @@ def test_every_cell_is_present_with_the_papers_value(cells):
 
 def test_a_cell_is_the_solve_of_its_problem_file(cells):
     cell = next(c for c in cells if c.combination == 4 and c.case == "c9-28ft-test01-225fps")
-    solution = solve(load_problem(ROOT / "problems" / f"{cell.case}.toml").with_combination(4))
+    solution = solve(load_problem(PROBLEMS / f"{cell.case}.toml").with_combination(4))
     assert cell.computed_max_force == solution.max_force
     assert cell.computed_deviation == pytest.approx(100 * (solution.max_force / 2400 - 1), rel=1e-12)
     assert cell.difference == pytest.approx(cell.computed_deviation - (-17), rel=1e-12)
@@ -152,8 +152,8 @@ def test_table_i_bands_hold_the_untuned_cells_and_say_where_the_report_lies(cell
     assert "published cells lie inside" in describe_bands(bands)
 
 
-def test_a_bad_range_is_refused(tmp_path):
-    text = (ROOT / "problems" / "g12d-64ft-205fps.toml").read_text()
+def test_a_bad_range_is_refused(tmp_path, g12d_path):
+    text = g12d_path.read_text()
     for bad, words in (
         ('"parachute.weight" = [0.0, 130.0]', '"parachute.weight" = [130.0, 0.0]'),
         ('"parachute.weight" = [0.0, 130.0]', '"parachute.colour" = [0.0, 1.0]'),

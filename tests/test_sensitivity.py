@@ -11,9 +11,7 @@ import pytest
 import casadi_shock as cs
 from casadi_shock import load_problem, solve
 from casadi_shock.analysis.sensitivity import RESULTS, input_keys, sensitivities
-from tests.conftest import PROBLEM_FILES, ROOT, SI_PROBLEM
-
-PROBLEMS = ROOT / "problems"
+from tests.conftest import G11A_184, G12D_205, PROBLEM_FILES, SI_PROBLEM
 
 
 def finite_difference(problem, key, relative_step=1e-5):
@@ -30,8 +28,9 @@ def finite_difference(problem, key, relative_step=1e-5):
 
 
 @pytest.fixture(scope="module")
-def g12d():
-    return load_problem(PROBLEMS / "g12d-64ft-205fps.toml")
+def g12d(g12d_problem):
+    """The G-12D at 205 ft/s: conftest's ``g12d_problem``, by this module's name for it."""
+    return g12d_problem
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +38,7 @@ def g12d_sensitivities(g12d):
     return sensitivities(g12d, coefficients=True)
 
 
-@pytest.mark.parametrize("key", input_keys(load_problem(PROBLEMS / "g12d-64ft-205fps.toml")))
+@pytest.mark.parametrize("key", input_keys(load_problem(G12D_205)))
 def test_derivatives_match_central_differences(g12d, g12d_sensitivities, key):
     expected = finite_difference(g12d, key)
     for result in RESULTS:
@@ -65,7 +64,7 @@ def test_force_history_derivatives_match_central_differences(g12d, g12d_sensitiv
 @pytest.fixture(scope="module")
 def held_peak():
     # The G-11A at 184 ft/s with combination 5 peaks just after the jump at T_0.
-    return load_problem(PROBLEMS / "g11a-100ft-4550lb-184fps.toml").with_combination(5)
+    return load_problem(G11A_184).with_combination(5)
 
 
 @pytest.mark.parametrize("key", ["deployment.velocity", "model.drag_only_until", "inflation.inflow.2"])
@@ -131,10 +130,10 @@ def test_the_force_history_derivatives_are_computed_on_first_access_and_pickle(g
     np.testing.assert_array_equal(copy.T, solve(g12d).history.T)
 
 
-def test_a_peak_at_snatch_is_said_to_be_there():
+def test_a_peak_at_snatch_is_said_to_be_there(g12d):
     # a 0.1 lb load: the force is largest at snatch, where its time is 0 (its d ln/d ln has no
     # value, and the note once said the peak was just after the jump at T_0)
-    light = load_problem(PROBLEMS / "g12d-64ft-205fps.toml").with_value("load.weight", 0.1)
+    light = g12d.with_value("load.weight", 0.1)
     found = sensitivities(light, wrt=["deployment.velocity"])
     assert found.values["time_of_max_force"] == 0 and found.peak_at_jump
     assert math.isnan(found.normalised("time_of_max_force")["deployment.velocity"])
@@ -159,11 +158,11 @@ def test_the_adjoint_gives_the_derivatives_of_the_whole_dw_dp(path):
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-11 * np.max(np.abs(expected)))
 
 
-def test_adjoint_rows_are_the_rows_of_dw_dp():
+def test_adjoint_rows_are_the_rows_of_dw_dp(g12d):
     from casadi_shock.numerics.implicit import adjoint_rows, implicit_derivatives
     from casadi_shock.solver.single import collocate
 
-    found = collocate(load_problem(PROBLEMS / "g12d-64ft-205fps.toml").parameters())
+    found = collocate(g12d.parameters())
     tr, w, p = found.transcription, found.w, found.p
     C = np.random.default_rng(3).standard_normal((len(w), 3))
     expected = C.T @ implicit_derivatives(tr, w, p)

@@ -8,15 +8,13 @@ import pytest
 import casadi_shock as cs
 from casadi_shock.physics import equations
 from casadi_shock.problem.units import FOOT
-from tests.conftest import ROOT
 
 POUND = 0.45359237  # kg
 POUND_FORCE = POUND * 9.80665  # N
-G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
 
 
-def test_si_and_imperial_give_the_same_opening():
-    imperial = cs.load_problem(G12D)
+def test_si_and_imperial_give_the_same_opening(g12d_problem):
+    imperial = g12d_problem
     si = cs.Problem(
         units="SI",
         parachute=cs.Parachute(diameter=64.0 * FOOT),
@@ -32,20 +30,20 @@ def test_si_and_imperial_give_the_same_opening():
     assert b.opening_shock_factor == pytest.approx(a.opening_shock_factor, rel=1e-5)
 
 
-def test_a_problem_built_in_code_equals_its_file():
+def test_a_problem_built_in_code_equals_its_file(g12d_problem):
     in_code = cs.Problem(
         parachute=cs.Parachute(diameter=64.0),
         load=cs.Load(weight=2200.0),
         deployment=cs.Deployment(velocity=205.0, altitude=1000.0),
         inflation=cs.Inflation(combination=11),
     )
-    assert cs.solve(in_code).max_force == pytest.approx(cs.solve(cs.load_problem(G12D)).max_force, rel=1e-12)
+    assert cs.solve(in_code).max_force == pytest.approx(cs.solve(g12d_problem).max_force, rel=1e-12)
 
 
-def test_force_is_eq_28_of_the_velocity_history():
-    solution = cs.solve(cs.load_problem(G12D))
+def test_force_is_eq_28_of_the_velocity_history(g12d_problem):
+    solution = cs.solve(g12d_problem)
     h = solution.history
-    params = cs.load_problem(G12D).parameters()
+    params = g12d_problem.parameters()
     inflating = slice(np.flatnonzero(h.T >= 0.15)[1] + 1, None)
     t, v, theta = h.time[inflating], h.velocity[inflating], np.radians(h.angle[inflating])
     dv_dt = np.gradient(v, t, edge_order=2)
@@ -53,9 +51,9 @@ def test_force_is_eq_28_of_the_velocity_history():
     np.testing.assert_allclose(h.force[inflating][2:-2], expected[2:-2], rtol=2e-3)
 
 
-def test_masses_and_volume_reach_their_steady_values_where_a_reaches_k():
+def test_masses_and_volume_reach_their_steady_values_where_a_reaches_k(g12d_problem):
     # Combinations 1, 4 and 5 share an area curve with a(1) = 0.41986, within 0.04% of k = 0.42.
-    problem = cs.load_problem(G12D).with_combination(4)
+    problem = g12d_problem.with_combination(4)
     h = cs.solve(problem).history
     params = problem.parameters()
     v_max = equations.max_volume(params)
@@ -65,14 +63,14 @@ def test_masses_and_volume_reach_their_steady_values_where_a_reaches_k():
     assert h.filled_share[-1] == pytest.approx(1.0, abs=1e-9)
 
 
-def test_the_results_of_a_summary_are_finite_numbers():
-    summary = cs.solve(cs.load_problem(G12D)).to_dict()
+def test_the_results_of_a_summary_are_finite_numbers(g12d_problem):
+    summary = cs.solve(g12d_problem).to_dict()
     for key in ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor"):
         assert np.isfinite(summary[key]) and summary[key] > 0
 
 
-def test_history_at_given_times_matches_the_dense_history():
-    solution = cs.solve(cs.load_problem(G12D))
+def test_history_at_given_times_matches_the_dense_history(g12d_problem):
+    solution = cs.solve(g12d_problem)
     h = solution.history
     after_jump = np.ones(h.T.size, dtype=bool)
     after_jump[np.flatnonzero(np.abs(h.T - 0.15) < 1e-14)[0]] = False  # history_at takes T_0 after the jump

@@ -17,15 +17,16 @@ from casadi_shock.solver import batch
 from casadi_shock.studies import Distribution, monte_carlo, neighbourly_order, sweep
 from casadi_shock.studies import runner as studies
 from casadi_shock.studies.table import PERCENTILES, MonteCarlo, Table
-from tests.conftest import ROOT, SI_PROBLEM
+from tests.conftest import G12D_205 as G12D
+from tests.conftest import PROBLEMS, SI_PROBLEM
 
-G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
 RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
 
 
 @pytest.fixture(scope="module")
-def g12d():
-    return cs.load_problem(G12D)
+def g12d(g12d_problem):
+    """The G-12D at 205 ft/s: conftest's ``g12d_problem``, by this module's name for it."""
+    return g12d_problem
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +61,7 @@ def test_peaks_follow_the_single_solves_across_near_ties(name):
     jumps near 175 ft/s), and one G-11A maximum lies at an interval's end, so its refinement goes
     on in the next interval: the batch's vectorised peak search must give what
     :func:`locate_peak` gives case by case."""
-    problem = cs.load_problem(ROOT / "problems" / f"{name}.toml")
+    problem = cs.load_problem(PROBLEMS / f"{name}.toml")
     speed = problem.deployment.velocity
     velocities = np.linspace(0.6 * speed, 1.3 * speed, 40)
     table = sweep(problem, {"deployment.velocity": velocities})
@@ -249,8 +250,8 @@ def test_percentile_intervals_cover_the_true_percentile_whatever_the_samples():
     assert "p99" in few and "none (too few samples)]" in few
 
 
-def test_a_study_takes_a_problem_file_as_solve_does(g12d):
-    path = ROOT / "problems" / "g12d-64ft-205fps.toml"
+def test_a_study_takes_a_problem_file_as_solve_does(g12d, g12d_path):
+    path = g12d_path
     by_path = sweep(path, {"deployment.velocity": [190.0, 200.0]}, progress=False)
     by_problem = sweep(g12d, {"deployment.velocity": [190.0, 200.0]}, progress=False)
     assert by_path.results["filling_time"].tolist() == by_problem.results["filling_time"].tolist()

@@ -10,7 +10,7 @@ import pytest
 
 import casadi_shock as cs
 from casadi_shock.solver.single import solve_parameters
-from tests.conftest import ROOT, reference_case
+from tests.conftest import PROBLEMS, reference_case
 from tests.reference_solver import reference_tethered
 
 FILES = ("g12d-64ft-205fps", "c9-28ft-test01-225fps", "model-3ft-test06-70fps", "g11a-100ft-4550lb-184fps")
@@ -22,7 +22,7 @@ def tethered(problem: cs.Problem) -> cs.Problem:
 
 @pytest.mark.parametrize("name", FILES)
 def test_the_tethered_solve_is_the_closed_form_of_eq27_at_constant_speed(name):
-    problem = tethered(cs.load_problem(ROOT / "problems" / f"{name}.toml"))
+    problem = tethered(cs.load_problem(PROBLEMS / f"{name}.toml"))
     solution = cs.solve(problem)
     reference = reference_tethered(reference_case(problem.parameters()))
     assert solution.filling_time == pytest.approx(reference["filling_time"], rel=1e-7)
@@ -37,8 +37,8 @@ def test_the_tethered_solve_is_the_closed_form_of_eq27_at_constant_speed(name):
     assert np.allclose(solution.history_at(T).force, reference["force"](T), rtol=1e-6)
 
 
-def test_a_heavy_free_load_without_gravity_tends_to_the_tethered_canopy():
-    problem = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+def test_a_heavy_free_load_without_gravity_tends_to_the_tethered_canopy(g12d_problem):
+    problem = g12d_problem
     limit = cs.solve(tethered(problem))
     gaps = []
     for weight in (1e5, 1e6, 1e7, 1e8):
@@ -82,9 +82,9 @@ combination = 6
     assert cs.load_problem(tmp_path / "again.toml").load.tethered
 
 
-def test_the_tethered_filling_time_falls_as_one_over_the_speed():
+def test_the_tethered_filling_time_falls_as_one_over_the_speed(g12d_problem):
     """t_f = (V_max - V(T_0)) / (v_s * integral): d t_f / d v_s = -t_f / v_s exactly."""
-    problem = tethered(cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml"))
+    problem = tethered(g12d_problem)
     found = cs.sensitivities(problem, wrt=["deployment.velocity"])
     t_f = found.values["filling_time"]
     assert found.derivatives["filling_time"]["deployment.velocity"] == pytest.approx(-t_f / 205.0, rel=1e-7)
@@ -95,8 +95,8 @@ def test_tethered_must_be_true_or_false():
         cs.Load(tethered="yes")
 
 
-def test_a_sweep_of_tethered_canopies_gives_the_single_solves():
-    problem = tethered(cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml"))
+def test_a_sweep_of_tethered_canopies_gives_the_single_solves(g12d_problem):
+    problem = tethered(g12d_problem)
     speeds = [120.0, 205.0, 300.0]
     table = cs.sweep(problem, {"deployment.velocity": speeds}).columns()
     for speed, filling_time, max_force in zip(speeds, table["filling_time"], table["max_force"]):

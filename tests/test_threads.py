@@ -3,20 +3,19 @@
 import dataclasses
 import threading
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import casadi_shock as cs
 
-PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 SPEEDS = (150.0, 190.0, 220.0, 250.0)
 
 
 @pytest.fixture(scope="module")
-def g12d():
-    return cs.load_problem(PROBLEMS / "g12d-64ft-205fps.toml")
+def g12d(g12d_problem):
+    """The G-12D at 205 ft/s: conftest's ``g12d_problem``, by this module's name for it."""
+    return g12d_problem
 
 
 def _in_threads(task, inputs, repeats: int) -> list:
@@ -36,13 +35,13 @@ def test_four_threads_solve_as_one_does(g12d):
             np.testing.assert_array_equal(solution.history.force, alone.history.force)
 
 
-def test_sensitivities_and_extraction_from_several_threads(g12d):
+def test_sensitivities_and_extraction_from_several_threads(g12d, c9_problem):
     cases = [g12d.with_value("deployment.velocity", v) for v in SPEEDS]
     wrt = ["deployment.velocity", "load.weight", "model.drag_coefficient"]
     serial = [cs.sensitivities(case, wrt=wrt).derivatives for case in cases]
     threaded = _in_threads(lambda case: cs.sensitivities(case, wrt=wrt).derivatives, cases, 3)
     assert all(found == alone for alone, together in zip(serial, threaded) for found in together)
-    test44 = cs.load_problem(PROBLEMS / "c9-28ft-test44-255fps.toml")
+    test44 = c9_problem
     times = (0.9, 0.93, 0.96, 1.0)
     alone = [cs.extract_inflow(test44, t).inflow.coefficients for t in times]
     together = _in_threads(lambda t: cs.extract_inflow(test44, t).inflow.coefficients, times, 2)

@@ -14,19 +14,19 @@ from casadi_shock.analysis.calibration import calibrate
 from casadi_shock.cli import main
 from casadi_shock.errors import ProblemError
 from casadi_shock.problem.measurements import read_trace, snatch_instant
-from tests.conftest import ROOT, reference_case
+from tests.conftest import G12D_205 as G12D
+from tests.conftest import reference_case
 from tests.reference_solver import reference_solve
 
-G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
 RATE = 400.0  # Hz
 CLOCK = 1.2  # s: the snatch on the recorder's clock
 OFFSET = 3.0  # lbf: the load cell's zero
 
 
 @pytest.fixture(scope="module")
-def recording(tmp_path_factory):
+def recording(tmp_path_factory, g12d_problem):
     """The G-12D at 2500 ft as the independent solver has it, recorded: (path, reference)."""
-    problem = cs.load_problem(G12D).with_value("deployment.altitude", 2500.0)
+    problem = g12d_problem.with_value("deployment.altitude", 2500.0)
     reference = reference_solve(reference_case(problem.parameters()))
     t_f = reference["filling_time"]
     clock = np.arange(0.0, CLOCK + 1.3 * t_f, 1 / RATE)

@@ -16,15 +16,14 @@ from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.peaks import locate_peak
 from casadi_shock.numerics.transcription import transcription
 from casadi_shock.solver.ipopt import ipopt_solver, solve_nlp
-from tests.conftest import ROOT, reference_case
+from tests.conftest import G11A_156, reference_case
 from tests.reference_solver import reference_solve
-
-G12D = ROOT / "problems" / "g12d-64ft-205fps.toml"
 
 
 @pytest.fixture(scope="module")
-def g12d():
-    return load_problem(G12D)
+def g12d(g12d_problem):
+    """The G-12D at 205 ft/s: conftest's ``g12d_problem``, by this module's name for it."""
+    return g12d_problem
 
 
 def test_the_system_is_square_with_t_f_a_decision_variable(g12d):
@@ -144,7 +143,7 @@ def test_the_guess_survives_a_slow_upward_deployment():
     constant-speed t_f is three times too short and its plain rescaling (23.7 s) breaks the
     coarse march. The guess pulls the rescaling back, and the finer mesh this case needs
     finds the reference solver's t_f."""
-    problem = load_problem(ROOT / "problems" / "g11a-100ft-5410lb-156fps.toml").with_values(
+    problem = load_problem(G11A_156).with_values(
         {
             "deployment.velocity": 81.6104,
             "deployment.angle": 175.9366,

@@ -12,10 +12,10 @@ import pytest
 import casadi_shock as cs
 from casadi_shock.cli import main
 from casadi_shock.problem import units
-from tests.conftest import ROOT, SI_PROBLEM
+from tests.conftest import C9_TEST44, G11A_REEFED, G12D_205, SI_PROBLEM
 
-G12D = str(ROOT / "problems" / "g12d-64ft-205fps.toml")
-REEFED = str(ROOT / "problems" / "g11a-100ft-4550lb-184fps-reefed.toml")
+G12D = str(G12D_205)
+REEFED = str(G11A_REEFED)
 #: Fields whose numbers are not quantities: a count of lists' places, the versions.
 LEAVES_WITHOUT_UNITS = {"exit_status"}
 
@@ -77,7 +77,7 @@ def run_json(capsys, *args: str) -> dict:
             "--quiet",
         ],
         ["compare", G12D],
-        ["extract-inflow", str(ROOT / "problems" / "c9-28ft-test44-255fps.toml"), "--filling-time", "0.93"],
+        ["extract-inflow", str(C9_TEST44), "--filling-time", "0.93"],
         ["keys", G12D],
         ["examples"],
         ["cache"],
@@ -151,20 +151,20 @@ def test_csv_headers_carry_units(tmp_path, capsys):
     assert weight["input_unit"] == "lbf" and weight["derivative_unit"] == "1"
 
 
-def test_pandas_frames_carry_their_units():
-    solution = cs.solve(cs.load_problem(G12D))
+def test_pandas_frames_carry_their_units(g12d_problem):
+    solution = cs.solve(g12d_problem)
     frame = solution.history.to_pandas()
     assert frame.attrs["units"]["force"] == "lbf" and frame.attrs["units"]["time"] == "s"
     np.testing.assert_array_equal(frame["force"].to_numpy(), solution.history.force)
-    table = cs.sweep(cs.load_problem(G12D), {"deployment.velocity": [195.0, 205.0]}, progress=False)
+    table = cs.sweep(g12d_problem, {"deployment.velocity": [195.0, 205.0]}, progress=False)
     assert table.to_pandas().attrs["units"]["deployment.velocity"] == "ft/s"
 
 
-def test_text_tables_name_their_units():
-    table = cs.sweep(cs.load_problem(G12D), {"deployment.velocity": [195.0, 205.0]}, progress=False)
+def test_text_tables_name_their_units(g12d_problem):
+    table = cs.sweep(g12d_problem, {"deployment.velocity": [195.0, 205.0]}, progress=False)
     header = table.describe().splitlines()[0]
     assert "deployment.velocity [ft/s]" in header and "F_max [lbf]" in header and "t_f [s]" in header
-    found = cs.sensitivities(cs.load_problem(G12D), wrt=["deployment.velocity"])
+    found = cs.sensitivities(g12d_problem, wrt=["deployment.velocity"])
     assert "lbf/(ft/s)" in found.describe() and "max_force = 7268.29 lbf" in found.describe()
 
 

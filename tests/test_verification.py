@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import casadi_shock as cs
-from casadi_shock import load_problem, solve
+from casadi_shock import solve
 from casadi_shock.physics import phases
 from casadi_shock.physics.parameters import SCALARS, Parameters
 from casadi_shock.solver.verification import (
@@ -25,8 +25,8 @@ from tests.reference_solver import reference_solve
 
 
 @pytest.fixture
-def g12d_parameters():
-    problem = load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+def g12d_parameters(g12d_problem):
+    problem = g12d_problem
     params = problem.parameters()
     solution = solve(problem)
     return params.vector(), params.n_coefficients(), solution.filling_time, solution.final_velocity

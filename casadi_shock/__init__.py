@@ -56,7 +56,6 @@ _HOMES = {
     "solve_parameters": "casadi_shock.solver.single",
     "SolveOptions": "casadi_shock.solver.options",
     "SolverError": "casadi_shock.errors",
-    "StagedMesh": "casadi_shock.numerics.staged",
     "sweep": "casadi_shock.studies",
     "Table": "casadi_shock.studies",
     "table1": "casadi_shock.analysis.report",
@@ -100,7 +99,6 @@ __all__ = [
     "Solution",
     "SolveOptions",
     "SolverError",
-    "StagedMesh",
     "Table",
     "Trace",
     "ValidityWarning",
@@ -158,7 +156,6 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_f
     from casadi_shock.errors import ValidityWarning as ValidityWarning
     from casadi_shock.figures import report_figures as report_figures
     from casadi_shock.numerics.mesh import Collocation as Collocation
-    from casadi_shock.numerics.staged import StagedMesh as StagedMesh
     from casadi_shock.physics import equations as equations
     from casadi_shock.physics import published as published
     from casadi_shock.physics.parameters import Parameters as Parameters

@@ -18,7 +18,7 @@ from scipy.optimize import brentq
 import casadi_shock as cs
 from casadi_shock.cli import main
 from casadi_shock.errors import ProblemError
-from casadi_shock.numerics.staged import StagedMesh, staged_transcription
+from casadi_shock.numerics.staged import staged_transcription
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.physics.stages import stage_geometry
 from casadi_shock.problem.files import problem_from_dict
@@ -114,7 +114,7 @@ def test_every_stage_agrees_with_the_independent_solver(example, name):
 def test_the_guess_finds_each_kink_by_newton_in_its_bracket_or_else_by_brentq(example, name, monkeypatch):
     problem = CASES[name](example)
     structure, p = problem.structure(), problem.staged_vector()
-    tr = staged_transcription(structure, StagedMesh())
+    tr = staged_transcription(structure, cs.Collocation())
     geometry = stage_geometry(structure)
     kinks = staged_guess._kinks(tr, p)
     for stage, T_r in enumerate(kinks):
@@ -375,3 +375,16 @@ def test_a_reefed_case_is_solved_and_verified_or_refused_in_one_line(
     assert np.all(np.isfinite(values))
     assert abs(solution.solver.continuity_residual) <= 1e-6 and solution.solver.max_force_error <= 1e-6
     assert all(stage.start <= stage.time_of_max_force <= stage.end for stage in solution.stages)
+
+
+def test_one_mesh_type_serves_a_reefed_opening_and_takes_numpys_integers(example):
+    """The reefed segments' intervals are Collocation's fields, checked as every other is."""
+    mesh = cs.Collocation(free_intervals=np.int64(5), taut_intervals=np.int32(8))
+    assert mesh.free_intervals == 5 and type(mesh.free_intervals) is int
+    solution = cs.solve(example, mesh)
+    assert solution.solver.mesh.startswith("2 + 5 + 8 + 4 + 12 intervals")
+    for bad in (0, 1.5, True, 300):
+        with pytest.raises(cs.ProblemError, match="collocation hold_intervals must be|at most 256"):
+            cs.Collocation(hold_intervals=bad)
+    with pytest.raises(cs.ProblemError, match="equal intervals"):
+        cs.solve(example, cs.Collocation(drag_only_grading=10.0))

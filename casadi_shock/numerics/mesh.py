@@ -15,21 +15,36 @@ import numpy as np
 
 from casadi_shock.errors import ProblemError
 from casadi_shock.physics.phases import Phase
+from casadi_shock.physics.stages import KINDS
 
 SCHEMES = ("legendre", "radau")
-#: The most intervals a phase takes: twice the solver's refinements' last (128), whose mesh
+#: The most intervals a phase takes: twice the refinement's default limit (128), whose mesh
 #: already takes seconds to build.
 MOST_INTERVALS = 256
+#: The kinds of segment of an opening and the field of :class:`Collocation` that gives each its
+#: intervals: the drag-only period, a reefed stage's inflation before and after its skirt meets
+#: the line (free, taut), the reefed hold, and the last inflation (the unreefed opening's, or
+#: the disreef stage's).
+KIND_FIELDS = dict(
+    zip(
+        KINDS,
+        ("drag_only_intervals", "free_intervals", "taut_intervals", "hold_intervals", "inflation_intervals"),
+    )
+)
 #: The largest ratio of the last drag-only interval's width to the first's.
 MOST_GRADING = 1e9
 
 
 @dataclass(frozen=True)
 class Collocation:
-    """A discretisation: intervals per phase, polynomial degree and collocation points.
+    """A discretisation: intervals per segment of the opening, polynomial degree and
+    collocation points.
 
-    The default meets a relative 1e-7 on t_f and F_max against an independent integrator on
-    every case of the report (``tests/test_accuracy.py``).
+    An unreefed opening has two segments, the drag-only period and the inflation; a reefed
+    opening's every stage adds three (free, taut and hold: see :data:`KIND_FIELDS`), and its last
+    inflation takes ``inflation_intervals``. The default meets a relative 1e-7 on t_f and F_max
+    against an independent integrator on every case of the report (``tests/test_accuracy.py``)
+    and on every stage of the reefed examples (``tests/test_reefing.py``).
     """
 
     drag_only_intervals: int = 2
@@ -44,9 +59,13 @@ class Collocation:
     #: Per phase, the intervals' edges as shares of the phase's span (0 first, 1 last), or None
     #: for the intervals above. A mesh refined where its error is largest (:meth:`split`) has them.
     edges: tuple[tuple[float, ...] | None, tuple[float, ...] | None] = (None, None)
+    #: A reefed stage's intervals before its skirt meets the line, after it, and in its hold.
+    free_intervals: int = 6
+    taut_intervals: int = 10
+    hold_intervals: int = 4
 
     def __post_init__(self) -> None:
-        for name in ("drag_only_intervals", "inflation_intervals", "degree"):
+        for name in (*KIND_FIELDS.values(), "degree"):
             value = getattr(self, name)
             if not isinstance(value, numbers.Integral) or isinstance(value, (bool, np.bool_)) or value < 1:
                 raise ProblemError(f"collocation {name} must be a positive integer, got {value!r}")
@@ -61,10 +80,10 @@ class Collocation:
             raise ProblemError(
                 f"collocation drag_only_grading must be a number from 1 to {MOST_GRADING:g}, got {grading!r}"
             )
-        if max(self.intervals) > MOST_INTERVALS:
+        if self.most_intervals > MOST_INTERVALS:
             raise ProblemError(
-                f"collocation intervals must be at most {MOST_INTERVALS} a phase, got {max(self.intervals)}"
-                " (the default's 12 meet 1e-7; 128 take seconds to build, 1,000 took 75 s)"
+                f"collocation intervals must be at most {MOST_INTERVALS} a segment, got {self.most_intervals}"
+                " (the default's 12 meet 1e-7; a mesh of 128 takes seconds to build)"
             )
         if self.degree > 9:
             raise ProblemError(f"collocation degree must be 9 or less, got {self.degree}")
@@ -97,6 +116,24 @@ class Collocation:
     def intervals(self) -> tuple[int, int]:
         """Intervals of the drag-only and of the inflation phase."""
         return self.drag_only_intervals, self.inflation_intervals
+
+    def intervals_of(self, kind: str) -> int:
+        """The intervals of a segment of a kind (:data:`KIND_FIELDS`)."""
+        return getattr(self, KIND_FIELDS[kind])
+
+    @property
+    def most_intervals(self) -> int:
+        """The most intervals of any kind of segment."""
+        return max(self.intervals_of(kind) for kind in KINDS)
+
+    def refined_kinds(self, kinds: tuple[str, ...] = KINDS) -> Collocation:
+        """Twice the intervals in the segments of the given kinds (every kind by default)."""
+        return dataclasses.replace(self, **{KIND_FIELDS[kind]: 2 * self.intervals_of(kind) for kind in kinds})
+
+    @property
+    def equal(self) -> bool:
+        """Are every segment's intervals equal (no edges, no grading)?"""
+        return self.edges == (None, None) and self.drag_only_grading == 1
 
     def phase_edges(self, phase: int) -> tuple[float, ...] | None:
         """A phase's edges as shares of its span; None for equal intervals."""
@@ -140,7 +177,12 @@ class Collocation:
             edges=(edges[0], edges[1]),
         )
 
-    def describe(self) -> str:
+    def describe(self, reefed: bool = False) -> str:
+        """The mesh in words; ``reefed``: the intervals of every kind of segment."""
+        if reefed:
+            counts = " + ".join(str(self.intervals_of(kind)) for kind in KINDS)
+            kinds = "drag-only, free, taut, hold, disreef"
+            return f"{counts} intervals ({kinds}) of degree {self.degree} ({self.scheme})"
         grading = self.drag_only_grading
         shape = f", the drag-only graded 1:{grading:.3g}" if grading != 1 else ""
         if self.edges != (None, None):

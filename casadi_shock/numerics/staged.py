@@ -11,61 +11,16 @@ stage structure and mesh with every number a parameter.
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass
-
 import casadi as ca
 import numpy as np
 
-from casadi_shock.errors import ProblemError
 from casadi_shock.numerics.basis import Basis
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.memo import BUILDING, built
-from casadi_shock.numerics.mesh import SCHEMES, PhaseLayout
+from casadi_shock.numerics.mesh import Collocation, PhaseLayout
 from casadi_shock.numerics.transcription import collocation_equations, speed_scale, state_scale
 from casadi_shock.physics import equations
-from casadi_shock.physics.stages import KINDS, Structure, segment_span, segments, stage_area, symbols
-
-
-@dataclass(frozen=True)
-class StagedMesh:
-    """Intervals per segment kind, polynomial degree and collocation points of a staged opening.
-
-    The default meets a relative 1e-7 on every stage's t_f and force maximum against the test
-    suite's independent solver (``tests/test_reefing.py``).
-    """
-
-    drag_only: int = 2
-    free: int = 6
-    taut: int = 10
-    hold: int = 4
-    disreef: int = 12
-    degree: int = 7
-    scheme: str = "legendre"
-
-    def __post_init__(self) -> None:
-        for name in ("drag_only", "free", "taut", "hold", "disreef", "degree"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ProblemError(f"staged mesh {name} must be a positive integer, got {value!r}")
-        if self.degree > 9:
-            raise ProblemError(f"staged mesh degree must be 9 or less, got {self.degree}")
-        if self.scheme not in SCHEMES:
-            raise ProblemError(f"staged mesh scheme must be one of {SCHEMES}, got {self.scheme!r}")
-
-    def refined(self, kinds: tuple[str, ...] = KINDS) -> StagedMesh:
-        """Twice the intervals in the segments of the given kinds (every kind by default)."""
-        return dataclasses.replace(self, **{name: 2 * getattr(self, name) for name in kinds})
-
-    @property
-    def most_intervals(self) -> int:
-        """The most intervals of any kind of segment."""
-        return max(getattr(self, name) for name in KINDS)
-
-    def describe(self) -> str:
-        counts = " + ".join(str(getattr(self, k)) for k in ("drag_only", "free", "taut", "hold", "disreef"))
-        kinds = "drag-only, free, taut, hold, disreef"
-        return f"{counts} intervals ({kinds}) of degree {self.degree} ({self.scheme})"
+from casadi_shock.physics.stages import Structure, segment_span, segments, stage_area, symbols
 
 
 class StagedTranscription:
@@ -87,7 +42,7 @@ class StagedTranscription:
     use; the layouts, sizes and ``timing`` at once.
     """
 
-    def __init__(self, structure: Structure, mesh: StagedMesh) -> None:
+    def __init__(self, structure: Structure, mesh: Collocation) -> None:
         self.structure, self.mesh = structure, mesh
         self.basis = Basis.of(mesh.degree, mesh.scheme)
         self.segments = segments(structure)
@@ -97,7 +52,7 @@ class StagedTranscription:
         offset = self.n_stages + lines  # the fill times, then the T_r
         layouts = []
         for segment in self.segments:
-            layout = PhaseLayout(segment, getattr(mesh, segment.kind), offset, points)
+            layout = PhaseLayout(segment, mesh.intervals_of(segment.kind), offset, points)
             layouts.append(layout)
             offset += layout.size
         self.layouts = tuple(layouts)
@@ -259,6 +214,6 @@ def _interval_function(tr: StagedTranscription, index: int) -> ca.Function:
 
 
 @built(16)
-def staged_transcription(structure: Structure, mesh: StagedMesh) -> StagedTranscription:
+def staged_transcription(structure: Structure, mesh: Collocation) -> StagedTranscription:
     """The staged transcription of a structure and mesh, built on first use and kept."""
     return StagedTranscription(structure, mesh)

@@ -7,7 +7,6 @@ import dataclasses
 import math
 import os
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -30,13 +29,10 @@ from casadi_shock.solver.rescue import scan_filling_time, start_at
 from casadi_shock.solver.solution import Solution, SolverReport, shock_factor
 from casadi_shock.solver.verification import PeakVerification, Verification, verify, verify_peak
 
-if TYPE_CHECKING:
-    from casadi_shock.numerics.staged import StagedMesh
-
 
 def solve(
     problem: Problem | str | os.PathLike,
-    collocation: Collocation | StagedMesh | None = None,
+    collocation: Collocation | None = None,
     verbose: bool = False,
     options: SolveOptions | None = None,
 ) -> Solution:
@@ -48,9 +44,8 @@ def solve(
         The case, or the path of its problem file; see :func:`casadi_shock.load_problem`.
     collocation
         The discretisation; the default meets a relative 1e-7 on t_f and F_max. A reefed
-        problem (``[[reefing]]``) takes a :class:`~casadi_shock.numerics.staged.StagedMesh`, or a
-        Collocation's degree, scheme and intervals; its every stage's fill time is solved for at
-        once (:mod:`casadi_shock.solver.staged`).
+        problem (``[[reefing]]``) takes equal intervals, its every stage's fill time solved for
+        at once (:mod:`casadi_shock.solver.staged`).
     verbose
         Let IPOPT print its iterations (``options.ipopt.verbose`` too).
     options
@@ -73,7 +68,7 @@ def solve(
 
 
 def solve_case(
-    problem: Problem, collocation: Collocation | StagedMesh | None = None, options: SolveOptions | None = None
+    problem: Problem, collocation: Collocation | None = None, options: SolveOptions | None = None
 ) -> Solution:
     """:func:`solve` of a Problem without the validity warning (a batch warns of all its cases
     at once)."""
@@ -94,27 +89,17 @@ def solve_case(
     )
 
 
-def staged_mesh(collocation: Collocation | StagedMesh | None) -> StagedMesh:
-    """The mesh of a reefed opening: as given, or the default's with a Collocation's degree,
-    scheme and intervals (drag-only, and inflation for the disreef stage)."""
-    from casadi_shock.numerics.staged import StagedMesh
-
-    if collocation is None or isinstance(collocation, StagedMesh):
-        return collocation or StagedMesh()
+def staged_mesh(collocation: Collocation | None) -> Collocation:
+    """The mesh of a reefed opening: as given (equal intervals), or the default."""
+    if collocation is None:
+        return Collocation()
     if not isinstance(collocation, Collocation):
-        raise TypeError(
-            f"collocation: expected a Collocation or a StagedMesh, got {type(collocation).__name__}"
-        )
-    if collocation.edges != (None, None) or collocation.drag_only_grading != 1:
+        raise TypeError(f"collocation: expected a Collocation, got {type(collocation).__name__}")
+    if not collocation.equal:
         raise ProblemError(
-            "a reefed opening takes equal intervals: give a StagedMesh or a Collocation without edges"
+            "a reefed opening takes equal intervals: give a Collocation without edges or grading"
         )
-    return StagedMesh(
-        drag_only=collocation.drag_only_intervals,
-        disreef=collocation.inflation_intervals,
-        degree=collocation.degree,
-        scheme=collocation.scheme,
-    )
+    return collocation
 
 
 def solve_parameters(

@@ -18,8 +18,9 @@ import numpy as np
 
 from casadi_shock.errors import ProblemError, SolverError
 from casadi_shock.numerics.memo import built
+from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.per_thread import per_thread
-from casadi_shock.numerics.staged import StagedMesh, StagedTranscription, staged_transcription
+from casadi_shock.numerics.staged import StagedTranscription, staged_transcription
 from casadi_shock.numerics.transcription import speed_scale_of
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.physics.stages import KINDS, Structure
@@ -89,10 +90,10 @@ class StagedCollocated:
 
 
 def collocate_staged(
-    structure: Structure, p: np.ndarray, mesh: StagedMesh | None = None, options: SolveOptions | None = None
+    structure: Structure, p: np.ndarray, mesh: Collocation | None = None, options: SolveOptions | None = None
 ) -> StagedCollocated:
     """Solve and verify a staged case (its staged parameter vector ``p``)."""
-    mesh = mesh or StagedMesh()
+    mesh = mesh or Collocation()
     options = solve_options(options)
     limits = options.refinement
     tried = []
@@ -109,12 +110,12 @@ def collocate_staged(
             found = _verified(tr, p, w, stats, refinements, options.tolerance)
             if not isinstance(found, str):
                 return found
-            tried.append(f"{mesh.describe()}: failed verification: {found}")
+            tried.append(f"{mesh.describe(reefed=True)}: failed verification: {found}")
             fill = w[: tr.n_stages]
-            mesh = mesh.refined(_worst_kinds(tr, p, w))
+            mesh = mesh.refined_kinds(_worst_kinds(tr, p, w))
         else:
-            tried.append(f"{mesh.describe()}: IPOPT stopped with {stats['return_status']}")
-            mesh = mesh.refined()
+            tried.append(f"{mesh.describe(reefed=True)}: IPOPT stopped with {stats['return_status']}")
+            mesh = mesh.refined_kinds()
         if mesh.most_intervals > limits.most_intervals:
             break  # a mesh this fine takes long to build, and has not helped a coarser one
     raise SolverError(f"IPOPT did not find verified fill times on any mesh tried ({'; '.join(tried)})")

@@ -85,7 +85,7 @@ def staged_solution(found: StagedCollocated, params: Parameters, units: str) -> 
             verified_by="CVODES",
             max_force_error=peak.force_error,
             time_of_max_force_error=peak.time_error,
-            mesh=found.transcription.mesh.describe(),
+            mesh=found.transcription.mesh.describe(reefed=True),
             refinements=found.refinements,
         ),
         _trajectory=StagedTrajectory(found.transcription, found.p, found.w),

@@ -60,7 +60,6 @@ API_GROUPS: dict[str, tuple[str, tuple[str, ...]]] = {
             "casadi_shock.solver.solution.Stage",
             "casadi_shock.solver.solution.SolverReport",
             "Collocation",
-            "StagedMesh",
             "SolveOptions",
             "IpoptOptions",
             "VerificationOptions",

@@ -27,8 +27,9 @@ from casadi_shock.numerics.buffers import evaluate  # noqa: E402
 from casadi_shock.numerics.guess import initial_guess  # noqa: E402
 from casadi_shock.numerics.peaks import held, locate_peak  # noqa: E402
 from casadi_shock.solver.ipopt import solve_nlp  # noqa: E402
+from casadi_shock.solver.peak_check import verify_peak  # noqa: E402
 from casadi_shock.solver.single import _solution, collocate  # noqa: E402
-from casadi_shock.solver.verification import verify, verify_peak  # noqa: E402
+from casadi_shock.solver.verification import verify  # noqa: E402
 
 
 def median_call(task, calls: int) -> float:

@@ -14,7 +14,18 @@ import casadi_shock as cs
 
 PACKAGE = Path(cs.__file__).parent
 #: The layers, lowest first: a module may import from its own layer and those before it.
-LAYERS = ("errors", "plotting", "physics", "problem", "numerics", "solver", "analysis", "studies", "faces")
+LAYERS = (
+    "errors",
+    "memo",
+    "plotting",
+    "physics",
+    "problem",
+    "numerics",
+    "solver",
+    "analysis",
+    "studies",
+    "faces",
+)
 FACES = ("cli", "figures", "__main__")
 
 

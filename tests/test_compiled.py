@@ -475,9 +475,9 @@ import json, sys
 import numpy as np
 import casadi_shock as cs
 from casadi_shock.numerics import compiled
-from casadi_shock.numerics.staged import staged_transcription
+from casadi_shock.numerics.transcription import chain_transcription
 from casadi_shock.solver.options import IpoptOptions
-from casadi_shock.solver.staged import _ipopt_solver
+from casadi_shock.solver.ipopt import ipopt_solver
 from casadi_shock.solver.staged_guess import staged_guess
 problem = cs.load_problem(sys.argv[1])
 p = problem.staged_vector()
@@ -485,9 +485,9 @@ mesh = cs.Collocation(  # compiled in seconds
     drag_only_intervals=1, free_intervals=1, taut_intervals=2, hold_intervals=1,
     inflation_intervals=2, degree=3,
 )
-tr = staged_transcription(problem.structure(), mesh)
+tr = chain_transcription(problem.structure(), mesh)
 start, _ = staged_guess(tr, p)
-w = np.asarray(_ipopt_solver(tr, IpoptOptions())(x0=start, p=p, lbg=0, ubg=0)["x"]).ravel()
+w = np.asarray(ipopt_solver(tr, IpoptOptions())(x0=start, p=p, lbg=0, ubg=0)["x"]).ravel()
 forces = np.asarray(tr.node_forces(w, p)).ravel()
 if sys.argv[2:] == ["compile"]:
     compiled.compile_wanted()

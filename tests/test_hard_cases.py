@@ -123,7 +123,7 @@ def test_a_load_snatched_almost_at_rest_has_its_filling_time_found_by_the_scan()
     # at 0.001 ft/s the snatch speed's t_f estimate is 1e9 s: a scan centred on it missed the
     # opening that gravity drives (and said that no filling time exists, after 27 s); centred on
     # sqrt(g D_o), the scan's t_f is the independent solver's
-    from casadi_shock.numerics.transcription import speed_scale_of
+    from casadi_shock.numerics.collocation import speed_scale_of
     from casadi_shock.problem.checks import inflow_numbers
     from casadi_shock.solver.rescue import scan_filling_time
 

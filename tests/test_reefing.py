@@ -18,7 +18,7 @@ from scipy.optimize import brentq
 import casadi_shock as cs
 from casadi_shock.cli import main
 from casadi_shock.errors import ProblemError
-from casadi_shock.numerics.staged import staged_transcription
+from casadi_shock.numerics.transcription import chain_transcription
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.physics.stages import stage_geometry
 from casadi_shock.problem.files import problem_from_dict
@@ -114,7 +114,7 @@ def test_every_stage_agrees_with_the_independent_solver(example, name):
 def test_the_guess_finds_each_kink_by_newton_in_its_bracket_or_else_by_brentq(example, name, monkeypatch):
     problem = CASES[name](example)
     structure, p = problem.structure(), problem.staged_vector()
-    tr = staged_transcription(structure, cs.Collocation())
+    tr = chain_transcription(structure, cs.Collocation())
     geometry = stage_geometry(structure)
     kinks = staged_guess._kinks(tr, p)
     for stage, T_r in enumerate(kinks):

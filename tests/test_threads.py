@@ -168,7 +168,7 @@ def test_calibrations_from_several_threads(g12d):
 
 
 def test_per_thread_builders_are_built_once_per_thread_and_keep_the_recent_ones():
-    from casadi_shock.numerics import memo
+    from casadi_shock import memo
 
     calls = []
 
@@ -192,7 +192,7 @@ def test_a_shared_builder_builds_once_for_all_threads_one_thread_at_a_time():
     import threading
     import time
 
-    from casadi_shock.numerics import memo
+    from casadi_shock import memo
 
     inside, most, calls = [0], [0], []
     lock = threading.Lock()
@@ -222,7 +222,7 @@ def test_a_shared_builder_builds_once_for_all_threads_one_thread_at_a_time():
 
 
 def test_the_lru_forgets_the_least_recently_used():
-    from casadi_shock.numerics.memo import LRU
+    from casadi_shock.memo import LRU
 
     cache = LRU(2)
     cache.put("a", 1)

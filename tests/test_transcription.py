@@ -239,7 +239,7 @@ def test_the_defect_vanishes_at_the_collocation_points_and_falls_as_the_mesh_is_
     diameter=st.floats(0.1, 300.0),
 )
 def test_the_states_speed_scale_is_v_s_to_the_last_bit_where_it_is_the_larger(velocity, gravity, diameter):
-    from casadi_shock.numerics.transcription import speed_scale, speed_scale_gradient, speed_scale_of
+    from casadi_shock.numerics.collocation import speed_scale, speed_scale_gradient, speed_scale_of
     from casadi_shock.physics.parameters import SCALARS, Parameters
 
     p = np.zeros(len(SCALARS) + 2)

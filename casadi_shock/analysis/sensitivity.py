@@ -30,14 +30,15 @@ import numpy as np
 
 from casadi_shock.analysis.sensitivity_result import Sensitivities, is_coefficient
 from casadi_shock.errors import ProblemError, did_you_mean
+from casadi_shock.memo import built
 from casadi_shock.numerics.buffers import evaluate_dense
+from casadi_shock.numerics.collocation import speed_scale_gradient, speed_scale_of
 from casadi_shock.numerics.implicit import adjoint_rows, dense, implicit_derivatives
 from casadi_shock.numerics.interpolation import force_derivatives, locate, sample_positions
 from casadi_shock.numerics.mapped import mapped
-from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.peaks import held
-from casadi_shock.numerics.transcription import speed_scale_gradient, speed_scale_of, transcription
+from casadi_shock.numerics.transcription import transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters, tethered_of
 from casadi_shock.problem import validity

@@ -20,11 +20,11 @@ import numpy as np
 
 from casadi_shock.analysis.sensitivity import _steady_drag as unreefed_steady_drag
 from casadi_shock.analysis.sensitivity import velocity_derivative
+from casadi_shock.memo import built
 from casadi_shock.numerics.buffers import evaluate_dense
+from casadi_shock.numerics.collocation import speed_scale
 from casadi_shock.numerics.implicit import adjoint_rows
-from casadi_shock.numerics.memo import built
-from casadi_shock.numerics.staged import StagedTranscription
-from casadi_shock.numerics.transcription import speed_scale
+from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.parameters import Parameters, vector_size
 from casadi_shock.solver.solution import RESULTS, shock_factor
 from casadi_shock.solver.staged import StagedCollocated, StagePeak
@@ -107,7 +107,7 @@ def _peak_derivatives(partials: list, rows, stage: StagePeak) -> tuple[np.ndarra
 
 
 @built(64)
-def _peak_function(tr: StagedTranscription, segment: int, interval: int) -> ca.Function:
+def _peak_function(tr: Transcription, segment: int, interval: int) -> ca.Function:
     """(s, w, p) -> the partial derivatives of F and dF/ds at s on an interval, of the real time
     of s, and d2F/ds2: what the envelope theorem and ds*/dp need."""
     w, p = tr.decision, tr.symbols.p
@@ -139,13 +139,13 @@ def _peak_function(tr: StagedTranscription, segment: int, interval: int) -> ca.F
 
 
 @built(16)
-def _timing_jacobians(tr: StagedTranscription) -> ca.Function:
+def _timing_jacobians(tr: Transcription) -> ca.Function:
     w, p = tr.decision, tr.symbols.p
     flat = ca.vec(tr.timing_expression)
     return ca.Function("timing_jacobians", [w, p], [ca.jacobian(flat, w), ca.jacobian(flat, p)])
 
 
-def _steady_drag(tr: StagedTranscription, p: np.ndarray) -> tuple[float, np.ndarray]:
+def _steady_drag(tr: Transcription, p: np.ndarray) -> tuple[float, np.ndarray]:
     """0.5 rho v_s^2 C_Dp S_pmax and its gradient in the staged vector."""
     n = tr.structure.n_coefficients
     value, gradient = unreefed_steady_drag(n, p[: vector_size(n)])

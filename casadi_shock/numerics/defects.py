@@ -8,17 +8,18 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from casadi_shock.memo import built
+from casadi_shock.numerics.collocation import state_scale
 from casadi_shock.numerics.interpolation import on_interval
 from casadi_shock.numerics.mapped import mapped
-from casadi_shock.numerics.memo import built
-from casadi_shock.numerics.transcription import Transcription, state_scale
+from casadi_shock.numerics.transcription import Transcription
 
 
 @built(16)
 def defect_functions(tr: Transcription) -> tuple[ca.Function, ...]:
     """Per phase: (s, Z, k, t_f, p) -> the scaled defect dx/ds - h_k dx/dT at position s of
     interval k (zero at the collocation points)."""
-    P, _ = tr.symbols
+    P = tr.symbols.P
     out = []
     for layout in tr.layouts:
         phase = layout.phase

@@ -10,7 +10,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from casadi_shock.numerics.memo import built
+from casadi_shock.memo import built
 from casadi_shock.physics.phases import Phase
 
 

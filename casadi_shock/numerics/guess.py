@@ -5,11 +5,12 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from casadi_shock.memo import built
+from casadi_shock.numerics.collocation import speed_scale_of, state_scale
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.interpolation import evaluate
-from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.parametric import split
-from casadi_shock.numerics.transcription import Transcription, speed_scale_of, state_scale
+from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters
 
@@ -38,7 +39,7 @@ def initial_guess(tr: Transcription) -> ca.Function:
 
 
 def _guess(tr: Transcription) -> ca.Function:
-    P, p = tr.symbols
+    P, p = tr.symbols.P, tr.symbols.p
     second = tr.layouts[1]
     basis = tr.basis
     T_start, T_end = second.phase.span(p)
@@ -75,7 +76,7 @@ def _guess(tr: Transcription) -> ca.Function:
 @built(16)
 def guess_at(tr: Transcription) -> ca.Function:
     """(p, t_f) -> w_0: the states marched by RK4 through the grid at a given t_f."""
-    P, p = tr.symbols
+    P, p = tr.symbols.P, tr.symbols.p
     tf = ca.SX.sym("t_f")
     w, _ = _march(tr, P, p, tf, np.append(tr.basis.tau, 1.0))
     return ca.Function("guess_at", [p, tf], [ca.vertcat(tf, *w)])

@@ -7,9 +7,9 @@ import numpy as np
 import scipy.sparse
 import scipy.sparse.linalg
 
+from casadi_shock.memo import built
 from casadi_shock.numerics.buffers import evaluate
 from casadi_shock.numerics.mapped import padded
-from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.transcription import Transcription
 
 

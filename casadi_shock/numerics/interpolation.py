@@ -6,18 +6,19 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from casadi_shock.memo import built
+from casadi_shock.numerics.collocation import state_scale
 from casadi_shock.numerics.compiled import compiled_together
 from casadi_shock.numerics.mapped import mapped
-from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.mesh import PhaseLayout
-from casadi_shock.numerics.transcription import Transcription, state_scale
+from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.phases import OUTPUTS
 
 
 def on_interval(tr: Transcription, layout: PhaseLayout) -> tuple[list, ca.SX, ca.SX, ca.SX]:
     """Symbols of a phase's interval polynomial: inputs (s, Z, k, t_f, p), T(s), x(s) (unscaled)
     and the phase's outputs there."""
-    P, p = tr.symbols
+    P, p = tr.symbols.P, tr.symbols.p
     phase = layout.phase
     s, k, tf = ca.SX.sym("s"), ca.SX.sym("k"), ca.SX.sym("t_f")
     Z = ca.SX.sym("Z", phase.n_states, len(tr.basis.tau))

@@ -5,8 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from casadi_shock.memo import built
 from casadi_shock.numerics.buffers import evaluate_dense
-from casadi_shock.numerics.memo import built
 
 #: Counts up to this are padded to a power of two by :func:`evaluate_columns`, larger ones to a
 #: multiple of it: a mapped Function takes about 5 ms to build here, a case's evaluation tens of

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from casadi_shock.numerics.memo import built
+from casadi_shock.memo import built
 
 
 @built(64)

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from casadi_shock.memo import built
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.interpolation import on_interval
 from casadi_shock.numerics.mapped import evaluate_columns
-from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.transcription import Transcription
 

@@ -1,4 +1,4 @@
-"""Builders remembered in each thread (:func:`casadi_shock.numerics.memo.per_thread`), as a
+"""Builders remembered in each thread (:func:`casadi_shock.memo.per_thread`), as a
 decorator without arguments."""
 
 from __future__ import annotations
@@ -6,8 +6,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TypeVar
 
-from casadi_shock.numerics.memo import BUILDING
-from casadi_shock.numerics.memo import per_thread as _per_thread
+from casadi_shock.memo import BUILDING
+from casadi_shock.memo import per_thread as _per_thread
 
 Built = TypeVar("Built")
 

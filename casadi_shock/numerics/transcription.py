@@ -1,16 +1,21 @@
-"""Direct collocation of the two phases with the filling time t_f as a decision variable.
+"""Direct collocation of an opening's chain of segments, every inflation's fill time a decision
+variable.
 
-The opening runs in dimensionless time over [0, T_0] (drag only) and [T_0, 1] (inflation).
-Each phase is cut into intervals (equal, or in the drag-only phase graded: see
-:class:`~casadi_shock.numerics.mesh.Collocation`); on each the state is a Lagrange polynomial through the
-interval's start and ``degree`` collocation points, which must satisfy the phase's rates. The
-phases join by continuity of v and theta, Q starts at 0 at T_0, and Eq 27 is the one equation
-that fixes t_f: Q(1) = 1. The system g(w, p) = 0 is square.
+An unreefed opening is the chain [drag-only, inflation] over T in [0, T_0] and [T_0, 1]; a
+reefed opening adds, per reefing line, the stage's free and taut segments and its hold
+(:mod:`casadi_shock.physics.stages`). Each segment is cut into intervals (equal, or as the
+:class:`~casadi_shock.numerics.mesh.Collocation` gives them); on each the state is a Lagrange
+polynomial through the interval's start and ``degree`` collocation points, which must satisfy the
+segment's rates. Segments join by continuity of v and theta; each inflation's Q starts at 0 and
+its continuity equation (Eq 27) is Q_i(1) = 1, the one equation that fixes its t_f. The decision
+vector starts with one t_f per inflation stage and one T_r per reefing line (where the stage's
+skirt meets the line: a mesh boundary, fixed by its own equation d(a_i(T_r)) = d_r), then the
+segments' states. A hold's length in time is the cutter time less the end of its inflation. The
+system g(w, p) = 0 is square.
 
-The transcription is built once per discretisation and polynomial length (:func:`transcription`),
-with every number of a case as a parameter, so later solves do no symbolic work. Its equations
-are built on first use: where every Function a solve needs is in the compiled cache
-(:mod:`casadi_shock.numerics.compiled`), they are never built.
+A transcription is built once per structure and mesh, with every number of a case a parameter,
+so later solves do no symbolic work. Its equations are built on first use: where every Function a
+solve needs is in the compiled cache (:mod:`casadi_shock.numerics.compiled`), they are never built.
 """
 
 from __future__ import annotations
@@ -18,171 +23,203 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from casadi_shock.memo import built, built_once
 from casadi_shock.numerics.basis import Basis
 from casadi_shock.numerics.buffers import evaluate_dense
+from casadi_shock.numerics.collocation import collocation_equations, speed_scale, speed_scale_of, state_scale
 from casadi_shock.numerics.compiled import compiled
-from casadi_shock.numerics.memo import BUILDING, built, built_once
 from casadi_shock.numerics.mesh import Collocation, PhaseLayout
 from casadi_shock.numerics.parametric import split
-from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
-from casadi_shock.physics.phases import Phase, phases
+from casadi_shock.physics import equations
+from casadi_shock.physics.parameters import Parameters
+from casadi_shock.physics.stages import Structure, Symbols, segment_span, segments, stage_area, symbols
 
-
-def speed_scale(P: Parameters) -> ca.SX:
-    """The speed the velocity state is scaled by: v_s, or where that is slower sqrt(g D_o), the
-    speed gravity gives a load over the canopy's size. A load snatched near rest speeds up to
-    many times v_s: scaled by v_s alone its states reached 1e4 and IPOPT's steps stalled (the
-    C-9 at 0.001 ft/s). Written sqrt(max(v_s^2, g D_o)), whose derivatives are finite at g = 0,
-    and which is v_s to the last bit where v_s is the larger."""
-    return ca.sqrt(ca.fmax(P.velocity * P.velocity, P.gravity * P.diameter))
-
-
-def speed_scale_of(p: np.ndarray) -> np.ndarray:
-    """:func:`speed_scale` of a numeric parameter vector (or of each column of a matrix of them)."""
-    v, g, D = (p[SCALARS.index(name)] for name in ("velocity", "gravity", "diameter"))
-    return np.sqrt(np.maximum(v * v, g * D))
-
-
-def speed_scale_gradient(p: np.ndarray) -> np.ndarray:
-    """d speed_scale / dp of a numeric parameter vector."""
-    v, g, D = (float(p[SCALARS.index(name)]) for name in ("velocity", "gravity", "diameter"))
-    out = np.zeros(len(p))
-    if v * v >= g * D:
-        out[SCALARS.index("velocity")] = 1.0
-    else:
-        scale = float(speed_scale_of(p))
-        out[SCALARS.index("gravity")] = D / (2 * scale)
-        out[SCALARS.index("diameter")] = g / (2 * scale)
-    return out
-
-
-def state_scale(P: Parameters, phase: Phase) -> ca.SX:
-    """States are solved for as (v / speed_scale, theta[, Q])."""
-    return ca.vertcat(speed_scale(P), *([1] * (phase.n_states - 1)))
+__all__ = ["Transcription", "chain_transcription", "transcription"]
 
 
 class Transcription:
-    """The collocation equations of one discretisation, built once and solved for many cases.
+    """The collocation equations of one opening's structure on one mesh, built once and solved
+    for many cases.
 
     Attributes
     ----------
     nlp
         ``{"x": w, "p": p, "f": 0, "g": g}``: the square system as an NLP with no objective.
     residuals
-        (w, p) -> g, the collocation equations and Eq 27.
+        (w, p) -> g.
     node_force_function
-        (w, p) -> Eq 28's force at every interval's points and each phase's end.
-    symbols
-        (P, p): the model's parameters as symbols, and their vector.
+        (w, p) -> Eq 28's force at every interval's points and each segment's end.
+    timing
+        (w, p) -> per segment (T_start, T_end, scale, origin): its span in its stage's T, the
+        stage's t_f (a hold's length in time), and the real time at T = 0 of its stage.
+    layouts
+        Per segment, where its states lie in w.
 
-    These four are built on first use, once (the layout, the sizes and the basis at once).
+    The equations are built on first use, once; the layouts and sizes at once.
     """
 
-    def __init__(self, collocation: Collocation, n_coefficients: int, tethered: bool = False) -> None:
+    def __init__(self, structure: Structure, collocation: Collocation) -> None:
+        self.structure = structure
         self.collocation = collocation
-        self.n_coefficients = n_coefficients
-        self.tethered = tethered
         self.basis = Basis.of(collocation.degree, collocation.scheme)
-        drag, inflation = phases(n_coefficients, tethered)
+        self.segments = segments(structure)
+        self.n_lines = structure.n_lines
+        self.n_stages = self.n_lines + 1
         points = collocation.degree + 1
-        first = PhaseLayout(drag, collocation.drag_only_intervals, 1, points, collocation.phase_edges(0))
-        second = PhaseLayout(
-            inflation, collocation.inflation_intervals, 1 + first.size, points, collocation.phase_edges(1)
-        )
-        self.layouts = (first, second)
-        self.n_variables = 1 + first.size + second.size
-        self.n_parameters = vector_size(n_coefficients)
-        self._built: dict | None = None
+        offset = self.n_stages + self.n_lines  # the fill times, then the T_r
+        layouts = []
+        for index, segment in enumerate(self.segments):
+            edges = collocation.phase_edges(index) if not self.n_lines else None
+            layout = PhaseLayout(segment, collocation.intervals_of(segment.kind), offset, points, edges)
+            layouts.append(layout)
+            offset += layout.size
+        self.layouts = tuple(layouts)
+        self.n_variables = offset
+        self.n_parameters = structure.size
+
+    @property
+    def n_coefficients(self) -> int:
+        return self.structure.n_coefficients
+
+    @property
+    def tethered(self) -> bool:
+        return self.structure.tethered
+
+    @property
+    def identity(self) -> tuple:
+        """What makes this transcription: its structure and mesh."""
+        return self.structure, self.collocation
+
+    @built_once
+    def symbols(self) -> Symbols:
+        """The case's numbers as symbols: the model's Parameters, the reefing lines, the vector."""
+        if self.n_lines:
+            return symbols(self.structure)
+        P, p = Parameters.symbolic(self.n_coefficients)
+        return Symbols(P, (), p)
+
+    @built_once
+    def decision(self) -> ca.SX:
+        """w as a symbol."""
+        return ca.SX.sym("w", self.n_variables)
+
+    @built_once
+    def _spans(self) -> list[tuple]:
+        """Per segment: (T_start, T_end, scale, origin), as :attr:`timing` gives them."""
+        S, w = self.symbols, self.decision
+        fill = [w[i] for i in range(self.n_stages)]
+        kinks = [w[self.n_stages + i] for i in range(self.n_lines)]
+        out, origin = [], 0.0
+        for segment in self.segments:
+            stage = segment.stage
+            scale = fill[stage]
+            if segment.span is not None:
+                T_start, T_end = segment.span(S.p)
+            else:
+                T_start, T_end = segment_span(segment, S.P.drag_only_until, kinks)
+            if segment.kind == "hold":
+                origin = origin + fill[stage]  # the hold starts where the stage's inflation ends
+                scale = S.lines[stage].cutter_time - origin
+            out.append((T_start, T_end, scale, origin))
+            if segment.kind == "hold":
+                origin = S.lines[stage].cutter_time
+        return out
+
+    @built_once
+    def timing_expression(self) -> ca.SX:
+        """:attr:`timing` as an expression of :attr:`decision` and the parameters' symbols."""
+        return ca.horzcat(*(ca.vertcat(*span) for span in self._spans))
+
+    @built_once
+    def timing(self) -> ca.Function:
+        return ca.Function("timing", [self.decision, self.symbols.p], [self.timing_expression])
 
     @property
     def nlp(self) -> dict:
-        return self._symbolic()["nlp"]
+        return self._symbolic["nlp"]
 
     @property
     def residuals(self) -> ca.Function:
-        return self._symbolic()["residuals"]
+        return self._symbolic["residuals"]
 
     @property
     def node_force_function(self) -> ca.Function:
-        return self._symbolic()["node_force_function"]
+        return self._symbolic["node_force_function"]
 
-    @property
-    def symbols(self) -> tuple[Parameters, ca.SX]:
-        return self._symbolic()["symbols"]
-
+    @built_once
     def _symbolic(self) -> dict:
-        """The equations, built on first use by one thread (the others wait for them)."""
-        with BUILDING:
-            if self._built is None:
-                self._built = self._build()
-            return self._built
+        S, w = self.symbols, self.decision
+        P, p = S.P, S.p
+        g = []
+        state = ca.vertcat(P.velocity / speed_scale(P), P.angle)  # 1 where v_s is the scale
+        for segment, layout, (T_start, T_end, scale, _) in zip(self.segments, self.layouts, self._spans):
+            if segment.fills:
+                start = ca.vertcat(state[0], state[1], state[2] if segment.kind == "taut" else 0)
+            else:
+                start = state[:2]
+            # the rates' terms of the case alone are computed once (parametric.split)
+            constants, reduced = split(segment.rates)
+            q = constants(p)
 
-    def _build(self) -> dict:
-        first, second = self.layouts
-        P, p = Parameters.symbolic(self.n_coefficients)
-        w = ca.SX.sym("w", self.n_variables)
-        tf = w[0]
-        start = ca.vertcat(P.velocity / speed_scale(P), P.angle)  # 1 where v_s is the scale
-        end_drag, g_drag = self._phase_equations(first, w, tf, P, p, start)
-        end_inflation, g_inflation = self._phase_equations(
-            second, w, tf, P, p, ca.vertcat(end_drag[0], end_drag[1], 0)
-        )
-        # Eq 27: Q(1) = 1. The rates' terms of the case alone are computed once (parametric.split),
-        # and the remaining common subexpressions merged: g takes 16k operations instead of 38k,
-        # and its derivatives (IPOPT's and the implicit function theorem's) shrink too
-        g = ca.cse(ca.vertcat(g_drag, g_inflation, end_inflation[2] - 1))
-        forces = [self._forces_at_nodes(layout, w, tf, P, p) for layout in self.layouts]
+            def rates(T, x, reduced=reduced, scale=scale, q=q):
+                return reduced(T, x, scale, q)
+
+            ruler = layout.ruler(T_start, T_end)
+            final, found = collocation_equations(
+                self.basis, layout, w, start, ruler, rates, state_scale(P, segment)
+            )
+            g.append(found)
+            if segment.kind in ("taut", "inflation"):
+                g.append(final[2] - 1)  # the stage's continuity equation: Q_i(1) = 1
+            state = final
+        g += self._kink_equations()
+        # the remaining common subexpressions merged: g and its derivatives (IPOPT's and the
+        # implicit function theorem's) shrink
+        g = ca.cse(ca.vertcat(*g))
+        forces = [
+            self._forces_at_nodes(segment, layout, span)
+            for segment, layout, span in zip(self.segments, self.layouts, self._spans)
+        ]
         return {
-            "symbols": (P, p),
             "nlp": {"x": w, "p": p, "f": 0, "g": g},
             "residuals": ca.Function("residuals", [w, p], [g]),
             "node_force_function": ca.Function("node_forces", [w, p], [ca.vertcat(*forces)]),
         }
 
-    def _phase_equations(
-        self,
-        layout: PhaseLayout,
-        w: ca.SX,
-        tf: ca.SX,
-        P: Parameters,
-        p: ca.SX,
-        start: ca.SX,
-    ) -> tuple[ca.SX, ca.SX]:
-        phase = layout.phase
-        scale = state_scale(P, phase)
-        T_start, T_end = phase.span(p)
-        constants, reduced = split(phase.rates)
-        q = constants(p)
-        return collocation_equations(
-            self.basis,
-            layout,
-            w,
-            start,
-            layout.ruler(T_start, T_end),
-            lambda T, x: reduced(T, x, tf, q),
-            scale,
-        )
+    def _kink_equations(self) -> list:
+        """Per reefing line: T_r, where Eq 18's skirt along a_i meets the line's circle."""
+        S, w, structure = self.symbols, self.decision, self.structure
+        out = []
+        for stage in range(self.n_lines):
+            kink = w[self.n_stages + stage]
+            if structure.taut_from_start(stage):  # on the line from the start: no free segment
+                out.append(kink - (S.P.drag_only_until if stage == 0 else 0.0))
+                continue
+            a = stage_area(structure, S, stage, kink)
+            d = equations.inlet_diameter(S.P, equations.projected_diameter(S.P, a))
+            out.append(d / S.lines[stage].diameter - 1)
+        return out
 
-    def _forces_at_nodes(self, layout: PhaseLayout, w: ca.SX, tf: ca.SX, P: Parameters, p: ca.SX) -> ca.SX:
-        """Eq 28 at each interval's points and the phase's end, in :meth:`node_forces` order."""
-        phase = layout.phase
-        nx = phase.n_states
-        scale = state_scale(P, phase)
-        T_start, T_end = phase.span(p)
+    def _forces_at_nodes(self, segment, layout: PhaseLayout, span: tuple) -> ca.SX:
+        """Eq 28 at each interval's points and the segment's end, in :meth:`node_forces` order."""
+        S, w = self.symbols, self.decision
+        T_start, T_end, scale, _ = span
         position, _ = layout.ruler(T_start, T_end)
-        columns = ca.reshape(w[layout.offset : layout.offset + layout.size], nx, -1)
+        columns = ca.reshape(w[layout.offset : layout.offset + layout.size], segment.n_states, -1)
         positions = [(k, tau) for k in range(layout.intervals) for tau in self.basis.tau]
         positions.append((layout.intervals - 1, 1.0))
-        constants, reduced = split(phase.outputs)
-        q = constants(p)
+        constants, reduced = split(segment.outputs)
+        q = constants(S.p)
+        scaled = state_scale(S.P, segment)
         forces = [
-            reduced(position(k, tau), columns[:, i] * scale, tf, q)[0] for i, (k, tau) in enumerate(positions)
+            reduced(position(k, tau), columns[:, i] * scaled, scale, q)[0]
+            for i, (k, tau) in enumerate(positions)
         ]
         return ca.vertcat(*forces)
 
     def node_forces(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """Eq 28's force at every interval start, collocation point and phase end, both phases
-        one after the other (:attr:`node_phase_split` is where the inflation's begin)."""
+        """Eq 28's force at every interval start, collocation point and segment end, segment
+        after segment (:meth:`node_slices` says where each lies)."""
         return evaluate_dense(self._node_forces, w, p)[0].ravel()
 
     @built_once
@@ -190,20 +227,10 @@ class Transcription:
         """:attr:`node_force_function`, compiled where the cache holds it."""
         return compiled("node_forces", lambda: self.node_force_function, *self.identity)
 
-    @property
-    def identity(self) -> tuple:
-        """What makes this transcription: :func:`transcription`'s arguments."""
-        return self.collocation, self.n_coefficients, self.tethered
-
-    @property
-    def node_phase_split(self) -> int:
-        """How many of :meth:`node_forces` belong to the drag-only phase."""
-        return self.layouts[0].intervals * len(self.basis.tau) + 1
-
-    def node_positions(self, phase: int) -> np.ndarray:
-        """Where a phase's nodes lie, as shares of its span: every interval's start and
+    def node_positions(self, segment: int) -> np.ndarray:
+        """Where a segment's nodes lie, as shares of its span: every interval's start and
         collocation points, then its end (the order of the decision vector)."""
-        layout = self.layouts[phase]
+        layout = self.layouts[segment]
         intervals = layout.intervals
         if layout.edges is None:
             local = [(k + tau) / intervals for k in range(intervals) for tau in self.basis.tau]
@@ -211,9 +238,23 @@ class Transcription:
             local = [layout.position(0.0, 1.0, k, tau) for k in range(intervals) for tau in self.basis.tau]
         return np.array([*local, 1.0])
 
+    def node_slices(self) -> list[slice]:
+        """Where each segment's nodes lie in :meth:`node_forces`' output."""
+        out, at = [], 0
+        for layout in self.layouts:
+            count = layout.intervals * len(self.basis.tau) + 1
+            out.append(slice(at, at + count))
+            at += count
+        return out
+
+    @property
+    def node_phase_split(self) -> int:
+        """How many of :meth:`node_forces` belong to the drag-only segment."""
+        return self.layouts[0].intervals * len(self.basis.tau) + 1
+
     def final_velocity(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """v at T = 1 of a decision vector (or of each column of a matrix of them)."""
-        return self.layouts[1].final(w)[0] * speed_scale_of(p)
+        """v at the end of the last segment of a decision vector (or of each column of a matrix)."""
+        return self.layouts[-1].final(w)[0] * speed_scale_of(p)
 
     @built_once
     def jacobians(self) -> ca.Function:
@@ -226,47 +267,40 @@ class Transcription:
 
         return compiled("jacobians", build, *self.identity)
 
+    def interval_function(self, segment: int) -> ca.Function:
+        """(s, Z, k, T_start, T_end, scale, p) -> (T, x, outputs, dF/ds, d2F/ds2) on interval k
+        of a segment of equal intervals, Z its (unscaled) node states as columns."""
+        return _interval_function(self, segment)
 
-def collocation_equations(
-    basis: Basis,
-    layout: PhaseLayout,
-    w: ca.SX,
-    start: ca.SX,
-    ruler: tuple,
-    rates,
-    scale: ca.SX,
-) -> tuple[ca.SX, ca.SX]:
-    """The collocation equations of one phase laid out in w: its first state equals ``start``,
-    each interval's polynomial meets ``rates(T, x)`` (dx/dT) at its collocation points, and the
-    intervals join end to start. States are scaled by ``scale``; ``ruler`` is the layout's
-    (position, step) over the phase's span. Returns the phase's final (scaled) state and the
-    equations."""
-    nx = layout.phase.n_states
-    d = len(basis.tau) - 1
-    position, step = ruler
-    g = []
-    nodes = ca.reshape(
-        w[layout.offset : layout.offset + layout.intervals * (d + 1) * nx],
-        nx,
-        layout.intervals * (d + 1),
+
+@built(64)
+def _interval_function(tr: Transcription, index: int) -> ca.Function:
+    segment, layout = tr.segments[index], tr.layouts[index]
+    s = ca.SX.sym("s")
+    Z = ca.SX.sym("Z", segment.n_states, len(tr.basis.tau))
+    T_start, T_end, scale = ca.SX.sym("T_start"), ca.SX.sym("T_end"), ca.SX.sym("scale")
+    p = tr.symbols.p
+    k = ca.SX.sym("k")
+    T = T_start + (T_end - T_start) * (k + s) / layout.intervals
+    x = sum((L * Z[:, j] for j, L in enumerate(tr.basis.lagrange(s))), ca.SX.zeros(segment.n_states))
+    outputs = segment.outputs(T, x, scale, p)
+    dF = ca.jacobian(outputs[0], s)
+    return ca.Function(
+        f"interval_{index}",
+        [s, Z, k, T_start, T_end, scale, p],
+        [T, x, outputs, dF, ca.jacobian(dF, s)],
     )
-    final = w[layout.final_index : layout.offset + layout.size]
-    g.append(nodes[:, 0] - start)
-    for k in range(layout.intervals):
-        h = step(k)
-        Z = [nodes[:, k * (d + 1) + j] for j in range(d + 1)]
-        for r in range(1, d + 1):
-            slope = sum(basis.derivative[j, r] * Z[j] for j in range(d + 1))
-            T = position(k, basis.tau[r])
-            g.append(slope - h * rates(T, Z[r] * scale) / scale)
-        end = sum(basis.end[j] * Z[j] for j in range(d + 1))
-        following = final if k == layout.intervals - 1 else nodes[:, (k + 1) * (d + 1)]
-        g.append(following - end)
-    return final, ca.vertcat(*g)
 
 
 @built(16)
+def chain_transcription(structure: Structure, collocation: Collocation) -> Transcription:
+    """The transcription of an opening's structure on a mesh, built on first use and kept."""
+    return Transcription(structure, collocation)
+
+
 def transcription(collocation: Collocation, n_coefficients: int, tethered: bool = False) -> Transcription:
-    """The transcription of a discretisation (of a free load or a tethered canopy), built on
-    first use and kept."""
-    return Transcription(collocation, n_coefficients, tethered)
+    """The transcription of an unreefed opening (of a free load or a tethered canopy)."""
+    return chain_transcription(Structure.unreefed(n_coefficients, tethered), collocation)
+
+
+transcription.cache_info = chain_transcription.cache_info  # type: ignore[attr-defined]

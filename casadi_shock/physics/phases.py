@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from casadi_shock.numerics.memo import built
+from casadi_shock.memo import built
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters
 
@@ -23,13 +23,25 @@ OUTPUTS = ("force", "included_mass", "apparent_mass", "volume", "inlet_diameter"
 
 @dataclass(frozen=True)
 class Phase:
-    """One phase: its state size, its span in T and its Functions."""
+    """One segment of an opening: its kind, stage, state size, span in T and Functions of
+    (T, x, scale, p), ``scale`` its stage's t_f (a reefed hold's length in time).
+
+    ``span`` is p -> (T_start, T_end), or None where the span depends on the solution (a reefed
+    stage's segments, cut where its skirt meets the line).
+    """
 
     name: str
     n_states: int
-    span: ca.Function  # p -> (T_start, T_end)
+    span: ca.Function | None  # p -> (T_start, T_end)
     rates: ca.Function  # (T, x, t_f, p) -> dx/dT
     outputs: ca.Function  # (T, x, t_f, p) -> OUTPUTS
+    kind: str = "inflation"  # see casadi_shock.physics.stages.KINDS
+    stage: int = 0
+
+    @property
+    def fills(self) -> bool:
+        """Does the segment carry Q, the share of its stage's continuity volume brought in?"""
+        return self.n_states == 3
 
 
 @built(64)
@@ -66,6 +78,7 @@ def _drag_only(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX, tethered: bool) -> 
     outputs = ca.vertcat(force, 0, 0, 0, 0)
     return Phase(
         name="drag_only",
+        kind="drag_only",
         n_states=2,
         span=ca.Function("span", [p], [0, P.drag_only_until]),
         rates=ca.Function("rates", [T, x, tf, p], [rates]),
@@ -101,3 +114,17 @@ def _inflation(P: Parameters, p: ca.SX, T: ca.SX, tf: ca.SX, tethered: bool) -> 
         rates=ca.Function("rates", [T, x, tf, p], [rates]),
         outputs=ca.Function("outputs", [T, x, tf, p], [outputs]),
     )
+
+
+@built(64)
+def force_slopes(phase: Phase) -> ca.Function:
+    """(T, x, scale, p) -> Eq 28's force and its first and second T-derivatives along the motion
+    in a segment (the chain rule through its rates)."""
+    T, scale = ca.SX.sym("T"), ca.SX.sym("scale")
+    x = ca.SX.sym("x", phase.n_states)
+    p = ca.SX.sym("p", phase.rates.size1_in(3))
+    rates = phase.rates(T, x, scale, p)
+    F = phase.outputs(T, x, scale, p)[0]
+    slope = ca.jacobian(F, T) + ca.mtimes(ca.jacobian(F, x), rates)
+    curvature = ca.jacobian(slope, T) + ca.mtimes(ca.jacobian(slope, x), rates)
+    return ca.Function("force_slopes", [T, x, scale, p], [F, slope, curvature])

@@ -26,16 +26,16 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from casadi_shock.numerics.memo import built
+from casadi_shock.memo import built
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters, vector_size
-from casadi_shock.physics.phases import OUTPUTS, phases
+from casadi_shock.physics.phases import OUTPUTS, Phase, phases
 
 #: A reefing line's scalars, in vector order; its area and inflow coefficients follow them.
 LINE_SCALARS = ("line_length", "area_ratio", "cutter_time")
 #: Segment kinds: the drag-only period, a reefed inflation before and after its skirt meets the
-#: line, the reefed hold, and the disreef (last) inflation.
-KINDS = ("drag_only", "free", "taut", "hold", "disreef")
+#: line, the reefed hold, and the last inflation (the unreefed opening's, or the disreef stage's).
+KINDS = ("drag_only", "free", "taut", "hold", "inflation")
 
 
 @dataclass(frozen=True)
@@ -64,6 +64,11 @@ class Structure:
     final_given: bool = False
     tethered: bool = False
     taut_at_start: tuple[bool, ...] = ()
+
+    @classmethod
+    def unreefed(cls, n_coefficients: int, tethered: bool = False) -> Structure:
+        """The structure of an unreefed opening: the drag-only period and one inflation."""
+        return cls(int(n_coefficients), (), final_given=True, tethered=bool(tethered))
 
     def taut_from_start(self, line: int) -> bool:
         return bool(self.taut_at_start[line]) if self.taut_at_start else False
@@ -196,35 +201,20 @@ def inflation_start(structure: Structure, S: Symbols, stage: int) -> Any:
     return S.P.drag_only_until if stage == 0 else 0.0
 
 
-@dataclass(frozen=True)
-class Segment:
-    """One collocated piece of a staged opening: its kind, stage and Functions of
-    (T, x, scale, p) -> dx/dT and -> ``OUTPUTS``, with ``scale`` the stage's t_f (a hold's
-    length in time for a hold)."""
-
-    kind: str
-    stage: int
-    n_states: int
-    rates: ca.Function
-    outputs: ca.Function
-
-    @property
-    def fills(self) -> bool:
-        """Does the segment carry Q, the share of its stage's continuity volume brought in?"""
-        return self.n_states == 3
-
-
-def segment_span(segment: Segment, drag_only_until: Any, kinks: Any) -> tuple[Any, Any]:
+def segment_span(segment: Phase, drag_only_until: Any, kinks: Any) -> tuple[Any, Any]:
     """A segment's span in its stage's T (numbers or symbols): [0, T_0] for the drag-only
     period, from the inflation's start to T_r and from T_r to 1 for a reefed stage's free and
-    taut segments, [0, 1] for a hold and the disreef stage."""
+    taut segments, [0, 1] for a hold, and from the inflation's start to 1 for the last inflation."""
+    start = drag_only_until if segment.stage == 0 else 0.0
     if segment.kind == "drag_only":
         return 0.0, drag_only_until
     if segment.kind == "free":
-        return (drag_only_until if segment.stage == 0 else 0.0), kinks[segment.stage]
+        return start, kinks[segment.stage]
     if segment.kind == "taut":
         return kinks[segment.stage], 1.0
-    return 0.0, 1.0
+    if segment.kind == "hold":
+        return 0.0, 1.0
+    return start, 1.0
 
 
 def segment_kinds(n_lines: int) -> tuple[tuple[str, int], ...]:
@@ -232,18 +222,20 @@ def segment_kinds(n_lines: int) -> tuple[tuple[str, int], ...]:
     out: list[tuple[str, int]] = [("drag_only", 0)]
     for stage in range(n_lines):
         out += [("free", stage), ("taut", stage), ("hold", stage)]
-    out.append(("disreef", n_lines))
+    out.append(("inflation", n_lines))
     return tuple(out)
 
 
 @built(64)
-def segments(structure: Structure) -> tuple[Segment, ...]:
-    """Every segment's Functions, in time order."""
+def segments(structure: Structure) -> tuple[Phase, ...]:
+    """Every segment's Functions, in time order: the unreefed phases where there is no reefing."""
+    if not structure.n_lines:
+        return phases(structure.n_coefficients, structure.tethered)
     S = symbols(structure)
     return tuple(_segment(structure, S, kind, stage) for kind, stage in segment_kinds(structure.n_lines))
 
 
-def _segment(structure: Structure, S: Symbols, kind: str, stage: int) -> Segment:
+def _segment(structure: Structure, S: Symbols, kind: str, stage: int) -> Phase:
     P, p = S.P, S.p
     T, scale = ca.SX.sym("T"), ca.SX.sym("scale")
     base = vector_size(structure.n_coefficients)
@@ -285,9 +277,11 @@ def _segment(structure: Structure, S: Symbols, kind: str, stage: int) -> Segment
     return _built(kind, stage, T, x, scale, p, ca.vertcat(*motion), outputs)
 
 
-def _built(kind, stage, T, x, scale, p, rates, outputs) -> Segment:
+def _built(kind, stage, T, x, scale, p, rates, outputs) -> Phase:
     args = [T, x, scale, p]
-    return Segment(
+    return Phase(
+        name=f"{kind}_{stage}",
+        span=None,
         kind=kind,
         stage=stage,
         n_states=x.shape[0],
@@ -325,4 +319,4 @@ def stage_geometry(structure: Structure) -> ca.Function:
     return ca.Function("stage_geometry", [T, S.p], [ca.vertcat(*out)])
 
 
-__all__ = ["OUTPUTS", "Structure", "Line", "Segment", "segments", "staged_vector", "symbols"]
+__all__ = ["OUTPUTS", "Structure", "Line", "segments", "staged_vector", "symbols"]

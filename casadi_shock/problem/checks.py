@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 
 from casadi_shock.errors import ProblemError
-from casadi_shock.numerics.memo import built
+from casadi_shock.memo import built
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters
 from casadi_shock.physics.stages import Structure, stage_geometry

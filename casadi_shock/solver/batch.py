@@ -28,11 +28,11 @@ from collections.abc import Callable
 import numpy as np
 
 from casadi_shock.errors import CasadiShockError, ProblemError
+from casadi_shock.memo import built
 from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.guess import initial_guess
 from casadi_shock.numerics.implicit import Linearised
 from casadi_shock.numerics.mapped import evaluate_columns
-from casadi_shock.numerics.memo import built
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.newton import NewtonFunctions, newton_functions, solve_cases
 from casadi_shock.numerics.peaks import held, locate_peaks
@@ -42,16 +42,15 @@ from casadi_shock.problem.columns import columns
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.case_result import CaseResult, single_result
 from casadi_shock.solver.options import SolveOptions, solve_options
-from casadi_shock.solver.single import collocate
-from casadi_shock.solver.solution import shock_factor
-from casadi_shock.solver.verification import (
+from casadi_shock.solver.peak_check import (
     PeakVerification,
-    explicit_check,
     peak_march,
     peak_verification_from_march,
-    verification_from_march,
     verify_peak,
 )
+from casadi_shock.solver.single import collocate
+from casadi_shock.solver.solution import shock_factor
+from casadi_shock.solver.verification import explicit_check, verification_from_march
 
 #: Threads of the mapped CasADi calls; None: the CPUs this process may use, or one on a Dask
 #: worker, whose own threads already solve chunks side by side.

@@ -14,9 +14,10 @@ import casadi as ca
 import numpy as np
 
 from casadi_shock.errors import SolverError
+from casadi_shock.numerics.collocation import speed_scale_of
 from casadi_shock.numerics.guess import guess_at
 from casadi_shock.numerics.mapped import mapped
-from casadi_shock.numerics.transcription import Transcription, speed_scale_of
+from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.parameters import SCALARS, tethered_of
 from casadi_shock.physics.phases import phases
 from casadi_shock.solver.verification import explicit_check, integrate, motion

@@ -11,10 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from casadi_shock.errors import ProblemError, SolverError, reason
+from casadi_shock.numerics.collocation import speed_scale_of
 from casadi_shock.numerics.guess import from_solution
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.peaks import Peak, held, locate_peak
-from casadi_shock.numerics.transcription import Transcription, speed_scale_of, transcription
+from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics.parameters import Parameters
 from casadi_shock.problem import units as unit_systems
 from casadi_shock.problem import validity
@@ -25,9 +26,10 @@ from casadi_shock.solver import refinement
 from casadi_shock.solver.history import Trajectory
 from casadi_shock.solver.ipopt import solve_nlp
 from casadi_shock.solver.options import SolveOptions, solve_options
+from casadi_shock.solver.peak_check import PeakVerification, verify_peak
 from casadi_shock.solver.rescue import scan_filling_time, start_at
 from casadi_shock.solver.solution import Solution, SolverReport, shock_factor
-from casadi_shock.solver.verification import PeakVerification, Verification, verify, verify_peak
+from casadi_shock.solver.verification import Verification, verify
 
 
 def solve(

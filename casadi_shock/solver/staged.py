@@ -2,7 +2,7 @@
 
 The guess marches the stages one after the other with CVODES, each stage's t_f found to a few
 digits by secant steps on its continuity equation; IPOPT then solves the whole chain at once
-(:mod:`casadi_shock.numerics.staged`). The solution is verified as an unreefed one is: every
+(:mod:`casadi_shock.numerics.transcription`). The solution is verified as an unreefed one is: every
 segment is integrated again by CVODES at the solution's fill times, and each stage's continuity
 residual, the velocity at every boundary and each stage's force maximum and its time are
 checked. A mesh that fails is refined (twice the intervals in the segments whose error is
@@ -13,19 +13,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from casadi_shock.errors import ProblemError, SolverError
-from casadi_shock.numerics.memo import built
+from casadi_shock.numerics.collocation import speed_scale_of
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.per_thread import per_thread
-from casadi_shock.numerics.staged import StagedTranscription, staged_transcription
-from casadi_shock.numerics.transcription import speed_scale_of
+from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics.parameters import SCALARS
+from casadi_shock.physics.phases import force_slopes
 from casadi_shock.physics.stages import KINDS, Structure
-from casadi_shock.solver.ipopt import square_solver
-from casadi_shock.solver.options import IpoptOptions, SolveOptions, solve_options
+from casadi_shock.solver.ipopt import ipopt_solver
+from casadi_shock.solver.options import SolveOptions, solve_options
+from casadi_shock.solver.peak_check import relative_error, time_off
 from casadi_shock.solver.staged_guess import march, staged_guess
 
 #: Secant steps of the guess on each stage's continuity equation, and the share of Q(1) - 1 at
@@ -65,7 +64,7 @@ class StagePeak:
 class StagedCollocated:
     """A verified staged solution with what results, histories and sensitivities need."""
 
-    transcription: StagedTranscription
+    transcription: Transcription
     p: np.ndarray
     w: np.ndarray
     stats: dict
@@ -99,9 +98,9 @@ def collocate_staged(
     tried = []
     fill = None
     for refinements in range(limits.refinements + 1):
-        tr = staged_transcription(structure, mesh)
+        tr = chain_transcription(structure, mesh)
         start, fill = staged_guess(tr, p, fill)
-        solver = _ipopt_solver(tr, options.ipopt)
+        solver = ipopt_solver(tr, options.ipopt)
         result = solver(x0=start, p=p, lbg=0, ubg=0)
         stats = solver.stats()
         w = np.asarray(result["x"]).ravel()
@@ -121,7 +120,7 @@ def collocate_staged(
     raise SolverError(f"IPOPT did not find verified fill times on any mesh tried ({'; '.join(tried)})")
 
 
-def _worst_kinds(tr: StagedTranscription, p: np.ndarray, w: np.ndarray) -> tuple[str, ...]:
+def _worst_kinds(tr: Transcription, p: np.ndarray, w: np.ndarray) -> tuple[str, ...]:
     """The kinds of segment to refine: those whose own error (each segment integrated from its
     collocated start, its end compared with the collocated end) is at least a tenth of the
     largest."""
@@ -145,13 +144,7 @@ def _worst_kinds(tr: StagedTranscription, p: np.ndarray, w: np.ndarray) -> tuple
     return tuple(kind for kind, error in errors.items() if error >= 0.1 * worst)
 
 
-@per_thread
-def _ipopt_solver(tr: StagedTranscription, options: IpoptOptions) -> ca.Function:
-    sizes = (tr.n_variables, tr.symbols.p.shape[0])  # the NLP is built only where the cache lacks it
-    return square_solver("fill_times", lambda: tr.nlp, sizes, options, (tr.structure, tr.mesh))
-
-
-def _check_cutters(tr: StagedTranscription, w: np.ndarray, p: np.ndarray) -> None:
+def _check_cutters(tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:
     timing = np.asarray(tr.timing(w, p))
     for index, segment in enumerate(tr.segments):
         if segment.kind == "hold" and timing[2, index] < 0:
@@ -166,7 +159,7 @@ def _check_cutters(tr: StagedTranscription, w: np.ndarray, p: np.ndarray) -> Non
 # --- verification and peaks -------------------------------------------------------------
 
 
-def result_stages(tr: StagedTranscription) -> list[tuple[str, str, tuple[int, ...]]]:
+def result_stages(tr: Transcription) -> list[tuple[str, str, tuple[int, ...]]]:
     """The stages of the results: (name, kind, segment indices), in time order."""
     out = []
     lines = tr.structure.n_lines
@@ -301,23 +294,6 @@ def _peak_check(tr, p, timing, start, index, T, F, held) -> tuple[float, float]:
         x = march(tr, index, start, np.array([bounds[0], T, bounds[2]]), p, (1.0,)).ravel()
     else:
         x = np.asarray(start, dtype=float)
-    values = _slopes(tr, index)(T, x, bounds[2], p)
+    values = force_slopes(tr.segments[index])(T, x, bounds[2], p)
     force, slope, curvature = (float(v) for v in values)
-    error = abs(force - F) / abs(F) if F else abs(force)
-    if held:
-        return error, 0.0
-    return error, abs(slope / curvature) if curvature < 0 else float("inf")
-
-
-@built(64)
-def _slopes(tr: StagedTranscription, index: int) -> ca.Function:
-    """(T, x, scale, p) -> (F, dF/dT, d2F/dT2) along the motion of a segment."""
-    segment = tr.segments[index]
-    p = tr.symbols.p
-    T, scale = ca.SX.sym("T"), ca.SX.sym("scale")
-    x = ca.SX.sym("x", segment.n_states)
-    rates = segment.rates(T, x, scale, p)
-    force = segment.outputs(T, x, scale, p)[0]
-    slope = ca.jacobian(force, T) + ca.jacobian(force, x) @ rates
-    curvature = ca.jacobian(slope, T) + ca.jacobian(slope, x) @ rates
-    return ca.Function("slopes", [T, x, scale, p], [force, slope, curvature])
+    return relative_error(force, F), time_off(held, slope, curvature)

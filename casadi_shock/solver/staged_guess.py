@@ -7,9 +7,9 @@ import casadi as ca
 import numpy as np
 
 from casadi_shock.errors import ProblemError, SolverError, reason
+from casadi_shock.numerics.collocation import speed_scale_of
 from casadi_shock.numerics.per_thread import per_thread
-from casadi_shock.numerics.staged import StagedTranscription
-from casadi_shock.numerics.transcription import speed_scale_of
+from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.physics.stages import segment_span, stage_geometry
 from casadi_shock.solver.verification import CVODES_OPTIONS
@@ -25,7 +25,7 @@ GUESS_CVODES_TOLERANCE = 1e-7
 
 @per_thread
 def _segment_integrator(
-    tr: StagedTranscription, index: int, grid: tuple[float, ...], tolerance: float
+    tr: Transcription, index: int, grid: tuple[float, ...], tolerance: float
 ) -> ca.Function:
     """CVODES over a segment, s in [0, 1] mapped to [T_start, T_end]; parameters (T_start,
     T_end, scale, p); outputs at every s of ``grid``."""
@@ -58,7 +58,7 @@ def march(tr, index, start, bounds, p, grid, tolerance=CVODES_OPTIONS["reltol"])
 KINK_GRID = 201
 
 
-def _kinks(tr: StagedTranscription, p: np.ndarray) -> list[float]:
+def _kinks(tr: Transcription, p: np.ndarray) -> list[float]:
     """T_r of each reefed stage: where Eq 18's skirt along a_i meets the line's circle.
 
     The problem's checks hold that the skirt meets its line once (``check_stages``), so the
@@ -104,7 +104,7 @@ def _kink_newton(structure, stage: int) -> ca.Function:
     return ca.rootfinder("kink", "newton", problem, options)
 
 
-def _fluxes(tr: StagedTranscription, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _fluxes(tr: Transcription, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per stage: the continuity integral at unit speed (through the skirt) and the volume to fill."""
     structure = tr.structure
     T = np.linspace(0.0, 1.0, 801)
@@ -125,7 +125,7 @@ def _fluxes(tr: StagedTranscription, p: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def staged_guess(
-    tr: StagedTranscription, p: np.ndarray, fill: np.ndarray | None = None
+    tr: Transcription, p: np.ndarray, fill: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The decision vector marched stage after stage, and the fill times it was marched at.
 
@@ -198,7 +198,7 @@ def _march_stage(tr, indices, state, tf, kinks, p):
 
 
 def _march_nodes(tr, index, start, bounds, p) -> np.ndarray:
-    grid = tuple(float(s) for s in tr.node_shares(index)[1:])
+    grid = tuple(float(s) for s in tr.node_positions(index)[1:])
     found = march(tr, index, start, np.asarray(bounds, dtype=float), p, grid, GUESS_CVODES_TOLERANCE)
     return np.column_stack([np.asarray(start, dtype=float), found])
 

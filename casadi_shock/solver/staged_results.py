@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from casadi_shock.numerics.staged import StagedTranscription
+from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.parameters import Parameters
 from casadi_shock.physics.phases import OUTPUTS
 from casadi_shock.solver.history import History
@@ -22,7 +22,7 @@ HISTORY_PER_INTERVAL = 12
 class StagedTrajectory:
     """What a reefed opening's histories are computed from."""
 
-    transcription: StagedTranscription
+    transcription: Transcription
     p: np.ndarray
     w: np.ndarray
 
@@ -85,7 +85,7 @@ def staged_solution(found: StagedCollocated, params: Parameters, units: str) -> 
             verified_by="CVODES",
             max_force_error=peak.force_error,
             time_of_max_force_error=peak.time_error,
-            mesh=found.transcription.mesh.describe(reefed=True),
+            mesh=found.transcription.collocation.describe(reefed=True),
             refinements=found.refinements,
         ),
         _trajectory=StagedTrajectory(found.transcription, found.p, found.w),

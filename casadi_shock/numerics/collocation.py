@@ -1,0 +1,82 @@
+"""The collocation equations of one segment, and the scale its states are solved in."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from casadi_shock.numerics.basis import Basis
+from casadi_shock.numerics.mesh import PhaseLayout
+from casadi_shock.physics.parameters import SCALARS, Parameters
+from casadi_shock.physics.phases import Phase
+
+
+def speed_scale(P: Parameters) -> ca.SX:
+    """The speed the velocity state is scaled by: v_s, or where that is slower sqrt(g D_o), the
+    speed gravity gives a load over the canopy's size. A load snatched near rest speeds up to
+    many times v_s: scaled by v_s alone its states reached 1e4 and IPOPT's steps stalled (the
+    C-9 at 0.001 ft/s). Written sqrt(max(v_s^2, g D_o)), whose derivatives are finite at g = 0,
+    and which is v_s to the last bit where v_s is the larger."""
+    return ca.sqrt(ca.fmax(P.velocity * P.velocity, P.gravity * P.diameter))
+
+
+def speed_scale_of(p: np.ndarray) -> np.ndarray:
+    """:func:`speed_scale` of a numeric parameter vector (or of each column of a matrix of them)."""
+    v, g, D = (p[SCALARS.index(name)] for name in ("velocity", "gravity", "diameter"))
+    return np.sqrt(np.maximum(v * v, g * D))
+
+
+def speed_scale_gradient(p: np.ndarray) -> np.ndarray:
+    """d speed_scale / dp of a numeric parameter vector."""
+    v, g, D = (float(p[SCALARS.index(name)]) for name in ("velocity", "gravity", "diameter"))
+    out = np.zeros(len(p))
+    if v * v >= g * D:
+        out[SCALARS.index("velocity")] = 1.0
+    else:
+        scale = float(speed_scale_of(p))
+        out[SCALARS.index("gravity")] = D / (2 * scale)
+        out[SCALARS.index("diameter")] = g / (2 * scale)
+    return out
+
+
+def state_scale(P: Parameters, phase: Phase) -> ca.SX:
+    """States are solved for as (v / speed_scale, theta[, Q])."""
+    return ca.vertcat(speed_scale(P), *([1] * (phase.n_states - 1)))
+
+
+def collocation_equations(
+    basis: Basis,
+    layout: PhaseLayout,
+    w: ca.SX,
+    start: ca.SX,
+    ruler: tuple,
+    rates,
+    scale: ca.SX,
+) -> tuple[ca.SX, ca.SX]:
+    """The collocation equations of one phase laid out in w: its first state equals ``start``,
+    each interval's polynomial meets ``rates(T, x)`` (dx/dT) at its collocation points, and the
+    intervals join end to start. States are scaled by ``scale``; ``ruler`` is the layout's
+    (position, step) over the phase's span. Returns the phase's final (scaled) state and the
+    equations."""
+    nx = layout.phase.n_states
+    d = len(basis.tau) - 1
+    position, step = ruler
+    g = []
+    nodes = ca.reshape(
+        w[layout.offset : layout.offset + layout.intervals * (d + 1) * nx],
+        nx,
+        layout.intervals * (d + 1),
+    )
+    final = w[layout.final_index : layout.offset + layout.size]
+    g.append(nodes[:, 0] - start)
+    for k in range(layout.intervals):
+        h = step(k)
+        Z = [nodes[:, k * (d + 1) + j] for j in range(d + 1)]
+        for r in range(1, d + 1):
+            slope = sum(basis.derivative[j, r] * Z[j] for j in range(d + 1))
+            T = position(k, basis.tau[r])
+            g.append(slope - h * rates(T, Z[r] * scale) / scale)
+        end = sum(basis.end[j] * Z[j] for j in range(d + 1))
+        following = final if k == layout.intervals - 1 else nodes[:, (k + 1) * (d + 1)]
+        g.append(following - end)
+    return final, ca.vertcat(*g)

@@ -1,0 +1,154 @@
+"""Independent check of a solution's force maximum: re-integrate the motion to its time.
+
+Eq 28 on the re-integrated state at the time of F_max is compared with F_max, and -F'/F'' along
+the motion there says how far the re-integrated force's maximum lies. As for t_f
+(:mod:`casadi_shock.solver.verification`), a DOP853 march in fixed steps decides where its error
+bound leaves no doubt, and CVODES otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from casadi_shock.memo import built
+from casadi_shock.numerics.buffers import evaluate
+from casadi_shock.numerics.compiled import compiled
+from casadi_shock.numerics.dop853 import expanded, march
+from casadi_shock.physics.parameters import SCALARS, tethered_of, vector_size
+from casadi_shock.physics.phases import force_slopes, phases
+from casadi_shock.solver.verification import BOUND_FLOOR, STEPS, TOLERANCE, integrators, partial_integrator
+
+
+@dataclass(frozen=True)
+class PeakVerification:
+    """What the independent integration says of F_max and its time.
+
+    Attributes
+    ----------
+    force_error
+        |F re-integrated - F_max| / F_max, Eq 28 on the re-integrated state at the time of F_max
+        (on the side of T_0 the peak lies on).
+    time_error
+        How far the re-integrated force's maximum lies from the time of F_max, as a share of t_f,
+        -F'/F'' along the motion there (0 where the peak is held at an end of a phase: at T_0
+        just after the jump, or at T = 0 or 1).
+    verified_by
+        The integrator that decided: "DOP853" (the march) or "CVODES".
+    tolerance
+        What both must meet.
+    """
+
+    force_error: float
+    time_error: float
+    verified_by: str = "DOP853"
+    tolerance: float = TOLERANCE
+
+    @property
+    def passed(self) -> bool:
+        return self.force_error <= self.tolerance and self.time_error <= self.tolerance
+
+
+def verify_peak(
+    p: np.ndarray,
+    n_coefficients: int,
+    filling_time: float,
+    T: float,
+    phase: int,
+    force: float,
+    held: bool,
+    tolerance: float = TOLERANCE,
+) -> PeakVerification:
+    """Re-integrate to the time of F_max and compare Eq 28 there with F_max.
+
+    The DOP853 march of :func:`peak_march` decides where its error bound leaves no doubt;
+    otherwise the same march with four times the steps does, and where even that leaves it
+    undecided, CVODES."""
+    tethered = tethered_of(p)
+    for multiplier in (1, 4):
+        (found,) = evaluate(peak_march(n_coefficients, phase, multiplier, tethered), filling_time, p, T)
+        check = peak_verification_from_march(force, held, *found, tolerance)
+        if check is not None:
+            return check
+    start = [p[SCALARS.index("velocity")], p[SCALARS.index("angle")]]
+    if phase == 1:
+        drag_only = integrators(n_coefficients, (1.0,), (1.0,), tethered)[0]
+        end_drag = np.asarray(drag_only(x0=start, p=np.concatenate([[filling_time], p]))["xf"]).ravel()
+        start = [*end_drag, 0.0]
+    x = partial_integrator(n_coefficients, phase, tethered)(
+        x0=start, p=np.concatenate([[T, filling_time], p])
+    )["xf"]
+    slopes = force_slopes(phases(n_coefficients, tethered)[phase])
+    F, slope, curvature = (float(v) for v in slopes(T, x, filling_time, p))
+    return PeakVerification(relative_error(F, force), time_off(held, slope, curvature), "CVODES", tolerance)
+
+
+def relative_error(value: float, truth: float) -> float:
+    """|value - truth| / |truth|; infinite where truth is 0 or not finite (nothing to compare)."""
+    return abs(value - truth) / abs(truth) if truth != 0 and math.isfinite(truth) else math.inf
+
+
+def time_off(held: bool, slope: float, curvature: float) -> float:
+    """How far the force's maximum lies from T: -F'/F'' (0 where the peak is held at an end)."""
+    if held:
+        return 0.0
+    return abs(slope / curvature) if curvature < 0 else float("inf")
+
+
+def peak_verification_from_march(
+    force: float,
+    held: bool,
+    F: float,
+    slope: float,
+    curvature: float,
+    bound: float,
+    tolerance: float = TOLERANCE,
+) -> PeakVerification | None:
+    """The peak's check from the march's (F, F', F'', bound) at its time where it passes with its
+    bound to spare; None otherwise (CVODES decides)."""
+    error = relative_error(F, force)
+    widened = bound / abs(force) if force else math.inf
+    time_error = time_off(held, slope, curvature)
+    if not all(math.isfinite(v) for v in (error, widened, time_error)):
+        return None
+    if error + widened <= tolerance and time_error <= tolerance:
+        return PeakVerification(float(error), float(time_error), tolerance=tolerance)
+    return None
+
+
+@built(64)
+def peak_march(
+    n_coefficients: int, phase: int, multiplier: int = 1, tethered: bool = False, merged: bool = False
+) -> ca.Function:
+    """(t_f, p, T) -> (F, dF/dT, d2F/dT2, bound) at T in ``phase`` (0: drag only, 1: inflation),
+    along the motion re-integrated by DOP853 in ``multiplier`` times :data:`STEPS` fixed steps
+    (the drag-only phase, then the inflation phase up to T). ``bound`` is |F - F_half| (the march
+    with half the steps) plus BOUND_FLOOR F. Compiled where the cache holds it."""
+    identity = (n_coefficients, phase, multiplier, tethered, merged, STEPS, BOUND_FLOOR)
+    return compiled("peak_march", lambda: _peak_march(*identity[:5]), *identity)
+
+
+def _peak_march(
+    n_coefficients: int, phase: int, multiplier: int, tethered: bool, merged: bool
+) -> ca.Function:
+    p = ca.MX.sym("p", vector_size(n_coefficients))
+    tf, T = ca.MX.sym("t_f"), ca.MX.sym("T")
+    drag, inflation = phases(n_coefficients, tethered)
+    slopes = force_slopes(phases(n_coefficients, tethered)[phase])
+    results = []
+    for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
+        x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
+        count = multiplier * steps[0]
+        if phase == 0:
+            x = march(drag, x, count, tf, p, T_end=T)
+        else:
+            x = march(drag, x, count, tf, p)
+            x = march(inflation, ca.vertcat(x, 0), multiplier * steps[1], tf, p, T_end=T)
+        results.append(slopes(T, x, tf, p))
+    (F, slope, curvature), (F_half, _, _) = results
+    bound = ca.fabs(F - F_half) + BOUND_FLOOR * ca.fabs(F)
+    found = ca.Function("peak_march", [tf, p, T], [ca.vertcat(F, slope, curvature, bound)])
+    return expanded(found, merged)

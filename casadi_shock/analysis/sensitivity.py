@@ -1,21 +1,11 @@
 """Exact derivatives of a solve's results with respect to every input of a problem.
 
 The collocation equations g(w, p) = 0 are square in the decision vector w (states and t_f), so
-the implicit function theorem gives dw/dp = -(dg/dw)^-1 dg/dp at the solution; CasADi
-differentiates g. (CasADi's own parametric sensitivities of an ``nlpsol`` solution break down on
-a square problem with no objective, its issue 2545: the active set comes from multipliers that
-are all zero.) From dw/dp:
-
-* t_f is a component of w;
-* v(1) = v_s z(1) with z the scaled state;
-* F_max = F(s*, w, p) at the maximiser s*: by the envelope theorem dF_max/dp = dF/dp at fixed s*,
-  whether s* is interior (dF/ds = 0) or held at an end (the jump at T_0);
-* the time of F_max moves with s*: ds*/dp = -(d(dF/ds)/dp) / (d2F/ds2) where s* is interior, and
-  not at all where it is held at T_0; F_max itself is continuous when the maximiser jumps from one
-  peak to another (e.g. from just after T_0 to a later peak), but its derivative and the time of
-  F_max jump there, and neither is defined at the switch;
-* the force history on the solution's history grid;
-* the opening-shock factor by the quotient rule.
+the implicit function theorem gives dw/dp = -(dg/dw)^-1 dg/dp at the solution; the scalar
+results take a few adjoint rows of it, F_max by the envelope theorem at its maximiser. CasADi's
+own parametric sensitivities of an ``nlpsol`` solution do not serve: they break down on a square
+problem with no objective (CasADi issue 2545). docs/explanation/numerics.md ("Sensitivities")
+gives each result's derivative.
 
 Inputs are named by their dotted problem-file keys, and derivatives are in the problem's units
 (per degree for angles, per lbf of weight, per ft of altitude, ...).

@@ -37,7 +37,8 @@ from casadi_shock.numerics.cache_contents import DONE, MARKER, RUNNING, STARTING
 from casadi_shock.numerics.mesh import Collocation
 
 #: A mesh of more collocation points than this many times the default's is not compiled in
-#: the background (the default's Functions take about a minute here, a reefed problem's five).
+#: the background: a compile's time grows with the mesh, and so long a compile is left to
+#: ``casadi-shock compile`` (``benchmarks/compiled_speed.py`` times one on the default mesh).
 LARGEST = 2
 #: How much the background process lowers its priority (os.nice's increment): it takes the
 #: CPUs only where nothing else wants them.

@@ -13,9 +13,9 @@ from casadi_shock.errors import ProblemError
 
 
 class _DeferredOptimize(types.ModuleType):
-    """Stands in for scipy.optimize in ``ambiance``, which imports it with itself (with scipy.linalg
-    and more: 0.3 to 0.7 s, half a cold command) but calls it only to invert the atmosphere
-    (``from_density``, ``from_pressure``): the real module is imported at its first use."""
+    """Stands in for scipy.optimize in ``ambiance``, which imports it with itself but calls it only
+    to invert the atmosphere (``from_density``, ``from_pressure``): the real module, slow to import
+    (it brings scipy.linalg and more), is imported at its first use."""
 
     def __getattr__(self, name: str):
         if sys.modules.get(self.__name__) is self:  # used while ambiance is being imported
@@ -104,7 +104,7 @@ def isa_density_slope(metres: float) -> float:
 
     Hydrostatic equilibrium of an ideal gas in geopotential height H: d rho/dH = -rho (g_0/(R T)
     + beta/T), with beta the layer's temperature gradient; dH/dh = (r/(r + h))^2. Remembered
-    by altitude (``ambiance`` takes a millisecond or so for one altitude).
+    by altitude: an ``ambiance`` call for one altitude is slow beside the look-up.
     """
     const = ambiance.CONST
     air = ambiance.Atmosphere(metres)

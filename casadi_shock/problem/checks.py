@@ -72,9 +72,10 @@ MAGNITUDES = (1e-100, 1e100)
 
 
 def _check_magnitudes(params: Parameters) -> None:
-    """Each scale of the case within MAGNITUDES: a snatch speed of 1e300 ft/s overflowed its
-    drag (and was said to stall the load), a diameter of 1e-300 ft underflowed its volume (said
-    to have no inflow), and others kept the rescue's integrations grinding."""
+    """Each scale of the case within MAGNITUDES: beyond them a float overflows or underflows (the
+    drag at a snatch speed of 1e300 ft/s, the volume of a diameter of 1e-300 ft), and the case
+    would pass for a stalled load or a canopy with no inflow, or keep the rescue's integrations
+    grinding."""
     v = float(params.velocity)  # a product of floats goes to inf, where a power raises
     pressure = 0.5 * params.density * v * v
     try:
@@ -174,11 +175,11 @@ def _inflow_checks(n_coefficients: int) -> tuple[ca.Function, np.ndarray]:
     T0 = P.drag_only_until
     T = [T0 + (1 - T0) * (x + 1) / 2 for x in nodes]
     integral = equations.continuity_quadrature(P, T, [(1 - T0) / 2 * w for w in weights], 1.0)
-    # no cse, and one sparsity for the entries it depends on: 25 ms less of a cold command's
-    # loading of its problem (half the check's build), for a tenth more operations in each of
-    # its calls (one per distinct case, about 60 us with the call's own cost)
+    # no cse, and one sparsity for the entries it depends on: the check is built in every cold
+    # command's loading of its problem but called only once per distinct case, so a cheaper
+    # build is worth a few more operations per call (benchmarks/cold_start.py times the load)
     outputs = ca.vertcat(integral, equations.volume_to_fill(P))
-    # sorted by hand: np.unique imports numpy.ma, 20 to 35 ms of a cold command
+    # sorted by hand: np.unique imports numpy.ma, slow to import and otherwise unused by a cold command
     depends = np.array(sorted(set(ca.jacobian_sparsity(outputs, p).get_col())), dtype=int)
     return ca.Function("inflow_checks", [p], [outputs]), depends
 

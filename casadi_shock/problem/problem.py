@@ -89,9 +89,8 @@ class Problem:
         """The problem with some of its sections (``deployment=...``, ``reefing=...``) replaced by
         others of the same inputs with other values (:func:`~casadi_shock.problem.keys.with_values`,
         its one caller), checked as a new problem is but for its name, units and ranges: changed
-        values leave them, and the input keys the ranges name, as they were. A calibration's
-        rounds and a reefed batch build a problem per case: checking its ranges again took about
-        a tenth of that."""
+        values leave them, and the input keys the ranges name, as they were, so the problem per
+        case of a calibration's rounds and of a reefed batch does not check them again."""
         changed = object.__new__(Problem)
         changed.__dict__.update(self.__dict__, **sections)
         changed._check_values()

@@ -222,9 +222,9 @@ def _here(chunks: list, collocation: Collocation | None, count: int, progress: b
     """The chunks solved in this process: side by side on :func:`~casadi_shock.solver.batch.threads`
     threads, each chunk's mapped calls on one, where there are several of both. CasADi lets go of
     the GIL while it evaluates, so one chunk's Python (building its cases, the verification's
-    bookkeeping) goes on while another's equations are evaluated: 1.2 to 1.4 times the cases a
-    second of one chunk at a time on two threads here (``benchmarks/batch_speed.py``). The
-    results are the same: a case's numbers do not depend on the threads."""
+    bookkeeping) goes on while another's equations are evaluated (``benchmarks/batch_speed.py``
+    measures the cases a second beside one chunk at a time). The results are the same: a case's
+    numbers do not depend on the threads."""
     workers = min(threads(), len(chunks))
     if workers <= 1:
         return [_solve_chunk(chunk, collocation, count) for chunk in _progress(chunks, count, progress)]

@@ -142,7 +142,9 @@ def test_a_hold_without_gravity_follows_the_closed_form_of_constant_drag(example
     p[structure.line_index(0, "cutter_time")] = 12.0  # without gravity the reefed stage fills later
     found = collocate_staged(structure, p)
     hold = next(stage for stage in found.stages if stage.kind == "hold")
-    trajectory = cs.solver.staged_results.StagedTrajectory(found.transcription, found.p, found.w)
+    trajectory = cs.solver.history.Trajectory(
+        found.transcription.structure, found.transcription.collocation, found.p, found.w
+    )
     history = trajectory.history()
     number = [stage.name for stage in found.stages].index(hold.name) + 1
     at = history.stage == number
@@ -187,7 +189,7 @@ KEYS = (
 
 def _results(solution) -> dict[str, float]:
     out = {name: getattr(solution, name) for name in ("filling_time", "max_force", "final_velocity")}
-    out.update(cs.solver.staged_results.stage_results(solution.stages))
+    out.update(cs.solver.solution.stage_results(solution.stages))
     return out
 
 

@@ -214,7 +214,7 @@ class HistoryDerivatives:
         W = implicit_derivatives(tr, self.w, self.p) if self.W is None else self.W
         tf = float(self.w[0])
         history_T, history_dF = [], []
-        for phase, count in enumerate(history_samples(tr.collocation)):
+        for phase, count in enumerate(history_samples(tr)):
             k, s = sample_positions(tr, phase, count)
             gradients = mapped(force_derivatives(tr)[phase][1], len(s))
             columns = tr.layouts[phase].columns(self.w, k)

@@ -26,9 +26,8 @@ from casadi_shock.numerics.collocation import speed_scale
 from casadi_shock.numerics.implicit import adjoint_rows
 from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.parameters import Parameters, vector_size
-from casadi_shock.solver.solution import RESULTS, shock_factor
+from casadi_shock.solver.solution import RESULTS, shock_factor, stage_key, stage_results
 from casadi_shock.solver.staged import StagedCollocated, StagePeak
-from casadi_shock.solver.staged_results import stage_key, stage_results
 
 
 def staged_values(found: StagedCollocated, params: Parameters) -> dict[str, float]:

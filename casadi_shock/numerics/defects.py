@@ -17,23 +17,23 @@ from casadi_shock.numerics.transcription import Transcription
 
 @built(16)
 def defect_functions(tr: Transcription) -> tuple[ca.Function, ...]:
-    """Per phase: (s, Z, k, t_f, p) -> the scaled defect dx/ds - h_k dx/dT at position s of
+    """Per segment: (s, Z, k, head, p) -> the scaled defect dx/ds - h_k dx/dT at position s of
     interval k (zero at the collocation points)."""
     P = tr.symbols.P
     out = []
-    for layout in tr.layouts:
+    for index, layout in enumerate(tr.layouts):
         phase = layout.phase
         inputs, T, x, _ = on_interval(tr, layout)
-        s, _, k, tf, p = inputs
-        T_start, T_end = phase.span(p)
+        s, _, k, head, p = inputs
+        T_start, T_end, scale, _ = tr.spans(head)[index]
         h = layout.step(T_start, T_end, k)
-        defect = (ca.jacobian(x, s) - h * phase.rates(T, x, tf, p)) / state_scale(P, phase)
+        defect = (ca.jacobian(x, s) - h * phase.rates(T, x, scale, p)) / state_scale(P, phase)
         out.append(ca.Function(f"defect_{phase.name}", inputs, [defect]))
     return tuple(out)
 
 
 def interval_defects(tr: Transcription, w: np.ndarray, p: np.ndarray) -> list[np.ndarray]:
-    """Per phase, each interval's largest scaled defect, at the midpoints between its nodes."""
+    """Per segment, each interval's largest scaled defect, at the midpoints between its nodes."""
     stops = np.concatenate([[0.0], tr.basis.tau[1:], [1.0]])
     middles = (stops[:-1] + stops[1:]) / 2
     out = []
@@ -41,6 +41,6 @@ def interval_defects(tr: Transcription, w: np.ndarray, p: np.ndarray) -> list[np
         k = np.repeat(np.arange(layout.intervals), len(middles))
         s = np.tile(middles, layout.intervals)
         function = mapped(defect_functions(tr)[phase], len(s))
-        defect = np.abs(np.asarray(function(s, layout.columns(w, k), k, w[0], p)))
+        defect = np.abs(np.asarray(function(s, layout.columns(w, k), k, w[: tr.n_head], p)))
         out.append(defect.max(axis=0).reshape(layout.intervals, len(middles)).max(axis=1))
     return out

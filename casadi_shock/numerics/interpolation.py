@@ -16,23 +16,24 @@ from casadi_shock.physics.phases import OUTPUTS
 
 
 def on_interval(tr: Transcription, layout: PhaseLayout) -> tuple[list, ca.SX, ca.SX, ca.SX]:
-    """Symbols of a phase's interval polynomial: inputs (s, Z, k, t_f, p), T(s), x(s) (unscaled)
-    and the phase's outputs there."""
+    """Symbols of a segment's interval polynomial: inputs (s, Z, k, head, p), T(s), x(s)
+    (unscaled) and the segment's outputs there. ``head`` is the decision vector's first
+    ``tr.n_head`` entries (an unreefed opening's: t_f alone)."""
     P, p = tr.symbols.P, tr.symbols.p
     phase = layout.phase
-    s, k, tf = ca.SX.sym("s"), ca.SX.sym("k"), ca.SX.sym("t_f")
+    s, k, head = ca.SX.sym("s"), ca.SX.sym("k"), ca.SX.sym("head", tr.n_head)
     Z = ca.SX.sym("Z", phase.n_states, len(tr.basis.tau))
-    T_start, T_end = phase.span(p)
+    T_start, T_end, scale, _ = tr.spans(head)[tr.layouts.index(layout)]
     T = layout.position(T_start, T_end, k, s)
     L = tr.basis.lagrange(s)
     x = sum(L[j] * Z[:, j] for j in range(len(L))) * state_scale(P, phase)
-    return [s, Z, k, tf, p], T, x, phase.outputs(T, x, tf, p)
+    return [s, Z, k, head, p], T, x, phase.outputs(T, x, scale, p)
 
 
 @built(16)
 def interpolants(tr: Transcription) -> tuple[ca.Function, ...]:
-    """Per phase, inside interval k at local position s in [0, 1]: (s, Z, k, t_f, p) -> (T, x,
-    outputs), with Z the interval's scaled states."""
+    """Per segment, inside interval k at local position s in [0, 1]: (s, Z, k, head, p) -> (T,
+    x, outputs), with Z the interval's scaled states."""
     out = []
     for layout in tr.layouts:
         inputs, T, x, outputs = on_interval(tr, layout)
@@ -42,8 +43,8 @@ def interpolants(tr: Transcription) -> tuple[ca.Function, ...]:
 
 @built(16)
 def force_derivatives(tr: Transcription) -> tuple[tuple[ca.Function, ca.Function], ...]:
-    """Per phase: (s, Z, k, t_f, p) -> the force of Eq 28 on interval k and its derivatives, and
-    the same inputs to F_Z, F_tf, F_p and T only.
+    """Per segment: (s, Z, k, head, p) -> the force of Eq 28 on interval k and its derivatives,
+    and the same inputs to F_Z, F_tf, F_p and T only (F_tf: by the head).
 
     The first's outputs: F, F_s, F_ss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p (subscripts
     are partial derivatives; Z is the interval's scaled states, flattened point by point).
@@ -83,8 +84,8 @@ def sample_positions(tr: Transcription, phase: int, per_interval: int) -> tuple[
     return k, s
 
 
-def sample(tr: Transcription, w: np.ndarray, p: np.ndarray, per_interval: tuple[int, int]) -> list[dict]:
-    """The collocation polynomials on an even grid of each interval, phase by phase.
+def sample(tr: Transcription, w: np.ndarray, p: np.ndarray, per_interval: tuple[int, ...]) -> list[dict]:
+    """The collocation polynomials on an even grid of each interval, segment by segment.
 
     Each phase's dict holds ``T``, ``x`` (states, unscaled) and ``outputs`` (rows of
     ``phases.OUTPUTS``).
@@ -93,7 +94,7 @@ def sample(tr: Transcription, w: np.ndarray, p: np.ndarray, per_interval: tuple[
     for index, (layout, count) in enumerate(zip(tr.layouts, per_interval)):
         k, s = sample_positions(tr, index, count)
         function = mapped(interpolants(tr)[index], len(s))
-        T, x, outputs = function(s, layout.columns(w, k), k, w[0], p)
+        T, x, outputs = function(s, layout.columns(w, k), k, w[: tr.n_head], p)
         out.append({"T": np.asarray(T).ravel(), "x": np.asarray(x), "outputs": np.asarray(outputs)})
     return out
 
@@ -129,7 +130,7 @@ def evaluate(tr: Transcription, w: np.ndarray, p: np.ndarray, T: np.ndarray) -> 
             continue
         layout = tr.layouts[phase]
         function = mapped(interpolants(tr)[phase], len(s))
-        _, xs, out = function(s, layout.columns(w, k.astype(int)), k, w[0], p)
+        _, xs, out = function(s, layout.columns(w, k.astype(int)), k, w[: tr.n_head], p)
         xs = np.asarray(xs)
         x[:, inside] = xs[:2]
         outputs[:, inside] = np.asarray(out)

@@ -50,7 +50,7 @@ def held(tr: Transcription, phase: int, interval: int, s: float) -> bool:
 
 @built(16)
 def refiners(tr: Transcription) -> tuple[ca.Function, ...]:
-    """Per phase: (s, Z, k, t_f, p) -> (s*, T*, F*), Newton's steps from s toward a maximum of
+    """Per segment: (s, Z, k, head, p) -> (s*, T*, F*), Newton's steps from s toward a maximum of
     the force F(s) of Eq 28 on interval k, kept in [0, 1], standing still where F is not concave
     (compiled where the cache holds them)."""
     return tuple(
@@ -82,23 +82,46 @@ def _refiner(tr: Transcription, layout: PhaseLayout) -> ca.Function:
     return ca.Function(f"refine_{layout.phase.name}", inputs, [s_i, T_i, F_i])
 
 
-def locate_peak(tr: Transcription, w: np.ndarray, p: np.ndarray) -> Peak:
-    """The force's maximum over both phases of one solution."""
-    found = locate_peaks(tr, w[:, None], p[:, None], tr.node_forces(w, p)[:, None])
+def locate_peak(
+    tr: Transcription,
+    w: np.ndarray,
+    p: np.ndarray,
+    segments: tuple[int, ...] | None = None,
+    end_tie: float = 0.0,
+) -> Peak:
+    """The force's maximum over the given segments (every one by default) of one solution;
+    ``phase`` is the segment it lies in (see :func:`locate_peaks`)."""
+    forces = tr.node_forces(w, p)[:, None]
+    found = locate_peaks(tr, w[:, None], p[:, None], forces, segments=segments, end_tie=end_tie)
     return Peak(*(kind(column[0]) for kind, column in zip((float, float, int, int, float), found)))
 
 
 def locate_peaks(
-    tr: Transcription, W: np.ndarray, P: np.ndarray, forces: np.ndarray, threads: int | None = None
+    tr: Transcription,
+    W: np.ndarray,
+    P: np.ndarray,
+    forces: np.ndarray,
+    threads: int | None = None,
+    segments: tuple[int, ...] | None = None,
+    end_tie: float = 0.0,
 ) -> tuple[np.ndarray, ...]:
-    """(T, F_max, phase, interval, s) of the maximum of every case (a column of W and of P),
-    from Eq 28 at its nodes (``forces``, a column per case), in a few mapped calls."""
+    """(T, F_max, segment, interval, s) of the maximum over the given segments (every one by
+    default) of every case (a column of W and of P), from Eq 28 at its nodes (``forces``, a
+    column per case), in a few mapped calls.
+
+    A maximum inside a segment is taken over the highest of the segments' ends only where it
+    beats it by more than ``end_tie`` (a share): a force flat to the last digits (a tethered
+    canopy's hold, a long hold approaching the load's weight) has no time of maximum worth the
+    name, and its end's value is the maximum to within that share."""
     count = W.shape[1]
     points = len(tr.basis.tau)
-    first = tr.node_phase_split
-    local = np.ones(forces.shape, dtype=bool)
-    for rows in (slice(0, first), slice(first, None)):  # no higher neighbour in its phase
+    slices = tr.node_slices()
+    chosen_segments = range(len(tr.layouts)) if segments is None else segments
+    local = np.zeros(forces.shape, dtype=bool)
+    for index in chosen_segments:  # no higher neighbour in its segment
+        rows = slices[index]
         F, mine = forces[rows], local[rows]
+        mine[:] = True
         mine[1:] &= F[1:] >= F[:-1]
         mine[:-1] &= F[:-1] >= F[1:]
     candidate = np.where(local, forces, -np.inf)
@@ -107,11 +130,12 @@ def locate_peaks(
     chosen = top >= top[0] * (1 - PEAK_TIE)
     rank, case = np.nonzero(chosen)
     node = order[rank, case]
-    phase = (node >= first).astype(int)
-    k, j = np.divmod(node - np.where(phase == 1, first, 0), points)
+    starts = np.array([rows.start for rows in slices])
+    phase = np.searchsorted(starts, node, side="right") - 1
+    k, j = np.divmod(node - starts[phase], points)
     s = tr.basis.tau[j]
     intervals = np.array([layout.intervals for layout in tr.layouts])
-    at_end = k == intervals[phase]  # a phase's final state: s = 1 on its last interval
+    at_end = k == intervals[phase]  # a segment's final state: s = 1 on its last interval
     k[at_end], s[at_end] = intervals[phase][at_end] - 1, 1.0
     direction = np.zeros(len(case), int)
     best = {
@@ -123,7 +147,7 @@ def locate_peaks(
     }
     while len(case):
         pending = []
-        for ph in (0, 1):
+        for ph in chosen_segments:
             mine = phase == ph
             if not mine.any():
                 continue
@@ -144,7 +168,29 @@ def locate_peaks(
                     (c[hop], np.full(n_hop, ph), kk[hop] + step, np.full(n_hop, start), np.full(n_hop, step))
                 )
         case, phase, k, s, direction = (np.concatenate(parts) for parts in zip(*pending))
+    if end_tie:
+        _prefer_ends(tr, W, P, forces, slices, chosen_segments, best, end_tie)
     return best["T"], best["force"], best["phase"], best["interval"], best["s"]
+
+
+def _prefer_ends(tr, W, P, forces, slices, chosen_segments, best, end_tie) -> None:
+    """Move each case's maximum to the highest segment end it does not beat by ``end_tie``."""
+    ends = [(index, first) for index in chosen_segments for first in (True, False)]
+    values = np.vstack([forces[slices[i].start if first else slices[i].stop - 1] for i, first in ends])
+    top = np.argmax(values, axis=0)
+    F = values[top, np.arange(W.shape[1])]
+    intervals = np.array([layout.intervals for layout in tr.layouts])[best["phase"]]
+    at_start = (best["interval"] == 0) & (best["s"] == 0.0)
+    at_end = (best["interval"] == intervals - 1) & (best["s"] == 1.0)
+    taken = ~(at_start | at_end) & (best["force"] <= F + end_tie * np.abs(F))
+    for case in np.flatnonzero(taken):
+        index, first = ends[top[case]]
+        T_start, T_end = np.asarray(tr.timing(W[:, case], P[:, case]))[:2, index]
+        best["T"][case] = T_start if first else T_end
+        best["force"][case], best["phase"][case] = F[case], index
+        best["interval"][case], best["s"][case] = (
+            (0, 0.0) if first else (tr.layouts[index].intervals - 1, 1.0)
+        )
 
 
 def _refine(
@@ -157,7 +203,7 @@ def _refine(
     s: np.ndarray,
     threads: int | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Newton's steps toward a maximum of the force on interval k[i] of a phase, for case[i]."""
+    """Newton's steps toward a maximum of the force on interval k[i] of a segment, for case[i]."""
     Z = tr.layouts[phase].columns(W, k, case)
-    out = evaluate_columns(refiners(tr)[phase], threads, s, Z, k, W[0, case], P[:, case])
+    out = evaluate_columns(refiners(tr)[phase], threads, s, Z, k, W[: tr.n_head, case], P[:, case])
     return tuple(v.ravel() for v in out)

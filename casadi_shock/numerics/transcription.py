@@ -76,6 +76,9 @@ class Transcription:
         self.layouts = tuple(layouts)
         self.n_variables = offset
         self.n_parameters = structure.size
+        #: The fill times and the T_r that lead the decision vector: what, with the case's
+        #: numbers, fixes every segment's span and scale.
+        self.n_head = self.n_stages + self.n_lines
 
     @property
     def n_coefficients(self) -> int:
@@ -89,6 +92,21 @@ class Transcription:
     def identity(self) -> tuple:
         """What makes this transcription: its structure and mesh."""
         return self.structure, self.collocation
+
+    def result_stages(self) -> list[tuple[str, str, tuple[int, ...]]]:
+        """The stages of the results: (name, kind, segment indices), in time order; an unreefed
+        opening's one stage is "inflation" (its drag-only period with it)."""
+        if not self.n_lines:
+            return [("inflation", "inflation", tuple(range(len(self.segments))))]
+        out = []
+        for stage in range(self.n_stages):
+            inflation = tuple(i for i, s in enumerate(self.segments) if s.stage == stage and s.kind != "hold")
+            name = "disreef" if stage == self.n_lines else f"reefed {stage + 1}"
+            out.append((name, "inflation", inflation))
+            holds = tuple(i for i, s in enumerate(self.segments) if s.stage == stage and s.kind == "hold")
+            if holds:
+                out.append((f"hold {stage + 1}", "hold", holds))
+        return out
 
     @built_once
     def symbols(self) -> Symbols:
@@ -105,10 +123,14 @@ class Transcription:
 
     @built_once
     def _spans(self) -> list[tuple]:
-        """Per segment: (T_start, T_end, scale, origin), as :attr:`timing` gives them."""
-        S, w = self.symbols, self.decision
-        fill = [w[i] for i in range(self.n_stages)]
-        kinks = [w[self.n_stages + i] for i in range(self.n_lines)]
+        return self.spans(self.decision[: self.n_head])
+
+    def spans(self, head: ca.SX) -> list[tuple]:
+        """Per segment: (T_start, T_end, scale, origin) as expressions of the decision vector's
+        head (the fill times, then the T_r) and the case's symbols, as :attr:`timing` gives them."""
+        S = self.symbols
+        fill = [head[i] for i in range(self.n_stages)]
+        kinks = [head[self.n_stages + i] for i in range(self.n_lines)]
         out, origin = [], 0.0
         for segment in self.segments:
             stage = segment.stage

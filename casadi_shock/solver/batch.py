@@ -234,12 +234,14 @@ def _solve_group(
     final = tr.final_velocity(W, P)
     (checks,) = evaluate_columns(fast.check, n_threads, tf, P)
     accepted = np.flatnonzero((residual < ACCEPTED) & (tf > 0))
+    tolerance = options.tolerance
     peaks = np.full((5, count), np.nan)  # T, F_max, phase, interval, s
     if accepted.size:
         peaks[:, accepted] = np.vstack(
-            locate_peaks(tr, W[:, accepted], P[:, accepted], forces[:, accepted], n_threads)
+            locate_peaks(
+                tr, W[:, accepted], P[:, accepted], forces[:, accepted], n_threads, end_tie=tolerance
+            )
         )
-    tolerance = options.tolerance
     peak_checks = _peak_checks(tr, P, tf, peaks, accepted, n_threads, tolerance)
     out = []
     for i in range(count):

@@ -9,7 +9,7 @@ from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.options import SolveOptions
 from casadi_shock.solver.single import solve_case
-from casadi_shock.solver.staged_results import stage_results
+from casadi_shock.solver.solution import stage_results
 
 
 @dataclass(frozen=True)

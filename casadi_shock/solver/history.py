@@ -11,9 +11,9 @@ import numpy as np
 from casadi_shock import plotting
 from casadi_shock.numerics.interpolation import evaluate, sample
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.transcription import transcription
-from casadi_shock.physics.parameters import tethered_of
+from casadi_shock.numerics.transcription import chain_transcription
 from casadi_shock.physics.phases import OUTPUTS
+from casadi_shock.physics.stages import Structure
 from casadi_shock.problem import units as unit_systems
 
 #: Samples per phase for the histories (the drag-only phase is short and smooth).
@@ -103,38 +103,67 @@ class History:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """What the histories are computed from: the discretisation, the case's parameter vector
-    (polynomials of ``n_coefficients`` terms) and the solution's decision vector."""
+    """What the histories are computed from: the opening's structure and mesh, the case's
+    parameter vector and the solution's decision vector."""
 
+    structure: Structure
     collocation: Collocation
-    n_coefficients: int
     p: np.ndarray
     w: np.ndarray
 
     def history(self, T: np.ndarray | None = None) -> History:
-        """The histories on the default grid (T None) or at the given dimensionless times."""
-        tr = transcription(self.collocation, self.n_coefficients, tethered_of(self.p))
-        filling_time = float(self.w[0])
-        if T is None:
-            phases = sample(tr, self.w, self.p, history_samples(self.collocation))
-            states = [phase["x"] for phase in phases]
-            T = np.concatenate([phase["T"] for phase in phases])
-            x = np.concatenate([states[0], states[1][:2]], axis=1)
-            outputs = np.concatenate([phase["outputs"] for phase in phases], axis=1)
-            share = np.concatenate([np.zeros(states[0].shape[1]), states[1][2]])
-        else:
+        """The histories on the default grid (T None), or at the given dimensionless times of an
+        unreefed opening. Every segment is sampled on its intervals' polynomials, the boundaries
+        twice (each side's value), so that the force's jumps at T_0, at each stage's end and at
+        each cut show."""
+        tr = chain_transcription(self.structure, self.collocation)
+        if T is not None:
             found = evaluate(tr, self.w, self.p, T)
             x, outputs, share = found["x"], found["outputs"], found["filled_share"]
+            time, stage = float(self.w[0]) * np.asarray(T, dtype=float), None
+        else:
+            segments = sample(tr, self.w, self.p, history_samples(tr))
+            timing = np.asarray(tr.timing(self.w, self.p))
+            for index, seg in enumerate(segments):  # a segment ends where the next begins, exactly
+                seg["T"][-1] = timing[1, index]
+            T = np.concatenate([segment["T"] for segment in segments])
+            time = np.concatenate(
+                [timing[3, i] + timing[2, i] * part["T"] for i, part in enumerate(segments)]
+            )
+            x = np.concatenate([segment["x"][:2] for segment in segments], axis=1)
+            outputs = np.concatenate([segment["outputs"] for segment in segments], axis=1)
+            share = np.concatenate([_filled_share(kind, part) for kind, part in zip(tr.segments, segments)])
+            stage = None
+            if tr.n_lines:
+                number = {i: n + 1 for n, (_, _, indices) in enumerate(tr.result_stages()) for i in indices}
+                stage = np.concatenate(
+                    [np.full(len(part["T"]), number[i]) for i, part in enumerate(segments)]
+                )
         return History(
-            time=filling_time * T,
+            time=time,
             T=T,
             velocity=x[0],
             angle=np.degrees(x[1]),
             filled_share=share,
+            stage=stage,
             **dict(zip(OUTPUTS, outputs)),
         )
 
 
-def history_samples(collocation: Collocation) -> tuple[int, int]:
-    """Samples per interval, by phase, of the histories' grid."""
-    return tuple(max(4, math.ceil(total / n)) for total, n in zip(HISTORY_SAMPLES, collocation.intervals))
+def _filled_share(segment, part: dict) -> np.ndarray:
+    """Q along a segment: its state where it fills, 0 before any inflation, 1 in a hold."""
+    if segment.fills:
+        return part["x"][2]
+    return np.full(len(part["T"]), 0.0 if segment.kind == "drag_only" else 1.0)
+
+
+#: Samples per interval of a reefed opening's histories.
+REEFED_PER_INTERVAL = 12
+
+
+def history_samples(tr) -> tuple[int, ...]:
+    """Samples per interval, by segment, of the histories' grid."""
+    if tr.n_lines:
+        return (REEFED_PER_INTERVAL,) * len(tr.layouts)
+    intervals = (layout.intervals for layout in tr.layouts)
+    return tuple(max(4, math.ceil(total / n)) for total, n in zip(HISTORY_SAMPLES, intervals))

@@ -75,8 +75,7 @@ def solve_case(
     """:func:`solve` of a Problem without the validity warning (a batch warns of all its cases
     at once)."""
     if problem.reefing:  # the staged modules imported here: an unreefed command has no use for them
-        from casadi_shock.solver.staged import collocate_staged
-        from casadi_shock.solver.staged_results import staged_solution
+        from casadi_shock.solver.staged import collocate_staged, staged_solution
 
         mesh = staged_mesh(collocation)
         found = collocate_staged(problem.structure(), problem.staged_vector(), mesh, options)
@@ -235,7 +234,7 @@ def _verified(
         if not check.passed:
             residual, mismatch = check.continuity_residual, check.velocity_error
             return f"Eq 27 residual {residual:.2e}, velocity mismatch {mismatch:.2e}"
-        peak = locate_peak(tr, w, p)
+        peak = locate_peak(tr, w, p, end_tie=tolerance)
         if not (math.isfinite(peak.force) and peak.force > 0):
             raise ProblemError(
                 f"the opening force comes out as {peak.force:.3g}, beyond what double precision"
@@ -271,5 +270,5 @@ def _solution(found: Collocated, units: str) -> Solution:
             mesh=tr.collocation.describe(),
             refinements=found.refinements,
         ),
-        _trajectory=Trajectory(tr.collocation, tr.n_coefficients, found.p, found.w),
+        _trajectory=Trajectory(tr.structure, tr.collocation, found.p, found.w),
     )

@@ -318,3 +318,21 @@ def shock_factor(params: Parameters, max_force: float) -> float | None:
         return None
     factor = float(equations.opening_shock_factor(params, max_force))
     return factor if math.isfinite(factor) else None
+
+
+def stage_key(stage) -> str:
+    """A stage's name as the prefix of its results: "reefed_1", "hold_1", "disreef"."""
+    return stage.name.replace(" ", "_")
+
+
+def stage_results(stages) -> dict[str, float]:
+    """Each stage's fill time (inflations only), force maximum and its time, by name
+    (``<stage>.filling_time``, ``<stage>.max_force``, ``<stage>.time_of_max_force``)."""
+    out = {}
+    for stage in stages:
+        key = stage_key(stage)
+        if stage.filling_time is not None:
+            out[f"{key}.filling_time"] = stage.filling_time
+        out[f"{key}.max_force"] = stage.max_force
+        out[f"{key}.time_of_max_force"] = stage.time_of_max_force
+    return out

@@ -18,13 +18,16 @@ import numpy as np
 from casadi_shock.errors import ProblemError, SolverError
 from casadi_shock.numerics.collocation import speed_scale_of
 from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.numerics.peaks import held, locate_peak
 from casadi_shock.numerics.transcription import Transcription, chain_transcription
-from casadi_shock.physics.parameters import SCALARS
+from casadi_shock.physics.parameters import SCALARS, Parameters
 from casadi_shock.physics.phases import force_slopes
 from casadi_shock.physics.stages import KINDS, Structure
+from casadi_shock.solver.history import Trajectory
 from casadi_shock.solver.ipopt import ipopt_solver
 from casadi_shock.solver.options import SolveOptions, solve_options
 from casadi_shock.solver.peak_check import relative_error, time_off
+from casadi_shock.solver.solution import Solution, SolverReport, Stage, shock_factor
 from casadi_shock.solver.staged_guess import march, staged_guess
 
 #: Secant steps of the guess on each stage's continuity equation, and the share of Q(1) - 1 at
@@ -159,20 +162,6 @@ def _check_cutters(tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:
 # --- verification and peaks -------------------------------------------------------------
 
 
-def result_stages(tr: Transcription) -> list[tuple[str, str, tuple[int, ...]]]:
-    """The stages of the results: (name, kind, segment indices), in time order."""
-    out = []
-    lines = tr.structure.n_lines
-    for stage in range(tr.n_stages):
-        inflation = tuple(i for i, s in enumerate(tr.segments) if s.stage == stage and s.kind != "hold")
-        name = "disreef" if stage == lines else f"reefed {stage + 1}"
-        out.append((name, "inflation", inflation))
-        holds = tuple(i for i, s in enumerate(tr.segments) if s.stage == stage and s.kind == "hold")
-        if holds:
-            out.append((f"hold {stage + 1}", "hold", holds))
-    return out
-
-
 def _verified(tr, p, w, stats, refinements, tolerance) -> StagedCollocated | str:
     """The verified solution, or what failed its verification."""
     timing = np.asarray(tr.timing(w, p))
@@ -191,7 +180,7 @@ def _verified(tr, p, w, stats, refinements, tolerance) -> StagedCollocated | str
         collocated = np.asarray(layout.final(w), dtype=float).copy()
         collocated[0] *= speed
         worst_v = max(worst_v, abs(end[0] - collocated[0]) / speed)
-        if segment.kind in ("taut", "disreef"):
+        if segment.kind in ("taut", "inflation"):
             residuals.append(float(end[2] - 1))
         state = end
     if (
@@ -202,12 +191,11 @@ def _verified(tr, p, w, stats, refinements, tolerance) -> StagedCollocated | str
         listed = ", ".join(f"{r:.2e}" for r in residuals)
         return f"continuity residuals {listed}, velocity mismatch {worst_v:.2e}"
     stages = []
-    forces = np.asarray(tr.node_forces(w, p)).ravel()
-    slices = tr.node_slices()
-    for name, kind, indices in result_stages(tr):
-        peak = _stage_peak(tr, w, p, timing, forces, slices, indices, tolerance)
-        index, k, s, T, F, held = peak
-        error, time_error = _peak_check(tr, p, timing, starts[index], index, T, F, held)
+    for name, kind, indices in tr.result_stages():
+        peak = locate_peak(tr, w, p, indices, end_tie=tolerance)
+        index, k, s, T, F = peak.phase, peak.interval, peak.s, peak.T, peak.force
+        at_end = held(tr, index, k, s)
+        error, time_error = _peak_check(tr, p, timing, starts[index], index, T, F, at_end)
         if error > tolerance or time_error > tolerance:
             return f"{name}: force maximum off by {error:.2e}, its time by {time_error:.2e}"
         first, last = indices[0], indices[-1]
@@ -227,61 +215,12 @@ def _verified(tr, p, w, stats, refinements, tolerance) -> StagedCollocated | str
                 segment=index,
                 interval=k,
                 s=s,
-                held=held,
+                held=at_end,
                 force_error=error,
                 time_error=time_error,
             )
         )
     return StagedCollocated(tr, p, w, stats, tuple(stages), tuple(residuals), worst_v, refinements)
-
-
-def _stage_peak(tr, w, p, timing, forces, slices, indices, tie):
-    """The force maximum over a stage's segments: (segment, interval, s, T, F, held)."""
-    best = None
-    d1 = len(tr.basis.tau)
-    for index in indices:
-        values = forces[slices[index]]
-        j = int(np.argmax(values))
-        m = tr.layouts[index].intervals
-        k, s = (m - 1, 1.0) if j == len(values) - 1 else (j // d1, float(tr.basis.tau[j % d1]))
-        # the segment's ends first: where the force is as high inside (a hold of a tethered
-        # canopy, whose force is constant), the maximum is held at an end
-        candidates = [(0, 0.0, False), (m - 1, 1.0, False), (k, s, True)]
-        if s == 0.0 and k > 0:
-            candidates.append((k - 1, 1.0, True))
-        for k, s, refined in candidates:
-            found = _refine(tr, w, p, timing, index, k, s, PEAK_STEPS if refined else 0)
-            if best is None or found[3] > best[4] + tie * abs(best[4]):
-                held = (k == 0 and found[0] == 0.0) or (k == m - 1 and found[0] == 1.0)
-                best = (index, k, found[0], found[1], found[3], held)
-    return best
-
-
-def _refine(tr, w, p, timing, index, k, s, steps):
-    """Newton's steps toward a maximum of the force on interval k from s, kept in [0, 1]."""
-    function = tr.interval_function(index)
-    Z = _interval_states(tr, w, p, index, k)
-    bounds = timing[:3, index]
-    for _ in range(steps):
-        T, _, outputs, dF, d2F = function(s, Z, k, *bounds, p)
-        dF, d2F = float(dF), float(d2F)
-        if not d2F < 0:
-            break
-        step = -dF / d2F
-        s_new = min(1.0, max(0.0, s + step))
-        if s_new == s:
-            break
-        s = s_new
-    T, _, outputs, dF, d2F = function(s, Z, k, *bounds, p)
-    return s, float(T), float(dF), float(outputs[0])
-
-
-def _interval_states(tr, w, p, index, k) -> np.ndarray:
-    """Interval k's node states of a segment, unscaled, as columns."""
-    layout = tr.layouts[index]
-    Z = np.asarray(layout.nodes(w)[k], dtype=float).T.copy()  # (states, points)
-    Z[0] *= speed_scale_of(p)
-    return Z
 
 
 def _peak_check(tr, p, timing, start, index, T, F, held) -> tuple[float, float]:
@@ -297,3 +236,32 @@ def _peak_check(tr, p, timing, start, index, T, F, held) -> tuple[float, float]:
     values = force_slopes(tr.segments[index])(T, x, bounds[2], p)
     force, slope, curvature = (float(v) for v in values)
     return relative_error(force, F), time_off(held, slope, curvature)
+
+
+def staged_solution(found: StagedCollocated, params: Parameters, units: str) -> Solution:
+    """The Solution of a verified staged case."""
+    peak, tr = found.peak, found.transcription
+    return Solution(
+        filling_time=found.stages[-1].end,
+        max_force=peak.max_force,
+        time_of_max_force=peak.time_of_max_force,
+        final_velocity=found.final_velocity,
+        opening_shock_factor=shock_factor(params, peak.max_force),
+        units=units,
+        solver=SolverReport(
+            status=found.stats["return_status"],
+            iterations=int(found.stats["iter_count"]),
+            continuity_residual=max(found.continuity_residuals, key=abs),
+            velocity_error=found.velocity_error,
+            verified_by="CVODES",
+            max_force_error=peak.force_error,
+            time_of_max_force_error=peak.time_error,
+            mesh=found.transcription.collocation.describe(reefed=True),
+            refinements=found.refinements,
+        ),
+        _trajectory=Trajectory(tr.structure, tr.collocation, found.p, found.w),
+        stages=tuple(
+            Stage(s.name, s.kind, s.start, s.end, s.filling_time, s.max_force, s.time_of_max_force)
+            for s in found.stages
+        ),
+    )

@@ -14,13 +14,14 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from casadi_shock.errors import SolverError
 from casadi_shock.memo import built
 from casadi_shock.numerics.buffers import evaluate
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.dop853 import expanded, march
 from casadi_shock.physics.parameters import SCALARS, tethered_of, vector_size
-from casadi_shock.physics.phases import force_slopes, phases
-from casadi_shock.solver.verification import BOUND_FLOOR, STEPS, TOLERANCE, integrators, partial_integrator
+from casadi_shock.physics.phases import Phase, force_slopes, phases
+from casadi_shock.solver.verification import BOUND_FLOOR, STEPS, TOLERANCE, march_segment
 
 
 @dataclass(frozen=True)
@@ -73,16 +74,38 @@ def verify_peak(
         check = peak_verification_from_march(force, held, *found, tolerance)
         if check is not None:
             return check
-    start = [p[SCALARS.index("velocity")], p[SCALARS.index("angle")]]
-    if phase == 1:
-        drag_only = integrators(n_coefficients, (1.0,), (1.0,), tethered)[0]
-        end_drag = np.asarray(drag_only(x0=start, p=np.concatenate([[filling_time], p]))["xf"]).ravel()
-        start = [*end_drag, 0.0]
-    x = partial_integrator(n_coefficients, phase, tethered)(
-        x0=start, p=np.concatenate([[T, filling_time], p])
-    )["xf"]
-    slopes = force_slopes(phases(n_coefficients, tethered)[phase])
-    F, slope, curvature = (float(v) for v in slopes(T, x, filling_time, p))
+    drag, inflation = phases(n_coefficients, tethered)
+    start = np.array([p[SCALARS.index("velocity")], p[SCALARS.index("angle")]])
+    T_0 = float(p[SCALARS.index("drag_only_until")])
+    try:
+        if phase == 1:
+            end_drag = march_segment(drag, start, [0.0, T_0, filling_time], p).ravel()
+            start = np.array([*end_drag, 0.0])
+        segment = (drag, inflation)[phase]
+        return segment_peak_check(
+            segment, start, [0.0 if phase == 0 else T_0, T, filling_time], p, force, held, tolerance
+        )
+    except SolverError as error:
+        raise RuntimeError(str(error)) from None
+
+
+def segment_peak_check(
+    segment: Phase,
+    start: np.ndarray,
+    bounds: list,
+    p: np.ndarray,
+    force: float,
+    held: bool,
+    tolerance: float,
+) -> PeakVerification:
+    """A force maximum at T = bounds[1] of a segment checked by CVODES: the segment re-integrated
+    from ``start`` (at T = bounds[0], its t_f bounds[2]) to T, and Eq 28 there compared with
+    ``force``; -F'/F'' along the motion says how far the re-integrated maximum lies."""
+    T_start, T, scale = (float(b) for b in bounds)
+    x = np.asarray(start, dtype=float)
+    if T > T_start:
+        x = march_segment(segment, x, [T_start, T, scale], p).ravel()
+    F, slope, curvature = (float(v) for v in force_slopes(segment)(T, x, scale, p))
     return PeakVerification(relative_error(F, force), time_off(held, slope, curvature), "CVODES", tolerance)
 
 

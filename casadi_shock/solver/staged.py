@@ -21,25 +21,14 @@ from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.peaks import held, locate_peak
 from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics.parameters import SCALARS, Parameters
-from casadi_shock.physics.phases import force_slopes
 from casadi_shock.physics.stages import KINDS, Structure
 from casadi_shock.solver.history import Trajectory
 from casadi_shock.solver.ipopt import ipopt_solver
 from casadi_shock.solver.options import SolveOptions, solve_options
-from casadi_shock.solver.peak_check import relative_error, time_off
+from casadi_shock.solver.peak_check import segment_peak_check
 from casadi_shock.solver.solution import Solution, SolverReport, Stage, shock_factor
-from casadi_shock.solver.staged_guess import march, staged_guess
-
-#: Secant steps of the guess on each stage's continuity equation, and the share of Q(1) - 1 at
-#: which it stops.
-GUESS_STEPS = 8
-GUESS_TOLERANCE = 1e-4
-#: Newton steps toward a force maximum on an interval's polynomial. A maximum inside a segment
-#: must beat the segment's ends by more than the verification's tolerance (a share) to be taken
-#: over them: a long hold's force approaches the load's weight, flat to the last digits, where the
-#: time of a maximum inside means nothing and the end's value is the maximum to within what is
-#: verified.
-PEAK_STEPS = 10
+from casadi_shock.solver.staged_guess import staged_guess
+from casadi_shock.solver.verification import march_segment
 
 
 @dataclass(frozen=True)
@@ -136,7 +125,7 @@ def _worst_kinds(tr: Transcription, p: np.ndarray, w: np.ndarray) -> tuple[str, 
         start[0] *= speed
         end[0] *= speed
         try:
-            found = march(tr, index, start, timing[:3, index], p, (1.0,)).ravel()
+            found = march_segment(segment, start, timing[:3, index], p).ravel()
         except SolverError:
             return KINDS
         scale = np.array([speed, 1.0, 1.0])[: segment.n_states]
@@ -174,7 +163,7 @@ def _verified(tr, p, w, stats, refinements, tolerance) -> StagedCollocated | str
         state = state[: segment.n_states]
         starts.append(state)
         try:
-            end = march(tr, index, state, timing[:3, index], p, (1.0,)).ravel()
+            end = march_segment(segment, state, timing[:3, index], p).ravel()
         except SolverError as error:
             raise SolverError(f"verification: {error}") from None
         collocated = np.asarray(layout.final(w), dtype=float).copy()
@@ -195,7 +184,9 @@ def _verified(tr, p, w, stats, refinements, tolerance) -> StagedCollocated | str
         peak = locate_peak(tr, w, p, indices, end_tie=tolerance)
         index, k, s, T, F = peak.phase, peak.interval, peak.s, peak.T, peak.force
         at_end = held(tr, index, k, s)
-        error, time_error = _peak_check(tr, p, timing, starts[index], index, T, F, at_end)
+        bounds = [timing[0, index], T, timing[2, index]]
+        check = segment_peak_check(tr.segments[index], starts[index], bounds, p, F, at_end, tolerance)
+        error, time_error = check.force_error, check.time_error
         if error > tolerance or time_error > tolerance:
             return f"{name}: force maximum off by {error:.2e}, its time by {time_error:.2e}"
         first, last = indices[0], indices[-1]
@@ -221,21 +212,6 @@ def _verified(tr, p, w, stats, refinements, tolerance) -> StagedCollocated | str
             )
         )
     return StagedCollocated(tr, p, w, stats, tuple(stages), tuple(residuals), worst_v, refinements)
-
-
-def _peak_check(tr, p, timing, start, index, T, F, held) -> tuple[float, float]:
-    """Re-integrate the segment to T and compare the force there; -F'/F'' says how far the
-    re-integrated force's maximum lies (0 where the maximum is held at an end)."""
-    bounds = timing[:3, index].copy()
-    span = bounds[1] - bounds[0]
-    share = (T - bounds[0]) / span if span else 0.0
-    if share > 0:
-        x = march(tr, index, start, np.array([bounds[0], T, bounds[2]]), p, (1.0,)).ravel()
-    else:
-        x = np.asarray(start, dtype=float)
-    values = force_slopes(tr.segments[index])(T, x, bounds[2], p)
-    force, slope, curvature = (float(v) for v in values)
-    return relative_error(force, F), time_off(held, slope, curvature)
 
 
 def staged_solution(found: StagedCollocated, params: Parameters, units: str) -> Solution:

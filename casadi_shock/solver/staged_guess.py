@@ -6,13 +6,13 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from casadi_shock.errors import ProblemError, SolverError, reason
+from casadi_shock.errors import ProblemError, SolverError
 from casadi_shock.numerics.collocation import speed_scale_of
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.physics.stages import segment_span, stage_geometry
-from casadi_shock.solver.verification import CVODES_OPTIONS
+from casadi_shock.solver.verification import march_segment
 
 #: Secant steps of the guess on each stage's continuity equation, and the share of Q(1) - 1 at
 #: which it stops.
@@ -21,37 +21,6 @@ GUESS_TOLERANCE = 1e-4
 
 #: CVODES' tolerance for the guess (IPOPT takes it from there); the verification's is 1e-10.
 GUESS_CVODES_TOLERANCE = 1e-7
-
-
-@per_thread
-def _segment_integrator(
-    tr: Transcription, index: int, grid: tuple[float, ...], tolerance: float
-) -> ca.Function:
-    """CVODES over a segment, s in [0, 1] mapped to [T_start, T_end]; parameters (T_start,
-    T_end, scale, p); outputs at every s of ``grid``."""
-    segment = tr.segments[index]
-    p = tr.symbols.p
-    s = ca.SX.sym("s")
-    bounds = ca.SX.sym("bounds", 3)
-    x = ca.SX.sym("x", segment.n_states)
-    T = bounds[0] + (bounds[1] - bounds[0]) * s
-    ode = (bounds[1] - bounds[0]) * segment.rates(T, x, bounds[2], p)
-    dae = {"t": s, "x": x, "p": ca.vertcat(bounds, p), "ode": ode}
-    options = {**CVODES_OPTIONS, "abstol": tolerance, "reltol": tolerance}
-    name = f"cvodes_{segment.kind}_{segment.stage}"
-    return ca.integrator(name, "cvodes", dae, 0.0, list(grid), options)
-
-
-def march(tr, index, start, bounds, p, grid, tolerance=CVODES_OPTIONS["reltol"]) -> np.ndarray:
-    """The states of a segment at every share of ``grid``, columns."""
-    integrator = _segment_integrator(tr, index, grid, tolerance)
-    try:
-        found = integrator(x0=start, p=np.concatenate([bounds, p]))["xf"]
-    except RuntimeError as error:
-        raise SolverError(
-            f"staged guess: CVODES failed in the {tr.segments[index].kind} segment: {reason(error)}"
-        ) from None
-    return np.asarray(found)
 
 
 #: Points of the grid on which each reefed stage's kink is bracketed before Newton's steps.
@@ -199,7 +168,10 @@ def _march_stage(tr, indices, state, tf, kinks, p):
 
 def _march_nodes(tr, index, start, bounds, p) -> np.ndarray:
     grid = tuple(float(s) for s in tr.node_positions(index)[1:])
-    found = march(tr, index, start, np.asarray(bounds, dtype=float), p, grid, GUESS_CVODES_TOLERANCE)
+    try:
+        found = march_segment(tr.segments[index], start, bounds, p, grid, GUESS_CVODES_TOLERANCE)
+    except SolverError as error:
+        raise SolverError(f"staged guess: {error}") from None
     return np.column_stack([np.asarray(start, dtype=float), found])
 
 

@@ -28,12 +28,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from casadi_shock.errors import SolverError, reason
 from casadi_shock.memo import built
+from casadi_shock.memo import per_thread as _per_thread
 from casadi_shock.numerics.buffers import evaluate
 from casadi_shock.numerics.collocation import speed_scale, speed_scale_of
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.dop853 import expanded, march
-from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of, vector_size
 from casadi_shock.physics.phases import Phase, phases
 from casadi_shock.solver.options import VerificationOptions
@@ -88,44 +89,38 @@ CVODES_OPTIONS = {
 }
 
 
-@per_thread
-def integrators(
-    n_coefficients: int,
-    grid: tuple[float, ...] = (1.0,),
-    drag_grid: tuple[float, ...] = (1.0,),
-    tethered: bool = False,
-) -> tuple[ca.Function, ca.Function]:
-    """One CVODES integrator per phase over its span, time scaled to s in [0, 1], built once in
-    each thread (an integrator's memory is not to be shared). Parameters (t_f, p).
-
-    The drag-only phase reports every s of ``drag_grid`` (its end last), the inflation phase
-    every s of ``grid``.
-    """
-    drag, inflation = phases(n_coefficients, tethered)
-    return _cvodes(drag, n_coefficients, drag_grid), _cvodes(inflation, n_coefficients, grid)
-
-
-@per_thread
-def partial_integrator(n_coefficients: int, phase: int, tethered: bool = False) -> ca.Function:
-    """CVODES over a phase from its start to a time T within it; parameters (T, t_f, p)."""
-    return _cvodes(phases(n_coefficients, tethered)[phase], n_coefficients, (1.0,), free_end=True)
-
-
-def _cvodes(
-    phase: Phase, n_coefficients: int, grid: tuple[float, ...], free_end: bool = False
-) -> ca.Function:
-    _, p = Parameters.symbolic(n_coefficients)
-    s, tf = ca.SX.sym("s"), ca.SX.sym("t_f")
+@_per_thread(32)
+def segment_integrator(phase: Phase, grid: tuple[float, ...], tolerance: float) -> ca.Function:
+    """CVODES over a segment of any opening, s in [0, 1] mapped to [T_start, T_end], built once
+    in each thread (an integrator's memory is not to be shared). Parameters (T_start, T_end,
+    scale, p); outputs at every s of ``grid``."""
+    s = ca.SX.sym("s")
+    bounds = ca.SX.sym("bounds", 3)
     x = ca.SX.sym("x", phase.n_states)
-    T_start, T_end = phase.span(p)
-    ends = []
-    if free_end:
-        T_end = ca.SX.sym("T_end")
-        ends = [T_end]
-    T = T_start + (T_end - T_start) * s
-    ode = (T_end - T_start) * phase.rates(T, x, tf, p)
-    dae = {"t": s, "x": x, "p": ca.vertcat(*ends, tf, p), "ode": ode}
-    return ca.integrator(f"cvodes_{phase.name}", "cvodes", dae, 0.0, list(grid), CVODES_OPTIONS)
+    p = ca.SX.sym("p", phase.rates.size1_in(3))
+    T = bounds[0] + (bounds[1] - bounds[0]) * s
+    ode = (bounds[1] - bounds[0]) * phase.rates(T, x, bounds[2], p)
+    dae = {"t": s, "x": x, "p": ca.vertcat(bounds, p), "ode": ode}
+    options = {**CVODES_OPTIONS, "abstol": tolerance, "reltol": tolerance}
+    return ca.integrator(f"cvodes_{phase.name}", "cvodes", dae, 0.0, list(grid), options)
+
+
+def march_segment(
+    phase: Phase,
+    start: np.ndarray,
+    bounds: np.ndarray,
+    p: np.ndarray,
+    grid: tuple[float, ...] = (1.0,),
+    tolerance: float = CVODES_OPTIONS["reltol"],
+) -> np.ndarray:
+    """A segment's states at every share of ``grid`` of its span, columns, by CVODES from
+    ``start``; ``bounds`` (T_start, T_end, scale)."""
+    integrator = segment_integrator(phase, tuple(grid), tolerance)
+    try:
+        found = integrator(x0=start, p=np.concatenate([np.asarray(bounds, dtype=float), p]))["xf"]
+    except RuntimeError as error:
+        raise SolverError(f"CVODES failed in the {phase.kind} segment: {reason(error)}") from None
+    return np.asarray(found)
 
 
 def integrate(
@@ -147,15 +142,19 @@ def motion(
     drag_grid: tuple[float, ...],
     grid: tuple[float, ...],
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The motion at ``filling_time`` by CVODES: the drag-only phase's states (v, theta) at the
-    positions ``drag_grid`` in (0, 1] of its span (ending with 1), and the inflation phase's
-    (v, theta, Q) at ``grid``."""
-    drag_only, inflation = integrators(n_coefficients, tuple(grid), tuple(drag_grid), tethered_of(p))
-    params = np.concatenate([[filling_time], p])
+    """The motion of an unreefed opening at ``filling_time`` by CVODES: the drag-only phase's
+    states (v, theta) at the positions ``drag_grid`` in (0, 1] of its span (ending with 1), and
+    the inflation phase's (v, theta, Q) at ``grid``. Raises RuntimeError where CVODES fails."""
+    drag, inflation = phases(n_coefficients, tethered_of(p))
+    T_0 = float(p[SCALARS.index("drag_only_until")])
     start = [p[SCALARS.index("velocity")], p[SCALARS.index("angle")]]
-    drag_states = np.asarray(drag_only(x0=start, p=params)["xf"])
-    end_drag = drag_states[:, -1]
-    return drag_states, np.asarray(inflation(x0=[end_drag[0], end_drag[1], 0.0], p=params)["xf"])
+    try:
+        drag_states = march_segment(drag, start, [0.0, T_0, filling_time], p, tuple(drag_grid))
+        end = drag_states[:, -1]
+        states = march_segment(inflation, [end[0], end[1], 0.0], [T_0, 1.0, filling_time], p, tuple(grid))
+    except SolverError as error:
+        raise RuntimeError(str(error)) from None
+    return drag_states, states
 
 
 def verify(

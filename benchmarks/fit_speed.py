@@ -25,10 +25,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import casadi_shock as cs  # noqa: E402
-from casadi_shock.analysis import fitting  # noqa: E402
-from casadi_shock.analysis.fitting import FIT_COLLOCATION, Trace, fit_area  # noqa: E402
+from casadi_shock.analysis.fitting import fit as fit_module  # noqa: E402
+from casadi_shock.analysis.fitting import fit_area  # noqa: E402
+from casadi_shock.analysis.fitting.options import FIT_COLLOCATION  # noqa: E402
 from casadi_shock.physics import equations  # noqa: E402
 from casadi_shock.physics.published import COMBINATIONS  # noqa: E402
+from casadi_shock.problem.measurements import Trace  # noqa: E402
 
 
 def main() -> None:
@@ -57,7 +59,7 @@ def main() -> None:
     first, fit = one_fit()
     later = []
     ipopt = []
-    original = fitting._minimise
+    original = fit_module._minimise
 
     def counted(*arguments):
         began = time.perf_counter()
@@ -65,12 +67,12 @@ def main() -> None:
         ipopt[-1] += time.perf_counter() - began
         return out
 
-    fitting._minimise = counted
+    fit_module._minimise = counted
     for _ in range(args.repeats):
         ipopt.append(0.0)
         seconds, fit = one_fit()
         later.append(seconds)
-    fitting._minimise = original
+    fit_module._minimise = original
     median = statistics.median(later)
     print(f"fit of the area (degree 7) to a {args.samples}-sample trace, t_f {fit.filling_time:.6g} s")
     print(f"  first fit (builds the NLPs, as every fit did before): {first:8.3f} s")

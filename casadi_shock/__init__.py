@@ -10,9 +10,10 @@ from typing import TYPE_CHECKING, Any
 #: Where each public name lives: imported on first use, so that a command imports only what
 #: it runs (the whole package takes a second or more to import, a solve a fraction of it).
 _HOMES = {
-    "AreaFit": "casadi_shock.analysis.fit_result",
-    "calibrate": "casadi_shock.analysis.calibration",
-    "Calibration": "casadi_shock.analysis.calibration_result",
+    "AreaFit": "casadi_shock.analysis.fitting.result",
+    "calibrate": "casadi_shock.analysis.calibration.estimation",
+    "Calibration": "casadi_shock.analysis.calibration.result",
+    "CalibrationOptions": "casadi_shock.analysis.calibration.options",
     "CasadiShockError": "casadi_shock.errors",
     "Collocation": "casadi_shock.numerics.mesh",
     "compare": "casadi_shock.analysis.compare",
@@ -25,8 +26,9 @@ _HOMES = {
     "example_path": "casadi_shock.problem.examples",
     "examples_folder": "casadi_shock.problem.examples",
     "extract_inflow": "casadi_shock.analysis.extraction",
-    "fit_area": "casadi_shock.analysis.fitting",
+    "fit_area": "casadi_shock.analysis.fitting.fit",
     "fit_polynomial": "casadi_shock.analysis.extraction",
+    "FitOptions": "casadi_shock.analysis.fitting.options",
     "handbook": "casadi_shock.analysis.handbook",
     "History": "casadi_shock.solver.history",
     "Inflation": "casadi_shock.problem.sections",
@@ -76,11 +78,13 @@ _MODULES = {"equations", "handbook", "published"}
 __all__ = [
     "AreaFit",
     "Calibration",
+    "CalibrationOptions",
     "CasadiShockError",
     "Collocation",
     "Comparison",
     "Deployment",
     "Distribution",
+    "FitOptions",
     "History",
     "Inflation",
     "InflowExtraction",
@@ -135,8 +139,9 @@ __all__ = [
 
 if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_faces.py)
     from casadi_shock.analysis import handbook as handbook
-    from casadi_shock.analysis.calibration import calibrate as calibrate
-    from casadi_shock.analysis.calibration_result import Calibration as Calibration
+    from casadi_shock.analysis.calibration.estimation import calibrate as calibrate
+    from casadi_shock.analysis.calibration.options import CalibrationOptions as CalibrationOptions
+    from casadi_shock.analysis.calibration.result import Calibration as Calibration
     from casadi_shock.analysis.compare import Comparison as Comparison
     from casadi_shock.analysis.compare import compare as compare
     from casadi_shock.analysis.compiling import compile_solvers as compile_solvers
@@ -144,8 +149,9 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_f
     from casadi_shock.analysis.extraction import PolynomialFit as PolynomialFit
     from casadi_shock.analysis.extraction import extract_inflow as extract_inflow
     from casadi_shock.analysis.extraction import fit_polynomial as fit_polynomial
-    from casadi_shock.analysis.fit_result import AreaFit as AreaFit
-    from casadi_shock.analysis.fitting import fit_area as fit_area
+    from casadi_shock.analysis.fitting.fit import fit_area as fit_area
+    from casadi_shock.analysis.fitting.options import FitOptions as FitOptions
+    from casadi_shock.analysis.fitting.result import AreaFit as AreaFit
     from casadi_shock.analysis.report import table1 as table1
     from casadi_shock.analysis.report import table1_bands as table1_bands
     from casadi_shock.analysis.report import table1_summary as table1_summary

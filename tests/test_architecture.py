@@ -51,8 +51,13 @@ def test_imports_go_only_downward(module, path):
 
 
 def test_every_module_is_small():
-    sizes = {path.name: len(path.read_text(encoding="utf-8").splitlines()) for _, path in _modules()}
-    assert max(sizes.values()) <= 350, sizes
+    # by path: the packages' modules share names (problem.py, options.py)
+    sizes = {
+        str(path.relative_to(PACKAGE)): len(path.read_text(encoding="utf-8").splitlines())
+        for _, path in _modules()
+    }
+    large = {name: size for name, size in sizes.items() if size > 350}
+    assert not large, large
 
 
 def test_a_solution_pickles_with_its_histories():

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
@@ -14,8 +15,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import casadi_shock as cs
-from casadi_shock.analysis.calibration import METHODS, calibrate
-from casadi_shock.analysis.fit_objectives import WINDOW
+from casadi_shock.analysis.calibration import CalibrationOptions, calibrate
+from casadi_shock.analysis.calibration.options import METHODS
+from casadi_shock.analysis.fitting.options import WINDOW
 from casadi_shock.cli import main
 from casadi_shock.errors import ProblemError
 from casadi_shock.problem.atmosphere import isa_altitude, isa_density
@@ -156,7 +158,7 @@ def test_the_covariance_drops_no_direction_the_verdict_keeps():
     # two unknowns at a singular-value ratio of 2e-8, above the verdict's 1e-8: both determined,
     # and their standard errors as large as 1/s_min says (pinv of J^T J once dropped that
     # direction and gave 0.077)
-    from casadi_shock.analysis.calibration_result import _covariance
+    from casadi_shock.analysis.calibration.result import _covariance
 
     J = np.array([[1.0, 1.0], [1.0, 1.0 + 8e-8]]) / np.sqrt(2)
     covariance, weak = _covariance(J, np.ones(2))
@@ -229,7 +231,7 @@ def test_bad_calibrations_are_one_clear_line(capsys):
     with pytest.raises(ProblemError, match="no measured"):
         unmeasured = dataclasses.replace(problems[0], measured=cs.Measured())
         calibrate([unmeasured], {"parachute.weight": (0.0, 1.0)})
-    with pytest.raises(ProblemError, match="the method is one of ipopt, least-squares"):
+    with pytest.raises(ProblemError, match="method must be one of ipopt, least-squares"):
         calibrate(problems, {"parachute.weight": (0.0, 1.0)}, method="newton")
     reefed = cs.load_problem(ROOT / "problems" / "g11a-100ft-4550lb-184fps-reefed.toml")
     with pytest.raises(ProblemError, match="use least-squares for reefed ones"):
@@ -311,3 +313,65 @@ def test_the_isa_density_turns_back_into_its_altitude(metres):
     # 1 cm: ambiance's layers meet at sea level with a density step of 2e-7 (rho(-1 mm) is below
     # rho(0)), so within about 3 mm of it two altitudes share a density
     assert isa_altitude(isa_density(metres)) == pytest.approx(metres, abs=0.01)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_options_and_the_old_keywords_give_the_same_calibration(method):
+    problems = measured_by_reference({"parachute.weight": 12.0}, noise=0.02, seed=7)
+    unknowns = {"parachute.weight": (0.0, 60.0)}
+    by_keywords = calibrate(problems, unknowns, uncertainty=0.02, method=method)
+    by_options = calibrate(problems, unknowns, options=CalibrationOptions(uncertainty=0.02, method=method))
+    assert by_options.values == by_keywords.values
+    assert by_options.standard_errors == by_keywords.standard_errors
+    assert (by_options.cost, by_options.method) == (by_keywords.cost, method)
+
+
+def test_the_calibrations_ipopt_options_reach_ipopt():
+    problems = measured_by_reference({"parachute.weight": 12.0})
+    hasty = CalibrationOptions(ipopt=cs.IpoptOptions(max_iterations=1))
+    with pytest.raises(cs.SolverError, match="calibrate: IPOPT stopped with Maximum_Iterations_Exceeded"):
+        calibrate(problems, {"parachute.weight": (0.0, 60.0)}, options=hasty)
+
+
+def test_calibration_options_and_a_keyword_of_theirs_are_not_both_given():
+    problems = measured_by_reference({})
+    with pytest.raises(TypeError, match="uncertainty= and options= are both given"):
+        calibrate(problems, {"parachute.weight": (0.0, 1.0)}, uncertainty=0.1, options=CalibrationOptions())
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("ipopt", {"tolerance": 1e-8}),
+        ("constraint_tolerance", -1.0),
+        ("uncertainty", 0.0),
+        ("uncertainty", 1.0),
+        ("uncertainty", math.nan),
+        ("uncertainty", True),
+        ("method", "newton"),
+        ("method", 3),
+        ("rounds", 0),
+        ("rounds", 1.5),
+        ("window", 0.7),
+    ],
+)
+def test_a_bad_calibration_option_is_one_line_naming_it(field, value):
+    with pytest.raises(ProblemError) as refused:
+        CalibrationOptions(**{field: value})
+    message = str(refused.value)
+    assert (
+        "\n" not in message and message.startswith(f"calibration {field} must be") and repr(value) in message
+    )
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(
+    st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-2, 2), st.booleans(), st.none())
+)
+def test_an_uncertainty_is_a_share_between_0_and_1(value):
+    valid = isinstance(value, (int, float)) and not isinstance(value, bool) and 0 < value < 1
+    if valid:
+        assert CalibrationOptions(uncertainty=value).uncertainty == value
+    else:
+        with pytest.raises(ProblemError, match=r"^calibration uncertainty must be a share in \(0, 1\)"):
+            CalibrationOptions(uncertainty=value)

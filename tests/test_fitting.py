@@ -4,15 +4,20 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import casadi_shock as cs
-from casadi_shock.analysis.fitting import FIT_COLLOCATION, Trace, fit_area, read_trace
+from casadi_shock.analysis.fitting import FitOptions, fit_area
+from casadi_shock.analysis.fitting.options import FIT_COLLOCATION
 from casadi_shock.cli import main
 from casadi_shock.physics import equations
 from casadi_shock.physics.published import COMBINATIONS
+from casadi_shock.problem.measurements import Trace, read_trace
 from tests.conftest import ROOT
 
 DEGREE = 7  # the known area: the Test 44 curve of combinations 1, 4 and 5
@@ -170,7 +175,7 @@ def test_the_guides_spline_is_scipys_natural_cubic_spline():
     import casadi as ca
     from scipy.interpolate import CubicSpline
 
-    from casadi_shock.analysis.fit_problem import natural_spline, spline_coefficients
+    from casadi_shock.analysis.fitting.problem import natural_spline, spline_coefficients
 
     values = np.random.default_rng(5).normal(size=40).cumsum()
     u = np.linspace(0.0, 39.0, 301)
@@ -206,3 +211,94 @@ def test_a_mesh_that_does_not_verify_is_refined_before_the_fit(truth):
     assert "refined where its error was largest" in fit.solution.solver.mesh
     # solved afresh from the coarse mesh, refined perhaps elsewhere: within the verification's 1e-6
     assert cs.solve(fit.problem, coarse).filling_time == pytest.approx(fit.filling_time, rel=1e-6)
+
+
+#: A cheap fit's mesh (as tests/test_threads.py's): one drag-only and six inflation intervals.
+SMALL = cs.Collocation(drag_only_intervals=1, inflation_intervals=6, degree=6)
+
+
+@pytest.fixture(scope="module")
+def small():
+    """The G-12D's own area, and a noisy 80-sample trace it makes on the small mesh."""
+    problem = cs.load_problem(ROOT / "problems" / "g12d-64ft-205fps.toml")
+    solution = cs.solve(problem, SMALL)
+    time = np.linspace(0.0, 1.1 * solution.filling_time, 80)
+    clean = solution.history_at(np.minimum(time / solution.filling_time, 1.0)).force
+    return problem, Trace(time, clean + np.random.default_rng(4).normal(0.0, 40.0, time.size))
+
+
+def test_options_and_the_old_keywords_give_the_same_fit(small):
+    problem, trace = small
+    by_keywords = fit_area(problem, trace, degree=3, regularisation=1e-3, window=0.03, collocation=SMALL)
+    options = FitOptions(regularisation=1e-3, window=0.03, collocation=SMALL)
+    by_options = fit_area(problem, trace, degree=3, options=options)
+    assert by_options.area == by_keywords.area
+    assert by_options.filling_time == by_keywords.filling_time
+    np.testing.assert_array_equal(by_options.residuals, by_keywords.residuals)
+
+
+def test_the_fits_ipopt_options_reach_ipopt(small):
+    problem, trace = small
+    hasty = FitOptions(ipopt=cs.IpoptOptions(max_iterations=1), collocation=SMALL)
+    with pytest.raises(cs.SolverError, match="Maximum_Iterations_Exceeded after 1 iterations"):
+        fit_area(problem, trace, degree=3, options=hasty)
+
+
+def test_options_and_a_keyword_of_theirs_are_not_both_given(small):
+    problem, trace = small
+    with pytest.raises(TypeError, match="regularisation= and options= are both given"):
+        fit_area(problem, trace, regularisation=1.0, options=FitOptions())
+    with pytest.raises(TypeError, match="options must be a FitOptions, got dict"):
+        fit_area(problem, trace, options={"regularisation": 1.0})
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("ipopt", 3),
+        ("ipopt", cs.SolveOptions()),
+        ("constraint_tolerance", 0.0),
+        ("constraint_tolerance", 2.0),
+        ("constraint_tolerance", "1e-4"),
+        ("collocation", None),
+        ("regularisation", -1.0),
+        ("regularisation", math.inf),
+        ("regularisation", math.nan),
+        ("regularisation", True),
+        ("window", 0.5),
+        ("window", -0.01),
+        ("window", math.nan),
+        ("most_samples", 0),
+        ("most_samples", 2.5),
+        ("most_samples", True),
+        ("rounds", 0),
+        ("rounds", "5"),
+    ],
+)
+def test_a_bad_fit_option_is_one_line_naming_it(field, value):
+    with pytest.raises(cs.ProblemError) as refused:
+        FitOptions(**{field: value})
+    message = str(refused.value)
+    assert "\n" not in message and message.startswith(f"fit {field} must be") and repr(value) in message
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(
+    st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True), st.integers(-3, 3), st.booleans(), st.text(max_size=2)
+    )
+)
+def test_a_fit_window_is_a_half_width_from_0_to_below_a_half(value):
+    valid = isinstance(value, (int, float)) and not isinstance(value, bool) and 0 <= value < 0.5
+    if valid:
+        assert FitOptions(window=value).window == value
+    else:
+        with pytest.raises(cs.ProblemError, match="^fit window must be a half-width in T"):
+            FitOptions(window=value)
+
+
+def test_fit_options_keep_plain_numbers_and_are_hashable():
+    options = FitOptions(regularisation=np.float64(0.5), most_samples=np.int64(200), rounds=np.int32(3))
+    assert type(options.regularisation) is float and type(options.most_samples) is int
+    assert type(options.rounds) is int
+    assert hash(options) == hash(FitOptions(regularisation=0.5, most_samples=200, rounds=3))

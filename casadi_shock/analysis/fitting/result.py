@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from casadi_shock import plotting
-from casadi_shock.analysis.fit_objectives import used_samples
+from casadi_shock.analysis.fitting.objectives import used_samples
 from casadi_shock.analysis.sensitivity import force_at_times, state_derivatives
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.physics.parameters import coefficient_index

@@ -30,6 +30,7 @@ from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
+from casadi_shock.solver.options import IpoptOptions
 
 #: The guide's points per interval (and each phase's end).
 GUIDE_SAMPLES = 8
@@ -110,9 +111,9 @@ class FitNLP:
 
 
 @per_thread
-def fit_nlp(shape: FitShape) -> FitNLP:
-    """The NLP of a shape, built once in each thread (an nlpsol keeps its last call's stats):
-    x is (w, the fitted polynomials' values)."""
+def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float) -> FitNLP:
+    """The NLP of a shape with IPOPT's options and ``constr_viol_tol``, built once in each
+    thread (an nlpsol keeps its last call's stats): x is (w, the fitted polynomials' values)."""
     tr = shape.transcription
     n = shape.n_coefficients
     x = ca.MX.sym("x", tr.n_variables + shape.n_values)
@@ -140,34 +141,17 @@ def fit_nlp(shape: FitShape) -> FitNLP:
         misfit = slot_misfit(tr, shape.slots, w, tf, p, data)
     f = inverse_scale * (misfit + regularisation * _curvature(n)(p))
     g = ca.vertcat(*g)
-    solver = ca.nlpsol(
-        "fit_area",
-        "ipopt",
-        {"x": x, "p": pi, "f": f, "g": g},
-        {
-            "expand": True,  # the SX Hessian evaluates in a fraction of the MX one's time
-            "print_time": False,
-            "show_eval_warnings": False,  # IPOPT backs off steps that leave the canopy's shape
-            "calc_lam_p": False,
-            "ipopt": {
-                "print_level": 0,
-                "sb": "yes",
-                "tol": 1e-10,
-                "mu_init": 1e-4,
-                "max_iter": 500,
-                **_acceptable(shape),
-            },
-        },
-    )
+    # expanded (nlpsol's "expand"): the SX Hessian evaluates in a fraction of the MX one's time
+    options = ipopt.nlpsol(mu_init=1e-4, constr_viol_tol=constraint_tolerance, **_acceptable(shape))
+    solver = ca.nlpsol("fit_area", "ipopt", {"x": x, "p": pi, "f": f, "g": g}, options)
     return FitNLP(solver, ca.Function("objective", [x, pi], [f]))
 
 
 def _acceptable(shape: FitShape) -> dict:
-    """The misfit's stopping rule. A noisy trace's misfit seldom lets IPOPT's error reach 1e-10;
-    it then stopped after 15 iterations within IPOPT's acceptable level (1e-6), the answer no
-    longer moving. Three end it (a 2000-sample fit: 6 iterations instead of 18, t_f the same to
-    4e-13). A tighter acceptable level (1e-8) led an inflow fit astray; the guide keeps the
-    defaults."""
+    """The misfit's stopping rule: a noisy trace's misfit seldom lets IPOPT's error reach its
+    tolerance, and three iterations within IPOPT's acceptable level (1e-6), where the answer no
+    longer moves, end it. A tighter acceptable level (1e-8) can lead an inflow fit astray; the
+    guide keeps IPOPT's defaults."""
     return {} if shape.slots is None else {"acceptable_iter": 3}
 
 

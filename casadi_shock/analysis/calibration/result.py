@@ -1,5 +1,5 @@
-"""What a calibration found (:func:`casadi_shock.analysis.calibration.calibrate`): the estimates
-at the verified solves, their statistics, and how they are shown.
+"""What a calibration found (:func:`casadi_shock.calibrate`): the estimates at the verified
+solves, their statistics, and how they are shown.
 
 The standard errors are Gauss-Newton's, from the weighted Jacobian J at the estimate: the
 covariance (J^T J)^-1 with the uncertainties taken as the measurements' standard deviations.
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from casadi_shock import plotting
-from casadi_shock.analysis.calibration_rounds import ORIGIN
+from casadi_shock.analysis.calibration.rounds import ORIGIN
 from casadi_shock.problem import units as unit_systems
 from casadi_shock.problem.catalogue import input_unit
 

@@ -1,4 +1,4 @@
-"""The data of a fit's IPOPT problems (:mod:`.fit_problem`): the trace's samples in each
+"""The data of a fit's IPOPT problems (:mod:`.problem`): the trace's samples in each
 interval's slots with their weights, the guide's points and spline, and the assignment of the
 samples to collocation intervals at a t_f."""
 
@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from casadi_shock.analysis.fit_problem import (
+from casadi_shock.analysis.fitting.problem import (
     SPLINE_POINTS,
     FitShape,
     guide_positions,
@@ -22,9 +22,6 @@ from casadi_shock.problem.measurements import Trace
 
 #: The least number of slots per interval; more are given in powers of two.
 FEWEST_SLOTS = 4
-#: Half-width in T of the window around T_0 whose samples are left out: there the model's and
-#: the trace's jumps only meet at the optimum.
-WINDOW = 0.02
 
 
 def used_samples(times: np.ndarray, filling_time: float, T0: float, window: float) -> np.ndarray:

@@ -3,15 +3,16 @@
 x = (u, w_1, ..., w_N, s): u the unknowns scaled to [0, 1] between their bounds, w_j test j's
 collocation variables (its t_f first), s the positions of the measured force maxima that are
 interior ones. Every test's parameter vector is affine in the unknowns' values v,
-p_j = b_j + D_j v (:mod:`.calibration_rounds` says why and gives b_j and D_j).
+p_j = b_j + D_j v (:mod:`.rounds` says why and gives b_j and D_j).
 
 Constraints: each test's collocation equations and Eq 27, so that each t_f stays its test's
 filling time, and, where a measured F_max is an interior maximum, dF/ds = 0 at its position s on
 its interval's polynomial (an F_max held at a phase's end, the jump at T_0 say, is the force
 there). Objective: half the sum of the squared weighted residuals (computed - measured) / sigma
 of every measured F_max, t_f and trace sample; a trace's samples are evaluated on the polynomial
-of the interval each is assigned to (:func:`.fit_problem.slot_misfit`). The structure (a
-:class:`TestShape` per test) is built once per thread; every number is a parameter.
+of the interval each is assigned to (:func:`casadi_shock.analysis.fitting.problem.slot_misfit`).
+The structure (a :class:`TestShape` per test) is built once per thread; every number is a
+parameter.
 """
 
 from __future__ import annotations
@@ -21,12 +22,13 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from casadi_shock.analysis.fit_problem import FitShape, slot_misfit
+from casadi_shock.analysis.fitting.problem import FitShape, slot_misfit
 from casadi_shock.numerics.interpolation import on_interval
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics.parameters import vector_size
+from casadi_shock.solver.options import IpoptOptions
 
 #: A maximum's position may lie this far outside its interval (in intervals).
 EXCURSION = 0.25
@@ -76,9 +78,12 @@ class NLP:
 
 
 @per_thread
-def calibration_nlp(m: int, shapes: tuple[TestShape, ...]) -> NLP:
-    """The one problem of m unknowns and tests of these shapes, built once in each thread:
-    x = (u, w_1, ..., w_N, s), parameters (low, width, start of u, then each test's)."""
+def calibration_nlp(
+    m: int, shapes: tuple[TestShape, ...], ipopt: IpoptOptions, constraint_tolerance: float
+) -> NLP:
+    """The one problem of m unknowns and tests of these shapes with IPOPT's options and
+    ``constr_viol_tol``, built once in each thread: x = (u, w_1, ..., w_N, s), parameters (low,
+    width, start of u, then each test's)."""
     u = ca.MX.sym("u", m)
     pi = ca.MX.sym("pi", 3 * m + sum(shape.size for shape in shapes))
     v = pi[:m] + pi[m : 2 * m] * u
@@ -117,22 +122,13 @@ def calibration_nlp(m: int, shapes: tuple[TestShape, ...]) -> NLP:
         measures.append(ca.vertcat(w[0], peak_force, s))
     x = ca.vertcat(*variables, *positions)
     traced = any(shape.slots is not None for shape in shapes)
-    options = {
-        "expand": True,
-        "print_time": False,
-        "show_eval_warnings": False,
-        "calc_lam_p": False,
-        "ipopt": {
-            "print_level": 0,
-            "sb": "yes",
-            "tol": 1e-10,
-            "max_iter": 500,
-            "acceptable_tol": 1e-5,
-            "acceptable_iter": 3,
-            "mu_strategy": "adaptive",
-            **({"hessian_approximation": "limited-memory"} if traced else {}),
-        },
-    }
+    options = ipopt.nlpsol(
+        acceptable_tol=1e-5,
+        constr_viol_tol=constraint_tolerance,
+        acceptable_iter=3,
+        mu_strategy="adaptive",
+        **({"hessian_approximation": "limited-memory"} if traced else {}),
+    )
     solver = ca.nlpsol("calibrate", "ipopt", {"x": x, "p": pi, "f": f, "g": ca.vertcat(*g)}, options)
     return NLP(
         solver,

@@ -1,4 +1,4 @@
-"""The rounds of a calibration's one IPOPT problem (:mod:`.calibration_problem`), and its numbers.
+"""The rounds of a calibration's one IPOPT problem (:mod:`.problem`), and its numbers.
 
 Every test's parameter vector is affine in the unknowns' values v, p_j = b_j + D_j v: masses,
 lengths, angles and coefficients enter it linearly, and an altitude through the ICAO density, so
@@ -18,9 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from casadi_shock.analysis import fit_objectives as objectives
-from casadi_shock.analysis.calibration_problem import EXCURSION, NLP, TestShape, calibration_nlp
-from casadi_shock.analysis.fit_problem import FitShape
+from casadi_shock.analysis.calibration.options import CalibrationOptions
+from casadi_shock.analysis.calibration.problem import EXCURSION, NLP, TestShape, calibration_nlp
+from casadi_shock.analysis.fitting import objectives
+from casadi_shock.analysis.fitting.problem import FitShape
 from casadi_shock.errors import SolverError
 from casadi_shock.numerics.peaks import held
 from casadi_shock.physics.parameters import SCALARS
@@ -30,8 +31,6 @@ from casadi_shock.problem.keys import parameter_derivative
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.single import Collocated, collocate
 
-#: Solves of the one problem, each from the verified solves at the last estimate.
-ROUNDS = 12
 #: The one problem's t_f and F_max must agree this closely with the verified solves'.
 AGREEMENT = 1e-6
 ALTITUDE = "deployment.altitude"
@@ -66,19 +65,27 @@ class Unknowns:
 @dataclass(frozen=True)
 class Test:
     """One test at the current estimate: its verified solve, its measurements (what, measured,
-    sigma, time), dp/dv of each of its unknowns (index -> column), and its trace's snatch on the
-    trace's clock (``shift``; ``origin`` its unknown's index, or None where it is not fitted)."""
+    sigma, time), dp/dv of each of its unknowns (index -> column), the window around T_0 whose
+    samples do not count, and its trace's snatch on the trace's clock (``shift``; ``origin`` its
+    unknown's index, or None where it is not fitted)."""
 
     problem: Problem
     found: Collocated
     rows: list[tuple]
     columns: dict[int, np.ndarray]
+    window: float
     shift: float = 0.0
     origin: int | None = None
 
     @classmethod
     def at(
-        cls, problem: Problem, unknowns: Unknowns, slot: dict[str, int], x: np.ndarray, rows: list
+        cls,
+        problem: Problem,
+        unknowns: Unknowns,
+        slot: dict[str, int],
+        x: np.ndarray,
+        rows: list,
+        window: float,
     ) -> Test:
         inputs = {key: index for key, index in slot.items() if key != ORIGIN}
         case = problem.with_values({key: float(x[index]) for key, index in inputs.items()})
@@ -93,7 +100,7 @@ class Test:
                 column = parameter_derivative(case, key, n)[1]
             columns[index] = column
         origin = slot.get(ORIGIN)
-        return cls(case, found, rows, columns, 0.0 if origin is None else float(x[origin]), origin)
+        return cls(case, found, rows, columns, window, 0.0 if origin is None else float(x[origin]), origin)
 
     def trace(self) -> tuple[np.ndarray, np.ndarray, float] | None:
         samples = [(t, m, sigma) for what, m, sigma, t in self.rows if what == "trace"]
@@ -108,7 +115,7 @@ class Test:
             return None
         tr = self.found.transcription
         times = trace[0] - self.shift
-        return objectives.assign(tr, self.found.params, times, filling_time, objectives.WINDOW)
+        return objectives.assign(tr, self.found.params, times, filling_time, self.window)
 
 
 @dataclass
@@ -131,15 +138,24 @@ class _Round:
         return np.asarray(found["x"]).ravel()
 
 
-def estimate(problems: list[Problem], unknowns: Unknowns, start: np.ndarray, rows: list[list]):
+def estimate(
+    problems: list[Problem],
+    unknowns: Unknowns,
+    start: np.ndarray,
+    rows: list[list],
+    options: CalibrationOptions,
+):
     """The unknowns (the problem's values) that minimise the weighted residuals, IPOPT's total
-    iterations and its last status. SolverError where no round settles."""
+    iterations and its last status. :class:`Unsettled` where no round settles."""
     x, iterations, status, last, solution = start, 0, "", None, None
-    for _ in range(ROUNDS + 1):
-        tests = [Test.at(p, unknowns, slot, x, r) for p, slot, r in zip(problems, unknowns.slots, rows)]
+    for _ in range(options.rounds + 1):
+        tests = [
+            Test.at(p, unknowns, slot, x, r, options.window)
+            for p, slot, r in zip(problems, unknowns.slots, rows)
+        ]
         if last is not None and _settled(last, solution, tests):
             return x, iterations, status
-        last = _round(tests, unknowns, x)
+        last = _round(tests, unknowns, x, options)
         solution = last.solve()
         stats = last.nlp.solver.stats()
         iterations += int(stats["iter_count"])
@@ -151,7 +167,7 @@ def estimate(problems: list[Problem], unknowns: Unknowns, start: np.ndarray, row
             unknowns.from_values(low + (high - low) * solution[: len(low)]), unknowns.low, unknowns.high
         )
     raise Unsettled(
-        f"the estimate did not settle in {ROUNDS} rounds (the force's maximum or the"
+        f"the estimate did not settle in {options.rounds} rounds (the force's maximum or the"
         " trace's samples kept leaving their collocation intervals)"
     )
 
@@ -169,8 +185,9 @@ def unknowns_high(unknowns: Unknowns) -> np.ndarray:
     return np.maximum(unknowns.to_values(unknowns.low), unknowns.to_values(unknowns.high))
 
 
-def _round(tests: list[Test], unknowns: Unknowns, x: np.ndarray) -> _Round:
-    """The problem of a round started at the verified solves ``tests`` of the estimate x."""
+def _round(tests: list[Test], unknowns: Unknowns, x: np.ndarray, options: CalibrationOptions) -> _Round:
+    """The problem of a round started at the verified solves ``tests`` of the estimate x, solved
+    with the options' IPOPT settings."""
     low, high = unknowns_low(unknowns), unknowns_high(unknowns)
     v0 = unknowns.to_values(x)
     u0 = (v0 - low) / (high - low)
@@ -229,7 +246,7 @@ def _round(tests: list[Test], unknowns: Unknowns, x: np.ndarray) -> _Round:
     lbx.append(np.full(len(positions), -EXCURSION))
     ubx.append(np.full(len(positions), 1 + EXCURSION))
     return _Round(
-        calibration_nlp(len(u0), tuple(shapes)),
+        calibration_nlp(len(u0), tuple(shapes), options.ipopt, options.constraint_tolerance),
         np.concatenate([np.ravel(part) for part in parameters]),
         np.concatenate(x0),
         np.concatenate(lbx),

@@ -9,27 +9,27 @@ A trace's samples after the computed opening's end do not count (the model ends 
 inflation), nor those within the fit's window around T_0.
 
 Two methods find the minimum. ``ipopt`` (the default for unreefed tests) is one IPOPT problem
-with every test's collocation and fill time inside it (:mod:`.calibration_problem`, solved in
-the rounds of :mod:`.calibration_rounds`).
+with every test's collocation and fill time inside it (:mod:`.problem`, solved in the rounds of
+:mod:`.rounds`).
 ``least-squares`` (reefed tests, and the check of the first) is a trust-region reflective search
 (scipy's ``least_squares``) on the verified solves, its Jacobian exact by the implicit function
 theorem on each test's collocation equations (:mod:`casadi_shock.analysis.sensitivity`): one
 verified solve and one sensitivity solve per test and step. Whichever finds it, the estimate is
 then solved and verified test by test, and the residuals and statistics are those solves'.
 
-The result and its statistics: :mod:`.calibration_result`.
+The result and its statistics: :mod:`.result`; the settings: :class:`.CalibrationOptions`.
 """
 
 from __future__ import annotations
 
-from numbers import Real
-
 import numpy as np
 
-from casadi_shock.analysis import calibration_rounds
-from casadi_shock.analysis.calibration_result import Calibration, calibration_result
-from casadi_shock.analysis.calibration_rounds import ORIGIN
-from casadi_shock.analysis.fit_objectives import WINDOW, used_samples
+from casadi_shock.analysis.calibration import rounds
+from casadi_shock.analysis.calibration.options import CalibrationOptions
+from casadi_shock.analysis.calibration.result import Calibration, calibration_result
+from casadi_shock.analysis.calibration.rounds import ORIGIN
+from casadi_shock.analysis.fitting.objectives import used_samples
+from casadi_shock.analysis.fitting.options import options_of
 from casadi_shock.analysis.sensitivity import (
     force_at_times,
     sensitivities_at,
@@ -42,10 +42,6 @@ from casadi_shock.problem.measurements import Trace
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.single import as_problem, collocate
 
-#: The measurements' default uncertainties: shares of the measured F_max, t_f and trace peak.
-UNCERTAINTY = 0.05
-METHODS = ("ipopt", "least-squares")
-
 
 def calibrate(
     problems: list[Problem | str] | Problem | str,
@@ -53,9 +49,10 @@ def calibrate(
     *,
     separate: tuple[str, ...] = (),
     traces: list[Trace | None] | None = None,
-    uncertainty: float = UNCERTAINTY,
+    uncertainty: float | None = None,
     method: str | None = None,
     origin: tuple[float, float] | None = None,
+    options: CalibrationOptions | None = None,
 ) -> Calibration:
     """Estimate ``unknowns`` (dotted key -> (low, high)) from the tests' measurements.
 
@@ -70,80 +67,37 @@ def calibrate(
         Keys of ``unknowns`` estimated per test (the others are shared by all tests).
     traces
         Per test, a force trace (or None); every sample is a measurement.
-    uncertainty
-        The measurements' standard deviation as a share of the measured F_max, t_f or the
-        trace's peak.
-    method
-        ``ipopt`` (one IPOPT problem; the default where no test is reefed) or ``least-squares``.
     origin
         Bounds (s) of each trace's snatch instant on its own clock, then fitted as one more
         unknown per trace, ``origin[i]``: the model's time is the trace's minus it (None: the
         trace's time 0 is the snatch).
+    uncertainty, method
+        The fields of a :class:`~casadi_shock.CalibrationOptions`, for a call without ``options``.
+    options
+        The calibration's settings (default: :class:`~casadi_shock.CalibrationOptions`'s).
     """
-    problems = [as_problem(p) for p in (problems if isinstance(problems, (list, tuple)) else [problems])]
-    if not problems:
-        raise ProblemError("calibrate: give at least one test")
-    traces = list(traces) if traces is not None else [None] * len(problems)
-    if len(traces) != len(problems):
-        raise ProblemError("calibrate: give one trace (or None) per test")
-    for i, trace in enumerate(traces):
-        if trace is not None and not isinstance(trace, Trace):
-            raise ProblemError(
-                f"calibrate: test {i + 1}'s trace must be a Trace (casadi_shock.read_trace), got"
-                f" {type(trace).__name__}"
-            )
-    if not unknowns:
-        raise ProblemError("calibrate: name at least one unknown")
-    if ORIGIN in unknowns:
-        raise ProblemError(
-            f"calibrate: {ORIGIN!r} is not an input; a trace's snatch instant is fitted with"
-            " origin=(LOW, HIGH) (--fit-origin=LOW:HIGH)"
-        )
-    if not (isinstance(uncertainty, Real) and not isinstance(uncertainty, bool) and 0 < uncertainty < 1):
-        raise ProblemError(f"calibrate: the uncertainty must be a share in (0, 1), got {uncertainty!r}")
-    for key in separate:
-        if key not in unknowns:
-            raise ProblemError(f"calibrate: {key!r} is separate but not an unknown")
-    if len({problem.units for problem in problems}) > 1:
-        raise ProblemError("calibrate: the tests mix imperial and SI units; give them in one system")
-    reefed = any(problem.reefing for problem in problems)
-    if method is not None and method not in METHODS:
-        raise ProblemError(f"calibrate: the method is one of {', '.join(METHODS)}, got {method!r}")
-    if method == "ipopt" and reefed:
-        raise ProblemError(
-            "calibrate: the ipopt method takes unreefed tests; use least-squares for reefed ones"
-        )
+    settings = options_of(CalibrationOptions, options, "calibrate", uncertainty=uncertainty, method=method)
+    problems, traces = _tests(problems, traces)
     traced = [j for j, trace in enumerate(traces) if trace is not None]
-    if any(problems[j].reefing for j in traced):
-        raise ProblemError("calibrate: a force trace is compared with an unreefed opening only")
-    if origin is not None and not traced:
-        raise ProblemError("calibrate: a snatch instant is fitted to a trace; give one")
+    _check_unknowns(unknowns, separate, origin, traced)
+    method = _method(settings.method, problems)
     fitted = {**unknowns, **({ORIGIN: origin} if origin is not None else {})}
-    names, slots, low, high, start = _layout(problems, fitted, separate, traced)
-    measured = _measurements(problems, traces, uncertainty)
-    if len(measured) == 0:
+    vector = _layout(problems, fitted, separate, traced)
+    measured = _measurements(problems, traces, settings.uncertainty)
+    if not measured:
         raise ProblemError("calibrate: the tests have no measured F_max, t_f or trace")
-    model = _Model(problems, traces, slots, measured)
-    defaulted, status = method is None, ""
-    method = method or ("least-squares" if reefed else "ipopt")
+    model = _Model(problems, traces, vector[1], measured, settings.window)
+    names, _, low, high, start = vector
+    status = ""
     if method == "ipopt":
-        keys = [name.partition("[")[0] for name in names]
-        layout = calibration_rounds.Unknowns(keys, slots, low, high, problems[0].units)
-        rows = [[m[1:] for m in measured if m[0] == j] for j in range(len(problems))]
         try:
-            x, evaluations, status = calibration_rounds.estimate(problems, layout, start, rows)
-        except calibration_rounds.Unsettled as error:
-            if not defaulted:
+            x, evaluations, status = _by_one_problem(problems, vector, measured, settings)
+        except rounds.Unsettled as error:
+            if settings.method is not None:
                 raise SolverError(f"calibrate: {error}; --method least-squares searches otherwise") from None
             # e.g. F_max switching between two peaks at the estimate: the one IPOPT problem
             # follows one peak's interval, the least-squares search the verified solves
             method, status = "least-squares", f"after the one IPOPT problem: {error}; "
-        except SolverError as error:
-            raise SolverError(f"calibrate: {error}") from None
-        except ProblemError as error:  # e.g. a trace with no sample within the opening
-            message = str(error)
-            prefixed = message if message.startswith("calibrate") else f"calibrate: {message}"
-            raise ProblemError(prefixed) from None
     if method == "least-squares":
         from scipy.optimize import least_squares  # not at import: the cold commands do not use it
 
@@ -151,6 +105,72 @@ def calibrate(
         x, evaluations, status = found.x, int(found.nfev), status + str(found.message)
     how = (evaluations, status, method)
     return calibration_result(names, np.clip(x, low, high), model, high - low, how, problems[0].units)
+
+
+def _tests(problems, traces) -> tuple[list[Problem], list[Trace | None]]:
+    """The tests as problems, each with its trace or None; ProblemError where they do not go
+    together."""
+    problems = [as_problem(p) for p in (problems if isinstance(problems, (list, tuple)) else [problems])]
+    if not problems:
+        raise ProblemError("calibrate: give at least one test")
+    traces = list(traces) if traces is not None else [None] * len(problems)
+    if len(traces) != len(problems):
+        raise ProblemError("calibrate: give one trace (or None) per test")
+    for i, (problem, trace) in enumerate(zip(problems, traces)):
+        if trace is not None and not isinstance(trace, Trace):
+            raise ProblemError(
+                f"calibrate: test {i + 1}'s trace must be a Trace (casadi_shock.read_trace), got"
+                f" {type(trace).__name__}"
+            )
+        if trace is not None and problem.reefing:
+            raise ProblemError("calibrate: a force trace is compared with an unreefed opening only")
+    if len({problem.units for problem in problems}) > 1:
+        raise ProblemError("calibrate: the tests mix imperial and SI units; give them in one system")
+    return problems, traces
+
+
+def _check_unknowns(unknowns, separate, origin, traced) -> None:
+    """Refuse no unknowns, a separate key that is not one, and an origin without a trace."""
+    if not unknowns:
+        raise ProblemError("calibrate: name at least one unknown")
+    if ORIGIN in unknowns:
+        raise ProblemError(
+            f"calibrate: {ORIGIN!r} is not an input; a trace's snatch instant is fitted with"
+            " origin=(LOW, HIGH) (--fit-origin=LOW:HIGH)"
+        )
+    for key in separate:
+        if key not in unknowns:
+            raise ProblemError(f"calibrate: {key!r} is separate but not an unknown")
+    if origin is not None and not traced:
+        raise ProblemError("calibrate: a snatch instant is fitted to a trace; give one")
+
+
+def _method(chosen: str | None, problems: list[Problem]) -> str:
+    """The method: the one chosen, else ``ipopt`` where no test is reefed."""
+    reefed = any(problem.reefing for problem in problems)
+    if chosen == "ipopt" and reefed:
+        raise ProblemError(
+            "calibrate: the ipopt method takes unreefed tests; use least-squares for reefed ones"
+        )
+    return chosen or ("least-squares" if reefed else "ipopt")
+
+
+def _by_one_problem(problems, vector, measured, options: CalibrationOptions):
+    """The ``ipopt`` method's estimate, IPOPT's iterations and its last status
+    (:func:`.rounds.estimate`); :class:`.rounds.Unsettled` where its rounds do not settle."""
+    names, slots, low, high, start = vector
+    keys = [name.partition("[")[0] for name in names]
+    layout = rounds.Unknowns(keys, slots, low, high, problems[0].units)
+    rows = [[m[1:] for m in measured if m[0] == j] for j in range(len(problems))]
+    try:
+        return rounds.estimate(problems, layout, start, rows, options)
+    except rounds.Unsettled:
+        raise
+    except SolverError as error:
+        raise SolverError(f"calibrate: {error}") from None
+    except ProblemError as error:  # e.g. a trace with no sample within the opening
+        message = str(error)
+        raise ProblemError(message if message.startswith("calibrate") else f"calibrate: {message}") from None
 
 
 def _layout(problems, unknowns, separate, traced):
@@ -225,8 +245,9 @@ def _measurements(problems, traces, uncertainty):
 class _Model:
     """The tests' computed measurements and their exact derivatives, remembered by the unknowns."""
 
-    def __init__(self, problems, traces, slots, measured):
+    def __init__(self, problems, traces, slots, measured, window: float):
         self.problems, self.traces, self.slots, self.measured = problems, traces, slots, measured
+        self.window = window
         self._at = None
         #: Per measurement, whether it counts (a trace's samples outside the computed opening and
         #: around the jump at T_0 do not: their residual is 0), at the last unknowns evaluated.
@@ -243,7 +264,8 @@ class _Model:
             case = problem.with_values({key: float(x[slot[key]]) for key in keys})
             shift = float(x[slot[ORIGIN]]) if ORIGIN in slot else 0.0
             rows = [r for r, m in enumerate(self.measured) if m[0] == i]
-            computed, gradient, rate, counted = _computed(case, keys, [self.measured[r] for r in rows], shift)
+            samples = [self.measured[r] for r in rows]
+            computed, gradient, rate, counted = _computed(case, keys, samples, shift, self.window)
             traced = np.array([self.measured[r][1] == "trace" for r in rows], dtype=bool)
             if traced.any() and not counted[traced].any():
                 raise ProblemError(f"calibrate: trace of test {i + 1}: no samples within the opening")
@@ -267,10 +289,11 @@ class _Model:
         return self._at[2]
 
 
-def _computed(problem: Problem, keys: list[str], rows, shift: float) -> tuple[np.ndarray, ...]:
+def _computed(problem: Problem, keys: list[str], rows, shift: float, window: float) -> tuple[np.ndarray, ...]:
     """One test's computed measurements (its F_max and t_f, then its trace's samples at the
     model's times t - shift), their derivatives by the unknowns, dF/dt at the samples and
-    whether each counts: one verified solve and one dw/dp for all of them."""
+    whether each counts (outside the ``window`` around T_0): one verified solve and one dw/dp
+    for all of them."""
     try:
         if problem.reefing:
             found = sensitivities_of(problem, wrt=keys)
@@ -293,7 +316,7 @@ def _computed(problem: Problem, keys: list[str], rows, shift: float) -> tuple[np
         dF = dF @ dp
         # samples outside the computed opening do not count (the model ends at full inflation),
         # nor those around the jump at T_0
-        out = ~used_samples(times, found.values["filling_time"], problem.model.drag_only_until, WINDOW)
+        out = ~used_samples(times, found.values["filling_time"], problem.model.drag_only_until, window)
         measured = np.array([r[2] for r in rows if r[1] == "trace"])
         force[out], dF[out], dF_dt[out] = measured[out], 0.0, 0.0
         values += list(force)

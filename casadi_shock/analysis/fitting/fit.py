@@ -1,0 +1,308 @@
+"""Fitting the area polynomial (and optionally the inflow) to a measured force trace.
+
+One IPOPT problem: the polynomial's coefficients, t_f and the collocation states are all decision
+variables; the collocation equations and Eq 27 are constraints, so t_f stays the filling time of
+the fitted area; the objective is the squared difference between the calculated force at the
+history's grid points T and a smooth (cubic B-spline) interpolant of the trace at t = t_f T.
+Around the jump at T_0 a window is left out of the objective: there the trace and the model
+jump at places that only coincide at the optimum. The IPOPT problems are built once per shape
+with the trace and the case as parameters (:mod:`.problem`), so a later fit of the same
+discretisation and degree does no symbolic work.
+
+Afterwards the fitted problem is solved again by :func:`casadi_shock.solve` (a solution whose t_f
+disagrees is an error), the residuals are taken at the trace's own samples, and the standard
+errors of the coefficients and of t_f come from the Gauss-Newton covariance sigma^2 (J^T J)^-1
+of those residuals, J by the implicit function theorem (with a(1) = k, on its null space).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from numbers import Integral, Real
+from pathlib import Path
+
+import numpy as np
+
+from casadi_shock.analysis.extraction import MAX_DEGREE
+from casadi_shock.analysis.fitting import objectives
+from casadi_shock.analysis.fitting import problem as fit_problem
+from casadi_shock.analysis.fitting.options import FitOptions, options_of
+from casadi_shock.analysis.fitting.result import AreaFit, fit_statistics
+from casadi_shock.errors import ProblemError, SolverError, reason
+from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.physics.parameters import MIN_COEFFICIENTS, Parameters
+from casadi_shock.problem.measurements import Trace, read_trace
+from casadi_shock.problem.problem import Problem
+from casadi_shock.solver.single import Collocated, collocate, solve
+
+#: Another round of the misfit is made only where a sample has come to lie more than EXCURSION
+#: intervals outside the one it was assigned to (the polynomials of neighbouring intervals agree
+#: near their common end to the collocation's accuracy, so one a little past its interval is as
+#: good).
+EXCURSION = 0.25
+
+
+def fit_area(
+    problem: Problem,
+    trace: Trace | str | Path,
+    degree: int = 8,
+    *,
+    steady_end: bool = True,
+    max_area: float | None = None,
+    regularisation: float | None = None,
+    fit_inflow: bool = False,
+    fit_area_polynomial: bool = True,
+    inflow_degree: int | None = None,
+    window: float | None = None,
+    collocation: Collocation | None = None,
+    options: FitOptions | None = None,
+) -> AreaFit:
+    """Fit the area polynomial of ``degree`` (and/or the inflow) so that the force matches a trace.
+
+    Parameters
+    ----------
+    problem
+        The system's data; its area and inflow functions are the starting point, and the inflow
+        is kept unless ``fit_inflow``.
+    trace
+        A :class:`Trace` or a CSV file with columns ``time`` (s from snatch) and ``force``.
+    degree
+        Degree of the area polynomial.
+    steady_end
+        Require a(1) = k (``model.steady_area_ratio``): the report's definition of t_f.
+    max_area
+        Optional upper bound on a(T) over [T_0, 1] (over-inflation).
+    fit_inflow, fit_area_polynomial, inflow_degree
+        Fit the inflow polynomial too (of ``inflow_degree``, default its own), or instead.
+    regularisation, window, collocation
+        The fields of a :class:`~casadi_shock.FitOptions`, for a call without ``options``.
+    options
+        The fit's settings (default: :class:`~casadi_shock.FitOptions`'s).
+    """
+    settings = options_of(
+        FitOptions, options, "fit_area", regularisation=regularisation, window=window, collocation=collocation
+    )
+    if problem.reefing:
+        raise ProblemError(
+            "fit-area fits the functions of an unreefed opening; this problem has [[reefing]] tables"
+            " (fitting a staged opening is not built)"
+        )
+    trace = trace if isinstance(trace, Trace) else read_trace(trace)
+    fitted, degrees = _degrees(problem, degree, inflow_degree, fit_area_polynomial, fit_inflow)
+    _check_max_area(problem, "area" in fitted and steady_end, max_area)
+    setup = _setup(problem, trace, fitted, degrees, steady_end, max_area, settings)
+    # Stage 1, to reach the optimum's basin: the calculated force against a spline through a
+    # coarse average of the trace at t = t_f T. Smooth in t_f where the trace is, but through
+    # noise the spline is rough in t_f, so it is only the way in.
+    guide = objectives.guide_data(setup.shape.transcription, setup.params, trace, settings.window)
+    scale = _objective_at(setup, setup.shape, setup.x0, guide)
+    x = _minimise(setup, setup.shape, setup.x0, guide, scale)
+    return _result(setup, _misfit(setup, x, scale))
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What a fit keeps fixed: the problem and its own polynomials, the trace, the options, the
+    guide's shape and parameters, IPOPT's start (w and the fitted values) and bounds."""
+
+    problem: Problem
+    trace: Trace
+    options: FitOptions
+    steady_end: bool
+    max_area: float | None
+    own: dict[str, np.ndarray]
+    shape: fit_problem.FitShape
+    params: Parameters
+    x0: np.ndarray
+    x_bounds: tuple[np.ndarray, np.ndarray]
+
+    @property
+    def case(self) -> tuple[np.ndarray, float]:
+        """The case's vector and the regularisation weight (:func:`.problem.parameter_vector`)."""
+        return self.params.vector(self.shape.n_coefficients), self.options.regularisation
+
+
+def _degrees(
+    problem: Problem, degree: int, inflow_degree: int | None, fit_area_polynomial: bool, fit_inflow: bool
+) -> tuple[tuple[str, ...], dict[str, int]]:
+    """The fitted polynomials, and the area's and inflow's degrees (the inflow's own by
+    default), checked."""
+    fitted = tuple(name for name, on in (("area", fit_area_polynomial), ("inflow", fit_inflow)) if on)
+    if not fitted:
+        raise ProblemError("nothing to fit: fit the area, the inflow or both")
+    if inflow_degree is None:
+        inflow_degree = len(problem.inflation.polynomials()[1]) - 1
+    for name, value in (("degree", degree), ("inflow degree", inflow_degree)):
+        if isinstance(value, bool) or not isinstance(value, Integral) or not 1 <= value <= MAX_DEGREE:
+            raise ProblemError(f"{name} must be a whole number from 1 to {MAX_DEGREE}, got {value!r}")
+    return fitted, {"area": int(degree), "inflow": int(inflow_degree)}
+
+
+def _check_max_area(problem: Problem, ends_at_k: bool, max_area: float | None) -> None:
+    """Refuse a bound on the area that no area, or no area ending at a(1) = k, meets."""
+    if max_area is None:
+        return
+    if not (isinstance(max_area, Real) and math.isfinite(max_area) and max_area > fit_problem.SMALLEST_AREA):
+        raise ProblemError(
+            f"max_area must be a number above the smallest area {fit_problem.SMALLEST_AREA:g},"
+            f" got {max_area!r}"
+        )
+    k = problem.model.steady_area_ratio
+    if ends_at_k and max_area < k:
+        raise ProblemError(
+            f"max_area {max_area:g} is below model.steady_area_ratio = {k:g}, the area the fit"
+            " must end at (steady_end)"
+        )
+
+
+def _setup(
+    problem: Problem,
+    trace: Trace,
+    fitted: tuple[str, ...],
+    degrees: dict[str, int],
+    steady_end: bool,
+    max_area: float | None,
+    options: FitOptions,
+) -> _Setup:
+    """The fit's start: the solve of the starting polynomials on the options' mesh (refined
+    where it fails its verification), and the guide's shape on the mesh that verified."""
+    area0, inflow0 = (np.array(c, dtype=float) for c in problem.inflation.polynomials())
+    own = {"area": area0, "inflow": inflow0}
+    # The unknowns are the polynomials' values at Chebyshev points of [0, 1] (.problem).
+    start = {
+        name: np.polynomial.polynomial.polyval(fit_problem.chebyshev(degrees[name]), own[name])
+        for name in fitted
+    }
+    if "area" in start and steady_end:  # start on a(1) = k, the last Chebyshev point being T = 1
+        start["area"] = start["area"] * problem.model.steady_area_ratio / start["area"][-1]
+    params = problem.parameters()
+    n = max(MIN_COEFFICIENTS, degrees["area"] + 1, degrees["inflow"] + 1, len(area0), len(inflow0))
+    found = _start_solve(problem, start, degrees["area"], options.collocation)
+    sizes = tuple((name, len(values)) for name, values in start.items())
+    # The fit's mesh is the one the start verified on (a mesh that did not was refined).
+    shape = fit_problem.FitShape(found.transcription.collocation, n, bool(problem.load.tethered), sizes)
+    x0 = np.concatenate([found.w, *start.values()])
+    lbx, ubx = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)
+    lbx[0], ubx[0] = 1e-3 * found.w[0], trace.time[-1]
+    if not lbx[0] < ubx[0]:
+        raise ProblemError(f"the trace ends {trace.time[-1]:.3g} s after snatch, too early to fit an opening")
+    return _Setup(problem, trace, options, steady_end, max_area, own, shape, params, x0, (lbx, ubx))
+
+
+def _start_solve(
+    problem: Problem, start: dict[str, np.ndarray], degree: int, collocation: Collocation
+) -> Collocated:
+    """The solve of the starting polynomials themselves, so that IPOPT starts feasible."""
+    starting = {name: tuple(fit_problem.to_coefficients(len(v)) @ v) for name, v in start.items()}
+    try:
+        return collocate(problem.with_polynomials(**starting).parameters(), collocation)
+    except (ProblemError, SolverError) as error:
+        raise ProblemError(f"the starting polynomials of degree {degree} do not solve: {error}") from None
+
+
+def _misfit(setup: _Setup, x0: np.ndarray, guide_scale: float) -> np.ndarray:
+    """Stage 2, the least-squares fit itself: the calculated force at the trace's own samples
+    (averaged in runs past ``most_samples``), each on the interval it falls in at the last t_f,
+    from x0, in rounds while a sample leaves its interval."""
+    tr, params, window = setup.shape.transcription, setup.params, setup.options.window
+    times, forces = objectives.binned(setup.trace, setup.options.most_samples)
+    p = params.vector(setup.shape.n_coefficients)
+    spans = [tuple(float(v) for v in layout.phase.span(p)) for layout in tr.layouts]
+    assignment, scale = None, None
+    for _ in range(setup.options.rounds):
+        current = objectives.assign(tr, params, times, float(x0[0]), window)
+        if (
+            assignment is not None
+            and objectives.excursion(tr, spans, times, float(x0[0]), assignment) < EXCURSION
+        ):
+            break
+        assignment = current
+        shape = dataclasses.replace(setup.shape, slots=objectives.slots_for(tr, assignment))
+        data = objectives.misfit_data(shape, params, times, forces, assignment, float(x0[0]))
+        if scale is None:  # one scale for every round: later ones start at the optimum, near 0
+            scale = max(_objective_at(setup, shape, x0, data), guide_scale * 1e-12)
+        x0 = _minimise(setup, shape, x0, data, scale)
+    return x0
+
+
+def _result(setup: _Setup, x: np.ndarray) -> AreaFit:
+    """The fitted polynomials from IPOPT's x, solved again (a t_f that disagrees is an error),
+    with their statistics."""
+    trace = setup.trace
+    if x[0] >= (1 - 1e-6) * trace.time[-1]:  # t_f held at its bound, the trace's end
+        # (a trace that ends at full inflation has no sample past it to fix t_f by)
+        raise ProblemError(
+            f"the fit's t_f ran to the trace's last sample ({trace.time[-1]:.4g} s): give a trace"
+            " that runs past full inflation (this one ends at or before it)"
+        )
+    coefficients, offset = {}, setup.shape.transcription.n_variables
+    for name, size in setup.shape.fitted:
+        coefficients[name] = tuple(
+            float(c) for c in fit_problem.to_coefficients(size) @ x[offset : offset + size]
+        )
+        offset += size
+    polynomials = {name: coefficients.get(name, tuple(setup.own[name])) for name in ("area", "inflow")}
+    try:
+        fitted_problem = setup.problem.with_polynomials(**polynomials)
+    except ProblemError as error:
+        raise SolverError(f"the fitted polynomials are not a valid problem: {error}") from None
+    collocation = setup.shape.collocation
+    solution = solve(fitted_problem, collocation)
+    if abs(solution.filling_time / x[0] - 1) > 1e-6:
+        raise SolverError(
+            f"the fit's t_f {x[0]:.6g} s is not the solve's {solution.filling_time:.6g} s"
+            " for the fitted polynomials"
+        )
+    fitted = tuple(coefficients)
+    window = setup.options.window
+    return fit_statistics(
+        fitted_problem, solution, trace, fitted, coefficients, setup.steady_end, window, collocation
+    )
+
+
+def _bounds(setup: _Setup, shape: fit_problem.FitShape) -> dict:
+    """IPOPT's bounds: on x, and on g (the collocation equations, then for a fitted area
+    a(1) = k where ``steady_end`` and a(T) within [SMALLEST_AREA, max_area])."""
+    n = shape.transcription.n_variables
+    lbg, ubg = [np.zeros(n)], [np.zeros(n)]
+    if any(name == "area" for name, _ in shape.fitted):
+        end = 0.0 if setup.steady_end else np.inf
+        top = np.inf if setup.max_area is None else setup.max_area
+        lbg += [[-end], np.full(fit_problem.AREA_CHECKS, fit_problem.SMALLEST_AREA)]
+        ubg += [[end], np.full(fit_problem.AREA_CHECKS, top)]
+    lbx, ubx = setup.x_bounds
+    return {"lbx": lbx, "ubx": ubx, "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg)}
+
+
+def _nlp(setup: _Setup, shape: fit_problem.FitShape) -> fit_problem.FitNLP:
+    return fit_problem.fit_nlp(shape, setup.options.ipopt, setup.options.constraint_tolerance)
+
+
+def _objective_at(setup: _Setup, shape: fit_problem.FitShape, x0: np.ndarray, data: np.ndarray) -> float:
+    p = fit_problem.parameter_vector(*setup.case, 1.0, data)
+    return float(_nlp(setup, shape).objective(x0, p))
+
+
+def _minimise(
+    setup: _Setup, shape: fit_problem.FitShape, x0: np.ndarray, data: np.ndarray, scale: float
+) -> np.ndarray:
+    """IPOPT on the fit of ``shape`` from x0 (w and the values) with the stage's data, the
+    objective divided by ``scale`` (its value at a start).
+
+    Unscaled, a misfit of order 1e-3 would be outweighed by the barrier terms of the area's
+    bounds, and IPOPT would push the area off the data.
+    """
+    p = fit_problem.parameter_vector(*setup.case, scale, data)
+    nlp = _nlp(setup, shape)
+    try:
+        result = nlp.solver(x0=x0, p=p, **_bounds(setup, shape))
+    except RuntimeError as error:  # CasADi's refusal of the problem, e.g. crossed bounds
+        raise SolverError(f"the fit could not be solved: {reason(error)}") from None
+    stats = nlp.solver.stats()
+    if not stats["success"]:
+        raise SolverError(
+            f"the fit did not converge: {stats['return_status']} after {stats['iter_count']} iterations"
+        )
+    return np.asarray(result["x"]).ravel()

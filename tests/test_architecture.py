@@ -61,13 +61,29 @@ def test_imports_go_only_downward(module, path):
 
 
 def test_every_module_is_small():
+    """A loose cap on length: the functions' own limits are ruff's (the test below)."""
     # by path: the packages' modules share names (problem.py, options.py)
     sizes = {
         str(path.relative_to(PACKAGE)): len(path.read_text(encoding="utf-8").splitlines())
         for _, path in _modules()
     }
-    large = {name: size for name, size in sizes.items() if size > 350}
+    large = {name: size for name, size in sizes.items() if size > 400}
     assert not large, large
+
+
+def test_the_code_keeps_to_its_lint_and_complexity_limits():
+    """ruff's rules of pyproject.toml: pyflakes, pycodestyle, import order, and every function
+    within a cyclomatic complexity (C901) and a number of statements (PLR0915)."""
+    from tests.conftest import ROOT
+
+    folders = [str(ROOT / name) for name in ("casadi_shock", "tests", "benchmarks")]
+    done = subprocess.run(
+        [sys.executable, "-m", "ruff", "check", "--no-cache", "--output-format", "concise", *folders],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-1000:]
 
 
 def test_a_solution_pickles_with_its_histories(g12d_problem):

@@ -478,7 +478,7 @@ from casadi_shock.numerics import compiled
 from casadi_shock.numerics.transcription import chain_transcription
 from casadi_shock.solver.options import IpoptOptions
 from casadi_shock.solver.ipopt import ipopt_solver
-from casadi_shock.solver.staged_guess import staged_guess
+from casadi_shock.numerics.guess import marched_guess
 problem = cs.load_problem(sys.argv[1])
 p = problem.staged_vector()
 mesh = cs.Collocation(  # compiled in seconds
@@ -486,7 +486,7 @@ mesh = cs.Collocation(  # compiled in seconds
     inflation_intervals=2, degree=3,
 )
 tr = chain_transcription(problem.structure(), mesh)
-start, _ = staged_guess(tr, p)
+start, _ = marched_guess(tr, p)
 w = np.asarray(ipopt_solver(tr, IpoptOptions())(x0=start, p=p, lbg=0, ubg=0)["x"]).ravel()
 forces = np.asarray(tr.node_forces(w, p)).ravel()
 if sys.argv[2:] == ["compile"]:

@@ -18,13 +18,13 @@ from scipy.optimize import brentq
 import casadi_shock as cs
 from casadi_shock.cli import main
 from casadi_shock.errors import ProblemError
+from casadi_shock.numerics import guess
 from casadi_shock.numerics.transcription import chain_transcription
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.physics.stages import stage_geometry
 from casadi_shock.problem.files import problem_from_dict
 from casadi_shock.problem.sections import Inflation, Load, Reefing
-from casadi_shock.solver import staged_guess
-from casadi_shock.solver.staged import collocate_staged
+from casadi_shock.solver.single import collocate
 from tests.conftest import G11A_REEFED as EXAMPLE
 from tests.conftest import REEFED_FILES, reference_case
 from tests.reference_solver import reference_staged
@@ -116,14 +116,14 @@ def test_the_guess_finds_each_kink_by_newton_in_its_bracket_or_else_by_brentq(ex
     structure, p = problem.structure(), problem.staged_vector()
     tr = chain_transcription(structure, cs.Collocation())
     geometry = stage_geometry(structure)
-    kinks = staged_guess._kinks(tr, p)
+    kinks = guess._kinks(tr, p)
     for stage, T_r in enumerate(kinks):
         low = p[SCALARS.index("drag_only_until")] if stage == 0 else 0.0
         expected = brentq(lambda T, stage=stage: float(geometry(T, p)[2 * stage]), low, 1.0, xtol=1e-15)
         assert T_r == pytest.approx(expected, abs=1e-13)
     # where Newton's root leaves its bracket, brentq solves on the bracket
-    monkeypatch.setattr(staged_guess, "_kink_newton", lambda structure, stage: lambda start, p: -1.0)
-    np.testing.assert_allclose(staged_guess._kinks(tr, p), kinks, atol=1e-13)
+    monkeypatch.setattr(guess, "_kink_newton", lambda structure, stage: lambda start, p: -1.0)
+    np.testing.assert_allclose(guess._kinks(tr, p), kinks, atol=1e-13)
 
 
 def test_every_worked_example_solves_and_verifies():
@@ -140,7 +140,7 @@ def test_a_hold_without_gravity_follows_the_closed_form_of_constant_drag(example
     structure, p = example.structure(), example.staged_vector().copy()
     p[SCALARS.index("gravity")] = 0.0
     p[structure.line_index(0, "cutter_time")] = 12.0  # without gravity the reefed stage fills later
-    found = collocate_staged(structure, p)
+    found = collocate(example.parameters(), structure=structure, vector=p)
     hold = next(stage for stage in found.stages if stage.kind == "hold")
     trajectory = cs.solver.history.Trajectory(
         found.transcription.structure, found.transcription.collocation, found.p, found.w
@@ -166,7 +166,7 @@ def test_a_heavy_reefed_load_without_gravity_tends_to_the_tethered_canopy(exampl
         heavy = late.with_value("load.weight", weight)
         structure, p = heavy.structure(), heavy.staged_vector().copy()
         p[SCALARS.index("gravity")] = 0.0
-        found = collocate_staged(structure, p)
+        found = collocate(example.parameters(), structure=structure, vector=p)
         gaps.append(
             max(
                 abs(a.filling_time / b.filling_time - 1)
@@ -258,7 +258,7 @@ def test_the_cli_prints_a_line_per_stage_and_json_stages(capsys):
 def test_a_line_taut_from_its_stage_start_has_no_free_segment(example):
     problem = with_lines(example, (40.0, 0.06, 5.0), (45.0, 0.16, 8.0))
     assert problem.structure().taut_at_start == (False, True)
-    found = collocate_staged(problem.structure(), problem.staged_vector())
+    found = collocate(problem.parameters(), structure=problem.structure(), vector=problem.staged_vector())
     timing = np.asarray(found.transcription.timing(found.w, found.p))
     free = [i for i, s in enumerate(found.transcription.segments) if s.kind == "free" and s.stage == 1]
     assert timing[0, free[0]] == timing[1, free[0]] == 0.0  # T_r is the stage's start
@@ -351,7 +351,7 @@ def test_the_unstaged_tools_say_so_for_a_reefed_problem(command, words, tmp_path
     speed=st.floats(60.0, 350.0),
     angle=st.floats(0.0, 135.0),
 )
-# found by hypothesis: CVODES gives up in the drag-only segment of the staged guess, whose
+# found by hypothesis: CVODES gives up in the drag-only segment of the reefed guess, whose
 # message was CasADi's of several lines
 @hypothesis.example(
     line=10.0, ratio=0.125, cutters=2.0, weight=100.0, speed=60.0, angle=9.60604701577313e-153

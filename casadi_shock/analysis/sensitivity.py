@@ -35,7 +35,7 @@ from casadi_shock.problem import validity
 from casadi_shock.problem.keys import input_keys, parameter_derivatives
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.history import history_samples
-from casadi_shock.solver.single import Collocated, as_problem, collocate
+from casadi_shock.solver.single import Collocated, as_problem, collocate, collocate_problem
 from casadi_shock.solver.solution import RESULTS, shock_factor
 
 
@@ -123,18 +123,15 @@ def _staged(problem: Problem, wrt: list[str], collocation) -> Sensitivities:
     """The sensitivities of a reefed opening: every result, each stage's too; the force history's
     derivatives are not computed for a staged opening (``force_history`` is empty)."""
     from casadi_shock.analysis.staged_sensitivity import staged_parameter_derivatives, staged_values
-    from casadi_shock.solver.single import staged_mesh
-    from casadi_shock.solver.staged import collocate_staged
 
-    structure = problem.structure()
-    found = collocate_staged(structure, problem.staged_vector(), staged_mesh(collocation))
-    inputs, dp = parameter_derivatives(problem, wrt, structure.n_coefficients)
+    found = collocate_problem(problem, collocation)
+    inputs, dp = parameter_derivatives(problem, wrt, found.transcription.n_coefficients)
     gradients = staged_parameter_derivatives(found)
     return Sensitivities(
-        values=staged_values(found, problem.parameters()),
+        values=staged_values(found),
         inputs=dict(zip(wrt, inputs)),
         derivatives={result: dict(zip(wrt, gradient @ dp)) for result, gradient in gradients.items()},
-        peak_at_jump=found.peak.held,
+        peak_at_jump=found.peak_stage.held,
         units=problem.units,
     )
 

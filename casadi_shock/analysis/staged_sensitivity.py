@@ -25,15 +25,15 @@ from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.collocation import speed_scale
 from casadi_shock.numerics.implicit import adjoint_rows
 from casadi_shock.numerics.transcription import Transcription
-from casadi_shock.physics.parameters import Parameters, vector_size
+from casadi_shock.physics.parameters import vector_size
+from casadi_shock.solver.single import Collocated, StagePeak
 from casadi_shock.solver.solution import RESULTS, shock_factor, stage_key, stage_results
-from casadi_shock.solver.staged import StagedCollocated, StagePeak
 
 
-def staged_values(found: StagedCollocated, params: Parameters) -> dict[str, float]:
-    """The results of a staged solution (of a case whose unreefed parameters are ``params``), by name."""
-    peak = found.peak
-    factor = shock_factor(params, peak.max_force)
+def staged_values(found: Collocated) -> dict[str, float]:
+    """The results of a staged solution, by name."""
+    peak = found.peak_stage
+    factor = shock_factor(found.params, peak.max_force)
     values = {
         "filling_time": found.stages[-1].end,
         "max_force": peak.max_force,
@@ -45,7 +45,7 @@ def staged_values(found: StagedCollocated, params: Parameters) -> dict[str, floa
     return values
 
 
-def staged_parameter_derivatives(found: StagedCollocated) -> dict[str, np.ndarray]:
+def staged_parameter_derivatives(found: Collocated) -> dict[str, np.ndarray]:
     """d result / dp (the staged parameter vector) for every result of :func:`staged_values`.
 
     Every result's derivative is c^T dw/dp + (its partial by p) for a cotangent c of w; the rows
@@ -80,10 +80,10 @@ def staged_parameter_derivatives(found: StagedCollocated) -> dict[str, np.ndarra
         dF, dt = _peak_derivatives(partials[stage.name], rows, stage)
         out[f"{key}.max_force"], out[f"{key}.time_of_max_force"] = dF, dt
         peaks[stage.name] = (dF, dt)
-    dF, dt = peaks[found.peak.name]
+    dF, dt = peaks[found.peak_stage.name]
     out["max_force"], out["time_of_max_force"] = dF, dt
     drag, d_drag = _steady_drag(tr, p)
-    out["opening_shock_factor"] = dF / drag - found.peak.max_force * d_drag / drag**2
+    out["opening_shock_factor"] = dF / drag - found.peak_stage.max_force * d_drag / drag**2
     first = {name: out.pop(name) for name in RESULTS}  # the opening's results, then the stages'
     return {**first, **out}
 

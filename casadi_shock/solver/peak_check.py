@@ -14,14 +14,16 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from casadi_shock.errors import SolverError
 from casadi_shock.memo import built
 from casadi_shock.numerics.buffers import evaluate
 from casadi_shock.numerics.compiled import compiled
+from casadi_shock.numerics.cvodes import march_segment
 from casadi_shock.numerics.dop853 import expanded, march
+from casadi_shock.numerics.peaks import Peak
+from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.parameters import SCALARS, tethered_of, vector_size
 from casadi_shock.physics.phases import Phase, force_slopes, phases
-from casadi_shock.solver.verification import BOUND_FLOOR, STEPS, TOLERANCE, march_segment
+from casadi_shock.solver.verification import BOUND_FLOOR, STEPS, TOLERANCE, Verification
 
 
 @dataclass(frozen=True)
@@ -77,16 +79,29 @@ def verify_peak(
     drag, inflation = phases(n_coefficients, tethered)
     start = np.array([p[SCALARS.index("velocity")], p[SCALARS.index("angle")]])
     T_0 = float(p[SCALARS.index("drag_only_until")])
-    try:
-        if phase == 1:
-            end_drag = march_segment(drag, start, [0.0, T_0, filling_time], p).ravel()
-            start = np.array([*end_drag, 0.0])
-        segment = (drag, inflation)[phase]
-        return segment_peak_check(
-            segment, start, [0.0 if phase == 0 else T_0, T, filling_time], p, force, held, tolerance
-        )
-    except SolverError as error:
-        raise RuntimeError(str(error)) from None
+    if phase == 1:
+        end_drag = march_segment(drag, start, [0.0, T_0, filling_time], p).ravel()
+        start = np.array([*end_drag, 0.0])
+    segment = (drag, inflation)[phase]
+    return segment_peak_check(
+        segment, start, [0.0 if phase == 0 else T_0, T, filling_time], p, force, held, tolerance
+    )
+
+
+def check_peak(
+    tr: Transcription, p: np.ndarray, w: np.ndarray, peak: Peak, held: bool, check: Verification
+) -> PeakVerification:
+    """A force maximum of a solution ``w`` checked against the re-integrated motion: by
+    :func:`verify_peak` for an unreefed opening, by CVODES from the segment's re-integrated start
+    (``check.starts``, :func:`~casadi_shock.solver.verification.verify_chain`'s) for a reefed one.
+    Raises SolverError where CVODES fails."""
+    tolerance = check.tolerance
+    if not tr.n_lines:
+        return verify_peak(p, tr.n_coefficients, float(w[0]), peak.T, peak.phase, peak.force, held, tolerance)
+    timing = np.asarray(tr.timing(w, p))
+    index = peak.phase
+    bounds = [timing[0, index], peak.T, timing[2, index]]
+    return segment_peak_check(tr.segments[index], check.starts[index], bounds, p, peak.force, held, tolerance)
 
 
 def segment_peak_check(

@@ -1,6 +1,10 @@
-"""Where a mesh whose solution fails its verification is refined: grading the drag-only phase
-where it is many deceleration or turning times long, else splitting the intervals whose
-collocation defect is largest."""
+"""Where a mesh whose solution fails its verification is refined.
+
+An unreefed opening's mesh is graded in the drag-only phase where that is many deceleration or
+turning times long, else its intervals are split where the collocation defect is largest. A
+reefed opening's segments keep equal intervals: those of the kinds of segment whose own error is
+largest are doubled.
+"""
 
 from __future__ import annotations
 
@@ -9,11 +13,14 @@ import dataclasses
 import numpy as np
 
 from casadi_shock.errors import SolverError
+from casadi_shock.numerics.collocation import speed_scale_of
+from casadi_shock.numerics.cvodes import march_segment
 from casadi_shock.numerics.defects import interval_defects
 from casadi_shock.numerics.mesh import MOST_GRADING, Collocation
 from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters
+from casadi_shock.physics.stages import KINDS
 
 #: A drag-only period longer than this many deceleration times tau per interval is graded: its
 #: intervals (at least GRADED_INTERVALS) grow geometrically from a first one no wider than tau,
@@ -83,6 +90,43 @@ def finer(
     share: float,
 ) -> Collocation:
     """The next mesh after a solution that failed its verification: graded where the drag-only
-    period asks (judged after the first mesh only), else split where its defect is largest."""
+    period asks (judged after the first mesh only), else split where its defect is largest; a
+    reefed opening's with the intervals of its worst kinds of segment doubled."""
+    if tr.n_lines:
+        return collocation.refined_kinds(worst_kinds(tr, p, w))
     graded = resolving(collocation, params, float(w[0])) if first else collocation
     return graded if graded != collocation else split_worst(tr, w, p, share)
+
+
+def doubled(tr: Transcription) -> Collocation:
+    """The next mesh after IPOPT found no solution: twice the intervals everywhere."""
+    return tr.collocation.refined_kinds() if tr.n_lines else tr.collocation.refined()
+
+
+def largest(tr: Transcription, collocation: Collocation) -> int:
+    """The most intervals of any segment a mesh gives the transcription's opening."""
+    return collocation.most_intervals if tr.n_lines else max(collocation.intervals)
+
+
+def worst_kinds(tr: Transcription, p: np.ndarray, w: np.ndarray) -> tuple[str, ...]:
+    """The kinds of segment to refine: those whose own error (each segment integrated from its
+    collocated start, its end compared with the collocated end) is at least a tenth of the
+    largest."""
+    timing = np.asarray(tr.timing(w, p))
+    speed = speed_scale_of(p)  # the states' scale
+    errors: dict[str, float] = {}
+    for index, (segment, layout) in enumerate(zip(tr.segments, tr.layouts)):
+        start = np.asarray(layout.nodes(w)[0, 0], dtype=float).copy()
+        end = np.asarray(layout.final(w), dtype=float).copy()
+        start[0] *= speed
+        end[0] *= speed
+        try:
+            found = march_segment(segment, start, timing[:3, index], p).ravel()
+        except SolverError:
+            return KINDS
+        scale = np.array([speed, 1.0, 1.0])[: segment.n_states]
+        errors[segment.kind] = max(errors.get(segment.kind, 0.0), float(np.max(np.abs(found - end) / scale)))
+    worst = max(errors.values())
+    if not np.isfinite(worst) or worst == 0:
+        return KINDS
+    return tuple(kind for kind, error in errors.items() if error >= 0.1 * worst)

@@ -12,11 +12,12 @@ import numpy as np
 
 from casadi_shock.errors import ProblemError, SolverError, reason
 from casadi_shock.numerics.collocation import speed_scale_of
-from casadi_shock.numerics.guess import from_solution
+from casadi_shock.numerics.guess import from_solution, marched_guess
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.peaks import Peak, held, locate_peak
-from casadi_shock.numerics.transcription import Transcription, transcription
+from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics.parameters import Parameters
+from casadi_shock.physics.stages import Structure
 from casadi_shock.problem import units as unit_systems
 from casadi_shock.problem import validity
 from casadi_shock.problem.checks import check_numbers, check_parameters, inflow_numbers
@@ -26,10 +27,10 @@ from casadi_shock.solver import refinement
 from casadi_shock.solver.history import Trajectory
 from casadi_shock.solver.ipopt import solve_nlp
 from casadi_shock.solver.options import SolveOptions, solve_options
-from casadi_shock.solver.peak_check import PeakVerification, verify_peak
+from casadi_shock.solver.peak_check import PeakVerification, check_peak
 from casadi_shock.solver.rescue import scan_filling_time, start_at
-from casadi_shock.solver.solution import Solution, SolverReport, shock_factor
-from casadi_shock.solver.verification import Verification, verify
+from casadi_shock.solver.solution import Solution, SolverReport, Stage, shock_factor
+from casadi_shock.solver.verification import Verification, verify_chain
 
 
 def solve(
@@ -46,8 +47,8 @@ def solve(
         The case, or the path of its problem file; see :func:`casadi_shock.load_problem`.
     collocation
         The discretisation; the default meets a relative 1e-7 on t_f and F_max. A reefed
-        problem (``[[reefing]]``) takes equal intervals, its every stage's fill time solved for
-        at once (:mod:`casadi_shock.solver.staged`).
+        problem (``[[reefing]]``) takes equal intervals (of each kind of segment), its every
+        stage's fill time solved for at once.
     verbose
         Let IPOPT print its iterations (``options.ipopt.verbose`` too).
     options
@@ -74,20 +75,23 @@ def solve_case(
 ) -> Solution:
     """:func:`solve` of a Problem without the validity warning (a batch warns of all its cases
     at once)."""
-    if problem.reefing:  # the staged modules imported here: an unreefed command has no use for them
-        from casadi_shock.solver.staged import collocate_staged, staged_solution
-
-        mesh = staged_mesh(collocation)
-        found = collocate_staged(problem.structure(), problem.staged_vector(), mesh, options)
-        solution = staged_solution(found, problem.parameters(), problem.units)
-    else:
-        solution = _solution(collocate(problem.parameters(), collocation, options), problem.units)
+    solution = _solution(collocate_problem(problem, collocation, options), problem.units)
     return dataclasses.replace(
         solution,
         name=problem.name,
         measured_max_force=problem.measured.max_force,
         measured_filling_time=problem.measured.filling_time,
     )
+
+
+def collocate_problem(
+    problem: Problem, collocation: Collocation | None = None, options: SolveOptions | None = None
+) -> Collocated:
+    """:func:`collocate` of a problem, reefed or not."""
+    if problem.reefing:
+        structure, vector = problem.structure(), problem.staged_vector()
+        return collocate(problem.parameters(), staged_mesh(collocation), options, structure, vector)
+    return collocate(problem.parameters(), collocation, options)
 
 
 def staged_mesh(collocation: Collocation | None) -> Collocation:
@@ -125,8 +129,42 @@ def solve_parameters(
 
 
 @dataclass(frozen=True)
+class StagePeak:
+    """A stage of the results (an unreefed opening's one inflation, or a reefed opening's
+    inflation or hold), its force maximum and that maximum's check."""
+
+    name: str
+    kind: str  # "inflation" or "hold"
+    segments: tuple[int, ...]
+    start: float
+    end: float
+    filling_time: float | None
+    peak: Peak  # its T is the segment's own
+    time_of_max_force: float
+    held: bool  # at an end of its segment, where the maximiser cannot move
+    check: PeakVerification
+
+    @property
+    def max_force(self) -> float:
+        return self.peak.force
+
+    @property
+    def segment(self) -> int:
+        return self.peak.phase
+
+    @property
+    def interval(self) -> int:
+        return self.peak.interval
+
+    @property
+    def s(self) -> float:
+        return self.peak.s
+
+
+@dataclass(frozen=True)
 class Collocated:
-    """A verified collocation solution with what sensitivities need of it."""
+    """A verified collocation solution of any opening, with what results, histories and
+    sensitivities need of it."""
 
     transcription: Transcription
     params: Parameters
@@ -134,9 +172,21 @@ class Collocated:
     w: np.ndarray
     stats: dict
     check: Verification
-    peak: Peak
-    peak_check: PeakVerification
+    stages: tuple[StagePeak, ...]
     refinements: int = 0
+
+    @property
+    def peak_stage(self) -> StagePeak:
+        """The stage whose force maximum is the opening's."""
+        return max(self.stages, key=lambda stage: stage.max_force)
+
+    @property
+    def peak(self) -> Peak:
+        return self.peak_stage.peak
+
+    @property
+    def peak_check(self) -> PeakVerification:
+        return self.peak_stage.check
 
     @property
     def final_velocity(self) -> float:
@@ -144,16 +194,23 @@ class Collocated:
 
 
 def collocate(
-    params: Parameters, collocation: Collocation | None = None, options: SolveOptions | None = None
+    params: Parameters,
+    collocation: Collocation | None = None,
+    options: SolveOptions | None = None,
+    structure: Structure | None = None,
+    vector: np.ndarray | None = None,
 ) -> Collocated:
-    """Solve and verify one case given as model parameters; locate the force's maximum.
+    """Solve and verify one case given as model parameters; locate the force's maximum, each
+    stage's of a reefed opening (its ``structure`` and staged parameter vector ``vector``).
 
-    A solution whose t_f (Eq 27), v(1), F_max or time of F_max fails its check against the
-    re-integrated motion is not returned: the mesh is refined (:mod:`casadi_shock.solver.refinement`)
-    as ``options.refinement`` allows, each solve warm-started from the last. Where IPOPT does not
-    converge from the transcription's guess, t_f is found by shooting first
-    (:mod:`casadi_shock.solver.rescue`, which says why where no filling time exists) and IPOPT
-    starts again from there. A SolverError says what was tried if no mesh gives a verified solution.
+    A solution whose fill times (Eq 27), velocities, F_max or time of F_max fail their check
+    against the re-integrated motion is not returned: the mesh is refined
+    (:mod:`casadi_shock.solver.refinement`) as ``options.refinement`` allows, each solve started
+    from the last. Where IPOPT does not converge from an unreefed opening's guess, t_f is found by
+    shooting first (:mod:`casadi_shock.solver.rescue`, which says why where no filling time
+    exists) and IPOPT starts again from there; a reefed opening's guess marches its stages
+    (:func:`~casadi_shock.numerics.guess.marched_guess`). A SolverError says what was tried if no mesh gives
+    a verified solution.
     """
     collocation = collocation or Collocation()
     if not isinstance(collocation, Collocation):
@@ -161,17 +218,21 @@ def collocate(
     options = solve_options(options)
     limits = options.refinement
     n = params.n_coefficients()
-    p = params.vector(n)
-    tried, previous, scanned = [], None, None
+    structure = structure or Structure.unreefed(n, bool(params.tethered))
+    p = params.vector(n) if vector is None else np.asarray(vector, dtype=float)
+    reefed = bool(structure.n_lines)
+    tried, previous, scanned, fill = [], None, None, None
     for refinements in range(limits.refinements + 1):
-        tr = transcription(collocation, n, bool(params.tethered))
+        tr = chain_transcription(structure, collocation)
         start = None
-        if previous is not None:
+        if reefed:
+            start, fill = marched_guess(tr, p, fill)
+        elif previous is not None:
             start = from_solution(tr, *previous, p)
         elif scanned is not None:
             start = start_at(tr, p, scanned)
         w, stats, failure = _ipopt(tr, p, options, start)
-        if failure and scanned is None:
+        if failure and scanned is None and not reefed:
             # IPOPT did not converge from the guess: find t_f by shooting first, then start again
             inflow, to_fill = inflow_numbers(n, p)
             # centred on the states' speed scale: a load snatched near rest fills its canopy at
@@ -180,22 +241,24 @@ def collocate(
             # a drag-only period many deceleration times long goes straight to a graded mesh
             resolved = refinement.resolving(collocation, params, scanned)
             if resolved != collocation:
-                collocation, tr = resolved, transcription(resolved, n, bool(params.tethered))
+                collocation, tr = resolved, chain_transcription(structure, resolved)
             w, stats, failure = _ipopt(tr, p, options, start_at(tr, p, scanned))
         if not failure:
+            _check_cutters(tr, w, p)
             found = _verified(tr, params, p, w, stats, refinements, options.tolerance)
             if not isinstance(found, str):
                 return found
             failure = f"failed verification: {found}"
-            previous = (tr, w)
+            previous, fill = (tr, w), w[: tr.n_stages]
             finer = refinement.finer(collocation, params, tr, w, p, not refinements, limits.split_share)
         else:
-            previous, finer = None, collocation.refined()
-        tried.append(f"{collocation.describe()}: {failure}")
+            previous, finer = None, refinement.doubled(tr)
+        tried.append(f"{collocation.describe(reefed)}: {failure}")
         collocation = finer
-        if max(collocation.intervals) > limits.most_intervals:
+        if refinement.largest(tr, collocation) > limits.most_intervals:
             break  # a mesh this fine takes long to build, and has not helped a coarser one
-    raise SolverError(f"IPOPT did not find a verified filling time on any mesh tried ({'; '.join(tried)})")
+    what = "verified fill times" if reefed else "a verified filling time"
+    raise SolverError(f"IPOPT did not find {what} on any mesh tried ({'; '.join(tried)})")
 
 
 def _ipopt(
@@ -228,36 +291,67 @@ def _verified(
     tolerance: float,
 ) -> Collocated | str:
     """The verified solution, or what failed its verification."""
-    n = tr.n_coefficients
     try:
-        check = verify(p, n, float(w[0]), float(tr.final_velocity(w, p)), tolerance)
+        check = verify_chain(tr, p, w, tolerance)
         if not check.passed:
-            residual, mismatch = check.continuity_residual, check.velocity_error
-            return f"Eq 27 residual {residual:.2e}, velocity mismatch {mismatch:.2e}"
-        peak = locate_peak(tr, w, p, end_tie=tolerance)
-        if not (math.isfinite(peak.force) and peak.force > 0):
-            raise ProblemError(
-                f"the opening force comes out as {peak.force:.3g}, beyond what double precision"
-                " resolves: the inputs' magnitudes are out of any parachute's range"
+            return check.describe()
+        timing = np.asarray(tr.timing(w, p))
+        stages = []
+        for name, kind, indices in tr.result_stages():
+            peak = locate_peak(tr, w, p, indices, end_tie=tolerance)
+            if not (math.isfinite(peak.force) and peak.force > 0):
+                raise ProblemError(
+                    f"the opening force comes out as {peak.force:.3g}, beyond what double precision"
+                    " resolves: the inputs' magnitudes are out of any parachute's range"
+                )
+            at_end = held(tr, peak.phase, peak.interval, peak.s)
+            peak_check = check_peak(tr, p, w, peak, at_end, check)
+            if not peak_check.passed:
+                where = f"{name}: " if tr.n_lines else ""
+                return (
+                    f"{where}F_max off by {peak_check.force_error:.2e}, its time by"
+                    f" {peak_check.time_error:.2e} of t_f"
+                )
+            first, last, index = indices[0], indices[-1], peak.phase
+            stages.append(
+                StagePeak(
+                    name=name,
+                    kind=kind,
+                    segments=indices,
+                    start=float(timing[3, first] + timing[2, first] * timing[0, first]),
+                    end=float(timing[3, last] + timing[2, last] * timing[1, last]),
+                    filling_time=float(w[tr.segments[first].stage]) if kind == "inflation" else None,
+                    peak=peak,
+                    time_of_max_force=float(timing[3, index] + timing[2, index] * peak.T),
+                    held=at_end,
+                    check=peak_check,
+                )
             )
-        at_end = held(tr, peak.phase, peak.interval, peak.s)
-        peak_check = verify_peak(p, n, float(w[0]), peak.T, peak.phase, peak.force, at_end, tolerance)
-    except RuntimeError as error:
-        raise SolverError(f"verification: CVODES failed: {reason(error)}") from None
-    if not peak_check.passed:
-        return f"F_max off by {peak_check.force_error:.2e}, its time by {peak_check.time_error:.2e} of t_f"
-    return Collocated(tr, params, p, w, stats, check, peak, peak_check, refinements)
+    except SolverError as error:
+        raise SolverError(f"verification: {error}") from None
+    return Collocated(tr, params, p, w, stats, check, tuple(stages), refinements)
+
+
+def _check_cutters(tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:
+    """Refuse a reefed solution whose cutters fire before its reefed inflation ends."""
+    timing = np.asarray(tr.timing(w, p))
+    for index, segment in enumerate(tr.segments):
+        if segment.kind == "hold" and timing[2, index] < 0:
+            end = timing[3, index]
+            raise ProblemError(
+                f"reefing.{segment.stage + 1}.cutter_time: the cutters fire at"
+                f" {end + timing[2, index]:.4g} s, before the reefed inflation ends at {end:.4g} s"
+            )
 
 
 def _solution(found: Collocated, units: str) -> Solution:
-    filling_time = float(found.w[0])
-    tr = found.transcription
+    tr, stage = found.transcription, found.peak_stage
     return Solution(
-        filling_time=filling_time,
-        max_force=found.peak.force,
-        time_of_max_force=filling_time * found.peak.T,
+        filling_time=found.stages[-1].end,
+        max_force=stage.max_force,
+        time_of_max_force=stage.time_of_max_force,
         final_velocity=found.final_velocity,
-        opening_shock_factor=shock_factor(found.params, found.peak.force),
+        opening_shock_factor=shock_factor(found.params, stage.max_force),
         units=units,
         solver=SolverReport(
             status=found.stats["return_status"],
@@ -265,10 +359,16 @@ def _solution(found: Collocated, units: str) -> Solution:
             continuity_residual=found.check.continuity_residual,
             velocity_error=found.check.velocity_error,
             verified_by=found.check.verified_by,
-            max_force_error=found.peak_check.force_error,
-            time_of_max_force_error=found.peak_check.time_error,
-            mesh=tr.collocation.describe(),
+            max_force_error=stage.check.force_error,
+            time_of_max_force_error=stage.check.time_error,
+            mesh=tr.collocation.describe(reefed=bool(tr.n_lines)),
             refinements=found.refinements,
         ),
         _trajectory=Trajectory(tr.structure, tr.collocation, found.p, found.w),
+        stages=tuple(
+            Stage(s.name, s.kind, s.start, s.end, s.filling_time, s.max_force, s.time_of_max_force)
+            for s in found.stages
+        )
+        if tr.n_lines
+        else (),
     )

@@ -28,15 +28,15 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from casadi_shock.errors import SolverError, reason
 from casadi_shock.memo import built
-from casadi_shock.memo import per_thread as _per_thread
 from casadi_shock.numerics.buffers import evaluate
 from casadi_shock.numerics.collocation import speed_scale, speed_scale_of
 from casadi_shock.numerics.compiled import compiled
+from casadi_shock.numerics.cvodes import march_segment
 from casadi_shock.numerics.dop853 import expanded, march
+from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of, vector_size
-from casadi_shock.physics.phases import Phase, phases
+from casadi_shock.physics.phases import phases
 from casadi_shock.solver.options import VerificationOptions
 
 #: The verification's default tolerance (:class:`~casadi_shock.solver.options.VerificationOptions`).
@@ -71,56 +71,21 @@ class Verification:
     final_velocity: float
     verified_by: str = "CVODES"  # or "DOP853", the explicit march, where it decided
     tolerance: float = TOLERANCE
+    #: Per inflation stage, its Q_i(1) - 1 (a reefed opening's; the largest is
+    #: ``continuity_residual``); the states re-integrated at every segment's start.
+    stage_residuals: tuple[float, ...] = ()
+    starts: tuple[np.ndarray, ...] = ()
 
     @property
     def passed(self) -> bool:
         return abs(self.continuity_residual) <= self.tolerance and self.velocity_error <= self.tolerance
 
-
-#: CVODES, adaptive Adams: the motion is not stiff; Adams is about twice as fast as BDF here and
-#: as accurate. A failure is reported in one line by the caller, not by CVODES' warnings.
-CVODES_OPTIONS = {
-    "abstol": 1e-10,
-    "reltol": 1e-10,
-    "max_num_steps": 100000,
-    "linear_multistep_method": "adams",
-    "disable_internal_warnings": True,
-    "show_eval_warnings": False,
-}
-
-
-@_per_thread(32)
-def segment_integrator(phase: Phase, grid: tuple[float, ...], tolerance: float) -> ca.Function:
-    """CVODES over a segment of any opening, s in [0, 1] mapped to [T_start, T_end], built once
-    in each thread (an integrator's memory is not to be shared). Parameters (T_start, T_end,
-    scale, p); outputs at every s of ``grid``."""
-    s = ca.SX.sym("s")
-    bounds = ca.SX.sym("bounds", 3)
-    x = ca.SX.sym("x", phase.n_states)
-    p = ca.SX.sym("p", phase.rates.size1_in(3))
-    T = bounds[0] + (bounds[1] - bounds[0]) * s
-    ode = (bounds[1] - bounds[0]) * phase.rates(T, x, bounds[2], p)
-    dae = {"t": s, "x": x, "p": ca.vertcat(bounds, p), "ode": ode}
-    options = {**CVODES_OPTIONS, "abstol": tolerance, "reltol": tolerance}
-    return ca.integrator(f"cvodes_{phase.name}", "cvodes", dae, 0.0, list(grid), options)
-
-
-def march_segment(
-    phase: Phase,
-    start: np.ndarray,
-    bounds: np.ndarray,
-    p: np.ndarray,
-    grid: tuple[float, ...] = (1.0,),
-    tolerance: float = CVODES_OPTIONS["reltol"],
-) -> np.ndarray:
-    """A segment's states at every share of ``grid`` of its span, columns, by CVODES from
-    ``start``; ``bounds`` (T_start, T_end, scale)."""
-    integrator = segment_integrator(phase, tuple(grid), tolerance)
-    try:
-        found = integrator(x0=start, p=np.concatenate([np.asarray(bounds, dtype=float), p]))["xf"]
-    except RuntimeError as error:
-        raise SolverError(f"CVODES failed in the {phase.kind} segment: {reason(error)}") from None
-    return np.asarray(found)
+    def describe(self) -> str:
+        """The residuals in words, for a failure's message."""
+        if self.stage_residuals:
+            listed = ", ".join(f"{r:.2e}" for r in self.stage_residuals)
+            return f"continuity residuals {listed}, velocity mismatch {self.velocity_error:.2e}"
+        return f"Eq 27 residual {self.continuity_residual:.2e}, velocity mismatch {self.velocity_error:.2e}"
 
 
 def integrate(
@@ -144,16 +109,13 @@ def motion(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The motion of an unreefed opening at ``filling_time`` by CVODES: the drag-only phase's
     states (v, theta) at the positions ``drag_grid`` in (0, 1] of its span (ending with 1), and
-    the inflation phase's (v, theta, Q) at ``grid``. Raises RuntimeError where CVODES fails."""
+    the inflation phase's (v, theta, Q) at ``grid``. Raises SolverError where CVODES fails."""
     drag, inflation = phases(n_coefficients, tethered_of(p))
     T_0 = float(p[SCALARS.index("drag_only_until")])
     start = [p[SCALARS.index("velocity")], p[SCALARS.index("angle")]]
-    try:
-        drag_states = march_segment(drag, start, [0.0, T_0, filling_time], p, tuple(drag_grid))
-        end = drag_states[:, -1]
-        states = march_segment(inflation, [end[0], end[1], 0.0], [T_0, 1.0, filling_time], p, tuple(grid))
-    except SolverError as error:
-        raise RuntimeError(str(error)) from None
+    drag_states = march_segment(drag, start, [0.0, T_0, filling_time], p, tuple(drag_grid))
+    end = drag_states[:, -1]
+    states = march_segment(inflation, [end[0], end[1], 0.0], [T_0, 1.0, filling_time], p, tuple(grid))
     return drag_states, states
 
 
@@ -170,6 +132,38 @@ def verify(
     """
     (explicit,) = evaluate(explicit_check(n_coefficients, 1, tethered_of(p)), filling_time, p)  # no DMs
     return verification_from_march(p, n_coefficients, filling_time, final_velocity, *explicit, tolerance)
+
+
+def verify_chain(
+    tr: Transcription, p: np.ndarray, w: np.ndarray, tolerance: float = TOLERANCE
+) -> Verification:
+    """Integrate every segment of a solution ``w`` again at its fill times and compare each
+    stage's Q_i(1) and the velocity at every segment's end with the collocation's.
+
+    An unreefed opening is checked by :func:`verify` (the explicit march, CVODES where it leaves
+    doubt); a reefed one by CVODES, segment after segment from the re-integrated state.
+    Raises SolverError where CVODES fails."""
+    if not tr.n_lines:
+        return verify(p, tr.n_coefficients, float(w[0]), float(tr.final_velocity(w, p)), tolerance)
+    timing = np.asarray(tr.timing(w, p))
+    speed = speed_scale_of(p)  # the states' scale
+    state = np.array([p[SCALARS.index("velocity")], p[SCALARS.index("angle")]])
+    starts, residuals, worst = [], [], 0.0
+    for index, (segment, layout) in enumerate(zip(tr.segments, tr.layouts)):
+        if segment.fills:
+            state = np.array([state[0], state[1], state[2] if segment.kind == "taut" else 0.0])
+        state = state[: segment.n_states]
+        starts.append(state)
+        end = march_segment(segment, state, timing[:3, index], p).ravel()
+        collocated = float(layout.final(w)[0]) * speed
+        worst = max(worst, abs(end[0] - collocated) / speed)
+        if segment.kind in ("taut", "inflation"):
+            residuals.append(float(end[2] - 1))
+        state = end
+    largest = max(residuals, key=lambda r: abs(r) if np.isfinite(r) else np.inf)
+    return Verification(
+        float(largest), float(worst), float(state[0]), "CVODES", tolerance, tuple(residuals), tuple(starts)
+    )
 
 
 def verification_from_march(

@@ -27,16 +27,15 @@ from casadi_shock.numerics.implicit import adjoint_rows, dense, implicit_derivat
 from casadi_shock.numerics.interpolation import force_derivatives, locate, sample_positions
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.peaks import held
-from casadi_shock.numerics.transcription import transcription
+from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics import equations
-from casadi_shock.physics.parameters import Parameters, tethered_of
+from casadi_shock.physics.parameters import Parameters, tethered_of, vector_size
 from casadi_shock.problem import validity
 from casadi_shock.problem.keys import input_keys, parameter_derivatives
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.history import history_samples
-from casadi_shock.solver.single import Collocated, as_problem, collocate, collocate_problem
-from casadi_shock.solver.solution import RESULTS, shock_factor
+from casadi_shock.solver.single import Collocated, as_problem, collocate_problem
+from casadi_shock.solver.solution import RESULTS, shock_factor, stage_key, stage_results
 
 
 def sensitivities(
@@ -90,105 +89,131 @@ def sensitivities_of(
             raise ProblemError(
                 f"unknown input {key!r}{did_you_mean(str(key), known)} (`casadi-shock keys` lists them)"
             )
-    if problem.reefing:
-        return _staged(problem, wrt, collocation)
-    found = collocate(problem.parameters(), collocation)
-    return sensitivities_at(problem, found, wrt)
+    return sensitivities_at(problem, collocate_problem(problem, collocation), wrt)
 
 
 def sensitivities_at(
     problem: Problem, found: Collocated, wrt: list[str], W: np.ndarray | None = None
 ) -> Sensitivities:
-    """:func:`sensitivities` of an unreefed problem from its verified solve ``found``, and its
-    dw/dp ``W`` (:func:`state_derivatives`) where a caller has it: without, the scalar results'
-    derivatives come from an adjoint solve (:func:`~casadi_shock.numerics.implicit.adjoint_rows`)
-    and the force history's make W on first access."""
-    n = found.transcription.n_coefficients
-    inputs, dp = parameter_derivatives(problem, wrt, n)
+    """:func:`sensitivities` of a problem from its verified solve ``found``, and its dw/dp ``W``
+    (:func:`state_derivatives`) where a caller has it: without, the scalar results' derivatives
+    come from an adjoint solve (:func:`~casadi_shock.numerics.implicit.adjoint_rows`) and an
+    unreefed opening's force history's make W on first access (a reefed opening's force history
+    has none)."""
     tr, w, p = found.transcription, found.w, found.p
+    inputs, dp = parameter_derivatives(problem, wrt, tr.n_coefficients)
     rows = (lambda C: adjoint_rows(tr, w, p, C)) if W is None else (lambda C: C.T @ W)
     scalars = _parameter_derivatives(found, rows)
-    derivatives = {result: dict(zip(wrt, scalars[result] @ dp)) for result in RESULTS}
+    history = None
+    if not tr.n_lines:
+        history = HistoryDerivatives(tr.collocation, tr.n_coefficients, p, w, W, tuple(wrt), dp)
     return Sensitivities(
         values=_values(found),
         inputs=dict(zip(wrt, inputs)),
-        derivatives=derivatives,
-        peak_at_jump=_held(found),
-        units=problem.units,
-        _history=HistoryDerivatives(tr.collocation, tr.n_coefficients, p, w, W, tuple(wrt), dp),
-    )
-
-
-def _staged(problem: Problem, wrt: list[str], collocation) -> Sensitivities:
-    """The sensitivities of a reefed opening: every result, each stage's too; the force history's
-    derivatives are not computed for a staged opening (``force_history`` is empty)."""
-    from casadi_shock.analysis.staged_sensitivity import staged_parameter_derivatives, staged_values
-
-    found = collocate_problem(problem, collocation)
-    inputs, dp = parameter_derivatives(problem, wrt, found.transcription.n_coefficients)
-    gradients = staged_parameter_derivatives(found)
-    return Sensitivities(
-        values=staged_values(found),
-        inputs=dict(zip(wrt, inputs)),
-        derivatives={result: dict(zip(wrt, gradient @ dp)) for result, gradient in gradients.items()},
+        derivatives={result: dict(zip(wrt, gradient @ dp)) for result, gradient in scalars.items()},
         peak_at_jump=found.peak_stage.held,
         units=problem.units,
+        _history=history,
     )
 
 
 def _values(found: Collocated) -> dict[str, float]:
-    w = found.w
-    factor = shock_factor(found.params, found.peak.force)
-    return {
-        "filling_time": float(w[0]),
-        "max_force": found.peak.force,
-        "time_of_max_force": float(w[0]) * found.peak.T,
+    """The results by name: the opening's and, for a reefed opening, each stage's."""
+    stage = found.peak_stage
+    factor = shock_factor(found.params, stage.max_force)
+    values = {
+        "filling_time": found.stages[-1].end,
+        "max_force": stage.max_force,
+        "time_of_max_force": stage.time_of_max_force,
         "final_velocity": found.final_velocity,
         "opening_shock_factor": float("nan") if factor is None else factor,
     }
-
-
-def _held(found: Collocated) -> bool:
-    """Is the maximiser held at an end of the opening's phases (s* cannot move)?"""
-    peak = found.peak
-    return held(found.transcription, peak.phase, peak.interval, peak.s)
+    if found.transcription.n_lines:
+        values.update(stage_results(found.stages))
+    return values
 
 
 def _parameter_derivatives(found: Collocated, rows) -> dict[str, np.ndarray]:
-    """d result / dp for the scalar results, from ``rows``: C -> C^T dw/dp for columns C.
+    """d result / dp of every result of :func:`_values`, from ``rows``: C -> C^T dw/dp for
+    columns C, the cotangents of w of the results (one adjoint solve for all of them).
 
-    Each result is a scalar of w (and p) at the solution: t_f, F_max and dF/ds at the peak's
-    interval, and v(1); their cotangents are the columns of C.
+    The opening time is the last segment's origin plus its scale (it ends at T = 1); a stage's
+    fill time is a component of w; a stage's force maximum moves as F at fixed s* (the envelope
+    theorem), its time t = origin + scale T(s*) as s* does where the maximum is interior
+    (ds*/dp = -(dF_s/dp) / F_ss) and not at all where it is held at an end of its segment.
     """
-    tr, w, p, peak = found.transcription, found.w, found.p, found.peak
-    tf = float(w[0])
+    tr, w, p = found.transcription, found.w, found.p
+    timing_w, timing_p = evaluate_dense(_timing_jacobians(tr), w, p)  # row 4 i + r: segment i's r
+    last, final = 4 * (len(tr.segments) - 1), tr.layouts[-1].final_index
+    reefed = bool(tr.n_lines)
+    cotangents = [timing_w[last + 3] + timing_w[last + 2], _unit(len(w), final)]
+    peaks = []
+    for stage in found.stages:
+        if reefed and stage.filling_time is not None:
+            cotangents.append(_unit(len(w), tr.segments[stage.segment].stage))
+        peak = _peak_partials(tr, w, p, stage, timing_w, timing_p)
+        cotangents += peak[:3]
+        peaks.append(peak)
+    found_rows = iter(rows(np.column_stack(cotangents)))
+    out = {"filling_time": next(found_rows) + timing_p[last + 3] + timing_p[last + 2]}
+    out["final_velocity"] = velocity_derivative(next(found_rows), float(w[final]), p)
+    by_stage = {}
+    for stage, (_, _, _, F_p, Fs_p, F_ss, t_p, t_s) in zip(found.stages, peaks):
+        key = stage_key(stage)
+        if reefed and stage.filling_time is not None:
+            out[f"{key}.filling_time"] = next(found_rows)
+        dF = next(found_rows) + F_p
+        dFs = next(found_rows) + Fs_p
+        ds = np.zeros(len(dF)) if stage.held else -dFs / F_ss
+        by_stage[stage.name] = dF, next(found_rows) + t_p + t_s * ds
+        if reefed:
+            out[f"{key}.max_force"], out[f"{key}.time_of_max_force"] = by_stage[stage.name]
+    peak = found.peak_stage
+    out["max_force"], out["time_of_max_force"] = by_stage[peak.name]
+    n = tr.n_coefficients
+    drag, d_drag = _steady_drag(n, p[: vector_size(n)])
+    d_drag = np.concatenate([d_drag, np.zeros(len(p) - len(d_drag))])
+    out["opening_shock_factor"] = out["max_force"] / drag - peak.max_force * d_drag / drag**2
+    first = {name: out.pop(name) for name in RESULTS}  # the opening's results, then the stages'
+    return {**first, **out}
 
-    Z = tr.layouts[peak.phase].nodes(w)[peak.interval].T
-    full = force_derivatives(tr)[peak.phase][0]
-    out = evaluate_dense(full, peak.s, Z, peak.interval, tf, p)
-    _, _, Fss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p = out
-    final = tr.layouts[1].final_index
-    C = np.zeros((len(w), 4))  # t_f, F_max, dF/ds at the peak, z(1)
-    block = tr.layouts[peak.phase].block(peak.interval)
-    C[0, 0], C[final, 3] = 1.0, 1.0
-    for column, d_Z, d_tf in ((1, F_Z, F_tf), (2, Fs_Z, Fs_tf)):
-        C[block, column] = d_Z.ravel()
-        C[0, column] += d_tf.item()
-    dtf, dFmax, dFs, dz1 = rows(C)
-    dFmax, dFs = dFmax + F_p.ravel(), dFs + Fs_p.ravel()
-    Fss, T_peak, T_s, T_p = Fss.item(), T.item(), T_s.item(), T_p.ravel()
-    ds = np.zeros_like(dFs) if _held(found) else -dFs / Fss
-    dT_peak = T_p + T_s * ds
 
-    drag, d_drag = _steady_drag(tr.n_coefficients, p)
-    dX = dFmax / drag - peak.force * d_drag / drag**2
-    return {
-        "filling_time": dtf,
-        "max_force": dFmax,
-        "time_of_max_force": dtf * T_peak + tf * dT_peak,
-        "final_velocity": velocity_derivative(dz1, float(tr.layouts[1].final(w)[0]), p),
-        "opening_shock_factor": dX,
-    }
+def _peak_partials(tr, w, p, stage, timing_w, timing_p) -> tuple:
+    """A stage peak's cotangents of w (of F, dF/ds and its time t at fixed s), then the partial
+    derivatives by p of F, dF/ds and t, d2F/ds2 and dt/ds."""
+    index, k, layout = stage.segment, stage.interval, tr.layouts[stage.segment]
+    Z = layout.nodes(w)[k].T
+    head = w[: tr.n_head]
+    out = evaluate_dense(force_derivatives(tr)[index][0], stage.s, Z, k, head, p)
+    _, _, F_ss, F_Z, F_h, F_p, Fs_Z, Fs_h, Fs_p, T, T_s, T_p, T_h = out
+    T, scale = T.item(), float(np.asarray(tr.timing(w, p))[2, index])
+    block = layout.block(k)
+    cotangents = []
+    for d_Z, d_h in ((F_Z, F_h), (Fs_Z, Fs_h)):
+        c = np.zeros(len(w))
+        c[block] = d_Z.ravel()
+        c[: tr.n_head] += d_h.ravel()
+        cotangents.append(c)
+    row = 4 * index
+    c_t = timing_w[row + 3] + T * timing_w[row + 2]
+    c_t[: tr.n_head] += scale * T_h.ravel()
+    t_p = timing_p[row + 3] + T * timing_p[row + 2] + scale * T_p.ravel()
+    partials = (F_p.ravel(), Fs_p.ravel(), F_ss.item(), t_p, scale * T_s.item())
+    return (*cotangents, c_t, *partials)
+
+
+def _unit(size: int, index: int) -> np.ndarray:
+    unit = np.zeros(size)
+    unit[index] = 1.0
+    return unit
+
+
+@built(16)
+def _timing_jacobians(tr: Transcription) -> ca.Function:
+    """(w, p) -> the Jacobians of every segment's (T_start, T_end, scale, origin), flattened."""
+    w, p = tr.decision, tr.symbols.p
+    flat = ca.vec(tr.timing_expression)
+    return ca.Function("timing_jacobians", [w, p], [ca.jacobian(flat, w), ca.jacobian(flat, p)])
 
 
 @dataclass(frozen=True)

@@ -46,8 +46,9 @@ def force_derivatives(tr: Transcription) -> tuple[tuple[ca.Function, ca.Function
     """Per segment: (s, Z, k, head, p) -> the force of Eq 28 on interval k and its derivatives,
     and the same inputs to F_Z, F_tf, F_p and T only (F_tf: by the head).
 
-    The first's outputs: F, F_s, F_ss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p (subscripts
-    are partial derivatives; Z is the interval's scaled states, flattened point by point).
+    The first's outputs: F, F_s, F_ss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p, T_tf
+    (subscripts are partial derivatives; Z is the interval's scaled states, flattened point by
+    point).
     """
     out = []
     for layout in tr.layouts:
@@ -67,7 +68,7 @@ def _force_derivatives(tr: Transcription, layout: PhaseLayout) -> tuple[ca.Funct
     outputs = [F, Fs, ca.jacobian(Fs, s)]
     outputs += [ca.jacobian(F, z), ca.jacobian(F, tf), ca.jacobian(F, p)]
     outputs += [ca.jacobian(Fs, z), ca.jacobian(Fs, tf), ca.jacobian(Fs, p)]
-    outputs += [T, ca.jacobian(T, s), ca.jacobian(T, p)]
+    outputs += [T, ca.jacobian(T, s), ca.jacobian(T, p), ca.jacobian(T, tf)]
     name = layout.phase.name
     full = ca.Function(f"force_derivatives_{name}", inputs, outputs)
     gradients = ca.Function(f"force_gradients_{name}", inputs, [outputs[i] for i in (3, 4, 5, 9)])

@@ -390,3 +390,22 @@ def test_one_mesh_type_serves_a_reefed_opening_and_takes_numpys_integers(example
             cs.Collocation(hold_intervals=bad)
     with pytest.raises(cs.ProblemError, match="equal intervals"):
         cs.solve(example, cs.Collocation(drag_only_grading=10.0))
+
+
+def test_a_reefed_history_at_given_times_is_the_dense_history(example):
+    """history_at(time=) on every stage, each boundary (T_0, the reefed stage's end, the cut)
+    taken just after it, as the dense history's second sample there."""
+    solution = cs.solve(example)
+    dense = solution.history
+    repeated = np.flatnonzero(np.diff(dense.time) == 0)  # each boundary's first sample
+    after = np.setdiff1d(np.arange(dense.time.size), repeated)
+    found = solution.history_at(time=dense.time[after])
+    for column in ("force", "velocity", "angle", "filled_share", "inlet_diameter", "T"):
+        np.testing.assert_allclose(
+            getattr(found, column), getattr(dense, column)[after], rtol=1e-10, atol=1e-12
+        )
+    np.testing.assert_array_equal(found.stage, dense.stage[after])
+    between = solution.history_at(time=np.linspace(0.0, solution.filling_time, 7))
+    assert np.all(np.isfinite(between.force)) and between.stage[0] == 1 and between.stage[-1] == 3
+    with pytest.raises(cs.ProblemError, match="give history_at the times \\(time=, in s\\)"):
+        solution.history_at([0.5])

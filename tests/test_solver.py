@@ -79,3 +79,10 @@ def test_history_at_given_times_matches_the_dense_history(g12d_problem):
     np.testing.assert_allclose(again.velocity, h.velocity[after_jump], rtol=1e-10)
     with pytest.raises(ValueError, match="times in \\[0, 1\\]"):
         solution.history_at(np.array([0.5, 1.5]))
+    by_time = solution.history_at(time=h.time[after_jump])
+    np.testing.assert_allclose(by_time.force, again.force, rtol=1e-12)
+    np.testing.assert_allclose(by_time.T, again.T, rtol=1e-14, atol=1e-15)
+    with pytest.raises(ValueError, match="time must be a one-dimensional array of times in \\[0, "):
+        solution.history_at(time=[0.0, 1.01 * solution.filling_time])
+    with pytest.raises(ValueError, match="history_at takes T or time, one of them"):
+        solution.history_at([0.5], time=[0.1])

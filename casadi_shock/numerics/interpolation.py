@@ -138,3 +138,33 @@ def evaluate(tr: Transcription, w: np.ndarray, p: np.ndarray, T: np.ndarray) -> 
         if phase == 1:
             share[inside] = xs[2]
     return {"T": T, "x": x, "outputs": outputs, "filled_share": share}
+
+
+def evaluate_times(tr: Transcription, w: np.ndarray, p: np.ndarray, time: np.ndarray) -> dict:
+    """States and outputs on the collocation polynomials of any opening at real times (s after
+    snatch, from 0 to the end of its last segment), with each time's segment and its T there
+    (its stage's own). A time on a boundary belongs to the segment that starts there (the force
+    just after a jump)."""
+    time = np.asarray(time, dtype=float)
+    timing = np.asarray(tr.timing(w, p))
+    T_start, T_end, scale, origin = timing
+    starts, ends = origin + scale * T_start, origin + scale * T_end
+    # the last segment of positive length that starts at or before each time
+    lengths = ends > starts
+    candidates = np.flatnonzero(lengths)
+    at = candidates[np.searchsorted(starts[candidates], time, side="right") - 1]
+    T = (time - origin[at]) / scale[at]
+    n_states = max(layout.phase.n_states for layout in tr.layouts)
+    x = np.zeros((n_states, len(time)))
+    outputs = np.zeros((len(OUTPUTS), len(time)))
+    for index in np.unique(at).tolist():
+        inside = at == index
+        layout = tr.layouts[index]
+        span = T_end[index] - T_start[index]
+        k = layout.interval_of((T[inside] - T_start[index]) / span)
+        s = layout.local(T[inside], T_start[index], T_end[index], k)
+        function = mapped(interpolants(tr)[index], len(s))
+        _, xs, out = function(s, layout.columns(w, k.astype(int)), k, w[: tr.n_head], p)
+        x[: layout.phase.n_states, inside] = np.asarray(xs)
+        outputs[:, inside] = np.asarray(out)
+    return {"T": T, "x": x, "outputs": outputs, "segment": at}

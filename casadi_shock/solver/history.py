@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from casadi_shock import plotting
-from casadi_shock.numerics.interpolation import evaluate, sample
+from casadi_shock.numerics.interpolation import evaluate, evaluate_times, sample
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.transcription import chain_transcription
 from casadi_shock.physics.phases import OUTPUTS
@@ -142,6 +142,30 @@ class Trajectory:
         return History(
             time=time,
             T=T,
+            velocity=x[0],
+            angle=np.degrees(x[1]),
+            filled_share=share,
+            stage=stage,
+            **dict(zip(OUTPUTS, outputs)),
+        )
+
+    def history_at_times(self, time: np.ndarray) -> History:
+        """The histories at real times (s after snatch) of any opening."""
+        tr = chain_transcription(self.structure, self.collocation)
+        found = evaluate_times(tr, self.w, self.p, time)
+        x, outputs, at = found["x"], found["outputs"], found["segment"]
+        share = np.zeros(len(at))
+        for index in np.unique(at).tolist():
+            inside = at == index
+            part = {"T": found["T"][inside], "x": x[:, inside]}
+            share[inside] = _filled_share(tr.segments[index], part)
+        stage = None
+        if tr.n_lines:
+            number = {i: n + 1 for n, (_, _, indices) in enumerate(tr.result_stages()) for i in indices}
+            stage = np.array([number[i] for i in at.tolist()])
+        return History(
+            time=np.asarray(time, dtype=float),
+            T=found["T"],
             velocity=x[0],
             angle=np.degrees(x[1]),
             filled_share=share,

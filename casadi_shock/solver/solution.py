@@ -159,16 +159,25 @@ class Solution:
         """The dense histories, evaluated on the collocation polynomials at first use."""
         return dataclasses.replace(self._trajectory.history(), units=self.units)
 
-    def history_at(self, T: np.ndarray) -> History:
-        """The histories at given dimensionless times T in [0, 1] (T_0 is taken after the jump)."""
-        if self.stages:
-            raise ProblemError(
-                "a reefed opening's histories are on its own grid (history); T is each stage's own"
-            )
-        T = np.asarray(T, dtype=float)
-        if T.ndim != 1 or np.any(~np.isfinite(T)) or np.any((T < 0) | (T > 1)):
-            raise ProblemError("T must be a one-dimensional array of times in [0, 1]")
-        return dataclasses.replace(self._trajectory.history(T), units=self.units)
+    def history_at(self, T: np.ndarray | None = None, *, time: np.ndarray | None = None) -> History:
+        """The histories at given times: dimensionless T in [0, 1] of an unreefed opening, or
+        ``time`` in s after snatch, from 0 to :attr:`filling_time`, of any opening. A time on a
+        boundary (T_0, the end of a stage, a cut) is taken just after it."""
+        if (T is None) == (time is None):
+            raise ProblemError("history_at takes T or time, one of them")
+        if T is not None:
+            if self.stages:
+                raise ProblemError(
+                    "a reefed opening's T is each stage's own: give history_at the times (time=, in s)"
+                )
+            T = _times(T, 1.0, "T must be a one-dimensional array of times in [0, 1]")
+            return dataclasses.replace(self._trajectory.history(T), units=self.units)
+        end = self.filling_time
+        message = (
+            f"time must be a one-dimensional array of times in [0, {end:.6g}] s (to the end of the opening)"
+        )
+        time = _times(time, end, message)
+        return dataclasses.replace(self._trajectory.history_at_times(time), units=self.units)
 
     def units_of_fields(self) -> dict[str, str]:
         """The unit of every number of :meth:`to_dict`, by its field's name."""
@@ -318,6 +327,16 @@ def shock_factor(params: Parameters, max_force: float) -> float | None:
         return None
     factor = float(equations.opening_shock_factor(params, max_force))
     return factor if math.isfinite(factor) else None
+
+
+def _times(values, end: float, message: str) -> np.ndarray:
+    try:
+        found = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise ProblemError(message) from None
+    if found.ndim != 1 or np.any(~np.isfinite(found)) or np.any((found < 0) | (found > end)):
+        raise ProblemError(message)
+    return found
 
 
 def stage_key(stage) -> str:

@@ -221,15 +221,23 @@ def test_the_derivatives_of_explicit_stage_functions(example):
             assert found.derivatives[result][key] == pytest.approx(difference, rel=1e-4), (key, result)
 
 
-def test_a_sweep_of_cutter_times_is_the_single_solves_with_a_column_per_stage(example):
-    times = [5.0, 6.5, 8.0]
+def test_a_sweep_of_cutter_times_takes_the_fast_path_with_a_column_per_stage(example):
+    """Newton's steps from the anchor's prediction, every case verified as a single solve is,
+    and every stage's results those of the independent solver."""
+    times = [5.0, 6.0, 6.5, 7.0, 8.0]
     table = cs.sweep(example, {"reefing.1.cutter_time": times}, progress=False)
-    assert list(table.status) == ["ok"] * 3
-    assert set(table.solved_by) == {"IPOPT (reefed)"}
+    assert list(table.status) == ["ok"] * len(times)
+    assert set(table.solved_by) == {"Newton"} and set(table.verified_by) == {"CVODES"}
     for i, t in enumerate(times):
-        single = cs.solve(example.with_value("reefing.1.cutter_time", t))
-        assert table.results["disreef.max_force"][i] == single.stages[-1].max_force
-        assert table.results["max_force"][i] == single.max_force
+        case = example.with_value("reefing.1.cutter_time", t)
+        reference = reference_of(case)
+        for found, expected in zip(("reefed_1", "hold_1", "disreef"), reference["stages"]):
+            for result in ("max_force", "time_of_max_force"):
+                assert table.results[f"{found}.{result}"][i] == pytest.approx(expected[result], rel=1e-7)
+        assert table.results["max_force"][i] == pytest.approx(reference["max_force"], rel=1e-7)
+        assert table.results["filling_time"][i] == pytest.approx(reference["stages"][-1]["end"], rel=1e-7)
+        single = cs.solve(case)  # IPOPT's answer on the same mesh, to Newton's tolerance
+        assert table.results["disreef.max_force"][i] == pytest.approx(single.stages[-1].max_force, rel=1e-9)
     early = cs.sweep(example, {"reefing.1.cutter_time": [3.0]}, progress=False)
     assert early.status[0] == "bad input" and "before the reefed inflation ends" in early.reason[0]
 

@@ -82,8 +82,17 @@ class Linearised:
 
     def __init__(self, tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:
         self._jacobians = tr.jacobians
+        self.w, self.p = np.asarray(w, dtype=float), np.asarray(p, dtype=float)
         self._jac_w, jac_p = evaluate(self._jacobians, w, p)
         self._jac_p = _dense_p(self._jacobians, jac_p)
+
+    def predict(self, P: np.ndarray) -> np.ndarray:
+        """The first-order prediction w + dw/dp (p_i - p) of each case's solution (columns of
+        ``P``), by the derivatives of only the entries of p the cases vary."""
+        step = P - self.p[:, None]
+        varied = np.flatnonzero(np.any(step != 0, axis=1))
+        # not P @ S: numpy's BLAS would wake threads that spin on into the batch's own
+        return self.w[:, None] + np.einsum("ij,jk->ik", self.derivatives(varied), step[varied])
 
     def derivatives(self, columns: np.ndarray | None = None) -> np.ndarray:
         """dw/dp = -(dg/dw)^-1 dg/dp: the implicit function theorem; ``columns``: only the
@@ -106,6 +115,13 @@ def _solver(jacobians: ca.Function, count: int) -> ca.Function:
     sparsity = jacobians.sparsity_out(0)
     A, B = ca.MX.sym("A", sparsity), ca.MX.sym("B", sparsity.size1(), count)
     return ca.Function("linear_solve", [A, B], [ca.solve(A, B, "qr")])
+
+
+def central_case(P: np.ndarray) -> int:
+    """The column of ``P`` nearest the columns' mean, each row by its largest magnitude."""
+    scale = np.abs(P).max(axis=1, keepdims=True) + 1e-300
+    centre = P.mean(axis=1, keepdims=True)
+    return int(np.argmin(np.sum(((P - centre) / scale) ** 2, axis=0)))
 
 
 def _dense_p(jacobians: ca.Function, jac_p: np.ndarray) -> np.ndarray:

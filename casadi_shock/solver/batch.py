@@ -1,22 +1,18 @@
 """Many solves at once: the fast path for sweeps and Monte Carlo batches.
 
-A batch of cases of one polynomial length shares a transcription. One case near the batch's
-centre is solved (Newton from the transcription's guess, IPOPT where that fails) and
-differentiated, and every case starts from the first-order prediction that gives. Then each
-case pays no IPOPT call and no Python loop over its iterations: chord steps with the anchor's
-Jacobian and Newton for the few not yet converged (:mod:`casadi_shock.numerics.newton`), the
-verification's explicit march and the peak search are each a CasADi call mapped over the cases
-with threads, their matrices written straight into numpy arrays.
+A batch's cases of one structure share a transcription. One case near the batch's centre (the
+anchor) is solved and differentiated, and every case starts from the first-order prediction
+that gives: chord steps with the anchor's Jacobian, then Newton for the few not yet converged
+(:mod:`casadi_shock.numerics.newton`), each a CasADi call mapped over the cases with threads.
+An unreefed opening's verification (the explicit march) and peak search are mapped too; a
+reefed opening's cases are verified one by one, as a single solve is.
 
-A case the fast path does not verify (Newton not converged, or its Eq 27 residual too large) is
-solved again by :func:`casadi_shock.solve` (IPOPT, the solver of record); a case that fails there
-too, or whose inputs are bad, keeps its status and reason.
-
-A sweep's or a dispersion's cases (:func:`solve_varied`: one problem, some inputs changed) enter
-as columns of parameter vectors, built and checked a column at a time
+A case the fast path does not verify is solved again by :func:`casadi_shock.solve` (IPOPT, the
+solver of record); a case that fails there too, or whose inputs are bad, keeps its status and
+reason. A sweep's or a dispersion's cases (:func:`solve_varied`: one problem, some inputs
+changed) enter as columns of parameter vectors, built and checked a column at a time
 (:mod:`casadi_shock.problem.columns`); a Problem is made only for a case refused (for its
-reason) or solved again alone. Building a Problem per case took about a quarter of a case's
-time on one thread, under the GIL.
+reason) or solved again alone.
 """
 
 from __future__ import annotations
@@ -31,16 +27,17 @@ from casadi_shock.errors import CasadiShockError, ProblemError
 from casadi_shock.memo import built
 from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.guess import initial_guess
-from casadi_shock.numerics.implicit import Linearised
+from casadi_shock.numerics.implicit import Linearised, central_case
 from casadi_shock.numerics.mapped import evaluate_columns
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.newton import NewtonFunctions, newton_functions, solve_cases
 from casadi_shock.numerics.peaks import held, locate_peaks
-from casadi_shock.numerics.transcription import Transcription, transcription
+from casadi_shock.numerics.transcription import Transcription, chain_transcription, transcription
+from casadi_shock.physics.stages import Structure
 from casadi_shock.problem.atmosphere import prepare_isa_densities
 from casadi_shock.problem.columns import columns
 from casadi_shock.problem.problem import Problem
-from casadi_shock.solver.case_result import CaseResult, single_result
+from casadi_shock.solver.case_result import CaseResult, single_result, solution_result
 from casadi_shock.solver.options import SolveOptions, solve_options
 from casadi_shock.solver.peak_check import (
     PeakVerification,
@@ -48,7 +45,7 @@ from casadi_shock.solver.peak_check import (
     peak_verification_from_march,
     verify_peak,
 )
-from casadi_shock.solver.single import collocate
+from casadi_shock.solver.single import collocate, solution_of, staged_mesh, verified_solution
 from casadi_shock.solver.solution import shock_factor
 from casadi_shock.solver.verification import explicit_check, verification_from_march
 
@@ -58,9 +55,8 @@ THREADS: int | None = None
 #: A case whose collocation equations' largest residual stays above this goes to IPOPT.
 ACCEPTED = 1e-8
 #: A group of fewer cases than this is solved case by case (``solve``, IPOPT) where this
-#: process has not built the group's fast path yet: the build (about 1 s here) costs more than
-#: it saves on so few (cold, a sweep of 10 cases took 1.42 s by the fast path and 0.61 s by
-#: single solves, of 200 cases 1.60 s and 1.42 s, of 400 cases 1.73 s and 2.36 s).
+#: process has not built the group's fast path yet: the build costs more than it saves on so
+#: few.
 SINGLE_SOLVES_BELOW = 200
 
 
@@ -105,8 +101,16 @@ def _fast_path(collocation: Collocation, n_coefficients: int, tethered: bool) ->
     return built
 
 
-#: The (collocation, n_coefficients, tethered) whose fast path this process has built.
-_BUILT: set[tuple[Collocation, int, bool]] = set()
+#: The fast paths this process has built: (collocation, n_coefficients, tethered) of an unreefed
+#: opening, (structure, mesh) of a reefed one.
+_BUILT: set[tuple] = set()
+
+
+@built(8)
+def _chain_newton(tr: Transcription) -> NewtonFunctions:
+    functions = newton_functions(tr)
+    _BUILT.add(tr.identity)
+    return functions
 
 
 def solve_many(
@@ -125,14 +129,24 @@ def solve_many(
     n_threads = threads() if n_threads is None else n_threads
     results: list[CaseResult | None] = [None] * len(problems)
     groups: dict[tuple[int, bool], list[int]] = {}
+    reefed: dict[Structure, list[int]] = {}
     for index, problem in enumerate(problems):
-        if problem.reefing:  # a reefed opening has no fast path: each case is a single solve
-            results[index] = single_result(problem, collocation, "IPOPT (reefed)", options)
+        if problem.reefing:
+            reefed.setdefault(problem.structure(), []).append(index)
             continue
         groups.setdefault((problem.parameters().n_coefficients(), problem.load.tethered), []).append(index)
+    for structure, indices in reefed.items():
+        group = [problems[i] for i in indices]
+        mesh = staged_mesh(collocation)
+        if _small(len(group) if batch is None else batch, (structure, mesh)):
+            solved = [single_result(problem, mesh, "IPOPT (single)", options) for problem in group]
+        else:
+            solved = _solve_chains(group, structure, mesh, n_threads, options)
+        for index, result in zip(indices, solved):
+            results[index] = result
     for (n, tethered), indices in groups.items():
         group = [problems[i] for i in indices]
-        if _small(len(group) if batch is None else batch, collocation, n, tethered):
+        if _small(len(group) if batch is None else batch, (collocation, n, tethered)):
             solved = [single_result(problem, collocation, "IPOPT (single)", options) for problem in group]
         else:
             params = [problem.parameters() for problem in group]
@@ -186,7 +200,7 @@ def solve_varied(
     params = [built.parameters[i] for i in taken.tolist()]
     if params:
         n, tethered = params[0].n_coefficients(), problem.load.tethered
-        if _small(len(params) if batch is None else batch, collocation, n, tethered):
+        if _small(len(params) if batch is None else batch, (collocation, n, tethered)):
             solved = [single_result(case(i), collocation, "IPOPT (single)", options) for i in taken.tolist()]
         else:
             P = np.ascontiguousarray(built.vectors[:, taken])  # as solve_many's: sums in one order
@@ -198,9 +212,10 @@ def solve_varied(
     return results
 
 
-def _small(batch: int, collocation: Collocation, n: int, tethered: bool) -> bool:
-    """Whether a batch of so many cases is solved case by case: see :data:`SINGLE_SOLVES_BELOW`."""
-    return batch < SINGLE_SOLVES_BELOW and (collocation, n, tethered) not in _BUILT
+def _small(batch: int, key: tuple) -> bool:
+    """Whether a batch of so many cases is solved case by case: see :data:`SINGLE_SOLVES_BELOW`;
+    ``key`` says which fast path it would take (see :data:`_BUILT`)."""
+    return batch < SINGLE_SOLVES_BELOW and key not in _BUILT
 
 
 def _made(case: Callable[[int], Problem], i: int) -> Problem | CaseResult:
@@ -308,6 +323,42 @@ def _peak_checks(
     return out
 
 
+def _solve_chains(
+    problems: list[Problem], structure: Structure, mesh: Collocation, n_threads: int, options: SolveOptions
+) -> list[CaseResult]:
+    """Reefed cases of one structure by the fast path: Newton's steps from the anchor's
+    prediction, each case then verified as a single solve is (every segment re-integrated by
+    CVODES, every stage's force maximum checked); a case that is not solved alone by IPOPT."""
+    tr = chain_transcription(structure, mesh)
+    P = np.column_stack([problem.staged_vector() for problem in problems])
+    params = [problem.parameters() for problem in problems]
+    newton = _chain_newton(tr)
+    (Q,) = evaluate_columns(newton.per_case, n_threads, P)
+    anchor = central_case(P)
+    try:
+        found = collocate(params[anchor], mesh, options, structure, P[:, anchor])
+    except CasadiShockError:
+        found = None
+    if found is None or found.transcription is not tr:  # no anchor on this mesh: case by case
+        return [single_result(problem, mesh, options=options) for problem in problems]
+    linearised = Linearised(tr, found.w, P[:, anchor])
+    W0 = linearised.predict(P)
+    W, residual, _ = solve_cases(newton, W0, Q, linearised, n_threads)
+    out = []
+    for i, problem in enumerate(problems):
+        verified = None
+        if residual[i] < ACCEPTED and np.all(W[: tr.n_stages, i] > 0):
+            try:
+                verified = verified_solution(tr, params[i], P[:, i], W[:, i], options.tolerance)
+            except CasadiShockError:  # CVODES failed, or the cutters fire too early: alone, in its words
+                verified = None
+        if verified is None:
+            out.append(single_result(problem, mesh, options=options))
+        else:
+            out.append(solution_result(solution_of(verified, problem.units), "Newton"))
+    return out
+
+
 def _predict(
     fast: FastPath,
     params: list,
@@ -326,9 +377,7 @@ def _predict(
     transcription's own initial guesses are used, and there is no linearisation.
     """
     tr = fast.transcription
-    scale = np.abs(P).max(axis=1, keepdims=True) + 1e-300
-    centre = P.mean(axis=1, keepdims=True)
-    anchor = int(np.argmin(np.sum(((P - centre) / scale) ** 2, axis=0)))
+    anchor = central_case(P)
     p, q = P[:, anchor], Q[:, anchor : anchor + 1]
     (guess,) = evaluate_dense(initial_guess(tr), p)
     w, residual, _ = solve_cases(fast.newton, guess, q, None, n_threads)
@@ -340,8 +389,4 @@ def _predict(
             (W0,) = evaluate_columns(initial_guess(tr), n_threads, P)
             return W0, None
     linearised = Linearised(tr, w, p)
-    step = P - p[:, None]
-    varied = np.flatnonzero(np.any(step != 0, axis=1))  # the inputs a batch varies: a few of p
-    # not P @ S: numpy's BLAS would wake threads that spin on into the batch's own (Linearised)
-    prediction = np.einsum("ij,jk->ik", linearised.derivatives(varied), step[varied])
-    return w[:, None] + prediction, linearised
+    return linearised.predict(P), linearised

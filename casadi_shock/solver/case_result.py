@@ -9,7 +9,7 @@ from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.options import SolveOptions
 from casadi_shock.solver.single import solve_case
-from casadi_shock.solver.solution import stage_results
+from casadi_shock.solver.solution import Solution, stage_results
 
 
 @dataclass(frozen=True)
@@ -23,9 +23,8 @@ class CaseResult:
     time_of_max_force: float = float("nan")
     final_velocity: float = float("nan")
     opening_shock_factor: float = float("nan")
-    #: "Newton" (the fast path), "IPOPT" (after the fast path did not verify it), "IPOPT (single)"
-    #: (a batch too small to build the fast path for: SINGLE_SOLVES_BELOW) or "IPOPT (reefed)"
-    #: (a reefed opening, solved case by case)
+    #: "Newton" (the fast path), "IPOPT" (after the fast path did not verify it) or "IPOPT
+    #: (single)" (a batch too small to build the fast path for: SINGLE_SOLVES_BELOW)
     solved_by: str = ""
     verified_by: str = ""  # "DOP853" or "CVODES": the integrator that decided the verification
     #: A reefed case's results per stage, named as its sensitivities name them
@@ -34,7 +33,7 @@ class CaseResult:
 
     @property
     def fallback(self) -> bool:
-        return self.solved_by == "IPOPT"  # a reefed case has no fast path to fall back from
+        return self.solved_by == "IPOPT"
 
 
 def single_result(
@@ -50,6 +49,11 @@ def single_result(
         return CaseResult(status="solver failed", reason=str(error))
     except (ArithmeticError, ValueError) as error:  # numbers no case should reach: one case, not the batch
         return CaseResult(status="solver failed", reason=f"{type(error).__name__}: {error}")
+    return solution_result(solution, solved_by)
+
+
+def solution_result(solution: Solution, solved_by: str) -> CaseResult:
+    """A verified solution as a batch's result."""
     factor = solution.opening_shock_factor
     return CaseResult(
         status="ok",

@@ -75,7 +75,7 @@ def solve_case(
 ) -> Solution:
     """:func:`solve` of a Problem without the validity warning (a batch warns of all its cases
     at once)."""
-    solution = _solution(collocate_problem(problem, collocation, options), problem.units)
+    solution = solution_of(collocate_problem(problem, collocation, options), problem.units)
     return dataclasses.replace(
         solution,
         name=problem.name,
@@ -125,7 +125,7 @@ def solve_parameters(
         raise ProblemError(f"units must be 'imperial' or 'SI', got {units!r}")
     check_parameters(params)
     validity.check(params, units)
-    return _solution(collocate(params, collocation, solve_options(options, verbose)), units)
+    return solution_of(collocate(params, collocation, solve_options(options, verbose)), units)
 
 
 @dataclass(frozen=True)
@@ -332,6 +332,16 @@ def _verified(
     return Collocated(tr, params, p, w, stats, check, tuple(stages), refinements)
 
 
+def verified_solution(
+    tr: Transcription, params: Parameters, p: np.ndarray, w: np.ndarray, tolerance: float
+) -> Collocated | None:
+    """A solution found without IPOPT (a batch's Newton steps) verified as :func:`collocate`'s
+    are; None where it fails its verification."""
+    _check_cutters(tr, w, p)
+    found = _verified(tr, params, p, w, {"return_status": "Newton", "iter_count": 0}, 0, tolerance)
+    return None if isinstance(found, str) else found
+
+
 def _check_cutters(tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:
     """Refuse a reefed solution whose cutters fire before its reefed inflation ends."""
     timing = np.asarray(tr.timing(w, p))
@@ -344,7 +354,8 @@ def _check_cutters(tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:
             )
 
 
-def _solution(found: Collocated, units: str) -> Solution:
+def solution_of(found: Collocated, units: str) -> Solution:
+    """The Solution of a verified case, its numbers in ``units``."""
     tr, stage = found.transcription, found.peak_stage
     return Solution(
         filling_time=found.stages[-1].end,

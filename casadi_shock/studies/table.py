@@ -25,7 +25,7 @@ class Table:
 
     ``solved_by`` says which solver found a case ("Newton", the batch's fast path; "IPOPT",
     where the fast path did not verify it; "IPOPT (single)", a batch too small to build the fast
-    path for; "IPOPT (reefed)", a reefed opening) and ``verified_by`` which integrator decided its
+    path for) and ``verified_by`` which integrator decided its
     verification ("DOP853" or "CVODES"); both are empty for a case with no results. ``units`` is
     the problem's unit system: :meth:`unit` gives each column's unit.
     """

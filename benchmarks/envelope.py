@@ -8,7 +8,11 @@ suspension weight 0-50% of the load's, load drag area 0-2 S_o, and one of the pu
 combinations. A case is "refused with a solution" where casadi-shock raises a SolverError but the
 reference (DOP853 with brentq on a bracket of t_f) finds a filling time.
 
-    python benchmarks/envelope.py [--cases N] [--seed S]
+Each solved case is solved again with the verification's tolerance at ``--baseline`` (1e-6 by
+default) in the same process: the worst errors and times of both, and how many cases the default
+tolerance refined further, say what the default costs.
+
+    python benchmarks/envelope.py [--cases N] [--seed S] [--baseline TOLERANCE]
 """
 
 from __future__ import annotations
@@ -60,14 +64,26 @@ def reason(error: Exception) -> str:
     return "no verified solution: " + text.split("(")[0].strip()
 
 
+def error_of(solution: cs.Solution, truth: dict) -> float:
+    """The largest relative error of t_f and F_max, and of the time of F_max by t_f."""
+    return max(
+        abs(solution.filling_time / truth["filling_time"] - 1),
+        abs(solution.max_force / truth["max_force"] - 1),
+        abs(solution.time_of_max_force - truth["time_of_max_force"]) / truth["filling_time"],
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=1000)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--baseline", type=float, default=1e-6)
     args = parser.parse_args()
+    loose = cs.SolveOptions(verification=cs.VerificationOptions(tolerance=args.baseline))
     rng = np.random.default_rng(args.seed)
     counts: collections.Counter = collections.Counter()
     errors, times, examples = [], [], {}
+    baseline_errors, baseline_times, refined = [], [], 0
     for _ in range(args.cases):
         try:
             problem = random_problem(rng)
@@ -93,13 +109,15 @@ def main() -> None:
             counts["solved where the reference found no filling time"] += 1
             continue
         counts["solved"] += 1
-        errors.append(
-            max(
-                abs(solution.filling_time / truth["filling_time"] - 1),
-                abs(solution.max_force / truth["max_force"] - 1),
-                abs(solution.time_of_max_force - truth["time_of_max_force"]) / truth["filling_time"],
-            )
-        )
+        errors.append(error_of(solution, truth))
+        start = time.perf_counter()
+        try:
+            baseline = cs.solve(problem, options=loose)
+        except cs.SolverError:
+            continue
+        baseline_times.append(time.perf_counter() - start)
+        baseline_errors.append(error_of(baseline, truth))
+        refined += solution.solver.refinements > baseline.solver.refinements
     print(f"{args.cases} random cases over the envelope (seed {args.seed})")
     for kind, count in sorted(counts.items()):
         print(f"  {count:6d}  {kind}")
@@ -108,6 +126,15 @@ def main() -> None:
             f"worst error of the solved against the reference (t_f, F_max, its time / t_f): {max(errors):.1e}"
         )
         print(f"median time per solve {1e3 * np.median(times):.1f} ms, mean {1e3 * np.mean(times):.1f} ms")
+    if baseline_errors:
+        tolerance = cs.VerificationOptions().tolerance
+        print(
+            f"the same cases verified to {args.baseline:g} instead of {tolerance:g}: worst error"
+            f" {max(baseline_errors):.1e}, {sum(e > 1e-7 for e in baseline_errors)} above 1e-7"
+            f" (default: {sum(e > 1e-7 for e in errors)}); median {1e3 * np.median(baseline_times):.1f} ms,"
+            f" mean {1e3 * np.mean(baseline_times):.1f} ms; {refined} cases refined further by the default,"
+            f" whose mean time is {np.mean(times) / np.mean(baseline_times):.2f} times the baseline's"
+        )
     for kind, problem in examples.items():
         print(f"example refused with a solution ({kind}): {problem}")
 

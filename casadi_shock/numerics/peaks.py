@@ -27,6 +27,10 @@ REFINEMENT_STEPS = 8
 #: PEAKS_REFINED of them.
 PEAK_TIE = 0.02
 PEAKS_REFINED = 3
+#: A maximum inside a segment is taken over the highest segment end only where it beats it by
+#: more than this share: a force flat to the last digits (a tethered canopy's hold, a long hold
+#: approaching the load's weight) has no time of maximum worth the name.
+END_TIE = 1e-9
 
 
 @dataclass(frozen=True)
@@ -87,7 +91,7 @@ def locate_peak(
     w: np.ndarray,
     p: np.ndarray,
     segments: tuple[int, ...] | None = None,
-    end_tie: float = 0.0,
+    end_tie: float = END_TIE,
 ) -> Peak:
     """The force's maximum over the given segments (every one by default) of one solution;
     ``phase`` is the segment it lies in (see :func:`locate_peaks`)."""
@@ -103,7 +107,7 @@ def locate_peaks(
     forces: np.ndarray,
     threads: int | None = None,
     segments: tuple[int, ...] | None = None,
-    end_tie: float = 0.0,
+    end_tie: float = END_TIE,
 ) -> tuple[np.ndarray, ...]:
     """(T, F_max, segment, interval, s) of the maximum over the given segments (every one by
     default) of every case (a column of W and of P), from Eq 28 at its nodes (``forces``, a

@@ -253,9 +253,7 @@ def _solve_group(
     peaks = np.full((5, count), np.nan)  # T, F_max, phase, interval, s
     if accepted.size:
         peaks[:, accepted] = np.vstack(
-            locate_peaks(
-                tr, W[:, accepted], P[:, accepted], forces[:, accepted], n_threads, end_tie=tolerance
-            )
+            locate_peaks(tr, W[:, accepted], P[:, accepted], forces[:, accepted], n_threads)
         )
     peak_checks = _peak_checks(tr, P, tf, peaks, accepted, n_threads, tolerance)
     out = []

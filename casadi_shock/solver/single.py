@@ -298,7 +298,7 @@ def _verified(
         timing = np.asarray(tr.timing(w, p))
         stages = []
         for name, kind, indices in tr.result_stages():
-            peak = locate_peak(tr, w, p, indices, end_tie=tolerance)
+            peak = locate_peak(tr, w, p, indices)
             if not (math.isfinite(peak.force) and peak.force > 0):
                 raise ProblemError(
                     f"the opening force comes out as {peak.force:.3g}, beyond what double precision"

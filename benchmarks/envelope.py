@@ -73,6 +73,37 @@ def error_of(solution: cs.Solution, truth: dict) -> float:
     )
 
 
+def against_baseline(
+    problem: cs.Problem, solution: cs.Solution, truth: dict, loose: cs.SolveOptions
+) -> tuple[float, float, float, float, bool] | None:
+    """A solved case again, warm, at the default tolerance and at the baseline's: (error by the
+    default, by the baseline, time of each, refined further by the default)."""
+    start = time.perf_counter()
+    try:
+        baseline = cs.solve(problem, options=loose)
+    except cs.SolverError:
+        return None
+    middle = time.perf_counter()
+    cs.solve(problem)
+    end = time.perf_counter()
+    further = solution.solver.refinements > baseline.solver.refinements
+    return error_of(solution, truth), error_of(baseline, truth), end - middle, middle - start, further
+
+
+def print_baseline(compared: np.ndarray, baseline: float) -> None:
+    default_errors, baseline_errors, default_times, baseline_times, further = compared.T
+    tolerance = cs.VerificationOptions().tolerance
+    print(
+        f"verified to {tolerance:g} (the default) against {baseline:g}, each warm, {len(compared)} cases:"
+        f" worst error {default_errors.max():.1e} against {baseline_errors.max():.1e},"
+        f" {int((default_errors > 1e-7).sum())} against {int((baseline_errors > 1e-7).sum())} above 1e-7;"
+        f" {int(further.sum())} cases refined further; mean time {1e3 * default_times.mean():.1f} ms"
+        f" against {1e3 * baseline_times.mean():.1f} ms ({default_times.mean() / baseline_times.mean():.2f}"
+        f" times), median {1e3 * np.median(default_times):.1f} ms"
+        f" against {1e3 * np.median(baseline_times):.1f} ms"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", type=int, default=1000)
@@ -83,7 +114,7 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     counts: collections.Counter = collections.Counter()
     errors, times, examples = [], [], {}
-    baseline_errors, baseline_times, refined = [], [], 0
+    compared: list[tuple[float, float, float, float, bool]] = []
     for _ in range(args.cases):
         try:
             problem = random_problem(rng)
@@ -110,14 +141,9 @@ def main() -> None:
             continue
         counts["solved"] += 1
         errors.append(error_of(solution, truth))
-        start = time.perf_counter()
-        try:
-            baseline = cs.solve(problem, options=loose)
-        except cs.SolverError:
-            continue
-        baseline_times.append(time.perf_counter() - start)
-        baseline_errors.append(error_of(baseline, truth))
-        refined += solution.solver.refinements > baseline.solver.refinements
+        found = against_baseline(problem, solution, truth, loose)
+        if found is not None:
+            compared.append(found)
     print(f"{args.cases} random cases over the envelope (seed {args.seed})")
     for kind, count in sorted(counts.items()):
         print(f"  {count:6d}  {kind}")
@@ -126,15 +152,8 @@ def main() -> None:
             f"worst error of the solved against the reference (t_f, F_max, its time / t_f): {max(errors):.1e}"
         )
         print(f"median time per solve {1e3 * np.median(times):.1f} ms, mean {1e3 * np.mean(times):.1f} ms")
-    if baseline_errors:
-        tolerance = cs.VerificationOptions().tolerance
-        print(
-            f"the same cases verified to {args.baseline:g} instead of {tolerance:g}: worst error"
-            f" {max(baseline_errors):.1e}, {sum(e > 1e-7 for e in baseline_errors)} above 1e-7"
-            f" (default: {sum(e > 1e-7 for e in errors)}); median {1e3 * np.median(baseline_times):.1f} ms,"
-            f" mean {1e3 * np.mean(baseline_times):.1f} ms; {refined} cases refined further by the default,"
-            f" whose mean time is {np.mean(times) / np.mean(baseline_times):.2f} times the baseline's"
-        )
+    if compared:
+        print_baseline(np.array(compared), args.baseline)
     for kind, problem in examples.items():
         print(f"example refused with a solution ({kind}): {problem}")
 

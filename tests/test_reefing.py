@@ -142,9 +142,7 @@ def test_a_hold_without_gravity_follows_the_closed_form_of_constant_drag(example
     p[structure.line_index(0, "cutter_time")] = 12.0  # without gravity the reefed stage fills later
     found = collocate(example.parameters(), structure=structure, vector=p)
     hold = next(stage for stage in found.stages if stage.kind == "hold")
-    trajectory = cs.solver.history.Trajectory(
-        found.transcription.structure, found.transcription.collocation, found.p, found.w
-    )
+    trajectory = cs.solver.history.Trajectory(found.transcription, found.p, found.w)
     history = trajectory.history()
     number = [stage.name for stage in found.stages].index(hold.name) + 1
     at = history.stage == number

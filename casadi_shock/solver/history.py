@@ -10,10 +10,8 @@ import numpy as np
 
 from casadi_shock import plotting
 from casadi_shock.numerics.interpolation import evaluate, evaluate_times, sample
-from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.transcription import chain_transcription
+from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics.phases import OUTPUTS
-from casadi_shock.physics.stages import Structure
 from casadi_shock.problem import units as unit_systems
 
 #: Samples per phase for the histories (the drag-only phase is short and smooth).
@@ -101,22 +99,31 @@ class History:
         return ax
 
 
-@dataclass(frozen=True)
 class Trajectory:
-    """What the histories are computed from: the opening's structure and mesh, the case's
-    parameter vector and the solution's decision vector."""
+    """What the histories are computed from: the solution's transcription (held, not pickled: a
+    copy builds it again from its structure and mesh), the case's parameter vector and the
+    solution's decision vector."""
 
-    structure: Structure
-    collocation: Collocation
-    p: np.ndarray
-    w: np.ndarray
+    def __init__(self, transcription: Transcription, p: np.ndarray, w: np.ndarray) -> None:
+        self.structure, self.collocation = transcription.structure, transcription.collocation
+        self.p, self.w = p, w
+        self._transcription: Transcription | None = transcription
+
+    @property
+    def transcription(self) -> Transcription:
+        if self._transcription is None:
+            self._transcription = chain_transcription(self.structure, self.collocation)
+        return self._transcription
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_transcription": None}
 
     def history(self, T: np.ndarray | None = None) -> History:
         """The histories on the default grid (T None), or at the given dimensionless times of an
         unreefed opening. Every segment is sampled on its intervals' polynomials, the boundaries
         twice (each side's value), so that the force's jumps at T_0, at each stage's end and at
         each cut show."""
-        tr = chain_transcription(self.structure, self.collocation)
+        tr = self.transcription
         if T is not None:
             found = evaluate(tr, self.w, self.p, T)
             x, outputs, share = found["x"], found["outputs"], found["filled_share"]
@@ -151,7 +158,7 @@ class Trajectory:
 
     def history_at_times(self, time: np.ndarray) -> History:
         """The histories at real times (s after snatch) of any opening."""
-        tr = chain_transcription(self.structure, self.collocation)
+        tr = self.transcription
         found = evaluate_times(tr, self.w, self.p, time)
         x, outputs, at = found["x"], found["outputs"], found["segment"]
         share = np.zeros(len(at))

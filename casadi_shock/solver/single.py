@@ -375,7 +375,7 @@ def solution_of(found: Collocated, units: str) -> Solution:
             mesh=tr.collocation.describe(reefed=bool(tr.n_lines)),
             refinements=found.refinements,
         ),
-        _trajectory=Trajectory(tr.structure, tr.collocation, found.p, found.w),
+        _trajectory=Trajectory(tr, found.p, found.w),
         stages=tuple(
             Stage(s.name, s.kind, s.start, s.end, s.filling_time, s.max_force, s.time_of_max_force)
             for s in found.stages

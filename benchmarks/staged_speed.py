@@ -7,8 +7,8 @@ tests (``tests/reference_solver.reference_staged``, rtol 1e-10) is timed on the 
 Each row prints the median times, the staged solve's worst relative error in every stage's fill
 time and force maximum against the reference at rtol 1e-12, and the ratios. The first (cold)
 staged solve's time, which builds the staged transcription, IPOPT and the integrators, is
-printed once. Last, a sweep of snatch speeds: a reefed sweep solves case by case (there is no
-batch fast path for stages), the unreefed one goes through the fast path; time per case of each.
+printed once. Last, a sweep of snatch speeds by the batch fast path (built by a first sweep),
+reefed and unreefed, and the reefed cases solved one by one in a loop; time per case of each.
 
     python benchmarks/staged_speed.py [--repeats N]
 """
@@ -29,8 +29,9 @@ import numpy as np  # noqa: E402
 from benchmarks.solve_speed import timed  # noqa: E402
 from casadi_shock import load_problem, solve, sweep  # noqa: E402
 from casadi_shock.problem.sections import Load, Reefing  # noqa: E402
+from casadi_shock.solver import batch  # noqa: E402
 from tests.conftest import REEFED_FILES  # noqa: E402
-from tests.test_reefing import reference_of  # noqa: E402
+from tests.conftest import reefed_reference as reference_of  # noqa: E402
 
 
 def cases() -> dict:
@@ -78,21 +79,36 @@ def main() -> None:
             f"{name:20s} {1e3 * base:14.1f} {1e3 * staged:12.1f} {staged / base:6.1f}"
             f" {1e3 * reference_time:15.1f} {reference_time / staged:6.1f} {error:17.1e}"
         )
-    example = chosen["example (t_c 6 s)"]
-    vary = {"deployment.velocity": np.linspace(150.0, 220.0, args.sweep)}
+    sweeps(chosen["example (t_c 6 s)"], np.linspace(150.0, 220.0, args.sweep))
+
+
+def sweeps(example, speeds: np.ndarray) -> None:
+    """Time per case of sweeps of ``speeds`` by the fast path, reefed and not, and of the reefed
+    cases solved in a loop."""
+    batch.SINGLE_SOLVES_BELOW = 0  # the fast path for every sweep, however small
     per_case = {}
     for label, problem in (
-        ("unreefed (fast path)", dataclasses.replace(example, reefing=())),
-        ("reefed", example),
+        ("unreefed, fast path", dataclasses.replace(example, reefing=())),
+        ("reefed, fast path", example),
     ):
-        sweep(problem, {"deployment.velocity": [184.0]}, progress=False)  # warm
+        sweep(problem, {"deployment.velocity": speeds[::4]}, progress=False)  # builds the fast path
         start = time.perf_counter()
-        table = sweep(problem, vary, progress=False)
+        table = sweep(problem, {"deployment.velocity": speeds}, progress=False)
         per_case[label] = (time.perf_counter() - start) / len(table)
         print(f"sweep of {len(table)} speeds, {label}: {1e3 * per_case[label]:.1f} ms per case")
+    cases = [example.with_value("deployment.velocity", float(v)) for v in speeds]
+    start = time.perf_counter()
+    for case in cases:
+        solve(case)
+    per_case["reefed, single solves"] = (time.perf_counter() - start) / len(cases)
     print(
-        f"a reefed sweep takes {per_case['reefed'] / per_case['unreefed (fast path)']:.1f} times as long"
-        " per case"
+        f"the same reefed cases solved one by one: {1e3 * per_case['reefed, single solves']:.1f} ms per case"
+    )
+    fast = per_case["reefed, fast path"]
+    print(
+        f"a reefed sweep takes {fast / per_case['unreefed, fast path']:.1f} times as long per case as an"
+        f" unreefed one; its fast path is {per_case['reefed, single solves'] / fast:.1f} times as fast as"
+        " single solves"
     )
 
 

@@ -144,6 +144,28 @@ def reference_case(params) -> dict:
     return case
 
 
+def reefed_reference(problem: Problem, rtol: float = 1e-12) -> dict:
+    """The problem as the independent solver's inputs, and its answer."""
+    case = reference_case(problem.parameters())
+    if problem.inflation.combination is None:
+        case["final_area"], case["final_inflow"] = problem.inflation.polynomials()
+    case["tethered"] = problem.load.tethered
+    if problem.load.tethered:
+        case["load_mass"] = 1.0  # plays no part; the reference divides by it
+    lines = []
+    for line in problem.reefing:
+        entry = {
+            "line_length": line.line_length,
+            "area_ratio": line.area_ratio,
+            "cutter_time": line.cutter_time,
+        }
+        entry.update({name: list(getattr(line, name)) for name in ("area", "inflow") if getattr(line, name)})
+        lines.append(entry)
+    from tests.reference_solver import reference_staged
+
+    return reference_staged(case, lines, rtol)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def batches_take_the_fast_path():
     """The suite's batches are small: they take the fast path they test, not the single solves

@@ -22,7 +22,7 @@ from casadi_shock.cli import main
 from casadi_shock.errors import ProblemError
 from casadi_shock.problem.atmosphere import isa_altitude, isa_density
 from casadi_shock.problem.measurements import Trace
-from tests.conftest import G11A_156, G11A_184, PROBLEMS, SI_PROBLEM, reference_case
+from tests.conftest import G11A_156, G11A_184, PROBLEMS, SI_PROBLEM, reefed_reference, reference_case
 from tests.reference_solver import reference_solve
 
 SERIES = ("c9-28ft-test01-225fps", "c9-28ft-test09-306fps", "c9-28ft-test44-255fps")
@@ -222,6 +222,28 @@ def test_where_the_one_problem_does_not_settle_the_search_takes_over():
         calibrate(path, unknowns, method="ipopt")
 
 
+def test_a_reefed_series_is_calibrated_by_the_one_problem_as_by_the_search(reefed_problem):
+    """Three reefed drops (160 to 210 ft/s, cutters at 5 to 7 s), their F_max and opening time
+    made by the independent staged solver at the true inputs: the one IPOPT problem, every drop's
+    chain of segments inside it, recovers them, and finds the least-squares search's estimate."""
+    truth = {"load.weight": 4300.0, "deployment.altitude": 3000.0}
+    problems = []
+    for speed, cutters in ((160.0, 5.0), (184.0, 6.0), (210.0, 7.0)):
+        drop = reefed_problem.with_values({"deployment.velocity": speed, "reefing.1.cutter_time": cutters})
+        found = reefed_reference(drop.with_values(truth), rtol=1e-11)
+        measured = cs.Measured(max_force=found["max_force"], filling_time=found["stages"][-1]["end"])
+        problems.append(dataclasses.replace(drop, measured=measured))
+    unknowns = {"load.weight": (3500.0, 5500.0), "deployment.altitude": (0.0, 8000.0)}
+    one = calibrate(problems, unknowns)
+    assert one.method == "ipopt"
+    for key, value in truth.items():
+        assert one.values[key] == pytest.approx(value, rel=1e-5), key
+        assert one.identifiable[key]
+    search = calibrate(problems, unknowns, method="least-squares")
+    for key in unknowns:
+        assert one.values[key] == pytest.approx(search.values[key], rel=1e-6)
+
+
 def test_bad_calibrations_are_one_clear_line(capsys, reefed_problem):
     problems = measured_by_reference({})
     with pytest.raises(ProblemError, match="needs bounds LOW < HIGH"):
@@ -234,8 +256,6 @@ def test_bad_calibrations_are_one_clear_line(capsys, reefed_problem):
     with pytest.raises(ProblemError, match="method must be one of ipopt, least-squares"):
         calibrate(problems, {"parachute.weight": (0.0, 1.0)}, method="newton")
     reefed = reefed_problem
-    with pytest.raises(ProblemError, match="use least-squares for reefed ones"):
-        calibrate(reefed, {"load.weight": (4000.0, 5000.0)}, method="ipopt")
     trace = Trace(np.linspace(0.0, 1.0, 20), np.ones(20))
     with pytest.raises(ProblemError, match="a force trace is compared with an unreefed opening only"):
         calibrate(reefed, {"load.weight": (4000.0, 5000.0)}, traces=[trace])

@@ -26,8 +26,8 @@ from casadi_shock.problem.files import problem_from_dict
 from casadi_shock.problem.sections import Inflation, Load, Reefing
 from casadi_shock.solver.single import collocate
 from tests.conftest import G11A_REEFED as EXAMPLE
-from tests.conftest import REEFED_FILES, reference_case
-from tests.reference_solver import reference_staged
+from tests.conftest import REEFED_FILES
+from tests.conftest import reefed_reference as reference_of
 
 
 @pytest.fixture(scope="module")
@@ -48,26 +48,6 @@ def explicit(problem: cs.Problem) -> cs.Problem:
     reefing = (Reefing(50.0, k_r, 6.0, area=(0.0, 0.0, k_r), inflow=(0.35, 0.1), number=1),)
     inflation = Inflation(area=(k_r, 0.0, k - k_r), inflow=(0.3,))
     return dataclasses.replace(problem, reefing=reefing, inflation=inflation)
-
-
-def reference_of(problem: cs.Problem, rtol: float = 1e-12) -> dict:
-    """The problem as the independent solver's inputs, and its answer."""
-    case = reference_case(problem.parameters())
-    if problem.inflation.combination is None:
-        case["final_area"], case["final_inflow"] = problem.inflation.polynomials()
-    case["tethered"] = problem.load.tethered
-    if problem.load.tethered:
-        case["load_mass"] = 1.0  # plays no part; the reference divides by it
-    lines = []
-    for line in problem.reefing:
-        entry = {
-            "line_length": line.line_length,
-            "area_ratio": line.area_ratio,
-            "cutter_time": line.cutter_time,
-        }
-        entry.update({name: list(getattr(line, name)) for name in ("area", "inflow") if getattr(line, name)})
-        lines.append(entry)
-    return reference_staged(case, lines, rtol)
 
 
 CASES = {

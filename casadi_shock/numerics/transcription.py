@@ -269,11 +269,6 @@ class Transcription:
             at += count
         return out
 
-    @property
-    def node_phase_split(self) -> int:
-        """How many of :meth:`node_forces` belong to the drag-only segment."""
-        return self.layouts[0].intervals * len(self.basis.tau) + 1
-
     def final_velocity(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
         """v at the end of the last segment of a decision vector (or of each column of a matrix)."""
         return self.layouts[-1].final(w)[0] * speed_scale_of(p)
@@ -288,30 +283,6 @@ class Transcription:
             return ca.Function("jacobians", [w, p], [ca.jacobian(g, w), ca.jacobian(g, p)])
 
         return compiled("jacobians", build, *self.identity)
-
-    def interval_function(self, segment: int) -> ca.Function:
-        """(s, Z, k, T_start, T_end, scale, p) -> (T, x, outputs, dF/ds, d2F/ds2) on interval k
-        of a segment of equal intervals, Z its (unscaled) node states as columns."""
-        return _interval_function(self, segment)
-
-
-@built(64)
-def _interval_function(tr: Transcription, index: int) -> ca.Function:
-    segment, layout = tr.segments[index], tr.layouts[index]
-    s = ca.SX.sym("s")
-    Z = ca.SX.sym("Z", segment.n_states, len(tr.basis.tau))
-    T_start, T_end, scale = ca.SX.sym("T_start"), ca.SX.sym("T_end"), ca.SX.sym("scale")
-    p = tr.symbols.p
-    k = ca.SX.sym("k")
-    T = T_start + (T_end - T_start) * (k + s) / layout.intervals
-    x = sum((L * Z[:, j] for j, L in enumerate(tr.basis.lagrange(s))), ca.SX.zeros(segment.n_states))
-    outputs = segment.outputs(T, x, scale, p)
-    dF = ca.jacobian(outputs[0], s)
-    return ca.Function(
-        f"interval_{index}",
-        [s, Z, k, T_start, T_end, scale, p],
-        [T, x, outputs, dF, ca.jacobian(dF, s)],
-    )
 
 
 @built(16)

@@ -7,10 +7,10 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
+from casadi_shock.memo import per_thread
 from casadi_shock.numerics.buffers import evaluate, evaluate_with_stats
 from casadi_shock.numerics.compiled import compiled_library, function_key, remember
 from casadi_shock.numerics.guess import initial_guess
-from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.solver.options import IpoptOptions
 
@@ -33,7 +33,7 @@ def solve_nlp(
     return outputs[0], stats
 
 
-@per_thread
+@per_thread(32)
 def ipopt_solver(tr: Transcription, options: IpoptOptions) -> ca.Function:
     """The NLP solver of a transcription, built once in each thread (an nlpsol keeps the stats of
     its last call) for each set of options."""

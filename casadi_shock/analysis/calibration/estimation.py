@@ -8,10 +8,10 @@ the sum of their squares. An unknown is shared by the series (one value) or sepa
 A trace's samples after the computed opening's end do not count (the model ends at full
 inflation), nor those within the fit's window around T_0.
 
-Two methods find the minimum. ``ipopt`` (the default for unreefed tests) is one IPOPT problem
-with every test's collocation and fill time inside it (:mod:`.problem`, solved in the rounds of
+Two methods find the minimum. ``ipopt`` (the default) is one IPOPT problem with every test's
+collocation and fill times inside it (:mod:`.problem`, solved in the rounds of
 :mod:`.rounds`).
-``least-squares`` (reefed tests, and the check of the first) is a trust-region reflective search
+``least-squares`` (the check of the first) is a trust-region reflective search
 (scipy's ``least_squares``) on the verified solves, its Jacobian exact by the implicit function
 theorem on each test's collocation equations (:mod:`casadi_shock.analysis.sensitivity`): one
 verified solve and one sensitivity solve per test and step. Whichever finds it, the estimate is
@@ -33,14 +33,13 @@ from casadi_shock.analysis.fitting.options import options_of
 from casadi_shock.analysis.sensitivity import (
     force_at_times,
     sensitivities_at,
-    sensitivities_of,
     state_derivatives,
 )
 from casadi_shock.errors import ProblemError, SolverError
 from casadi_shock.problem.keys import input_keys, parameter_derivatives
 from casadi_shock.problem.measurements import Trace
 from casadi_shock.problem.problem import Problem
-from casadi_shock.solver.single import as_problem, collocate
+from casadi_shock.solver.single import as_problem, collocate_problem
 
 
 def calibrate(
@@ -80,7 +79,7 @@ def calibrate(
     problems, traces = _tests(problems, traces)
     traced = [j for j, trace in enumerate(traces) if trace is not None]
     _check_unknowns(unknowns, separate, origin, traced)
-    method = _method(settings.method, problems)
+    method = _method(settings.method)
     fitted = {**unknowns, **({ORIGIN: origin} if origin is not None else {})}
     vector = _layout(problems, fitted, separate, traced)
     measured = _measurements(problems, traces, settings.uncertainty)
@@ -145,14 +144,9 @@ def _check_unknowns(unknowns, separate, origin, traced) -> None:
         raise ProblemError("calibrate: a snatch instant is fitted to a trace; give one")
 
 
-def _method(chosen: str | None, problems: list[Problem]) -> str:
-    """The method: the one chosen, else ``ipopt`` where no test is reefed."""
-    reefed = any(problem.reefing for problem in problems)
-    if chosen == "ipopt" and reefed:
-        raise ProblemError(
-            "calibrate: the ipopt method takes unreefed tests; use least-squares for reefed ones"
-        )
-    return chosen or ("least-squares" if reefed else "ipopt")
+def _method(chosen: str | None) -> str:
+    """The method: the one chosen, else ``ipopt``."""
+    return chosen or "ipopt"
 
 
 def _by_one_problem(problems, vector, measured, options: CalibrationOptions):
@@ -295,12 +289,10 @@ def _computed(problem: Problem, keys: list[str], rows, shift: float, window: flo
     whether each counts (outside the ``window`` around T_0): one verified solve and one dw/dp
     for all of them."""
     try:
-        if problem.reefing:
-            found = sensitivities_of(problem, wrt=keys)
-        else:
-            collocated = collocate(problem.parameters())
-            W = state_derivatives(collocated)
-            found = sensitivities_at(problem, collocated, keys, W)
+        collocated = collocate_problem(problem)
+        # dw/dp for an unreefed test's trace samples; a reefed test's results take adjoint rows
+        W = None if problem.reefing else state_derivatives(collocated)
+        found = sensitivities_at(problem, collocated, keys, W)
     except SolverError as error:
         raise SolverError(f"calibrate: {problem.name or 'a test'}: {error}") from None
     single = [what for _, what, *_ in rows if what != "trace"]

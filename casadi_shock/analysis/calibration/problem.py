@@ -1,7 +1,8 @@
 """Calibration as one IPOPT problem: the unknowns beside every test's collocation and fill time.
 
 x = (u, w_1, ..., w_N, s): u the unknowns scaled to [0, 1] between their bounds, w_j test j's
-collocation variables (its t_f first), s the positions of the measured force maxima that are
+collocation variables (its fill times first; a test may be a reefed opening, its chain of
+segments), s the positions of the measured force maxima that are
 interior ones. Every test's parameter vector is affine in the unknowns' values v,
 p_j = b_j + D_j v (:mod:`.rounds` says why and gives b_j and D_j).
 
@@ -17,17 +18,16 @@ parameter.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import casadi as ca
 
 from casadi_shock.analysis.fitting.problem import FitShape, slot_misfit
+from casadi_shock.memo import built, per_thread
 from casadi_shock.numerics.interpolation import on_interval
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.per_thread import per_thread
-from casadi_shock.numerics.transcription import Transcription, transcription
-from casadi_shock.physics.parameters import vector_size
+from casadi_shock.numerics.transcription import Transcription, chain_transcription
+from casadi_shock.physics.stages import Structure
 from casadi_shock.solver.options import IpoptOptions
 
 #: A maximum's position may lie this far outside its interval (in intervals).
@@ -46,9 +46,8 @@ class TestShape:
     per interval (None: no trace) and the index of its trace's snatch instant among the unknowns
     (None: not fitted). Every number is a parameter."""
 
+    structure: Structure
     collocation: Collocation
-    n_coefficients: int
-    tethered: bool
     columns: tuple[tuple[int, tuple[int, ...]], ...]
     measures: tuple[str, ...]
     peak: tuple[int, int, float | None] | None
@@ -57,17 +56,18 @@ class TestShape:
 
     @property
     def transcription(self) -> Transcription:
-        return transcription(self.collocation, self.n_coefficients, self.tethered)
+        return chain_transcription(self.structure, self.collocation)
 
     @property
     def size(self) -> int:
         """Its parameters: b, D's entries, (measured, sigma) per measurement, the trace's slots."""
         data = 0
         if self.slots is not None:
-            fit = FitShape(self.collocation, self.n_coefficients, self.tethered, (), self.slots)
+            structure = self.structure
+            fit = FitShape(self.collocation, structure.n_coefficients, structure.tethered, (), self.slots)
             data = fit.data_size()
         moved = sum(len(rows) for _, rows in self.columns)
-        return vector_size(self.n_coefficients) + moved + 2 * len(self.measures) + data
+        return self.structure.size + moved + 2 * len(self.measures) + data
 
 
 @dataclass(frozen=True)
@@ -77,7 +77,7 @@ class NLP:
     objective: ca.Function  # (x, parameters) -> f
 
 
-@per_thread
+@per_thread(32)
 def calibration_nlp(
     m: int, shapes: tuple[TestShape, ...], ipopt: IpoptOptions, constraint_tolerance: float
 ) -> NLP:
@@ -95,7 +95,7 @@ def calibration_nlp(
         variables.append(w)
         q = pi[offset : offset + shape.size]
         offset += shape.size
-        size = k = vector_size(shape.n_coefficients)
+        size = k = shape.structure.size
         p = q[:k]
         for index, rows in shape.columns:
             spread = ca.DM(ca.Sparsity.triplet(size, len(rows), list(rows), list(range(len(rows)))), 1.0)
@@ -108,18 +108,19 @@ def calibration_nlp(
             s = ca.DM(held_at) if held_at is not None else ca.MX.sym("s")
             layout = tr.layouts[phase]
             Z = ca.reshape(w[layout.block(interval)], layout.phase.n_states, -1)
-            peak_force, slope = _peak_function(tr, phase)(s, Z, interval, w[0], p)
+            peak_force, slope = _peak_function(tr, phase)(s, Z, interval, w[: tr.n_head], p)
             if held_at is None:
                 positions.append(s)
                 g.append(slope)
+        opening = _opening_time(tr, w, p)
         for what in shape.measures:
-            computed = w[0] if what == "filling_time" else peak_force
+            computed = opening if what == "filling_time" else peak_force
             f += ((computed - q[k]) / q[k + 1]) ** 2 / 2
             k += 2
         if shape.slots is not None:
             shift = 0.0 if shape.origin is None else v[shape.origin]
             f += slot_misfit(tr, shape.slots, w, w[0], p, q[k:], shift) / 2
-        measures.append(ca.vertcat(w[0], peak_force, s))
+        measures.append(ca.vertcat(opening, peak_force, s))
     x = ca.vertcat(*variables, *positions)
     traced = any(shape.slots is not None for shape in shapes)
     options = ipopt.nlpsol(
@@ -137,9 +138,18 @@ def calibration_nlp(
     )
 
 
-@functools.lru_cache(maxsize=16)
+def _opening_time(tr: Transcription, w, p):
+    """t_f of an unreefed opening; a reefed one's time from snatch to the end of its last
+    segment (its origin and scale: it ends at T = 1)."""
+    if not tr.n_lines:
+        return w[0]
+    timing = tr.timing(w, p)
+    return timing[3, -1] + timing[2, -1]
+
+
+@built(16)
 def _peak_function(tr: Transcription, phase: int) -> ca.Function:
-    """(s, Z, k, t_f, p) -> (F, dF/ds) of Eq 28 on interval k's polynomial of a phase."""
+    """(s, Z, k, head, p) -> (F, dF/ds) of Eq 28 on interval k's polynomial of a segment."""
     inputs, _, _, outputs = on_interval(tr, tr.layouts[phase])
     force = outputs[0]
     return ca.Function(f"peak_{phase}", inputs, [force, ca.jacobian(force, inputs[0])])

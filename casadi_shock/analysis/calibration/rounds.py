@@ -29,7 +29,7 @@ from casadi_shock.problem import units
 from casadi_shock.problem.atmosphere import isa_altitude, isa_density
 from casadi_shock.problem.keys import parameter_derivative
 from casadi_shock.problem.problem import Problem
-from casadi_shock.solver.single import Collocated, collocate
+from casadi_shock.solver.single import Collocated, collocate_problem
 
 #: The one problem's t_f and F_max must agree this closely with the verified solves'.
 AGREEMENT = 1e-6
@@ -89,7 +89,7 @@ class Test:
     ) -> Test:
         inputs = {key: index for key, index in slot.items() if key != ORIGIN}
         case = problem.with_values({key: float(x[index]) for key, index in inputs.items()})
-        found = collocate(case.parameters())
+        found = collocate_problem(case)
         n = found.transcription.n_coefficients
         columns = {}
         for key, index in inputs.items():
@@ -210,9 +210,7 @@ def _round(tests: list[Test], unknowns: Unknowns, x: np.ndarray, options: Calibr
         assignment = test.assignment(found.w[0])
         assignments.append(assignment)
         slots = None if assignment is None else objectives.slots_for(tr, assignment)
-        shape = TestShape(
-            tr.collocation, tr.n_coefficients, tr.tethered, columns, measures, peak, slots, test.origin
-        )
+        shape = TestShape(tr.structure, tr.collocation, columns, measures, peak, slots, test.origin)
         shapes.append(shape)
         base = found.p - sum(column * v0[i] for i, column in test.columns.items())
         parameters += [base, *(test.columns[i][list(rows)] for i, rows in columns)]
@@ -227,7 +225,7 @@ def _round(tests: list[Test], unknowns: Unknowns, x: np.ndarray, options: Calibr
         x0.append(found.w)
         upper = np.full(tr.n_variables, np.inf)
         lower = -upper
-        lower[0] = 1e-3 * found.w[0]
+        lower[: tr.n_stages] = 1e-3 * found.w[: tr.n_stages]  # every fill time stays positive
         if slots is not None:
             # A round moves the samples by about EXCURSION of an interval at most: t_f by that
             # share of the intervals, the origin by as much of t_f; the next round goes on.
@@ -268,7 +266,7 @@ def _settled(last: _Round, solution: np.ndarray, tests: list[Test]) -> bool:
     for j, test in enumerate(tests):
         tf, force, s = values[:, j]
         found = test.found
-        if abs(tf / found.w[0] - 1) > AGREEMENT:
+        if abs(tf / found.stages[-1].end - 1) > AGREEMENT:
             return False
         moved = not -EXCURSION < s < 1 + EXCURSION
         if np.isfinite(force) and (abs(force / found.peak.force - 1) > AGREEMENT or moved):

@@ -23,10 +23,10 @@ import casadi as ca
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
+from casadi_shock.memo import per_thread
 from casadi_shock.numerics.interpolation import interpolants, sample_positions
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.per_thread import per_thread
 from casadi_shock.numerics.transcription import Transcription, transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
@@ -110,7 +110,7 @@ class FitNLP:
     objective: ca.Function
 
 
-@per_thread
+@per_thread(32)
 def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float) -> FitNLP:
     """The NLP of a shape with IPOPT's options and ``constr_viol_tol``, built once in each
     thread (an nlpsol keeps its last call's stats): x is (w, the fitted polynomials' values)."""

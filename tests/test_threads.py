@@ -57,6 +57,22 @@ def test_batches_from_several_threads(g12d):
             np.testing.assert_array_equal(found, serial)
 
 
+def test_reefed_batches_from_several_threads(reefed_problem):
+    """The reefed fast path (Newton from the anchor, every case verified by CVODES) from two
+    threads at once gives the serial table, stage by stage."""
+    vary = {"reefing.1.cutter_time": np.linspace(5.0, 8.0, 6)}
+
+    def table(_):
+        return cs.sweep(reefed_problem, vary, progress=False).results
+
+    serial = table(None)
+    for runs in _in_threads(table, [0, 1], 2):
+        for found in runs:
+            assert found.keys() == serial.keys()
+            for name, column in serial.items():
+                np.testing.assert_array_equal(found[name], column)
+
+
 def test_chunks_solved_side_by_side_give_the_table_of_one_at_a_time(g12d, monkeypatch):
     """The local runner solves chunks on several threads (each with one-thread mapped calls):
     the same table, to the last bit, as one chunk after another on one thread."""

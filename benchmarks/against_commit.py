@@ -6,8 +6,8 @@ its own (``casadi-shock compile``, a minute or two each). Then, round after roun
 take turns: a process of each times a warm solve of the G-12D (the median of ``--calls``), a warm
 solve of the reefed G-11A (the median of a fifth of them) and a sweep of 2,000 cases of the
 G-12D by the batch fast path (after one that builds it), and a cold ``casadi-shock solve`` of
-the G-12D is timed as a new process of each. Each row prints the medians over the rounds and
-this tree's figure as a ratio to COMMIT's.
+the G-12D is timed as a new process of each; each tree goes first in every other round. Each row
+prints the medians over the rounds and this tree's figure as a ratio to COMMIT's.
 
     python benchmarks/against_commit.py COMMIT [--rounds N] [--calls N]
 """
@@ -99,8 +99,8 @@ def main() -> None:
                 run([sys.executable, "-m", "casadi_shock.cli", "compile", str(G12D), str(REEFED)], env)
             found = {label: {name: [] for name in FIGURES} for label in trees}
             command = [sys.executable, "-m", "casadi_shock.cli", "solve", str(G12D)]
-            for _ in range(args.rounds):  # taking turns, so that both see the same machine
-                for label, env in envs.items():
+            for round_ in range(args.rounds):  # taking turns, each first in every other round
+                for label, env in list(envs.items())[:: 1 if round_ % 2 == 0 else -1]:
                     warm = json.loads(
                         run([sys.executable, "-c", WARM, str(G12D), str(REEFED), str(args.calls)], env)
                     )

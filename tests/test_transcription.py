@@ -255,3 +255,14 @@ def test_the_states_speed_scale_is_v_s_to_the_last_bit_where_it_is_the_larger(ve
     exact = np.asarray(ca.Function("d", [symbols], [ca.jacobian(scale, symbols)])(p)).ravel()
     np.testing.assert_allclose(speed_scale_gradient(p), exact, rtol=1e-14, atol=0)
     assert np.all(np.isfinite(exact))  # at g = 0 too
+
+
+@pytest.mark.parametrize("tethered", [False, True])
+def test_an_unreefed_timing_by_numbers_is_the_timing_function(g12d, tethered):
+    """timing_at skips building the timing Function for an unreefed opening: the same numbers."""
+    tr = transcription(Collocation(), g12d.parameters().n_coefficients(), tethered)
+    p = g12d.parameters().vector(tr.n_coefficients)
+    for tf in (0.3, 2.8, 41.0):
+        w = np.zeros(tr.n_variables)
+        w[0] = tf
+        np.testing.assert_array_equal(tr.timing_at(w, p), np.asarray(tr.timing(w, p)))

@@ -186,7 +186,7 @@ def _peak_partials(tr, w, p, stage, timing_w, timing_p) -> tuple:
     head = w[: tr.n_head]
     out = evaluate_dense(force_derivatives(tr)[index][0], stage.s, Z, k, head, p)
     _, _, F_ss, F_Z, F_h, F_p, Fs_Z, Fs_h, Fs_p, T, T_s, T_p, T_h = out
-    T, scale = T.item(), float(np.asarray(tr.timing(w, p))[2, index])
+    T, scale = T.item(), float(tr.timing_at(w, p)[2, index])
     block = layout.block(k)
     cotangents = []
     for d_Z, d_h in ((F_Z, F_h), (Fs_Z, Fs_h)):

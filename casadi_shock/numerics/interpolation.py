@@ -146,7 +146,7 @@ def evaluate_times(tr: Transcription, w: np.ndarray, p: np.ndarray, time: np.nda
     (its stage's own). A time on a boundary belongs to the segment that starts there (the force
     just after a jump)."""
     time = np.asarray(time, dtype=float)
-    timing = np.asarray(tr.timing(w, p))
+    timing = tr.timing_at(w, p)
     T_start, T_end, scale, origin = timing
     starts, ends = origin + scale * T_start, origin + scale * T_end
     # the last segment of positive length that starts at or before each time

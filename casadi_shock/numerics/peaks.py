@@ -189,7 +189,7 @@ def _prefer_ends(tr, W, P, forces, slices, chosen_segments, best, end_tie) -> No
     taken = ~(at_start | at_end) & (best["force"] <= F + end_tie * np.abs(F))
     for case in np.flatnonzero(taken):
         index, first = ends[top[case]]
-        T_start, T_end = np.asarray(tr.timing(W[:, case], P[:, case]))[:2, index]
+        T_start, T_end = tr.timing_at(W[:, case], P[:, case])[:2, index]
         best["T"][case] = T_start if first else T_end
         best["force"][case], best["phase"][case] = F[case], index
         best["interval"][case], best["s"][case] = (

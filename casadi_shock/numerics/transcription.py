@@ -31,7 +31,7 @@ from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.mesh import Collocation, PhaseLayout
 from casadi_shock.numerics.parametric import split
 from casadi_shock.physics import equations
-from casadi_shock.physics.parameters import Parameters
+from casadi_shock.physics.parameters import SCALARS, Parameters
 from casadi_shock.physics.stages import Structure, Symbols, segment_span, segments, stage_area, symbols
 
 __all__ = ["Transcription", "chain_transcription", "transcription"]
@@ -155,6 +155,14 @@ class Transcription:
     @built_once
     def timing(self) -> ca.Function:
         return ca.Function("timing", [self.decision, self.symbols.p], [self.timing_expression])
+
+    def timing_at(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """:attr:`timing` at one solution, as numbers; an unreefed opening's without building
+        the Function: [0, T_0] and [T_0, 1], both scaled by t_f, from t = 0."""
+        if self.n_lines:
+            return np.asarray(self.timing(w, p))
+        T_0, filling_time = float(p[SCALARS.index("drag_only_until")]), float(w[0])
+        return np.array([[0.0, T_0], [T_0, 1.0], [filling_time, filling_time], [0.0, 0.0]])
 
     @property
     def nlp(self) -> dict:

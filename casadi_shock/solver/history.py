@@ -130,7 +130,7 @@ class Trajectory:
             time, stage = float(self.w[0]) * np.asarray(T, dtype=float), None
         else:
             segments = sample(tr, self.w, self.p, history_samples(tr))
-            timing = np.asarray(tr.timing(self.w, self.p))
+            timing = tr.timing_at(self.w, self.p)
             for index, seg in enumerate(segments):  # a segment ends where the next begins, exactly
                 seg["T"][-1] = timing[1, index]
             T = np.concatenate([segment["T"] for segment in segments])

@@ -98,7 +98,7 @@ def check_peak(
     tolerance = check.tolerance
     if not tr.n_lines:
         return verify_peak(p, tr.n_coefficients, float(w[0]), peak.T, peak.phase, peak.force, held, tolerance)
-    timing = np.asarray(tr.timing(w, p))
+    timing = tr.timing_at(w, p)
     index = peak.phase
     bounds = [timing[0, index], peak.T, timing[2, index]]
     return segment_peak_check(tr.segments[index], check.starts[index], bounds, p, peak.force, held, tolerance)

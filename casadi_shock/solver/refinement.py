@@ -112,7 +112,7 @@ def worst_kinds(tr: Transcription, p: np.ndarray, w: np.ndarray) -> tuple[str, .
     """The kinds of segment to refine: those whose own error (each segment integrated from its
     collocated start, its end compared with the collocated end) is at least a tenth of the
     largest."""
-    timing = np.asarray(tr.timing(w, p))
+    timing = tr.timing_at(w, p)
     speed = speed_scale_of(p)  # the states' scale
     errors: dict[str, float] = {}
     for index, (segment, layout) in enumerate(zip(tr.segments, tr.layouts)):

@@ -295,7 +295,7 @@ def _verified(
         check = verify_chain(tr, p, w, tolerance)
         if not check.passed:
             return check.describe()
-        timing = np.asarray(tr.timing(w, p))
+        timing = tr.timing_at(w, p)
         stages = []
         for name, kind, indices in tr.result_stages():
             peak = locate_peak(tr, w, p, indices)
@@ -344,7 +344,9 @@ def verified_solution(
 
 def _check_cutters(tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:
     """Refuse a reefed solution whose cutters fire before its reefed inflation ends."""
-    timing = np.asarray(tr.timing(w, p))
+    if not tr.n_lines:
+        return
+    timing = tr.timing_at(w, p)
     for index, segment in enumerate(tr.segments):
         if segment.kind == "hold" and timing[2, index] < 0:
             end = timing[3, index]

@@ -145,7 +145,7 @@ def verify_chain(
     Raises SolverError where CVODES fails."""
     if not tr.n_lines:
         return verify(p, tr.n_coefficients, float(w[0]), float(tr.final_velocity(w, p)), tolerance)
-    timing = np.asarray(tr.timing(w, p))
+    timing = tr.timing_at(w, p)
     speed = speed_scale_of(p)  # the states' scale
     state = np.array([p[SCALARS.index("velocity")], p[SCALARS.index("angle")]])
     starts, residuals, worst = [], [], 0.0

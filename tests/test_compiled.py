@@ -424,7 +424,7 @@ problem = cs.load_problem(sys.argv[1])
 solution = cs.solve(problem)
 tr = transcription(Collocation(), problem.parameters().n_coefficients(), False)
 print(json.dumps({
-    "built": tr._built is not None,
+    "built": tr.equations_built,
     "scipy": sorted(name for name in ("scipy.optimize", "scipy.integrate") if name in sys.modules),
     "solution": [solution.filling_time, solution.max_force, solution.time_of_max_force],
 }))
@@ -492,7 +492,7 @@ forces = np.asarray(tr.node_forces(w, p)).ravel()
 if sys.argv[2:] == ["compile"]:
     compiled.compile_wanted()
 print(json.dumps({
-    "built": sorted(tr._built),
+    "built": tr.equations_built,
     "loaded": sorted(key.split("-")[1] for (_, key), found in compiled._loaded.items() if found is not None),
     "w": w.tolist(),
     "forces": forces.tolist(),
@@ -518,8 +518,8 @@ def test_a_reefed_solves_compiled_nlp_and_node_forces_load_without_its_equations
         solved = subprocess.run([sys.executable, "-c", STAGED, reefed], env=env, **run)
         assert solved.returncode == 0, solved.stderr
         found[label] = json.loads(solved.stdout)
-    assert found["compiled"]["loaded"] == ["fill_times", "staged_node_forces"]
-    assert "nlp" not in found["compiled"]["built"]
-    assert found["plain"]["loaded"] == [] and "nlp" in found["plain"]["built"]
+    assert found["compiled"]["loaded"] == ["filling_time", "node_forces"]
+    assert found["compiled"]["built"] is False
+    assert found["plain"]["loaded"] == [] and found["plain"]["built"] is True
     for key in ("w", "forces"):
         np.testing.assert_allclose(found["compiled"][key], found["plain"][key], rtol=1e-12, atol=1e-12)

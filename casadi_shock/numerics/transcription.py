@@ -165,6 +165,11 @@ class Transcription:
         return np.array([[0.0, T_0], [T_0, 1.0], [filling_time, filling_time], [0.0, 0.0]])
 
     @property
+    def equations_built(self) -> bool:
+        """Have the collocation equations been built (not all loaded from the compiled cache)?"""
+        return "_symbolic" in self.__dict__
+
+    @property
     def nlp(self) -> dict:
         return self._symbolic["nlp"]
 

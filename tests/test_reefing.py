@@ -395,3 +395,14 @@ def test_a_reefed_history_at_given_times_is_the_dense_history(example):
     assert np.all(np.isfinite(between.force)) and between.stage[0] == 1 and between.stage[-1] == 3
     with pytest.raises(cs.ProblemError, match="give history_at the times \\(time=, in s\\)"):
         solution.history_at([0.5])
+
+
+def test_a_reefed_sweep_on_a_graded_mesh_keeps_each_case_as_bad_input(example):
+    table = cs.sweep(
+        example,
+        {"reefing.1.cutter_time": [5.0, 6.0]},
+        collocation=cs.Collocation(drag_only_intervals=4, drag_only_grading=10.0),
+        progress=False,
+    )
+    assert list(table.status) == ["bad input"] * 2
+    assert all("a reefed opening takes equal intervals" in reason for reason in table.reason)

@@ -149,6 +149,8 @@ def evaluate_times(tr: Transcription, w: np.ndarray, p: np.ndarray, time: np.nda
     timing = tr.timing_at(w, p)
     T_start, T_end, scale, origin = timing
     starts, ends = origin + scale * T_start, origin + scale * T_end
+    if np.any(~np.isfinite(time)) or np.any((time < 0) | (time > ends[-1])):
+        raise ValueError(f"times must lie in [0, {ends[-1]:.6g}] s, the opening's span")
     # the last segment of positive length that starts at or before each time
     lengths = ends > starts
     candidates = np.flatnonzero(lengths)

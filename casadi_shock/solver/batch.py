@@ -137,7 +137,12 @@ def solve_many(
         groups.setdefault((problem.parameters().n_coefficients(), problem.load.tethered), []).append(index)
     for structure, indices in reefed.items():
         group = [problems[i] for i in indices]
-        mesh = staged_mesh(collocation)
+        try:
+            mesh = staged_mesh(collocation)
+        except ProblemError as error:  # a graded mesh: each reefed case's reason, not the batch's
+            for index in indices:
+                results[index] = CaseResult(status="bad input", reason=str(error))
+            continue
         if _small(len(group) if batch is None else batch, (structure, mesh)):
             solved = [single_result(problem, mesh, "IPOPT (single)", options) for problem in group]
         else:
@@ -337,7 +342,7 @@ def _solve_chains(
         found = collocate(params[anchor], mesh, options, structure, P[:, anchor])
     except CasadiShockError:
         found = None
-    if found is None or found.transcription is not tr:  # no anchor on this mesh: case by case
+    if found is None or found.transcription.identity != tr.identity:  # no anchor on this mesh
         return [single_result(problem, mesh, options=options) for problem in problems]
     linearised = Linearised(tr, found.w, P[:, anchor])
     W0 = linearised.predict(P)

@@ -111,7 +111,7 @@ class Trajectory:
 
     @property
     def transcription(self) -> Transcription:
-        if self._transcription is None:
+        if getattr(self, "_transcription", None) is None:
             self._transcription = chain_transcription(self.structure, self.collocation)
         return self._transcription
 

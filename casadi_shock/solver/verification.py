@@ -156,7 +156,8 @@ def verify_chain(
         starts.append(state)
         end = march_segment(segment, state, timing[:3, index], p).ravel()
         collocated = float(layout.final(w)[0]) * speed
-        worst = max(worst, abs(end[0] - collocated) / speed)
+        mismatch = abs(end[0] - collocated) / speed
+        worst = mismatch if not np.isfinite(mismatch) else max(worst, mismatch)
         if segment.kind in ("taut", "inflation"):
             residuals.append(float(end[2] - 1))
         state = end

@@ -37,8 +37,8 @@ class CalibrationOptions:
         trace's peak.
     method
         ``ipopt`` (one IPOPT problem of every test's collocation) or ``least-squares`` (a
-        trust-region search on the verified solves); None: ``ipopt`` where no test is reefed,
-        and ``least-squares`` where it does not settle.
+        trust-region search on the verified solves); None: ``ipopt``, and ``least-squares``
+        where it does not settle.
     rounds
         The most solves of the ``ipopt`` method's problem, each from the verified solves at
         the last estimate.

@@ -147,7 +147,7 @@ def analyses(new) -> None:
     calibrate.add_argument(
         "--method",
         choices=("ipopt", "least-squares"),
-        help="one IPOPT problem (default for unreefed tests) or least squares on the verified solves",
+        help="one IPOPT problem (the default) or least squares on the verified solves",
     )
     calibrate.add_argument(
         "--fit-origin",

@@ -180,9 +180,11 @@ def locate_peaks(
 def _prefer_ends(tr, W, P, forces, slices, chosen_segments, best, end_tie) -> None:
     """Move each case's maximum to the highest segment end it does not beat by ``end_tie``."""
     ends = [(index, first) for index in chosen_segments for first in (True, False)]
-    values = np.vstack([forces[slices[i].start if first else slices[i].stop - 1] for i, first in ends])
+    values = forces[[slices[i].start if first else slices[i].stop - 1 for i, first in ends]]
+    F = values.max(axis=0)
+    if not np.any(best["force"] <= F + end_tie * np.abs(F)):  # every maximum beats every end
+        return
     top = np.argmax(values, axis=0)
-    F = values[top, np.arange(W.shape[1])]
     intervals = np.array([layout.intervals for layout in tr.layouts])[best["phase"]]
     at_start = (best["interval"] == 0) & (best["s"] == 0.0)
     at_end = (best["interval"] == intervals - 1) & (best["s"] == 1.0)

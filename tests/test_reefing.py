@@ -406,3 +406,37 @@ def test_a_reefed_sweep_on_a_graded_mesh_keeps_each_case_as_bad_input(example):
     )
     assert list(table.status) == ["bad input"] * 2
     assert all("a reefed opening takes equal intervals" in reason for reason in table.reason)
+
+
+def test_the_force_at_given_times_and_its_derivatives_agree_with_finite_differences(example):
+    """force_at_times on every stage of a reefed opening: the force at fixed t is the history's,
+    and its derivatives by inputs (the cut moving the later stages' clock among them) are the
+    differences of re-solved histories at the same t."""
+    from casadi_shock.analysis.sensitivity import force_at_times, state_derivatives
+    from casadi_shock.problem.keys import parameter_derivatives
+    from casadi_shock.solver.single import collocate_problem
+
+    found = collocate_problem(example)
+    solution = cs.solve(example)
+    stages = solution.stages
+    times = np.array(
+        [(0.3 + 0.4 * u) * s.start + (0.7 - 0.4 * u) * s.end for s in stages for u in (0.0, 1.0)]
+    )
+    force, gradient, rate = force_at_times(found, times, state_derivatives(found))
+    np.testing.assert_allclose(force, solution.history_at(time=times).force, rtol=1e-12)
+    keys = ["deployment.velocity", "load.weight", "reefing.1.cutter_time", "reefing.1.line_length"]
+    dF = gradient @ parameter_derivatives(example, keys, found.transcription.n_coefficients)[1]
+    for column, key in enumerate(keys):
+        x = example.value(key)
+        step = 1e-5 * abs(x)
+        up, down = (
+            cs.solve(example.with_value(key, x + s)).history_at(time=times).force for s in (step, -step)
+        )
+        noise = 1e-9 * np.abs(force).max() / step  # the solves' own precision, through the step
+        np.testing.assert_allclose(
+            dF[:, column], (up - down) / (2 * step), rtol=1e-4, atol=noise, err_msg=key
+        )
+    small = 1e-6 * times
+    ahead = solution.history_at(time=times + small).force
+    behind = solution.history_at(time=times - small).force
+    np.testing.assert_allclose(rate, (ahead - behind) / (2 * small), rtol=1e-4)

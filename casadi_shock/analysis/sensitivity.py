@@ -24,7 +24,7 @@ from casadi_shock.memo import built
 from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.collocation import speed_scale_gradient, speed_scale_of
 from casadi_shock.numerics.implicit import adjoint_rows, dense, implicit_derivatives
-from casadi_shock.numerics.interpolation import force_derivatives, locate, sample_positions
+from casadi_shock.numerics.interpolation import force_derivatives, locate_times, sample_positions
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.transcription import Transcription, transcription
@@ -261,45 +261,55 @@ def velocity_derivative(dz1: np.ndarray, z1: float, p: np.ndarray) -> np.ndarray
 def force_at_times(
     found: Collocated, times: np.ndarray, W: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The force at real times t in [0, t_f], its derivatives dF/dp at fixed t, and dF/dt.
+    """The force of any opening at real times t (s after snatch, within the opening), its
+    derivatives dF/dp at fixed t, and dF/dt.
 
-    At fixed t, T = t / t_f moves with t_f, and so does the local position s on the interval.
+    At fixed t a segment's T = (t - origin) / scale moves with its origin and scale (an unreefed
+    opening's T = t / t_f with t_f), and so does the local position s on the interval.
     """
     tr, w, p = found.transcription, found.w, found.p
-    tf, dtf = float(w[0]), W[0]
-    T = np.asarray(times, dtype=float) / tf
-    force = np.zeros(len(T))
-    gradient = np.zeros((len(T), len(p)))
-    rate = np.zeros(len(T))
-    for phase, (inside, k, s) in enumerate(locate(tr, p, T)):
-        if not inside.any():
-            continue
+    times = np.asarray(times, dtype=float)
+    head, n_head = w[: tr.n_head], tr.n_head
+    timing_w, timing_p = (None, None) if not tr.n_lines else evaluate_dense(_timing_jacobians(tr), w, p)
+    _, _, scales, _ = tr.timing_at(w, p)
+    force = np.zeros(len(times))
+    gradient = np.zeros((len(times), len(p)))
+    rate = np.zeros(len(times))
+    for index, inside, T, k, s in locate_times(tr, w, p, times):
         k = k.astype(int)
-        full = mapped(force_derivatives(tr)[phase][0], len(s))
-        out = [dense(v) for v in full(s, tr.layouts[phase].columns(w, k), k, tf, p)]
-        F, Fs, F_Z, F_tf, F_p, T_s, T_p = (out[i] for i in (0, 1, 3, 4, 5, 10, 11))
-        dF = _through_states(tr, W, phase, k, F_Z, F_tf, F_p)
-        dT = -np.outer(T[inside] / tf, dtf)  # T = t / t_f at fixed t
-        ds = (dT - T_p.reshape(len(s), -1)) / T_s.reshape(-1, 1)
+        full = mapped(force_derivatives(tr)[index][0], len(s))
+        out = [dense(v) for v in full(s, tr.layouts[index].columns(w, k), k, head, p)]
+        F, Fs, F_Z, F_h, F_p, T_s, T_p, T_h = (out[i] for i in (0, 1, 3, 4, 5, 10, 11, 12))
+        dF = _through_states(tr, W, index, k, F_Z, F_h, F_p)
+        scale = scales[index]
+        if timing_w is None:  # T = t / t_f at fixed t
+            dT = -np.outer(T / scale, W[0])
+        else:  # T = (t - origin) / scale at fixed t
+            d_origin = timing_w[4 * index + 3] @ W + timing_p[4 * index + 3]
+            d_scale = timing_w[4 * index + 2] @ W + timing_p[4 * index + 2]
+            dT = -(d_origin[None, :] + np.outer(T, d_scale)) / scale
+        moved = T_p.reshape(len(s), -1) + T_h.reshape(len(s), n_head) @ W[:n_head]  # T at fixed s
+        ds = (dT - moved) / T_s.reshape(-1, 1)
         force[inside] = F.ravel()
         gradient[inside] = dF + Fs.reshape(-1, 1) * ds
-        rate[inside] = Fs.ravel() / (T_s.ravel() * tf)  # dT/dt = 1 / t_f
+        rate[inside] = Fs.ravel() / (T_s.ravel() * scale)  # dT/dt = 1 / scale
     return force, gradient, rate
 
 
 def _through_states(
-    tr, W: np.ndarray, phase: int, k, d_Z: np.ndarray, d_tf: np.ndarray, d_p: np.ndarray
+    tr, W: np.ndarray, phase: int, k, d_Z: np.ndarray, d_head: np.ndarray, d_p: np.ndarray
 ) -> np.ndarray:
-    """Total dp-derivatives, one row per sample, of quantities on interval k[i] of a phase.
+    """Total dp-derivatives, one row per sample, of quantities on interval k[i] of a segment.
 
-    ``d_Z``, ``d_tf`` and ``d_p`` are their partial derivatives by the interval's scaled states,
-    by t_f and by p (one sample after another); the states and t_f move with p as W = dw/dp.
+    ``d_Z``, ``d_head`` and ``d_p`` are their partial derivatives by the interval's scaled
+    states, by the decision vector's head (the fill times, the T_r) and by p (one sample after
+    another); the states and the head move with p as W = dw/dp.
     """
     blocks = np.stack([W[tr.layouts[phase].block(int(kk))] for kk in k])  # (samples, |Z|, |p|)
     count = blocks.shape[0]
     return (
         np.einsum("ij,ijk->ik", d_Z.reshape(count, -1), blocks)
-        + d_tf.reshape(count, 1) * W[0]
+        + d_head.reshape(count, -1) @ W[: tr.n_head]
         + d_p.reshape(count, -1)
     )
 

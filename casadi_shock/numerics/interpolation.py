@@ -140,33 +140,44 @@ def evaluate(tr: Transcription, w: np.ndarray, p: np.ndarray, T: np.ndarray) -> 
     return {"T": T, "x": x, "outputs": outputs, "filled_share": share}
 
 
-def evaluate_times(tr: Transcription, w: np.ndarray, p: np.ndarray, time: np.ndarray) -> dict:
-    """States and outputs on the collocation polynomials of any opening at real times (s after
-    snatch, from 0 to the end of its last segment), with each time's segment and its T there
-    (its stage's own). A time on a boundary belongs to the segment that starts there (the force
-    just after a jump)."""
-    time = np.asarray(time, dtype=float)
-    timing = tr.timing_at(w, p)
-    T_start, T_end, scale, origin = timing
+def locate_times(
+    tr: Transcription, w: np.ndarray, p: np.ndarray, time: np.ndarray
+) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """For real times (s after snatch, from 0 to the end of the last segment) of any opening:
+    per segment that holds some, (segment, which of them, their T there, interval k, local s).
+    A time on a boundary belongs to the segment that starts there (the force just after a jump)."""
+    T_start, T_end, scale, origin = tr.timing_at(w, p)
     starts, ends = origin + scale * T_start, origin + scale * T_end
-    if np.any(~np.isfinite(time)) or np.any((time < 0) | (time > ends[-1])):
+    time = np.asarray(time, dtype=float)
+    if np.any(~np.isfinite(time)) or np.any((time < 0) | (time > ends[-1] * (1 + 1e-12))):
         raise ValueError(f"times must lie in [0, {ends[-1]:.6g}] s, the opening's span")
+    time = np.minimum(time, ends[-1])  # the end, to rounding, is the end
     # the last segment of positive length that starts at or before each time
-    lengths = ends > starts
-    candidates = np.flatnonzero(lengths)
+    candidates = np.flatnonzero(ends > starts)
     at = candidates[np.searchsorted(starts[candidates], time, side="right") - 1]
-    T = (time - origin[at]) / scale[at]
-    n_states = max(layout.phase.n_states for layout in tr.layouts)
-    x = np.zeros((n_states, len(time)))
-    outputs = np.zeros((len(OUTPUTS), len(time)))
+    out = []
     for index in np.unique(at).tolist():
         inside = at == index
         layout = tr.layouts[index]
-        span = T_end[index] - T_start[index]
-        k = layout.interval_of((T[inside] - T_start[index]) / span)
-        s = layout.local(T[inside], T_start[index], T_end[index], k)
+        T = (time[inside] - origin[index]) / scale[index]
+        k = layout.interval_of((T - T_start[index]) / (T_end[index] - T_start[index]))
+        out.append((index, inside, T, k, layout.local(T, T_start[index], T_end[index], k)))
+    return out
+
+
+def evaluate_times(tr: Transcription, w: np.ndarray, p: np.ndarray, time: np.ndarray) -> dict:
+    """States and outputs on the collocation polynomials of any opening at real times
+    (:func:`locate_times`), with each time's segment and its T there (its stage's own)."""
+    time = np.asarray(time, dtype=float)
+    n_states = max(layout.phase.n_states for layout in tr.layouts)
+    x = np.zeros((n_states, len(time)))
+    outputs = np.zeros((len(OUTPUTS), len(time)))
+    T, at = np.zeros(len(time)), np.zeros(len(time), dtype=int)
+    for index, inside, T_in, k, s in locate_times(tr, w, p, time):
+        layout = tr.layouts[index]
         function = mapped(interpolants(tr)[index], len(s))
         _, xs, out = function(s, layout.columns(w, k.astype(int)), k, w[: tr.n_head], p)
         x[: layout.phase.n_states, inside] = np.asarray(xs)
         outputs[:, inside] = np.asarray(out)
+        T[inside], at[inside] = T_in, index
     return {"T": T, "x": x, "outputs": outputs, "segment": at}

@@ -304,13 +304,15 @@ def _computed(problem: Problem, keys: list[str], rows, shift: float, window: flo
     if times.size:  # (an unreefed test: a reefed one's trace is refused by calibrate)
         n = collocated.transcription.n_coefficients
         dp = parameter_derivatives(problem, keys, n)[1]
-        force, dF, dF_dt = force_at_times(collocated, times, W)
-        dF = dF @ dp
         # samples outside the computed opening do not count (the model ends at full inflation),
-        # nor those around the jump at T_0
-        out = ~used_samples(times, found.values["filling_time"], problem.model.drag_only_until, window)
-        measured = np.array([r[2] for r in rows if r[1] == "trace"])
-        force[out], dF[out], dF_dt[out] = measured[out], 0.0, 0.0
+        # nor those around the jump at T_0: their residual is 0
+        used = used_samples(times, found.values["filling_time"], problem.model.drag_only_until, window)
+        force = np.array([r[2] for r in rows if r[1] == "trace"])
+        dF, dF_dt = np.zeros((len(times), len(keys))), np.zeros(len(times))
+        if used.any():
+            force[used], gradient_used, dF_dt[used] = force_at_times(collocated, times[used], W)
+            dF[used] = gradient_used @ dp
+        out = ~used
         values += list(force)
         gradient = np.vstack([gradient.reshape(len(single), len(keys)), dF])
         rate[len(single) :] = dF_dt

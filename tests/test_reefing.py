@@ -63,6 +63,18 @@ CASES = {
     "a light load, slow": lambda p: p.with_values(
         {"load.weight": 1500.0, "deployment.velocity": 120.0, "reefing.1.cutter_time": 10.0}
     ),
+    # its reefed stage's force maximum lies early, in the free segment, which the refinement
+    # must refine although that segment's own error is small
+    "an early peak before the line is taut": lambda p: p.with_values(
+        {
+            "reefing.1.line_length": 57.3057,
+            "reefing.1.area_ratio": 0.111863,
+            "reefing.1.cutter_time": 19.2329,
+            "load.weight": 655.821,
+            "deployment.velocity": 98.8721,
+            "deployment.angle": 54.4203,
+        }
+    ),
 }
 
 

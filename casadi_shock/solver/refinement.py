@@ -88,12 +88,16 @@ def finer(
     p: np.ndarray,
     first: bool,
     share: float,
+    failed: tuple[int, ...] = (),
 ) -> Collocation:
     """The next mesh after a solution that failed its verification: graded where the drag-only
     period asks (judged after the first mesh only), else split where its defect is largest; a
-    reefed opening's with the intervals of its worst kinds of segment doubled."""
+    reefed opening's with the intervals of its worst kinds of segment doubled, and those of the
+    segments whose force maximum failed its check (``failed``)."""
     if tr.n_lines:
-        return collocation.refined_kinds(worst_kinds(tr, p, w))
+        kinds = worst_kinds(tr, p, w)
+        kinds += tuple(dict.fromkeys(tr.segments[i].kind for i in failed if tr.segments[i].kind not in kinds))
+        return collocation.refined_kinds(kinds)
     graded = resolving(collocation, params, float(w[0])) if first else collocation
     return graded if graded != collocation else split_worst(tr, w, p, share)
 

@@ -193,6 +193,15 @@ class Collocated:
         return float(self.transcription.final_velocity(self.w, self.p))
 
 
+@dataclass(frozen=True)
+class Failure:
+    """What failed a solution's verification, and the segments whose check it was (a force
+    maximum's; none where the motion's check failed)."""
+
+    message: str
+    segments: tuple[int, ...] = ()
+
+
 def collocate(
     params: Parameters,
     collocation: Collocation | None = None,
@@ -246,11 +255,13 @@ def collocate(
         if not failure:
             _check_cutters(tr, w, p)
             found = _verified(tr, params, p, w, stats, refinements, options.tolerance)
-            if not isinstance(found, str):
+            if isinstance(found, Collocated):
                 return found
-            failure = f"failed verification: {found}"
+            failure = f"failed verification: {found.message}"
             previous, fill = (tr, w), w[: tr.n_stages]
-            finer = refinement.finer(collocation, params, tr, w, p, not refinements, limits.split_share)
+            finer = refinement.finer(
+                collocation, params, tr, w, p, not refinements, limits.split_share, found.segments
+            )
         else:
             previous, finer = None, refinement.doubled(tr)
         tried.append(f"{collocation.describe(reefed)}: {failure}")
@@ -289,12 +300,12 @@ def _verified(
     stats: dict,
     refinements: int,
     tolerance: float,
-) -> Collocated | str:
+) -> Collocated | Failure:
     """The verified solution, or what failed its verification."""
     try:
         check = verify_chain(tr, p, w, tolerance)
         if not check.passed:
-            return check.describe()
+            return Failure(check.describe())
         timing = tr.timing_at(w, p)
         stages = []
         for name, kind, indices in tr.result_stages():
@@ -308,10 +319,11 @@ def _verified(
             peak_check = check_peak(tr, p, w, peak, at_end, check)
             if not peak_check.passed:
                 where = f"{name}: " if tr.n_lines else ""
-                return (
+                message = (
                     f"{where}F_max off by {peak_check.force_error:.2e}, its time by"
                     f" {peak_check.time_error:.2e} of t_f"
                 )
+                return Failure(message, (peak.phase,))
             first, last, index = indices[0], indices[-1], peak.phase
             stages.append(
                 StagePeak(
@@ -339,7 +351,7 @@ def verified_solution(
     are; None where it fails its verification."""
     _check_cutters(tr, w, p)
     found = _verified(tr, params, p, w, {"return_status": "Newton", "iter_count": 0}, 0, tolerance)
-    return None if isinstance(found, str) else found
+    return found if isinstance(found, Collocated) else None
 
 
 def _check_cutters(tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:

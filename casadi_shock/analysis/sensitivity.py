@@ -144,6 +144,7 @@ def _parameter_derivatives(found: Collocated, rows) -> dict[str, np.ndarray]:
     """
     tr, w, p = found.transcription, found.w, found.p
     timing_w, timing_p = evaluate_dense(_timing_jacobians(tr), w, p)  # row 4 i + r: segment i's r
+    scales = tr.timing_at(w, p)[2]
     last, final = 4 * (len(tr.segments) - 1), tr.layouts[-1].final_index
     reefed = bool(tr.n_lines)
     cotangents = [timing_w[last + 3] + timing_w[last + 2], _unit(len(w), final)]
@@ -151,7 +152,7 @@ def _parameter_derivatives(found: Collocated, rows) -> dict[str, np.ndarray]:
     for stage in found.stages:
         if reefed and stage.filling_time is not None:
             cotangents.append(_unit(len(w), tr.segments[stage.segment].stage))
-        peak = _peak_partials(tr, w, p, stage, timing_w, timing_p)
+        peak = _peak_partials(tr, w, p, stage, scales[stage.segment], timing_w, timing_p)
         cotangents += peak[:3]
         peaks.append(peak)
     found_rows = iter(rows(np.column_stack(cotangents)))
@@ -178,15 +179,15 @@ def _parameter_derivatives(found: Collocated, rows) -> dict[str, np.ndarray]:
     return {**first, **out}
 
 
-def _peak_partials(tr, w, p, stage, timing_w, timing_p) -> tuple:
+def _peak_partials(tr, w, p, stage, scale: float, timing_w, timing_p) -> tuple:
     """A stage peak's cotangents of w (of F, dF/ds and its time t at fixed s), then the partial
-    derivatives by p of F, dF/ds and t, d2F/ds2 and dt/ds."""
+    derivatives by p of F, dF/ds and t, d2F/ds2 and dt/ds; ``scale`` is its segment's."""
     index, k, layout = stage.segment, stage.interval, tr.layouts[stage.segment]
     Z = layout.nodes(w)[k].T
     head = w[: tr.n_head]
     out = evaluate_dense(force_derivatives(tr)[index][0], stage.s, Z, k, head, p)
     _, _, F_ss, F_Z, F_h, F_p, Fs_Z, Fs_h, Fs_p, T, T_s, T_p, T_h = out
-    T, scale = T.item(), float(tr.timing_at(w, p)[2, index])
+    T = T.item()
     block = layout.block(k)
     cotangents = []
     for d_Z, d_h in ((F_Z, F_h), (Fs_Z, Fs_h)):

@@ -182,13 +182,14 @@ def _prefer_ends(tr, W, P, forces, slices, chosen_segments, best, end_tie) -> No
     ends = [(index, first) for index in chosen_segments for first in (True, False)]
     values = forces[[slices[i].start if first else slices[i].stop - 1 for i, first in ends]]
     F = values.max(axis=0)
-    if not np.any(best["force"] <= F + end_tie * np.abs(F)):  # every maximum beats every end
+    tied = best["force"] <= F + end_tie * np.abs(F)
+    if not tied.any():  # every maximum beats every end
         return
     top = np.argmax(values, axis=0)
     intervals = np.array([layout.intervals for layout in tr.layouts])[best["phase"]]
     at_start = (best["interval"] == 0) & (best["s"] == 0.0)
     at_end = (best["interval"] == intervals - 1) & (best["s"] == 1.0)
-    taken = ~(at_start | at_end) & (best["force"] <= F + end_tie * np.abs(F))
+    taken = ~(at_start | at_end) & tied
     for case in np.flatnonzero(taken):
         index, first = ends[top[case]]
         T_start, T_end = tr.timing_at(W[:, case], P[:, case])[:2, index]

@@ -135,13 +135,15 @@ def solve_many(
             reefed.setdefault(problem.structure(), []).append(index)
             continue
         groups.setdefault((problem.parameters().n_coefficients(), problem.load.tethered), []).append(index)
+    try:
+        mesh, refused = staged_mesh(collocation), None
+    except ProblemError as error:  # a graded mesh: each reefed case's reason, not the batch's
+        refused = CaseResult(status="bad input", reason=str(error))
     for structure, indices in reefed.items():
         group = [problems[i] for i in indices]
-        try:
-            mesh = staged_mesh(collocation)
-        except ProblemError as error:  # a graded mesh: each reefed case's reason, not the batch's
+        if refused is not None:
             for index in indices:
-                results[index] = CaseResult(status="bad input", reason=str(error))
+                results[index] = refused
             continue
         if _small(len(group) if batch is None else batch, (structure, mesh)):
             solved = [single_result(problem, mesh, "IPOPT (single)", options) for problem in group]

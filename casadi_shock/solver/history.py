@@ -140,21 +140,13 @@ class Trajectory:
             x = np.concatenate([segment["x"][:2] for segment in segments], axis=1)
             outputs = np.concatenate([segment["outputs"] for segment in segments], axis=1)
             share = np.concatenate([_filled_share(kind, part) for kind, part in zip(tr.segments, segments)])
+            number = _stage_numbers(tr)
             stage = None
-            if tr.n_lines:
-                number = {i: n + 1 for n, (_, _, indices) in enumerate(tr.result_stages()) for i in indices}
+            if number is not None:
                 stage = np.concatenate(
                     [np.full(len(part["T"]), number[i]) for i, part in enumerate(segments)]
                 )
-        return History(
-            time=time,
-            T=T,
-            velocity=x[0],
-            angle=np.degrees(x[1]),
-            filled_share=share,
-            stage=stage,
-            **dict(zip(OUTPUTS, outputs)),
-        )
+        return _history(time, T, x, outputs, share, stage)
 
     def history_at_times(self, time: np.ndarray) -> History:
         """The histories at real times (s after snatch) of any opening."""
@@ -166,19 +158,29 @@ class Trajectory:
             inside = at == index
             part = {"T": found["T"][inside], "x": x[:, inside]}
             share[inside] = _filled_share(tr.segments[index], part)
-        stage = None
-        if tr.n_lines:
-            number = {i: n + 1 for n, (_, _, indices) in enumerate(tr.result_stages()) for i in indices}
-            stage = np.array([number[i] for i in at.tolist()])
-        return History(
-            time=np.asarray(time, dtype=float),
-            T=found["T"],
-            velocity=x[0],
-            angle=np.degrees(x[1]),
-            filled_share=share,
-            stage=stage,
-            **dict(zip(OUTPUTS, outputs)),
-        )
+        number = _stage_numbers(tr)
+        stage = None if number is None else np.array([number[i] for i in at.tolist()])
+        return _history(np.asarray(time, dtype=float), found["T"], x, outputs, share, stage)
+
+
+def _stage_numbers(tr: Transcription) -> dict[int, int] | None:
+    """Each segment's stage, 1, 2, ... in the order of ``Solution.stages`` (None: unreefed)."""
+    if not tr.n_lines:
+        return None
+    return {i: n + 1 for n, (_, _, indices) in enumerate(tr.result_stages()) for i in indices}
+
+
+def _history(time, T, x, outputs, share, stage) -> History:
+    """A History of the states x (v, theta, ...) and the outputs' rows at the samples."""
+    return History(
+        time=time,
+        T=T,
+        velocity=x[0],
+        angle=np.degrees(x[1]),
+        filled_share=share,
+        stage=stage,
+        **dict(zip(OUTPUTS, outputs)),
+    )
 
 
 def _filled_share(segment, part: dict) -> np.ndarray:

@@ -185,10 +185,6 @@ class Collocated:
         return self.peak_stage.peak
 
     @property
-    def peak_check(self) -> PeakVerification:
-        return self.peak_stage.check
-
-    @property
     def final_velocity(self) -> float:
         return float(self.transcription.final_velocity(self.w, self.p))
 

@@ -312,10 +312,9 @@ def _computed(problem: Problem, keys: list[str], rows, shift: float, window: flo
         if used.any():
             force[used], gradient_used, dF_dt[used] = force_at_times(collocated, times[used], W)
             dF[used] = gradient_used @ dp
-        out = ~used
         values += list(force)
         gradient = np.vstack([gradient.reshape(len(single), len(keys)), dF])
         rate[len(single) :] = dF_dt
-        counted[len(single) :] = ~out
+        counted[len(single) :] = used
     gradient = np.asarray(gradient, dtype=float).reshape(len(rows), len(keys))
     return np.array(values), gradient, rate, counted

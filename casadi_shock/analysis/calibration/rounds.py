@@ -23,7 +23,6 @@ from casadi_shock.analysis.calibration.problem import EXCURSION, NLP, TestShape,
 from casadi_shock.analysis.fitting import objectives
 from casadi_shock.analysis.fitting.problem import FitShape
 from casadi_shock.errors import SolverError
-from casadi_shock.numerics.peaks import held
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.problem import units
 from casadi_shock.problem.atmosphere import isa_altitude, isa_density
@@ -203,7 +202,7 @@ def _round(tests: list[Test], unknowns: Unknowns, x: np.ndarray, options: Calibr
         measures = tuple(what for what, *_ in test.rows if what != "trace")
         peak = None
         if "max_force" in measures:
-            held_at = found.peak.s if held(tr, found.peak.phase, found.peak.interval, found.peak.s) else None
+            held_at = found.peak.s if found.peak_stage.held else None
             peak = (found.peak.phase, found.peak.interval, held_at)
             if held_at is None:
                 positions.append(found.peak.s)

@@ -50,7 +50,7 @@ began = time.perf_counter()
 table = cs.sweep(g12d, grid, progress=False)
 batch = len(table.status) / (time.perf_counter() - began)
 warm = {"warm solve": median_time(g12d, calls), "warm reefed solve": median_time(reefed, max(1, calls // 5))}
-print(json.dumps({**warm, "batch": batch}))
+print(json.dumps({**warm, "batch": batch, "source": cs.__file__}))
 """
 
 #: Each figure's label, unit, scale and whether more is better.
@@ -62,8 +62,10 @@ FIGURES = {
 }
 
 
-def run(argv: list[str], env: dict) -> str:
-    return subprocess.run(argv, check=True, capture_output=True, text=True, env=env).stdout
+def run(argv: list[str], env: dict, tree: Path) -> str:
+    """A process of a tree: in its folder, so that ``python -c`` and ``-m`` import its package
+    (the working folder comes first on their path)."""
+    return subprocess.run(argv, check=True, capture_output=True, text=True, env=env, cwd=tree).stdout
 
 
 def environment(tree: Path, cache: Path) -> dict:
@@ -95,19 +97,25 @@ def main() -> None:
                 label: environment(tree, Path(scratch) / f"cache-{i}")
                 for i, (label, tree) in enumerate(trees.items())
             }
-            for env in envs.values():
-                run([sys.executable, "-m", "casadi_shock.cli", "compile", str(G12D), str(REEFED)], env)
+            for label, env in envs.items():
+                run(
+                    [sys.executable, "-m", "casadi_shock.cli", "compile", str(G12D), str(REEFED)],
+                    env,
+                    trees[label],
+                )
             found = {label: {name: [] for name in FIGURES} for label in trees}
             command = [sys.executable, "-m", "casadi_shock.cli", "solve", str(G12D)]
             for round_ in range(args.rounds):  # taking turns, each first in every other round
                 for label, env in list(envs.items())[:: 1 if round_ % 2 == 0 else -1]:
-                    warm = json.loads(
-                        run([sys.executable, "-c", WARM, str(G12D), str(REEFED), str(args.calls)], env)
-                    )
+                    argv = [sys.executable, "-c", WARM, str(G12D), str(REEFED), str(args.calls)]
+                    warm = json.loads(run(argv, env, trees[label]))
+                    source = Path(warm.pop("source")).resolve()
+                    if not source.is_relative_to(trees[label].resolve()):
+                        raise RuntimeError(f"{label}'s process imported {source}")
                     for name, value in warm.items():
                         found[label][name].append(value)
                     began = time.perf_counter()
-                    run(command, env)
+                    run(command, env, trees[label])
                     found[label]["cold command"].append(time.perf_counter() - began)
         finally:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(other)], check=True)

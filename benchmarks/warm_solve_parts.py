@@ -25,10 +25,10 @@ sys.path.insert(0, str(ROOT))
 from casadi_shock import load_problem, solve  # noqa: E402
 from casadi_shock.numerics.buffers import evaluate  # noqa: E402
 from casadi_shock.numerics.guess import initial_guess  # noqa: E402
-from casadi_shock.numerics.peaks import held, locate_peak  # noqa: E402
+from casadi_shock.numerics.peaks import locate_peak  # noqa: E402
 from casadi_shock.solver.ipopt import solve_nlp  # noqa: E402
 from casadi_shock.solver.peak_check import verify_peak  # noqa: E402
-from casadi_shock.solver.single import _solution, collocate  # noqa: E402
+from casadi_shock.solver.single import collocate, solution_of  # noqa: E402
 from casadi_shock.solver.verification import verify  # noqa: E402
 
 
@@ -53,8 +53,7 @@ def main() -> None:
     n = tr.n_variables
     guess = evaluate(initial_guess(tr), p)[0]
     farther = w + 10 * (guess - w)
-    peak = found.peak
-    at_end = held(tr, peak.phase, peak.interval, peak.s)
+    peak, at_end = found.peak, found.peak_stage.held
     tf, final = float(w[0]), float(tr.final_velocity(w, p))
     parts = {
         "warm solve (all of it)": lambda: solve(problem),
@@ -67,7 +66,7 @@ def main() -> None:
         "the peak's march": lambda: verify_peak(
             p, tr.n_coefficients, tf, peak.T, peak.phase, peak.force, at_end
         ),
-        "the Solution": lambda: _solution(found, problem.units),
+        "the Solution": lambda: solution_of(found, problem.units),
     }
     iterations = {
         "IPOPT from the solution": solve_nlp(tr, p, None, start=w)[1]["iter_count"],

@@ -169,7 +169,7 @@ def fit_figure(path: Path, fit) -> Path:
     fit.plot(ax=top)
     force = fit.solution.unit("max_force")
     top.set_title(
-        f"t_f = {fit.filling_time:.4g} +- {fit.filling_time_error:.2g} s,"
+        f"{fit.time_name} = {fit.filling_time:.4g} +- {fit.filling_time_error:.2g} s,"
         f" F_max = {fit.solution.max_force:.5g} {force}, rms residual {fit.rms_residual:.3g} {force}"
     )
     middle.plot(fit.trace.time[fit.used], fit.residuals, ".", markersize=2)

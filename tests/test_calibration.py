@@ -125,6 +125,25 @@ def test_a_force_trace_is_a_measurement(g12d_problem):
     assert found.values["deployment.altitude"] == pytest.approx(2500.0, rel=1e-5)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["ipopt", "least-squares"])
+def test_a_reefed_drops_force_trace_is_a_measurement(reefed_problem, method):
+    """The independent staged solver's force over the whole reefed opening (its reefed inflation,
+    hold and disreef stage) gives back the altitude that made it."""
+    truth = reefed_problem.with_value("deployment.altitude", 2500.0)
+    reference = reefed_reference(truth)
+    end = reference["stages"][-1]["end"]
+    time = np.linspace(0.02, 0.98, 80) * end
+    unmeasured = dataclasses.replace(reefed_problem, measured=cs.Measured())
+    found = calibrate(
+        [unmeasured],
+        {"deployment.altitude": (0.0, 6000.0)},
+        traces=[Trace(time, reference["force"](time))],
+        method=method,
+    )
+    assert found.values["deployment.altitude"] == pytest.approx(2500.0, rel=1e-5)
+
+
 def test_unknowns_the_measurements_cannot_tell_apart():
     # the parachute's and the suspension's weights enter the model only as their sum
     problems = measured_by_reference({"parachute.weight": 12.0})
@@ -255,10 +274,6 @@ def test_bad_calibrations_are_one_clear_line(capsys, reefed_problem):
         calibrate([unmeasured], {"parachute.weight": (0.0, 1.0)})
     with pytest.raises(ProblemError, match="method must be one of ipopt, least-squares"):
         calibrate(problems, {"parachute.weight": (0.0, 1.0)}, method="newton")
-    reefed = reefed_problem
-    trace = Trace(np.linspace(0.0, 1.0, 20), np.ones(20))
-    with pytest.raises(ProblemError, match="a force trace is compared with an unreefed opening only"):
-        calibrate(reefed, {"load.weight": (4000.0, 5000.0)}, traces=[trace])
     with pytest.raises(ProblemError, match="mix imperial and SI units"):
         calibrate([problems[0], SI_PROBLEM], {"model.drag_coefficient": (0.5, 1.0)})
     with pytest.raises(ProblemError, match="a snatch instant is fitted to a trace; give one"):

@@ -18,7 +18,7 @@ from casadi_shock.cli import main
 from casadi_shock.physics import equations
 from casadi_shock.physics.published import COMBINATIONS
 from casadi_shock.problem.measurements import Trace, read_trace
-from tests.conftest import G12D_205
+from tests.conftest import G12D_205, reefed_reference
 
 DEGREE = 7  # the known area: the Test 44 curve of combinations 1, 4 and 5
 NOISE = 50.0  # lbf, about 0.8% of F_max
@@ -61,6 +61,34 @@ def test_a_noise_free_trace_is_fitted_back_to_solver_accuracy(truth, start):
     T = np.linspace(0.15, 1.0, 50)
     fitted, known = area_curves(fit, T)
     np.testing.assert_allclose(fitted, known, atol=1e-8)
+
+
+@pytest.mark.slow
+def test_a_reefed_openings_trace_is_fitted_back_against_the_staged_reference(reefed_problem):
+    """The independent staged solver's force over the reefed G-11A's whole opening, made with the
+    Test 44 area curve in place of combination 11's: fitted from combination 11's, every stage's
+    fill time and force maximum, and the area's shape, come back."""
+    truth = dataclasses.replace(
+        reefed_problem, inflation=cs.Inflation(combination=11, area=COMBINATIONS[4].area)
+    )
+    reference = reefed_reference(truth)
+    end = reference["stages"][-1]["end"]
+    time = np.linspace(0.0, 1.15 * end, 400)
+    fit = fit_area(reefed_problem, Trace(time, reference["force"](np.minimum(time, end))), degree=DEGREE)
+    known = [stage for stage in reference["stages"]]
+    assert len(fit.solution.stages) == len(known)
+    for stage, expected in zip(fit.solution.stages, known):
+        if expected["filling_time"] is not None:
+            assert stage.filling_time == pytest.approx(expected["filling_time"], rel=1e-8)
+        assert stage.max_force == pytest.approx(expected["max_force"], rel=1e-8)
+    assert fit.filling_time == pytest.approx(end, rel=1e-8)
+    assert len(fit.stage_filling_time_errors) == 2
+    assert fit.rms_residual < 1e-7 * reference["max_force"]
+    # the stages use the area's shape, a(T) / a(1): its scale is fixed by a(1) = k
+    T = np.linspace(0.15, 1.0, 50)
+    fitted, known_area = area_curves(fit, T)
+    np.testing.assert_allclose(fitted / fitted[-1], known_area / known_area[-1], atol=1e-8)
+    assert [stage["name"] for stage in fit.to_dict()["stages"]] == ["reefed 1", "disreef"]
 
 
 @pytest.mark.slow

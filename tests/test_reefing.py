@@ -326,11 +326,12 @@ def _as_dict(problem: cs.Problem) -> dict:
 @pytest.mark.parametrize(
     "command, words",
     [
-        (["fit-area", str(EXAMPLE), "--trace", "{trace}"], "fit-area fits the functions of an unreefed"),
+        # the trace ends at 3.9 s, before the cutters fire at 6 s
+        (["fit-area", str(EXAMPLE), "--trace", "{trace}"], "the trace ends 3.9 s after snatch, too early"),
         (["extract-inflow", str(EXAMPLE), "--filling-time", "4"], "extract-inflow works on an unreefed"),
     ],
 )
-def test_the_unstaged_tools_say_so_for_a_reefed_problem(command, words, tmp_path, capsys):
+def test_what_a_reefed_problem_cannot_take_is_one_line(command, words, tmp_path, capsys):
     trace = tmp_path / "trace.csv"
     trace.write_text("time,force\n" + "".join(f"{0.1 * i},{100.0 * i}\n" for i in range(40)))
     assert main([part.format(trace=trace) for part in command]) == 2

@@ -146,7 +146,14 @@ def locate_times(
     """For real times (s after snatch, from 0 to the end of the last segment) of any opening:
     per segment that holds some, (segment, which of them, their T there, interval k, local s).
     A time on a boundary belongs to the segment that starts there (the force just after a jump)."""
-    T_start, T_end, scale, origin = tr.timing_at(w, p)
+    return locate_on(tr, tr.timing_at(w, p), time)
+
+
+def locate_on(
+    tr: Transcription, timing: np.ndarray, time: np.ndarray
+) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """:func:`locate_times` on a solution's :attr:`~Transcription.timing` (its numbers)."""
+    T_start, T_end, scale, origin = timing
     starts, ends = origin + scale * T_start, origin + scale * T_end
     time = np.asarray(time, dtype=float)
     if np.any(~np.isfinite(time)) or np.any((time < 0) | (time > ends[-1] * (1 + 1e-12))):

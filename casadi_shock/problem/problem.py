@@ -229,9 +229,11 @@ class Problem:
     def with_polynomials(
         self, area: tuple[float, ...] | None = None, inflow: tuple[float, ...] | None = None
     ) -> Problem:
-        """The same case with explicit area and/or inflow coefficients in place of its own."""
+        """The same case with explicit area and/or inflow coefficients in place of its own (a
+        reefed problem keeps its combination: its stages' defaults then derive from these)."""
         own_area, own_inflow = self.inflation.polynomials()
         chosen = Inflation(
+            combination=self.inflation.combination if self.reefing else None,
             area=tuple(own_area if area is None else area),
             inflow=tuple(own_inflow if inflow is None else inflow),
         )

@@ -121,8 +121,6 @@ def _tests(problems, traces) -> tuple[list[Problem], list[Trace | None]]:
                 f"calibrate: test {i + 1}'s trace must be a Trace (casadi_shock.read_trace), got"
                 f" {type(trace).__name__}"
             )
-        if trace is not None and problem.reefing:
-            raise ProblemError("calibrate: a force trace is compared with an unreefed opening only")
     if len({problem.units for problem in problems}) > 1:
         raise ProblemError("calibrate: the tests mix imperial and SI units; give them in one system")
     return problems, traces
@@ -286,12 +284,13 @@ class _Model:
 def _computed(problem: Problem, keys: list[str], rows, shift: float, window: float) -> tuple[np.ndarray, ...]:
     """One test's computed measurements (its F_max and t_f, then its trace's samples at the
     model's times t - shift), their derivatives by the unknowns, dF/dt at the samples and
-    whether each counts (outside the ``window`` around T_0): one verified solve and one dw/dp
-    for all of them."""
+    whether each counts (outside the ``window`` around the force's jumps): one verified solve
+    and one dw/dp for all of them."""
+    traced = any(r[1] == "trace" for r in rows)
     try:
         collocated = collocate_problem(problem)
-        # dw/dp for an unreefed test's trace samples; a reefed test's results take adjoint rows
-        W = None if problem.reefing else state_derivatives(collocated)
+        # dw/dp for a trace's samples and an unreefed test's history; otherwise adjoint rows
+        W = state_derivatives(collocated) if traced or not problem.reefing else None
         found = sensitivities_at(problem, collocated, keys, W)
     except SolverError as error:
         raise SolverError(f"calibrate: {problem.name or 'a test'}: {error}") from None
@@ -301,12 +300,12 @@ def _computed(problem: Problem, keys: list[str], rows, shift: float, window: flo
     rate = np.zeros(len(rows))
     counted = np.ones(len(rows), dtype=bool)
     times = np.array([r[4] for r in rows if r[1] == "trace"]) - shift
-    if times.size:  # (an unreefed test: a reefed one's trace is refused by calibrate)
-        n = collocated.transcription.n_coefficients
-        dp = parameter_derivatives(problem, keys, n)[1]
+    if times.size:
+        tr = collocated.transcription
+        dp = parameter_derivatives(problem, keys, tr.n_coefficients)[1]
         # samples outside the computed opening do not count (the model ends at full inflation),
-        # nor those around the jump at T_0: their residual is 0
-        used = used_samples(times, found.values["filling_time"], problem.model.drag_only_until, window)
+        # nor those around the force's jumps: their residual is 0
+        used = used_samples(tr, tr.timing_at(collocated.w, collocated.p), times, window)
         force = np.array([r[2] for r in rows if r[1] == "trace"])
         dF, dF_dt = np.zeros((len(times), len(keys))), np.zeros(len(times))
         if used.any():

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from casadi_shock.analysis.fitting.problem import FitShape, slot_misfit
+from casadi_shock.analysis.fitting.problem import slot_data_size, slot_misfit
 from casadi_shock.memo import built, per_thread
 from casadi_shock.numerics.interpolation import on_interval
 from casadi_shock.numerics.mesh import Collocation
@@ -51,7 +51,7 @@ class TestShape:
     columns: tuple[tuple[int, tuple[int, ...]], ...]
     measures: tuple[str, ...]
     peak: tuple[int, int, float | None] | None
-    slots: tuple[int, int] | None
+    slots: tuple[int, ...] | None
     origin: int | None = None
 
     @property
@@ -61,11 +61,7 @@ class TestShape:
     @property
     def size(self) -> int:
         """Its parameters: b, D's entries, (measured, sigma) per measurement, the trace's slots."""
-        data = 0
-        if self.slots is not None:
-            structure = self.structure
-            fit = FitShape(self.collocation, structure.n_coefficients, structure.tethered, (), self.slots)
-            data = fit.data_size()
+        data = 0 if self.slots is None else slot_data_size(self.transcription, self.slots)
         moved = sum(len(rows) for _, rows in self.columns)
         return self.structure.size + moved + 2 * len(self.measures) + data
 
@@ -119,7 +115,7 @@ def calibration_nlp(
             k += 2
         if shape.slots is not None:
             shift = 0.0 if shape.origin is None else v[shape.origin]
-            f += slot_misfit(tr, shape.slots, w, w[0], p, q[k:], shift) / 2
+            f += slot_misfit(tr, shape.slots, w, p, q[k:], shift) / 2
         measures.append(ca.vertcat(opening, peak_force, s))
     x = ca.vertcat(*variables, *positions)
     traced = any(shape.slots is not None for shape in shapes)

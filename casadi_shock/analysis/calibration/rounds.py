@@ -21,7 +21,6 @@ import numpy as np
 from casadi_shock.analysis.calibration.options import CalibrationOptions
 from casadi_shock.analysis.calibration.problem import EXCURSION, NLP, TestShape, calibration_nlp
 from casadi_shock.analysis.fitting import objectives
-from casadi_shock.analysis.fitting.problem import FitShape
 from casadi_shock.errors import SolverError
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.problem import units
@@ -108,13 +107,17 @@ class Test:
         times, forces, sigmas = (np.array(c) for c in zip(*samples))
         return times, forces, float(sigmas[0])
 
-    def assignment(self, filling_time: float) -> np.ndarray | None:
+    @property
+    def timing(self) -> np.ndarray:
+        """Every segment's span, scale and origin at the verified solve."""
+        return self.found.transcription.timing_at(self.found.w, self.found.p)
+
+    def assignment(self) -> np.ndarray | None:
+        """Each trace sample's segment and interval at the verified solve (None: no trace)."""
         trace = self.trace()
         if trace is None:
             return None
-        tr = self.found.transcription
-        times = trace[0] - self.shift
-        return objectives.assign(tr, self.found.params, times, filling_time, self.window)
+        return objectives.assign(self.found.transcription, self.timing, trace[0] - self.shift, self.window)
 
 
 @dataclass
@@ -206,7 +209,7 @@ def _round(tests: list[Test], unknowns: Unknowns, x: np.ndarray, options: Calibr
             peak = (found.peak.phase, found.peak.interval, held_at)
             if held_at is None:
                 positions.append(found.peak.s)
-        assignment = test.assignment(found.w[0])
+        assignment = test.assignment()
         assignments.append(assignment)
         slots = None if assignment is None else objectives.slots_for(tr, assignment)
         shape = TestShape(tr.structure, tr.collocation, columns, measures, peak, slots, test.origin)
@@ -216,9 +219,8 @@ def _round(tests: list[Test], unknowns: Unknowns, x: np.ndarray, options: Calibr
         parameters += [[m, sigma] for what, m, sigma, _ in test.rows if what != "trace"]
         if slots is not None:
             times, forces, sigma = test.trace()
-            fit = FitShape(tr.collocation, tr.n_coefficients, tr.tethered, (), slots)
             data = objectives.misfit_data(
-                fit, found.params, times, forces, assignment, found.w[0], sigma, test.shift
+                tr, slots, test.timing, times, forces, assignment, sigma, test.shift
             )
             parameters.append(data)
         x0.append(found.w)
@@ -226,11 +228,13 @@ def _round(tests: list[Test], unknowns: Unknowns, x: np.ndarray, options: Calibr
         lower = -upper
         lower[: tr.n_stages] = 1e-3 * found.w[: tr.n_stages]  # every fill time stays positive
         if slots is not None:
-            # A round moves the samples by about EXCURSION of an interval at most: t_f by that
-            # share of the intervals, the origin by as much of t_f; the next round goes on.
-            share = EXCURSION / tr.layouts[1].intervals
-            lower[0], upper[0] = found.w[0] * (1 - share), found.w[0] * (1 + share)
-            own[:, offset] = lower[0], upper[0]
+            # A round moves the samples by about EXCURSION of an interval at most: each fill time
+            # by that share of its stage's intervals, the origin by as much of the first t_f; the
+            # next round goes on.
+            share = EXCURSION / max(layout.intervals for layout in tr.layouts if layout.phase.fills)
+            fills = found.w[: tr.n_stages]
+            lower[: tr.n_stages], upper[: tr.n_stages] = fills * (1 - share), fills * (1 + share)
+            own[:, offset : offset + tr.n_stages] = lower[: tr.n_stages], upper[: tr.n_stages]
             if test.origin is not None:
                 reach = share * found.w[0] / (high[test.origin] - low[test.origin])
                 for side, edge in ((0, u0[test.origin] - reach), (1, u0[test.origin] + reach)):
@@ -272,12 +276,10 @@ def _settled(last: _Round, solution: np.ndarray, tests: list[Test]) -> bool:
             return False
         assignment = last.assignments[j]
         if assignment is not None:
-            times = test.trace()[0]
-            tr = found.transcription
-            spans = [tuple(float(e) for e in layout.phase.span(found.p)) for layout in tr.layouts]
-            now = test.assignment(found.w[0])
+            times = test.trace()[0] - test.shift
+            now = test.assignment()
             if not np.array_equal(now[:, 0] >= 0, assignment[:, 0] >= 0):
                 return False
-            if objectives.excursion(tr, spans, times - test.shift, tf, assignment) >= EXCURSION:
+            if objectives.excursion(found.transcription, test.timing, times, assignment) >= EXCURSION:
                 return False
     return True

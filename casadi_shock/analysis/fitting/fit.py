@@ -4,8 +4,11 @@ One IPOPT problem: the polynomial's coefficients, t_f and the collocation states
 variables; the collocation equations and Eq 27 are constraints, so t_f stays the filling time of
 the fitted area; the objective is the squared difference between the calculated force at the
 history's grid points T and a smooth (cubic B-spline) interpolant of the trace at t = t_f T.
-Around the jump at T_0 a window is left out of the objective: there the trace and the model
-jump at places that only coincide at the optimum. The IPOPT problems are built once per shape
+Around the force's jumps (at T_0; a reefed opening's at every stage's end and cut) a window is
+left out of the objective: there the trace and the model jump at places that only coincide at
+the optimum. A reefed opening is fitted the same way, every stage's fill time a decision
+variable: the fitted polynomials are [inflation]'s, which the last stage uses and from which
+every stage whose own functions are not given derives its own. The IPOPT problems are built once per shape
 with the trace and the case as parameters (:mod:`.problem`), so a later fit of the same
 discretisation and degree does no symbolic work.
 
@@ -32,10 +35,11 @@ from casadi_shock.analysis.fitting.options import FitOptions, options_of
 from casadi_shock.analysis.fitting.result import AreaFit, fit_statistics
 from casadi_shock.errors import ProblemError, SolverError, reason
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.physics.parameters import MIN_COEFFICIENTS, Parameters
+from casadi_shock.physics.parameters import MIN_COEFFICIENTS
+from casadi_shock.physics.stages import Structure, staged_vector
 from casadi_shock.problem.measurements import Trace, read_trace
 from casadi_shock.problem.problem import Problem
-from casadi_shock.solver.single import Collocated, collocate, solve
+from casadi_shock.solver.single import Collocated, collocate_problem, solve
 
 #: Another round of the misfit is made only where a sample has come to lie more than EXCURSION
 #: intervals outside the one it was assigned to (the polynomials of neighbouring intervals agree
@@ -65,7 +69,8 @@ def fit_area(
     ----------
     problem
         The system's data; its area and inflow functions are the starting point, and the inflow
-        is kept unless ``fit_inflow``.
+        is kept unless ``fit_inflow``. A reefed problem's [inflation] functions are fitted: the
+        last stage's, and those of every stage that takes its defaults from them.
     trace
         A :class:`Trace` or a CSV file with columns ``time`` (s from snatch) and ``force``.
     degree
@@ -84,11 +89,6 @@ def fit_area(
     settings = options_of(
         FitOptions, options, "fit_area", regularisation=regularisation, window=window, collocation=collocation
     )
-    if problem.reefing:
-        raise ProblemError(
-            "fit-area fits the functions of an unreefed opening; this problem has [[reefing]] tables"
-            " (fitting a staged opening is not built)"
-        )
     trace = trace if isinstance(trace, Trace) else read_trace(trace)
     fitted, degrees = _degrees(problem, degree, inflow_degree, fit_area_polynomial, fit_inflow)
     _check_max_area(problem, "area" in fitted and steady_end, max_area)
@@ -96,7 +96,7 @@ def fit_area(
     # Stage 1, to reach the optimum's basin: the calculated force against a spline through a
     # coarse average of the trace at t = t_f T. Smooth in t_f where the trace is, but through
     # noise the spline is rough in t_f, so it is only the way in.
-    guide = objectives.guide_data(setup.shape.transcription, setup.params, trace, settings.window)
+    guide = objectives.guide_data(setup.shape.transcription, setup.timing(setup.x0), trace, settings.window)
     scale = _objective_at(setup, setup.shape, setup.x0, guide)
     x = _minimise(setup, setup.shape, setup.x0, guide, scale)
     return _result(setup, _misfit(setup, x, scale))
@@ -105,7 +105,8 @@ def fit_area(
 @dataclass(frozen=True)
 class _Setup:
     """What a fit keeps fixed: the problem and its own polynomials, the trace, the options, the
-    guide's shape and parameters, IPOPT's start (w and the fitted values) and bounds."""
+    guide's shape, the case's vector (a reefed opening's staged one), IPOPT's start (w and the
+    fitted values) and bounds."""
 
     problem: Problem
     trace: Trace
@@ -114,14 +115,19 @@ class _Setup:
     max_area: float | None
     own: dict[str, np.ndarray]
     shape: fit_problem.FitShape
-    params: Parameters
+    vector: np.ndarray
     x0: np.ndarray
     x_bounds: tuple[np.ndarray, np.ndarray]
 
     @property
     def case(self) -> tuple[np.ndarray, float]:
         """The case's vector and the regularisation weight (:func:`.problem.parameter_vector`)."""
-        return self.params.vector(self.shape.n_coefficients), self.options.regularisation
+        return self.vector, self.options.regularisation
+
+    def timing(self, x: np.ndarray) -> np.ndarray:
+        """Every segment's span, scale and origin at IPOPT's x (the fill times lead it)."""
+        tr = self.shape.transcription
+        return tr.timing_at(x[: tr.n_variables], self.vector)
 
 
 def _degrees(
@@ -181,14 +187,25 @@ def _setup(
     n = max(MIN_COEFFICIENTS, degrees["area"] + 1, degrees["inflow"] + 1, len(area0), len(inflow0))
     found = _start_solve(problem, start, degrees["area"], options.collocation)
     sizes = tuple((name, len(values)) for name, values in start.items())
+    structure = found.transcription.structure
+    n = max(n, structure.n_coefficients)
+    if problem.reefing:
+        structure = dataclasses.replace(structure, n_coefficients=n)
+        vector = staged_vector(params, problem.lines(), n)
+    else:
+        structure, vector = Structure.unreefed(n, bool(problem.load.tethered)), params.vector(n)
     # The fit's mesh is the one the start verified on (a mesh that did not was refined).
-    shape = fit_problem.FitShape(found.transcription.collocation, n, bool(problem.load.tethered), sizes)
+    shape = fit_problem.FitShape(found.transcription.collocation, structure, sizes)
     x0 = np.concatenate([found.w, *start.values()])
     lbx, ubx = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)
-    lbx[0], ubx[0] = 1e-3 * found.w[0], trace.time[-1]
-    if not lbx[0] < ubx[0]:
+    stages = found.transcription.n_stages
+    lbx[:stages] = 1e-3 * found.w[:stages]  # every fill time positive
+    # each reefed stage's inflation ends before its cutters fire, the last within the trace
+    cuts = [0.0, *(line.cutter_time for line in problem.reefing)]
+    ubx[:stages] = np.diff([*cuts, trace.time[-1]])
+    if not np.all(lbx[:stages] < ubx[:stages]):
         raise ProblemError(f"the trace ends {trace.time[-1]:.3g} s after snatch, too early to fit an opening")
-    return _Setup(problem, trace, options, steady_end, max_area, own, shape, params, x0, (lbx, ubx))
+    return _Setup(problem, trace, options, steady_end, max_area, own, shape, vector, x0, (lbx, ubx))
 
 
 def _start_solve(
@@ -197,7 +214,7 @@ def _start_solve(
     """The solve of the starting polynomials themselves, so that IPOPT starts feasible."""
     starting = {name: tuple(fit_problem.to_coefficients(len(v)) @ v) for name, v in start.items()}
     try:
-        return collocate(problem.with_polynomials(**starting).parameters(), collocation)
+        return collocate_problem(problem.with_polynomials(**starting), collocation)
     except (ProblemError, SolverError) as error:
         raise ProblemError(f"the starting polynomials of degree {degree} do not solve: {error}") from None
 
@@ -206,21 +223,17 @@ def _misfit(setup: _Setup, x0: np.ndarray, guide_scale: float) -> np.ndarray:
     """Stage 2, the least-squares fit itself: the calculated force at the trace's own samples
     (averaged in runs past ``most_samples``), each on the interval it falls in at the last t_f,
     from x0, in rounds while a sample leaves its interval."""
-    tr, params, window = setup.shape.transcription, setup.params, setup.options.window
+    tr, window = setup.shape.transcription, setup.options.window
     times, forces = objectives.binned(setup.trace, setup.options.most_samples)
-    p = params.vector(setup.shape.n_coefficients)
-    spans = [tuple(float(v) for v in layout.phase.span(p)) for layout in tr.layouts]
     assignment, scale = None, None
     for _ in range(setup.options.rounds):
-        current = objectives.assign(tr, params, times, float(x0[0]), window)
-        if (
-            assignment is not None
-            and objectives.excursion(tr, spans, times, float(x0[0]), assignment) < EXCURSION
-        ):
+        timing = setup.timing(x0)
+        current = objectives.assign(tr, timing, times, window)
+        if assignment is not None and objectives.excursion(tr, timing, times, assignment) < EXCURSION:
             break
         assignment = current
         shape = dataclasses.replace(setup.shape, slots=objectives.slots_for(tr, assignment))
-        data = objectives.misfit_data(shape, params, times, forces, assignment, float(x0[0]))
+        data = objectives.misfit_data(tr, shape.slots, timing, times, forces, assignment)
         if scale is None:  # one scale for every round: later ones start at the optimum, near 0
             scale = max(_objective_at(setup, shape, x0, data), guide_scale * 1e-12)
         x0 = _minimise(setup, shape, x0, data, scale)
@@ -230,14 +243,16 @@ def _misfit(setup: _Setup, x0: np.ndarray, guide_scale: float) -> np.ndarray:
 def _result(setup: _Setup, x: np.ndarray) -> AreaFit:
     """The fitted polynomials from IPOPT's x, solved again (a t_f that disagrees is an error),
     with their statistics."""
-    trace = setup.trace
-    if x[0] >= (1 - 1e-6) * trace.time[-1]:  # t_f held at its bound, the trace's end
+    trace, tr = setup.trace, setup.shape.transcription
+    timing = setup.timing(x)
+    if timing[3, -1] + timing[2, -1] >= (1 - 1e-6) * trace.time[-1]:  # held at the trace's end
         # (a trace that ends at full inflation has no sample past it to fix t_f by)
+        what = "last stage" if tr.n_lines else "t_f"
         raise ProblemError(
-            f"the fit's t_f ran to the trace's last sample ({trace.time[-1]:.4g} s): give a trace"
+            f"the fit's {what} ran to the trace's last sample ({trace.time[-1]:.4g} s): give a trace"
             " that runs past full inflation (this one ends at or before it)"
         )
-    coefficients, offset = {}, setup.shape.transcription.n_variables
+    coefficients, offset = {}, tr.n_variables
     for name, size in setup.shape.fitted:
         coefficients[name] = tuple(
             float(c) for c in fit_problem.to_coefficients(size) @ x[offset : offset + size]
@@ -250,11 +265,13 @@ def _result(setup: _Setup, x: np.ndarray) -> AreaFit:
         raise SolverError(f"the fitted polynomials are not a valid problem: {error}") from None
     collocation = setup.shape.collocation
     solution = solve(fitted_problem, collocation)
-    if abs(solution.filling_time / x[0] - 1) > 1e-6:
-        raise SolverError(
-            f"the fit's t_f {x[0]:.6g} s is not the solve's {solution.filling_time:.6g} s"
-            " for the fitted polynomials"
-        )
+    fills = [stage.filling_time for stage in solution.stages if stage.kind == "inflation"]
+    for fitted_fill, solved in zip(x[: tr.n_stages], fills or [solution.filling_time]):
+        if abs(solved / fitted_fill - 1) > 1e-6:
+            raise SolverError(
+                f"the fit's t_f {fitted_fill:.6g} s is not the solve's {solved:.6g} s"
+                " for the fitted polynomials"
+            )
     fitted = tuple(coefficients)
     window = setup.options.window
     return fit_statistics(

@@ -1,6 +1,10 @@
 """The data of a fit's IPOPT problems (:mod:`.problem`): the trace's samples in each
 interval's slots with their weights, the guide's points and spline, and the assignment of the
-samples to collocation intervals at a t_f."""
+samples to collocation intervals at a solution.
+
+Every function takes a solution's ``timing`` (:meth:`Transcription.timing_at`: per segment its
+span in its stage's T, its scale and its origin in time), so that it serves any opening: an
+unreefed one's T = t / t_f, a reefed stage's T = (t - origin) / t_f."""
 
 from __future__ import annotations
 
@@ -8,27 +12,54 @@ import math
 
 import numpy as np
 
-from casadi_shock.analysis.fitting.problem import (
-    SPLINE_POINTS,
-    FitShape,
-    guide_positions,
-    spline_coefficients,
-)
+from casadi_shock.analysis.fitting.problem import SPLINE_POINTS, guide_positions, spline_coefficients
 from casadi_shock.errors import ProblemError
-from casadi_shock.numerics.interpolation import locate
+from casadi_shock.numerics.interpolation import locate_on
 from casadi_shock.numerics.transcription import Transcription
-from casadi_shock.physics.parameters import Parameters
 from casadi_shock.problem.measurements import Trace
 
 #: The least number of slots per interval; more are given in powers of two.
 FEWEST_SLOTS = 4
 
 
-def used_samples(times: np.ndarray, filling_time: float, T0: float, window: float) -> np.ndarray:
-    """Which samples a fit or a calibration compares: those of the opening (0 <= t <= t_f; the
-    model ends at full inflation) outside the window around T_0."""
-    T = np.asarray(times) / filling_time
-    return (T >= 0) & (T <= 1) & (np.abs(T - T0) >= window)
+def jumps(tr: Transcription, timing: np.ndarray) -> list[tuple[int, float]]:
+    """Where the force jumps: every boundary between segments but a reefed stage's kink T_r
+    (drag-only to inflation at T_0, an inflation's end into its hold, a cut). Each as the
+    segment on whose clock its window is measured (the inflation beside it, not a hold) and
+    the boundary's T there."""
+    out = []
+    for index in range(len(tr.segments) - 1):
+        before, after = tr.segments[index], tr.segments[index + 1]
+        if (before.kind, after.kind) == ("free", "taut"):
+            continue
+        if before.kind != "hold":
+            out.append((index, float(timing[1, index])))
+        else:
+            out.append((index + 1, float(timing[0, index + 1])))
+    return out
+
+
+def _on_clock(timing: np.ndarray, segment: int, times: np.ndarray) -> np.ndarray:
+    """Real times as T of a segment's stage: (t - origin) / scale."""
+    return (np.asarray(times, dtype=float) - timing[3, segment]) / timing[2, segment]
+
+
+def outside_windows(tr: Transcription, timing: np.ndarray, times: np.ndarray, window: float) -> np.ndarray:
+    """Which of the real times lie outside the window of half-width ``window`` (in the T of the
+    stage beside it) around every jump of the force."""
+    keep = np.ones(len(times), dtype=bool)
+    for segment, T in jumps(tr, timing):
+        keep &= np.abs(_on_clock(timing, segment, times) - T) >= window
+    return keep
+
+
+def used_samples(tr: Transcription, timing: np.ndarray, times: np.ndarray, window: float) -> np.ndarray:
+    """Which samples a fit or a calibration compares: those of the opening (from snatch to the
+    end of its last segment: the model ends at full inflation) outside the windows around the
+    force's jumps."""
+    last = len(tr.segments) - 1
+    inside = (np.asarray(times) >= 0) & (_on_clock(timing, last, times) <= timing[1, last])
+    return inside & outside_windows(tr, timing, times, window)
 
 
 def binned(trace: Trace, most: int) -> tuple[np.ndarray, np.ndarray]:
@@ -41,51 +72,49 @@ def binned(trace: Trace, most: int) -> tuple[np.ndarray, np.ndarray]:
     return trace.time[:usable].reshape(shape).mean(axis=1), trace.force[:usable].reshape(shape).mean(axis=1)
 
 
-def assign(
-    tr: Transcription, params: Parameters, times: np.ndarray, filling_time: float, window: float
-) -> np.ndarray:
-    """Each sample's phase and interval at this t_f (-1: outside the opening or near T_0)."""
-    T = times / filling_time
+def assign(tr: Transcription, timing: np.ndarray, times: np.ndarray, window: float) -> np.ndarray:
+    """Each sample's segment and interval at a solution (-1: outside the opening or in a window)."""
+    times = np.asarray(times, dtype=float)
     out = np.full((len(times), 2), -1)
-    for phase, (inside, k, _) in enumerate(locate(tr, params.vector(tr.n_coefficients), np.minimum(T, 1.0))):
-        chosen = np.flatnonzero(inside)
-        out[chosen, 0] = phase
-        out[chosen, 1] = k
-    out[~used_samples(times, filling_time, params.drag_only_until, window)] = -1
+    used = used_samples(tr, timing, times, window)
+    end = timing[3, -1] + timing[2, -1] * timing[1, -1]
+    for segment, inside, _, k, _ in locate_on(tr, timing, np.clip(times, 0.0, end)):
+        out[inside, 0] = segment
+        out[inside, 1] = k
+    out[~used] = -1
     return out
 
 
-def excursion(
-    tr: Transcription, spans: list, times: np.ndarray, filling_time: float, assignment: np.ndarray
-) -> float:
+def excursion(tr: Transcription, timing: np.ndarray, times: np.ndarray, assignment: np.ndarray) -> float:
     """How far (in intervals) any sample now lies outside the interval it was assigned to."""
     worst = 0.0
-    for (phase, k), time in zip(assignment, times):
-        if phase < 0:
+    for segment, layout in enumerate(tr.layouts):
+        mine = assignment[:, 0] == segment
+        if not mine.any():
             continue
-        start, end = spans[phase]
-        s = tr.layouts[phase].local(time / filling_time, start, end, k)
-        worst = max(worst, -s, s - 1)
+        T = _on_clock(timing, segment, times[mine])
+        s = layout.local(T, timing[0, segment], timing[1, segment], assignment[mine, 1])
+        worst = max(worst, float(np.max(-s)), float(np.max(s - 1)))
     return worst
 
 
-def slots_for(tr: Transcription, assignment: np.ndarray) -> tuple[int, int]:
-    """Per phase, slots enough for the most samples assigned to one interval (a power of two)."""
+def slots_for(tr: Transcription, assignment: np.ndarray) -> tuple[int, ...]:
+    """Per segment, slots enough for the most samples assigned to one interval (a power of two)."""
     out = []
-    for phase, layout in enumerate(tr.layouts):
-        ks = assignment[assignment[:, 0] == phase, 1]
+    for segment, layout in enumerate(tr.layouts):
+        ks = assignment[assignment[:, 0] == segment, 1]
         most = int(np.bincount(ks, minlength=layout.intervals).max()) if ks.size else 0
         out.append(max(FEWEST_SLOTS, 1 << max(most - 1, 0).bit_length()))
-    return out[0], out[1]
+    return tuple(out)
 
 
 def misfit_data(
-    shape: FitShape,
-    params: Parameters,
+    tr: Transcription,
+    slots: tuple[int, ...],
+    timing: np.ndarray,
     times: np.ndarray,
     forces: np.ndarray,
     assignment: np.ndarray,
-    filling_time: float,
     sigma: float | None = None,
     shift: float = 0.0,
 ) -> np.ndarray:
@@ -94,7 +123,6 @@ def misfit_data(
     samples' standard deviation ``sigma``, 1 / sigma^2: the sum of squared weighted residuals);
     an empty slot has weight 0 and the time of its interval's middle. The times are on a clock
     whose snatch is at ``shift`` (the assignment is made on the model's, times - shift)."""
-    tr = shape.transcription
     used = assignment[:, 0] >= 0
     if not used.any():
         raise ProblemError("trace: no samples within the opening")
@@ -102,34 +130,36 @@ def misfit_data(
         weight = 1.0 / (int(used.sum()) * float(np.max(np.abs(forces))) ** 2)
     else:
         weight = 1.0 / sigma**2
-    p = params.vector(tr.n_coefficients)
     out = []
-    for phase, (layout, count) in enumerate(zip(tr.layouts, shape.slots)):
-        start, end = (float(v) for v in layout.phase.span(p))
-        middles = np.array([layout.position(start, end, k, 0.5) for k in range(layout.intervals)])
-        t = np.tile(filling_time * middles + shift, (count, 1))
+    for segment, (layout, count) in enumerate(zip(tr.layouts, slots)):
+        T_start, T_end, scale, origin = timing[:, segment]
+        middles = np.array([layout.position(T_start, T_end, k, 0.5) for k in range(layout.intervals)])
+        t = np.tile(origin + scale * middles + shift, (count, 1))
         f = np.zeros((count, layout.intervals))
         wt = np.zeros((count, layout.intervals))
         for k in range(layout.intervals):
-            mine = np.flatnonzero((assignment[:, 0] == phase) & (assignment[:, 1] == k))
+            mine = np.flatnonzero((assignment[:, 0] == segment) & (assignment[:, 1] == k))
             t[: mine.size, k], f[: mine.size, k], wt[: mine.size, k] = times[mine], forces[mine], weight
         out += [t.ravel(order="F"), f.ravel(order="F"), wt.ravel(order="F")]
     return np.concatenate(out)
 
 
-def guide_data(tr: Transcription, params: Parameters, trace: Trace, window: float) -> np.ndarray:
-    """The guide's weights at its points (0 inside the window around T_0), the coefficients of
-    the spline through a coarse average of the trace (SPLINE_POINTS runs of its samples), and
-    the spline's time range."""
+def guide_data(tr: Transcription, timing: np.ndarray, trace: Trace, window: float) -> np.ndarray:
+    """The guide's weights at its points (0 inside the windows around the force's jumps, at the
+    solution of ``timing``), the coefficients of the spline through a coarse average of the
+    trace (SPLINE_POINTS runs of its samples), and the spline's time range."""
     times, forces = binned(trace, SPLINE_POINTS)
-    p = params.vector(tr.n_coefficients)
-    T = []
-    for phase, (k, s) in enumerate(guide_positions(tr)):
-        layout = tr.layouts[phase]
-        start, end = (float(v) for v in layout.phase.span(p))
-        T.append(layout.position(start, end, k, s))
-    T = np.concatenate(T)
-    on = (np.abs(T - params.drag_only_until) >= window).astype(float)
+    on = []
+    for segment, (k, s) in enumerate(guide_positions(tr)):
+        T = tr.layouts[segment].position(timing[0, segment], timing[1, segment], k, s)
+        keep = np.ones(len(T), dtype=bool)
+        for side, T_jump in jumps(tr, timing):
+            # on the segment's own clock where the jump's is the same (one stage's T)
+            same = np.array_equal(timing[2:, side], timing[2:, segment])
+            at = T if same else _on_clock(timing, side, timing[3, segment] + timing[2, segment] * T)
+            keep &= np.abs(at - T_jump) >= window
+        on.append(keep)
+    on = np.concatenate(on).astype(float)
     weights = on / (float(np.max(np.abs(forces))) ** 2 * max(int(on.sum()), 1))
     lo, hi = float(times[0]), float(times[-1])
     values = np.interp(np.linspace(lo, hi, SPLINE_POINTS), times, forces)

@@ -1,18 +1,20 @@
 """The fit's two IPOPT problems, built once per shape and solved for every trace.
 
 A shape (:class:`FitShape`) is what fixes the problem's structure: the discretisation, the
-polynomial length, a free load or a tethered canopy, which polynomials are fitted and with how
-many values, and how many of the trace's samples an interval can hold. Every number of a fit (the
+opening's structure (polynomial length, a free load or a tethered canopy, its reefing lines),
+which polynomials are fitted and with how many values, and how many of the trace's samples an
+interval can hold. Every number of a fit (the
 case's scalars, the polynomial kept, the regularisation, the trace's samples and their weights)
 is a parameter, so a second fit of the same shape does no symbolic work and builds no solver.
 Each NLP is written as MX calls of small SX Functions (one per interval, mapped) and expanded
 by ``nlpsol`` into one SX graph, whose exact Hessian is built once (most of the first fit).
 
-Per interval of each phase, the misfit holds ``slots`` samples: (t, F_measured, weight), a weight
-0 leaving a slot empty. A sample is evaluated on the polynomial of its interval, at the local
-position its time has at the current t_f, and so outside [0, 1] when t_f has moved it over an
-edge (the polynomial extends smoothly). The guide instead evaluates the model at fixed positions
-of every interval and the trace's spline at t = t_f T.
+Per interval of each segment, the misfit holds ``slots`` samples: (t, F_measured, weight), a
+weight 0 leaving a slot empty. A sample is evaluated on the polynomial of its interval, at the
+local position its time has at the current fill times (T = (t - origin) / t_f of its stage), and
+so outside [0, 1] when they have moved it over an edge (the polynomial extends smoothly). The
+guide instead evaluates the model at fixed positions of every interval and the trace's spline at
+t = origin + t_f T.
 """
 
 from __future__ import annotations
@@ -27,9 +29,10 @@ from casadi_shock.memo import per_thread
 from casadi_shock.numerics.interpolation import interpolants, sample_positions
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.transcription import Transcription, transcription
+from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
+from casadi_shock.physics.stages import Structure
 from casadi_shock.solver.options import IpoptOptions
 
 #: The guide's points per interval (and each phase's end).
@@ -47,18 +50,23 @@ HEAD = ("regularisation", "inverse_scale")
 
 @dataclass(frozen=True)
 class FitShape:
-    """What fixes a fit's NLP: ``fitted`` pairs each fitted polynomial with its number of
-    values; ``slots`` is the misfit's samples per interval of each phase (None: the guide)."""
+    """What fixes a fit's NLP: the opening's ``structure``; ``fitted`` pairs each fitted
+    polynomial (the unreefed vector's area or inflow, from which every stage whose own is not
+    given takes its own) with its number of values; ``slots`` is the misfit's samples per
+    interval of each segment (None: the guide)."""
 
     collocation: Collocation
-    n_coefficients: int
-    tethered: bool
+    structure: Structure
     fitted: tuple[tuple[str, int], ...]
-    slots: tuple[int, int] | None = None
+    slots: tuple[int, ...] | None = None
 
     @property
     def transcription(self) -> Transcription:
-        return transcription(self.collocation, self.n_coefficients, self.tethered)
+        return chain_transcription(self.structure, self.collocation)
+
+    @property
+    def n_coefficients(self) -> int:
+        return self.structure.n_coefficients
 
     @property
     def n_values(self) -> int:
@@ -73,8 +81,12 @@ class FitShape:
         """Entries of the stage's data in the parameter vector."""
         if self.slots is None:
             return self.n_guide + SPLINE_POINTS + 4
-        layouts = self.transcription.layouts
-        return sum(3 * layout.intervals * slots for layout, slots in zip(layouts, self.slots))
+        return slot_data_size(self.transcription, self.slots)
+
+
+def slot_data_size(tr: Transcription, slots: tuple[int, ...]) -> int:
+    """Entries of the misfit's data: (t, F, weight) in every slot of every interval."""
+    return sum(3 * layout.intervals * count for layout, count in zip(tr.layouts, slots))
 
 
 def parameter_vector(case: np.ndarray, regularisation: float, scale: float, data: np.ndarray) -> np.ndarray:
@@ -115,31 +127,33 @@ def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float) -
     """The NLP of a shape with IPOPT's options and ``constr_viol_tol``, built once in each
     thread (an nlpsol keeps its last call's stats): x is (w, the fitted polynomials' values)."""
     tr = shape.transcription
-    n = shape.n_coefficients
+    n, case = shape.n_coefficients, shape.structure.size
     x = ca.MX.sym("x", tr.n_variables + shape.n_values)
-    head = vector_size(n) + len(HEAD)
+    head = case + len(HEAD)
     pi = ca.MX.sym("pi", head + shape.data_size())
-    w, tf = x[: tr.n_variables], x[0]
+    w = x[: tr.n_variables]
     offset, polynomials = tr.n_variables, {}
     for name, size in shape.fitted:
         values = x[offset : offset + size]
         polynomials[name] = ca.mtimes(ca.DM(to_coefficients(size)), values)
         offset += size
     fixed = Parameters.of_column(pi, n)
-    p = ca.vertcat(
+    base = ca.vertcat(
         pi[: len(SCALARS)],
         *(_padded(polynomials.get(name, getattr(fixed, name)), n) for name in ("area", "inflow")),
     )
-    regularisation, inverse_scale = pi[vector_size(n)], pi[vector_size(n) + 1]
+    # a reefed opening's lines follow the unreefed vector
+    p = ca.vertcat(base, pi[vector_size(n) : case]) if shape.structure.n_lines else base
+    regularisation, inverse_scale = pi[case], pi[case + 1]
     g = [tr.residuals(w, p)]
     if any(name == "area" for name, _ in shape.fitted):
-        g.append(_area_checks(n)(p))
+        g.append(_area_checks(n)(base))
     data = pi[head:]
     if shape.slots is None:
-        misfit = _guide(tr, w, tf, p, data)
+        misfit = _guide(tr, w, p, data)
     else:
-        misfit = slot_misfit(tr, shape.slots, w, tf, p, data)
-    f = inverse_scale * (misfit + regularisation * _curvature(n)(p))
+        misfit = slot_misfit(tr, shape.slots, w, p, data)
+    f = inverse_scale * (misfit + regularisation * _curvature(n)(base))
     g = ca.vertcat(*g)
     # expanded (nlpsol's "expand"): the SX Hessian evaluates in a fraction of the MX one's time
     options = ipopt.nlpsol(mu_init=1e-4, constr_viol_tol=constraint_tolerance, **_acceptable(shape))
@@ -172,43 +186,43 @@ def _curvature(n: int) -> ca.Function:
     return ca.Function("curvature", [p], [curvature(P.area, P.drag_only_until)])
 
 
-def _intervals(tr: Transcription, phase: int, w):
-    """Every interval's scaled states of a phase side by side, and their indices, for a map."""
-    layout = tr.layouts[phase]
+def _intervals(tr: Transcription, segment: int, w):
+    """Every interval's scaled states of a segment side by side, and their indices, for a map."""
+    layout = tr.layouts[segment]
     nx, points = layout.phase.n_states, layout.n_points
     block = w[layout.offset : layout.offset + layout.intervals * points * nx]
     return ca.reshape(block, nx, points * layout.intervals), ca.DM(range(layout.intervals)).T
 
 
-def slot_misfit(tr: Transcription, slots: tuple[int, int], w, tf, p, data, shift=0.0):
-    """Sum of weight (F((t - shift) / t_f) - F_measured)^2 over every interval's slots (``shift``:
-    where the snatch lies on the samples' clock)."""
-    total, start = 0, 0
-    for phase, (layout, count) in enumerate(zip(tr.layouts, slots)):
+def slot_misfit(tr: Transcription, slots: tuple[int, ...], w, p, data, shift=0.0):
+    """Sum of weight (F(t - shift) - F_measured)^2 over every interval's slots (``shift``: where
+    the snatch lies on the samples' clock), F at t on its segment's polynomial."""
+    total, start, head = 0, 0, w[: tr.n_head]
+    for segment, (layout, count) in enumerate(zip(tr.layouts, slots)):
         size = layout.intervals * count
         t, force, weight = (
             ca.reshape(data[start + j * size : start + (j + 1) * size], count, layout.intervals)
             for j in range(3)
         )
         start += 3 * size
-        Z, k = _intervals(tr, phase, w)
-        function = _slot_function(tr, phase, count).map(layout.intervals)
-        total += ca.sum2(function(Z, k, tf, p, t - shift, force, weight))
+        Z, k = _intervals(tr, segment, w)
+        function = _slot_function(tr, segment, count).map(layout.intervals)
+        total += ca.sum2(function(Z, k, head, p, t - shift, force, weight))
     return total
 
 
-def _slot_function(tr: Transcription, phase: int, count: int) -> ca.Function:
-    """(Z, k, t_f, p, t, F, weight) -> the interval's share of the misfit."""
-    layout = tr.layouts[phase]
+def _slot_function(tr: Transcription, segment: int, count: int) -> ca.Function:
+    """(Z, k, head, p, t, F, weight) -> the interval's share of the misfit (``head``: the fill
+    times and T_r that lead the decision vector)."""
+    layout = tr.layouts[segment]
     Z = ca.SX.sym("Z", layout.phase.n_states, layout.n_points)
-    k, tf = ca.SX.sym("k"), ca.SX.sym("t_f")
-    p = ca.SX.sym("p", vector_size(tr.n_coefficients))
+    k, head, p = ca.SX.sym("k"), ca.SX.sym("head", tr.n_head), tr.symbols.p
     t, force, weight = (ca.SX.sym(name, count) for name in ("t", "F", "weight"))
-    T_start, T_end = layout.phase.span(p)
-    s = layout.local(t / tf, T_start, T_end, k)
-    _, _, outputs = interpolants(tr)[phase].map(count)(s.T, Z, k, tf, p)
+    T_start, T_end, scale, origin = tr.spans(head)[segment]
+    s = layout.local((t - origin) / scale, T_start, T_end, k)
+    _, _, outputs = interpolants(tr)[segment].map(count)(s.T, Z, k, head, p)
     total = ca.dot(weight, (outputs[0, :].T - force) ** 2)
-    return ca.Function(f"misfit_{layout.phase.name}", [Z, k, tf, p, t, force, weight], [total])
+    return ca.Function(f"misfit_{layout.phase.name}", [Z, k, head, p, t, force, weight], [total])
 
 
 def natural_spline(u, coefficients) -> ca.SX:
@@ -231,25 +245,26 @@ def spline_coefficients(values: np.ndarray) -> np.ndarray:
 
 
 def guide_positions(tr: Transcription) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per phase, the guide's points: interval k and local position s of GUIDE_SAMPLES even
-    steps per interval, and the phase's end."""
-    return [sample_positions(tr, phase, GUIDE_SAMPLES) for phase in range(len(tr.layouts))]
+    """Per segment, the guide's points: interval k and local position s of GUIDE_SAMPLES even
+    steps per interval, and the segment's end."""
+    return [sample_positions(tr, segment, GUIDE_SAMPLES) for segment in range(len(tr.layouts))]
 
 
-def _guide(tr: Transcription, w, tf, p, data):
-    """Sum of weight (F(T) - spline(t_f T))^2 over the guide's points."""
+def _guide(tr: Transcription, w, p, data):
+    """Sum of weight (F(T) - spline(origin + t_f T))^2 over the guide's points."""
     forces, times, count = [], [], 0
-    for phase, (k, s) in enumerate(guide_positions(tr)):
-        layout = tr.layouts[phase]
+    head, timing = w[: tr.n_head], tr.timing(w, p)
+    for segment, (k, s) in enumerate(guide_positions(tr)):
+        layout = tr.layouts[segment]
         Z = ca.horzcat(*[ca.reshape(w[layout.block(int(i))], layout.phase.n_states, -1) for i in k])
-        T, _, outputs = mapped(interpolants(tr)[phase], len(s))(ca.DM(s).T, Z, ca.DM(k).T, tf, p)
+        T, _, outputs = mapped(interpolants(tr)[segment], len(s))(ca.DM(s).T, Z, ca.DM(k).T, head, p)
         forces.append(outputs[0, :].T)
-        times.append(T.T)
+        times.append(timing[3, segment] + timing[2, segment] * T.T)
         count += len(s)
     weight = data[:count]
     coefficients = data[count : count + SPLINE_POINTS + 2]
     lo, hi = data[count + SPLINE_POINTS + 2], data[count + SPLINE_POINTS + 3]
-    u = (tf * ca.vertcat(*times) - lo) / ((hi - lo) / (SPLINE_POINTS - 1))
+    u = (ca.vertcat(*times) - lo) / ((hi - lo) / (SPLINE_POINTS - 1))
     return ca.dot(weight, (ca.vertcat(*forces) - _spline_function(count)(u, coefficients)) ** 2)
 
 

@@ -15,7 +15,7 @@ from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.physics.parameters import coefficient_index
 from casadi_shock.problem.measurements import Trace
 from casadi_shock.problem.problem import Problem
-from casadi_shock.solver.single import collocate
+from casadi_shock.solver.single import collocate_problem
 from casadi_shock.solver.solution import Solution
 
 
@@ -34,12 +34,14 @@ class AreaFit:
     standard_errors
         Of the fitted coefficients (area first, then inflow where fitted), Gauss-Newton.
     filling_time_error
-        Standard error of t_f.
+        Standard error of t_f (of a reefed opening's time from snatch to full inflation).
+    stage_filling_time_errors
+        A reefed opening's: the standard error of every inflation stage's t_f, in time order.
     covariance, factor
         Of the fitted coefficients; covariance = factor @ factor.T.
     trace, residuals
         The trace and the calculated minus measured force at its samples inside the opening
-        (outside the window around T_0); ``used`` marks those samples.
+        (outside the windows around the force's jumps); ``used`` marks those samples.
     """
 
     problem: Problem
@@ -54,10 +56,16 @@ class AreaFit:
     trace: Trace
     residuals: np.ndarray
     used: np.ndarray
+    stage_filling_time_errors: tuple[float, ...] = ()
 
     @property
     def filling_time(self) -> float:
         return self.solution.filling_time
+
+    @property
+    def time_name(self) -> str:
+        """What :attr:`filling_time` is: "t_f", or a reefed opening's "opening time"."""
+        return "opening time" if self.stage_filling_time_errors else "t_f"
 
     @property
     def rms_residual(self) -> float:
@@ -89,9 +97,18 @@ class AreaFit:
             "time_of_max_force": self.solution.time_of_max_force,
             "standard_errors": {"area": errors[:n], "inflow": errors[n:]},
             "samples": int(self.used.sum()),
+            **({"stages": self._stages()} if self.stage_filling_time_errors else {}),
             "unit_system": self.problem.units,
             "units": units,
         }
+
+    def _stages(self) -> list[dict]:
+        """A reefed opening's inflation stages: name, t_f and its standard error (s)."""
+        inflations = [stage for stage in self.solution.stages if stage.kind == "inflation"]
+        return [
+            {"name": stage.name, "filling_time": stage.filling_time, "filling_time_error": error}
+            for stage, error in zip(inflations, self.stage_filling_time_errors)
+        ]
 
     def describe(self) -> str:
         """The fitted coefficients with their standard errors, t_f, F_max and the residual."""
@@ -104,7 +121,13 @@ class AreaFit:
             lines += [
                 f"  T^{n:<2d} {c: .8g}  +- {e:.2g}" for n, (c, e) in enumerate(zip(summary[name], errors))
             ]
-        lines.append(f"filling time t_f = {self.filling_time:.5g} s +- {self.filling_time_error:.2g} s")
+        if self.stage_filling_time_errors:
+            lines.append(f"opening time {self.filling_time:.5g} s +- {self.filling_time_error:.2g} s")
+            for stage in self._stages():
+                fill, error = stage["filling_time"], stage["filling_time_error"]
+                lines.append(f"  {stage['name']}: t_f = {fill:.5g} s +- {error:.2g} s")
+        else:
+            lines.append(f"filling time t_f = {self.filling_time:.5g} s +- {self.filling_time_error:.2g} s")
         lines.append(
             f"F_max = {self.solution.max_force:.6g} {force} at t = {self.solution.time_of_max_force:.4g} s"
         )
@@ -115,7 +138,7 @@ class AreaFit:
         force = self.solution.unit("max_force")
         return (
             f"<AreaFit of {', '.join(self.fitted)} to {int(self.used.sum())} samples:"
-            f" t_f = {self.filling_time:.5g} s, rms residual {self.rms_residual:.4g} {force}>"
+            f" {self.time_name} = {self.filling_time:.5g} s, rms residual {self.rms_residual:.4g} {force}>"
         )
 
     def _repr_html_(self) -> str:
@@ -136,7 +159,8 @@ class AreaFit:
         ax = plotting.axes(ax)
         ax.plot(self.trace.time, self.trace.force, ".", markersize=2, color="grey", label="trace")
         history = self.solution.history
-        ax.plot(history.time, history.force, color="C0", label=f"fit, t_f = {self.filling_time:.4g} s")
+        label = f"fit, {self.time_name} = {self.filling_time:.4g} s"
+        ax.plot(history.time, history.force, color="C0", label=label)
         ax.set_xlabel(plotting.label("time after snatch", "s"))
         ax.set_ylabel(plotting.label("force", force))
         ax.set_title(f"rms residual {self.rms_residual:.3g} {force}")
@@ -157,9 +181,10 @@ def fit_statistics(
 ) -> AreaFit:
     """Residuals at the trace's samples and the Gauss-Newton covariance of the coefficients."""
     params = problem.parameters()
-    found = collocate(params, collocation)
-    n = found.transcription.n_coefficients
-    used = used_samples(trace.time, solution.filling_time, params.drag_only_until, window)
+    found = collocate_problem(problem, collocation)
+    tr = found.transcription
+    n = tr.n_coefficients
+    used = used_samples(tr, tr.timing_at(found.w, found.p), trace.time, window)
     W = state_derivatives(found)
     force, gradient, _ = force_at_times(found, trace.time[used], W)
     residuals = force - trace.force[used]
@@ -170,7 +195,7 @@ def fit_statistics(
             columns.append(coefficient_index(name, index, n))
             constraint.append(1.0 if (name == "area" and steady_end) else 0.0)
     J = gradient[:, columns]
-    dtf = W[0][columns]
+    fills = W[: tr.n_stages][:, columns]  # every stage's fill time; the last ends the opening
     basis = np.eye(len(columns))
     if any(constraint):  # a(1) = sum of the area coefficients = k: stay on its null space
         _, _, vt = np.linalg.svd(np.array([constraint]))
@@ -190,10 +215,11 @@ def fit_statistics(
         inflow=tuple(params.inflow),
         fitted=fitted,
         standard_errors=tuple(np.linalg.norm(factor, axis=1)),
-        filling_time_error=float(np.linalg.norm(dtf @ factor)),
+        filling_time_error=float(np.linalg.norm(fills[-1] @ factor)),
         covariance=covariance,
         factor=factor,
         trace=trace,
         residuals=residuals,
         used=used,
+        stage_filling_time_errors=tuple(np.linalg.norm(fills @ factor, axis=1)) if tr.n_lines else (),
     )

@@ -4,8 +4,8 @@ For a problem file (default: the G-12D at 205 ft/s), in one process, taking turn
 round: the whole warm ``solve``; IPOPT's call (``solve_nlp``) from the solution itself (0
 iterations: IPOPT's per-call cost), from the transcription's guess (the solve's own start), and
 from a start ten times as far from the solution; and the solve's other parts, each on its own:
-the guess, the verification's march of Eq 27 and v(1), the peak search, the march that checks
-F_max, and the Solution. Each row prints the median over the rounds of the median of
+the guess, the verification's march of Eq 27 and v(1), the peak search, the step from that
+march that checks F_max, and the Solution. Each row prints the median over the rounds of the median of
 ``--calls`` calls, and IPOPT's iterations where it is IPOPT.
 
     python benchmarks/warm_solve_parts.py [--problem FILE] [--rounds N] [--calls N]
@@ -55,6 +55,7 @@ def main() -> None:
     farther = w + 10 * (guess - w)
     peak, at_end = found.peak, found.peak_stage.held
     tf, final = float(w[0]), float(tr.final_velocity(w, p))
+    marched = verify(p, tr.n_coefficients, tf, final).march
     parts = {
         "warm solve (all of it)": lambda: solve(problem),
         "IPOPT from the solution": lambda: solve_nlp(tr, p, None, start=w),
@@ -63,8 +64,8 @@ def main() -> None:
         "the guess": lambda: evaluate(initial_guess(tr), p),
         "the verification's march": lambda: verify(p, tr.n_coefficients, tf, final),
         "the peak search": lambda: locate_peak(tr, w, p),
-        "the peak's march": lambda: verify_peak(
-            p, tr.n_coefficients, tf, peak.T, peak.phase, peak.force, at_end
+        "the peak's step": lambda: verify_peak(
+            p, tr.n_coefficients, tf, peak.T, peak.phase, peak.force, at_end, march=marched
         ),
         "the Solution": lambda: solution_of(found, problem.units),
     }

@@ -449,7 +449,7 @@ def test_a_problems_compiled_solves_give_the_plain_solves_numbers_from_several_t
         assert solved.returncode == 0, solved.stderr
         found[label] = json.loads(solved.stdout)
     loaded = set(found["compiled"]["loaded"])
-    expected = {"filling_time", "guess", "explicit_check", "peak_march", "node_forces", "jacobians"}
+    expected = {"filling_time", "guess", "explicit_check", "peak_step", "node_forces", "jacobians"}
     expected |= {"per_case", "residual", "forces"}  # the batch's chord steps
     assert expected <= loaded  # IPOPT's library is named by its solver
     assert found["plain"]["loaded"] == []

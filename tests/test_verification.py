@@ -10,6 +10,7 @@ import pytest
 
 import casadi_shock as cs
 from casadi_shock import solve
+from casadi_shock.numerics.dop853 import trail
 from casadi_shock.physics import phases
 from casadi_shock.physics.parameters import SCALARS, Parameters
 from casadi_shock.solver.verification import (
@@ -17,7 +18,6 @@ from casadi_shock.solver.verification import (
     TOLERANCE,
     explicit_check,
     integrate,
-    march,
     verification_from_march,
 )
 from tests.conftest import ROOT, reference_case
@@ -37,7 +37,7 @@ def test_the_explicit_march_agrees_with_cvodes_and_its_bound_covers_its_error(pr
     n = params.n_coefficients()
     p = params.vector(n)
     tf = solve(problem.with_combination(combination)).filling_time
-    continuity, velocity, bound = np.asarray(explicit_check(n)(tf, p)).ravel()
+    continuity, velocity, bound = np.asarray(explicit_check(n)(tf, p)).ravel()[:3]
     snatch = p[SCALARS.index("velocity")]
     v, _, Q = integrate(p, n, tf)[:, -1]  # CVODES, Adams, 1e-10
     assert max(abs(continuity + 1 - Q), abs(velocity - v) / snatch) < 1e-8
@@ -53,13 +53,14 @@ def _fine_march(n: int) -> ca.Function:
     tf = ca.SX.sym("t_f")
     x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
     for phase, steps in zip(phases.phases(n), STEPS):
-        x = march(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), 4 * steps, tf, p)
+        start = x if phase.n_states == 2 else ca.vertcat(x, 0)
+        x = trail(phase, start, 4 * steps, tf, p)[: phase.n_states, -1]
     return ca.Function("fine", [tf, p], [x[0], x[2]])
 
 
 def test_anything_not_finite_goes_to_cvodes(g12d_parameters):
     p, n, tf, final = g12d_parameters
-    continuity, velocity, bound = np.asarray(explicit_check(n)(tf, p)).ravel()
+    continuity, velocity, bound = np.asarray(explicit_check(n)(tf, p)).ravel()[:3]
     for spoilt in ((np.nan, velocity, bound), (continuity, np.nan, bound), (continuity, velocity, np.nan)):
         check = verification_from_march(p, n, tf, final, *spoilt)
         assert check.verified_by == "CVODES" and check.passed
@@ -67,7 +68,7 @@ def test_anything_not_finite_goes_to_cvodes(g12d_parameters):
 
 def test_a_march_that_cannot_decide_hands_over_to_cvodes(g12d_parameters):
     p, n, tf, final = g12d_parameters
-    continuity, velocity, _ = np.asarray(explicit_check(n)(tf, p)).ravel()
+    continuity, velocity, _ = np.asarray(explicit_check(n)(tf, p)).ravel()[:3]
     decided = verification_from_march(p, n, tf, final, continuity, velocity, 1e-9)
     assert decided.verified_by == "DOP853" and decided.passed
     # a bound as wide as the tolerance decides nothing: CVODES does, and finds the same

@@ -20,21 +20,20 @@ def expanded(function: ca.Function, merged: bool) -> ca.Function:
     return function.expand(function.name(), {"cse": True} if merged else {})
 
 
-def march(phase: Phase, x: ca.MX, steps: int, tf: ca.MX, p: ca.MX, T_end: ca.MX | None = None) -> ca.MX:
-    """The state at the end of a phase (or at ``T_end`` within it) after ``steps`` equal DOP853
-    steps from its start ``x``: one step's Function (its common subexpressions merged) folded
-    ``steps`` times. The caller expands the result into one SX graph: built in a tenth of a
-    second, where the march written out step by step took seconds to build and to simplify, and
-    evaluated within 10-15% of that one's time (the same with its subexpressions merged:
-    :func:`expanded`)."""
-    T_start, phase_end = phase.span(p)
-    h = ((phase_end if T_end is None else T_end) - T_start) / steps
-    end = _dop853_step(phase).fold(steps)(ca.vertcat(x, T_start), h, tf, p)
-    return end[: phase.n_states]
+def trail(phase: Phase, x: ca.MX, steps: int, tf: ca.MX, p: ca.MX) -> ca.MX:
+    """A phase marched from its start ``x`` in ``steps`` equal DOP853 steps, every step kept: the
+    columns [x; T] at its start and after each step. One step's Function (its common
+    subexpressions merged) accumulated ``steps`` times; the caller expands the result into one
+    SX graph: built in a tenth of a second, where the march written out step by step took
+    seconds to build and to simplify, and evaluated within 10-15% of that one's time (the same
+    with its subexpressions merged: :func:`expanded`)."""
+    T_start, T_end = phase.span(p)
+    start = ca.vertcat(x, T_start)
+    return ca.horzcat(start, dop853_step(phase).mapaccum(steps)(start, (T_end - T_start) / steps, tf, p))
 
 
 @built(64)
-def _dop853_step(phase: Phase) -> ca.Function:
+def dop853_step(phase: Phase) -> ca.Function:
     """([x; T], h, t_f, p) -> [x; T] one DOP853 step of h later."""
     A, B, C = tableau()
     state = ca.SX.sym("state", phase.n_states + 1)

@@ -41,13 +41,13 @@ from casadi_shock.solver.case_result import CaseResult, single_result, solution_
 from casadi_shock.solver.options import SolveOptions, solve_options
 from casadi_shock.solver.peak_check import (
     PeakVerification,
-    peak_march,
+    peak_step,
     peak_verification_from_march,
     verify_peak,
 )
 from casadi_shock.solver.single import collocate, solution_of, staged_mesh, verified_solution
 from casadi_shock.solver.solution import shock_factor
-from casadi_shock.solver.verification import explicit_check, verification_from_march
+from casadi_shock.solver.verification import explicit_check, marched_states, verification_from_march
 
 #: Threads of the mapped CasADi calls; None: the CPUs this process may use, or one on a Dask
 #: worker, whose own threads already solve chunks side by side.
@@ -262,14 +262,14 @@ def _solve_group(
         peaks[:, accepted] = np.vstack(
             locate_peaks(tr, W[:, accepted], P[:, accepted], forces[:, accepted], n_threads)
         )
-    peak_checks = _peak_checks(tr, P, tf, peaks, accepted, n_threads, tolerance)
+    peak_checks = _peak_checks(tr, P, tf, peaks, accepted, checks, n_threads, tolerance)
     out = []
     for i in range(count):
         check = None
         if residual[i] < ACCEPTED and tf[i] > 0:  # the accepted cases
             try:
                 check = verification_from_march(
-                    P[:, i], n, float(tf[i]), float(final[i]), *checks[:, i], tolerance
+                    P[:, i], n, float(tf[i]), float(final[i]), *checks[:3, i], tolerance
                 )
             except RuntimeError:  # CVODES failed where the explicit march was not decisive
                 pass
@@ -299,29 +299,31 @@ def _peak_checks(
     tf: np.ndarray,
     peaks: np.ndarray,
     accepted: np.ndarray,
+    checks: np.ndarray,
     n_threads: int,
     tolerance: float,
 ) -> dict[int, PeakVerification]:
     """Each accepted case's check of F_max and its time against the re-integrated motion, by the
-    rules of a single solve: the marches mapped over the cases, and a case they leave undecided
-    checked again on its own."""
+    rules of a single solve: a step from the verification's march (``checks``) to each case's
+    time of F_max, mapped over the cases, and a case it leaves undecided checked again on its
+    own."""
     n = tr.n_coefficients
     out = {}
     for phase in (0, 1):
         cases = accepted[peaks[2, accepted] == phase]
         if not cases.size:
             continue
-        march = peak_march(n, phase, 1, tr.tethered, merged=True)
-        (found,) = evaluate_columns(march, n_threads, tf[cases], P[:, cases], peaks[0, cases])
+        starts = marched_states(checks[:, cases], 1, phase, peaks[0, cases])
+        step = peak_step(n, phase, tr.tethered, merged=True)
+        (found,) = evaluate_columns(step, n_threads, tf[cases], P[:, cases], peaks[0, cases], *starts)
         for column, i in enumerate(cases):
             T, force, _, interval, s = peaks[:, i]
             at_end = held(tr, phase, int(interval), float(s))
             check = peak_verification_from_march(force, at_end, *found[:, column], tolerance)
             if check is None:
                 try:
-                    check = verify_peak(
-                        P[:, i], n, float(tf[i]), float(T), phase, float(force), at_end, tolerance
-                    )
+                    found_at = (float(tf[i]), float(T), phase, float(force), at_end)
+                    check = verify_peak(P[:, i], n, *found_at, tolerance, checks[:, i])
                 except RuntimeError:  # CVODES failed: the case goes to IPOPT like any other failure
                     check = PeakVerification(float("inf"), float("inf"))
             out[int(i)] = check

@@ -3,7 +3,8 @@
 Eq 28 on the re-integrated state at the time of F_max is compared with F_max, and -F'/F'' along
 the motion there says how far the re-integrated force's maximum lies. As for t_f
 (:mod:`casadi_shock.solver.verification`), a DOP853 march in fixed steps decides where its error
-bound leaves no doubt, and CVODES otherwise.
+bound leaves no doubt, and CVODES otherwise. The march is the verification's own: from its last
+step before the time of F_max (and the half march's), one more DOP853 step reaches that time.
 """
 
 from __future__ import annotations
@@ -18,12 +19,18 @@ from casadi_shock.memo import built
 from casadi_shock.numerics.buffers import evaluate
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.cvodes import march_segment
-from casadi_shock.numerics.dop853 import expanded, march
+from casadi_shock.numerics.dop853 import dop853_step, expanded
 from casadi_shock.numerics.peaks import Peak
 from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.parameters import SCALARS, tethered_of, vector_size
 from casadi_shock.physics.phases import Phase, force_slopes, phases
-from casadi_shock.solver.verification import BOUND_FLOOR, STEPS, TOLERANCE, Verification
+from casadi_shock.solver.verification import (
+    BOUND_FLOOR,
+    TOLERANCE,
+    Verification,
+    explicit_check,
+    marched_states,
+)
 
 
 @dataclass(frozen=True)
@@ -64,15 +71,21 @@ def verify_peak(
     force: float,
     held: bool,
     tolerance: float = TOLERANCE,
+    march: np.ndarray | None = None,
 ) -> PeakVerification:
     """Re-integrate to the time of F_max and compare Eq 28 there with F_max.
 
-    The DOP853 march of :func:`peak_march` decides where its error bound leaves no doubt;
-    otherwise the same march with four times the steps does, and where even that leaves it
+    The verification's DOP853 march (``march``, :func:`explicit_check`'s output at this t_f;
+    None: marched here) decides where its error bound leaves no doubt (:func:`peak_step`);
+    otherwise the march with four times the steps does, and where even that leaves it
     undecided, CVODES."""
     tethered = tethered_of(p)
+    step = peak_step(n_coefficients, phase, tethered)
     for multiplier in (1, 4):
-        (found,) = evaluate(peak_march(n_coefficients, phase, multiplier, tethered), filling_time, p, T)
+        if march is None or multiplier > 1:
+            (march,) = evaluate(explicit_check(n_coefficients, multiplier, tethered), filling_time, p)
+        start, start_half = marched_states(march, multiplier, phase, np.array([T]))
+        (found,) = evaluate(step, filling_time, p, T, start.ravel(), start_half.ravel())
         check = peak_verification_from_march(force, held, *found, tolerance)
         if check is not None:
             return check
@@ -97,7 +110,10 @@ def check_peak(
     Raises SolverError where CVODES fails."""
     tolerance = check.tolerance
     if not tr.n_lines:
-        return verify_peak(p, tr.n_coefficients, float(w[0]), peak.T, peak.phase, peak.force, held, tolerance)
+        filling_time = float(w[0])
+        return verify_peak(
+            p, tr.n_coefficients, filling_time, peak.T, peak.phase, peak.force, held, tolerance, check.march
+        )
     timing = tr.timing_at(w, p)
     index = peak.phase
     bounds = [timing[0, index], peak.T, timing[2, index]]
@@ -158,35 +174,26 @@ def peak_verification_from_march(
 
 
 @built(64)
-def peak_march(
-    n_coefficients: int, phase: int, multiplier: int = 1, tethered: bool = False, merged: bool = False
-) -> ca.Function:
-    """(t_f, p, T) -> (F, dF/dT, d2F/dT2, bound) at T in ``phase`` (0: drag only, 1: inflation),
-    along the motion re-integrated by DOP853 in ``multiplier`` times :data:`STEPS` fixed steps
-    (the drag-only phase, then the inflation phase up to T). ``bound`` is |F - F_half| (the march
-    with half the steps) plus BOUND_FLOOR F. Compiled where the cache holds it."""
-    identity = (n_coefficients, phase, multiplier, tethered, merged, STEPS, BOUND_FLOOR)
-    return compiled("peak_march", lambda: _peak_march(*identity[:5]), *identity)
+def peak_step(n_coefficients: int, phase: int, tethered: bool = False, merged: bool = False) -> ca.Function:
+    """(t_f, p, T, start, start_half) -> (F, dF/dT, d2F/dT2, bound) at T in ``phase`` (0: drag
+    only, 1: inflation): one DOP853 step to T from the march's last state [x; T] before it, and
+    one from the half march's (:func:`~casadi_shock.solver.verification.marched_states`).
+    ``bound`` is |F - F_half| plus BOUND_FLOOR F. Compiled where the cache holds it."""
+    identity = (n_coefficients, phase, tethered, merged, BOUND_FLOOR)
+    return compiled("peak_step", lambda: _peak_step(*identity[:4]), *identity)
 
 
-def _peak_march(
-    n_coefficients: int, phase: int, multiplier: int, tethered: bool, merged: bool
-) -> ca.Function:
+def _peak_step(n_coefficients: int, phase: int, tethered: bool, merged: bool) -> ca.Function:
+    segment = phases(n_coefficients, tethered)[phase]
     p = ca.MX.sym("p", vector_size(n_coefficients))
     tf, T = ca.MX.sym("t_f"), ca.MX.sym("T")
-    drag, inflation = phases(n_coefficients, tethered)
-    slopes = force_slopes(phases(n_coefficients, tethered)[phase])
+    starts = [ca.MX.sym(name, segment.n_states + 1) for name in ("start", "start_half")]
+    step, slopes = dop853_step(segment), force_slopes(segment)
     results = []
-    for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
-        x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
-        count = multiplier * steps[0]
-        if phase == 0:
-            x = march(drag, x, count, tf, p, T_end=T)
-        else:
-            x = march(drag, x, count, tf, p)
-            x = march(inflation, ca.vertcat(x, 0), multiplier * steps[1], tf, p, T_end=T)
+    for start in starts:
+        x = step(start, T - start[segment.n_states], tf, p)[: segment.n_states]
         results.append(slopes(T, x, tf, p))
     (F, slope, curvature), (F_half, _, _) = results
     bound = ca.fabs(F - F_half) + BOUND_FLOOR * ca.fabs(F)
-    found = ca.Function("peak_march", [tf, p, T], [ca.vertcat(F, slope, curvature, bound)])
+    found = ca.Function("peak_step", [tf, p, T, *starts], [ca.vertcat(F, slope, curvature, bound)])
     return expanded(found, merged)

@@ -23,7 +23,7 @@ The same holds for F_max and its time: Eq 28 on the re-integrated state at the t
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -33,7 +33,7 @@ from casadi_shock.numerics.buffers import evaluate
 from casadi_shock.numerics.collocation import speed_scale, speed_scale_of
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.cvodes import march_segment
-from casadi_shock.numerics.dop853 import expanded, march
+from casadi_shock.numerics.dop853 import expanded, trail
 from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of, vector_size
 from casadi_shock.physics.phases import phases
@@ -75,6 +75,9 @@ class Verification:
     #: ``continuity_residual``); the states re-integrated at every segment's start.
     stage_residuals: tuple[float, ...] = ()
     starts: tuple[np.ndarray, ...] = ()
+    #: An unreefed opening's explicit march, every step (:func:`explicit_check`'s output), for
+    #: the check of its force maximum.
+    march: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     @property
     def passed(self) -> bool:
@@ -131,7 +134,8 @@ def verify(
     ``p`` is the parameter vector of :meth:`Parameters.vector` with ``n_coefficients`` terms.
     """
     (explicit,) = evaluate(explicit_check(n_coefficients, 1, tethered_of(p)), filling_time, p)  # no DMs
-    return verification_from_march(p, n_coefficients, filling_time, final_velocity, *explicit, tolerance)
+    check = verification_from_march(p, n_coefficients, filling_time, final_velocity, *explicit[:3], tolerance)
+    return replace(check, march=explicit)
 
 
 def verify_chain(
@@ -200,11 +204,12 @@ def verification_from_march(
 def explicit_check(
     n_coefficients: int, multiplier: int = 1, tethered: bool = False, merged: bool = False
 ) -> ca.Function:
-    """(t_f, p) -> (Q(1) - 1, v(1), bound): the DOP853 march in ``multiplier`` times
-    :data:`STEPS` fixed steps.
+    """(t_f, p) -> (Q(1) - 1, v(1), bound, the marches' steps): the DOP853 march in
+    ``multiplier`` times :data:`STEPS` fixed steps.
 
     ``bound`` is the larger of |Q(1) - Q_half(1)| and |v(1) - v_half(1)| / v_s, plus BOUND_FLOOR,
-    where the ``half`` march takes half the steps. Compiled where the cache holds it.
+    where the ``half`` march takes half the steps. Then every step of both marches, phase by
+    phase, as :func:`marched_states` reads them. Compiled where the cache holds it.
     """
     identity = (n_coefficients, multiplier, tethered, merged, STEPS, BOUND_FLOOR)
     return compiled("explicit_check", lambda: _explicit_check(*identity[:4]), *identity)
@@ -212,14 +217,42 @@ def explicit_check(
 
 def _explicit_check(n_coefficients: int, multiplier: int, tethered: bool, merged: bool) -> ca.Function:
     p, tf = ca.MX.sym("p", vector_size(n_coefficients)), ca.MX.sym("t_f")
-    ends = []
-    for steps in (STEPS, tuple(max(1, k // 2) for k in STEPS)):
+    ends, steps_kept = [], []
+    for steps in _march_steps(multiplier):
         x = ca.vertcat(p[SCALARS.index("velocity")], p[SCALARS.index("angle")])
         for phase, count in zip(phases(n_coefficients, tethered), steps):
-            x = march(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), multiplier * count, tf, p)
+            kept = trail(phase, x if phase.n_states == 2 else ca.vertcat(x, 0), count, tf, p)
+            steps_kept.append(ca.vec(kept))
+            x = kept[: phase.n_states, -1]
         ends.append(x)
     (v, _, Q), (v_half, _, Q_half) = (ca.vertsplit(end) for end in ends)
     scale = speed_scale(Parameters.of_column(p, n_coefficients))
     gap = ca.fmax(ca.fabs(Q - Q_half), ca.fabs(v - v_half) / scale)
     bound = gap + BOUND_FLOOR  # a sum, not fmax, so that a NaN stays a NaN
-    return expanded(ca.Function("explicit_check", [tf, p], [ca.vertcat(Q - 1, v, bound)]), merged)
+    outputs = ca.vertcat(Q - 1, v, bound, *steps_kept)
+    return expanded(ca.Function("explicit_check", [tf, p], [outputs]), merged)
+
+
+def _march_steps(multiplier: int) -> tuple[tuple[int, int], tuple[int, int]]:
+    """The steps of the march and of the half march, per phase (drag-only, inflation)."""
+    return tuple(multiplier * k for k in STEPS), tuple(multiplier * max(1, k // 2) for k in STEPS)
+
+
+def marched_states(
+    march: np.ndarray, multiplier: int, phase: int, T: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """From :func:`explicit_check`'s output (a column per case), each case's last state [x; T]
+    at or before its T in ``phase`` (0: drag only, 1: inflation), of the march and of the half
+    march: where one DOP853 step to T goes on from."""
+    march = np.asarray(march, dtype=float).reshape(len(march), -1)
+    T = np.asarray(T, dtype=float).ravel()
+    rows, at, out = 3 + phase, 3, []
+    for steps in _march_steps(multiplier):
+        for index, count in enumerate(steps):
+            size = (2 + index + 1) * (count + 1)
+            if index == phase:
+                kept = march[at : at + size].reshape(rows, count + 1, -1, order="F")
+                k = np.clip((kept[-1] <= T).sum(axis=0) - 1, 0, count)
+                out.append(kept[:, k, np.arange(len(T))])
+            at += size
+    return out[0], out[1]

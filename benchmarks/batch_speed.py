@@ -29,8 +29,8 @@ sys.path.insert(0, str(ROOT))
 from casadi_shock import load_problem, solve  # noqa: E402
 from casadi_shock.errors import ProblemError  # noqa: E402
 from casadi_shock.solver import batch  # noqa: E402
-from casadi_shock.solver.batch import SINGLE_SOLVES_BELOW  # noqa: E402
 from casadi_shock.solver.case_result import CaseResult  # noqa: E402
+from casadi_shock.solver.options import BatchOptions, SolveOptions  # noqa: E402
 from casadi_shock.studies import monte_carlo, runner, sweep  # noqa: E402
 from tests.conftest import reference_case  # noqa: E402
 from tests.reference_solver import reference_solve  # noqa: E402
@@ -82,14 +82,14 @@ def main() -> None:
         "deployment.velocity": np.linspace(150, 260, args.side),
         "load.weight": np.linspace(1800, 2600, args.side),
     }
-    batch.SINGLE_SOLVES_BELOW = 0  # the small warm-up batch builds the fast path the timed ones take
-    sweep(problem, {key: values[:4] for key, values in vary.items()}, progress=False)  # builds once
-    batch.SINGLE_SOLVES_BELOW = SINGLE_SOLVES_BELOW
+    # the small warm-up batch builds the fast path the timed ones take
+    fast = SolveOptions(batch=BatchOptions(single_solves_below=0))
+    sweep(problem, {key: values[:4] for key, values in vary.items()}, progress=False, options=fast)
     solve(problem)  # and the single solve's IPOPT solver, built on its first call
 
     batch_rate, before_rate, table = timed_in_turns(lambda: sweep(problem, vary, progress=False), args.rounds)
     side_by_side = runner.threads
-    runner.threads = lambda: 1  # one chunk at a time; its mapped calls still on batch.threads()
+    runner.threads = lambda options=None: 1  # one chunk at a time; its mapped calls on batch.threads()
     start = time.perf_counter()
     in_turn = sweep(problem, vary, progress=False)
     in_turn_rate = len(in_turn) / (time.perf_counter() - start)

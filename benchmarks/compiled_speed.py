@@ -31,7 +31,7 @@ import numpy as np
 sys.path.insert(0, {root!r})
 from casadi_shock import load_problem, sensitivities, solve
 from casadi_shock.numerics import compiled
-from casadi_shock.solver import batch
+from casadi_shock.solver.options import BatchOptions, SolveOptions
 from casadi_shock.studies import sweep
 from tests.conftest import PROBLEM_FILES
 problems = [load_problem(path) for path in PROBLEM_FILES]
@@ -54,8 +54,8 @@ vary = {{
     "deployment.velocity": np.linspace(150, 260, {side}),
     "load.weight": np.linspace(1800, 2600, {side}),
 }}
-batch.SINGLE_SOLVES_BELOW = 0
-sweep(g12d, {{key: values[:4] for key, values in vary.items()}}, progress=False)  # builds the fast path
+fast = SolveOptions(batch=BatchOptions(single_solves_below=0))
+sweep(g12d, {{key: values[:4] for key, values in vary.items()}}, progress=False, options=fast)  # builds it
 began = time.perf_counter()
 table = sweep(g12d, vary, progress=False)
 rate = len(table) / (time.perf_counter() - began)

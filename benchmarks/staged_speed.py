@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 from benchmarks.solve_speed import timed  # noqa: E402
 from casadi_shock import load_problem, solve, sweep  # noqa: E402
 from casadi_shock.problem.sections import Load, Reefing  # noqa: E402
-from casadi_shock.solver import batch  # noqa: E402
+from casadi_shock.solver.options import BatchOptions, SolveOptions  # noqa: E402
 from tests.conftest import REEFED_FILES  # noqa: E402
 from tests.conftest import reefed_reference as reference_of  # noqa: E402
 
@@ -85,15 +85,15 @@ def main() -> None:
 def sweeps(example, speeds: np.ndarray) -> None:
     """Time per case of sweeps of ``speeds`` by the fast path, reefed and not, and of the reefed
     cases solved in a loop."""
-    batch.SINGLE_SOLVES_BELOW = 0  # the fast path for every sweep, however small
+    fast = SolveOptions(batch=BatchOptions(single_solves_below=0))  # the fast path for every sweep
     per_case = {}
     for label, problem in (
         ("unreefed, fast path", dataclasses.replace(example, reefing=())),
         ("reefed, fast path", example),
     ):
-        sweep(problem, {"deployment.velocity": speeds[::4]}, progress=False)  # builds the fast path
+        sweep(problem, {"deployment.velocity": speeds[::4]}, progress=False, options=fast)  # builds it
         start = time.perf_counter()
-        table = sweep(problem, {"deployment.velocity": speeds}, progress=False)
+        table = sweep(problem, {"deployment.velocity": speeds}, progress=False, options=fast)
         per_case[label] = (time.perf_counter() - start) / len(table)
         print(f"sweep of {len(table)} speeds, {label}: {1e3 * per_case[label]:.1f} ms per case")
     cases = [example.with_value("deployment.velocity", float(v)) for v in speeds]

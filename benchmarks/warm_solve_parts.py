@@ -55,18 +55,16 @@ def main() -> None:
     farther = w + 10 * (guess - w)
     peak, at_end = found.peak, found.peak_stage.held
     tf, final = float(w[0]), float(tr.final_velocity(w, p))
-    marched = verify(p, tr.n_coefficients, tf, final).march
+    marched = verify(p, tf, final).march
     parts = {
         "warm solve (all of it)": lambda: solve(problem),
         "IPOPT from the solution": lambda: solve_nlp(tr, p, None, start=w),
         "IPOPT from the guess": lambda: solve_nlp(tr, p, None, start=guess),
         "IPOPT from 10 x farther": lambda: solve_nlp(tr, p, None, start=farther),
         "the guess": lambda: evaluate(initial_guess(tr), p),
-        "the verification's march": lambda: verify(p, tr.n_coefficients, tf, final),
+        "the verification's march": lambda: verify(p, tf, final),
         "the peak search": lambda: locate_peak(tr, w, p),
-        "the peak's step": lambda: verify_peak(
-            p, tr.n_coefficients, tf, peak.T, peak.phase, peak.force, at_end, march=marched
-        ),
+        "the peak's step": lambda: verify_peak(p, tf, peak.T, peak.phase, peak.force, at_end, march=marched),
         "the Solution": lambda: solution_of(found, problem.units),
     }
     iterations = {

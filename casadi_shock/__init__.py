@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 #: Where each public name lives: imported on first use, so that a command imports only what
 #: it runs (the whole package takes a second or more to import, a solve a fraction of it).
 _HOMES = {
+    "BatchOptions": "casadi_shock.solver.options",
     "AreaFit": "casadi_shock.analysis.fitting.result",
     "calibrate": "casadi_shock.analysis.calibration.estimation",
     "Calibration": "casadi_shock.analysis.calibration.result",
@@ -76,6 +77,7 @@ _MODULES = {"equations", "handbook", "published"}
 
 __all__ = [
     "AreaFit",
+    "BatchOptions",
     "Calibration",
     "CalibrationOptions",
     "CasadiShockError",
@@ -182,6 +184,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_f
     from casadi_shock.problem.sections import Parachute as Parachute
     from casadi_shock.problem.sections import Reefing as Reefing
     from casadi_shock.solver.history import History as History
+    from casadi_shock.solver.options import BatchOptions as BatchOptions
     from casadi_shock.solver.options import IpoptOptions as IpoptOptions
     from casadi_shock.solver.options import RefinementOptions as RefinementOptions
     from casadi_shock.solver.options import SolveOptions as SolveOptions

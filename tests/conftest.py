@@ -12,7 +12,16 @@ from pathlib import Path
 
 import pytest
 
-from casadi_shock import Deployment, Inflation, Load, Parachute, Problem, load_problem
+from casadi_shock import (
+    BatchOptions,
+    Deployment,
+    Inflation,
+    Load,
+    Parachute,
+    Problem,
+    SolveOptions,
+    load_problem,
+)
 from casadi_shock.physics.published import COMBINATIONS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -136,6 +145,11 @@ def envelope_problem(
     )
 
 
+def batched(**fields) -> SolveOptions:
+    """SolveOptions whose batch settings are ``fields`` (:class:`~casadi_shock.BatchOptions`)."""
+    return SolveOptions(batch=BatchOptions(**fields))
+
+
 def reference_case(params) -> dict:
     """A :class:`~casadi_shock.physics.parameters.Parameters` as the reference solver's plain dict."""
     case = {name: getattr(params, name) for name in params.__dataclass_fields__}
@@ -169,13 +183,14 @@ def reefed_reference(problem: Problem, rtol: float = 1e-12) -> dict:
 @pytest.fixture(scope="session", autouse=True)
 def batches_take_the_fast_path():
     """The suite's batches are small: they take the fast path they test, not the single solves
-    a small batch takes before its fast path is built (``batch.SINGLE_SOLVES_BELOW``, tested on
-    its own in test_studies.py). Session-wide, so that module-scoped batches see it too."""
-    from casadi_shock.solver import batch
+    a small batch takes before its fast path is built (``BatchOptions.single_solves_below``'s
+    default, tested on its own in test_studies.py). Session-wide, so that module-scoped batches
+    see it too."""
+    from casadi_shock.solver import options
 
-    kept, batch.SINGLE_SOLVES_BELOW = batch.SINGLE_SOLVES_BELOW, 0
+    kept, options.SINGLE_SOLVES_BELOW = options.SINGLE_SOLVES_BELOW, 0
     yield
-    batch.SINGLE_SOLVES_BELOW = kept
+    options.SINGLE_SOLVES_BELOW = kept
 
 
 @pytest.fixture(params=PROBLEM_FILES, ids=[path.stem for path in PROBLEM_FILES])

@@ -132,7 +132,7 @@ def test_a_load_snatched_almost_at_rest_has_its_filling_time_found_by_the_scan()
     n = params.n_coefficients()
     p = params.vector(n)
     inflow, to_fill = inflow_numbers(n, p)
-    scanned = scan_filling_time(p, n, to_fill / (inflow * float(speed_scale_of(p))))
+    scanned = scan_filling_time(p, to_fill / (inflow * float(speed_scale_of(p))))
     reference = reference_solve(reference_case(params), rtol=1e-8)
     assert scanned == pytest.approx(reference["filling_time"], rel=1e-6)
 
@@ -145,7 +145,7 @@ def test_a_motion_too_stiff_to_integrate_is_said_in_one_line_within_the_scans_bu
     monkeypatch.setattr(rescue, "STALL_EVALUATIONS", 3_000)  # the default's 50,000 takes ~10 s
     spent = []
     checked = rescue.stall_point
-    monkeypatch.setattr(rescue, "stall_point", lambda *args: spent.append(args[3]) or checked(*args))
+    monkeypatch.setattr(rescue, "stall_point", lambda *args: spent.append(args[2]) or checked(*args))
     with pytest.raises(cs.SolverError, match="^no filling time found: the motion .* is too stiff"):
         cs.solve(G12D.with_value("deployment.velocity", 1e-20))
     assert spent and all(s is spent[0] for s in spent) and spent[0][0] == 3_001

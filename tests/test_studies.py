@@ -18,7 +18,7 @@ from casadi_shock.studies import Distribution, monte_carlo, neighbourly_order, s
 from casadi_shock.studies import runner as studies
 from casadi_shock.studies.table import PERCENTILES, MonteCarlo, Table
 from tests.conftest import G12D_205 as G12D
-from tests.conftest import PROBLEMS, SI_PROBLEM
+from tests.conftest import PROBLEMS, SI_PROBLEM, batched
 
 RESULTS = ("filling_time", "max_force", "time_of_max_force", "final_velocity", "opening_shock_factor")
 
@@ -96,10 +96,13 @@ def test_the_neighbourly_order_keeps_neighbours_together():
     np.testing.assert_array_equal(neighbourly_order(single), np.argsort(single["a"], kind="stable"))
 
 
-def test_cases_come_back_in_their_order_after_the_neighbourly_chunking(g12d, monkeypatch):
-    monkeypatch.setattr(studies, "CHUNK", 4)  # several chunks, each solved out of the table's order
+def test_cases_come_back_in_their_order_after_the_neighbourly_chunking(g12d):
     study = monte_carlo(
-        g12d, {"deployment.velocity": "uniform(160, 250)", "load.weight": "uniform(1900, 2500)"}, 12, seed=5
+        g12d,
+        {"deployment.velocity": "uniform(160, 250)", "load.weight": "uniform(1900, 2500)"},
+        12,
+        seed=5,
+        options=batched(chunk=4),  # several chunks, each solved out of the table's order
     )
     table = study.table
     assert not np.array_equal(neighbourly_order(table.inputs), np.arange(12))
@@ -110,32 +113,31 @@ def test_cases_come_back_in_their_order_after_the_neighbourly_chunking(g12d, mon
 
 @pytest.mark.parametrize("threads", [1, 2], ids=["chunks in turn", "chunks side by side"])
 def test_a_progress_bar_counts_the_cases(g12d, capsys, monkeypatch, threads):
-    monkeypatch.setattr(studies, "CHUNK", 4)
     monkeypatch.setattr(studies, "PROGRESS_DELAY", 0.0)  # a real batch shows it after a second
-    monkeypatch.setattr(studies, "threads", lambda: threads)  # it counts chunks, or their results
-    sweep(g12d, {"load.weight": np.linspace(2000.0, 2400.0, 10)}, progress=True)
+    options = batched(chunk=4, threads=threads)  # it counts chunks, or their results
+    sweep(g12d, {"load.weight": np.linspace(2000.0, 2400.0, 10)}, progress=True, options=options)
     assert "10/10" in capsys.readouterr().err
-    sweep(g12d, {"load.weight": np.linspace(2000.0, 2400.0, 10)}, progress=False)
+    sweep(g12d, {"load.weight": np.linspace(2000.0, 2400.0, 10)}, progress=False, options=options)
     assert capsys.readouterr().err == ""
 
 
-def test_the_ipopt_fallback_gives_the_same_results(g12d, grid, monkeypatch):
-    monkeypatch.setattr(batch, "ACCEPTED", 0.0)  # no case passes the fast path
-    results = batch.solve_many([g12d.with_values({"deployment.velocity": 180.0, "load.weight": 2000.0})])
+def test_the_ipopt_fallback_gives_the_same_results(g12d, grid):
+    case = g12d.with_values({"deployment.velocity": 180.0, "load.weight": 2000.0})
+    results = batch.solve_many([case], options=batched(accepted=0.0))  # no case passes the fast path
     assert results[0].fallback and results[0].solved_by == "IPOPT"
     assert results[0].max_force == pytest.approx(grid.results["max_force"][2], rel=1e-7)
 
 
-def test_a_small_batch_is_solved_case_by_case_until_its_fast_path_is_built(g12d, monkeypatch):
-    monkeypatch.setattr(batch, "SINGLE_SOLVES_BELOW", 3)  # the suite's session sets it to 0
+def test_a_small_batch_is_solved_case_by_case_until_its_fast_path_is_built(g12d):
+    options = batched(single_solves_below=3)  # the suite's session makes the default 0
     mesh = cs.Collocation(inflation_intervals=13)  # a fast path no other test builds
     n = g12d.parameters().n_coefficients()
     assert (mesh, n, False) not in batch._BUILT
     cases = [g12d.with_value("deployment.velocity", v) for v in (190.0, 220.0)]
-    single = batch.solve_many(cases, mesh)
+    single = batch.solve_many(cases, mesh, options=options)
     assert [r.solved_by for r in single] == ["IPOPT (single)"] * 2
     assert [r.max_force for r in single] == [cs.solve(case, mesh).max_force for case in cases]
-    assert [r.solved_by for r in batch.solve_many(cases * 2, mesh)] == ["Newton"] * 4  # not small
+    assert [r.solved_by for r in batch.solve_many(cases * 2, mesh, options=options)] == ["Newton"] * 4
     fast = batch.solve_many(cases, mesh)  # now built: small batches take it too
     assert [r.solved_by for r in fast] == ["Newton"] * 2
     for r, s in zip(fast, single):
@@ -335,15 +337,14 @@ def test_a_case_beyond_the_numbers_fails_alone(g12d):
     assert table.results["max_force"][0] == pytest.approx(cs.solve(g12d).max_force, rel=1e-7)
 
 
-def test_a_large_batch_with_bad_tails_takes_the_fast_path(g12d, monkeypatch):
+def test_a_large_batch_with_bad_tails_takes_the_fast_path(g12d):
     # the batch, not each chunk's valid cases, decides whether it is small
-    monkeypatch.setattr(batch, "SINGLE_SOLVES_BELOW", 8)
-    monkeypatch.setattr(studies, "CHUNK", 8)
     mesh = cs.Collocation(inflation_intervals=11)  # a fast path no other test builds
     table = sweep(
         g12d,
         {"deployment.velocity": np.linspace(190.0, 220.0, 8), "load.weight": [-10.0, 2200.0]},
         collocation=mesh,
+        options=batched(single_solves_below=8, chunk=8),
     )
     assert (table.status == "bad input").sum() == 8
     assert set(table.solved_by[table.status == "ok"]) == {"Newton"}
@@ -390,13 +391,13 @@ def test_a_dask_cluster_gives_the_local_results(g12d, grid, capsys, monkeypatch)
         assert client.submit(batch.threads, pure=False).result() == 1
         remote = sweep(g12d, vary, client=client)
         # by the scheduler's address, in chunks that a progress bar counts
-        monkeypatch.setattr(studies, "CHUNK", 3)
         monkeypatch.setattr(studies, "PROGRESS_DELAY", 0.0)
         sweep(
             g12d,
             {"load.weight": [2000.0, 2100.0, 2200.0, 2300.0]},
             client=cluster.scheduler_address,
             progress=True,
+            options=batched(chunk=3),
         )
         assert "4/4" in capsys.readouterr().err
         # and from the command line
@@ -460,3 +461,33 @@ def test_bad_batch_commands_are_one_clear_line(capsys):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and words in err, err
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("chunk", 0), ("chunk", 2.5), ("single_solves_below", -1), ("accepted", -1e-8), ("threads", 0)],
+)
+def test_a_bad_batch_option_is_one_line_naming_it(field, value):
+    with pytest.raises(cs.ProblemError, match=f"batch {field} must be") as raised:
+        cs.BatchOptions(**{field: value})
+    assert "\n" not in str(raised.value)
+
+
+def test_a_sweeps_options_reach_its_solves(g12d):
+    """A verification tolerance no solution meets fails every case of the sweep given it, and a
+    batch's accepted residual of 0 sends every case to IPOPT."""
+    strict = cs.SolveOptions(
+        verification=cs.VerificationOptions(tolerance=1e-15),
+        refinement=cs.RefinementOptions(refinements=1),
+    )
+    vary = {"deployment.velocity": [180.0, 200.0, 220.0]}
+    failed = sweep(g12d, vary, options=strict)
+    assert set(failed.status) == {"solver failed"} and all("verification" in r for r in failed.reason)
+    table = sweep(g12d, vary, options=batched(accepted=0.0))
+    assert set(table.solved_by) == {"IPOPT"}
+    for speed, force in zip(vary["deployment.velocity"], table.results["max_force"]):
+        assert force == pytest.approx(
+            cs.solve(g12d.with_value("deployment.velocity", speed)).max_force, rel=1e-9
+        )
+    with pytest.raises(TypeError, match="options: expected SolveOptions"):
+        sweep(g12d, {"deployment.velocity": [180.0]}, options=cs.BatchOptions())

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import casadi_shock as cs
+from tests.conftest import batched
 
 SPEEDS = (150.0, 190.0, 220.0, 250.0)
 
@@ -76,13 +77,11 @@ def test_reefed_batches_from_several_threads(reefed_problem):
 def test_chunks_solved_side_by_side_give_the_table_of_one_at_a_time(g12d, monkeypatch):
     """The local runner solves chunks on several threads (each with one-thread mapped calls):
     the same table, to the last bit, as one chunk after another on one thread."""
-    from casadi_shock.solver import batch
     from casadi_shock.studies import runner
 
-    monkeypatch.setattr(runner, "CHUNK", 8)  # 40 cases: five chunks, each with its own anchor
     vary = {"deployment.velocity": np.linspace(150, 260, 8), "load.weight": np.linspace(1800, 2600, 5)}
-    monkeypatch.setattr(batch, "THREADS", 1)
-    alone = cs.sweep(g12d, vary, progress=False)
+    # 40 cases: five chunks, each with its own anchor
+    alone = cs.sweep(g12d, vary, progress=False, options=batched(chunk=8, threads=1))
     seen = set()
     solve_chunk = runner._solve_chunk
 
@@ -91,8 +90,7 @@ def test_chunks_solved_side_by_side_give_the_table_of_one_at_a_time(g12d, monkey
         return solve_chunk(*args, **kwargs)
 
     monkeypatch.setattr(runner, "_solve_chunk", spying)
-    monkeypatch.setattr(runner, "threads", lambda: 3)
-    together = cs.sweep(g12d, vary, progress=False)
+    together = cs.sweep(g12d, vary, progress=False, options=batched(chunk=8, threads=3))
     assert len(seen) > 1 and all(name.startswith("casadi-shock") for name in seen)
     assert set(together.solved_by) == {"Newton"}
     for name in ("filling_time", "max_force", "time_of_max_force"):
@@ -105,8 +103,6 @@ def test_an_error_in_one_chunk_drops_the_chunks_not_begun(g12d, monkeypatch):
     solved first (``Executor.map``'s results cancel the futures not yet begun)."""
     from casadi_shock.studies import runner
 
-    monkeypatch.setattr(runner, "CHUNK", 1)
-    monkeypatch.setattr(runner, "threads", lambda: 2)
     solve_chunk, begun = runner._solve_chunk, []
 
     def failing(chunk, *args, **kwargs):
@@ -117,18 +113,15 @@ def test_an_error_in_one_chunk_drops_the_chunks_not_begun(g12d, monkeypatch):
 
     monkeypatch.setattr(runner, "_solve_chunk", failing)
     with pytest.raises(KeyboardInterrupt):
-        cs.sweep(g12d, {"deployment.velocity": np.linspace(150, 260, 60)}, progress=False)
+        vary = {"deployment.velocity": np.linspace(150, 260, 60)}
+        cs.sweep(g12d, vary, progress=False, options=batched(chunk=1, threads=2))
     assert len(begun) < 30
 
 
 @pytest.mark.slow
 def test_a_dask_worker_with_several_threads_falls_back_to_ipopt_safely(g12d, monkeypatch):
     distributed = pytest.importorskip("distributed")
-    from casadi_shock.solver import batch
-    from casadi_shock.studies import runner
-
-    monkeypatch.setattr(batch, "ACCEPTED", 0.0)  # every case goes to IPOPT, in the worker's threads
-    monkeypatch.setattr(runner, "CHUNK", 2)
+    options = batched(accepted=0.0, chunk=2)  # every case goes to IPOPT, in the worker's threads
     vary = {"deployment.velocity": np.linspace(150, 260, 12)}
     with (
         distributed.LocalCluster(
@@ -136,7 +129,7 @@ def test_a_dask_worker_with_several_threads_falls_back_to_ipopt_safely(g12d, mon
         ) as cluster,
         distributed.Client(cluster) as client,
     ):
-        table = cs.sweep(g12d, vary, client=client, progress=False)
+        table = cs.sweep(g12d, vary, client=client, progress=False, options=options)
     assert set(table.solved_by) == {"IPOPT"}
     serial = [
         cs.solve(g12d.with_value("deployment.velocity", v)).max_force for v in vary["deployment.velocity"]

@@ -39,7 +39,7 @@ def test_the_explicit_march_agrees_with_cvodes_and_its_bound_covers_its_error(pr
     tf = solve(problem.with_combination(combination)).filling_time
     continuity, velocity, bound = np.asarray(explicit_check(n)(tf, p)).ravel()[:3]
     snatch = p[SCALARS.index("velocity")]
-    v, _, Q = integrate(p, n, tf)[:, -1]  # CVODES, Adams, 1e-10
+    v, _, Q = integrate(p, tf)[:, -1]  # CVODES, Adams, 1e-10
     assert max(abs(continuity + 1 - Q), abs(velocity - v) / snatch) < 1e-8
     # against a march with four times the steps (whose own error is 4^8 times smaller)
     v_fine, Q_fine = _fine_march(n)(tf, p)
@@ -62,24 +62,24 @@ def test_anything_not_finite_goes_to_cvodes(g12d_parameters):
     p, n, tf, final = g12d_parameters
     continuity, velocity, bound = np.asarray(explicit_check(n)(tf, p)).ravel()[:3]
     for spoilt in ((np.nan, velocity, bound), (continuity, np.nan, bound), (continuity, velocity, np.nan)):
-        check = verification_from_march(p, n, tf, final, *spoilt)
+        check = verification_from_march(p, tf, final, *spoilt)
         assert check.verified_by == "CVODES" and check.passed
 
 
 def test_a_march_that_cannot_decide_hands_over_to_cvodes(g12d_parameters):
     p, n, tf, final = g12d_parameters
     continuity, velocity, _ = np.asarray(explicit_check(n)(tf, p)).ravel()[:3]
-    decided = verification_from_march(p, n, tf, final, continuity, velocity, 1e-9)
+    decided = verification_from_march(p, tf, final, continuity, velocity, 1e-9)
     assert decided.verified_by == "DOP853" and decided.passed
     # a bound as wide as the tolerance decides nothing: CVODES does, and finds the same
-    handed = verification_from_march(p, n, tf, final, continuity, velocity, TOLERANCE)
+    handed = verification_from_march(p, tf, final, continuity, velocity, TOLERANCE)
     assert handed.verified_by == "CVODES" and handed.passed
     assert handed.final_velocity == pytest.approx(decided.final_velocity, rel=1e-9)
     # a march that says "fail" is not believed alone: CVODES decides, here from the true motion
-    failed = verification_from_march(p, n, tf, final, continuity + 3 * TOLERANCE, velocity, TOLERANCE)
+    failed = verification_from_march(p, tf, final, continuity + 3 * TOLERANCE, velocity, TOLERANCE)
     assert failed.verified_by == "CVODES" and failed.passed
     # and a solution that is truly off fails by CVODES too
-    off = verification_from_march(p, n, tf * (1 + 1e-4), final, continuity, velocity, TOLERANCE)
+    off = verification_from_march(p, tf * (1 + 1e-4), final, continuity, velocity, TOLERANCE)
     assert off.verified_by == "CVODES" and not off.passed
 
 

@@ -13,6 +13,7 @@ from casadi_shock.numerics import cache_contents, compiled, libraries
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver import batch
+from casadi_shock.solver.options import SINGLE_SOLVES_BELOW
 from casadi_shock.solver.single import as_problem, solve
 
 
@@ -83,8 +84,8 @@ def compile_solvers(
     for given in problems:
         problem = as_problem(given)
         solve(problem, collocation)
-        if not problem.reefing:  # a reefed batch is single solves
-            batch.solve_many([problem, problem], collocation, batch=batch.SINGLE_SOLVES_BELOW)
+        if not problem.reefing:  # the unreefed batch fast path's Functions
+            batch.solve_many([problem, problem], collocation, batch=SINGLE_SOLVES_BELOW)
             sensitivities(problem, collocation=collocation).force_history  # and the history's
         before = len(done)
         counted = None if progress is None else lambda d, t, before=before: progress(before + d, before + t)

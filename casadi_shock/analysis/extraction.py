@@ -219,7 +219,7 @@ def extract_inflow(
     s = np.linspace(0.0, 1.0, SAMPLES)
     T = T0 + (1 - T0) * s
     try:
-        velocity = integrate(p, n, float(filling_time), tuple(s))[0]
+        velocity = integrate(p, float(filling_time), tuple(s))[0]
     except RuntimeError:
         velocity = np.array([np.nan])
     if not np.all(np.isfinite(velocity) & (velocity > 0)):

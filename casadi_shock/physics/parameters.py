@@ -149,6 +149,11 @@ def tethered_of(p: np.ndarray) -> bool:
     return bool(p[SCALARS.index("tethered")])
 
 
+def coefficients_of(p: np.ndarray) -> int:
+    """The length of the polynomials of an unreefed opening's parameter vector (its length says it)."""
+    return (len(p) - len(SCALARS)) // 2
+
+
 def vector_size(n_coefficients: int) -> int:
     """The length of the parameter vector with polynomials of ``n_coefficients`` terms."""
     return len(SCALARS) + 2 * n_coefficients

@@ -15,7 +15,7 @@ import casadi as ca
 
 from casadi_shock.memo import built
 from casadi_shock.physics import equations
-from casadi_shock.physics.parameters import Parameters
+from casadi_shock.physics.parameters import Parameters, coefficients_of, tethered_of
 
 #: Names of the rows of a phase's ``outputs``.
 OUTPUTS = ("force", "included_mass", "apparent_mass", "volume", "inlet_diameter")
@@ -53,6 +53,11 @@ def phases(n_coefficients: int, tethered: bool = False) -> tuple[Phase, Phase]:
     T = ca.SX.sym("T")
     tf = ca.SX.sym("t_f")
     return _drag_only(P, p, T, tf, tethered), _inflation(P, p, T, tf, tethered)
+
+
+def phases_of(p) -> tuple[Phase, Phase]:
+    """:func:`phases` of an unreefed opening's parameter vector: its length and its kind of load."""
+    return phases(coefficients_of(p), tethered_of(p))
 
 
 @built(64)

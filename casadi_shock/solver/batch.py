@@ -49,16 +49,6 @@ from casadi_shock.solver.single import collocate, solution_of, staged_mesh, veri
 from casadi_shock.solver.solution import shock_factor
 from casadi_shock.solver.verification import explicit_check, marched_states, verification_from_march
 
-#: Threads of the mapped CasADi calls; None: the CPUs this process may use, or one on a Dask
-#: worker, whose own threads already solve chunks side by side.
-THREADS: int | None = None
-#: A case whose collocation equations' largest residual stays above this goes to IPOPT.
-ACCEPTED = 1e-8
-#: A group of fewer cases than this is solved case by case (``solve``, IPOPT) where this
-#: process has not built the group's fast path yet: the build costs more than it saves on so
-#: few.
-SINGLE_SOLVES_BELOW = 200
-
 
 class FastPath:
     """The mapped Functions of one transcription, built once: see the module's docstring."""
@@ -70,10 +60,13 @@ class FastPath:
         self.check = explicit_check(n_coefficients, 1, tethered, merged=True)
 
 
-def threads() -> int:
-    """How many threads a mapped call uses: see :data:`THREADS`."""
-    if THREADS is not None:
-        return THREADS
+def threads(options: SolveOptions | None = None) -> int:
+    """How many threads a mapped call uses: ``options.batch.threads``, or where that is None the
+    CPUs this process may use, or one on a Dask worker, whose own threads already solve chunks
+    side by side."""
+    given = solve_options(options).batch.threads
+    if given is not None:
+        return given
     # a Dask worker has imported distributed; importing it to ask took 0.8 s of a cold sweep
     distributed = sys.modules.get("distributed")
     if distributed is not None:
@@ -123,10 +116,10 @@ def solve_many(
     """Solve valid problems of a batch; the results in the same order. ``batch``: the size of
     the whole batch these are part of (a chunk of it), by which it is small (default: these);
     ``n_threads``: the threads of its mapped calls (default: :func:`threads`); ``options``: as
-    :func:`~casadi_shock.solve`'s."""
+    :func:`~casadi_shock.solve`'s, with the batch's (:class:`~casadi_shock.BatchOptions`)."""
     collocation = collocation or Collocation()
     options = solve_options(options)
-    n_threads = threads() if n_threads is None else n_threads
+    n_threads = threads(options) if n_threads is None else n_threads
     results: list[CaseResult | None] = [None] * len(problems)
     groups: dict[tuple[int, bool], list[int]] = {}
     reefed: dict[Structure, list[int]] = {}
@@ -145,7 +138,7 @@ def solve_many(
             for index in indices:
                 results[index] = refused
             continue
-        if _small(len(group) if batch is None else batch, (structure, mesh)):
+        if _small(len(group) if batch is None else batch, (structure, mesh), options):
             solved = [single_result(problem, mesh, "IPOPT (single)", options) for problem in group]
         else:
             solved = _solve_chains(group, structure, mesh, n_threads, options)
@@ -153,7 +146,7 @@ def solve_many(
             results[index] = result
     for (n, tethered), indices in groups.items():
         group = [problems[i] for i in indices]
-        if _small(len(group) if batch is None else batch, (collocation, n, tethered)):
+        if _small(len(group) if batch is None else batch, (collocation, n, tethered), options):
             solved = [single_result(problem, collocation, "IPOPT (single)", options) for problem in group]
         else:
             params = [problem.parameters() for problem in group]
@@ -183,7 +176,7 @@ def solve_varied(
         raise ProblemError("name at least one input to vary, each with a column of values of one length")
     collocation = collocation or Collocation()
     options = solve_options(options)
-    n_threads = threads() if n_threads is None else n_threads
+    n_threads = threads(options) if n_threads is None else n_threads
 
     def case(i: int) -> Problem:
         return problem.with_values({key: float(column[i]) for key, column in values.items()})
@@ -207,7 +200,7 @@ def solve_varied(
     params = [built.parameters[i] for i in taken.tolist()]
     if params:
         n, tethered = params[0].n_coefficients(), problem.load.tethered
-        if _small(len(params) if batch is None else batch, (collocation, n, tethered)):
+        if _small(len(params) if batch is None else batch, (collocation, n, tethered), options):
             solved = [single_result(case(i), collocation, "IPOPT (single)", options) for i in taken.tolist()]
         else:
             P = np.ascontiguousarray(built.vectors[:, taken])  # as solve_many's: sums in one order
@@ -219,10 +212,10 @@ def solve_varied(
     return results
 
 
-def _small(batch: int, key: tuple) -> bool:
-    """Whether a batch of so many cases is solved case by case: see :data:`SINGLE_SOLVES_BELOW`;
-    ``key`` says which fast path it would take (see :data:`_BUILT`)."""
-    return batch < SINGLE_SOLVES_BELOW and key not in _BUILT
+def _small(batch: int, key: tuple, options: SolveOptions) -> bool:
+    """Whether a batch of so many cases is solved case by case (``options.batch``'s
+    ``single_solves_below``); ``key`` says which fast path it would take (see :data:`_BUILT`)."""
+    return batch < options.batch.smallest_fast and key not in _BUILT
 
 
 def _made(case: Callable[[int], Problem], i: int) -> Problem | CaseResult:
@@ -255,7 +248,7 @@ def _solve_group(
     tf = W[0]
     final = tr.final_velocity(W, P)
     (checks,) = evaluate_columns(fast.check, n_threads, tf, P)
-    accepted = np.flatnonzero((residual < ACCEPTED) & (tf > 0))
+    accepted = np.flatnonzero((residual < options.batch.accepted) & (tf > 0))
     tolerance = options.tolerance
     peaks = np.full((5, count), np.nan)  # T, F_max, phase, interval, s
     if accepted.size:
@@ -266,10 +259,10 @@ def _solve_group(
     out = []
     for i in range(count):
         check = None
-        if residual[i] < ACCEPTED and tf[i] > 0:  # the accepted cases
+        if residual[i] < options.batch.accepted and tf[i] > 0:  # the accepted cases
             try:
                 check = verification_from_march(
-                    P[:, i], n, float(tf[i]), float(final[i]), *checks[:3, i], tolerance
+                    P[:, i], float(tf[i]), float(final[i]), *checks[:3, i], tolerance
                 )
             except RuntimeError:  # CVODES failed where the explicit march was not decisive
                 pass
@@ -323,7 +316,7 @@ def _peak_checks(
             if check is None:
                 try:
                     found_at = (float(tf[i]), float(T), phase, float(force), at_end)
-                    check = verify_peak(P[:, i], n, *found_at, tolerance, checks[:, i])
+                    check = verify_peak(P[:, i], *found_at, tolerance, checks[:, i])
                 except RuntimeError:  # CVODES failed: the case goes to IPOPT like any other failure
                     check = PeakVerification(float("inf"), float("inf"))
             out[int(i)] = check
@@ -354,7 +347,7 @@ def _solve_chains(
     out = []
     for i, problem in enumerate(problems):
         verified = None
-        if residual[i] < ACCEPTED and np.all(W[: tr.n_stages, i] > 0):
+        if residual[i] < options.batch.accepted and np.all(W[: tr.n_stages, i] > 0):
             try:
                 verified = verified_solution(tr, params[i], P[:, i], W[:, i], options.tolerance)
             except CasadiShockError:  # CVODES failed, or the cutters fire too early: alone, in its words
@@ -389,7 +382,7 @@ def _predict(
     (guess,) = evaluate_dense(initial_guess(tr), p)
     w, residual, _ = solve_cases(fast.newton, guess, q, None, n_threads)
     w = w.ravel()
-    if not (residual[0] < ACCEPTED and w[0] > 0):
+    if not (residual[0] < options.batch.accepted and w[0] > 0):
         try:
             w = collocate(params[anchor], collocation, options).w
         except CasadiShockError:

@@ -24,7 +24,7 @@ class CaseResult:
     final_velocity: float = float("nan")
     opening_shock_factor: float = float("nan")
     #: "Newton" (the fast path), "IPOPT" (after the fast path did not verify it) or "IPOPT
-    #: (single)" (a batch too small to build the fast path for: SINGLE_SOLVES_BELOW)
+    #: (single)" (a batch too small to build the fast path for: ``BatchOptions.single_solves_below``)
     solved_by: str = ""
     verified_by: str = ""  # "DOP853" or "CVODES": the integrator that decided the verification
     #: A reefed case's results per stage, named as its sensitivities name them

@@ -3,8 +3,9 @@
 :class:`IpoptOptions` holds IPOPT's options common to every problem the package solves (the
 filling-time system, the fits and the calibrations); :class:`VerificationOptions` the tolerance
 a solution's independent re-integration must meet; :class:`RefinementOptions` how far a mesh
-that fails it is refined. :class:`SolveOptions` groups the three for :func:`casadi_shock.solve`
-and the batch solvers.
+that fails it is refined; :class:`BatchOptions` how a batch of cases (a sweep, a Monte Carlo
+study) is solved. :class:`SolveOptions` groups them for :func:`casadi_shock.solve`, the batch
+solvers and the studies.
 """
 
 from __future__ import annotations
@@ -117,19 +118,73 @@ class RefinementOptions:
         _positive("refinement", "most_intervals", self.most_intervals, integer=True, most=256)
 
 
+#: A batch of fewer cases than this is solved case by case (IPOPT) where this process has not
+#: built the batch's fast path yet: the build costs more than it saves on so few.
+SINGLE_SOLVES_BELOW = 200
+
+
+@dataclass(frozen=True)
+class BatchOptions:
+    """How a batch of cases is solved (:func:`casadi_shock.sweep`, :func:`casadi_shock.monte_carlo`).
+
+    Attributes
+    ----------
+    chunk
+        Cases per chunk: the unit of progress and of the work sent to a Dask worker.
+    single_solves_below
+        A batch of fewer cases is solved case by case where this process has not built its fast
+        path (None: :data:`SINGLE_SOLVES_BELOW`).
+    accepted
+        A case whose collocation equations' largest residual stays above this after the fast
+        path's Newton steps is solved by IPOPT.
+    threads
+        Threads of the mapped calls and of chunks side by side (None: the CPUs this process may
+        use; 1 on a Dask worker, whose own threads run the chunks).
+    """
+
+    chunk: int = 256
+    single_solves_below: int | None = None
+    accepted: float = 1e-8
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        _positive("batch", "chunk", self.chunk, integer=True)
+        if self.single_solves_below is not None and not (
+            isinstance(self.single_solves_below, numbers.Integral)
+            and not isinstance(self.single_solves_below, bool)
+            and self.single_solves_below >= 0
+        ):
+            raise ProblemError(
+                f"batch single_solves_below must be a whole number >= 0, got {self.single_solves_below!r}"
+            )
+        if not (isinstance(self.accepted, numbers.Real) and not isinstance(self.accepted, bool)) or not (
+            0 <= self.accepted < math.inf
+        ):
+            raise ProblemError(f"batch accepted must be a number >= 0, got {self.accepted!r}")
+        if self.threads is not None:
+            _positive("batch", "threads", self.threads, integer=True)
+
+    @property
+    def smallest_fast(self) -> int:
+        """The fewest cases that take a fast path this process has not built."""
+        return SINGLE_SOLVES_BELOW if self.single_solves_below is None else int(self.single_solves_below)
+
+
 @dataclass(frozen=True)
 class SolveOptions:
-    """The options of a solve: IPOPT's, the verification's and the refinement's."""
+    """The options of a solve: IPOPT's, the verification's and the refinement's, and a batch's."""
 
     ipopt: IpoptOptions = field(default_factory=IpoptOptions)
     verification: VerificationOptions = field(default_factory=VerificationOptions)
     refinement: RefinementOptions = field(default_factory=RefinementOptions)
+    batch: BatchOptions = field(default_factory=BatchOptions)
 
     def __post_init__(self) -> None:
         for name, kind in (
             ("ipopt", IpoptOptions),
             ("verification", VerificationOptions),
             ("refinement", RefinementOptions),
+            ("batch", BatchOptions),
         ):
             given = getattr(self, name)
             if not isinstance(given, kind):

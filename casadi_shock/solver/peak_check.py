@@ -22,8 +22,8 @@ from casadi_shock.numerics.cvodes import march_segment
 from casadi_shock.numerics.dop853 import dop853_step, expanded
 from casadi_shock.numerics.peaks import Peak
 from casadi_shock.numerics.transcription import Transcription
-from casadi_shock.physics.parameters import SCALARS, tethered_of, vector_size
-from casadi_shock.physics.phases import Phase, force_slopes, phases
+from casadi_shock.physics.parameters import SCALARS, coefficients_of, tethered_of, vector_size
+from casadi_shock.physics.phases import Phase, force_slopes, phases, phases_of
 from casadi_shock.solver.verification import (
     BOUND_FLOOR,
     TOLERANCE,
@@ -64,7 +64,6 @@ class PeakVerification:
 
 def verify_peak(
     p: np.ndarray,
-    n_coefficients: int,
     filling_time: float,
     T: float,
     phase: int,
@@ -79,7 +78,7 @@ def verify_peak(
     None: marched here) decides where its error bound leaves no doubt (:func:`peak_step`);
     otherwise the march with four times the steps does, and where even that leaves it
     undecided, CVODES."""
-    tethered = tethered_of(p)
+    n_coefficients, tethered = coefficients_of(p), tethered_of(p)
     step = peak_step(n_coefficients, phase, tethered)
     for multiplier in (1, 4):
         if march is None or multiplier > 1:
@@ -89,7 +88,7 @@ def verify_peak(
         check = peak_verification_from_march(force, held, *found, tolerance)
         if check is not None:
             return check
-    drag, inflation = phases(n_coefficients, tethered)
+    drag, inflation = phases_of(p)
     start = np.array([p[SCALARS.index("velocity")], p[SCALARS.index("angle")]])
     T_0 = float(p[SCALARS.index("drag_only_until")])
     if phase == 1:
@@ -110,10 +109,7 @@ def check_peak(
     Raises SolverError where CVODES fails."""
     tolerance = check.tolerance
     if not tr.n_lines:
-        filling_time = float(w[0])
-        return verify_peak(
-            p, tr.n_coefficients, filling_time, peak.T, peak.phase, peak.force, held, tolerance, check.march
-        )
+        return verify_peak(p, float(w[0]), peak.T, peak.phase, peak.force, held, tolerance, check.march)
     timing = tr.timing_at(w, p)
     index = peak.phase
     bounds = [timing[0, index], peak.T, timing[2, index]]

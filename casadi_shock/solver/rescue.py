@@ -18,8 +18,8 @@ from casadi_shock.numerics.collocation import speed_scale_of
 from casadi_shock.numerics.guess import guess_at
 from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.transcription import Transcription
-from casadi_shock.physics.parameters import SCALARS, tethered_of
-from casadi_shock.physics.phases import phases
+from casadi_shock.physics.parameters import SCALARS, coefficients_of, tethered_of
+from casadi_shock.physics.phases import phases_of
 from casadi_shock.solver.verification import explicit_check, integrate, motion
 
 #: The scan's t_f, a share of the constant-speed estimate, log-spaced, and how many.
@@ -37,7 +37,7 @@ STALL = 1e-6
 STALL_EVALUATIONS = 50_000
 
 
-def scan_filling_time(p: np.ndarray, n_coefficients: int, estimate: float) -> float:
+def scan_filling_time(p: np.ndarray, estimate: float) -> float:
     """The smallest t_f at which Eq 27 holds on the re-integrated motion, near enough to start
     IPOPT: scanned by the DOP853 march, or by CVODES where the march finds no change of sign (a
     fixed-step march may break down where the load turns over or slows down a lot), on every
@@ -49,25 +49,25 @@ def scan_filling_time(p: np.ndarray, n_coefficients: int, estimate: float) -> fl
         No t_f in the scan's range satisfies Eq 27 (by CVODES); the message says why.
     """
     times = estimate * np.geomspace(*SCAN_RANGE, SCAN_POINTS)
-    march = _by_march(p, n_coefficients)
+    march = _by_march(p)
     values, usable = march(times)
     crossing = np.flatnonzero(usable[:-1] & usable[1:] & (values[:-1] < 0) & (values[1:] >= 0))
     if crossing.size:
         return _bisect(march, times[crossing[0]], times[crossing[0] + 1])
     # CVODES one t_f at a time, every other point of the scan, up to the first change of sign
-    cvodes = _by_cvodes(p, n_coefficients)
+    cvodes = _by_cvodes(p)
     times = times[::2]
     values, usable = np.full(len(times), np.nan), np.zeros(len(times), bool)
     for i in range(len(times)):
         values[i : i + 1], usable[i : i + 1] = cvodes(times[i : i + 1])
         if i and usable[i - 1] and usable[i] and values[i - 1] < 0 <= values[i]:
             return _bisect(cvodes, times[i - 1], times[i])
-    raise SolverError(_no_filling_time(p, n_coefficients, times, values, usable, cvodes))
+    raise SolverError(_no_filling_time(p, times, values, usable, cvodes))
 
 
-def _by_march(p: np.ndarray, n_coefficients: int):
+def _by_march(p: np.ndarray):
     """t_f -> (Q(1) - 1, usable) by the DOP853 march, many t_f in one mapped call."""
-    check = explicit_check(n_coefficients, SCAN_MULTIPLIER, tethered_of(p))
+    check = explicit_check(coefficients_of(p), SCAN_MULTIPLIER, tethered_of(p))
 
     def imbalance(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         count = len(times)
@@ -77,7 +77,7 @@ def _by_march(p: np.ndarray, n_coefficients: int):
     return imbalance
 
 
-def _by_cvodes(p: np.ndarray, n_coefficients: int):
+def _by_cvodes(p: np.ndarray):
     """t_f -> (Q(1) - 1, usable) by CVODES; unusable where it stops or the speed is not positive.
 
     CVODES grinds for long where the speed falls to zero; once a t_f has been unusable, each
@@ -89,10 +89,10 @@ def _by_cvodes(p: np.ndarray, n_coefficients: int):
         nonlocal stalled
         values, usable = np.full(len(times), np.nan), np.zeros(len(times), bool)
         for i, time in enumerate(times):
-            if stalled and stall_point(p, n_coefficients, float(time), spent) is not None:
+            if stalled and stall_point(p, float(time), spent) is not None:
                 continue
             try:
-                v, _, Q = integrate(p, n_coefficients, float(time))[:, -1]
+                v, _, Q = integrate(p, float(time))[:, -1]
             except RuntimeError:  # CVODES stops: the speed falls to zero on the way
                 stalled = True
                 continue
@@ -124,7 +124,7 @@ def start_at(tr: Transcription, p: np.ndarray, filling_time: float) -> np.ndarra
     stops."""
     drag_grid, grid = (tuple(tr.node_positions(phase)[1:].tolist()) for phase in (0, 1))
     try:
-        drag, inflation = motion(p, tr.n_coefficients, filling_time, drag_grid, grid)
+        drag, inflation = motion(p, filling_time, drag_grid, grid)
     except RuntimeError:
         return np.asarray(guess_at(tr)(p, filling_time)).ravel()
     first = np.column_stack([[p[SCALARS.index("velocity")], p[SCALARS.index("angle")]], drag])
@@ -138,12 +138,7 @@ def start_at(tr: Transcription, p: np.ndarray, filling_time: float) -> np.ndarra
 
 
 def _no_filling_time(
-    p: np.ndarray,
-    n_coefficients: int,
-    times: np.ndarray,
-    imbalance: np.ndarray,
-    usable: np.ndarray,
-    cvodes,
+    p: np.ndarray, times: np.ndarray, imbalance: np.ndarray, usable: np.ndarray, cvodes
 ) -> str:
     """Why no t_f satisfies Eq 27: the load stalls (and where), or the inflow falls short."""
     brought = 1 + np.max(imbalance[usable]) if usable.any() else 0.0
@@ -152,7 +147,7 @@ def _no_filling_time(
         stall = float(times[first])
         if first and usable[first - 1]:  # the shortest t_f at which the load stalls
             stall = _bisect(cvodes, float(times[first - 1]), stall, short=False)
-        where = stall_point(p, n_coefficients, stall, cvodes.spent)
+        where = stall_point(p, stall, cvodes.spent)
         at = f" at t = {where * stall:.4g} s, T = {where:.4g}," if where is not None else ""
         return (
             f"no filling time exists: with t_f of {stall:.4g} s or more the load stalls (with that t_f"
@@ -165,9 +160,7 @@ def _no_filling_time(
     )
 
 
-def stall_point(
-    p: np.ndarray, n_coefficients: int, filling_time: float, spent: list[int] | None = None
-) -> float | None:
+def stall_point(p: np.ndarray, filling_time: float, spent: list[int] | None = None) -> float | None:
     """The T at which the speed falls to STALL of the snatch speed with this t_f (None where it
     does not), by scipy's LSODA through both phases' rates, stopping at that event; ``spent``
     counts the rate evaluations of a scan's calls, which may spend STALL_EVALUATIONS in all
@@ -177,7 +170,7 @@ def stall_point(
 
     speed = p[SCALARS.index("velocity")]
     x = np.array([speed, p[SCALARS.index("angle")]])
-    for phase in phases(n_coefficients, tethered_of(p)):
+    for phase in phases_of(p):
         T_start, T_end = (float(v) for v in phase.span(p))
         x = x if phase.n_states == 2 else np.append(x, 0.0)
         if T_end <= T_start:

@@ -242,7 +242,7 @@ def collocate(
             inflow, to_fill = inflow_numbers(n, p)
             # centred on the states' speed scale: a load snatched near rest fills its canopy at
             # the speed gravity gives it, far from the snatch speed's t_f
-            scanned = scan_filling_time(p, n, to_fill / (inflow * float(speed_scale_of(p))))
+            scanned = scan_filling_time(p, to_fill / (inflow * float(speed_scale_of(p))))
             # a drag-only period many deceleration times long goes straight to a graded mesh
             resolved = refinement.resolving(collocation, params, scanned)
             if resolved != collocation:

@@ -35,8 +35,8 @@ from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.cvodes import march_segment
 from casadi_shock.numerics.dop853 import expanded, trail
 from casadi_shock.numerics.transcription import Transcription
-from casadi_shock.physics.parameters import SCALARS, Parameters, tethered_of, vector_size
-from casadi_shock.physics.phases import phases
+from casadi_shock.physics.parameters import SCALARS, Parameters, coefficients_of, tethered_of, vector_size
+from casadi_shock.physics.phases import phases, phases_of
 from casadi_shock.solver.options import VerificationOptions
 
 #: The verification's default tolerance (:class:`~casadi_shock.solver.options.VerificationOptions`).
@@ -91,29 +91,23 @@ class Verification:
         return f"Eq 27 residual {self.continuity_residual:.2e}, velocity mismatch {self.velocity_error:.2e}"
 
 
-def integrate(
-    p: np.ndarray, n_coefficients: int, filling_time: float, grid: tuple[float, ...] = (1.0,)
-) -> np.ndarray:
+def integrate(p: np.ndarray, filling_time: float, grid: tuple[float, ...] = (1.0,)) -> np.ndarray:
     """The motion at ``filling_time`` by CVODES: the inflation phase's states at ``grid``.
 
     ``grid`` holds positions s in (0, 1] of the inflation phase, T = T_0 + (1 - T_0) s; the
-    result has one column (v, theta, Q) per position. ``p`` is the parameter vector of
-    :meth:`Parameters.vector` with ``n_coefficients`` terms.
+    result has one column (v, theta, Q) per position. ``p`` is an unreefed opening's parameter
+    vector (:meth:`Parameters.vector`).
     """
-    return motion(p, n_coefficients, filling_time, (1.0,), grid)[1]
+    return motion(p, filling_time, (1.0,), grid)[1]
 
 
 def motion(
-    p: np.ndarray,
-    n_coefficients: int,
-    filling_time: float,
-    drag_grid: tuple[float, ...],
-    grid: tuple[float, ...],
+    p: np.ndarray, filling_time: float, drag_grid: tuple[float, ...], grid: tuple[float, ...]
 ) -> tuple[np.ndarray, np.ndarray]:
     """The motion of an unreefed opening at ``filling_time`` by CVODES: the drag-only phase's
     states (v, theta) at the positions ``drag_grid`` in (0, 1] of its span (ending with 1), and
     the inflation phase's (v, theta, Q) at ``grid``. Raises SolverError where CVODES fails."""
-    drag, inflation = phases(n_coefficients, tethered_of(p))
+    drag, inflation = phases_of(p)
     T_0 = float(p[SCALARS.index("drag_only_until")])
     start = [p[SCALARS.index("velocity")], p[SCALARS.index("angle")]]
     drag_states = march_segment(drag, start, [0.0, T_0, filling_time], p, tuple(drag_grid))
@@ -123,18 +117,13 @@ def motion(
 
 
 def verify(
-    p: np.ndarray,
-    n_coefficients: int,
-    filling_time: float,
-    final_velocity: float,
-    tolerance: float = TOLERANCE,
+    p: np.ndarray, filling_time: float, final_velocity: float, tolerance: float = TOLERANCE
 ) -> Verification:
-    """Integrate both phases at ``filling_time`` and compare with the collocation's v(1).
-
-    ``p`` is the parameter vector of :meth:`Parameters.vector` with ``n_coefficients`` terms.
-    """
-    (explicit,) = evaluate(explicit_check(n_coefficients, 1, tethered_of(p)), filling_time, p)  # no DMs
-    check = verification_from_march(p, n_coefficients, filling_time, final_velocity, *explicit[:3], tolerance)
+    """Integrate both phases of an unreefed opening (its parameter vector ``p``) at
+    ``filling_time`` and compare with the collocation's v(1)."""
+    check = explicit_check(coefficients_of(p), 1, tethered_of(p))
+    (explicit,) = evaluate(check, filling_time, p)  # no DMs
+    check = verification_from_march(p, filling_time, final_velocity, *explicit[:3], tolerance)
     return replace(check, march=explicit)
 
 
@@ -148,7 +137,7 @@ def verify_chain(
     doubt); a reefed one by CVODES, segment after segment from the re-integrated state.
     Raises SolverError where CVODES fails."""
     if not tr.n_lines:
-        return verify(p, tr.n_coefficients, float(w[0]), float(tr.final_velocity(w, p)), tolerance)
+        return verify(p, float(w[0]), float(tr.final_velocity(w, p)), tolerance)
     timing = tr.timing_at(w, p)
     speed = speed_scale_of(p)  # the states' scale
     state = np.array([p[SCALARS.index("velocity")], p[SCALARS.index("angle")]])
@@ -173,7 +162,6 @@ def verify_chain(
 
 def verification_from_march(
     p: np.ndarray,
-    n_coefficients: int,
     filling_time: float,
     final_velocity: float,
     continuity: float,
@@ -191,7 +179,7 @@ def verification_from_march(
     finite = all(math.isfinite(v) for v in (continuity, velocity, final_velocity, bound))
     if finite and worst + bound <= tolerance:
         return Verification(float(continuity), float(error), float(velocity), "DOP853", tolerance)
-    end = integrate(p, n_coefficients, filling_time)[:, -1]
+    end = integrate(p, filling_time)[:, -1]
     return Verification(
         continuity_residual=float(end[2] - 1.0),
         velocity_error=float(abs(end[0] - final_velocity) / scale),

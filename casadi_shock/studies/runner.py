@@ -3,8 +3,7 @@
 Inputs are named by their dotted problem-file keys. Every case is solved by the batch fast path
 (:mod:`casadi_shock.solver.batch`), in chunks, locally or on a Dask cluster; a case with bad
 inputs or a failed solve is kept in the table with its status and reason. A reefed problem's
-cases are single solves (there is no fast path for stages), and its table has a column per
-stage result too ("disreef.max_force", ...).
+table has a column per stage result too ("disreef.max_force", ...).
 """
 
 from __future__ import annotations
@@ -26,13 +25,12 @@ from casadi_shock.problem import validity
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.batch import solve_varied, threads
 from casadi_shock.solver.case_result import CaseResult
+from casadi_shock.solver.options import SolveOptions, solve_options
 from casadi_shock.solver.single import as_problem
 from casadi_shock.solver.solution import RESULTS
 from casadi_shock.studies.distributions import Distribution
 from casadi_shock.studies.table import MonteCarlo, Table
 
-#: Cases per chunk: the unit of progress and of work sent to a Dask worker.
-CHUNK = 256
 #: The most cases a batch takes (its tables alone would fill a machine's memory long before).
 MOST_CASES = 10_000_000
 #: Seconds to wait for a Dask scheduler named by its address.
@@ -50,9 +48,11 @@ def sweep(
     client=None,
     progress: bool | None = None,
     collocation: Collocation | None = None,
+    options: SolveOptions | None = None,
 ) -> Table:
     """A full grid over the given values of each named input (the last varies fastest), about
-    a problem or the problem file at a path."""
+    a problem or the problem file at a path; ``options``: the solves' and the batch's
+    (:class:`~casadi_shock.SolveOptions`, its ``batch`` a :class:`~casadi_shock.BatchOptions`)."""
     problem = as_problem(problem)
     if not vary:
         raise ProblemError("sweep: name at least one input to vary")
@@ -63,7 +63,7 @@ def sweep(
         raise ProblemError(f"sweep: {count:.3g} cases are more than a batch takes ({MOST_CASES:.3g})")
     grid = list(itertools.product(*columns))
     values = {key: np.array([point[i] for point in grid]) for i, key in enumerate(keys)}
-    return run(problem, values, client=client, progress=progress, collocation=collocation)
+    return run(problem, values, client=client, progress=progress, collocation=collocation, options=options)
 
 
 def monte_carlo(
@@ -76,9 +76,10 @@ def monte_carlo(
     progress: bool | None = None,
     linearised: bool = True,
     collocation: Collocation | None = None,
+    options: SolveOptions | None = None,
 ) -> MonteCarlo:
     """A dispersion: ``samples`` cases with the named inputs drawn independently (``seed``),
-    about a problem or the problem file at a path."""
+    about a problem or the problem file at a path (``options`` as :func:`sweep`'s)."""
     problem = as_problem(problem)
     if isinstance(samples, bool) or not isinstance(samples, Integral) or not 2 <= samples <= MOST_CASES:
         raise ProblemError(f"samples must be a whole number from 2 to {MOST_CASES:.3g}, got {samples!r}")
@@ -95,7 +96,7 @@ def monte_carlo(
         problem.value(key)  # an unknown key is refused before any solve
     rng = np.random.default_rng(int(seed))
     values = {key: d.sample(rng, int(samples)) for key, d in parsed.items()}
-    table = run(problem, values, client=client, progress=progress, collocation=collocation)
+    table = run(problem, values, client=client, progress=progress, collocation=collocation, options=options)
     estimate = _linearised(problem, parsed) if linearised else None
     return MonteCarlo(table=table, distributions=parsed, seed=seed, linearised=estimate)
 
@@ -125,12 +126,16 @@ def run(
     client=None,
     progress: bool | None = None,
     collocation: Collocation | None = None,
+    options: SolveOptions | None = None,
 ) -> Table:
     """Solve the cases given by columns of input values; bad inputs and failures are kept.
 
     ``client``: a ``dask.distributed.Client`` or a scheduler's address (``"tcp://host:8786"``) to
-    solve the chunks on a cluster; None (the default) solves them here.
+    solve the chunks on a cluster; None (the default) solves them here. ``options`` as
+    :func:`sweep`'s.
     """
+    options = solve_options(options)
+    chunk = options.batch.chunk
     if not values:
         raise ProblemError("name at least one input to vary")
     values = {key: _numbers(key, column) for key, column in values.items()}
@@ -141,13 +146,13 @@ def run(
         problem.value(key)
     order = neighbourly_order(values)
     chunks = [
-        (problem, {key: column[order[start : start + CHUNK]] for key, column in values.items()})
-        for start in range(0, count, CHUNK)
+        (problem, {key: column[order[start : start + chunk]] for key, column in values.items()})
+        for start in range(0, count, chunk)
     ]
     if client is not None:
-        solved = _on_cluster(client, chunks, collocation, count, progress)
+        solved = _on_cluster(client, chunks, collocation, options, count, progress)
     else:
-        solved = _here(chunks, collocation, count, progress)
+        solved = _here(chunks, collocation, options, count, progress)
     results: list[CaseResult] = [None] * count  # type: ignore[list-item]
     for index, result in zip(order, (result for chunk in solved for result in chunk)):
         results[index] = result
@@ -168,16 +173,22 @@ def run(
 
 
 def _on_cluster(
-    client, chunks: list, collocation: Collocation | None, count: int, progress: bool | None
+    client,
+    chunks: list,
+    collocation: Collocation | None,
+    options: SolveOptions,
+    count: int,
+    progress: bool | None,
 ) -> list:
     """The chunks solved on a Dask cluster: ``client`` is a ``distributed.Client`` or the address
     of a scheduler (then a client is opened for this batch and closed after it)."""
     if isinstance(client, str):
         with _client_of(client) as owned:
-            return _on_cluster(owned, chunks, collocation, count, progress)
+            return _on_cluster(owned, chunks, collocation, options, count, progress)
     from distributed import as_completed
 
-    futures = client.map(_solve_chunk, chunks, [collocation] * len(chunks), [count] * len(chunks), pure=False)
+    n = len(chunks)
+    futures = client.map(_solve_chunk, chunks, [collocation] * n, [options] * n, [count] * n, pure=False)
     sizes = {future.key: _size(chunk) for future, chunk in zip(futures, chunks)}
     bar = _bar(len(chunks), count, progress)
     if bar is not None:
@@ -218,18 +229,22 @@ def _client_of(address: str):
     return opened[0]
 
 
-def _here(chunks: list, collocation: Collocation | None, count: int, progress: bool | None) -> list:
+def _here(
+    chunks: list, collocation: Collocation | None, options: SolveOptions, count: int, progress: bool | None
+) -> list:
     """The chunks solved in this process: side by side on :func:`~casadi_shock.solver.batch.threads`
     threads, each chunk's mapped calls on one, where there are several of both. CasADi lets go of
     the GIL while it evaluates, so one chunk's Python (building its cases, the verification's
     bookkeeping) goes on while another's equations are evaluated (``benchmarks/batch_speed.py``
     measures the cases a second beside one chunk at a time). The results are the same: a case's
     numbers do not depend on the threads."""
-    workers = min(threads(), len(chunks))
+    workers = min(threads(options), len(chunks))
     if workers <= 1:
-        return [_solve_chunk(chunk, collocation, count) for chunk in _progress(chunks, count, progress)]
+        return [
+            _solve_chunk(chunk, collocation, options, count) for chunk in _progress(chunks, count, progress)
+        ]
     with concurrent.futures.ThreadPoolExecutor(workers, thread_name_prefix="casadi-shock") as pool:
-        solved = pool.map(lambda chunk: _solve_chunk(chunk, collocation, count, n_threads=1), chunks)
+        solved = pool.map(lambda chunk: _solve_chunk(chunk, collocation, options, count, n_threads=1), chunks)
         return list(_progress(solved, count, progress, len(chunks)))
 
 
@@ -275,15 +290,16 @@ def _numbers(key: str, column) -> np.ndarray:
 def _solve_chunk(
     chunk: tuple[Problem, dict[str, np.ndarray]],
     collocation: Collocation | None,
+    options: SolveOptions | None = None,
     batch: int | None = None,
     n_threads: int | None = None,
 ) -> list[CaseResult]:
     """A chunk's cases (a problem and its inputs' columns of values), bad inputs recorded;
-    ``batch``: the whole batch's size, by which it is small or not
-    (:data:`batch.SINGLE_SOLVES_BELOW`); ``n_threads``: the threads of its mapped calls
-    (default: :func:`batch.threads`)."""
+    ``batch``: the whole batch's size, by which it is small or not (``options.batch``'s
+    ``single_solves_below``); ``n_threads``: the threads of its mapped calls (default:
+    :func:`batch.threads`)."""
     problem, values = chunk
-    return solve_varied(problem, values, collocation, batch, n_threads)
+    return solve_varied(problem, values, collocation, batch, n_threads, options)
 
 
 def _progress(chunks, count: int, progress: bool | None, n_chunks: int | None = None):

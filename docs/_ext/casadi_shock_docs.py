@@ -64,6 +64,7 @@ API_GROUPS: dict[str, tuple[str, tuple[str, ...]]] = {
             "IpoptOptions",
             "VerificationOptions",
             "RefinementOptions",
+            "BatchOptions",
             "Parameters",
         ),
     ),

@@ -1,26 +1,13 @@
 """A command's Functions compiled in the background, once, where the compiled cache lacks them.
 
-A ``casadi-shock solve`` (or ``sensitivity``, ``sweep``, ``monte-carlo``, ``compare`` of a
-problem) whose process built Functions that the cache does not hold
-(:func:`casadi_shock.numerics.compiled.wanted`) starts
-``casadi-shock compile``'s work for the same problem and discretisation in a detached process,
-after its output, and says so in one line on stderr (:data:`STARTED`): the command itself is
-not slowed, and every later one loads what that process compiled (and builds no symbolic
-expression). The process runs at a lower priority (:data:`NICENESS`, which its
-compilers inherit) and one compiler at a time, unless ``CASADI_SHOCK_COMPILE_JOBS`` asks for
-more (a value that is not a positive whole number is ignored): the user's own work keeps the
-CPUs. From Python, ``compile_solvers(problems, background=True)`` starts the same process for
-the problems given.
-
-Each set of wanted Functions is tried once per package version: a marker file in the cache
-folder, made before the process starts, keeps a later command from starting another while it
-runs, or after it has failed (``casadi-shock compile`` then says why). While the process runs
-its marker's first line names it and its second says how far it is; ``casadi-shock cache``
-shows every marker's state (:mod:`casadi_shock.numerics.cache_contents`). A process that died
-before it finished (killed, or its machine shut down) leaves its marker naming a process that
-no longer runs: the next command starts the compile again.
-``CASADI_SHOCK_AUTOCOMPILE=off`` turns it off; so do ``CASADI_SHOCK_CACHE=off`` and the lack of
-a C compiler.
+A ``solve`` (or ``sensitivity``, ``sweep``, ``monte-carlo``, ``compare``) whose process built
+Functions that the cache does not hold (:func:`casadi_shock.numerics.compiled.wanted`) starts
+``casadi-shock compile``'s work for the same problem in a detached, niced process after its
+output, and says so in one line on stderr (:data:`STARTED`); later commands load what it
+compiled. Each set of wanted Functions is tried once per package version: a marker file in the
+cache folder keeps another command from starting it again, and says how far it is
+(``casadi-shock cache``). ``CASADI_SHOCK_AUTOCOMPILE=off``, ``CASADI_SHOCK_CACHE=off`` or the
+lack of a C compiler turn it off. From Python: ``compile_solvers(problems, background=True)``.
 """
 
 from __future__ import annotations

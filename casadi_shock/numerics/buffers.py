@@ -13,9 +13,7 @@ import numpy as np
 def evaluate(function: ca.Function, *inputs: np.ndarray) -> list[np.ndarray]:
     """The nonzeros of ``function``'s outputs (in their sparsity's order, as ``DM.nonzeros``)
     for dense inputs (matrices read column by column, as CasADi stores them), written by CasADi
-    into numpy arrays (``Function.buffer``): converting a DM's nonzeros through a Python list took
-    longer than the evaluation itself (the implicit function theorem's Jacobians: about 0.6 ms of
-    1.4 ms)."""
+    into numpy arrays (``Function.buffer``), not converted from a DM through a Python list."""
     return _run(function, inputs)[0]
 
 
@@ -44,8 +42,8 @@ def _run(function: ca.Function, inputs: tuple[np.ndarray, ...]) -> tuple[list[np
 
 
 #: Buffers each thread keeps, the most recently used last: a Function's buffer is made once per
-#: thread and reused, with its inputs' and outputs' sizes (making a buffer and asking its sizes
-#: took about 45 us of a call, against 3.4 us for the peak refinement's own compiled evaluation).
+#: thread and reused, with its inputs' and outputs' sizes (making one costs more than a small
+#: compiled evaluation).
 BUFFERS = 64
 _local = threading.local()
 
@@ -68,8 +66,8 @@ def _buffer(function: ca.Function) -> tuple:
 def evaluate_dense(function: ca.Function, *inputs: np.ndarray) -> list[np.ndarray]:
     """``function``'s outputs as dense arrays of their shapes (:func:`evaluate`, each output's
     nonzeros put in place by its sparsity, found once per Function). A mapped Function's
-    matrices go this way, not through ``DM``: converting a DM of 326 x 256 to numpy, or back,
-    takes about 10 ms here, longer than evaluating the collocation equations of 256 cases."""
+    matrices go this way, not through ``DM``, whose conversion to numpy costs more than the
+    evaluation."""
     out = []
     for nonzeros, (shape, where) in zip(evaluate(function, *inputs), _places(function)):
         if where is None:  # dense: the nonzeros are the matrix, column by column

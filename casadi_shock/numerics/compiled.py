@@ -1,33 +1,14 @@
 """The Functions a solve evaluates most, as generated C compiled once and kept on disk.
 
-Optional: nothing is compiled until ``casadi-shock compile`` (:func:`compile_wanted`) runs, or a
-command of the command line (``solve``, ``sensitivity``, ``sweep``, ``monte-carlo``) starts it in
-the background for its problem (:mod:`casadi_shock.cli.background`; from Python,
-``compile_solvers(..., background=True)``); where the cache holds no compiled Function, or no C
-compiler was found, CasADi's virtual machine evaluates the Function as before. The compiled
-code is CasADi's own C for the same expression graph, built without ``-ffast-math`` or fused
-multiply-adds: it gives the virtual machine's numbers (bit for bit on every Function measured).
-Compiling is :mod:`casadi_shock.numerics.libraries`'s, which only a compile imports;
-:mod:`casadi_shock.numerics.cache_contents` says what the cache holds (what ``casadi-shock
-cache`` prints), follows the background compiles and clears the cache.
-
-Where the cache holds a Function, its builder is not called: a process whose Functions are all
-in the cache does no symbolic work (a cold command then takes a fraction of a second). So a
-library is found by its name alone, which says everything its graph depends on:
-
-- a digest of this package's source files, the versions of CasADi, numpy and scipy, the
-  platform and the compiler's flags (a changed package or library does not find the old files);
-- the Function's name, and its *identity*: its builder's arguments (discretisation, polynomial
-  length, ...) and the module constants the builder reads (steps of a march, tolerances), which
-  each caller passes (a constant changed at run time is another Function);
-- the SHA-256 of the library itself.
-
-A library whose bytes do not give the SHA-256 in its name (corrupt, or cut short), or that does
-not load, is deleted and never used; it is built again by the next ``casadi-shock compile``.
-A library is compiled in a scratch folder, loaded there and checked against the Function built
-in that process at a probe input (its inputs between 0.5 and 1.5; where its outputs there are
-NaN, only the NaNs are compared), and moved into place in one step, so processes that compile
-at once each leave a whole library (the same one: the compiler's output does not vary).
+Optional: nothing is compiled until ``casadi-shock compile`` (:func:`compile_wanted`) runs or a
+command starts it in the background (:mod:`casadi_shock.cli.background`); without a compiled
+Function CasADi's virtual machine evaluates it, to the same numbers. Where the cache holds a
+Function its builder is not called, so a library is found by its name alone: a digest of this
+package's source and of its libraries' versions, the Function's name and *identity* (its
+builder's arguments and the module constants it reads), and the library's own SHA-256. A library
+that does not match its name or does not load is deleted and never used; a new one is checked
+against the Function built in the compiling process before it is moved into place. The docs'
+numerics page (the compiled cache) gives the whole story.
 """
 
 from __future__ import annotations
@@ -52,9 +33,8 @@ import numpy as np
 FOLDER_VARIABLE = "CASADI_SHOCK_CACHE"
 #: The C compiler: $CC (a command, which may hold options), else the first of these on the PATH.
 COMPILERS = ("cc", "gcc", "clang")
-#: -O1: within a few percent of -O2's speed here, in half the compile time (explicit_check:
-#: 3.2 s to compile, 52 us against 220 us in the virtual machine). No fused multiply-adds, which
-#: the virtual machine does not make either.
+#: -O1: near -O2's speed in half its compile time. No fused multiply-adds, which the virtual
+#: machine does not make either.
 FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
 #: Functions remembered for the next compile_wanted(): the most recent ones.
 REMEMBERED = 256

@@ -10,8 +10,8 @@ from casadi_shock.errors import SolverError, reason
 from casadi_shock.memo import per_thread
 from casadi_shock.physics.phases import Phase
 
-#: CVODES, adaptive Adams: the motion is not stiff; Adams is about twice as fast as BDF here and
-#: as accurate. A failure is reported in one line by the caller, not by CVODES' warnings.
+#: CVODES, adaptive Adams: the motion is not stiff, and Adams is faster than BDF here and as
+#: accurate. A failure is reported in one line by the caller, not by CVODES' warnings.
 CVODES_OPTIONS = {
     "abstol": 1e-10,
     "reltol": 1e-10,

@@ -16,17 +16,15 @@ from casadi_shock.physics.phases import Phase
 
 def expanded(function: ca.Function, merged: bool) -> ca.Function:
     """A march's Function as one SX graph; ``merged``: with its common subexpressions merged
-    across steps (a second or so to find, a third of the evaluation saved: for a batch)."""
+    across steps (slower to build, faster to evaluate: for a batch)."""
     return function.expand(function.name(), {"cse": True} if merged else {})
 
 
 def trail(phase: Phase, x: ca.MX, steps: int, tf: ca.MX, p: ca.MX) -> ca.MX:
     """A phase marched from its start ``x`` in ``steps`` equal DOP853 steps, every step kept: the
-    columns [x; T] at its start and after each step. One step's Function (its common
-    subexpressions merged) accumulated ``steps`` times; the caller expands the result into one
-    SX graph: built in a tenth of a second, where the march written out step by step took
-    seconds to build and to simplify, and evaluated within 10-15% of that one's time (the same
-    with its subexpressions merged: :func:`expanded`)."""
+    columns [x; T] at its start and after each step: one step's Function (its common
+    subexpressions merged) accumulated ``steps`` times, which the caller expands into one SX
+    graph (:func:`expanded`)."""
     T_start, T_end = phase.span(p)
     start = ca.vertcat(x, T_start)
     return ca.horzcat(start, dop853_step(phase).mapaccum(steps)(start, (T_end - T_start) / steps, tf, p))
@@ -52,10 +50,9 @@ def dop853_step(phase: Phase) -> ca.Function:
 def tableau() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """DOP853's A, B and C as scipy's ``DOP853`` takes them from its coefficients' module
     (``scipy/integrate/_ivp/dop853_coefficients.py``: the first N_STAGES rows and stages), that
-    module read by its path: importing scipy.integrate for them imports scipy.optimize,
-    scipy.linalg and more, 0.6 s of a cold command that builds its marches. Where the file is
-    missing or not of that form, scipy.integrate's ``DOP853`` itself (a test checks that both
-    give the same numbers)."""
+    module read by its path (importing scipy.integrate imports scipy.optimize, scipy.linalg and
+    more). Where the file is missing or not of that form, scipy.integrate's ``DOP853`` itself (a
+    test checks that both give the same numbers)."""
     try:
         scipy = importlib.util.find_spec("scipy")
         path = Path(scipy.origin).parent / "integrate" / "_ivp" / "dop853_coefficients.py"

@@ -40,9 +40,8 @@ def initial_guess(tr: Transcription) -> ca.Function:
     Q(1) not positive), the rescaling is halved in log t_f, once and again. SECANT_STEPS more
     secant steps on finer marches (SECANT_MARCH RK4 steps per interval) take t_f to within
     about 1e-5 of the collocation's (a step that is not sane keeps the t_f before it), and the
-    states are marched point by point at that t_f: IPOPT then needs one iteration where it
-    needed two or three (the report's cases; the t_f of the coarse secant step was 0.5% to 15%
-    off). Compiled where the cache holds it (then nothing is built here).
+    states are marched point by point at that t_f, so that IPOPT needs about one iteration.
+    Compiled where the cache holds it (then nothing is built here).
     """
     return compiled("guess", lambda: _guess(tr), *tr.identity, SECANT_STEPS, SECANT_MARCH)
 
@@ -165,8 +164,8 @@ def _kinks(tr: Transcription, p: np.ndarray) -> list[float]:
 
     The problem's checks hold that the skirt meets its line once (``check_stages``), so the
     first sign change of the gap on a grid brackets T_r, and CasADi's Newton takes it from
-    there to rounding. Where Newton's root leaves the bracket, scipy's brentq solves on it (not
-    imported otherwise: scipy.optimize alone took 0.6 to 0.9 s of a cold reefed command)."""
+    there to rounding. Where Newton's root leaves the bracket, scipy's brentq solves on it
+    (imported only then: scipy.optimize is slow to import)."""
     geometry = stage_geometry(tr.structure)
     out = []
     for stage in range(tr.structure.n_lines):

@@ -64,8 +64,8 @@ def _adjoint(jacobians: ca.Function, count: int) -> ca.Function:
     sparsity = jacobians.sparsity_out(0)
     A, B = ca.MX.sym("A", sparsity), ca.MX.sym("B", jacobians.sparsity_out(1))
     C = ca.MX.sym("C", sparsity.size1(), count)
-    # the transposed solve of A's own factorisation: ca.solve(A.T, ...) factored A^T's pattern
-    # anew at each call (13 ms against 0.16)
+    # the transposed solve of A's own factorisation: ca.solve(A.T, ...) factors A^T's pattern
+    # anew at each call
     solved = ca.Linsol("adjoint", "qr", sparsity).solve(A, C, True)
     return ca.Function("adjoint_rows", [A, B, C], [-ca.mtimes(solved.T, ca.densify(B))])
 
@@ -74,10 +74,8 @@ class Linearised:
     """The collocation equations linearised at a solution (w, p) of a case, solved against many
     right-hand sides at once: a batch's prediction and its chord steps.
 
-    CasADi's sparse QR solves them (C++, about 12 us a right-hand side here, and 0.1 ms to
-    factor at each call), not SuperLU: SuperLU's solve with many right-hand sides calls BLAS,
-    whose threads then spin on the cores for a while after it and slowed the batch's own
-    threads' evaluations of the equations that follow each solve by half.
+    CasADi's sparse QR solves them, not SuperLU: SuperLU's solve with many right-hand sides calls
+    BLAS, whose threads then spin on the cores after it and slow the batch's own threads.
     """
 
     def __init__(self, tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:

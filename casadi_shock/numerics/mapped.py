@@ -9,9 +9,8 @@ from casadi_shock.memo import built
 from casadi_shock.numerics.buffers import evaluate_dense
 
 #: Counts up to this are padded to a power of two by :func:`evaluate_columns`, larger ones to a
-#: multiple of it: a mapped Function takes about 5 ms to build here, a case's evaluation tens of
-#: microseconds, so a batch whose counts vary from call to call builds a few of them, not one per
-#: count.
+#: multiple of it: a mapped Function costs far more to build than a case to evaluate, so a batch
+#: whose counts vary from call to call builds a few of them, not one per count.
 GRANULE = 32
 
 

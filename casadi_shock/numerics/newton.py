@@ -5,13 +5,10 @@ The cases of a batch lie close together, and their first-order prediction from o
 the anchor's Jacobian (:class:`~casadi_shock.numerics.implicit.Linearised`): chord steps (Newton's
 with the anchor's Jacobian in place of the case's own), each corrected by the steps taken before.
 A step costs one evaluation of the equations and one solve with a factorisation shared by the
-whole batch (about 9 and 15 us a case here, compiled), where a Newton step evaluates and factors
-the case's own Jacobian. They converge about tenfold a step at the edges of a chunk of the
-G-12D's sweep; a case that has not reached CHORD_TOLERANCE within CHORD_STEPS, or whose residual
-stops falling, goes on with CasADi's ``fast_newton`` rootfinder (Newton with its own Jacobian)
-from there if it is not yet at NEWTON_TOLERANCE. Over a 64 x 64 sweep of the G-12D's speed and
-load, a case took 5.1 solves and 6.0 evaluations (plain chord steps: 5.6 and 6.4); over 4,096
-cases of a dispersion of speed, load and altitude, 4.8 and 5.7 (5.1 and 6.0); none needed Newton.
+whole batch, where a Newton step evaluates and factors the case's own Jacobian. A case that has
+not reached CHORD_TOLERANCE within CHORD_STEPS, or whose residual stops falling, goes on with
+CasADi's ``fast_newton`` rootfinder (Newton with its own Jacobian) from there if it is not yet at
+NEWTON_TOLERANCE.
 
 For both the collocation equations are rewritten, once, by CasADi's ``extract_parametric``: the
 parts that depend on a case's numbers only (the polynomials at the nodes, V_max, the masses'

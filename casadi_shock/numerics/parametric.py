@@ -14,8 +14,7 @@ def split(function: ca.Function) -> tuple[ca.Function, ca.Function]:
     q holds the subexpressions of p alone (the masses, V_max, ...; CasADi's
     ``extract_parametric``), so that the collocation equations, the node forces and the guess's
     marches compute them once per case, not at every evaluation: the same operations on the same
-    numbers, about half of each evaluation (the inflation's rates: 196 operations instead of 422).
-    """
+    numbers."""
     T, x, tf, p = function.sx_in()
     reduced, symbols, parametric = ca.extract_parametric(function(T, x, tf, p), p, {"extract_trivial": True})
     q = ca.vertcat(*symbols)

@@ -69,9 +69,7 @@ def _refiner(tr: Transcription, layout: PhaseLayout) -> ca.Function:
     force = outputs[0]
     dF = ca.jacobian(force, s)
     # The subexpressions of p alone, taken out once (extract_parametric), so that the unrolled
-    # steps do not repeat them: the same operations as a cse of the whole unrolled graph, within
-    # a tenth, built in a third of the time (the inflation's: 22 against 72 ms; 8,456 operations
-    # against 7,627; the same s, T and F to the last bit at a probe)
+    # steps do not repeat them: about a cse's saving of the whole unrolled graph, built faster
     reduced, symbols, parametric = ca.extract_parametric(
         [T, force, dF, ca.jacobian(dF, s)], p, {"extract_trivial": True}
     )

@@ -67,7 +67,7 @@ def threads(options: SolveOptions | None = None) -> int:
     given = solve_options(options).batch.threads
     if given is not None:
         return given
-    # a Dask worker has imported distributed; importing it to ask took 0.8 s of a cold sweep
+    # a Dask worker has imported distributed; a process that has not is none (importing it is slow)
     distributed = sys.modules.get("distributed")
     if distributed is not None:
         try:

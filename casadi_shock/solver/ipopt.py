@@ -68,9 +68,8 @@ def zero_hessian(n: int, n_parameters: int) -> ca.Function:
 
     With no objective, no bounds and a nonsingular Jacobian J, IPOPT's primal step solves
     J dx = -g whatever the Hessian block is, and the KKT matrix [W, J^T; J, 0] has the inertia
-    IPOPT wants with W = 0 as well; the iterates are those of the exact Hessian to rounding (the
-    report's cases: the same iterations, x within 1e-14), and CasADi need not build the exact
-    Hessian (a third of the solver's build).
+    IPOPT wants with W = 0 as well; the iterates are those of the exact Hessian to rounding, and
+    CasADi need not build the exact Hessian.
     """
     x, p = ca.SX.sym("x", n), ca.SX.sym("p", n_parameters)
     lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n)

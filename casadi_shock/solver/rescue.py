@@ -166,7 +166,7 @@ def stall_point(p: np.ndarray, filling_time: float, spent: list[int] | None = No
     counts the rate evaluations of a scan's calls, which may spend STALL_EVALUATIONS in all
     (SolverError beyond)."""
     spent = [0] if spent is None else spent
-    from scipy.integrate import solve_ivp  # not at import: scipy.integrate takes half a cold command
+    from scipy.integrate import solve_ivp  # not at import: scipy.integrate is slow to import
 
     speed = p[SCALARS.index("velocity")]
     x = np.array([speed, p[SCALARS.index("angle")]])

@@ -1,23 +1,14 @@
 """Independent check of a collocation solution: re-integrate the motion.
 
-At the filling time the solver found, the two phases are integrated again by methods that share
-nothing with the collocation but the model's rates. The Eq 27 residual Q(1) - 1 and the velocity
-at T = 1 then say whether the discretised answer is the true one (as dymos' ``simulate()`` does
-for its solutions).
-
-The check runs in two tiers, the same for a single solve and for every case of a batch:
-
-1. an explicit march with scipy's DOP853 tableau (order 8) in fixed steps, folded from one
-   step's CasADi Function (:mod:`casadi_shock.numerics.dop853`), and again with half the steps.
-   The difference of the two (plus BOUND_FLOOR) estimates the finer march's error generously:
-   for an order-8 method that error is about 2^8 times smaller than the coarser march's, which
-   the difference measures. Where the residuals, widened by that estimate, are clearly inside
-   the tolerance, the check passes;
-2. otherwise CasADi's CVODES (adaptive Adams, 1e-10) decides: a failure is never decided by the
-   fixed-step march alone, whose estimate can understate its error far from its asymptotic
-   regime (a load that slows down a lot and turns over).
-
-The same holds for F_max and its time: Eq 28 on the re-integrated state at the time of F_max.
+At the fill times the solver found, the segments are integrated again by methods that share
+nothing with the collocation but the model's rates; every stage's Eq 27 residual Q(1) - 1 and the
+velocity at every segment's end say whether the discretised answer is the true one (as dymos'
+``simulate()`` does for its solutions). An unreefed opening is checked in two tiers, the same for
+a single solve and for every case of a batch: a DOP853 march in fixed steps and again with half
+of them, whose difference bounds the march's error, passes a solution that is clearly within the
+tolerance; CVODES decides everything else (a failure is never decided by the fixed-step march
+alone). A reefed opening's segments are re-integrated by CVODES. The docs' verification page
+explains the tiers and the tolerance.
 """
 
 from __future__ import annotations

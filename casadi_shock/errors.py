@@ -18,9 +18,8 @@ class SolverError(CasadiShockError, RuntimeError):
 
 
 def reason(error: Exception) -> str:
-    """The one line that says why a CasADi call failed: the last line of its message (CasADi
-    puts the cause last, after the calls it passed through), without the source file and line
-    CasADi prefixes it with (``.../cvodes_interface.cpp:403: CVode returned ...``)."""
+    """Why a CasADi call failed: its message's last line (CasADi puts the cause last), without
+    the ``.../cvodes_interface.cpp:403:`` prefix of source file and line."""
     lines = [line.strip() for line in str(error).strip().splitlines() if line.strip()]
     if not lines:
         return type(error).__name__
@@ -39,5 +38,4 @@ def did_you_mean(word: str, known: Iterable[str]) -> str:
 
 class ValidityWarning(UserWarning):
     """A case lies beyond what the model describes (a Mach number at snatch above 0.3, a canopy
-    loading or diameter far outside the report's tests): it is solved and verified, but the
-    model may not hold there."""
+    loading or diameter far outside the report's tests): solved and verified, but the model may not hold."""

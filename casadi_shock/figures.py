@@ -1,9 +1,7 @@
-"""Figures: a solution's force and velocity, and the report's figures recomputed (area and inflow
-functions, force histories, F_max envelopes), fits, sensitivities and batch studies.
+"""Figures of solutions, fits, sensitivities and studies, and the report's figures recomputed.
 
-The text copy of the report keeps only the figures' captions; each function here draws what a
-caption describes, from the problem files and the published combinations. Measured force traces
-are not in the text, so measured values appear as the F_max (and t_f) the report gives.
+The report's text keeps only its figures' captions: each is drawn from the problem files and the
+published combinations, with the measured F_max (and t_f) the report gives in place of its traces.
 """
 
 from __future__ import annotations
@@ -26,8 +24,7 @@ G11A_DROPS = ((5410.0, 136.0), (5410.0, 177.0), (4550.0, 168.0), (4550.0, 187.0)
 
 
 def _figure(rows: int = 1, columns: int = 1, figsize: tuple[float, float] = (7, 6), **options):
-    """A figure and its axes, drawn without pyplot: no backend is chosen for the user's session
-    and no global state is touched."""
+    """A figure and its axes, without pyplot: the user's backend and global state are left alone."""
     fig = Figure(figsize=figsize, layout="constrained")
     return fig, fig.subplots(rows, columns, **options)
 

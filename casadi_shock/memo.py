@@ -1,16 +1,10 @@
 """What the package builds once and keeps: CasADi Functions, transcriptions, solvers.
 
-CasADi's symbolic work is not thread-safe (it releases the GIL, and expressions built on shared
-symbols abort the process when two threads build at once), so every build holds one lock,
-:data:`BUILDING`. What is built is kept in a small least-recently-used map (:class:`LRU`):
-
-- :func:`built`: a builder remembered by its arguments, for every thread;
-- :func:`per_thread`: the same, separately in each thread, for Functions that keep state between
-  calls (an nlpsol's stats, an integrator's memory);
-- :class:`built_once`: an object's attribute built on first use.
-
-A value already built is returned without taking the lock, so that threads solving at once do not
-wait on each other's lookups.
+CasADi's symbolic work is not thread-safe (two threads building on shared symbols abort the
+process), so every build holds :data:`BUILDING`; a value already built is returned without it.
+What is built is kept in an :class:`LRU`: by :func:`built`, per argument; by :func:`per_thread`,
+per argument in each thread (Functions with state between calls: an nlpsol's stats); by
+:class:`built_once`, as an object's attribute.
 """
 
 from __future__ import annotations
@@ -98,9 +92,8 @@ def built(size: int | None = 16) -> Callable[[Callable[..., Built]], Callable[..
 
 
 def per_thread(size: int = 32) -> Callable[[Callable[..., Built]], Callable[..., Built]]:
-    """A builder remembered by its arguments separately in every thread that calls it (the
-    ``size`` most recently used: a long-lived worker that fits many shapes, whose NLPs may hold
-    hundreds of MB, does not grow without bound), run by one thread at a time."""
+    """A builder remembered by its arguments separately in every calling thread, the ``size`` most
+    recently used kept (a long-lived worker of many shapes stays bounded), run by one thread at a time."""
 
     def decorate(builder: Callable[..., Built]) -> Callable[..., Built]:
         local = threading.local()
@@ -117,8 +110,7 @@ def per_thread(size: int = 32) -> Callable[[Callable[..., Built]], Callable[...,
 
 
 class built_once(Generic[Built]):
-    """An attribute built on first use, once (by one thread, holding :data:`BUILDING`), and kept
-    on the object."""
+    """An attribute built on first use, once, holding :data:`BUILDING`, and kept on the object."""
 
     def __init__(self, builder: Callable[[Any], Built]) -> None:
         self.builder = builder

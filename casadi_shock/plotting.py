@@ -1,9 +1,6 @@
-"""What the results' ``plot(ax=None)`` methods share: the Axes to draw on, and how a small
-table of results shows in a notebook (``_repr_html_``).
-
-matplotlib is imported only when something is drawn; ``pyplot`` only where no Axes is given
-(a notebook's figure), so that the command line's figures leave every backend alone.
-"""
+"""What the results' ``plot(ax=None)`` and ``_repr_html_`` share: the Axes to draw on, and a small
+HTML table. matplotlib is imported only when something is drawn, ``pyplot`` only where no Axes is
+given."""
 
 from __future__ import annotations
 

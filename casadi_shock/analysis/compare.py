@@ -1,12 +1,9 @@
 """This package's t_f and F_max beside the handbook methods and the measurements.
 
-For one problem: the Heinrich-Noreen-Saari solve, Pflanz's force (X_1 q (C_D S), the drag of a
-growing canopy on a finite mass) and Knacke's (C_x X_1 q (C_D S), C_x of the canopy type for
-the flow's overshoot), each with X_1 from the HNS filling time and from the handbook's fill
-constant (t_f = n D_o / v_s), and the measured values where the problem has them. The handbook
-methods take the problem's own numbers: the physical mass m_s + m_ss + m_p, the density, the
-snatch speed and the steady canopy drag area C_Dp S_pmax of the model (the report's 1.786 x
-0.42 = 0.75 is the C_D0 of a flat circular canopy).
+Pflanz's force X_1 q (C_D S) and Knacke's C_x X_1 q (C_D S), each with X_1 from the HNS filling
+time and from the fill constant's t_f = n D_o / v_s, take the problem's own physical mass
+m_s + m_ss + m_p, density, snatch speed and steady drag area C_Dp S_pmax; the docs' handbook
+how-to explains them.
 """
 
 from __future__ import annotations
@@ -23,8 +20,7 @@ from casadi_shock.problem.problem import Problem
 from casadi_shock.problem.units import seconds
 from casadi_shock.solver.single import as_problem, solve
 
-#: The canopy type of the report's parachutes (the C-9, G-12D and G-11A are solid flat circular
-#: canopies; so are the 3 ft models).
+#: The canopy type of the report's parachutes (C-9, G-12D, G-11A and the 3 ft models).
 DEFAULT_CANOPY = "flat circular"
 
 

@@ -29,9 +29,8 @@ def compile_solvers(
     of each problem evaluate most (IPOPT's equations, the guess, the verification's marches, the
     peak search, a batch's Newton steps, the implicit function theorem's Jacobians).
 
-    Each problem is solved once, twice as a batch and once for its sensitivities, to find which
-    Functions those are, and they are compiled before the next problem's. Later processes load
-    them; see :mod:`casadi_shock.numerics.compiled`.
+    Each problem is solved once, twice as a batch and once for its sensitivities to find them,
+    compiled before the next problem's; later processes load them (:mod:`casadi_shock.numerics.compiled`).
 
     Parameters
     ----------
@@ -40,37 +39,32 @@ def compile_solvers(
     collocation
         The discretisation the solves use (default: :class:`Collocation`'s).
     jobs
-        Compilers at once (default: ``CASADI_SHOCK_COMPILE_JOBS``'s number, else the CPUs; in
-        the background, else 1).
+        Compilers at once (default: ``CASADI_SHOCK_COMPILE_JOBS``, else the CPUs; in the
+        background, else 1).
     background
-        Compile in a detached process, as a command of the command line does after its first
-        run, and return at once: the process runs at a lower priority, one compiler at a time
-        unless ``jobs`` or ``CASADI_SHOCK_COMPILE_JOBS`` say more, and outlives this one. The
-        same problems and discretisation are compiled so once per package version (a second
-        call starts nothing while the first runs, or after it compiled or failed);
-        ``casadi-shock cache`` (:func:`~casadi_shock.numerics.cache_contents.cache_report`) shows
-        how far it is, or why it failed.
+        Compile in a detached, niced process that outlives this one, and return at once; the
+        same problems and discretisation only once per package version. ``casadi-shock cache``
+        (:func:`~casadi_shock.numerics.cache_contents.cache_report`) shows its state; the docs'
+        compiled-cache how-to explains it.
     progress
-        Called as ``progress(done, total)`` while compiling: the Functions compiled so far and
-        those found so far (:func:`~casadi_shock.numerics.compiled.compile_wanted`'s counts,
-        added up over the problems). Not called with ``background``.
+        Called as ``progress(done, total)`` while compiling, with
+        :func:`~casadi_shock.numerics.compiled.compile_wanted`'s counts summed over the
+        problems; not with ``background``.
 
     Returns
     -------
     list of (str, float)
-        The Functions compiled, with the seconds each took (none where all were there, and none
-        with ``background``: another process compiles them).
+        The Functions compiled with the seconds each took (none where all were cached, or with
+        ``background``).
 
     Raises
     ------
     RuntimeError
-        Before any solve: where there is no cache folder or C compiler,
-        ``CASADI_SHOCK_COMPILE_JOBS`` is not a positive whole number (not with ``background``:
-        there it is ignored), or, with ``background``, where ``CASADI_SHOCK_AUTOCOMPILE=off``
-        turns background compiles off. Later: where a compile fails.
+        Before any solve: no cache folder or C compiler, ``CASADI_SHOCK_COMPILE_JOBS`` not a
+        positive whole number (ignored with ``background``), or with ``background``
+        ``CASADI_SHOCK_AUTOCOMPILE=off``. Later: a compile that fails.
     ProblemError
-        Where ``jobs`` is not a positive whole number, or a problem file is not valid; and what a
-        solve raises.
+        ``jobs`` not a positive whole number or an invalid problem file; and what a solve raises.
     """
     if isinstance(problems, (Problem, str, os.PathLike)):  # one problem, not its path's letters
         problems = [problems]
@@ -94,10 +88,10 @@ def compile_solvers(
 
 
 def _compile_detached(problems: list[Problem], collocation: Collocation | None, jobs: int | None) -> bool:
-    """Start :func:`compile_solvers` of ``problems`` in the detached process a command starts
-    (:mod:`casadi_shock.cli.background`), which reads them from a file beside its marker; True
-    where it started, False where the same problems and discretisation were asked for before.
-    RuntimeError where background compiles are off, or the cache folder cannot be written."""
+    """Start :func:`compile_solvers` of ``problems`` in the detached process of
+    :mod:`casadi_shock.cli.background`, via a file beside its marker: True where it started, False
+    where the same were asked for before; RuntimeError where background compiles are off or the
+    cache folder cannot be written."""
     if cache_contents.turned_off():
         raise RuntimeError(f"background compiles are off ({cache_contents.VARIABLE}=off)")
     folder, _ = compiled.check_compilable()

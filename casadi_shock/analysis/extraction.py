@@ -1,12 +1,10 @@
 """Inflow extraction: the report's inverse step (Sections II.A, II.C and III).
 
-Given a parachute system, an area function a(T) and a filling time t_f, the motion (Eqs 20-23)
-is integrated at that t_f for v(T); then for T >= T_0 the net inflow velocity v_in* follows from
-the volume's rate of change (Eqs 5, 19) and the inflow function b(T) = v_in*/v is fitted with a
-least-squares polynomial, as the report's "computer subroutine" did (degree up to 10). Solving
-Eq 27 with the extracted b gives back the t_f that went in: exactly when a(1) = k (then the
-inflow brings in V(1) - V(T_0) = V_max - V(T_0)), otherwise off by the volume V(1) - V_max that
-the area curve adds or leaves out.
+The motion (Eqs 20-23) is integrated at a given t_f for v(T); for T >= T_0 the net inflow
+velocity v_in* follows from the volume's rate (Eqs 5, 19), and b(T) = v_in*/v is fitted with a
+least-squares polynomial (degree up to 10, as the report's subroutine). Eq 27 with the extracted
+b gives back that t_f exactly when a(1) = k, else off by the volume V(1) - V_max that the area
+curve adds or leaves out.
 """
 
 from __future__ import annotations

@@ -6,17 +6,16 @@
   A = 2 m / (rho (C_D S) v_s t_f). The drag over the steady drag at snatch speed is then
   x(tau) = tau^j / (1 + tau^(j+1) / (A (j + 1)))^2, whose maximum over the filling is X_1: at
   tau*^(j+1) = A j (j + 1) / (j + 2), X_1 = ((j + 2) / (2 (j + 1)))^2 tau*^j, where tau* <= 1;
-  at the end of the filling, X_1 = x(1), where the maximum would fall later. Large A (a heavy
-  load: the infinite-mass condition) gives X_1 -> 1. Pflanz's curves of X_1 against A for
-  j = 1/2, 1 and 2 are the ones the handbooks print (Knacke, *Parachute Recovery Systems Design
-  Manual*, NWC TP 6575, 1991, Section 5.7: j = 2 for solid cloth canopies, 1 for ribbon and
-  ringslot, 1/2 for a reefed extended skirt).
+  at the end of the filling, X_1 = x(1), where the maximum would fall later. The handbooks print
+  Pflanz's curves for j = 1/2, 1 and 2 (Knacke, *Parachute Recovery Systems Design Manual*,
+  NWC TP 6575, 1991, Section 5.7: j = 2 for solid cloth, 1 for ribbon and ringslot, 1/2 for a
+  reefed extended skirt).
 * **Knacke's opening force** F = (C_D S) q C_x X_1: the infinite-mass opening-force coefficient
   C_x of the canopy type times Pflanz's X_1 for the finite mass.
 * **The fill constant** t_f = n D_o / v_s, n by canopy type.
 
-:data:`CANOPIES` holds, per canopy type, the drag coefficient range, C_x and n that the handbook
-tabulates (Knacke 1991, Table 5-1 for C_D0 and C_x, Table 5-6 for n, unreefed).
+:data:`CANOPIES`: per canopy type, C_D0's range and C_x (Knacke 1991, Table 5-1) and the unreefed
+n (Table 5-6).
 """
 
 from __future__ import annotations
@@ -26,8 +25,7 @@ from dataclasses import dataclass
 
 from casadi_shock.errors import ProblemError
 
-#: Knacke's Table 5-1 (C_D0 on S_o, C_x) and Table 5-6 (fill constant n, unreefed): see
-#: :class:`Canopy`. A row's n is None where the table gives none.
+#: Where :data:`CANOPIES` comes from; a row's n is None where Table 5-6 gives none.
 SOURCE = "Knacke, Parachute Recovery Systems Design Manual, NWC TP 6575 (1991), Tables 5-1 and 5-6"
 
 

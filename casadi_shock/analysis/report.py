@@ -1,12 +1,9 @@
 """The report's Tables I and II, recomputed from the problem files beside the published values.
 
-Table I: for every combination with published coefficients (1, 4, 5, 6, 11) and every test case
-of the report, the percent deviation of the calculated from the measured F_max. Table II: for
-the combinations extracted from a test (1, 4, 5, 6), that case's filling time, and the inflow
-function extracted again here from its data.
-
-The inputs come only from the files of ``problems/`` (one set of assumptions per test series);
-nothing is tuned to move a cell.
+Table I: the percent deviation of the calculated from the measured F_max, per combination with
+published coefficients (1, 4, 5, 6, 11) and test case. Table II: for the combinations extracted
+from a test (1, 4, 5, 6), that case's filling time and its inflow function extracted again. The
+inputs are the problem files' alone; nothing is tuned to move a cell.
 """
 
 from __future__ import annotations
@@ -29,8 +26,7 @@ from casadi_shock.solver.single import solve
 
 #: Table I calls a calculation a fit when it is within this many percent of the measured F_max.
 FIT_PERCENT = 10.0
-#: The units of the tables' numbers, by field (the report's cases are imperial); a deviation is
-#: in percent of the measured F_max.
+#: The units of the tables' numbers by field (imperial, as the report; a deviation in % of F_max).
 UNITS = {
     "combination": "1",
     "paper_deviation": "%",
@@ -180,7 +176,7 @@ def table1_bands(
                 except ProblemError:
                     continue
             measured = problem.measured.max_force
-            # one batch of every cell's variants, solved cell by cell (by the fast path: it pays)
+            # one cell's variants, sized as the whole table's batch (the fast path pays over all)
             solved = solve_many(variants, batch=cells * len(variants))
             found = [100 * (r.max_force / measured - 1) for r in solved if r.status == "ok"]
             low, high = (min(found), max(found)) if found else (None, None)
@@ -240,9 +236,8 @@ class TableIIRow:
 def table2_case(cases: dict[str, Problem], combination: int) -> tuple[str, Problem]:
     """The system Table II extracted ``combination``'s inflow from, built on its series' file.
 
-    The file of the same diameter, weight and velocity is taken (failing that, of the same
-    diameter and weight, then of the same diameter) for the series' assumptions; Table II's
-    weight and velocity then replace its own.
+    The file of the same diameter, weight and velocity (failing that, diameter and weight, then
+    diameter) gives the series' assumptions, with Table II's weight and velocity.
     """
     source = TABLE_II[combination]
     same_diameter = {k: p for k, p in cases.items() if p.parachute.diameter == source.diameter}

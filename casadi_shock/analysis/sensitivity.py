@@ -1,14 +1,10 @@
 """Exact derivatives of a solve's results with respect to every input of a problem.
 
-The collocation equations g(w, p) = 0 are square in the decision vector w (states and t_f), so
-the implicit function theorem gives dw/dp = -(dg/dw)^-1 dg/dp at the solution; the scalar
-results take a few adjoint rows of it, F_max by the envelope theorem at its maximiser. CasADi's
-own parametric sensitivities of an ``nlpsol`` solution do not serve: they break down on a square
-problem with no objective (CasADi issue 2545). docs/explanation/numerics.md ("Sensitivities")
-gives each result's derivative.
-
-Inputs are named by their dotted problem-file keys, and derivatives are in the problem's units
-(per degree for angles, per lbf of weight, per ft of altitude, ...).
+On the square collocation equations g(w, p) = 0 the implicit function theorem gives
+dw/dp = -(dg/dw)^-1 dg/dp; the scalar results take a few adjoint rows, F_max by the envelope
+theorem at its maximiser (CasADi's ``nlpsol`` sensitivities break down on a square problem with
+no objective: CasADi issue 2545). The docs' numerics page (Sensitivities) gives each one.
+Inputs are dotted problem-file keys; derivatives are in the problem's units (angles per degree).
 """
 
 from __future__ import annotations
@@ -95,11 +91,9 @@ def sensitivities_of(
 def sensitivities_at(
     problem: Problem, found: Collocated, wrt: list[str], W: np.ndarray | None = None
 ) -> Sensitivities:
-    """:func:`sensitivities` of a problem from its verified solve ``found``, and its dw/dp ``W``
-    (:func:`state_derivatives`) where a caller has it: without, the scalar results' derivatives
-    come from an adjoint solve (:func:`~casadi_shock.numerics.implicit.adjoint_rows`) and an
-    unreefed opening's force history's make W on first access (a reefed opening's force history
-    has none)."""
+    """:func:`sensitivities` from the verified solve ``found`` and, where a caller has it, its
+    dw/dp ``W`` (:func:`state_derivatives`); without, the scalar results take an adjoint solve and
+    an unreefed force history makes W on first access (a reefed opening has no force history)."""
     tr, w, p = found.transcription, found.w, found.p
     inputs, dp = parameter_derivatives(problem, wrt, tr.n_coefficients)
     rows = (lambda C: adjoint_rows(tr, w, p, C)) if W is None else (lambda C: C.T @ W)
@@ -134,13 +128,11 @@ def _values(found: Collocated) -> dict[str, float]:
 
 
 def _parameter_derivatives(found: Collocated, rows) -> dict[str, np.ndarray]:
-    """d result / dp of every result of :func:`_values`, from ``rows``: C -> C^T dw/dp for
-    columns C, the cotangents of w of the results (one adjoint solve for all of them).
+    """d result / dp of every result of :func:`_values`, from ``rows``: C -> C^T dw/dp for the
+    results' cotangents C of w (one adjoint solve for all).
 
-    The opening time is the last segment's origin plus its scale (it ends at T = 1); a stage's
-    fill time is a component of w; a stage's force maximum moves as F at fixed s* (the envelope
-    theorem), its time t = origin + scale T(s*) as s* does where the maximum is interior
-    (ds*/dp = -(dF_s/dp) / F_ss) and not at all where it is held at an end of its segment.
+    The opening time is the last segment's origin plus its scale; a peak's time t = origin +
+    scale T(s*) moves with s* where interior (ds*/dp = -(dF_s/dp) / F_ss), not where held.
     """
     tr, w, p = found.transcription, found.w, found.p
     timing_w, timing_p = evaluate_dense(_timing_jacobians(tr), w, p)  # row 4 i + r: segment i's r
@@ -227,7 +219,7 @@ class HistoryDerivatives:
     n_coefficients: int
     p: np.ndarray
     w: np.ndarray
-    W: np.ndarray | None  # None: made here, on first access
+    W: np.ndarray | None
     keys: tuple[str, ...]
     dp: np.ndarray
 
@@ -262,12 +254,8 @@ def velocity_derivative(dz1: np.ndarray, z1: float, p: np.ndarray) -> np.ndarray
 def force_at_times(
     found: Collocated, times: np.ndarray, W: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The force of any opening at real times t (s after snatch, within the opening), its
-    derivatives dF/dp at fixed t, and dF/dt.
-
-    At fixed t a segment's T = (t - origin) / scale moves with its origin and scale (an unreefed
-    opening's T = t / t_f with t_f), and so does the local position s on the interval.
-    """
+    """The force at real times t (s after snatch, within the opening), dF/dp at fixed t, and
+    dF/dt; at fixed t, T = (t - origin) / scale and the local position s move with p."""
     tr, w, p = found.transcription, found.w, found.p
     times = np.asarray(times, dtype=float)
     head, n_head = w[: tr.n_head], tr.n_head
@@ -300,12 +288,9 @@ def force_at_times(
 def _through_states(
     tr, W: np.ndarray, phase: int, k, d_Z: np.ndarray, d_head: np.ndarray, d_p: np.ndarray
 ) -> np.ndarray:
-    """Total dp-derivatives, one row per sample, of quantities on interval k[i] of a segment.
-
-    ``d_Z``, ``d_head`` and ``d_p`` are their partial derivatives by the interval's scaled
-    states, by the decision vector's head (the fill times, the T_r) and by p (one sample after
-    another); the states and the head move with p as W = dw/dp.
-    """
+    """Total dp-derivatives, one row per sample, of quantities on interval k[i] of a segment,
+    from their partials by the interval's scaled states (``d_Z``), the decision vector's head (the
+    fill times, the T_r: ``d_head``) and p (``d_p``), the states and head moving as W = dw/dp."""
     blocks = np.stack([W[tr.layouts[phase].block(int(kk))] for kk in k])  # (samples, |Z|, |p|)
     count = blocks.shape[0]
     return (

@@ -30,23 +30,20 @@ class Sensitivities:
     Attributes
     ----------
     values
-        The results themselves (``RESULTS``; a reefed opening's stages' too, as
-        ``disreef.max_force``).
+        The results (``RESULTS``; a reefed opening's stages' too, as ``disreef.max_force``).
     inputs
         The inputs' values, by dotted key.
     derivatives
-        ``derivatives[result][key]``: d result / d input, in the problem's units
-        (:meth:`derivative_unit`).
+        ``derivatives[result][key]``: d result / d input in the problem's units (:meth:`derivative_unit`).
     peak_at_jump
         True where F_max is held at the end of a phase (just after T_0, at snatch or at full
         inflation), so its time does not move with the inputs as an interior peak's does.
     units
         The problem's unit system.
     force_history
-        ``force_history[key]``: dF/d input at each point of the solution's history grid
-        (``Solution.history``), computed on first access (empty for a reefed opening). The grid
-        is fixed in T but for ``model.drag_only_until``: T_0 moves the phases' points with it,
-        and this is the derivative along the moving grid.
+        ``force_history[key]``: dF/d input on the solution's history grid (``Solution.history``),
+        computed on first access (empty for a reefed opening); by ``model.drag_only_until`` it
+        is the derivative along the grid, whose points move with T_0.
     T
         The grid of the force history.
     """
@@ -190,9 +187,8 @@ class Sensitivities:
 
     def plot(self, result: str = "max_force", ax=None, count: int = 15):
         """A tornado chart of the ``count`` inputs that move ``result`` most, by d ln y / d ln x,
-        and of every input whose value is 0 (which has no relative change) by d ln y / dx, per
-        unit of the input, hatched, on an axis of its own at the top; on ``ax`` (a new figure's
-        where None). Returns the Axes."""
+        and of every input of value 0 by d ln y / dx, hatched, on an axis of its own at the top;
+        on ``ax`` (a new figure's where None). Returns the Axes."""
         if result not in self.derivatives:
             raise ValueError(f"no result {result!r}: plot one of {', '.join(self.derivatives)}")
         y = self.values[result]

@@ -1,9 +1,5 @@
-"""The ``casadi-shock`` command.
-
-Exit status: 0 on success, 2 for bad input, 3 when no verified solution exists, 4 for an internal
-error of the package's own; each failure is one line on stderr (``--debug`` adds the traceback),
-and under ``--json`` a JSON error object on stdout where the command printed no document (a
-study none of whose cases solved prints its document, with each case's reason).
+"""The ``casadi-shock`` command: dispatch, and each failure as one line on stderr and an exit
+status (docs/reference/exit-status.md), under ``--json`` also a JSON error object on stdout.
 """
 
 from __future__ import annotations
@@ -24,9 +20,8 @@ OUTPUTS = ("csv", "plot", "write_problem")
 
 
 def check_outputs(args: argparse.Namespace) -> None:
-    """Refuse, before any work, an output file that cannot be written: one in a folder that
-    does not exist or cannot be written, a folder, or a figure of a kind matplotlib does not
-    write (a name without an extension is written as PNG)."""
+    """Refuse, before any work, an output file that cannot be written (a missing or read-only
+    folder, a folder, a figure of a kind matplotlib does not write)."""
     for option in OUTPUTS:
         name = getattr(args, option, None)
         if name is None:

@@ -1,13 +1,6 @@
-"""A command's Functions compiled in the background, once, where the compiled cache lacks them.
-
-A ``solve`` (or ``sensitivity``, ``sweep``, ``monte-carlo``, ``compare``) whose process built
-Functions that the cache does not hold (:func:`casadi_shock.numerics.compiled.wanted`) starts
-``casadi-shock compile``'s work for the same problem in a detached, niced process after its
-output, and says so in one line on stderr (:data:`STARTED`); later commands load what it
-compiled. Each set of wanted Functions is tried once per package version: a marker file in the
-cache folder keeps another command from starting it again, and says how far it is
-(``casadi-shock cache``). ``CASADI_SHOCK_AUTOCOMPILE=off``, ``CASADI_SHOCK_CACHE=off`` or the
-lack of a C compiler turn it off. From Python: ``compile_solvers(problems, background=True)``.
+"""A command's Functions compiled in the background, once, where the compiled cache lacks them
+(docs/how-to/compiled-cache.md): a detached, niced process after the command's output, its marker
+file in the cache folder keeping other commands from starting it again.
 """
 
 from __future__ import annotations
@@ -20,15 +13,13 @@ import sys
 from pathlib import Path
 
 from casadi_shock.numerics import cache_contents, compiled
-from casadi_shock.numerics.cache_contents import DONE, MARKER, RUNNING, STARTING, VARIABLE  # noqa: F401 (here too)
+from casadi_shock.numerics.cache_contents import DONE, MARKER, RUNNING, STARTING, VARIABLE  # noqa: F401
 from casadi_shock.numerics.mesh import Collocation
 
 #: A mesh of more collocation points than this many times the default's is not compiled in
-#: the background: a compile's time grows with the mesh, and so long a compile is left to
-#: ``casadi-shock compile`` (``benchmarks/compiled_speed.py`` times one on the default mesh).
+#: the background: so long a compile is left to ``casadi-shock compile``.
 LARGEST = 2
-#: How much the background process lowers its priority (os.nice's increment): it takes the
-#: CPUs only where nothing else wants them.
+#: How much the background process lowers its priority (os.nice's increment).
 NICENESS = 10
 #: Compilers at once in the background, where CASADI_SHOCK_COMPILE_JOBS does not say.
 JOBS = 1
@@ -40,13 +31,12 @@ STARTED = (
 
 
 def compile_later(problem_path: str | os.PathLike, combination: int | None, collocation: Collocation) -> bool:
-    """Start compiling, in a detached process, what this process built and the cache lacks, for
-    the problem file at ``problem_path`` (with the report's ``combination`` in place of its own
-    functions, where given) on ``collocation``; True where it started one."""
+    """Start compiling, detached, what this process built for the problem file (with
+    ``combination``, where given) on ``collocation`` and the cache lacks; True where it started."""
     if cache_contents.turned_off():
         return False
     if _points(collocation) > LARGEST * _points(Collocation()):
-        return False  # a mesh this fine would keep a compiler busy for long: `compile` is there
+        return False
     folder = compiled.cache_folder()
     if folder is None or compiled.compiler() is None:
         return False
@@ -71,9 +61,8 @@ def _points(collocation: Collocation) -> int:
 
 
 def background_jobs() -> int:
-    """Compilers at once in the background: CASADI_SHOCK_COMPILE_JOBS's number, where it is a
-    positive whole number, else :data:`JOBS` (a bad value must not fail a process that nobody
-    watches)."""
+    """Compilers at once in the background: CASADI_SHOCK_COMPILE_JOBS's number, else :data:`JOBS`
+    (also for a bad value: nobody watches this process)."""
     from casadi_shock.numerics import libraries  # here: a command that starts no compile has no use for it
 
     try:
@@ -113,10 +102,8 @@ def _request(arguments: list[str]) -> tuple[list, Collocation | None, int | None
 
 
 def main(argv: list[str]) -> int:
-    """The detached process: compile as ``casadi-shock compile`` does; the marker says what
-    happens (RUNNING and this process's id while it runs, with a second line saying how far it
-    is once it knows what to compile; then "compiled", or the error in one line). Run as a
-    module, the process first lowers its priority (:func:`lower_priority`)."""
+    """The detached process: compile as ``casadi-shock compile`` does, the marker saying RUNNING
+    and the process's id (then how far it is), and at the end DONE or the error in one line."""
     marker = Path(argv[0])
     running = f"{RUNNING}{os.getpid()}\n"
     cache_contents.write(marker, running)

@@ -1,6 +1,5 @@
-"""``casadi-shock cache``: what the compiled cache holds, how far its background compiles are, and
-clearing it (:func:`casadi_shock.numerics.cache_contents.cache_report`,
-:func:`~casadi_shock.numerics.cache_contents.clear_cache`)."""
+"""``casadi-shock cache``: what the compiled cache holds, how far its background compiles are,
+and clearing it (:mod:`casadi_shock.numerics.cache_contents`)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,5 @@
-"""The commands of the command line: each parses nothing, calls the package and returns what to
-print (:class:`~casadi_shock.cli.output.Reply`); the analyses' are in :mod:`.analyses`, what
-both share in :mod:`.common`."""
+"""The commands: each calls the package and returns what to print
+(:class:`~casadi_shock.cli.output.Reply`); the analyses' are in :mod:`.analyses`."""
 
 from __future__ import annotations
 
@@ -172,9 +171,8 @@ def monte_carlo(args: argparse.Namespace) -> Reply:
 
 
 def _study(args, table, made: tuple, plot: str, shown, compiled: tuple, inputs: dict) -> Reply:
-    """A study's reply: its document and text (``made``: the functions that make them, called
-    for the one printed), its files written, the error said after its table where no case
-    solved, and the compile of its problem file on its mesh (``compiled``) after it."""
+    """A study's reply: ``made`` the functions that make its document and text, its files
+    written, the error where no case solved, and the compile of ``compiled`` (path, mesh) after it."""
     if args.csv:
         write(args.csv, table.write_csv)
     if args.plot:

@@ -1,6 +1,5 @@
 """What the commands' parsers share: exit statuses, the parser class, and the options that mean
-the same on every command that has them (the mesh, ``--json``, ``--csv``, ``--plot``, a trace's
-columns), each with its help."""
+the same on every command (the mesh, ``--json``, ``--csv``, ``--plot``, a trace's columns)."""
 
 from __future__ import annotations
 

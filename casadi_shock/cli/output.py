@@ -13,10 +13,9 @@ from dataclasses import dataclass
 @dataclass
 class Reply:
     """A command's answer: ``text`` to print, ``document`` to print as JSON under ``--json``
-    (without versions and warnings, which :func:`document` adds), what to do after printing
-    (``then``), an error to raise once printed (a study none of whose cases solved), and the
-    ``inputs`` it solved. The text, the document and the inputs may each be a function that
-    makes them, called only where they are printed (a batch's rows are made case by case)."""
+    (:func:`document` adds versions and warnings), what to do after printing (``then``), an error
+    to raise once printed, and the ``inputs`` it solved. Text, document and inputs may each be a
+    function that makes them, called only where they are printed."""
 
     text: str | Callable[[], str]
     document: dict | Callable[[], dict]

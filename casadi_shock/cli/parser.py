@@ -1,8 +1,7 @@
 """The ``casadi-shock`` command's parser: every command, its options, their help and examples.
 
-Options that repeat (``--wrt``, ``--vary``, ``--unknown``, ``--trace``, ``--separate``) take one
-value each time they are given and may stand anywhere around the file; the mesh, ``--json``,
-``--csv`` and ``--plot`` mean the same on every command that has them (:mod:`.options`).
+Repeated options (``--wrt``, ``--vary``, ``--unknown``, ``--trace``, ``--separate``) take one value
+each time and may stand anywhere around the file; the shared options are in :mod:`.options`.
 """
 
 from __future__ import annotations

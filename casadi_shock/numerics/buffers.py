@@ -11,22 +11,20 @@ import numpy as np
 
 
 def evaluate(function: ca.Function, *inputs: np.ndarray) -> list[np.ndarray]:
-    """The nonzeros of ``function``'s outputs (in their sparsity's order, as ``DM.nonzeros``)
-    for dense inputs (matrices read column by column, as CasADi stores them), written by CasADi
-    into numpy arrays (``Function.buffer``), not converted from a DM through a Python list."""
+    """The nonzeros of ``function``'s outputs (``DM.nonzeros`` order) for dense inputs (read column
+    by column), written by CasADi straight into numpy arrays (``Function.buffer``)."""
     return _run(function, inputs)[0]
 
 
 def evaluate_with_stats(function: ca.Function, *inputs: np.ndarray) -> tuple[list[np.ndarray], dict]:
-    """:func:`evaluate`, and the Function's stats of that call (an nlpsol's return status and
-    iterations, as ``Function.stats`` gives them after a call)."""
+    """:func:`evaluate`, and the Function's stats of that call (an nlpsol's status and iterations)."""
     outputs, buffer = _run(function, inputs)
     return outputs, buffer.stats()
 
 
 def _run(function: ca.Function, inputs: tuple[np.ndarray, ...]) -> tuple[list[np.ndarray], ca.FunctionBuffer]:
-    """The outputs of one call through a buffer, and the buffer (an External Function never
-    called otherwise has no stats to give)."""
+    """The outputs of one call through a buffer, and the buffer, which holds the call's stats (an
+    External Function called only so has no others)."""
     buffer, run, sizes_in, sizes_out = _buffer(function)
     # alive until run(); a vector reads the same in either order
     arguments = [np.asarray(x, dtype=float).ravel(order="F") for x in inputs]
@@ -41,9 +39,8 @@ def _run(function: ca.Function, inputs: tuple[np.ndarray, ...]) -> tuple[list[np
     return outputs, buffer
 
 
-#: Buffers each thread keeps, the most recently used last: a Function's buffer is made once per
-#: thread and reused, with its inputs' and outputs' sizes (making one costs more than a small
-#: compiled evaluation).
+#: Buffers each thread keeps, least recently used dropped first: making one costs more than a
+#: small compiled evaluation.
 BUFFERS = 64
 _local = threading.local()
 
@@ -64,10 +61,8 @@ def _buffer(function: ca.Function) -> tuple:
 
 
 def evaluate_dense(function: ca.Function, *inputs: np.ndarray) -> list[np.ndarray]:
-    """``function``'s outputs as dense arrays of their shapes (:func:`evaluate`, each output's
-    nonzeros put in place by its sparsity, found once per Function). A mapped Function's
-    matrices go this way, not through ``DM``, whose conversion to numpy costs more than the
-    evaluation."""
+    """``function``'s outputs as dense arrays, :func:`evaluate`'s nonzeros put in place by each
+    output's sparsity (cheaper than through ``DM``, whose conversion to numpy outweighs the call)."""
     out = []
     for nonzeros, (shape, where) in zip(evaluate(function, *inputs), _places(function)):
         if where is None:  # dense: the nonzeros are the matrix, column by column

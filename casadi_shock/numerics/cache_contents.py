@@ -1,13 +1,9 @@
-"""What the compiled cache's folder holds (:mod:`casadi_shock.numerics.compiled`), its
-background compiles' markers, and clearing it.
+"""The compiled cache folder's contents, its background compiles' markers, and clearing it.
 
-A background compile (:mod:`casadi_shock.cli.background`) is claimed by a marker file in the
-cache folder, made before its process starts (:func:`claim`): a later command finds it and
-starts no other while it runs, or after it has compiled or failed. The marker's first line names
-the process while it runs (:data:`RUNNING`), the second says how far it is (:data:`PROGRESS`);
-then it says :data:`DONE`, or the error. :func:`marker_state` reads it, :func:`cache_report` says
-what the folder holds (what ``casadi-shock cache`` prints) and :func:`clear_cache` removes this
-package's files from it.
+A background compile (:mod:`casadi_shock.cli.background`) is claimed by a marker file made before
+its process starts (:func:`claim`); it holds :data:`RUNNING` and :data:`PROGRESS` while the process
+runs, then :data:`DONE` or the error (:func:`marker_state`). The docs' compiled-cache page says how
+commands use it.
 """
 
 from __future__ import annotations
@@ -27,19 +23,16 @@ from casadi_shock.numerics import compiled
 VARIABLE = "CASADI_SHOCK_AUTOCOMPILE"
 #: The module the detached process runs (``python -m``, its marker the first argument).
 PROCESS = "casadi_shock.cli.background"
-#: A marker's name: this, the source digest and the hash of what it compiles. Every file whose
-#: name begins so (or so after a dot) is a marker's, or one being made or replaced, or a Python
-#: request's problems (:func:`job_file`), which :func:`clear_cache` removes.
+#: A marker's name: this, the source digest and the hash of what it compiles. :func:`clear_cache`
+#: removes every file named so (or so after a dot): markers, their part files, :func:`job_file`.
 MARKER = "autocompile-"
 MARKER_NAME = re.compile(r"^autocompile-([0-9a-f]{16})-[0-9a-f]{16}$")
 #: What a marker holds once its process has compiled everything.
 DONE = "compiled\n"
-#: What a marker's first line holds while its process runs: this, then the process's id. A
-#: second line, once the process has found what to compile, says how far it is (PROGRESS).
+#: A running marker's first line: this and the process's id; its second, once known, PROGRESS.
 RUNNING = "running "
 PROGRESS = "{done} of {total} Functions compiled"
-#: A marker still empty this many seconds after it was made names no process (the process it
-#: was made for never began): a later command starts the compile again.
+#: A marker still empty this many seconds after it was made is abandoned (its process never began).
 STARTING = 120.0
 
 
@@ -53,9 +46,8 @@ def turned_off() -> bool:
 
 
 def claim(marker: Path) -> bool:
-    """Whether this process may start the compile of ``marker``: it made the marker, where none
-    was or in place of an abandoned one. Markers of older package versions go first (their
-    libraries are gone too). OSError where the folder cannot be written."""
+    """Whether this process may start ``marker``'s compile: it made the marker, where none was or
+    an abandoned one was. Older versions' markers go first. OSError where the folder is read-only."""
     folder = marker.parent
     folder.mkdir(parents=True, exist_ok=True)
     for old in [*folder.glob(MARKER + "*"), *folder.glob(f".{MARKER}*")]:
@@ -65,8 +57,7 @@ def claim(marker: Path) -> bool:
 
 
 def spawn(marker: Path, arguments: list[str]) -> None:
-    """Start the detached process of ``marker`` on ``arguments``: a session of its own, no
-    terminal, nothing that waits on it."""
+    """Start ``marker``'s detached process on ``arguments`` (its own session, nothing waits on it)."""
     subprocess.Popen(
         [sys.executable, "-m", PROCESS, str(marker), *arguments],
         stdin=subprocess.DEVNULL,
@@ -77,15 +68,14 @@ def spawn(marker: Path, arguments: list[str]) -> None:
 
 
 def job_file(marker: Path) -> Path:
-    """The file that holds a Python request's problems, beside its marker, until its process
-    has read it (a dot first, as :func:`write`'s files: not a marker to a reader that globs)."""
+    """The file holding a Python request's problems beside its marker until its process reads it
+    (a dot first: not a marker to a reader that globs)."""
     return marker.with_name(f".{marker.name}.job")
 
 
 def _claimed(marker: Path) -> bool:
-    """Whether this process made ``marker``, where none was, or in place of an abandoned one
-    (:func:`abandoned`). Of several processes that find the same abandoned marker, the one
-    whose rename takes it makes the new one (O_EXCL: any other then finds it made)."""
+    """Whether this process made ``marker``, where none or an abandoned one was. Of processes that
+    find the same abandoned marker, the one whose rename takes it makes the new one (O_EXCL)."""
     try:
         os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
         return True
@@ -106,20 +96,18 @@ def _claimed(marker: Path) -> bool:
 
 
 def abandoned(marker: Path) -> bool:
-    """Whether ``marker``'s compile died unfinished: its first line names a process that no
-    longer runs, or it is still empty STARTING seconds after it was made. A marker that says the
-    compile is done or failed is not abandoned (a failure would fail again)."""
+    """Whether ``marker``'s compile died unfinished (its process is gone, or it is still empty after
+    STARTING seconds); a done or failed one is not (a failure would fail again)."""
     state = marker_state(marker)
     return state is not None and state["state"] == "abandoned"
 
 
 def write(marker: Path, text: str) -> None:
-    """Replace the marker's text in one step (a reader never finds it half written), where it
-    is still there: a marker that ``casadi-shock cache --clear --force`` removed is not made
-    again, so a later command may start the compile afresh."""
+    """Replace the marker's text in one step, where it is still there: one removed by
+    ``cache --clear --force`` is not made again, so a later command starts afresh."""
     if not marker.exists():
         return
-    # a dot first: not one of the folder's markers to a reader that globs for them
+    # a dot first: not a marker to a reader that globs
     part = marker.with_name(f".{marker.name}.{os.getpid()}.part")
     try:
         part.write_text(text)
@@ -129,20 +117,16 @@ def write(marker: Path, text: str) -> None:
 
 
 def marker_state(path: Path) -> dict | None:
-    """What a background compile's marker says, as a dict: its ``marker`` (file name),
-    ``current`` (of this package version), ``age`` (seconds since it last changed), ``state``
-    and, by state, more:
+    """What a background compile's marker says, as a dict (None where it cannot be read): its
+    ``marker`` (file name), ``current`` (of this package version), ``age`` (seconds since it
+    changed), ``state`` and, by state:
 
     - "starting": made, its process not yet begun;
-    - "running": ``pid``, and ``progress`` (:data:`PROGRESS`'s line, with ``done`` and
-      ``total``; None while it solves to find what to compile);
+    - "running": ``pid``, ``progress`` (:data:`PROGRESS`'s line with ``done`` and ``total``; None
+      while it solves to find what to compile);
     - "compiled";
     - "failed": ``reason``, the error in the process's words;
-    - "abandoned": its process (``pid``, where it began) died unfinished, or it is still empty
-      :data:`STARTING` seconds after it was made; the next command that wants it starts the
-      compile again.
-
-    None where it cannot be read (it has just been removed, say).
+    - "abandoned": see :func:`abandoned` (``pid`` where it began).
     """
     try:
         text = path.read_text()
@@ -174,8 +158,7 @@ def marker_state(path: Path) -> dict | None:
 
 
 def describe_compile(state: dict) -> str:
-    """A :func:`marker_state` in words, e.g. "running (process 812): 3 of 18 Functions
-    compiled" or "failed: RuntimeError: cc failed on guess: ..." (its reason's first line)."""
+    """A :func:`marker_state` in words, e.g. "running (process 812): 3 of 18 Functions compiled"."""
     kind = state["state"]
     if kind == "running":
         return f"running (process {state['pid']}): {state['progress'] or 'solving, to find what to compile'}"
@@ -211,12 +194,10 @@ def cache_report() -> dict:
     Returns
     -------
     dict
-        ``folder`` (None where the cache is off) and whether it ``exists``; ``compiler`` (its
-        command, None where none is found); ``version`` (this package's source digest);
-        ``libraries`` and ``stale`` (this version's libraries and other versions', each a
-        ``count`` and a total ``size``); ``scratch`` (scratch folders of compiles under way or
-        killed); ``compiles`` (each background compile's :func:`marker_state`); ``units``
-        (of ``size`` and ``age``).
+        ``folder`` (None: the cache is off), ``exists``, ``compiler`` (None: none found),
+        ``version`` (the source digest), ``libraries`` and ``stale`` (this version's and others',
+        each a ``count`` and a total ``size``), ``scratch`` (compiles' scratch folders),
+        ``compiles`` (each background compile's :func:`marker_state`) and ``units``.
     """
     folder, cc = compiled.cache_folder(), compiled.compiler()
     report: dict = {
@@ -259,16 +240,14 @@ def cache_report() -> dict:
 
 
 def clear_cache(force: bool = False) -> list[Path]:
-    """Remove this package's files from the cache folder: the libraries (of every version: the
-    files :data:`~casadi_shock.numerics.compiled.LIBRARY` names), the background compiles'
-    markers (:data:`MARKER`) and the compiles' scratch folders; any other file is kept.
+    """Remove this package's files from the cache folder: libraries of every version, the
+    :data:`MARKER` files and the compiles' scratch folders; any other file is kept.
 
     Parameters
     ----------
     force
-        Clear even while a background compile runs: it goes on (the libraries it finishes are
-        kept), or fails where its scratch folder went; its marker is not made again, so a later
-        command starts what is still missing.
+        Clear even while a background compile runs: it goes on (what it finishes is kept) or
+        fails; its marker is not made again, so a later command compiles what is missing.
 
     Returns
     -------

@@ -12,11 +12,8 @@ from casadi_shock.physics.phases import Phase
 
 
 def speed_scale(P: Parameters) -> ca.SX:
-    """The speed the velocity state is scaled by: v_s, or where that is slower sqrt(g D_o), the
-    speed gravity gives a load over the canopy's size. A load snatched near rest speeds up to
-    many times v_s: scaled by v_s alone its states reached 1e4 and IPOPT's steps stalled (the
-    C-9 at 0.001 ft/s). Written sqrt(max(v_s^2, g D_o)), whose derivatives are finite at g = 0,
-    and which is v_s to the last bit where v_s is the larger."""
+    """The velocity state's scale max(v_s, sqrt(g D_o)) (why: the docs' numerics page), written
+    sqrt(max(v_s^2, g D_o)): finite derivatives at g = 0, and v_s to the last bit where it is larger."""
     return ca.sqrt(ca.fmax(P.velocity * P.velocity, P.gravity * P.diameter))
 
 
@@ -53,11 +50,10 @@ def collocation_equations(
     rates,
     scale: ca.SX,
 ) -> tuple[ca.SX, ca.SX]:
-    """The collocation equations of one phase laid out in w: its first state equals ``start``,
-    each interval's polynomial meets ``rates(T, x)`` (dx/dT) at its collocation points, and the
-    intervals join end to start. States are scaled by ``scale``; ``ruler`` is the layout's
-    (position, step) over the phase's span. Returns the phase's final (scaled) state and the
-    equations."""
+    """The collocation equations of one phase laid out in w: first state ``start``, each interval's
+    polynomial meeting ``rates(T, x)`` (dx/dT) at its collocation points, intervals joined end to
+    start; states scaled by ``scale``, ``ruler`` the layout's (position, step). Returns the final
+    (scaled) state and the equations."""
     nx = layout.phase.n_states
     d = len(basis.tau) - 1
     position, step = ruler

@@ -1,14 +1,8 @@
 """The Functions a solve evaluates most, as generated C compiled once and kept on disk.
 
-Optional: nothing is compiled until ``casadi-shock compile`` (:func:`compile_wanted`) runs or a
-command starts it in the background (:mod:`casadi_shock.cli.background`); without a compiled
-Function CasADi's virtual machine evaluates it, to the same numbers. Where the cache holds a
-Function its builder is not called, so a library is found by its name alone: a digest of this
-package's source and of its libraries' versions, the Function's name and *identity* (its
-builder's arguments and the module constants it reads), and the library's own SHA-256. A library
-that does not match its name or does not load is deleted and never used; a new one is checked
-against the Function built in the compiling process before it is moved into place. The docs'
-numerics page (the compiled cache) gives the whole story.
+Optional: without a compiled Function CasADi's virtual machine evaluates it, to the same numbers.
+Where the cache holds one its builder is not called, so a library is found by its name alone
+(:func:`function_key`, :data:`LIBRARY`); the docs' numerics page says how it is keyed and checked.
 """
 
 from __future__ import annotations
@@ -28,13 +22,12 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-#: The cache folder, where set (default: the user's cache folder for casadi-shock, from
-#: platformdirs); "off": no cache, every Function evaluated by CasADi's virtual machine.
+#: The cache folder (default: the user's cache folder, by platformdirs); "off": no cache.
 FOLDER_VARIABLE = "CASADI_SHOCK_CACHE"
 #: The C compiler: $CC (a command, which may hold options), else the first of these on the PATH.
 COMPILERS = ("cc", "gcc", "clang")
-#: -O1: near -O2's speed in half its compile time. No fused multiply-adds, which the virtual
-#: machine does not make either.
+#: -O1: near -O2's speed, compiled faster; no fused multiply-adds, which the virtual machine
+#: does not make either.
 FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
 #: Functions remembered for the next compile_wanted(): the most recent ones.
 REMEMBERED = 256
@@ -53,13 +46,11 @@ _wanted: collections.OrderedDict[str, dict[str, ca.Function]] = collections.Orde
 
 
 def compiled(name: str, build: Callable[[], ca.Function], *identity) -> ca.Function:
-    """The Function ``build()`` makes (called ``name``), compiled where the cache holds it, and
-    then ``build`` is not called; else ``build()``'s Function, remembered for
-    :func:`compile_wanted`.
+    """The Function ``build()`` makes (called ``name``): the cache's compiled one, ``build`` not
+    called, where it holds it; else ``build()``'s, remembered for :func:`compile_wanted`.
 
-    ``identity``: all that the graph depends on besides this package's source: the builder's
-    arguments and the module constants it reads.
-    """
+    ``identity``: what the graph depends on besides the package's source (the builder's arguments
+    and the module constants it reads)."""
     key = function_key(name, identity)
     symbol = _symbol(key)
     found = _library(key, lambda path: ca.external(symbol, str(path)))
@@ -80,9 +71,8 @@ def compiled_together(
 
 
 def compiled_library(name: str, identity: tuple) -> Path | None:
-    """The path of the library of ``name`` and ``identity`` (an nlpsol's, which CasADi loads
-    from a library by its Functions' own names), where the cache holds it; else None. Its
-    Functions are given by :func:`remember`, with :func:`function_key`'s key."""
+    """The path of the cache's library of ``name`` and ``identity``, or None: for an nlpsol, which
+    CasADi loads by its Functions' own names (given by :func:`remember`)."""
     return _library(function_key(name, identity), lambda path: path)
 
 
@@ -135,10 +125,9 @@ def compiler() -> list[str] | None:
 
 @functools.lru_cache(maxsize=1)
 def source_digest() -> str:
-    """What the generated C depends on, besides the Function: the package's source files, the
-    versions of CasADi and of numpy and scipy (whose numbers some graphs hold: the collocation
-    basis, DOP853's tableau), the platform and the compiler's flags (not which compiler: a cache
-    may be used where there is none)."""
+    """What the generated C depends on besides the Function: the package's source, the versions of
+    CasADi, numpy and scipy, the platform and the flags (not the compiler: a cache may be used
+    where there is none)."""
     import scipy  # the package alone, which ambiance imports anyway
 
     digest = hashlib.sha256()
@@ -163,8 +152,8 @@ def _libraries(folder: Path, key: str) -> list[Path]:
 
 
 def _load(folder: Path, key: str, load: Callable[[Path], object]) -> object:
-    """``load`` of the key's first library that is whole and loads; the others tried are
-    deleted where the folder allows. None where there is none (or the folder cannot be read)."""
+    """``load`` of the key's first library that is whole and loads (None: none); the others tried
+    are deleted where the folder allows."""
     try:
         candidates = _libraries(folder, key) if folder.is_dir() else []
     except OSError:
@@ -197,8 +186,7 @@ def _symbol(key: str) -> str:
 
 
 def wanted() -> list[str]:
-    """The keys of the Functions this process has asked for, of this source digest, that the
-    cache does not hold."""
+    """The keys this process asked for, of this source digest, that the cache does not hold."""
     folder = cache_folder()
     if folder is None:
         return []
@@ -224,10 +212,8 @@ def compile_wanted(
     jobs: int | None = None, progress: Callable[[int, int], None] | None = None
 ) -> list[tuple[str, float]]:
     """Compile every Function of :func:`wanted` into the cache, each library checked against its
-    Function before it is moved into place.
-
-    Libraries of other source digests (an older package or CasADi), and scratch folders of
-    killed compiles, are removed first.
+    Function before it is moved into place; other source digests' libraries and killed compiles'
+    scratch folders are removed first.
 
     Parameters
     ----------

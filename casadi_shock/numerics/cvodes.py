@@ -10,8 +10,8 @@ from casadi_shock.errors import SolverError, reason
 from casadi_shock.memo import per_thread
 from casadi_shock.physics.phases import Phase
 
-#: CVODES, adaptive Adams: the motion is not stiff, and Adams is faster than BDF here and as
-#: accurate. A failure is reported in one line by the caller, not by CVODES' warnings.
+#: Adaptive Adams, the motion not being stiff; a failure is reported by the caller in one line,
+#: not by CVODES' warnings.
 CVODES_OPTIONS = {
     "abstol": 1e-10,
     "reltol": 1e-10,
@@ -24,9 +24,8 @@ CVODES_OPTIONS = {
 
 @per_thread(32)
 def segment_integrator(phase: Phase, grid: tuple[float, ...], tolerance: float) -> ca.Function:
-    """CVODES over a segment of any opening, s in [0, 1] mapped to [T_start, T_end], built once
-    in each thread (an integrator's memory is not to be shared). Parameters (T_start, T_end,
-    scale, p); outputs at every s of ``grid``."""
+    """CVODES over a segment, s in [0, 1] mapped to [T_start, T_end], per thread (an integrator's
+    memory is not to be shared). Parameters (T_start, T_end, scale, p); outputs at ``grid``."""
     s = ca.SX.sym("s")
     bounds = ca.SX.sym("bounds", 3)
     x = ca.SX.sym("x", phase.n_states)

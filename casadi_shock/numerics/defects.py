@@ -1,7 +1,5 @@
-"""Where a collocation solution is least accurate: each interval's defect, how far the slope of
-its polynomial is from the phase's rates between the collocation points (where the equations do
-not hold it), over the interval's width. A mesh that fails verification is split where it is
-largest."""
+"""Each interval's defect: its polynomial's slope against the phase's rates between the collocation
+points, where refinement splits a failing mesh (the docs' numerics page)."""
 
 from __future__ import annotations
 

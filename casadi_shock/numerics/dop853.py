@@ -21,10 +21,8 @@ def expanded(function: ca.Function, merged: bool) -> ca.Function:
 
 
 def trail(phase: Phase, x: ca.MX, steps: int, tf: ca.MX, p: ca.MX) -> ca.MX:
-    """A phase marched from its start ``x`` in ``steps`` equal DOP853 steps, every step kept: the
-    columns [x; T] at its start and after each step: one step's Function (its common
-    subexpressions merged) accumulated ``steps`` times, which the caller expands into one SX
-    graph (:func:`expanded`)."""
+    """The columns [x; T] of a phase marched from ``x`` in ``steps`` equal DOP853 steps, at its start
+    and after each step: one step's Function accumulated, for the caller to expand (:func:`expanded`)."""
     T_start, T_end = phase.span(p)
     start = ca.vertcat(x, T_start)
     return ca.horzcat(start, dop853_step(phase).mapaccum(steps)(start, (T_end - T_start) / steps, tf, p))
@@ -48,11 +46,9 @@ def dop853_step(phase: Phase) -> ca.Function:
 
 @functools.lru_cache(maxsize=1)
 def tableau() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """DOP853's A, B and C as scipy's ``DOP853`` takes them from its coefficients' module
-    (``scipy/integrate/_ivp/dop853_coefficients.py``: the first N_STAGES rows and stages), that
-    module read by its path (importing scipy.integrate imports scipy.optimize, scipy.linalg and
-    more). Where the file is missing or not of that form, scipy.integrate's ``DOP853`` itself (a
-    test checks that both give the same numbers)."""
+    """DOP853's A, B and C as scipy's ``DOP853`` takes them, from its coefficients' module read by
+    path (importing scipy.integrate imports much of scipy); else from ``DOP853`` itself (a test
+    checks both agree)."""
     try:
         scipy = importlib.util.find_spec("scipy")
         path = Path(scipy.origin).parent / "integrate" / "_ivp" / "dop853_coefficients.py"

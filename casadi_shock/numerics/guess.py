@@ -1,9 +1,6 @@
-"""The guesses IPOPT starts from.
-
-An unreefed opening's (:func:`initial_guess`): t_f from Eq 27, and the states marched by RK4, one
-compiled Function of the case's numbers. A reefed opening's (:func:`marched_guess`): every stage
-marched by CVODES, its fill time found to a few digits by secant steps on its continuity
-equation. IPOPT takes either from there.
+"""The guesses IPOPT starts from: an unreefed opening's (:func:`initial_guess`), t_f from Eq 27 and
+RK4 marches in one Function of p; a reefed opening's (:func:`marched_guess`), every stage marched by
+CVODES, its fill time by secant steps on its continuity equation.
 """
 
 from __future__ import annotations
@@ -33,14 +30,9 @@ SECANT_MARCH = 3
 def initial_guess(tr: Transcription) -> ca.Function:
     """p -> w_0: t_f from Eq 27, and the states marched through the grid by RK4.
 
-    With v held at v_s, Eq 27 gives t_f in closed form (by the collocation's own quadrature).
-    Coarse marches (one RK4 step per interval) then say how much of Eq 27's volume comes in at
-    that t_f and at a rescaled one, and one secant step on log Q(1) against log t_f aims at
-    Q(1) = 1. Where the speed falls so much that the rescaled march breaks down (not finite, or
-    Q(1) not positive), the rescaling is halved in log t_f, once and again. SECANT_STEPS more
-    secant steps on finer marches (SECANT_MARCH RK4 steps per interval) take t_f to within
-    about 1e-5 of the collocation's (a step that is not sane keeps the t_f before it), and the
-    states are marched point by point at that t_f, so that IPOPT needs about one iteration.
+    Eq 27 at v = v_s first, then secant steps on log Q(1) against log t_f over RK4 marches (the
+    docs' numerics page gives the steps); a rescaled march that breaks down (not finite, or Q(1) not
+    positive) is pulled back in log t_f, and a secant step that is not sane keeps the t_f before it.
     Compiled where the cache holds it (then nothing is built here).
     """
     return compiled("guess", lambda: _guess(tr), *tr.identity, SECANT_STEPS, SECANT_MARCH)
@@ -91,8 +83,8 @@ def guess_at(tr: Transcription) -> ca.Function:
 
 
 def from_solution(tr: Transcription, previous: Transcription, w: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """A start for ``tr`` from a solution ``w`` of another transcription of the same case: its
-    t_f, and its polynomials evaluated at ``tr``'s nodes (a warm start for a refined mesh)."""
+    """A warm start for ``tr`` from a solution ``w`` of another transcription of the same case: its
+    t_f, and its polynomials at ``tr``'s nodes."""
     parts = [w[:1]]
     scale = speed_scale_of(p)
     for phase, layout in enumerate(tr.layouts):
@@ -106,11 +98,9 @@ def from_solution(tr: Transcription, previous: Transcription, w: np.ndarray, p: 
 def _march(
     tr: Transcription, P: Parameters, p: ca.SX, tf: ca.SX, stops: np.ndarray
 ) -> tuple[list[ca.SX], ca.SX]:
-    """RK4 through each interval from stop to stop (local positions ending with 1).
-
-    Returns the scaled states at every stop but the last of each interval, then the
-    phase's end (the layout order when ``stops`` are the collocation points), and Q(1).
-    """
+    """RK4 through each interval from stop to stop (local positions ending with 1): the scaled
+    states at every stop but each interval's last, then the phase's end (the layout's order when
+    ``stops`` are the collocation points), and Q(1)."""
     x = ca.vertcat(P.velocity, P.angle)
     out = []
     for layout in tr.layouts:
@@ -134,9 +124,8 @@ def _march(
 
 @built(64)
 def _rk4_step(rates: ca.Function) -> ca.Function:
-    """(T, x, h, t_f, p) -> x one RK4 step of h later: one Function, inlined by each call in a
-    single step (writing the step's operations out in Python at every call took most of the
-    guess's build)."""
+    """(T, x, h, t_f, p) -> x one RK4 step of h later: one Function that each call inlines, far
+    cheaper to build than the step written out at every call."""
     T, h, tf = ca.SX.sym("T"), ca.SX.sym("h"), ca.SX.sym("t_f")
     x, p = ca.SX.sym("x", rates.size1_in(1)), ca.SX.sym("p", rates.size1_in(3))
     k1 = rates(T, x, tf, p)
@@ -162,10 +151,9 @@ KINK_GRID = 201
 def _kinks(tr: Transcription, p: np.ndarray) -> list[float]:
     """T_r of each reefed stage: where Eq 18's skirt along a_i meets the line's circle.
 
-    The problem's checks hold that the skirt meets its line once (``check_stages``), so the
-    first sign change of the gap on a grid brackets T_r, and CasADi's Newton takes it from
-    there to rounding. Where Newton's root leaves the bracket, scipy's brentq solves on it
-    (imported only then: scipy.optimize is slow to import)."""
+    The skirt meets its line once (``check_stages``): the gap's first sign change on a grid
+    brackets T_r, CasADi's Newton refines it, scipy's brentq where Newton leaves the bracket
+    (imported only then: slow to import)."""
     geometry = stage_geometry(tr.structure)
     out = []
     for stage in range(tr.structure.n_lines):
@@ -230,9 +218,8 @@ def marched_guess(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The decision vector marched stage after stage, and the fill times it was marched at.
 
-    Each inflation stage's t_f starts from its continuity equation with v held at the stage's
-    first speed (or from ``fill``), and secant steps on log Q(1) against log t_f bring Q(1) to 1
-    within GUESS_TOLERANCE."""
+    Each stage's t_f starts from its continuity equation at its first speed (or from ``fill``);
+    secant steps on log Q(1) against log t_f bring Q(1) to 1 within GUESS_TOLERANCE."""
     structure = tr.structure
     speed = speed_scale_of(p)  # the states' scale
     kinks = _kinks(tr, p)

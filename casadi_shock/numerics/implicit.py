@@ -16,9 +16,8 @@ from casadi_shock.numerics.transcription import Transcription
 def implicit_derivatives(tr: Transcription, w: np.ndarray, p: np.ndarray) -> np.ndarray:
     """dw/dp = -(dg/dw)^-1 dg/dp at a solution w of the collocation equations of case p.
 
-    dg/dw is sparse (block bidiagonal with a t_f column); SuperLU factors it on one thread, where a
-    dense solve would wake BLAS threads that keep spinning into the batch's own threads.
-    """
+    dg/dw is sparse (block bidiagonal, a t_f column); SuperLU factors it on one thread, where a
+    dense solve would wake BLAS threads that spin on into the batch's own."""
     jac_w, jac_p = evaluate(tr.jacobians, w, p)
     return implicit_derivatives_of(tr.jacobians, jac_w, jac_p)
 
@@ -31,17 +30,14 @@ def implicit_derivatives_of(jacobians: ca.Function, jac_w: np.ndarray, jac_p: np
 
 
 def adjoint_rows(tr: Transcription, w: np.ndarray, p: np.ndarray, C: np.ndarray) -> np.ndarray:
-    """C^T dw/dp = -((dg/dw)^-T C)^T dg/dp for a few columns C (cotangents of w): the rows of the
-    implicit function theorem's dw/dp that a few scalars of w need, by one solve with the
-    transposed Jacobian per column where dw/dp itself takes one per parameter (CasADi's sparse QR,
-    C++: factoring and solving with four columns took about a tenth of SuperLU's factoring and
-    solving for all 37 of the G-12D's parameters)."""
+    """C^T dw/dp = -((dg/dw)^-T C)^T dg/dp for a few cotangents C of w: one transposed solve per
+    column (CasADi's sparse QR), where dw/dp itself takes one per parameter."""
     jac_w, jac_p = evaluate(tr.jacobians, w, p)
     count = C.shape[1]
     (rows,) = evaluate(_adjoint(tr.jacobians, count), jac_w, jac_p, C)
     rows = rows.reshape(count, -1, order="F")
-    # a row's entry whose every term is zero, whatever the numbers (a stage's fill time by a
-    # later cutter's time), is zero: the QR's rounding left some 1e-17 there
+    # an entry no term reaches (a stage's fill time by a later cutter's time) is zero, not the
+    # QR's rounding
     used = np.flatnonzero(np.any(C != 0, axis=1))  # a few rows of w: a small product, on one thread
     rows[np.abs(C[used]).T @ _reach(tr.jacobians)[used] == 0] = 0.0
     return rows
@@ -49,9 +45,8 @@ def adjoint_rows(tr: Transcription, w: np.ndarray, p: np.ndarray, C: np.ndarray)
 
 @built(64)
 def _reach(jacobians: ca.Function) -> np.ndarray:
-    """Where dw/dp can be nonzero at all (1.0, else 0.0): -(dg/dw)^-1 dg/dp of random numbers on
-    their sparsities, by SuperLU, whose sparse solves leave an entry exactly zero where no term
-    reaches it (and a sum of nonzero random terms is zero with probability zero)."""
+    """Where dw/dp can be nonzero at all (1.0, else 0.0): SuperLU's -(dg/dw)^-1 dg/dp of random
+    numbers on their sparsities, exactly zero only where no term reaches."""
     random = np.random.default_rng(0)
     jac_w = random.uniform(1.0, 2.0, jacobians.nnz_out(0))
     jac_p = random.uniform(1.0, 2.0, jacobians.nnz_out(1))
@@ -64,19 +59,15 @@ def _adjoint(jacobians: ca.Function, count: int) -> ca.Function:
     sparsity = jacobians.sparsity_out(0)
     A, B = ca.MX.sym("A", sparsity), ca.MX.sym("B", jacobians.sparsity_out(1))
     C = ca.MX.sym("C", sparsity.size1(), count)
-    # the transposed solve of A's own factorisation: ca.solve(A.T, ...) factors A^T's pattern
-    # anew at each call
+    # A's own factorisation solved transposed: ca.solve(A.T, ...) would analyse A^T at every call
     solved = ca.Linsol("adjoint", "qr", sparsity).solve(A, C, True)
     return ca.Function("adjoint_rows", [A, B, C], [-ca.mtimes(solved.T, ca.densify(B))])
 
 
 class Linearised:
-    """The collocation equations linearised at a solution (w, p) of a case, solved against many
-    right-hand sides at once: a batch's prediction and its chord steps.
-
-    CasADi's sparse QR solves them, not SuperLU: SuperLU's solve with many right-hand sides calls
-    BLAS, whose threads then spin on the cores after it and slow the batch's own threads.
-    """
+    """The collocation equations linearised at a solution (w, p), solved against many right-hand
+    sides at once: a batch's prediction and chord steps. By CasADi's sparse QR: SuperLU's solve with
+    many right-hand sides wakes BLAS threads that spin on into the batch's own."""
 
     def __init__(self, tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:
         self._jacobians = tr.jacobians
@@ -85,16 +76,15 @@ class Linearised:
         self._jac_p = _dense_p(self._jacobians, jac_p)
 
     def predict(self, P: np.ndarray) -> np.ndarray:
-        """The first-order prediction w + dw/dp (p_i - p) of each case's solution (columns of
-        ``P``), by the derivatives of only the entries of p the cases vary."""
+        """The first-order prediction w + dw/dp (p_i - p) of each case (columns of ``P``), by the
+        derivatives of only the entries of p the cases vary."""
         step = P - self.p[:, None]
         varied = np.flatnonzero(np.any(step != 0, axis=1))
         # not P @ S: numpy's BLAS would wake threads that spin on into the batch's own
         return self.w[:, None] + np.einsum("ij,jk->ik", self.derivatives(varied), step[varied])
 
     def derivatives(self, columns: np.ndarray | None = None) -> np.ndarray:
-        """dw/dp = -(dg/dw)^-1 dg/dp: the implicit function theorem; ``columns``: only the
-        derivatives by those entries of p (all of them by default)."""
+        """dw/dp = -(dg/dw)^-1 dg/dp, by the ``columns`` of p only (default: all)."""
         return -self.solve(self._jac_p if columns is None else self._jac_p[:, columns])
 
     def solve(self, B: np.ndarray) -> np.ndarray:
@@ -133,7 +123,7 @@ def _dense_p(jacobians: ca.Function, jac_p: np.ndarray) -> np.ndarray:
 @built(64)
 def _structure(jacobians: ca.Function) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Where a (dg/dw, dg/dp) Function's nonzeros lie: dg/dw's column pointers and rows, dg/dp's
-    rows and columns (fixed by the discretisation, so found once)."""
+    rows and columns (fixed by the discretisation: found once)."""
     columns, rows = (np.array(v) for v in jacobians.sparsity_out(0).get_ccs())
     p_rows, p_columns = (np.array(v) for v in jacobians.sparsity_out(1).get_triplet())
     return columns, rows, p_rows, p_columns

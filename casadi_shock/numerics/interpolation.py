@@ -16,9 +16,8 @@ from casadi_shock.physics.phases import OUTPUTS
 
 
 def on_interval(tr: Transcription, layout: PhaseLayout) -> tuple[list, ca.SX, ca.SX, ca.SX]:
-    """Symbols of a segment's interval polynomial: inputs (s, Z, k, head, p), T(s), x(s)
-    (unscaled) and the segment's outputs there. ``head`` is the decision vector's first
-    ``tr.n_head`` entries (an unreefed opening's: t_f alone)."""
+    """Symbols of a segment's interval polynomial: inputs (s, Z, k, head, p), T(s), x(s) unscaled and
+    the outputs there; ``head`` is w's first ``tr.n_head`` entries (unreefed: t_f alone)."""
     P, p = tr.symbols.P, tr.symbols.p
     phase = layout.phase
     s, k, head = ca.SX.sym("s"), ca.SX.sym("k"), ca.SX.sym("head", tr.n_head)
@@ -43,13 +42,11 @@ def interpolants(tr: Transcription) -> tuple[ca.Function, ...]:
 
 @built(16)
 def force_derivatives(tr: Transcription) -> tuple[tuple[ca.Function, ca.Function], ...]:
-    """Per segment: (s, Z, k, head, p) -> the force of Eq 28 on interval k and its derivatives,
-    and the same inputs to F_Z, F_tf, F_p and T only (F_tf: by the head).
+    """Per segment: (s, Z, k, head, p) -> Eq 28's force on interval k and its derivatives, and the
+    same to F_Z, F_tf, F_p and T only (F_tf: by the head).
 
-    The first's outputs: F, F_s, F_ss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p, T_tf
-    (subscripts are partial derivatives; Z is the interval's scaled states, flattened point by
-    point).
-    """
+    The first's outputs: F, F_s, F_ss, F_Z, F_tf, F_p, Fs_Z, Fs_tf, Fs_p, T, T_s, T_p, T_tf (partial
+    derivatives; Z the interval's scaled states, point by point)."""
     out = []
     for layout in tr.layouts:
         names = (f"force_derivatives_{layout.phase.name}", f"force_gradients_{layout.phase.name}")
@@ -86,11 +83,8 @@ def sample_positions(tr: Transcription, phase: int, per_interval: int) -> tuple[
 
 
 def sample(tr: Transcription, w: np.ndarray, p: np.ndarray, per_interval: tuple[int, ...]) -> list[dict]:
-    """The collocation polynomials on an even grid of each interval, segment by segment.
-
-    Each phase's dict holds ``T``, ``x`` (states, unscaled) and ``outputs`` (rows of
-    ``phases.OUTPUTS``).
-    """
+    """The collocation polynomials on an even grid of each interval, a dict per segment: ``T``,
+    ``x`` (unscaled) and ``outputs`` (rows of ``phases.OUTPUTS``)."""
     out = []
     for index, (layout, count) in enumerate(zip(tr.layouts, per_interval)):
         k, s = sample_positions(tr, index, count)
@@ -103,10 +97,8 @@ def sample(tr: Transcription, w: np.ndarray, p: np.ndarray, per_interval: tuple[
 def locate(
     tr: Transcription, p: np.ndarray, T: np.ndarray
 ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """For times T in [0, 1], per phase: which of them it holds, and their interval and s.
-
-    T_0 itself belongs to the inflation phase (the force just after the jump).
-    """
+    """For times T in [0, 1], per phase: which of them it holds, and their interval and s (T_0 is
+    the inflation's: the force just after the jump)."""
     T = np.asarray(T, dtype=float)
     out = []
     for phase, layout in enumerate(tr.layouts):
@@ -143,9 +135,8 @@ def evaluate(tr: Transcription, w: np.ndarray, p: np.ndarray, T: np.ndarray) -> 
 def locate_times(
     tr: Transcription, w: np.ndarray, p: np.ndarray, time: np.ndarray
 ) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-    """For real times (s after snatch, from 0 to the end of the last segment) of any opening:
-    per segment that holds some, (segment, which of them, their T there, interval k, local s).
-    A time on a boundary belongs to the segment that starts there (the force just after a jump)."""
+    """For real times after snatch, per segment that holds some: (segment, which of them, their T,
+    interval k, local s); a boundary's time is the next segment's (the force just after a jump)."""
     return locate_on(tr, tr.timing_at(w, p), time)
 
 

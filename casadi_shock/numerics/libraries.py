@@ -1,7 +1,6 @@
-"""Compiling the libraries of the compiled cache (:mod:`casadi_shock.numerics.compiled`): CasADi's C
-for the Functions a process asked for, compiled :func:`compile_jobs` at a time, each checked
-against its Function and moved into place. Only a compile imports this module: a solve that loads
-the cache has no use for it."""
+"""Compiling the cache's libraries (:mod:`casadi_shock.numerics.compiled`): CasADi's C for the
+Functions a process asked for, each checked against its Function and moved into place. Only a
+compile imports this module."""
 
 from __future__ import annotations
 
@@ -59,8 +58,8 @@ def compile_jobs(jobs: int | None = None, default: int | None = None) -> int:
 
 
 def _cpus() -> int:
-    """The CPUs this process may run on (its affinity, where the platform says; a login node's
-    limits show there, not in os.cpu_count)."""
+    """The CPUs this process may run on: its affinity where the platform says (a login node's limits
+    show there, not in os.cpu_count)."""
     if hasattr(os, "process_cpu_count"):  # Python 3.13
         return os.process_cpu_count() or 1
     if hasattr(os, "sched_getaffinity"):
@@ -127,8 +126,8 @@ def _source(functions: dict[str, ca.Function]) -> str:
 
 
 def _compile(cc: list[str], folder: Path, key: str, source: str, functions: dict[str, ca.Function]) -> float:
-    """Compile one source into the folder's library of ``key``, checked against ``functions``
-    before it is moved into place; the seconds it took."""
+    """Compile one source into ``key``'s library, checked against ``functions`` before it is moved
+    into place; the seconds it took."""
     began = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=compiled.SCRATCH, dir=folder) as scratch:
         c_file, library = Path(scratch) / "function.c", Path(scratch) / "function.so"
@@ -154,8 +153,7 @@ def _compile(cc: list[str], folder: Path, key: str, source: str, functions: dict
 
 
 def agrees(external: ca.Function, function: ca.Function) -> bool:
-    """Do two Functions of the same signature give the same outputs at a probe input (every
-    entry between 0.5 and 1.5), NaNs where the other has NaNs?"""
+    """Do two Functions of one signature agree at a probe input (entries in [0.5, 1.5]), NaN for NaN?"""
     if external.n_in() != function.n_in() or external.n_out() != function.n_out():
         return False
     if any(external.sparsity_in(i) != function.sparsity_in(i) for i in range(function.n_in())):

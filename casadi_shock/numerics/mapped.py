@@ -8,16 +8,15 @@ import numpy as np
 from casadi_shock.memo import built
 from casadi_shock.numerics.buffers import evaluate_dense
 
-#: Counts up to this are padded to a power of two by :func:`evaluate_columns`, larger ones to a
-#: multiple of it: a mapped Function costs far more to build than a case to evaluate, so a batch
-#: whose counts vary from call to call builds a few of them, not one per count.
+#: Counts up to this are padded to a power of two, larger ones to a multiple of it: a mapped
+#: Function costs far more to build than a case to evaluate, so varying counts build only a few.
 GRANULE = 32
 
 
 @built(64)
 def mapped(function: ca.Function, count: int, threads: int | None = None) -> ca.Function:
-    """``function`` evaluated ``count`` times in one call: in turn, or on ``threads`` threads
-    (one case: the function itself, whose call through a buffer took half the time of its map's)."""
+    """``function`` evaluated ``count`` times in one call: in turn, or on ``threads`` threads (one
+    case: the function itself, cheaper to call than its map)."""
     if count == 1:
         return function
     if threads is None:
@@ -26,10 +25,9 @@ def mapped(function: ca.Function, count: int, threads: int | None = None) -> ca.
 
 
 def evaluate_columns(function: ca.Function, threads: int | None, *inputs: np.ndarray) -> list[np.ndarray]:
-    """``function``'s outputs for each case (its outputs side by side, dense), where each input
-    holds the cases' inputs side by side (a case's input of k columns is k columns; a 1-D array
-    holds one number a case). One mapped call of :func:`padded` count, the inputs padded with
-    copies of their last case."""
+    """``function``'s outputs for every case side by side (dense), each input holding the cases'
+    side by side (a case's k columns; a 1-D array: one number a case): one mapped call of
+    :func:`padded` count, padded with copies of the last case."""
     flat = [np.asarray(x, dtype=float).ravel(order="F") for x in inputs]
     count = flat[0].size // max(1, function.nnz_in(0))
     if count == 0:

@@ -18,13 +18,10 @@ from casadi_shock.physics.phases import Phase
 from casadi_shock.physics.stages import KINDS
 
 SCHEMES = ("legendre", "radau")
-#: The most intervals a phase takes: twice the refinement's default limit (128), whose mesh
-#: already takes seconds to build.
+#: The most intervals a phase takes: twice the refinement's default limit (128), already slow to build.
 MOST_INTERVALS = 256
-#: The kinds of segment of an opening and the field of :class:`Collocation` that gives each its
-#: intervals: the drag-only period, a reefed stage's inflation before and after its skirt meets
-#: the line (free, taut), the reefed hold, and the last inflation (the unreefed opening's, or
-#: the disreef stage's).
+#: Each kind of segment and the :class:`Collocation` field of its intervals: drag-only, a reefed
+#: stage's free and taut inflation and its hold, and the last (unreefed or disreef) inflation.
 KIND_FIELDS = dict(
     zip(
         KINDS,
@@ -40,24 +37,20 @@ class Collocation:
     """A discretisation: intervals per segment of the opening, polynomial degree and
     collocation points.
 
-    An unreefed opening has two segments, the drag-only period and the inflation; a reefed
-    opening's every stage adds three (free, taut and hold: see :data:`KIND_FIELDS`), and its last
-    inflation takes ``inflation_intervals``. The default meets a relative 1e-7 on t_f and F_max
-    against an independent integrator on every case of the report (``tests/test_accuracy.py``)
-    and on every stage of the reefed examples (``tests/test_reefing.py``).
+    An unreefed opening has two segments, drag-only and inflation; a reefed opening's every stage
+    adds three (free, taut, hold: :data:`KIND_FIELDS`), its last inflation ``inflation_intervals``.
+    The docs' numerics page gives the default's accuracy.
     """
 
     drag_only_intervals: int = 2
     inflation_intervals: int = 12
     degree: int = 7
     scheme: str = "legendre"
-    #: The width of the last drag-only interval over the first's, the widths growing
-    #: geometrically in between (1: equal intervals). A light load with a large drag area loses
-    #: its speed in the first moments of the drag-only period, where a graded mesh puts its
-    #: smallest intervals.
+    #: The last drag-only interval's width over the first's, growing geometrically (1: equal
+    #: intervals); the smallest come first, where a light load loses its speed.
     drag_only_grading: float = 1.0
-    #: Per phase, the intervals' edges as shares of the phase's span (0 first, 1 last), or None
-    #: for the intervals above. A mesh refined where its error is largest (:meth:`split`) has them.
+    #: Per phase, the intervals' edges as shares of its span (0 to 1), or None for the intervals
+    #: above; a mesh refined by :meth:`split` has them.
     edges: tuple[tuple[float, ...] | None, tuple[float, ...] | None] = (None, None)
     #: A reefed stage's intervals before its skirt meets the line, after it, and in its hold.
     free_intervals: int = 6
@@ -148,8 +141,7 @@ class Collocation:
         return None
 
     def refined(self) -> Collocation:
-        """The same discretisation with twice the intervals in both phases (every interval of a
-        mesh with edges split in two)."""
+        """Twice the intervals in both phases (with edges: every interval split in two)."""
         if self.edges != (None, None):
             return self.split(tuple(np.ones(n, bool) for n in self.intervals))
         return dataclasses.replace(
@@ -217,15 +209,13 @@ class PhaseLayout:
         return np.asarray(self.edges)[np.asarray(k, dtype=int)]
 
     def position(self, start: Any, end: Any, k: Any, s: Any) -> Any:
-        """T at local position s of interval k of a phase spanning [start, end] (numbers,
-        arrays or CasADi symbols)."""
+        """T at local position s of interval k of a phase spanning [start, end] (numbers or symbols)."""
         if self.edges is None:
             return start + (end - start) / self.intervals * (k + s)
         return start + (end - start) * (self._edge(k) + (self._edge(k + 1) - self._edge(k)) * s)
 
     def ruler(self, start: Any, end: Any) -> tuple[Callable[[Any, Any], Any], Callable[[Any], Any]]:
-        """(k, s) -> T and k -> the width of interval k, for a phase spanning [start, end]; with
-        equal intervals the width is one expression shared by every interval."""
+        """(k, s) -> T and k -> interval k's width over [start, end] (equal intervals: one shared width)."""
         if self.edges is None:
             h = (end - start) / self.intervals
             return (lambda k, s: start + h * (k + s)), (lambda k: h)
@@ -261,8 +251,7 @@ class PhaseLayout:
         return self.offset + self.size - self.phase.n_states
 
     def nodes(self, w: np.ndarray) -> np.ndarray:
-        """The scaled states at every interval's points, shape (intervals, points, states); for a
-        matrix of decision vectors (one column per case), a last axis of cases."""
+        """The scaled states at every interval's points, (intervals, points, states[, cases])."""
         nx = self.phase.n_states
         block = w[self.offset : self.offset + self.intervals * self.n_points * nx]
         return block.reshape(self.intervals, self.n_points, nx, *w.shape[1:])
@@ -277,11 +266,8 @@ class PhaseLayout:
         return slice(self.offset + k * width, self.offset + (k + 1) * width)
 
     def columns(self, w: np.ndarray, k: np.ndarray, case: np.ndarray | None = None) -> np.ndarray:
-        """Interval k[i]'s scaled states as columns, one block of points per sample i.
-
-        ``w`` is one decision vector, or a matrix of them (one column per case) with ``case[i]``
-        the column of sample i.
-        """
+        """Interval k[i]'s scaled states as columns, one block of points per sample i; ``w`` one
+        decision vector, or a column per case with ``case[i]`` sample i's column."""
         # (samples, points, states)
         nodes = self.nodes(w)[k] if case is None else self.nodes(w)[k, :, :, case]
         return nodes.transpose(2, 0, 1).reshape(self.phase.n_states, -1)

@@ -1,19 +1,12 @@
 """Many cases' collocation equations solved at once: Broyden's steps, then Newton for the few left.
 
-The cases of a batch lie close together, and their first-order prediction from one solved case
-(the anchor) is a few steps from each case's solution. Each case then takes Broyden's steps from
-the anchor's Jacobian (:class:`~casadi_shock.numerics.implicit.Linearised`): chord steps (Newton's
-with the anchor's Jacobian in place of the case's own), each corrected by the steps taken before.
-A step costs one evaluation of the equations and one solve with a factorisation shared by the
-whole batch, where a Newton step evaluates and factors the case's own Jacobian. A case that has
-not reached CHORD_TOLERANCE within CHORD_STEPS, or whose residual stops falling, goes on with
-CasADi's ``fast_newton`` rootfinder (Newton with its own Jacobian) from there if it is not yet at
-NEWTON_TOLERANCE.
-
-For both the collocation equations are rewritten, once, by CasADi's ``extract_parametric``: the
-parts that depend on a case's numbers only (the polynomials at the nodes, V_max, the masses'
-scales) are evaluated once per case (``per_case``) instead of once per step. The equations are
-the same; only the order of evaluation changes.
+From its first-order prediction off a solved anchor, each case takes Broyden's steps: chord steps
+with the anchor's Jacobian (:class:`~casadi_shock.numerics.implicit.Linearised`, one factorisation
+for the batch), each corrected by the steps before. A case not at CHORD_TOLERANCE within
+CHORD_STEPS, or whose residual stops falling, goes on with CasADi's ``fast_newton`` to
+NEWTON_TOLERANCE. The parts of the equations that depend on a case alone are evaluated once per
+case (``per_case``, by ``extract_parametric``). The docs' numerics page (the batch fast path)
+explains the scheme.
 """
 
 from __future__ import annotations
@@ -30,10 +23,8 @@ from casadi_shock.numerics.transcription import Transcription
 
 #: Convergence: the collocation equations' largest residual.
 NEWTON_TOLERANCE = 1e-10
-#: Where Broyden's steps stop: below NEWTON_TOLERANCE, because they converge about linearly. A
-#: case they take just under 1e-10 has t_f within about 1e-9 of the root, where Newton's last
-#: step (and IPOPT's) lands far below; at 1e-11 the batch keeps to single solves' t_f within
-#: about 1e-10.
+#: Where Broyden's steps stop: below NEWTON_TOLERANCE, as they converge only about linearly (a
+#: residual just under 1e-10 leaves t_f about 1e-9 off, where Newton's last step lands far below).
 CHORD_TOLERANCE = 1e-11
 #: The most Broyden steps a case takes before Newton's own steps take over.
 CHORD_STEPS = 12
@@ -93,12 +84,10 @@ def solve_cases(
     """Every case's solution (a column of W0 its start, of Q its ``per_case`` numbers), its
     largest residual (inf where anything is not finite) and Eq 28 at its nodes.
 
-    Broyden's steps from ``linearised``'s dg/dw (a near case's; None: none), then ``finish`` for
-    the cases not yet at NEWTON_TOLERANCE. A case whose residual is not finite is left so (inf),
-    for the caller's fallback: Newton from there would not get anywhere.
+    Broyden's steps from ``linearised``'s dg/dw (None: none), then ``finish`` where not yet at
+    NEWTON_TOLERANCE; a non-finite case is left to the caller's fallback (Newton would not help).
     """
-    # case by case (a row each), so that a case's numbers lie together: taking some cases, and
-    # handing them to CasADi (which reads a case's column whole), copies whole rows
+    # a row a case, so that taking some cases for CasADi (which reads a case whole) copies rows
     count = W0.shape[1]
     W, Qc = np.array(W0.T, dtype=float, order="C"), np.ascontiguousarray(Q.T, dtype=float)
     G = np.empty((count, functions.residual.size1_out(0)))
@@ -127,10 +116,9 @@ def solve_cases(
 
 
 def _broyden(z: np.ndarray, steps: list, going: np.ndarray, count: int) -> np.ndarray:
-    """Broyden's step from the chord step ``z`` (rows of the ``going`` cases) and the steps
-    taken before (kept in ``steps``, with the new one): Kelley's Algorithm 7.3.1 (Iterative Methods
-    for Linear and Nonlinear Equations, 1995), which updates the anchor's inverse Jacobian by the
-    steps alone. Each case's numbers on its own row: a case's update is its own."""
+    """Broyden's step from the chord step ``z`` (rows of the ``going`` cases) and the ``steps``
+    before (the new one appended): Kelley's Algorithm 7.3.1 (Iterative Methods for Linear and
+    Nonlinear Equations, 1995), a row's update its case's own."""
     for (s, norm), (following, _) in zip(steps, steps[1:]):
         z += following[going] * (np.einsum("ij,ij->i", s[going], z) / norm[going])[:, None]
     if steps:

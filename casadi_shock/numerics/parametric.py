@@ -11,10 +11,8 @@ from casadi_shock.memo import built
 def split(function: ca.Function) -> tuple[ca.Function, ca.Function]:
     """A phase's rates or outputs f(T, x, t_f, p) as constants(p) -> q and reduced(T, x, t_f, q).
 
-    q holds the subexpressions of p alone (the masses, V_max, ...; CasADi's
-    ``extract_parametric``), so that the collocation equations, the node forces and the guess's
-    marches compute them once per case, not at every evaluation: the same operations on the same
-    numbers."""
+    q holds the subexpressions of p alone (CasADi's ``extract_parametric``: the masses, V_max, ...),
+    computed once per case, not at every evaluation."""
     T, x, tf, p = function.sx_in()
     reduced, symbols, parametric = ca.extract_parametric(function(T, x, tf, p), p, {"extract_trivial": True})
     q = ca.vertcat(*symbols)

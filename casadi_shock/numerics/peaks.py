@@ -1,9 +1,8 @@
 """The force's maximum on the collocation polynomials, for one case or many at once.
 
-One rule serves single solves and batches: per phase, the nodes higher than their neighbours are
-the candidates; the highest and any within PEAK_TIE of it (at most PEAKS_REFINED) are refined by
-Newton's steps on dF/ds = 0 on their interval's polynomial, and a refinement that stops at an
-inner end of its interval goes on in the neighbour, round after round.
+Per phase, the nodes' local maxima within PEAK_TIE of the highest (at most PEAKS_REFINED) are
+refined by Newton's steps on dF/ds = 0, one stopping at an inner interval end going on in the
+neighbour (the docs' numerics page).
 """
 
 from __future__ import annotations
@@ -20,16 +19,15 @@ from casadi_shock.numerics.mapped import evaluate_columns
 from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.transcription import Transcription
 
-#: Newton steps toward a maximum of the force on an interval's polynomial (quadratic
-#: convergence from a node: a handful reach machine precision).
+#: Newton steps toward a maximum on an interval's polynomial (quadratic from a node: a handful
+#: reach machine precision).
 REFINEMENT_STEPS = 8
 #: Local maxima among the nodes within this share of the highest are refined too, at most
 #: PEAKS_REFINED of them.
 PEAK_TIE = 0.02
 PEAKS_REFINED = 3
 #: A maximum inside a segment is taken over the highest segment end only where it beats it by
-#: more than this share: a force flat to the last digits (a tethered canopy's hold, a long hold
-#: approaching the load's weight) has no time of maximum worth the name.
+#: more than this share: a force flat to the last digits (a tethered hold) has no time of maximum.
 END_TIE = 1e-9
 
 
@@ -55,8 +53,7 @@ def held(tr: Transcription, phase: int, interval: int, s: float) -> bool:
 @built(16)
 def refiners(tr: Transcription) -> tuple[ca.Function, ...]:
     """Per segment: (s, Z, k, head, p) -> (s*, T*, F*), Newton's steps from s toward a maximum of
-    the force F(s) of Eq 28 on interval k, kept in [0, 1], standing still where F is not concave
-    (compiled where the cache holds them)."""
+    Eq 28's F(s) on interval k, kept in [0, 1], still where F is not concave (compiled if cached)."""
     return tuple(
         compiled(f"refine_{layout.phase.name}", lambda: _refiner(tr, layout), *tr.identity, REFINEMENT_STEPS)
         for layout in tr.layouts  # compiled() calls its builder, where it does, before it returns
@@ -68,8 +65,7 @@ def _refiner(tr: Transcription, layout: PhaseLayout) -> ca.Function:
     s, Z, k, tf, p = inputs
     force = outputs[0]
     dF = ca.jacobian(force, s)
-    # The subexpressions of p alone, taken out once (extract_parametric), so that the unrolled
-    # steps do not repeat them: about a cse's saving of the whole unrolled graph, built faster
+    # the subexpressions of p alone taken out once, so that the unrolled steps do not repeat them
     reduced, symbols, parametric = ca.extract_parametric(
         [T, force, dF, ca.jacobian(dF, s)], p, {"extract_trivial": True}
     )
@@ -107,14 +103,9 @@ def locate_peaks(
     segments: tuple[int, ...] | None = None,
     end_tie: float = END_TIE,
 ) -> tuple[np.ndarray, ...]:
-    """(T, F_max, segment, interval, s) of the maximum over the given segments (every one by
-    default) of every case (a column of W and of P), from Eq 28 at its nodes (``forces``, a
-    column per case), in a few mapped calls.
-
-    A maximum inside a segment is taken over the highest of the segments' ends only where it
-    beats it by more than ``end_tie`` (a share): a force flat to the last digits (a tethered
-    canopy's hold, a long hold approaching the load's weight) has no time of maximum worth the
-    name, and its end's value is the maximum to within that share."""
+    """(T, F_max, segment, interval, s) of the maximum over the given segments (default: all) of
+    every case (a column of W and of P), from Eq 28 at its nodes (``forces``, a column per case),
+    in a few mapped calls; ``end_tie``: see :data:`END_TIE`."""
     count = W.shape[1]
     points = len(tr.basis.tau)
     slices = tr.node_slices()

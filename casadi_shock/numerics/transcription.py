@@ -1,21 +1,14 @@
 """Direct collocation of an opening's chain of segments, every inflation's fill time a decision
 variable.
 
-An unreefed opening is the chain [drag-only, inflation] over T in [0, T_0] and [T_0, 1]; a
-reefed opening adds, per reefing line, the stage's free and taut segments and its hold
-(:mod:`casadi_shock.physics.stages`). Each segment is cut into intervals (equal, or as the
-:class:`~casadi_shock.numerics.mesh.Collocation` gives them); on each the state is a Lagrange
-polynomial through the interval's start and ``degree`` collocation points, which must satisfy the
-segment's rates. Segments join by continuity of v and theta; each inflation's Q starts at 0 and
-its continuity equation (Eq 27) is Q_i(1) = 1, the one equation that fixes its t_f. The decision
-vector starts with one t_f per inflation stage and one T_r per reefing line (where the stage's
-skirt meets the line: a mesh boundary, fixed by its own equation d(a_i(T_r)) = d_r), then the
-segments' states. A hold's length in time is the cutter time less the end of its inflation. The
-system g(w, p) = 0 is square.
-
-A transcription is built once per structure and mesh, with every number of a case a parameter,
-so later solves do no symbolic work. Its equations are built on first use: where every Function a
-solve needs is in the compiled cache (:mod:`casadi_shock.numerics.compiled`), they are never built.
+The chain is [drag-only, inflation]; a reefed opening adds per line its stage's free and taut
+segments and its hold (:mod:`casadi_shock.physics.stages`). Each interval's Lagrange polynomial
+meets its segment's rates at the collocation points; v and theta are continuous across segments;
+each inflation's Q starts at 0 and its Eq 27, Q_i(1) = 1, fixes its t_f. w holds one t_f per stage
+and one T_r per line (fixed by d(a_i(T_r)) = d_r), then the states; a hold lasts the cutter time
+less its inflation's end. The square g(w, p) = 0 is built once per structure and mesh, on first use
+(never where the compiled cache holds every Function a solve needs); the docs' numerics page
+explains the method.
 """
 
 from __future__ import annotations
@@ -39,7 +32,7 @@ __all__ = ["Transcription", "chain_transcription", "transcription"]
 
 class Transcription:
     """The collocation equations of one opening's structure on one mesh, built once and solved
-    for many cases.
+    for many cases. The equations are built on first use, once; the layouts and sizes at once.
 
     Attributes
     ----------
@@ -54,8 +47,6 @@ class Transcription:
         stage's t_f (a hold's length in time), and the real time at T = 0 of its stage.
     layouts
         Per segment, where its states lie in w.
-
-    The equations are built on first use, once; the layouts and sizes at once.
     """
 
     def __init__(self, structure: Structure, collocation: Collocation) -> None:
@@ -76,8 +67,7 @@ class Transcription:
         self.layouts = tuple(layouts)
         self.n_variables = offset
         self.n_parameters = structure.size
-        #: The fill times and the T_r that lead the decision vector: what, with the case's
-        #: numbers, fixes every segment's span and scale.
+        #: The fill times and T_r leading w: with the case's numbers, every segment's span and scale.
         self.n_head = self.n_stages + self.n_lines
 
     @property
@@ -126,8 +116,8 @@ class Transcription:
         return self.spans(self.decision[: self.n_head])
 
     def spans(self, head: ca.SX) -> list[tuple]:
-        """Per segment: (T_start, T_end, scale, origin) as expressions of the decision vector's
-        head (the fill times, then the T_r) and the case's symbols, as :attr:`timing` gives them."""
+        """Per segment: :attr:`timing`'s (T_start, T_end, scale, origin) as expressions of w's head
+        (the fill times, then the T_r) and the case's symbols."""
         S = self.symbols
         fill = [head[i] for i in range(self.n_stages)]
         kinks = [head[self.n_stages + i] for i in range(self.n_lines)]
@@ -157,8 +147,8 @@ class Transcription:
         return ca.Function("timing", [self.decision, self.symbols.p], [self.timing_expression])
 
     def timing_at(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """:attr:`timing` at one solution, as numbers; an unreefed opening's without building
-        the Function: [0, T_0] and [T_0, 1], both scaled by t_f, from t = 0."""
+        """:attr:`timing` at one solution, as numbers (unreefed: [0, T_0] and [T_0, 1] by t_f from
+        t = 0, without building the Function)."""
         if self.n_lines:
             return np.asarray(self.timing(w, p))
         T_0, filling_time = float(p[SCALARS.index("drag_only_until")]), float(w[0])
@@ -208,8 +198,7 @@ class Transcription:
                 g.append(final[2] - 1)  # the stage's continuity equation: Q_i(1) = 1
             state = final
         g += self._kink_equations()
-        # the remaining common subexpressions merged: g and its derivatives (IPOPT's and the
-        # implicit function theorem's) shrink
+        # common subexpressions merged: g and its derivatives shrink
         g = ca.cse(ca.vertcat(*g))
         forces = [
             self._forces_at_nodes(segment, layout, span)
@@ -253,8 +242,8 @@ class Transcription:
         return ca.vertcat(*forces)
 
     def node_forces(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """Eq 28's force at every interval start, collocation point and segment end, segment
-        after segment (:meth:`node_slices` says where each lies)."""
+        """Eq 28's force at every interval start, collocation point and segment end
+        (:meth:`node_slices` says where each segment's lie)."""
         return evaluate_dense(self._node_forces, w, p)[0].ravel()
 
     @built_once
@@ -263,8 +252,8 @@ class Transcription:
         return compiled("node_forces", lambda: self.node_force_function, *self.identity)
 
     def node_positions(self, segment: int) -> np.ndarray:
-        """Where a segment's nodes lie, as shares of its span: every interval's start and
-        collocation points, then its end (the order of the decision vector)."""
+        """A segment's nodes as shares of its span, in w's order: every interval's start and
+        collocation points, then its end."""
         layout = self.layouts[segment]
         intervals = layout.intervals
         if layout.edges is None:
@@ -288,8 +277,7 @@ class Transcription:
 
     @built_once
     def jacobians(self) -> ca.Function:
-        """(w, p) -> (dg/dw, dg/dp) of the collocation equations, for the implicit function theorem
-        (compiled where the cache holds it)."""
+        """(w, p) -> (dg/dw, dg/dp), for the implicit function theorem (compiled where cached)."""
 
         def build() -> ca.Function:
             w, p, g = self.nlp["x"], self.nlp["p"], self.nlp["g"]

@@ -1,6 +1,4 @@
-"""The report's physics: its equations, one function each with its number (:mod:`.equations`),
-the two phases of the opening as CasADi Functions (:mod:`.phases`), the numbers of a case as the
-equations see them (:mod:`.parameters`) and the report's published data (:mod:`.published`).
-
-Nothing here knows of problem files, meshes or solvers.
+"""The report's physics: its equations (:mod:`.equations`), an opening's segments as CasADi
+Functions (:mod:`.phases`, :mod:`.stages`), a case's numbers as the equations see them
+(:mod:`.parameters`) and the published data (:mod:`.published`); no problem files, meshes or solvers.
 """

@@ -1,13 +1,9 @@
 """The report's equations, one function each, with the report's equation numbers.
 
-Heinrich, Noreen and Saari, *A Parachute Opening Shock Theory Based on Non-Linear Time Histories
-of Inflow Velocity and Projected Area*, University of Minnesota TR 75-10 AMEL (1975), as read in
-docs/explanation/model.md. Every function takes a :class:`~casadi_shock.physics.parameters.Parameters` and
-CasADi expressions or floats, so the same formula serves the symbolic transcription, the
-verifying integrator and numeric checks. Nothing else in the package writes a formula of the
-report.
-
-Time is dimensionless, T = t / t_f; d/dt = (1/t_f) d/dT.
+Heinrich, Noreen and Saari, University of Minnesota TR 75-10 AMEL (1975), as read in
+docs/explanation/model.md. Each function takes a :class:`~casadi_shock.physics.parameters.Parameters`
+and CasADi expressions or floats, so one formula serves the transcription, the verifying integrator
+and numeric checks; no other module writes a formula of the report. T = t / t_f; d/dt = (1/t_f) d/dT.
 """
 
 from __future__ import annotations
@@ -61,10 +57,8 @@ def steady_projected_diameter(p: Parameters) -> Any:
 
 
 def slant_length(p: Parameters, Dp: Any) -> Any:
-    """l = L_s + D_o/2 - 0.665 D_p, the cone's slant length in Eqs 17 and 18.
-
-    the package's reading: the OCR of Eqs 17 and 18 prints D_p/2; Eq 19 and the physics give D_o/2.
-    """
+    """l = L_s + D_o/2 - 0.665 D_p, the cone's slant length in Eqs 17 and 18 (the OCR prints
+    D_p/2; Eq 19 and the physics give D_o/2)."""
     return p.line_length + p.diameter / 2 - CLOTH_IN_CROWN * Dp
 
 
@@ -84,17 +78,15 @@ def canopy_volume(p: Parameters, Dp: Any) -> Any:
 
 def skirt_volume(p: Parameters, Dp: Any, ds: Any) -> Any:
     """V(D_p; d_s) = pi/12 {0.661 D_p^3 + h (D_p^2 + D_p d_s + d_s^2)}, h = sqrt(s^2 - (D_p -
-    d_s)^2 / 4), s = D_o/2 - 0.665 D_p: the crown and the frustum of cloth from a skirt of
-    diameter d_s to the widest circle (docs/explanation/model.md, "Extensions beyond the report": reefed
-    stages). With d_s = d of Eq 18 it is Eq 17: the frustum is the difference of its two cones.
-    """
+    d_s)^2 / 4), s = D_o/2 - 0.665 D_p: the crown and the frustum from a skirt of diameter d_s
+    (model.md, reefed stages); Eq 17 where d_s = d of Eq 18."""
     h = ca.sqrt(frustum_margin(p, Dp, ds))
     return (math.pi / 12) * (CROWN_VOLUME * Dp**3 + h * (Dp**2 + Dp * ds + ds**2))
 
 
 def reefed_skirt_diameter(p: Parameters, Dp: Any, reefed_diameter: Any) -> Any:
     """d_s = min(L_s D_p / l, d_r): the skirt follows Eq 18 until it reaches the reefing line's
-    circle d_r = L_r / pi, and stays there (docs/explanation/model.md, reefed stages)."""
+    circle d_r = L_r / pi, and stays there."""
     return ca.fmin(inlet_diameter(p, Dp), reefed_diameter)
 
 
@@ -111,7 +103,7 @@ def frustum_margin(p: Parameters, Dp: Any, ds: Any) -> Any:
 
 def reefed_volume_to_fill(p: Parameters, start_area: Any, reefed_area: Any, reefed_diameter: Any) -> Any:
     """V(D_o sqrt(k_r); d_r) - V(D_p(start); d_s(start)), d_s = min(Eq 18's d, d_r): the left side
-    of a reefed stage's continuity equation (docs/explanation/model.md, reefed stages)."""
+    of a reefed stage's continuity equation."""
     full = skirt_volume(p, projected_diameter(p, reefed_area), reefed_diameter)
     start = projected_diameter(p, start_area)
     return full - skirt_volume(p, start, reefed_skirt_diameter(p, start, reefed_diameter))
@@ -119,8 +111,7 @@ def reefed_volume_to_fill(p: Parameters, start_area: Any, reefed_area: Any, reef
 
 def disreef_volume_to_fill(p: Parameters, reefed_area: Any) -> Any:
     """V_max - V(D_o sqrt(k_r)) with Eq 18's skirt: the left side of the disreef stage's
-    continuity equation (docs/explanation/model.md, reefed stages; the jump of the volume at the cut is not
-    inflow)."""
+    continuity equation (the volume's jump at the cut is not inflow)."""
     return max_volume(p) - canopy_volume(p, projected_diameter(p, reefed_area))
 
 
@@ -130,29 +121,26 @@ def stage_time(p: Parameters, T: Any) -> Any:
 
 
 def first_stage_area(p: Parameters, reefed_area: Any, T: Any) -> Any:
-    """a_1(T) = (k_r1 / a(1)) a(T): the first reefed stage's default area function
-    (docs/explanation/model.md)."""
+    """a_1(T) = (k_r1 / a(1)) a(T): the first reefed stage's default area function."""
     return reefed_area / area_ratio(p, 1.0) * area_ratio(p, T)
 
 
 def later_stage_area(p: Parameters, start_area: Any, end_area: Any, T: Any) -> Any:
     """k' + (k'' - k') (a(tau) - a(T_0)) / (a(1) - a(T_0)): the default area function of a stage
-    from k' to k'' after a cut (docs/explanation/model.md; the disreef stage ends at k)."""
+    from k' to k'' after a cut (the disreef stage ends at k)."""
     at_start = area_ratio(p, p.drag_only_until)
     shape = (area_ratio(p, stage_time(p, T)) - at_start) / (area_ratio(p, 1.0) - at_start)
     return start_area + (end_area - start_area) * shape
 
 
 def later_stage_inflow(p: Parameters, T: Any) -> Any:
-    """b(tau): the default inflow function of a stage after a cut (docs/explanation/model.md)."""
+    """b(tau): the default inflow function of a stage after a cut."""
     return inflow_ratio(p, stage_time(p, T))
 
 
 def geometry_margin(p: Parameters, Dp: Any) -> Any:
-    """2 L_s + D_o - 2.33 D_p: the square roots of Eq 17 are real while this is positive.
-
-    Both l > D_p/2 and L_s > d/2 reduce to this one inequality.
-    """
+    """2 L_s + D_o - 2.33 D_p: the square roots of Eq 17 are real (l > D_p/2 and L_s > d/2) while
+    this is positive."""
     return 2 * (slant_length(p, Dp) - Dp / 2)
 
 
@@ -215,17 +203,15 @@ def drag_only_rates(p: Parameters, v: Any, theta: Any) -> tuple[Any, Any]:
 
 
 def deceleration_time(p: Parameters) -> Any:
-    """tau = 2 (m_s + m_ss + m_p) / (rho v_s [(C_D S)_s + (C_D S)_i]): the time in which drag
-    alone halves the snatch speed in the drag-only period (Eq 20 without gravity gives
-    v = v_s / (1 + t / tau))."""
+    """tau = 2 (m_s + m_ss + m_p) / (rho v_s [(C_D S)_s + (C_D S)_i]): Eq 20 without gravity gives
+    v = v_s / (1 + t / tau)."""
     drag_area = drag_only_drag_area(p)
     return 2 * physical_mass(p) / (p.density * p.velocity * drag_area)
 
 
 def turning_time(p: Parameters) -> float:
-    """v_s / (g abs(sin theta_s)): the time in which gravity turns the flight path at snatch
-    (Eq 21, dtheta/dt = -g sin theta / v, at v = v_s); infinite where gravity lies along the path.
-    A load snatched near rest is turned to the vertical in it."""
+    """v_s / (g abs(sin theta_s)): the time scale of Eq 21's turn of the path at snatch; infinite
+    where gravity lies along the path."""
     turning = abs(p.gravity * math.sin(p.angle))
     return p.velocity / turning if turning > 0 else math.inf
 
@@ -233,10 +219,8 @@ def turning_time(p: Parameters) -> float:
 def inflation_rates(
     p: Parameters, v: Any, theta: Any, a: Any, added_mass_rate: Any, filling_time: Any
 ) -> tuple[Any, Any]:
-    """dv/dt and dtheta/dt during inflation, T_0 <= T <= 1 (Eqs 22, 23).
-
-    ``added_mass_rate`` is dm_i/dT + dm_a/dT, the T-derivative of Eqs 15 and 16.
-    """
+    """dv/dt and dtheta/dt during inflation, T_0 <= T <= 1 (Eqs 22, 23); ``added_mass_rate`` is
+    dm_i/dT + dm_a/dT (Eqs 15, 16)."""
     m_total = total_mass(p, a)
     share = physical_mass(p) / m_total
     drag_area = inflation_drag_area(p, a)
@@ -261,9 +245,8 @@ def inflow_through(skirt: Any, inflow: Any, v: Any) -> Any:
 
 
 def continuity_quadrature(p: Parameters, T: Any, weights: Any, v: Any) -> Any:
-    """The integral of Eq 27 (without its factor t_f) by a quadrature rule: the sum of
-    weights[i] (pi d^2 / 4) b(T[i]) v over the rule's points, at a constant speed v (the
-    integrand evaluated on all the points at once, as a column)."""
+    """The integral of Eq 27 without its t_f, by a quadrature rule at a constant speed v: the sum
+    of weights[i] (pi d^2 / 4) b(T[i]) v."""
     return ca.dot(ca.vertcat(*weights), continuity_integrand(p, ca.vertcat(*T), v))
 
 
@@ -273,19 +256,14 @@ def volume_to_fill(p: Parameters) -> Any:
 
 
 def filling_rate(p: Parameters, T: Any, v: Any, filling_time: Any) -> Any:
-    """dQ/dT for Q(T) = t_f int_{T_0}^{T} (pi d^2/4) b v dT' / (V_max - V(T_0)).
-
-    Q is the share of Eq 27's volume brought in by time T: Q(T_0) = 0, and Eq 27 says Q(1) = 1.
-    """
+    """dQ/dT for Q(T) = t_f int_{T_0}^{T} (pi d^2/4) b v dT' / (V_max - V(T_0)), the share of
+    Eq 27's volume brought in: Q(T_0) = 0, and Eq 27 says Q(1) = 1."""
     return filling_time * continuity_integrand(p, T, v) / volume_to_fill(p)
 
 
 def net_inflow_velocity(p: Parameters, T: Any, volume_rate: Any, filling_time: Any) -> Any:
-    """v_in* = (dV/dt) / (pi d^2 / 4) (Eqs 5, 19), with dV/dt = (1/t_f) dV/dT.
-
-    ``volume_rate`` is dV/dT of Eq 17 along a(T); Eq 19 writes it out by hand (its OCR is
-    garbled), here it comes from automatic differentiation.
-    """
+    """v_in* = (dV/dt) / (pi d^2 / 4) (Eqs 5, 19), dV/dt = (1/t_f) dV/dT; ``volume_rate`` is
+    dV/dT of Eq 17 along a(T), by automatic differentiation in place of Eq 19."""
     d = inlet_diameter(p, projected_diameter(p, area_ratio(p, T)))
     return volume_rate / filling_time / (math.pi * d**2 / 4)
 
@@ -297,9 +275,7 @@ def opening_force(p: Parameters, theta: Any, dv_dt: Any) -> Any:
 
 def tethered_force(p: Parameters, v: Any, drag_area: Any, added_mass_rate: Any, filling_time: Any) -> Any:
     """F = 0.5 rho v^2 (C_D S) + (v / t_f)(dm_i/dT + dm_a/dT): the force on the tether of a
-    canopy held in a stream of constant speed v = v_s (docs/explanation/model.md, a tethered
-    canopy), the drag plus the momentum given to the captured and apparent air; the
-    limit of Eq 28 as the load's mass grows without bound."""
+    canopy held in a stream of constant speed v = v_s (model.md, a tethered canopy)."""
     return 0.5 * p.density * v**2 * drag_area + v / filling_time * added_mass_rate
 
 

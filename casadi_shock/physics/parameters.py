@@ -1,9 +1,5 @@
-"""The numbers of one case, in consistent units, as the model and the solver see them.
-
-A :class:`Parameters` holds floats for a numeric case or CasADi symbols for the symbolic one;
-:meth:`Parameters.symbolic` and :meth:`Parameters.vector` pack both into one column in the same
-order, so the transcription is built once on symbols and every case enters as a parameter vector.
-"""
+"""The numbers of one case, in consistent units, as the model and the solver see them: floats, or
+CasADi symbols in the order of the parameter vector (:data:`SCALARS`, then the two polynomials)."""
 
 from __future__ import annotations
 
@@ -99,8 +95,8 @@ class Parameters:
 
     @classmethod
     def of_vector(cls, vector: np.ndarray, n_coefficients: int) -> Parameters:
-        """The numeric case of a parameter vector (its polynomials of ``n_coefficients`` terms, as
-        padded): the inverse of :meth:`vector`, made from many columns of a batch at once."""
+        """The numeric case of a parameter vector (polynomials of ``n_coefficients`` terms, as
+        padded): the inverse of :meth:`vector`."""
         values = vector.tolist()
         start = len(SCALARS)
         made = cls(
@@ -123,7 +119,6 @@ class Parameters:
             return kept[1].copy()
         if n < max(len(self.area), len(self.inflow)):
             raise ValueError(f"a polynomial has more than {n} coefficients")
-        # one list, one array: a calibration's rounds make a vector per case
         padding = [0.0] * n
         vector = np.array(
             [
@@ -144,8 +139,7 @@ class Parameters:
 
 
 def tethered_of(p: np.ndarray) -> bool:
-    """Whether a parameter vector is a tethered canopy's: its phases are other Functions
-    (:func:`casadi_shock.physics.phases.phases`), so that a free load's carry no trace of it."""
+    """Whether a parameter vector is a tethered canopy's (whose phases are other Functions)."""
     return bool(p[SCALARS.index("tethered")])
 
 

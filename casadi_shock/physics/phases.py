@@ -1,10 +1,8 @@
 """The two phases of the opening as CasADi Functions of (T, x, t_f, p).
 
-The drag-only phase, 0 <= T <= T_0, has the state x = (v, theta); the inflation phase,
-T_0 <= T <= 1, adds Q, the share of Eq 27's volume brought in so far (``equations.filling_rate``).
-Each phase gives ``rates`` (dx/dT) and ``outputs`` (the force of Eq 28 and the canopy's masses,
-volume and inlet diameter). The collocation and the verifying integrator both call these, so the
-equations are written once, in :mod:`casadi_shock.physics.equations`.
+The drag-only phase, 0 <= T <= T_0, has the state x = (v, theta); the inflation phase adds Q, the
+share of Eq 27's volume brought in (``equations.filling_rate``). Each gives ``rates`` (dx/dT) and
+``outputs`` (:data:`OUTPUTS`), for the collocation and the verifying integrator alike.
 """
 
 from __future__ import annotations
@@ -32,7 +30,7 @@ class Phase:
 
     name: str
     n_states: int
-    span: ca.Function | None  # p -> (T_start, T_end)
+    span: ca.Function | None
     rates: ca.Function  # (T, x, t_f, p) -> dx/dT
     outputs: ca.Function  # (T, x, t_f, p) -> OUTPUTS
     kind: str = "inflation"  # see casadi_shock.physics.stages.KINDS
@@ -46,9 +44,8 @@ class Phase:
 
 @built(64)
 def phases(n_coefficients: int, tethered: bool = False) -> tuple[Phase, Phase]:
-    """The drag-only and the inflation phase for polynomials of ``n_coefficients`` terms, of a
-    free load or (``tethered``) of a canopy held in a stream of constant speed: then the rates
-    of v and theta are zero and the force is the tether's."""
+    """The drag-only and the inflation phase for polynomials of ``n_coefficients`` terms; a
+    ``tethered`` canopy's have v and theta constant and the tether's force."""
     P, p = Parameters.symbolic(n_coefficients)
     T = ca.SX.sym("T")
     tf = ca.SX.sym("t_f")

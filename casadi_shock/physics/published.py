@@ -1,39 +1,19 @@
-"""Published data of Heinrich, Noreen and Saari (1975).
+"""Published data of Heinrich, Noreen and Saari (1975), exactly as printed: no rounding, no re-fitting.
 
-Source: H. G. Heinrich, R. A. Noreen and D. P. Saari, *A Parachute Opening Shock Theory Based on
-Non-Linear Time Histories of Inflow Velocity and Projected Area*, University of Minnesota,
-Technical Report 75-10 AMEL, 1975 (where the OCR of the text copy is garbled, the project's
-docs/explanation/model.md fixes the reading).
+H. G. Heinrich, R. A. Noreen and D. P. Saari, *A Parachute Opening Shock Theory Based on Non-Linear
+Time Histories of Inflow Velocity and Projected Area*, University of Minnesota, Technical Report
+75-10 AMEL, 1975; where the OCR of the text copy is garbled, docs/explanation/model.md gives the
+reading.
 
-This module holds the report's numbers exactly as printed, with no rounding and no re-fitting:
-
-* ``COMBINATIONS``: the polynomial coefficients of the projected-area function a(T) = S_p/S_o and
-  of the inflow function b(T) = v_in*/v, in ascending powers of the dimensionless time T = t/t_f,
-  for the five combinations whose coefficients the report publishes:
-
-  - combination 11, Table III (the empirical functions for large parachutes, Figs 18 and 19);
-  - combination 1, Table IV (Fig 29);
-  - combination 4, Table V (Fig 30);
-  - combination 5, Table VI (Fig 31);
-  - combination 6, Table VII (Fig 32).
-
-  Where a column of a table prints "-----" that power is absent, so the tuple simply ends there.
-  Combinations 1, 4 and 5 share one area polynomial (the measured area curve of USAF Test 44);
-  the three tables print identical digits, and here they are one and the same tuple.
-
-* ``TABLE_II``: Table II, "Area and inflow function descriptions for combinations shown in
-  Table I": for each of the 11 combinations, the area curve used and the system data (D_o, W,
-  v_s, t_f) with which the inflow function was extracted. Combination 11 is the empirical
-  function; following docs/explanation/model.md it carries the data of the case it was built around (64 ft,
-  2200 lb, 205 ft/s, 2.94 s).
-
-* ``TABLE_I_CASES`` and ``TABLE_I``: Table I, "Percent deviation from measured maximum forces,
-  F_max, for various area-time and inflow-time functions": the twelve test cases (columns, named
-  by the stems of the problem files in ``problems/``) and, for each combination 1..11, the
-  percent deviation of the calculated from the measured F_max. The OCR shifted the row labels of
-  this table by two; the rows here are the package's row-by-row reading.
-* ``TESTED_DIAMETERS``, ``TESTED_LOADINGS``: the ranges of diameter and canopy loading the report's
-  tests span.
+* ``COMBINATIONS``: Tables III-VII, the coefficients of a(T) = S_p/S_o and b(T) = v_in*/v in
+  ascending powers of T = t/t_f, for the five combinations the report publishes. A power a table
+  prints as "-----" is absent: the tuple ends there.
+* ``TABLE_II``: Table II, each combination's area curve and the system data (D_o, W, v_s, t_f) its
+  inflow function was extracted with.
+* ``TABLE_I_CASES``, ``TABLE_I``: Table I, the percent deviation of the calculated from the
+  measured F_max, per combination and test case (named by the files in ``problems/``), in the
+  package's row-by-row reading (the OCR shifted the row labels by two).
+* ``TESTED_DIAMETERS``, ``TESTED_LOADINGS``: the ranges the report's tests span.
 """
 
 import math
@@ -116,10 +96,8 @@ TABLE_II: dict[int, InflowSource] = {
         85.0,
         0.14,
     ),
-    # Combination 11 is not extracted from one test: Table II's area-curve column reads
-    # "Empirical Function", and its row carries 64, 2200, 205, 2.94, which docs/explanation/model.md reads as
-    # "empirical, built around 64, 2200, 205, 2.94": the 64 ft G-12D case with 2200 lb at
-    # 205 ft/s and its average reported filling time 2.94 s (Section IV, Figs 18-21, Appendix).
+    # Not extracted from one test: Table II prints "Empirical Function" beside 64, 2200, 205, 2.94,
+    # read as built around the G-12D case and its average t_f (model.md; Section IV, Appendix).
     11: InflowSource(
         "Empirical Function (Figs 18 and 19), built around the 64 ft G-12D parachute "
         "(64 ft, 2200 lb, 205 ft/sec, t_f = 2.94 sec)",
@@ -136,8 +114,8 @@ TABLE_II: dict[int, InflowSource] = {
 # functions ("numerical inputs for computer calculation"), n = 0, 1, 2, ...
 # --------------------------------------------------------------------------------------------
 
-# Area function S_p/S_o shared by combinations 1, 4 and 5 (Tables IV, V and VI print the same
-# digits; measured area curve of Test 44). Powers 8 to 10 are "-----" in all three tables.
+# The area function of combinations 1, 4 and 5 (Tables IV-VI print the same digits: the measured
+# area curve of Test 44). Powers 8 to 10 are "-----" in all three tables.
 _AREA_TEST44: tuple[float, ...] = (
     0.0085739969,
     -0.3142731955,
@@ -150,7 +128,6 @@ _AREA_TEST44: tuple[float, ...] = (
 )
 
 COMBINATIONS: dict[int, Combination] = {
-    # Table IV: combination 1.
     1: Combination(
         number=1,
         table="Table IV",
@@ -174,7 +151,6 @@ COMBINATIONS: dict[int, Combination] = {
             "v_s = 255 ft/sec, t_f = 0.92 sec"
         ),
     ),
-    # Table V: combination 4.
     4: Combination(
         number=4,
         table="Table V",
@@ -198,7 +174,6 @@ COMBINATIONS: dict[int, Combination] = {
             "v_s = 225 ft/sec, t_f = 0.93 sec"
         ),
     ),
-    # Table VI: combination 5.
     5: Combination(
         number=5,
         table="Table VI",
@@ -222,7 +197,7 @@ COMBINATIONS: dict[int, Combination] = {
             "v_s = 255 ft/sec, t_f = 0.93 sec"
         ),
     ),
-    # Table VII: combination 6. The inflow column prints "-----" for n = 10.
+    # Table VII's inflow column prints "-----" for n = 10.
     6: Combination(
         number=6,
         table="Table VII",
@@ -257,7 +232,7 @@ COMBINATIONS: dict[int, Combination] = {
             "v_s = 70 ft/sec, t_f = 0.21 sec"
         ),
     ),
-    # Table III: combination 11. The area column prints "-----" for n = 10.
+    # Table III's area column prints "-----" for n = 10.
     11: Combination(
         number=11,
         table="Table III",
@@ -319,8 +294,6 @@ TABLE_I_CASES: tuple[str, ...] = (
     "g11a-100ft-5410lb-156fps",
 )
 
-# Percent deviation of the calculated from the measured F_max, one row per combination, in the
-# column order of TABLE_I_CASES.
 TABLE_I: dict[int, tuple[int, ...]] = {
     1: (-3, 16, -11, -23, -25, 93, 106, 72, 4, 8, 1, 16),
     2: (15, 1, -22, -5, 9, 70, 81, 51, 17, 17, -12, 26),

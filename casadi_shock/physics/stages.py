@@ -1,20 +1,13 @@
-"""A reefed opening as a chain of stages (docs/explanation/model.md, reefed stages).
+"""A reefed opening as a chain of stages and their segments (docs/explanation/model.md, reefed stages).
 
-Each reefing line adds a stage: the first holds the drag-only period and the reefed inflation,
-then the canopy holds its reefed area until the line is cut, then the next stage inflates; the
-last (disreef) stage fills the canopy to k. Every inflation stage has its own dimensionless time
-T_i = (t - t_start,i) / t_f,i and its own continuity equation, which fixes its t_f,i.
+Every inflation stage has its own T_i = (t - t_start,i) / t_f,i and continuity equation. A reefed
+stage is cut at T_r, where its skirt (Eq 18) reaches the line's circle d_r = L_r / pi, into a free
+and a taut segment (the integrands have a kink there).
 
-A stage of a reefing line is cut into two segments at T_r, the instant its skirt (following
-Eq 18) reaches the line's circle d_r = L_r / pi: before it the inflow comes in through Eq 18's
-inlet, after it through the line's circle (the integrands have a kink there, so a mesh boundary
-goes there). The segments' Functions are built here, on the same formulas of
-:mod:`casadi_shock.physics.equations` as the unreefed phases.
-
-The parameter vector of a staged case is the unreefed one (:class:`Parameters`) followed, per
-reefing line, by L_r, k_r, t_c and the padded area and inflow coefficients of the stage that ends
-at that line (zeros where its defaults are used). Which stage functions are given, and whether
-the canopy is tethered, is structure (:class:`Structure`): each structure has its own Functions.
+The staged parameter vector is the unreefed one (:class:`Parameters`) followed, per reefing line,
+by L_r, k_r, t_c and the padded area and inflow coefficients of the stage that ends at that line
+(zeros where its defaults are used). Which stage functions are given, and whether the canopy is
+tethered, is its :class:`Structure`: each structure has its own Functions.
 """
 
 from __future__ import annotations
@@ -49,14 +42,12 @@ class Structure:
     given
         Per reefing line: (area given, inflow given) for the stage that ends at it.
     final_given
-        The last stage's functions are the unreefed vector's own polynomials (no combination
-        to derive them from).
+        The last stage's functions are the unreefed vector's own polynomials (no combination).
     tethered
         A canopy held in a stream of constant speed.
     taut_at_start
-        Per reefing line: its stage's skirt is on the line from the start of the stage's
-        inflation (Eq 18's d already at or above d_r there), so T_r is the start and the free
-        segment has no length.
+        Per reefing line: the skirt is on the line from the start of its stage's inflation (Eq 18's
+        d >= d_r there), so the free segment has no length.
     """
 
     n_coefficients: int
@@ -202,9 +193,7 @@ def inflation_start(structure: Structure, S: Symbols, stage: int) -> Any:
 
 
 def segment_span(segment: Phase, drag_only_until: Any, kinks: Any) -> tuple[Any, Any]:
-    """A segment's span in its stage's T (numbers or symbols): [0, T_0] for the drag-only
-    period, from the inflation's start to T_r and from T_r to 1 for a reefed stage's free and
-    taut segments, [0, 1] for a hold, and from the inflation's start to 1 for the last inflation."""
+    """A segment's span in its stage's T (numbers or symbols), ``kinks`` the stages' T_r."""
     start = drag_only_until if segment.stage == 0 else 0.0
     if segment.kind == "drag_only":
         return 0.0, drag_only_until
@@ -292,9 +281,9 @@ def _built(kind, stage, T, x, scale, p, rates, outputs) -> Phase:
 
 @built(64)
 def stage_geometry(structure: Structure) -> ca.Function:
-    """(T, p) -> per reefed stage i: Eq 18's inlet diameter along a_i minus d_ri, the frustum
-    margin with the skirt on the line, a_i, b_i; and per stage (the disreef last): the
-    continuity volume and the inflation's start in T. For the checks and the solver's guess."""
+    """(T, p) -> per reefed stage: Eq 18's inlet diameter along a_i minus d_r, and the frustum
+    margin with the skirt on the line; then per stage (the disreef last): a_i, b_i, Eq 18's inlet
+    area, the continuity volume and the inflation's start in T. For the checks and the guess."""
     S = symbols(structure)
     T = ca.SX.sym("T")
     out = []

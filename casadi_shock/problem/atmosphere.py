@@ -13,9 +13,8 @@ from casadi_shock.errors import ProblemError
 
 
 class _DeferredOptimize(types.ModuleType):
-    """Stands in for scipy.optimize in ``ambiance``, which imports it with itself but calls it only
-    to invert the atmosphere (``from_density``, ``from_pressure``): the real module, slow to import
-    (it brings scipy.linalg and more), is imported at its first use."""
+    """Stands in for scipy.optimize, slow to import, while ``ambiance`` imports: ambiance calls it
+    only to invert the atmosphere, and the real module is imported at its first use."""
 
     def __getattr__(self, name: str):
         if sys.modules.get(self.__name__) is self:  # used while ambiance is being imported
@@ -24,8 +23,7 @@ class _DeferredOptimize(types.ModuleType):
 
 
 def _import_ambiance() -> types.ModuleType:
-    """``ambiance``, with scipy.optimize deferred where neither is imported yet (for ambiance's
-    import alone: later importers of scipy.optimize get the real module)."""
+    """``ambiance``, with scipy.optimize deferred for its import where neither is imported yet."""
     if "ambiance" in sys.modules or "scipy.optimize" in sys.modules:
         return importlib.import_module("ambiance")
     stand_in = _DeferredOptimize("scipy.optimize")
@@ -62,8 +60,7 @@ def isa_density(metres: float) -> float:
 
 
 def isa_altitude(density: float) -> float:
-    """The geometric altitude (m) where the ICAO standard atmosphere has a density (kg/m^3): the
-    inverse of :func:`isa_density` (``ambiance``'s)."""
+    """The geometric altitude (m) of a density (kg/m^3) of the ICAO standard atmosphere."""
     try:
         return float(ambiance.Atmosphere.from_density(density).h[0])
     except (ValueError, RuntimeError) as error:
@@ -73,9 +70,8 @@ def isa_altitude(density: float) -> float:
 
 
 def prepare_isa_densities(metres: np.ndarray) -> None:
-    """Compute the ISA densities of many altitudes in one vectorised ``ambiance`` call, so that
-    the cases of a batch find them ready; altitudes outside the atmosphere are left for
-    :func:`isa_density` to refuse one by one."""
+    """Compute a batch's ISA densities in one ``ambiance`` call; altitudes outside the atmosphere
+    are left for :func:`isa_density` to refuse."""
     metres = np.asarray(metres, dtype=float)
     inside = metres[(metres >= ambiance.CONST.h_min) & (metres <= ambiance.CONST.h_max)]
     if inside.size:
@@ -83,9 +79,7 @@ def prepare_isa_densities(metres: np.ndarray) -> None:
 
 
 def isa_densities(metres: np.ndarray) -> np.ndarray:
-    """ICAO standard atmosphere densities at many geometric altitudes inside it, kg/m^3, in one
-    vectorised ``ambiance`` call, remembered for :func:`isa_density`: a case of a batch solved
-    again alone takes the same number."""
+    """ICAO standard atmosphere densities (kg/m^3) at many altitudes inside it, in one call, remembered."""
     distinct, where = np.unique(np.asarray(metres, dtype=float), return_inverse=True)
     densities = ambiance.Atmosphere(distinct).density
     _remember_isa(dict(zip(distinct.tolist(), densities.tolist())))
@@ -103,8 +97,7 @@ def isa_density_slope(metres: float) -> float:
     """d rho / d altitude of the ICAO standard atmosphere at a geometric altitude, kg/m^4.
 
     Hydrostatic equilibrium of an ideal gas in geopotential height H: d rho/dH = -rho (g_0/(R T)
-    + beta/T), with beta the layer's temperature gradient; dH/dh = (r/(r + h))^2. Remembered
-    by altitude: an ``ambiance`` call for one altitude is slow beside the look-up.
+    + beta/T), with beta the layer's temperature gradient; dH/dh = (r/(r + h))^2.
     """
     const = ambiance.CONST
     air = ambiance.Atmosphere(metres)

@@ -1,9 +1,8 @@
 """Every key of a problem file: what it means, its unit, its default and the values it may take.
 
-The meanings and kinds of quantity are :data:`ENTRIES`; the defaults come from the sections'
-dataclasses and the ranges from :data:`~casadi_shock.problem.sections.LIMITS`, so that the
-reference (``casadi-shock keys``, the docs' problem-file page, ``casadi-shock init``'s
-template) says what the checks do.
+Meanings and quantities are :data:`ENTRIES`; defaults come from the sections' dataclasses and
+ranges from :data:`~casadi_shock.problem.sections.LIMITS`, so that the references say what the
+checks do.
 """
 
 from __future__ import annotations

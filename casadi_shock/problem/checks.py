@@ -20,9 +20,8 @@ from casadi_shock.problem.sections import BOUNDS, _coefficients, _number
 INFLOW_CHECK_POINTS = 40
 
 
-#: The limits of each number of a :class:`Parameters` given directly (above, minimum, below,
-#: maximum): those of the problem-file input each is made from, but for the angle in radians,
-#: gravity and C_Dp, which may be 0 (the analytic limits of the tests take them so).
+#: The limits (above, minimum, below, maximum) of each number of :class:`Parameters` given directly:
+#: its problem-file input's, but the angle in radians, and gravity and C_Dp may be 0 (analytic limits).
 PARAMETER_BOUNDS = {
     "load_mass": BOUNDS["load", "mass"][1],
     "suspension_mass": BOUNDS["parachute", "suspension_mass"][1],
@@ -72,10 +71,8 @@ MAGNITUDES = (1e-100, 1e100)
 
 
 def _check_magnitudes(params: Parameters) -> None:
-    """Each scale of the case within MAGNITUDES: beyond them a float overflows or underflows (the
-    drag at a snatch speed of 1e300 ft/s, the volume of a diameter of 1e-300 ft), and the case
-    would pass for a stalled load or a canopy with no inflow, or keep the rescue's integrations
-    grinding."""
+    """Each scale of the case within MAGNITUDES: beyond them a float overflows or underflows, and
+    the case would pass for a stalled load or a canopy with no inflow."""
     v = float(params.velocity)  # a product of floats goes to inf, where a power raises
     pressure = 0.5 * params.density * v * v
     try:
@@ -175,9 +172,7 @@ def _inflow_checks(n_coefficients: int) -> tuple[ca.Function, np.ndarray]:
     T0 = P.drag_only_until
     T = [T0 + (1 - T0) * (x + 1) / 2 for x in nodes]
     integral = equations.continuity_quadrature(P, T, [(1 - T0) / 2 * w for w in weights], 1.0)
-    # no cse, and one sparsity for the entries it depends on: the check is built in every cold
-    # command's loading of its problem but called only once per distinct case, so a cheaper
-    # build is worth a few more operations per call (benchmarks/cold_start.py times the load)
+    # no cse: every cold command builds this but calls it once per distinct case
     outputs = ca.vertcat(integral, equations.volume_to_fill(P))
     # sorted by hand: np.unique imports numpy.ma, slow to import and otherwise unused by a cold command
     depends = np.array(sorted(set(ca.jacobian_sparsity(outputs, p).get_col())), dtype=int)
@@ -191,11 +186,8 @@ STAGE_AREA_MATCH = 1e-3
 
 
 def check_stages(structure: Structure, p: np.ndarray) -> None:
-    """Refuse a reefed case whose stages leave a continuity equation without a solution or its
-    canopy without a shape (docs/explanation/model.md, reefed stages): a line that is never taut, a skirt that
-    meets its line more than once or leaves it again, an imaginary frustum, an area that is not
-    positive, a stage function that does not start and end where its stage does, or a stage with
-    no inflow."""
+    """Refuse a reefed case whose stages leave a continuity equation without a solution or the
+    canopy without a shape (the bad input of docs/explanation/model.md, reefed stages)."""
     T = np.linspace(0.0, 1.0, STAGE_CHECK_POINTS)
     values = np.asarray(stage_geometry(structure)(ca.DM(T).T, p))
     lines = structure.n_lines
@@ -264,8 +256,7 @@ def _check_line(stage: int, T, gap, margin, start: float, diameter: float) -> No
 
 
 def taut_at_start(structure: Structure, p: np.ndarray) -> tuple[bool, ...]:
-    """Per reefing line: is its stage's skirt on the line from the start of the stage's
-    inflation (Eq 18's d at or above d_r there)?"""
+    """Per reefing line: is the skirt on the line from the start of its stage's inflation?"""
     geometry = stage_geometry(structure)
     lines = structure.n_lines
     out = []

@@ -1,12 +1,8 @@
-"""A batch's cases as columns of parameter vectors: one problem with some of its scalar inputs
-changed, case by case, built and checked at once instead of as a Problem per case.
+"""A batch's cases as columns of parameter vectors: one problem with some scalar inputs changed
+case by case, checked and converted a column at a time instead of as a Problem per case.
 
-A case's column and verdict are those of :meth:`Problem.with_values` with its values: the
-changed values are checked by the sections' :data:`~casadi_shock.problem.sections.LIMITS`
-(:func:`~casadi_shock.problem.sections.within`) and converted to the model's units by
-:func:`~casadi_shock.problem.conversion.converted_values`, a column at a time, and each case's
-numbers then pass the model's checks (:func:`~casadi_shock.problem.checks.check_parameters`).
-A refused case's reason is :meth:`Problem.with_values`' own, asked of that case alone.
+A case's column and verdict are those of :meth:`Problem.with_values` with its values; a refused
+case's reason is asked of :meth:`Problem.with_values` for that case alone.
 """
 
 from __future__ import annotations
@@ -43,11 +39,9 @@ class Columns:
 
 def columns(problem: Problem, values: dict[str, np.ndarray]) -> Columns | None:
     """The cases of ``problem`` with the inputs named by dotted keys set to each column's values
-    in turn (one entry of every column a case). None where that is not a job for columns: a
-    reefed problem, a key that is neither one of the problem's scalar inputs nor a coefficient
-    of its polynomials (the other unit system's word, an unknown key), or two keys of one input
-    (``inflation.area.2`` and ``inflation.area.02``): then each case is a
-    :meth:`Problem.with_values`, which says what is wrong or takes the last of the two.
+    in turn. None for a reefed problem, a key that is not a scalar input or coefficient of the
+    problem, or two keys of one input (``inflation.area.2``, ``inflation.area.02``): each case
+    is then a :meth:`Problem.with_values`.
     """
     if problem.reefing or not values:
         return None

@@ -1,6 +1,5 @@
-"""A scalar input's value in the model's units: weights become masses, degrees radians, and an
-altitude the ICAO standard atmosphere's density there; one value, or a batch's column of them.
-"""
+"""A scalar input's value in the model's units (weights to masses, degrees to radians, an altitude
+to the ISA density there): one value, or a batch's column of them."""
 
 from __future__ import annotations
 
@@ -21,12 +20,8 @@ if TYPE_CHECKING:
 def converted(
     problem: Problem, key: str, value: float, derivative: bool = False
 ) -> tuple[float, float | None]:
-    """A scalar input's value in the model's units, and (where asked) the derivative of that by
-    the input.
-
-    Weights become masses (imperial: / g), degrees radians, and an altitude the ICAO standard
-    atmosphere's density there (its derivative through the hydrostatic density gradient).
-    """
+    """A scalar input's value in the model's units, and (where asked) its derivative by the input
+    (an altitude's through the hydrostatic density gradient)."""
     kind = kind_of(key)
     if kind == "altitude" and not _in_atmosphere(problem.units, value):
         low, high = _atmosphere(problem.units)
@@ -64,8 +59,8 @@ RADIANS = math.pi / 180
 
 
 def _in_model_units(kind: str, system: str, value, density):
-    """A value (or an array of them) of an input of a kind in the model's units; ``density``: the
-    ISA density of an altitude in metres (or of an array of them)."""
+    """A value (or an array) of an input of a kind in the model's units; ``density``: the ISA
+    density of altitudes in metres."""
     if kind == "mass":
         return value / units.GRAVITY["imperial"] if system == "imperial" else value
     if kind == "angle":

@@ -1,6 +1,5 @@
-"""The problem files installed with the package: one per test case of the report, and worked
-examples (a reefed opening). The wheel carries them in ``casadi_shock/problems/``; a source
-checkout reads the repository's ``problems/``, the same files."""
+"""The problem files installed with the package, one per test case of the report and worked
+examples: the wheel's ``casadi_shock/problems/``, or a source checkout's ``problems/``."""
 
 from __future__ import annotations
 

@@ -1,9 +1,4 @@
-"""Problem files: TOML, read with :mod:`tomllib` (every key known and checked) and written
-with ``tomli-w``.
-
-See ``problems/`` for one file per test case of the report. Unknown, missing and mistyped keys
-are refused with one line naming the key.
-"""
+"""Problem files: TOML read with :mod:`tomllib` (every key checked), written with ``tomli-w``."""
 
 from __future__ import annotations
 
@@ -41,7 +36,7 @@ def load_problem(path: str | Path) -> Problem:
         raise ProblemError(f"{path}: not UTF-8 text (byte {error.start})") from None
     try:
         data = tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, ValueError) as error:  # (ValueError: an integer of 4300+ digits)
+    except (tomllib.TOMLDecodeError, ValueError) as error:  # ValueError: an integer of 4300+ digits
         raise ProblemError(f"{path}: not valid TOML: {error}") from None
     try:
         return problem_from_dict(data)

@@ -1,10 +1,7 @@
 """Dotted problem-file keys: the one mapping from a problem's inputs to the model's parameters.
 
-Every scalar input of a problem file has a key (``load.weight``, ``deployment.altitude``, ...)
-and sets one field of :class:`~casadi_shock.physics.parameters.Parameters`; a polynomial's
-coefficient K is ``inflation.area.K`` or ``inflation.inflow.K``. Reading a key's value, changing
-it, converting it to the model's units and differentiating that conversion all go through
-:data:`SCALAR_INPUTS` and :func:`~casadi_shock.problem.conversion.converted`.
+Reading a key's value, changing it, converting it to the model's units and differentiating that
+conversion all go through :data:`SCALAR_INPUTS` and :func:`~casadi_shock.problem.conversion.converted`.
 """
 
 from __future__ import annotations
@@ -24,9 +21,8 @@ from casadi_shock.problem.sections import Deployment, Inflation, Load, ModelCons
 if TYPE_CHECKING:
     from casadi_shock.problem.problem import Problem
 
-#: Each scalar input, by dotted key, and the Parameters field it sets. ``{mass}`` is "weight" in
-#: an imperial problem and "mass" in an SI one; ``{air}`` is "altitude" or "density", whichever
-#: the problem gives.
+#: Each scalar input, by dotted key, and the Parameters field it sets; ``{mass}`` and ``{air}`` are
+#: put in by :func:`_words`.
 SCALAR_INPUTS = (
     ("load.{mass}", "load_mass"),
     ("load.drag_area", "load_drag_area"),
@@ -68,8 +64,7 @@ def _words(problem: Problem) -> tuple[str, str]:
 
 @functools.lru_cache(maxsize=None)
 def _scalar_inputs(mass: str, air: str) -> tuple[tuple[str, str], ...]:
-    """:data:`SCALAR_INPUTS` with ``{mass}`` and ``{air}`` put in (four kinds of problem), once
-    (a calibration's rounds and a reefed batch build a problem per case)."""
+    """:data:`SCALAR_INPUTS` with ``{mass}`` and ``{air}`` put in, once per kind of problem."""
     return tuple((key.format(mass=mass, air=air), name) for key, name in SCALAR_INPUTS)
 
 
@@ -97,8 +92,7 @@ def input_keys(problem: Problem) -> list[str]:
 
 
 def input_key_set(problem: Problem) -> frozenset[str]:
-    """:func:`input_keys` as a set, made once for a kind of problem (a batch checks its ranges'
-    keys against it case by case)."""
+    """:func:`input_keys` as a set, made once for a kind of problem."""
     return _input_key_set(*_kind_of_problem(problem))
 
 
@@ -116,8 +110,7 @@ def _input_key_set(mass: str, air: str, lengths: tuple[int, int], lines: tuple[t
 
 @functools.lru_cache(maxsize=256)
 def _input_keys(mass: str, air: str, lengths: tuple[int, int], lines: tuple[tuple[int, int], ...]) -> tuple:
-    """:func:`input_keys` of a kind of problem (its words, polynomial lengths and reefing lines),
-    made once (a calibration's rounds and a reefed batch check a problem per case)."""
+    """:func:`input_keys` of a kind of problem (:func:`_kind_of_problem`), made once."""
     keys = [key for key, _ in _scalar_inputs(mass, air)]
     keys += [f"inflation.area.{k}" for k in range(lengths[0])]
     keys += [f"inflation.inflow.{k}" for k in range(lengths[1])]
@@ -146,9 +139,7 @@ def _reefing_key(problem: Problem, key: str) -> tuple[int, str, int | None]:
 
 
 def scalar_values(problem: Problem) -> dict[str, float]:
-    """Every scalar input of a problem in the model's units, by the Parameters field it sets:
-    :func:`~casadi_shock.problem.conversion.converted` of :func:`given`, with the inputs that
-    stay as given read straight (a calibration's rounds build a problem per case)."""
+    """Every scalar input of a problem in the model's units, by the Parameters field it sets."""
     out = {}
     for key, section, name, field, kind in _plan(*_words(problem)):
         value = given(problem, key, section, name)
@@ -163,9 +154,8 @@ def _plan(mass: str, air: str) -> tuple[tuple[str, str, str, str, str], ...]:
 
 
 def parameter_derivative(problem: Problem, key: str, n_coefficients: int) -> tuple[float, np.ndarray]:
-    """An input's value and dp/dx, the derivative of the parameter vector (polynomials of
-    ``n_coefficients`` terms) with respect to it. A defaulted line length (= D_o) moves with
-    the diameter."""
+    """An input's value and dp/dx, the parameter vector's derivative by it (a defaulted line length
+    moves with the diameter)."""
     values, dp = parameter_derivatives(problem, [key], n_coefficients)
     return values[0], dp[:, 0]
 
@@ -197,10 +187,9 @@ def parameter_derivatives(
 
 
 def vector_index(problem: Problem, key: str, n_coefficients: int) -> int:
-    """Where the input a dotted key names lies in the parameter vector (its polynomials of
-    ``n_coefficients`` terms): a scalar input's field, or a coefficient's place. ProblemError
-    for any other key (a reefing line's inputs lie in the staged vector), or a coefficient the
-    polynomial lacks."""
+    """Where the input a dotted key names lies in the parameter vector (polynomials of
+    ``n_coefficients`` terms); ProblemError for any other key (a reefing line's lie in the
+    staged vector) or a coefficient the polynomial lacks."""
     section, name = split(key)
     if section == "inflation":
         value(problem, key)  # a coefficient the polynomial has
@@ -224,8 +213,7 @@ def split(key: str) -> tuple[str, str]:
 
 
 def value(problem: Problem, key: str) -> float:
-    """The input named by a dotted key; an unset weight or mass is 0 and an unset line length
-    the diameter, their defaults."""
+    """The input named by a dotted key; an unset weight or mass is 0, an unset line length D_o."""
     if not isinstance(key, str):
         raise ProblemError(f"an input is named by a dotted key such as 'deployment.velocity', got {key!r}")
     if key.startswith("reefing."):

@@ -1,10 +1,5 @@
-"""Measured data files: a force trace (time, force) and area points (T, S_p/S_o), as CSV.
-
-Both are read by one reader, :func:`read_columns`: blank rows are skipped, every cell must be a
-number, and a file's first row is its header. A trace names its columns in that header
-(``time`` and ``force``, in any order, among others); an area file's header is optional and its
-two columns are taken in order.
-"""
+"""Measured data files, as CSV: a force trace (time, force) and area points (T, S_p/S_o), both
+read by :func:`read_columns`."""
 
 from __future__ import annotations
 
@@ -84,14 +79,11 @@ def read_trace(
         Instead of a force: the column of the load's deceleration in g, and the load's weight
         (lbf or N) that turns it into the force.
     origin
-        Where t = 0 (snatch) lies on the file's clock: None (it is the file's 0), a time in
-        seconds, or "snatch" (found: the first instant the force rises above its level before
-        snatch by SNATCH_NOISES noise deviations and SNATCH_SHARE of its rise, that level then
-        taken off as the load cell's offset; the level is the median of the samples before that
-        instant, so the file needs SNATCH_QUIET samples or more before snatch).
+        Where t = 0 (snatch) lies on the file's clock: None (the file's 0), a time in seconds,
+        or "snatch": found where the force first rises clear of its level before it, that level
+        then taken off (docs/how-to/fit-area.md).
     window
-        (start, end) on the file's clock: the samples kept (a pre-snatch and a post-opening
-        part left out).
+        (start, end) on the file's clock: the samples kept.
     """
     column = force if acceleration is None else acceleration
     t, values = read_columns(path, "the trace", (time, column), named=True)
@@ -106,12 +98,10 @@ def read_trace(
         raise ProblemError(f"{path}: {error}") from None
 
 
-#: The snatch instant of a trace: its force first rises above the level before snatch by this
-#: many noise deviations and by this share of its whole rise. The level (median) and the noise
-#: (median absolute deviation, about the level or of the steps from sample to sample, whichever
-#: is larger) are first those of the first SNATCH_QUIET samples, then those of every sample before
-#: the instant found, until the instant stays where it is; those samples must be level (no step
-#: down, no drift beyond the sample-to-sample noise).
+#: The snatch instant: the force first exceeds the level before it by SNATCH_NOISES noise deviations
+#: and SNATCH_SHARE of its rise. Level (median) and noise (MAD, about the level or of the steps,
+#: whichever is larger) are those of the first SNATCH_QUIET samples, then of all samples before the
+#: instant found, until it stays put; those samples must be level (no step, no drift).
 SNATCH_NOISES = 6.0
 SNATCH_SHARE = 0.02
 SNATCH_QUIET = 10
@@ -158,7 +148,7 @@ def snatch_instant(time: np.ndarray, force: np.ndarray) -> tuple[float, float]:
         quiet = force[:before]
         level = float(np.median(quiet))
         steps = _deviation(np.diff(quiet)) / np.sqrt(2)  # from sample to sample: no drift in it
-        noise = max(_deviation(quiet), steps)  # (noise filtered over several samples has small steps)
+        noise = max(_deviation(quiet), steps)  # filtered noise has small steps
         rise = float(np.max(force)) - level
         gap = max(SNATCH_NOISES * noise, SNATCH_SHARE * rise)
         above = np.flatnonzero(force > level + gap)
@@ -175,7 +165,6 @@ def snatch_instant(time: np.ndarray, force: np.ndarray) -> tuple[float, float]:
     quarter = max(2, before // 4)
     drift = abs(float(np.median(quiet[-quarter:])) - float(np.median(quiet[:quarter])))
     low = np.count_nonzero(quiet < level - gap)  # a dropout or two is not a step
-    # a step or a drift before the instant found: what came before it was not a quiet part
     if low > max(2, 0.05 * len(quiet)) or drift > max(SNATCH_NOISES * steps, gap / 4):
         raise ProblemError(
             f"trace: the force is not level over the {before} samples before the snatch found at"
@@ -201,7 +190,7 @@ def read_area_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def read_columns(path: str | Path, what: str, names: tuple[str, ...], named: bool) -> list[np.ndarray]:
-    """The columns ``names`` of a CSV file of numbers, one array each.
+    """The columns ``names`` of a CSV file of numbers (blank rows skipped), one array each.
 
     ``named``: the header must name the columns (others may stand beside them); otherwise the
     header is optional and the file has exactly these columns, in this order.

@@ -1,8 +1,5 @@
-"""A problem: the numbers of one parachute, load and deployment, checked on construction.
-
-:meth:`Problem.parameters` converts to the model's consistent units: imperial problems are in
-ft, lbf, slug and s and give weights; SI problems are in m, kg, N and s and give masses.
-"""
+"""A problem: the numbers of one parachute, load and deployment, checked on construction and
+converted to the model's units by :meth:`Problem.parameters`."""
 
 from __future__ import annotations
 
@@ -58,8 +55,8 @@ class Problem:
     name: str = ""
     units: str = "imperial"
     reefing: tuple[Reefing, ...] = ()
-    #: Plausible ranges of the inputs the test's record does not give, (dotted key, low, high),
-    #: each with its reason in the file: the bands of ``table1 --bands``.
+    #: Plausible ranges of the inputs the test's record does not give, (dotted key, low, high):
+    #: the bands of ``table1 --bands``.
     ranges: tuple[tuple[str, float, float], ...] = ()
 
     def __post_init__(self) -> None:
@@ -86,11 +83,9 @@ class Problem:
             check_stages(self.structure(), self.staged_vector())
 
     def _with_sections(self, **sections) -> Problem:
-        """The problem with some of its sections (``deployment=...``, ``reefing=...``) replaced by
-        others of the same inputs with other values (:func:`~casadi_shock.problem.keys.with_values`,
-        its one caller), checked as a new problem is but for its name, units and ranges: changed
-        values leave them, and the input keys the ranges name, as they were, so the problem per
-        case of a calibration's rounds and of a reefed batch does not check them again."""
+        """The problem with some sections replaced by others of the same inputs with other values
+        (for :func:`~casadi_shock.problem.keys.with_values`), checked but for its name, units and
+        ranges, which changed values leave valid."""
         changed = object.__new__(Problem)
         changed.__dict__.update(self.__dict__, **sections)
         changed._check_values()
@@ -122,9 +117,8 @@ class Problem:
     def _check_reefing(self) -> None:
         if not isinstance(self.reefing, tuple) or not all(isinstance(r, Reefing) for r in self.reefing):
             raise ProblemError("reefing must be a list of [[reefing]] tables")
-        # With a combination, [inflation]'s functions (the combination's, or its explicit
-        # overrides) are those the stages' defaults derive from; without one they are the last
-        # stage's own, and every stage gives its own.
+        # Without a combination, [inflation]'s functions are the last stage's own, and every
+        # stage must give its own.
         own = self.inflation.combination is None
         previous_area, previous_time = 0.0, 0.0
         k = self.model.steady_area_ratio
@@ -206,10 +200,8 @@ class Problem:
         return units.metres(altitude, self.units)
 
     def value(self, key: str) -> float:
-        """The input named by a dotted problem-file key (``inflation.area.K`` for a coefficient).
-
-        An unset weight or mass is 0 and an unset line length is the diameter, their defaults.
-        """
+        """The input named by a dotted problem-file key (``inflation.area.K`` for a coefficient);
+        an unset weight or mass is 0, an unset line length the diameter."""
         return keys.value(self, key)
 
     def with_value(self, key: str, value: float) -> Problem:

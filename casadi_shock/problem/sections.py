@@ -1,9 +1,5 @@
-"""The sections of a problem, as in the problem file: ``[parachute]``, ``[load]``,
-``[deployment]``, ``[inflation]``, ``[model]`` and ``[measured]``.
-
-Each is a frozen dataclass that checks its values on construction; every check names the
-file's dotted key.
-"""
+"""The sections of a problem, as in the problem file: frozen dataclasses that check their values
+on construction, each check naming the file's dotted key."""
 
 from __future__ import annotations
 
@@ -87,8 +83,7 @@ LIMITS: dict[str, dict[str, float]] = {
     "reefing.area_ratio": {"above": 0, "below": 1},
     "reefing.cutter_time": {"above": 0},
 }
-#: :data:`LIMITS` as :func:`_number` takes them, by section and name (a section checks its
-#: numbers at every construction: a batch's problem per case, a calibration's every round).
+#: :data:`LIMITS` as :func:`_number` takes them, by section and name.
 BOUNDS: dict[tuple[str, str], tuple[str, tuple]] = {
     tuple(key.split(".")): (key, tuple(limits.get(b) for b in ("above", "minimum", "below", "maximum")))
     for key, limits in LIMITS.items()
@@ -145,9 +140,8 @@ class Parachute(_Section):
 @dataclass(frozen=True)
 class Load(_Section):
     """``[load]``: the suspended load's weight (imperial) or mass (SI), and (C_D S)_s; or
-    ``tethered = true`` for a canopy held at a fixed point in a stream of constant speed v_s (a
-    wind-tunnel test: the "infinite mass" condition), where the load's weight plays no part and
-    may be left out."""
+    ``tethered = true`` for a canopy held in a stream of constant speed v_s (a wind tunnel),
+    whose load's weight may be left out."""
 
     weight: float | None = None
     mass: float | None = None
@@ -185,9 +179,8 @@ class Deployment(_Section):
 
 @dataclass(frozen=True)
 class Inflation(_Section):
-    """``[inflation]``: a published ``combination`` (1, 4, 5, 6, 11) and/or explicit ``area`` and
-    ``inflow`` coefficients in ascending powers of T; an explicit one overrides the
-    combination's."""
+    """``[inflation]``: a published ``combination`` and/or explicit ``area`` and ``inflow``
+    coefficients in ascending powers of T, which override the combination's."""
 
     combination: int | None = None
     area: tuple[float, ...] | None = None
@@ -218,11 +211,9 @@ class Inflation(_Section):
 
 @dataclass(frozen=True)
 class Reefing(_Section):
-    """``[[reefing]]``: one table per reefing line, in the order they are cut. ``line_length`` is
-    L_r, the circumference the line allows the skirt (ft or m); ``area_ratio`` k_r, the steady
-    reefed S_p/S_o; ``cutter_time`` t_c, s from snatch; optional ``area`` and ``inflow``
-    coefficients of the stage that ends at this line (default: the package's, from the
-    combination)."""
+    """``[[reefing]]``: one table per reefing line, in cutting order: ``line_length`` L_r (ft or
+    m), ``area_ratio`` k_r, ``cutter_time`` t_c (s from snatch), and optionally the ``area`` and
+    ``inflow`` coefficients of the stage that ends at this line (default: from the combination)."""
 
     line_length: float
     area_ratio: float

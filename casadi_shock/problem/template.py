@@ -37,9 +37,8 @@ EXAMPLES = {
 
 
 def template(system: str) -> str:
-    """A problem file in ``system`` ("imperial" or "SI") that loads and solves as it is: the
-    keys a file must give set to the template's case, every other key commented out with its
-    default (or an example), each under a comment with its meaning, unit, values and default."""
+    """A problem file in ``system`` ("imperial" or "SI") that solves as it is: the required keys
+    set to the template's case, every other commented out, each under its catalogue entry."""
     case = CASES[system]
     lines = [
         "# A casadi-shock problem file: one parachute, load and deployment.",

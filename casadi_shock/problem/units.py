@@ -1,9 +1,7 @@
 """Unit systems: a problem is imperial (ft, lbf, slug, s; weights) or SI (m, kg, N, s; masses).
 
-Every number that leaves the package carries its unit: each is a kind of quantity
-(:data:`QUANTITIES`), whose unit depends on the problem's unit system; results and the columns
-of histories and tables have theirs in :data:`RESULT_QUANTITIES` and :data:`HISTORY_QUANTITIES`.
-A dimensionless number's unit is "1".
+Every number that leaves the package is a kind of quantity (:data:`QUANTITIES`) with the unit of
+its problem's system; a dimensionless number's unit is "1".
 """
 
 from __future__ import annotations
@@ -65,8 +63,7 @@ def unit(quantity: str, system: str) -> str:
 
 
 def result_unit(result: str, system: str) -> str:
-    """The unit of a scalar result, by its name (a stage's ``disreef.max_force`` as
-    ``max_force``)."""
+    """The unit of a scalar result by its name (a stage's ``disreef.max_force`` as ``max_force``)."""
     return unit(RESULT_QUANTITIES[result.rpartition(".")[2]], system)
 
 
@@ -103,8 +100,7 @@ def density_from_si(rho: float, units: str) -> float:
 
 
 def seconds(value: float, width: int = 0) -> str:
-    """A time in seconds for text output: four decimals, or four significant digits below
-    0.1 s (a filling time of 2e-5 s is 2.000e-05, not 0.0000)."""
+    """A time in seconds for text output: four decimals, or four significant digits below 0.1 s."""
     if value == 0 or abs(value) >= 0.1 or not abs(value) < float("inf"):
         return f"{value:{width}.4f}"
     return f"{value:#{width}.4g}"

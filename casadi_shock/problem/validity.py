@@ -1,12 +1,6 @@
-"""Where a case lies beyond what the model describes: it is solved and verified all the same, and
-a :class:`~casadi_shock.errors.ValidityWarning` says so.
-
-The model is incompressible, and its area and inflow functions are empirical: the report's tests
-span canopies of 3 to 100 ft and canopy loadings W/S_o of 0.071 to 0.71 lb/ft^2
-(:mod:`casadi_shock.physics.published`). A case is warned of where the Mach number at snatch
-exceeds :data:`MACH`, or its diameter or canopy loading lies more than :data:`BEYOND` times
-outside the tested range. The speed of sound is the standard atmosphere's where its density is
-the case's.
+"""A :class:`~casadi_shock.errors.ValidityWarning` where a case lies beyond what the model
+describes: Mach at snatch above :data:`MACH`, or a diameter or canopy loading more than
+:data:`BEYOND` times outside the report's tests (docs/explanation/validity.md).
 """
 
 from __future__ import annotations
@@ -30,9 +24,8 @@ PASCALS_PER_PSF = 4.4482216152605 / units.FOOT**2
 
 
 def _measures(velocity, density, load_mass, diameter, system: str):
-    """What the ranges are stated in, for one case or for columns of cases in the model's units
-    of ``system``: the speed in m/s, the density in kg/m^3, the diameter in ft, and the canopy
-    loading (the load's weight at standard gravity over S_o) in the system's unit and in lbf/ft^2."""
+    """The speed in m/s, density in kg/m^3, diameter in ft and canopy loading (the load's weight
+    over S_o) in the system's unit and in lbf/ft^2, of cases in the model's units of ``system``."""
     imperial = system == "imperial"
     speed = velocity * (units.FOOT if imperial else 1.0)
     rho = density * (units.SLUG_PER_CUBIC_FOOT if imperial else 1.0)
@@ -52,9 +45,8 @@ def _odd_loading(psf, tethered: bool):
 
 
 def concerns(velocity, density, load_mass, diameter, tethered, system: str) -> list[str]:
-    """What lies beyond the model's validity, for cases given by columns (or single numbers) in
-    the model's units of ``system``: one line per kind, naming how many cases where there are
-    several."""
+    """What lies beyond the model's validity, one line per kind, for cases given by columns (or
+    single numbers) in the model's units of ``system``."""
     velocity, density, mass, diameter = np.broadcast_arrays(
         *(np.atleast_1d(np.asarray(v, dtype=float)) for v in (velocity, density, load_mass, diameter))
     )
@@ -105,8 +97,8 @@ def warn(lines: list[str], stacklevel: int = 3) -> None:
 
 
 def check(params, system: str, stacklevel: int = 4) -> None:
-    """Warn of what lies beyond the model's validity in one case's Parameters (where nothing
-    is, without the atmosphere's table: a solve calls it every time)."""
+    """Warn of what lies beyond the model's validity in one case's Parameters (a solve calls it
+    every time: a case clearly inside returns before the atmosphere's table is made)."""
     found = (params.velocity, params.density, params.load_mass, params.diameter)
     speed, rho, feet, _, psf = _measures(*found, system)
     if not (_odd_diameter(feet) or _odd_loading(psf, bool(params.tethered))) and (
@@ -127,8 +119,7 @@ _FIELDS = ("velocity", "density", "load_mass", "diameter")
 
 def check_columns(problem, values: dict[str, np.ndarray], stacklevel: int = 4) -> None:
     """Warn of what lies beyond the model's validity in a batch's cases: ``problem`` with the
-    inputs named by dotted keys set to each column's values in turn (the caller gives the
-    solved cases' values; none where no case solved)."""
+    inputs named by dotted keys set to each column's values in turn (the solved cases')."""
     if not values or not min(len(np.atleast_1d(column)) for column in values.values()):
         return
     from casadi_shock.problem.conversion import converted_values

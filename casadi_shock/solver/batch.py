@@ -1,18 +1,9 @@
 """Many solves at once: the fast path for sweeps and Monte Carlo batches.
 
-A batch's cases of one structure share a transcription. One case near the batch's centre (the
-anchor) is solved and differentiated, and every case starts from the first-order prediction
-that gives: chord steps with the anchor's Jacobian, then Newton for the few not yet converged
-(:mod:`casadi_shock.numerics.newton`), each a CasADi call mapped over the cases with threads.
-An unreefed opening's verification (the explicit march) and peak search are mapped too; a
-reefed opening's cases are verified one by one, as a single solve is.
-
-A case the fast path does not verify is solved again by :func:`casadi_shock.solve` (IPOPT, the
-solver of record); a case that fails there too, or whose inputs are bad, keeps its status and
-reason. A sweep's or a dispersion's cases (:func:`solve_varied`: one problem, some inputs
-changed) enter as columns of parameter vectors, built and checked a column at a time
-(:mod:`casadi_shock.problem.columns`); a Problem is made only for a case refused (for its
-reason) or solved again alone.
+Cases of one structure share a transcription and start from the first-order prediction of an
+anchor case near the batch's centre, then take Newton's steps (:mod:`casadi_shock.numerics.newton`),
+in CasADi calls mapped over the cases; a reefed opening's cases are verified one by one. A case
+the fast path does not verify is solved again by IPOPT. The docs' numerical-method page explains it.
 """
 
 from __future__ import annotations
@@ -61,9 +52,8 @@ class FastPath:
 
 
 def threads(options: SolveOptions | None = None) -> int:
-    """How many threads a mapped call uses: ``options.batch.threads``, or where that is None the
-    CPUs this process may use, or one on a Dask worker, whose own threads already solve chunks
-    side by side."""
+    """The threads of a mapped call: ``options.batch.threads``, else the CPUs this process may use
+    (one on a Dask worker, whose own threads solve chunks side by side)."""
     given = solve_options(options).batch.threads
     if given is not None:
         return given
@@ -83,7 +73,7 @@ def threads(options: SolveOptions | None = None) -> int:
 
 def fast_path(collocation: Collocation, n_coefficients: int, tethered: bool = False) -> FastPath:
     """The fast path of a discretisation, polynomial length and kind of load, built once per
-    process (by one thread: chunks solved side by side wait for it)."""
+    process (by one thread: other chunks wait for it)."""
     return _fast_path(collocation, n_coefficients, tethered)
 
 
@@ -113,10 +103,9 @@ def solve_many(
     n_threads: int | None = None,
     options: SolveOptions | None = None,
 ) -> list[CaseResult]:
-    """Solve valid problems of a batch; the results in the same order. ``batch``: the size of
-    the whole batch these are part of (a chunk of it), by which it is small (default: these);
-    ``n_threads``: the threads of its mapped calls (default: :func:`threads`); ``options``: as
-    :func:`~casadi_shock.solve`'s, with the batch's (:class:`~casadi_shock.BatchOptions`)."""
+    """Solve valid problems of a batch, the results in their order. ``batch``: the size of the
+    whole batch (these may be a chunk), by which it is small; ``n_threads``: default :func:`threads`;
+    ``options``: :func:`~casadi_shock.solve`'s, with the batch's (:class:`~casadi_shock.BatchOptions`)."""
     collocation = collocation or Collocation()
     options = solve_options(options)
     n_threads = threads(options) if n_threads is None else n_threads
@@ -165,13 +154,11 @@ def solve_varied(
     n_threads: int | None = None,
     options: SolveOptions | None = None,
 ) -> list[CaseResult]:
-    """The cases of one problem with the inputs named by dotted keys changed, each key's column
-    of values giving one value a case, solved in their order (``batch`` and ``n_threads`` as
-    :func:`solve_many`'s). The cases are columns of parameter vectors, built and checked a
-    column at a time (:func:`~casadi_shock.problem.columns.columns`), where the keys allow it;
-    a case is a Problem (:meth:`~casadi_shock.problem.problem.Problem.with_values`) only where
-    it is refused (for its reason) or solved again alone. A case with bad inputs keeps them as
-    its status and reason."""
+    """The cases of one problem with the inputs named by dotted keys set, case i to each key's
+    value i, solved in order (``batch``, ``n_threads`` as :func:`solve_many`'s). Where the keys
+    allow, the cases are columns of parameter vectors (:func:`~casadi_shock.problem.columns.columns`),
+    a Problem (:meth:`~casadi_shock.problem.problem.Problem.with_values`) made only for a case
+    refused (its reason its result) or solved again alone."""
     if len({len(column) for column in values.values()}) != 1:
         raise ProblemError("name at least one input to vary, each with a column of values of one length")
     collocation = collocation or Collocation()
@@ -193,8 +180,8 @@ def solve_varied(
     results: list[CaseResult | None] = [None] * count
     for i in np.flatnonzero(~built.taken).tolist():
         made = _made(case, i)  # its reason, in with_values' words
-        # a case the columns refuse and with_values takes is none known (a property test holds
-        # them to the same verdicts); were there one, it would be solved alone, not lost
+        # none known that the columns refuse and with_values takes (a property test holds them
+        # to the same verdicts); such a case would be solved alone, not lost
         results[i] = single_result(made, collocation, options=options) if isinstance(made, Problem) else made
     taken = np.flatnonzero(built.taken)
     params = [built.parameters[i] for i in taken.tolist()]
@@ -296,10 +283,8 @@ def _peak_checks(
     n_threads: int,
     tolerance: float,
 ) -> dict[int, PeakVerification]:
-    """Each accepted case's check of F_max and its time against the re-integrated motion, by the
-    rules of a single solve: a step from the verification's march (``checks``) to each case's
-    time of F_max, mapped over the cases, and a case it leaves undecided checked again on its
-    own."""
+    """Each accepted case's check of F_max and its time, by a single solve's rules: a mapped step
+    from the verification's march (``checks``) to its time of F_max; a case left undecided alone."""
     n = tr.n_coefficients
     out = {}
     for phase in (0, 1):
@@ -327,8 +312,7 @@ def _solve_chains(
     problems: list[Problem], structure: Structure, mesh: Collocation, n_threads: int, options: SolveOptions
 ) -> list[CaseResult]:
     """Reefed cases of one structure by the fast path: Newton's steps from the anchor's
-    prediction, each case then verified as a single solve is (every segment re-integrated by
-    CVODES, every stage's force maximum checked); a case that is not solved alone by IPOPT."""
+    prediction, each case verified as a single solve is; a case that fails solved alone by IPOPT."""
     tr = chain_transcription(structure, mesh)
     P = np.column_stack([problem.staged_vector() for problem in problems])
     params = [problem.parameters() for problem in problems]
@@ -368,14 +352,9 @@ def _predict(
     n_threads: int,
     options: SolveOptions,
 ) -> tuple[np.ndarray, Linearised | None]:
-    """Newton's starting points, a first-order prediction from the case nearest the batch's
-    centre, and the equations linearised at that case (the Jacobian of Broyden's steps).
-
-    That case is solved (Newton from the transcription's guess, or IPOPT where Newton does not
-    get there) and differentiated (implicit function theorem); every other case starts at
-    w_0 + dw/dp (p - p_0), a few steps from its solution. Where the anchor does not solve, the
-    transcription's own initial guesses are used, and there is no linearisation.
-    """
+    """Newton's starts w_0 + dw/dp (p - p_0) from the case nearest the batch's centre (solved by
+    Newton from the guess, else IPOPT), and the equations linearised there (Broyden's Jacobian);
+    where that case does not solve, the transcription's guesses and no linearisation."""
     tr = fast.transcription
     anchor = central_case(P)
     p, q = P[:, anchor], Q[:, anchor : anchor + 1]

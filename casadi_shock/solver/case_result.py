@@ -39,8 +39,8 @@ class CaseResult:
 def single_result(
     problem: Problem, collocation: Collocation, solved_by: str = "IPOPT", options: SolveOptions | None = None
 ) -> CaseResult:
-    """A case solved alone (:func:`~casadi_shock.solver.single.solve_case`, IPOPT) as a batch's result:
-    its failure, too, a result of the case, not an exception of the batch."""
+    """A case solved alone by IPOPT (:func:`~casadi_shock.solver.single.solve_case`) as a batch's
+    result, its failure too."""
     try:
         solution = solve_case(problem, collocation, options)
     except ProblemError as error:  # a reefed case whose cutters fire before its stage has filled

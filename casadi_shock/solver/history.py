@@ -22,11 +22,10 @@ HISTORY_SAMPLES = (40, 200)
 class History:
     """The opening on a dense grid of dimensionless time.
 
-    T_0 appears twice: once as the end of the drag-only phase and once as the start of the
-    inflation, so that the force's jump at T_0 shows. Before T_0 the canopy only drags: the
-    included and apparent masses, volume and inlet diameter are zero there. ``filled_share`` is
-    Q(T), the share of V_max - V(T_0) brought in by the inflow (Eq 27 says Q(1) = 1). Each
-    column's unit, in the problem's unit system ``units``, is :meth:`unit`'s.
+    T_0 appears twice (the drag-only phase's end, the inflation's start) so that the force's jump
+    shows; before it the included and apparent masses, volume and inlet diameter are zero.
+    ``filled_share`` is Q(T), the share of V_max - V(T_0) brought in (Eq 27: Q(1) = 1).
+    :meth:`unit` gives each column's unit in ``units``.
     """
 
     time: np.ndarray
@@ -100,9 +99,8 @@ class History:
 
 
 class Trajectory:
-    """What the histories are computed from: the solution's transcription (held, not pickled: a
-    copy builds it again from its structure and mesh), the case's parameter vector and the
-    solution's decision vector."""
+    """What the histories are computed from: the transcription (not pickled: a copy builds it
+    again from structure and mesh), the parameter vector and the decision vector."""
 
     def __init__(self, transcription: Transcription, p: np.ndarray, w: np.ndarray) -> None:
         self.structure, self.collocation = transcription.structure, transcription.collocation
@@ -119,10 +117,8 @@ class Trajectory:
         return {**self.__dict__, "_transcription": None}
 
     def history(self, T: np.ndarray | None = None) -> History:
-        """The histories on the default grid (T None), or at the given dimensionless times of an
-        unreefed opening. Every segment is sampled on its intervals' polynomials, the boundaries
-        twice (each side's value), so that the force's jumps at T_0, at each stage's end and at
-        each cut show."""
+        """The histories on the default grid (T None), or at an unreefed opening's dimensionless
+        times T; the default grid holds each boundary twice, so that the force's jumps show."""
         tr = self.transcription
         if T is not None:
             found = evaluate(tr, self.w, self.p, T)

@@ -26,8 +26,7 @@ def solve_nlp(
     solver = ipopt_solver(tr, options or IpoptOptions())
     x0 = evaluate(initial_guess(tr), p)[0] if start is None else start
     n = m = tr.n_variables  # the system is square
-    # x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0, through numpy buffers: a call with keywords
-    # converts x0 and the result through DMs
+    # x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0 in numpy buffers: keywords would go through DMs
     bounds = (np.full(n, -np.inf), np.full(n, np.inf), np.zeros(m), np.zeros(m))
     outputs, stats = evaluate_with_stats(solver, x0, p, *bounds, np.zeros(n), np.zeros(m))
     return outputs[0], stats
@@ -35,8 +34,8 @@ def solve_nlp(
 
 @per_thread(32)
 def ipopt_solver(tr: Transcription, options: IpoptOptions) -> ca.Function:
-    """The NLP solver of a transcription, built once in each thread (an nlpsol keeps the stats of
-    its last call) for each set of options."""
+    """The NLP solver of a transcription and options, built once per thread (an nlpsol keeps its
+    last call's stats)."""
     sizes = (tr.n_variables, tr.n_parameters)
     return square_solver("filling_time", lambda: tr.nlp, sizes, options, tr.identity)
 
@@ -45,31 +44,27 @@ def square_solver(
     name: str, nlp: Callable[[], dict], sizes: tuple[int, int], options: IpoptOptions, identity: tuple
 ) -> ca.Function:
     """IPOPT with :func:`ipopt_options` on a square system of ``sizes`` (unknowns, parameters),
-    its Functions (the equations and their Jacobian) loaded from the compiled cache where it holds
-    them (:mod:`casadi_shock.numerics.compiled`): then ``nlp()``, which builds the system, is not
-    called. ``identity``: what the system depends on besides the package's source."""
+    from the compiled cache where it holds the Functions (then ``nlp()`` is not called).
+    ``identity``: what the system depends on besides the package's source."""
     options = ipopt_options(options, *sizes)
     library = compiled_library(name, identity)
     if library is not None:
-        try:  # the library's Functions are compiled SX already: nothing to expand
+        try:  # compiled SX already: nothing to expand
             return ca.nlpsol(name, "ipopt", str(library), {**options, "expand": False})
         except RuntimeError:  # a library CasADi cannot take: the plain solver, not a failed solve
             pass
     solver = ca.nlpsol(name, "ipopt", nlp(), options)
-    # the library holds what CasADi looks for in it: the NLP itself and its derivatives' Functions
+    # what CasADi looks for in the library: the NLP and its derivatives' Functions
     functions = {part: solver.get_function(part) for part in solver.get_function()}
     remember(function_key(name, identity), {"nlp": solver.oracle(), **functions})
     return solver
 
 
 def zero_hessian(n: int, n_parameters: int) -> ca.Function:
-    """The Hessian of the Lagrangian of a square system of ``n`` equations in ``n`` unknowns, given
-    to IPOPT as structurally zero.
+    """The Hessian of the Lagrangian of a square system of ``n`` equations, structurally zero.
 
-    With no objective, no bounds and a nonsingular Jacobian J, IPOPT's primal step solves
-    J dx = -g whatever the Hessian block is, and the KKT matrix [W, J^T; J, 0] has the inertia
-    IPOPT wants with W = 0 as well; the iterates are those of the exact Hessian to rounding, and
-    CasADi need not build the exact Hessian.
+    With no objective, no bounds and a nonsingular Jacobian J, IPOPT's step solves J dx = -g
+    whatever the Hessian is, and [W, J^T; J, 0] has the inertia IPOPT wants with W = 0 too.
     """
     x, p = ca.SX.sym("x", n), ca.SX.sym("p", n_parameters)
     lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", n)
@@ -88,18 +83,13 @@ def ipopt_options(options: IpoptOptions, n: int, n_parameters: int) -> dict:
     return {
         "hess_lag": zero_hessian(n, n_parameters),
         **options.nlpsol(
-            # The states are scaled already (v / v_s) and the problem is square: with no bounds
-            # and a nonsingular Jacobian, the Newton step does not depend on the Hessian, so
-            # IPOPT evaluates it once (and it is zero: zero_hessian). Both save time and change
-            # no answer.
+            # the states are scaled already; the (zero) Hessian is evaluated once
             nlp_scaling_method="none",
             hessian_constant="yes",
-            # MUMPS's own scaling of the KKT matrix buys nothing on these scaled equations and
-            # costs part of each solve (benchmarks/ipopt_options.py), the answers the same
+            # MUMPS's scaling buys nothing on these scaled equations
             mumps_scaling=0,
             mumps_permuting_scaling=0,
-            # MUMPS's approximate minimum degree ordering (AMD) of the KKT matrix: its default
-            # choice spends more of each solve on the ordering
+            # AMD ordering: cheaper here than MUMPS's own choice
             mumps_pivot_order=0,
         ),
     }

@@ -1,11 +1,7 @@
 """What a caller may tune of a solve, as frozen dataclasses checked once where they are made.
 
-:class:`IpoptOptions` holds IPOPT's options common to every problem the package solves (the
-filling-time system, the fits and the calibrations); :class:`VerificationOptions` the tolerance
-a solution's independent re-integration must meet; :class:`RefinementOptions` how far a mesh
-that fails it is refined; :class:`BatchOptions` how a batch of cases (a sweep, a Monte Carlo
-study) is solved. :class:`SolveOptions` groups them for :func:`casadi_shock.solve`, the batch
-solvers and the studies.
+:class:`SolveOptions` groups them for :func:`casadi_shock.solve`, the batch solvers and the
+studies; :class:`IpoptOptions` serves the fits and calibrations too.
 """
 
 from __future__ import annotations
@@ -81,11 +77,9 @@ class VerificationOptions:
     Attributes
     ----------
     tolerance
-        The largest continuity residual (Eq 27's Q(1) - 1 of every inflation), velocity mismatch
-        (by the states' speed scale), relative error of every force maximum and error of its
-        time (as a share of its stage's t_f) that is accepted. A t_f is off by about its residual,
-        so the default keeps every returned t_f, F_max and time of F_max within 1e-7 of the
-        exact solution of the model.
+        The largest accepted continuity residual (Eq 27's Q(1) - 1 of every inflation), velocity
+        mismatch (by the states' speed scale), relative error of every force maximum and error of
+        its time (a share of its stage's t_f); the docs' verification page says why 5e-8.
     """
 
     tolerance: float = 5e-8
@@ -118,8 +112,8 @@ class RefinementOptions:
         _positive("refinement", "most_intervals", self.most_intervals, integer=True, most=256)
 
 
-#: A batch of fewer cases than this is solved case by case (IPOPT) where this process has not
-#: built the batch's fast path yet: the build costs more than it saves on so few.
+#: Fewer cases are solved case by case (IPOPT) where this process has not built the batch's
+#: fast path: the build costs more than it saves on so few.
 SINGLE_SOLVES_BELOW = 200
 
 
@@ -132,14 +126,13 @@ class BatchOptions:
     chunk
         Cases per chunk: the unit of progress and of the work sent to a Dask worker.
     single_solves_below
-        A batch of fewer cases is solved case by case where this process has not built its fast
-        path (None: :data:`SINGLE_SOLVES_BELOW`).
+        Fewer cases are solved case by case where this process has not built the fast path
+        (None: :data:`SINGLE_SOLVES_BELOW`).
     accepted
-        A case whose collocation equations' largest residual stays above this after the fast
-        path's Newton steps is solved by IPOPT.
+        A case whose largest collocation residual stays above this after Newton's steps goes to IPOPT.
     threads
         Threads of the mapped calls and of chunks side by side (None: the CPUs this process may
-        use; 1 on a Dask worker, whose own threads run the chunks).
+        use, 1 on a Dask worker).
     """
 
     chunk: int = 256
@@ -196,8 +189,7 @@ class SolveOptions:
 
 
 def solve_options(options: SolveOptions | None, verbose: bool = False) -> SolveOptions:
-    """The options of a call: as given (or the defaults), printing IPOPT's iterations where
-    ``verbose``."""
+    """The options of a call (the defaults where None), printing IPOPT's iterations where ``verbose``."""
     if options is None:
         options = SolveOptions()
     elif not isinstance(options, SolveOptions):

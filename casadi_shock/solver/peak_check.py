@@ -1,10 +1,8 @@
 """Independent check of a solution's force maximum: re-integrate the motion to its time.
 
-Eq 28 on the re-integrated state at the time of F_max is compared with F_max, and -F'/F'' along
-the motion there says how far the re-integrated force's maximum lies. As for t_f
-(:mod:`casadi_shock.solver.verification`), a DOP853 march in fixed steps decides where its error
-bound leaves no doubt, and CVODES otherwise. The march is the verification's own: from its last
-step before the time of F_max (and the half march's), one more DOP853 step reaches that time.
+Eq 28 on the re-integrated state at the time of F_max is compared with F_max, and -F'/F'' there
+says how far the re-integrated maximum lies. One DOP853 step from the verification's march (and its
+half march) decides where its error bound leaves no doubt, CVODES otherwise.
 """
 
 from __future__ import annotations
@@ -43,9 +41,8 @@ class PeakVerification:
         |F re-integrated - F_max| / F_max, Eq 28 on the re-integrated state at the time of F_max
         (on the side of T_0 the peak lies on).
     time_error
-        How far the re-integrated force's maximum lies from the time of F_max, as a share of t_f,
-        -F'/F'' along the motion there (0 where the peak is held at an end of a phase: at T_0
-        just after the jump, or at T = 0 or 1).
+        How far the re-integrated force's maximum lies from the time of F_max, a share of t_f:
+        -F'/F'' there (0 where the peak is held at T_0 or at T = 0 or 1).
     verified_by
         The integrator that decided: "DOP853" (the march) or "CVODES".
     tolerance
@@ -72,12 +69,9 @@ def verify_peak(
     tolerance: float = TOLERANCE,
     march: np.ndarray | None = None,
 ) -> PeakVerification:
-    """Re-integrate to the time of F_max and compare Eq 28 there with F_max.
-
-    The verification's DOP853 march (``march``, :func:`explicit_check`'s output at this t_f;
-    None: marched here) decides where its error bound leaves no doubt (:func:`peak_step`);
-    otherwise the march with four times the steps does, and where even that leaves it
-    undecided, CVODES."""
+    """Re-integrate to the time of F_max and compare Eq 28 there with F_max: the verification's
+    march decides where it can (``march``, :func:`explicit_check`'s at this t_f; None: marched
+    here), else the march of four times the steps, else CVODES."""
     n_coefficients, tethered = coefficients_of(p), tethered_of(p)
     step = peak_step(n_coefficients, phase, tethered)
     for multiplier in (1, 4):
@@ -103,10 +97,9 @@ def verify_peak(
 def check_peak(
     tr: Transcription, p: np.ndarray, w: np.ndarray, peak: Peak, held: bool, check: Verification
 ) -> PeakVerification:
-    """A force maximum of a solution ``w`` checked against the re-integrated motion: by
-    :func:`verify_peak` for an unreefed opening, by CVODES from the segment's re-integrated start
-    (``check.starts``, :func:`~casadi_shock.solver.verification.verify_chain`'s) for a reefed one.
-    Raises SolverError where CVODES fails."""
+    """A force maximum of a solution ``w`` checked: by :func:`verify_peak` where unreefed, else by
+    CVODES from the segment's re-integrated start (``check.starts``). Raises SolverError where
+    CVODES fails."""
     tolerance = check.tolerance
     if not tr.n_lines:
         return verify_peak(p, float(w[0]), peak.T, peak.phase, peak.force, held, tolerance, check.march)
@@ -125,9 +118,8 @@ def segment_peak_check(
     held: bool,
     tolerance: float,
 ) -> PeakVerification:
-    """A force maximum at T = bounds[1] of a segment checked by CVODES: the segment re-integrated
-    from ``start`` (at T = bounds[0], its t_f bounds[2]) to T, and Eq 28 there compared with
-    ``force``; -F'/F'' along the motion says how far the re-integrated maximum lies."""
+    """A force maximum at T = bounds[1] of a segment checked by CVODES: re-integrated from
+    ``start`` (at T = bounds[0], its t_f bounds[2]) to T, Eq 28 there compared with ``force``."""
     T_start, T, scale = (float(b) for b in bounds)
     x = np.asarray(start, dtype=float)
     if T > T_start:
@@ -157,8 +149,8 @@ def peak_verification_from_march(
     bound: float,
     tolerance: float = TOLERANCE,
 ) -> PeakVerification | None:
-    """The peak's check from the march's (F, F', F'', bound) at its time where it passes with its
-    bound to spare; None otherwise (CVODES decides)."""
+    """The peak's check from the march's (F, F', F'', bound) where it passes with its bound to
+    spare; None otherwise."""
     error = relative_error(F, force)
     widened = bound / abs(force) if force else math.inf
     time_error = time_off(held, slope, curvature)
@@ -172,9 +164,9 @@ def peak_verification_from_march(
 @built(64)
 def peak_step(n_coefficients: int, phase: int, tethered: bool = False, merged: bool = False) -> ca.Function:
     """(t_f, p, T, start, start_half) -> (F, dF/dT, d2F/dT2, bound) at T in ``phase`` (0: drag
-    only, 1: inflation): one DOP853 step to T from the march's last state [x; T] before it, and
-    one from the half march's (:func:`~casadi_shock.solver.verification.marched_states`).
-    ``bound`` is |F - F_half| plus BOUND_FLOOR F. Compiled where the cache holds it."""
+    only, 1: inflation): one DOP853 step to T from the march's and the half march's last state
+    [x; T] before it (:func:`~casadi_shock.solver.verification.marched_states`); ``bound`` is
+    |F - F_half| + BOUND_FLOOR F. Compiled where the cache holds it."""
     identity = (n_coefficients, phase, tethered, merged, BOUND_FLOOR)
     return compiled("peak_step", lambda: _peak_step(*identity[:4]), *identity)
 

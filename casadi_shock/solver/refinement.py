@@ -1,9 +1,8 @@
 """Where a mesh whose solution fails its verification is refined.
 
-An unreefed opening's mesh is graded in the drag-only phase where that is many deceleration or
-turning times long, else its intervals are split where the collocation defect is largest. A
-reefed opening's segments keep equal intervals: those of the kinds of segment whose own error is
-largest are doubled.
+An unreefed mesh is graded in a drag-only phase many deceleration or turning times long, else
+split where the collocation defect is largest; a reefed mesh doubles the intervals of the kinds
+of segment whose own error is largest. The docs' numerical-method page explains both.
 """
 
 from __future__ import annotations
@@ -22,19 +21,16 @@ from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import Parameters
 from casadi_shock.physics.stages import KINDS
 
-#: A drag-only period longer than this many deceleration times tau per interval is graded: its
-#: intervals (at least GRADED_INTERVALS) grow geometrically from a first one no wider than tau,
-#: the grading a power of ten so that few transcriptions are built.
+#: A drag-only period of more deceleration times tau per interval is graded: at least GRADED_INTERVALS
+#: geometric intervals, the first no wider than tau, graded by a power of ten (few transcriptions to build).
 TAUS_PER_INTERVAL = 32
 GRADED_INTERVALS = 16
 
 
 def resolving(collocation: Collocation, params: Parameters, filling_time: float) -> Collocation:
-    """The mesh graded to follow the drag-only period where it is many deceleration or turning
-    times long: a light load with a large drag area loses most of its speed in the first few
-    tau (v = v_s / (1 + t / tau) without gravity), and a load snatched near rest across gravity
-    is turned to the vertical in the first few v_s / (g sin theta_s), which equal intervals
-    cannot follow; geometric intervals, their widths growing as t does, can."""
+    """The mesh graded to follow a drag-only period many deceleration times tau
+    (v = v_s / (1 + t / tau) without gravity) or turning times v_s / (g sin theta_s) long, which
+    equal intervals cannot follow. Raises SolverError where even the finest grading cannot."""
     if params.tethered:  # the speed is held: nothing to follow
         return collocation
     tau, turning = float(equations.deceleration_time(params)), equations.turning_time(params)
@@ -90,10 +86,9 @@ def finer(
     share: float,
     failed: tuple[int, ...] = (),
 ) -> Collocation:
-    """The next mesh after a solution that failed its verification: graded where the drag-only
-    period asks (judged after the first mesh only), else split where its defect is largest; a
-    reefed opening's with the intervals of its worst kinds of segment doubled, and those of the
-    segments whose force maximum failed its check (``failed``)."""
+    """The next mesh after a failed verification: graded where the drag-only period asks (after
+    the first mesh only), else split where the defect is largest; a reefed one's worst kinds of
+    segment doubled, with those whose force maximum failed (``failed``)."""
     if tr.n_lines:
         kinds = worst_kinds(tr, p, w)
         kinds += tuple(dict.fromkeys(tr.segments[i].kind for i in failed if tr.segments[i].kind not in kinds))
@@ -113,9 +108,8 @@ def largest(tr: Transcription, collocation: Collocation) -> int:
 
 
 def worst_kinds(tr: Transcription, p: np.ndarray, w: np.ndarray) -> tuple[str, ...]:
-    """The kinds of segment to refine: those whose own error (each segment integrated from its
-    collocated start, its end compared with the collocated end) is at least a tenth of the
-    largest."""
+    """The kinds of segment whose own error (integrated from the collocated start, against the
+    collocated end) is at least a tenth of the largest."""
     timing = tr.timing_at(w, p)
     speed = speed_scale_of(p)  # the states' scale
     errors: dict[str, float] = {}

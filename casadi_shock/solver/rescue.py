@@ -1,11 +1,8 @@
 """Where IPOPT does not converge from the transcription's guess: t_f found first by shooting.
 
-Eq 27's imbalance Q(1; t_f) - 1 is evaluated by the verification's DOP853 march at many t_f at
-once, log-spaced around the constant-speed estimate (by CVODES where the march finds no change
-of sign); its first change of sign is refined by bisection in log t_f, and IPOPT starts again from
-the states CVODES gives at that t_f. Where there is no change of sign, no filling time exists,
-and the error says why: the load stalls (and where: its speed reaches zero before the canopy
-fills) or the inflow cannot bring in the canopy's volume.
+Eq 27's imbalance Q(1; t_f) - 1 is scanned over log-spaced t_f, its first change of sign refined
+by bisection in log t_f, and IPOPT started from CVODES's states there; without one, no filling time
+exists and the error says why. The docs' numerical-method page explains the rescue.
 """
 
 from __future__ import annotations
@@ -30,18 +27,15 @@ SCAN_MULTIPLIER = 4
 BISECTIONS = 24  # 1e-8 of t_f: IPOPT takes it from there
 #: A load stalls where its speed falls to this share of the snatch speed.
 STALL = 1e-6
-#: The rate evaluations that one scan's stall checks (:func:`stall_point`) may spend in all:
-#: LSODA grinds without end where the inputs' time scales lie hundreds of orders apart (a snatch
-#: speed of 1e-300 ft/s, whose flight-path angle turns at g/v_s), and the most that a scan of
-#: the tests' stalling cases spends is 7,882.
+#: The rate evaluations one scan's stall checks (:func:`stall_point`) may spend: LSODA grinds
+#: without end where the inputs' time scales lie hundreds of orders apart (v_s = 1e-300 ft/s).
 STALL_EVALUATIONS = 50_000
 
 
 def scan_filling_time(p: np.ndarray, estimate: float) -> float:
     """The smallest t_f at which Eq 27 holds on the re-integrated motion, near enough to start
-    IPOPT: scanned by the DOP853 march, or by CVODES where the march finds no change of sign (a
-    fixed-step march may break down where the load turns over or slows down a lot), on every
-    other t_f of the scan and only up to its first change of sign.
+    IPOPT: by the DOP853 march, else by CVODES (on every other t_f, up to the first change of
+    sign), since a fixed-step march may break down where the load turns over or slows a lot.
 
     Raises
     ------
@@ -79,10 +73,7 @@ def _by_march(p: np.ndarray):
 
 def _by_cvodes(p: np.ndarray):
     """t_f -> (Q(1) - 1, usable) by CVODES; unusable where it stops or the speed is not positive.
-
-    CVODES grinds for long where the speed falls to zero; once a t_f has been unusable, each
-    later one is first tried by :func:`stall_point`, which stops where the load does.
-    """
+    After an unusable t_f, :func:`stall_point` tries each first (CVODES grinds where v falls to 0)."""
     stalled, spent = False, [0]
 
     def imbalance(times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -119,9 +110,8 @@ def _bisect(imbalance, low: float, high: float, short: bool = True) -> float:
 
 
 def start_at(tr: Transcription, p: np.ndarray, filling_time: float) -> np.ndarray:
-    """A start for IPOPT at a t_f: the states at the nodes by CVODES (an RK4 march through the
-    grid may blow up where the speed falls fast), by the transcription's RK4 march where CVODES
-    stops."""
+    """A start for IPOPT at a t_f: the nodes' states by CVODES (an RK4 march may blow up where
+    the speed falls fast), by the transcription's RK4 march where CVODES stops."""
     drag_grid, grid = (tuple(tr.node_positions(phase)[1:].tolist()) for phase in (0, 1))
     try:
         drag, inflation = motion(p, filling_time, drag_grid, grid)
@@ -162,9 +152,8 @@ def _no_filling_time(
 
 def stall_point(p: np.ndarray, filling_time: float, spent: list[int] | None = None) -> float | None:
     """The T at which the speed falls to STALL of the snatch speed with this t_f (None where it
-    does not), by scipy's LSODA through both phases' rates, stopping at that event; ``spent``
-    counts the rate evaluations of a scan's calls, which may spend STALL_EVALUATIONS in all
-    (SolverError beyond)."""
+    does not), by scipy's LSODA; ``spent`` counts a scan's rate evaluations, at most
+    STALL_EVALUATIONS (SolverError beyond)."""
     spent = [0] if spent is None else spent
     from scipy.integrate import solve_ivp  # not at import: scipy.integrate is slow to import
 
@@ -195,7 +184,7 @@ def stall_point(p: np.ndarray, filling_time: float, spent: list[int] | None = No
         stalls.terminal = True
         if not np.all(np.isfinite(x)):  # the motion has left the numbers: it does not stall
             return None
-        # the speed's absolute tolerance in proportion to it: 1e-10 of a speed of 1e300 is no tolerance
+        # an absolute tolerance on the speed in proportion to it (1e-10 of 1e300 is none)
         atol = np.array([1e-10 * speed, 1e-10, 1e-10][: len(x)])
         try:
             found = solve_ivp(rates, (T_start, T_end), x, method="LSODA", events=stalls, rtol=1e-8, atol=atol)

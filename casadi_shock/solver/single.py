@@ -46,19 +46,18 @@ def solve(
     problem
         The case, or the path of its problem file; see :func:`casadi_shock.load_problem`.
     collocation
-        The discretisation; the default meets a relative 1e-7 on t_f and F_max. A reefed
-        problem (``[[reefing]]``) takes equal intervals (of each kind of segment), its every
-        stage's fill time solved for at once.
+        The discretisation; a reefed problem (``[[reefing]]``) takes equal intervals (of each
+        kind of segment).
     verbose
         Let IPOPT print its iterations (``options.ipopt.verbose`` too).
     options
-        IPOPT's options, the verification's tolerance and the refinement's limits
-        (:class:`~casadi_shock.SolveOptions`); the defaults where None.
+        IPOPT's, the verification's and the refinement's (:class:`~casadi_shock.SolveOptions`);
+        the defaults where None.
 
     Returns
     -------
     Solution
-        Verified by an independent re-integration at the t_f found (:mod:`casadi_shock.solver.verification`).
+        Verified by an independent re-integration at the t_f found.
 
     Raises
     ------
@@ -73,8 +72,7 @@ def solve(
 def solve_case(
     problem: Problem, collocation: Collocation | None = None, options: SolveOptions | None = None
 ) -> Solution:
-    """:func:`solve` of a Problem without the validity warning (a batch warns of all its cases
-    at once)."""
+    """:func:`solve` of a Problem without the validity warning (a batch warns of all at once)."""
     solution = solution_of(collocate_problem(problem, collocation, options), problem.units)
     return dataclasses.replace(
         solution,
@@ -116,9 +114,8 @@ def solve_parameters(
 ) -> Solution:
     """Solve one case given as model parameters in consistent units.
 
-    The checks of a problem are made here too: each number's limits, and those that need the
-    model (a positive area, a real canopy shape, inflow that fills the canopy). The parameters'
-    units are the caller's to keep; ``units`` names them in the solution.
+    A problem's checks are made here too (each number's limits, a positive area, a real canopy
+    shape, inflow that fills the canopy); ``units`` names the parameters' units in the solution.
     """
     check_numbers(params)
     if not isinstance(units, str) or units not in unit_systems.GRAVITY:
@@ -130,8 +127,8 @@ def solve_parameters(
 
 @dataclass(frozen=True)
 class StagePeak:
-    """A stage of the results (an unreefed opening's one inflation, or a reefed opening's
-    inflation or hold), its force maximum and that maximum's check."""
+    """A stage of the results (an unreefed opening's one inflation, a reefed one's inflation or
+    hold), its force maximum and that maximum's check."""
 
     name: str
     kind: str  # "inflation" or "hold"
@@ -163,8 +160,7 @@ class StagePeak:
 
 @dataclass(frozen=True)
 class Collocated:
-    """A verified collocation solution of any opening, with what results, histories and
-    sensitivities need of it."""
+    """A verified collocation solution, with what results, histories and sensitivities need."""
 
     transcription: Transcription
     params: Parameters
@@ -191,8 +187,7 @@ class Collocated:
 
 @dataclass(frozen=True)
 class Failure:
-    """What failed a solution's verification, and the segments whose check it was (a force
-    maximum's; none where the motion's check failed)."""
+    """What failed a solution's verification, and the segments of a force maximum that failed."""
 
     message: str
     segments: tuple[int, ...] = ()
@@ -208,14 +203,10 @@ def collocate(
     """Solve and verify one case given as model parameters; locate the force's maximum, each
     stage's of a reefed opening (its ``structure`` and staged parameter vector ``vector``).
 
-    A solution whose fill times (Eq 27), velocities, F_max or time of F_max fail their check
-    against the re-integrated motion is not returned: the mesh is refined
-    (:mod:`casadi_shock.solver.refinement`) as ``options.refinement`` allows, each solve started
-    from the last. Where IPOPT does not converge from an unreefed opening's guess, t_f is found by
-    shooting first (:mod:`casadi_shock.solver.rescue`, which says why where no filling time
-    exists) and IPOPT starts again from there; a reefed opening's guess marches its stages
-    (:func:`~casadi_shock.numerics.guess.marched_guess`). A SolverError says what was tried if no mesh gives
-    a verified solution.
+    A solution that fails verification is refined (:mod:`casadi_shock.solver.refinement`) and
+    solved again from the last, as ``options.refinement`` allows; where IPOPT does not converge
+    from an unreefed guess, t_f is found by shooting (:mod:`casadi_shock.solver.rescue`). Raises
+    SolverError, listing the meshes tried, where none gives a verified solution.
     """
     collocation = collocation or Collocation()
     if not isinstance(collocation, Collocation):
@@ -238,10 +229,8 @@ def collocate(
             start = start_at(tr, p, scanned)
         w, stats, failure = _ipopt(tr, p, options, start)
         if failure and scanned is None and not reefed:
-            # IPOPT did not converge from the guess: find t_f by shooting first, then start again
             inflow, to_fill = inflow_numbers(n, p)
-            # centred on the states' speed scale: a load snatched near rest fills its canopy at
-            # the speed gravity gives it, far from the snatch speed's t_f
+            # by the states' speed scale: a load snatched near rest fills at the speed gravity gives it
             scanned = scan_filling_time(p, to_fill / (inflow * float(speed_scale_of(p))))
             # a drag-only period many deceleration times long goes straight to a graded mesh
             resolved = refinement.resolving(collocation, params, scanned)

@@ -46,7 +46,7 @@ class Stage:
     filling_time
         The inflation's t_f (its continuity equation's), s; None for a hold.
     max_force, time_of_max_force
-        The force's maximum over the stage (its ends' own values included) and when, s after snatch.
+        The force's maximum over the stage (its ends included) and when, s after snatch.
     """
 
     name: str
@@ -71,22 +71,18 @@ class SolverReport:
     continuity_residual
         Eq 27's residual, Q(1) - 1, from the independent re-integration at the solution's t_f.
     velocity_error
-        abs(v(1) re-integrated - v(1) by collocation) / v_s (or by sqrt(g D_o) where that is
-        larger: the states' speed scale).
+        abs(v(1) re-integrated - v(1) by collocation) / max(v_s, sqrt(g D_o)).
     verified_by
-        The integrator that decided the check: "DOP853" (the explicit march in fixed steps) or
-        "CVODES" (where the march's error bound left it undecided); see
-        :mod:`casadi_shock.solver.verification`.
+        The integrator that decided the check: "DOP853" (the fixed-step march) or "CVODES"
+        (where the march's error bound left it undecided).
     max_force_error
-        abs(F_max re-integrated - F_max) / F_max: Eq 28 on the re-integrated state at the time
-        of F_max.
+        abs(F_max re-integrated - F_max) / F_max, by Eq 28 at the time of F_max.
     time_of_max_force_error
         How far the re-integrated force's maximum lies from the time of F_max, a share of t_f.
     mesh
         The discretisation the solution was found and verified on.
     refinements
-        How many times that mesh was refined from the one asked for, each time because the
-        coarser one failed verification.
+        How many times the mesh asked for was refined, each after a failed verification.
     """
 
     status: str
@@ -107,8 +103,7 @@ class Solution:
     Attributes
     ----------
     filling_time
-        t_f, s; for a reefed opening, the time from snatch to full inflation (the end of its last
-        stage; each stage's own fill time is in ``stages``).
+        t_f, s; for a reefed opening, from snatch to full inflation (each stage's in ``stages``).
     max_force, time_of_max_force
         F_max (Eq 28) and when it occurs, s after snatch (over every stage of a reefed opening).
     final_velocity
@@ -116,8 +111,7 @@ class Solution:
     opening_shock_factor
         X = F_max / (0.5 rho v_s^2 C_Dp S_pmax); None when the steady drag is zero.
     units
-        The unit system, "imperial" (ft, lbf, slug, s) or "SI" (m, kg, N, s): :meth:`unit`
-        gives each result's unit.
+        The unit system, "imperial" (ft, lbf, slug, s) or "SI" (m, kg, N, s); see :meth:`unit`.
     solver
         Status, iterations and verification.
     history
@@ -160,9 +154,8 @@ class Solution:
         return dataclasses.replace(self._trajectory.history(), units=self.units)
 
     def history_at(self, T: np.ndarray | None = None, *, time: np.ndarray | None = None) -> History:
-        """The histories at given times: dimensionless T in [0, 1] of an unreefed opening, or
-        ``time`` in s after snatch, from 0 to :attr:`filling_time`, of any opening. A time on a
-        boundary (T_0, the end of a stage, a cut) is taken just after it."""
+        """The histories at an unreefed opening's dimensionless T in [0, 1], or at ``time`` in s
+        after snatch up to :attr:`filling_time`; a time on a boundary is taken just after it."""
         if (T is None) == (time is None):
             raise ProblemError("history_at takes T or time, one of them")
         if T is not None:
@@ -188,9 +181,8 @@ class Solution:
         return out
 
     def to_dict(self) -> dict:
-        """The results as a JSON-ready dict: the scalar results, the solver's report, the measured
-        values and stages where there are any, the unit system and ``units``, the unit of every
-        number by its field's name."""
+        """The results as a JSON-ready dict: the scalar results, the solver's report, any measured
+        values and stages, the unit system, and ``units``: each number's unit by field."""
         out = {
             "name": self.name,
             "filling_time": self.filling_time,
@@ -286,10 +278,8 @@ class Solution:
         return plotting.html_table(self.name or "Solution", rows)
 
     def plot(self, ax=None, measured: bool = True, **style):
-        """The force history over time after snatch, with F_max marked (and the measured F_max
-        and t_f where the problem has them, a reefed opening's stages), on ``ax`` (a new
-        figure's where None); ``style`` goes to the history's line (``label``, ``color``, ...).
-        Returns the Axes."""
+        """The force history with F_max marked (and any measured F_max and t_f, a reefed opening's
+        stages) on ``ax`` (a new figure's where None), ``style`` for its line; returns the Axes."""
         style = {"color": "C0", "label": "calculated", **style}
         ax = self.history.plot("force", ax=ax, **style)
         force = self.unit("max_force")

@@ -1,14 +1,10 @@
 """Independent check of a collocation solution: re-integrate the motion.
 
-At the fill times the solver found, the segments are integrated again by methods that share
-nothing with the collocation but the model's rates; every stage's Eq 27 residual Q(1) - 1 and the
-velocity at every segment's end say whether the discretised answer is the true one (as dymos'
-``simulate()`` does for its solutions). An unreefed opening is checked in two tiers, the same for
-a single solve and for every case of a batch: a DOP853 march in fixed steps and again with half
-of them, whose difference bounds the march's error, passes a solution that is clearly within the
-tolerance; CVODES decides everything else (a failure is never decided by the fixed-step march
-alone). A reefed opening's segments are re-integrated by CVODES. The docs' verification page
-explains the tiers and the tolerance.
+At the solved fill times the segments are integrated again by methods that share only the
+model's rates with the collocation, and every stage's Eq 27 residual Q(1) - 1 and each segment's
+end velocity compared. An unreefed opening: a DOP853 march in fixed steps, its error bounded by the
+march of half the steps, passes what is clearly within the tolerance, and CVODES decides the rest;
+a reefed opening: CVODES. The docs' verification page explains the tiers and the tolerance.
 """
 
 from __future__ import annotations
@@ -47,8 +43,7 @@ class Verification:
     continuity_residual
         Q(1) - 1: Eq 27's imbalance as a share of V_max - V(T_0).
     velocity_error
-        |v(1) re-integrated - v(1) of the collocation| / v_s (by the states' speed scale,
-        sqrt(g D_o), where a load is snatched slower than that: near rest).
+        |v(1) re-integrated - v(1) of the collocation| / max(v_s, sqrt(g D_o)).
     final_velocity
         v(1) re-integrated.
     verified_by
@@ -60,7 +55,7 @@ class Verification:
     continuity_residual: float
     velocity_error: float
     final_velocity: float
-    verified_by: str = "CVODES"  # or "DOP853", the explicit march, where it decided
+    verified_by: str = "CVODES"
     tolerance: float = TOLERANCE
     #: Per inflation stage, its Q_i(1) - 1 (a reefed opening's; the largest is
     #: ``continuity_residual``); the states re-integrated at every segment's start.
@@ -83,12 +78,8 @@ class Verification:
 
 
 def integrate(p: np.ndarray, filling_time: float, grid: tuple[float, ...] = (1.0,)) -> np.ndarray:
-    """The motion at ``filling_time`` by CVODES: the inflation phase's states at ``grid``.
-
-    ``grid`` holds positions s in (0, 1] of the inflation phase, T = T_0 + (1 - T_0) s; the
-    result has one column (v, theta, Q) per position. ``p`` is an unreefed opening's parameter
-    vector (:meth:`Parameters.vector`).
-    """
+    """The motion of an unreefed opening (``p``) at ``filling_time`` by CVODES: (v, theta, Q) at
+    each position s in (0, 1] of ``grid``, T = T_0 + (1 - T_0) s, one column each."""
     return motion(p, filling_time, (1.0,), grid)[1]
 
 
@@ -122,11 +113,8 @@ def verify_chain(
     tr: Transcription, p: np.ndarray, w: np.ndarray, tolerance: float = TOLERANCE
 ) -> Verification:
     """Integrate every segment of a solution ``w`` again at its fill times and compare each
-    stage's Q_i(1) and the velocity at every segment's end with the collocation's.
-
-    An unreefed opening is checked by :func:`verify` (the explicit march, CVODES where it leaves
-    doubt); a reefed one by CVODES, segment after segment from the re-integrated state.
-    Raises SolverError where CVODES fails."""
+    stage's Q_i(1) and every segment's end velocity: by :func:`verify` where unreefed, else by
+    CVODES from segment to segment. Raises SolverError where CVODES fails."""
     if not tr.n_lines:
         return verify(p, float(w[0]), float(tr.final_velocity(w, p)), tolerance)
     timing = tr.timing_at(w, p)
@@ -161,9 +149,8 @@ def verification_from_march(
     tolerance: float = TOLERANCE,
 ) -> Verification:
     """The check from the explicit march's (Q(1) - 1, v(1), error bound) where it passes with
-    its bound to spare; CVODES decides everything else (a failure too: where the motion is far
-    from the march's asymptotic regime, a load that slows down and turns over, the bound can
-    understate the march's own error)."""
+    its bound to spare; CVODES decides the rest, failures too (the bound can understate the
+    march's error far from its asymptotic regime)."""
     scale = float(speed_scale_of(p))  # v_s, or sqrt(g D_o) for a load snatched near rest
     error = abs(velocity - final_velocity) / scale
     worst = max(abs(continuity), error)
@@ -186,9 +173,9 @@ def explicit_check(
     """(t_f, p) -> (Q(1) - 1, v(1), bound, the marches' steps): the DOP853 march in
     ``multiplier`` times :data:`STEPS` fixed steps.
 
-    ``bound`` is the larger of |Q(1) - Q_half(1)| and |v(1) - v_half(1)| / v_s, plus BOUND_FLOOR,
-    where the ``half`` march takes half the steps. Then every step of both marches, phase by
-    phase, as :func:`marched_states` reads them. Compiled where the cache holds it.
+    ``bound`` is max(|Q(1) - Q_half(1)|, |v(1) - v_half(1)| / v_s) + BOUND_FLOOR, the half march
+    taking half the steps; then every step of both, as :func:`marched_states` reads them.
+    Compiled where the cache holds it.
     """
     identity = (n_coefficients, multiplier, tethered, merged, STEPS, BOUND_FLOOR)
     return compiled("explicit_check", lambda: _explicit_check(*identity[:4]), *identity)
@@ -221,8 +208,7 @@ def marched_states(
     march: np.ndarray, multiplier: int, phase: int, T: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """From :func:`explicit_check`'s output (a column per case), each case's last state [x; T]
-    at or before its T in ``phase`` (0: drag only, 1: inflation), of the march and of the half
-    march: where one DOP853 step to T goes on from."""
+    at or before its T in ``phase`` (0: drag only, 1: inflation), of the march and the half march."""
     march = np.asarray(march, dtype=float).reshape(len(march), -1)
     T = np.asarray(T, dtype=float).ravel()
     rows, at, out = 3 + phase, 3, []

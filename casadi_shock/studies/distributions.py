@@ -99,7 +99,7 @@ class Distribution:
 
     def _truncated(self):
         """The truncated normal as scipy's frozen distribution."""
-        import scipy.stats  # not at import: it is slow to import, and only this distribution needs it
+        import scipy.stats  # here: slow to import, and only this distribution needs it
 
         mean, sd, low, high = self.parameters
         return scipy.stats.truncnorm((low - mean) / sd, (high - mean) / sd, loc=mean, scale=sd)

@@ -1,9 +1,7 @@
-"""Sweeps and Monte Carlo dispersions over the inputs of a problem.
+"""Sweeps and Monte Carlo dispersions over the inputs of a problem, named by their dotted keys.
 
-Inputs are named by their dotted problem-file keys. Every case is solved by the batch fast path
-(:mod:`casadi_shock.solver.batch`), in chunks, locally or on a Dask cluster; a case with bad
-inputs or a failed solve is kept in the table with its status and reason. A reefed problem's
-table has a column per stage result too ("disreef.max_force", ...).
+The cases are solved by the batch fast path (:mod:`casadi_shock.solver.batch`) in chunks, here or
+on a Dask cluster; a case with bad inputs or a failed solve keeps its row, with its reason.
 """
 
 from __future__ import annotations
@@ -200,9 +198,8 @@ def _on_cluster(
 
 def _client_of(address: str):
     """A Dask client of the scheduler at ``address``, or a ProblemError within SCHEDULER_TIMEOUT
-    and a little more: it is opened on a thread of its own, since Dask's own timeout does not
-    end the wait on a server that takes the connection and never answers (dask/distributed
-    issue 8071), and such a thread is left to the process's end."""
+    and SCHEDULER_GRACE: opened on a thread of its own (left to the process's end), since Dask's
+    timeout does not end the wait on a server that never answers (dask/distributed issue 8071)."""
     try:
         from distributed import Client
     except ImportError:
@@ -232,12 +229,8 @@ def _client_of(address: str):
 def _here(
     chunks: list, collocation: Collocation | None, options: SolveOptions, count: int, progress: bool | None
 ) -> list:
-    """The chunks solved in this process: side by side on :func:`~casadi_shock.solver.batch.threads`
-    threads, each chunk's mapped calls on one, where there are several of both. CasADi lets go of
-    the GIL while it evaluates, so one chunk's Python (building its cases, the verification's
-    bookkeeping) goes on while another's equations are evaluated (``benchmarks/batch_speed.py``
-    measures the cases a second beside one chunk at a time). The results are the same: a case's
-    numbers do not depend on the threads."""
+    """The chunks solved in this process, side by side on :func:`~casadi_shock.solver.batch.threads`
+    threads (CasADi lets go of the GIL while it evaluates), each chunk's mapped calls on one."""
     workers = min(threads(options), len(chunks))
     if workers <= 1:
         return [
@@ -249,9 +242,8 @@ def _here(
 
 
 def neighbourly_order(values: dict[str, np.ndarray]) -> np.ndarray:
-    """An order of the cases that keeps neighbours in input space together (a Z-order curve over
-    the inputs' ranks), so that each chunk spans a compact region: the batch's first-order
-    prediction from one case of the chunk is then closer for all of them."""
+    """An order of the cases along a Z-order curve over the inputs' ranks, so that each chunk spans
+    a compact region for its anchor's first-order prediction."""
     columns = [np.asarray(column, dtype=float) for column in values.values()]
     count = len(columns[0])
     if count == 0:
@@ -267,8 +259,7 @@ def neighbourly_order(values: dict[str, np.ndarray]) -> np.ndarray:
 
 
 def _numbers(key: str, column) -> np.ndarray:
-    """A column of an input's values (one number or a list of them) as finite floats;
-    ProblemError otherwise."""
+    """A column of an input's values (a number or a list) as finite floats, or ProblemError."""
     try:
         given = np.asarray(column)
         out = given.astype(float).ravel()
@@ -295,9 +286,8 @@ def _solve_chunk(
     n_threads: int | None = None,
 ) -> list[CaseResult]:
     """A chunk's cases (a problem and its inputs' columns of values), bad inputs recorded;
-    ``batch``: the whole batch's size, by which it is small or not (``options.batch``'s
-    ``single_solves_below``); ``n_threads``: the threads of its mapped calls (default:
-    :func:`batch.threads`)."""
+    ``batch``: the whole batch's size (for ``options.batch.single_solves_below``); ``n_threads``:
+    the threads of its mapped calls (default :func:`batch.threads`)."""
     problem, values = chunk
     return solve_varied(problem, values, collocation, batch, n_threads, options)
 
@@ -310,8 +300,8 @@ def _progress(chunks, count: int, progress: bool | None, n_chunks: int | None = 
 
 
 def _bar(n_chunks: int, count: int, progress: bool | None):
-    """A tqdm bar over the cases where asked, or by default where stderr is a terminal; it appears
-    only once the batch has run for PROGRESS_DELAY seconds. None for no bar."""
+    """A tqdm bar over the cases where asked, by default where stderr is a terminal, shown after
+    PROGRESS_DELAY seconds; None for no bar."""
     show = sys.stderr.isatty() if progress is None else progress
     if not show or n_chunks <= 1:
         return None

@@ -23,11 +23,9 @@ PERCENTILES = (50.0, 90.0, 99.0, 99.9)
 class Table:
     """One row per case: the varied inputs, the results and the status, as NumPy columns.
 
-    ``solved_by`` says which solver found a case ("Newton", the batch's fast path; "IPOPT",
-    where the fast path did not verify it; "IPOPT (single)", a batch too small to build the fast
-    path for) and ``verified_by`` which integrator decided its
-    verification ("DOP853" or "CVODES"); both are empty for a case with no results. ``units`` is
-    the problem's unit system: :meth:`unit` gives each column's unit.
+    ``solved_by`` says which solver found a case ("Newton", "IPOPT" or "IPOPT (single)") and
+    ``verified_by`` which integrator decided its verification ("DOP853" or "CVODES"), both empty
+    for a case with no results; ``units`` is the problem's unit system (:meth:`unit`).
     """
 
     inputs: dict[str, np.ndarray]
@@ -87,8 +85,7 @@ class Table:
         unit_systems.write_table(path, self.columns(), self.units_of_columns())
 
     def to_pandas(self):
-        """The table as a pandas DataFrame, the units in ``frame.attrs["units"]`` (pandas must be
-        installed)."""
+        """The table as a pandas DataFrame, the units in ``frame.attrs["units"]``."""
         return unit_systems.to_frame(self.columns(), self.units_of_columns())
 
     def __repr__(self) -> str:

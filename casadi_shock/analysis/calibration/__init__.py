@@ -1,8 +1,6 @@
-"""Unknown inputs estimated from tests: :func:`calibrate` (in :mod:`.estimation`) with its
-settings, :class:`CalibrationOptions` (:mod:`.options`); the ``ipopt`` method's one problem in
-:mod:`.problem`, solved in the rounds of :mod:`.rounds`; the result, :class:`Calibration`, and
-its statistics in :mod:`.result`.
-"""
+"""Unknown inputs estimated from tests: :func:`calibrate` (:mod:`.estimation`), its
+:class:`CalibrationOptions` (:mod:`.options`) and :class:`Calibration` (:mod:`.result`); the
+``ipopt`` method's one problem in :mod:`.problem`, solved in the rounds of :mod:`.rounds`."""
 
 from casadi_shock.analysis.calibration.estimation import calibrate
 from casadi_shock.analysis.calibration.options import CalibrationOptions

@@ -1,23 +1,11 @@
 """Unknown inputs estimated from tests: bounded weighted least squares.
 
-A test series leaves inputs unknown (a canopy's mass, the snatch altitude, the line length, the
-angle). :func:`calibrate` estimates named inputs (dotted keys) within bounds from the measured
-F_max and t_f of one or several tests (their ``[measured]`` tables) and from force traces: each
-measurement's residual is (computed - measured) / uncertainty, and the unknowns minimise half
-the sum of their squares. An unknown is shared by the series (one value) or separate per test.
-A trace's samples after the computed opening's end do not count (the model ends at full
-inflation), nor those within the fit's window around T_0.
-
-Two methods find the minimum. ``ipopt`` (the default) is one IPOPT problem with every test's
-collocation and fill times inside it (:mod:`.problem`, solved in the rounds of
-:mod:`.rounds`).
-``least-squares`` (the check of the first) is a trust-region reflective search
-(scipy's ``least_squares``) on the verified solves, its Jacobian exact by the implicit function
-theorem on each test's collocation equations (:mod:`casadi_shock.analysis.sensitivity`): one
-verified solve and one sensitivity solve per test and step. Whichever finds it, the estimate is
-then solved and verified test by test, and the residuals and statistics are those solves'.
-
-The result and its statistics: :mod:`.result`; the settings: :class:`.CalibrationOptions`.
+:func:`calibrate` estimates named inputs within bounds from the tests' measured F_max, t_f and
+force traces, minimising half the sum of the squared residuals (computed - measured) / sigma.
+``ipopt`` is one IPOPT problem of every test's collocation (:mod:`.problem`, in the rounds of
+:mod:`.rounds`); ``least-squares`` is scipy's trust-region reflective search on the verified
+solves, its Jacobian exact by the implicit function theorem. Either estimate is then solved and
+verified test by test. The docs' calibrate how-to explains both in words.
 """
 
 from __future__ import annotations
@@ -60,16 +48,14 @@ def calibrate(
     problems
         The tests, each with its ``[measured]`` F_max and/or t_f (or a trace).
     unknowns
-        The inputs to estimate and their bounds; each starts from the problem's value, held
-        inside its bounds.
+        The inputs to estimate and their bounds, each from the problem's value held inside them.
     separate
         Keys of ``unknowns`` estimated per test (the others are shared by all tests).
     traces
         Per test, a force trace (or None); every sample is a measurement.
     origin
-        Bounds (s) of each trace's snatch instant on its own clock, then fitted as one more
-        unknown per trace, ``origin[i]``: the model's time is the trace's minus it (None: the
-        trace's time 0 is the snatch).
+        Bounds (s) of each trace's snatch instant on its clock, fitted as unknown ``origin[i]``
+        (model time = trace time - origin); None: snatch at the trace's time 0.
     uncertainty, method
         The fields of a :class:`~casadi_shock.CalibrationOptions`, for a call without ``options``.
     options
@@ -107,8 +93,7 @@ def calibrate(
 
 
 def _tests(problems, traces) -> tuple[list[Problem], list[Trace | None]]:
-    """The tests as problems, each with its trace or None; ProblemError where they do not go
-    together."""
+    """The tests as problems, each with its trace or None; ProblemError where they do not fit."""
     problems = [as_problem(p) for p in (problems if isinstance(problems, (list, tuple)) else [problems])]
     if not problems:
         raise ProblemError("calibrate: give at least one test")
@@ -176,8 +161,7 @@ def _layout(problems, unknowns, separate, traced):
         for key in box:
             if key != ORIGIN and key not in known:
                 raise ProblemError(f"calibrate: {key!r} is not an input of {test}")
-        # the search may go to either bound of each unknown, the others at their starts: both
-        # must make a valid case
+        # the search may reach either bound of an unknown (the others at their starts): both valid
         inputs = {key: _inside(problem.value(key), *box[key]) for key in box if key != ORIGIN}
         for key in inputs:
             for bound in box[key]:
@@ -303,8 +287,7 @@ def _computed(problem: Problem, keys: list[str], rows, shift: float, window: flo
     if times.size:
         tr = collocated.transcription
         dp = parameter_derivatives(problem, keys, tr.n_coefficients)[1]
-        # samples outside the computed opening do not count (the model ends at full inflation),
-        # nor those around the force's jumps: their residual is 0
+        # a sample outside the computed opening or around a jump of the force has residual 0
         used = used_samples(tr, tr.timing_at(collocated.w, collocated.p), times, window)
         force = np.array([r[2] for r in rows if r[1] == "trace"])
         dF, dF_dt = np.zeros((len(times), len(keys))), np.zeros(len(times))

@@ -30,18 +30,15 @@ class CalibrationOptions:
     ipopt
         IPOPT's stopping rules and printing for the ``ipopt`` method's one problem.
     constraint_tolerance
-        IPOPT's ``constr_viol_tol``, in place of ``ipopt``'s tolerance: the largest unscaled
-        violation of the tests' collocation equations it accepts.
+        IPOPT's ``constr_viol_tol`` (not ``ipopt``'s tolerance): the largest unscaled violation
+        of the tests' collocation equations it accepts.
     uncertainty
-        The measurements' standard deviation as a share of the measured F_max, t_f or the
-        trace's peak.
+        The measurements' standard deviation as a share of the measured F_max, t_f or trace peak.
     method
-        ``ipopt`` (one IPOPT problem of every test's collocation) or ``least-squares`` (a
-        trust-region search on the verified solves); None: ``ipopt``, and ``least-squares``
-        where it does not settle.
+        ``ipopt`` (one IPOPT problem) or ``least-squares`` (a trust-region search on the verified
+        solves); None: ``ipopt``, then ``least-squares`` where it does not settle.
     rounds
-        The most solves of the ``ipopt`` method's problem, each from the verified solves at
-        the last estimate.
+        The most solves of the ``ipopt`` method's problem, each from the last verified solves.
     window
         Half-width in T of the window around T_0 whose trace samples do not count.
     """

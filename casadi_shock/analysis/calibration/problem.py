@@ -1,19 +1,14 @@
 """Calibration as one IPOPT problem: the unknowns beside every test's collocation and fill time.
 
 x = (u, w_1, ..., w_N, s): u the unknowns scaled to [0, 1] between their bounds, w_j test j's
-collocation variables (its fill times first; a test may be a reefed opening, its chain of
-segments), s the positions of the measured force maxima that are
-interior ones. Every test's parameter vector is affine in the unknowns' values v,
-p_j = b_j + D_j v (:mod:`.rounds` says why and gives b_j and D_j).
-
-Constraints: each test's collocation equations and Eq 27, so that each t_f stays its test's
-filling time, and, where a measured F_max is an interior maximum, dF/ds = 0 at its position s on
-its interval's polynomial (an F_max held at a phase's end, the jump at T_0 say, is the force
-there). Objective: half the sum of the squared weighted residuals (computed - measured) / sigma
-of every measured F_max, t_f and trace sample; a trace's samples are evaluated on the polynomial
-of the interval each is assigned to (:func:`casadi_shock.analysis.fitting.problem.slot_misfit`).
-The structure (a :class:`TestShape` per test) is built once per thread; every number is a
-parameter.
+collocation variables (fill times first; a reefed test's chain of segments), s the positions of
+the interior measured maxima. Test j's parameters are affine in the unknowns' values v,
+p_j = b_j + D_j v (:mod:`.rounds`). Constraints: each test's collocation equations and Eq 27,
+and dF/ds = 0 at each interior measured maximum (one held at a phase's end is the force there).
+Objective: half the sum of squared weighted residuals of every measured F_max, t_f and trace
+sample, a sample on its interval's polynomial
+(:func:`casadi_shock.analysis.fitting.problem.slot_misfit`). Built once per thread for each
+tuple of :class:`TestShape`; every number is a parameter.
 """
 
 from __future__ import annotations
@@ -40,11 +35,10 @@ PULL = 1e-8
 
 @dataclass(frozen=True)
 class TestShape:
-    """What fixes one test's part of the NLP: its discretisation, the entries of p each of its
-    unknowns moves (unknown's index, rows), its measured F_max and t_f in order, its maximum
-    (phase, interval, and s where it is held at a phase's end, else None), its trace's slots
-    per interval (None: no trace) and the index of its trace's snatch instant among the unknowns
-    (None: not fitted). Every number is a parameter."""
+    """What fixes one test's part of the NLP: its discretisation, the entries of p each unknown
+    moves (index, rows), its measured F_max and t_f in order, its maximum (phase, interval, and s
+    where held at a phase's end, else None), its trace's slots per interval (None: no trace) and
+    its trace's snatch instant's index among the unknowns (None: not fitted)."""
 
     structure: Structure
     collocation: Collocation

@@ -1,13 +1,11 @@
 """What a calibration found (:func:`casadi_shock.calibrate`): the estimates at the verified
 solves, their statistics, and how they are shown.
 
-The standard errors are Gauss-Newton's, from the weighted Jacobian J at the estimate: the
-covariance (J^T J)^-1 with the uncertainties taken as the measurements' standard deviations.
-An unknown is not identifiable when J's columns leave it undetermined, or its standard error is
-wider than its bounds. Undetermined means that it moves along a direction of the unknowns,
-each measured in its bounds' width, whose singular value of J is below IDENTIFIABLE of the
-largest (so the verdict does not depend on the unknowns' units); such an unknown's standard
-error is infinite, and its correlations are NaN.
+Standard errors are Gauss-Newton's, (J^T J)^-1 of the weighted Jacobian J at the estimate. An
+unknown is not identifiable where it moves along a direction of the unknowns (in units of their
+bounds' widths, so the verdict is free of units) whose singular value is below IDENTIFIABLE of
+the largest (its standard error is then infinite, its correlations NaN), or where its standard
+error is wider than its bounds.
 """
 
 from __future__ import annotations
@@ -21,8 +19,7 @@ from casadi_shock.analysis.calibration.rounds import ORIGIN
 from casadi_shock.problem import units as unit_systems
 from casadi_shock.problem.catalogue import input_unit
 
-#: Singular values of the weighted Jacobian below this share of the largest leave a direction of
-#: the unknowns undetermined.
+#: Singular values below this share of the largest leave a direction of the unknowns undetermined.
 IDENTIFIABLE = 1e-8
 
 
@@ -159,10 +156,8 @@ def _trace_rms(residuals) -> float | None:
 
 
 def _covariance(J: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(J^T J)^-1, and which unknowns J leaves undetermined: those a direction of the unknowns
-    in units of their bounds' widths moves (by more than 0.1 of its length) whose singular value
-    is below IDENTIFIABLE of the largest. The covariance is the pseudo-inverse's over the other
-    directions, in the unknowns' own units."""
+    """(J^T J)^-1 over the determined directions, in the unknowns' own units, and the unknowns an
+    undetermined direction moves by more than 0.1 of its length."""
     scaled = J * widths
     _, singular, vt = np.linalg.svd(scaled)
     largest = singular.max() if singular.size else 0.0

@@ -1,15 +1,13 @@
 """The rounds of a calibration's one IPOPT problem (:mod:`.problem`), and its numbers.
 
-Every test's parameter vector is affine in the unknowns' values v, p_j = b_j + D_j v: masses,
-lengths, angles and coefficients enter it linearly, and an altitude through the ICAO density, so
-that the problem's unknown is that density (kg/m^3), turned back into an altitude at the end (a
-least-squares estimate does not depend on such a change of variable).
+Every test's parameters are affine in the unknowns' values v, p_j = b_j + D_j v: masses, lengths,
+angles and coefficients enter linearly, an altitude as its ICAO density (kg/m^3), turned back
+into an altitude at the end (a least-squares estimate is invariant under the change).
 
-The intervals (the maximum's and the trace samples') are those of the start. :func:`estimate`
-solves, solves every test again at the estimate with the verified solver, and solves once more
-from there while the maximum or a sample has left its interval, the verified t_f and F_max
-differ from the problem's, or a trace's t_f or origin stopped at the round's own bound (a round
-moves a trace's samples by a quarter of an interval at most, so that their assignment holds).
+A round keeps its start's intervals (the maximum's, the samples'). :func:`estimate` solves every
+test again at the estimate with the verified solver and starts another round from there while
+the maximum or a sample has left its interval, the verified t_f or F_max differ, or a trace's t_f
+or origin stopped at the round's own bound (a quarter of an interval, so the assignment holds).
 """
 
 from __future__ import annotations
@@ -62,10 +60,9 @@ class Unknowns:
 
 @dataclass(frozen=True)
 class Test:
-    """One test at the current estimate: its verified solve, its measurements (what, measured,
-    sigma, time), dp/dv of each of its unknowns (index -> column), the window around T_0 whose
-    samples do not count, and its trace's snatch on the trace's clock (``shift``; ``origin`` its
-    unknown's index, or None where it is not fitted)."""
+    """One test at the current estimate: its verified solve, measurements (what, measured, sigma,
+    time), dp/dv of each unknown (index -> column), the window around T_0, and its trace's snatch
+    on the trace's clock (``shift``; ``origin``: its unknown's index, None where not fitted)."""
 
     problem: Problem
     found: Collocated
@@ -226,11 +223,10 @@ def _round(tests: list[Test], unknowns: Unknowns, x: np.ndarray, options: Calibr
         x0.append(found.w)
         upper = np.full(tr.n_variables, np.inf)
         lower = -upper
-        lower[: tr.n_stages] = 1e-3 * found.w[: tr.n_stages]  # every fill time stays positive
+        lower[: tr.n_stages] = 1e-3 * found.w[: tr.n_stages]
         if slots is not None:
             # A round moves the samples by about EXCURSION of an interval at most: each fill time
-            # by that share of its stage's intervals, the origin by as much of the first t_f; the
-            # next round goes on.
+            # by that share of its stage's intervals, the origin by as much of the first t_f.
             share = EXCURSION / max(layout.intervals for layout in tr.layouts if layout.phase.fills)
             fills = found.w[: tr.n_stages]
             lower[: tr.n_stages], upper[: tr.n_stages] = fills * (1 - share), fills * (1 + share)

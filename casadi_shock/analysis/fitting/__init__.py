@@ -1,8 +1,7 @@
 """Fitting the area polynomial (and optionally the inflow) to a measured force trace.
 
-:func:`fit_area` (in :mod:`.fit`) with its settings, :class:`FitOptions` (:mod:`.options`); its
-IPOPT problems in :mod:`.problem`, their data in :mod:`.objectives`, and its result,
-:class:`AreaFit`, in :mod:`.result`.
+:func:`fit_area` (:mod:`.fit`), its :class:`FitOptions` (:mod:`.options`) and :class:`AreaFit`
+(:mod:`.result`); its IPOPT problems in :mod:`.problem`, their data in :mod:`.objectives`.
 """
 
 from casadi_shock.analysis.fitting.fit import fit_area

@@ -1,21 +1,11 @@
 """Fitting the area polynomial (and optionally the inflow) to a measured force trace.
 
-One IPOPT problem: the polynomial's coefficients, t_f and the collocation states are all decision
-variables; the collocation equations and Eq 27 are constraints, so t_f stays the filling time of
-the fitted area; the objective is the squared difference between the calculated force at the
-history's grid points T and a smooth (cubic B-spline) interpolant of the trace at t = t_f T.
-Around the force's jumps (at T_0; a reefed opening's at every stage's end and cut) a window is
-left out of the objective: there the trace and the model jump at places that only coincide at
-the optimum. A reefed opening is fitted the same way, every stage's fill time a decision
-variable: the fitted polynomials are [inflation]'s, which the last stage uses and from which
-every stage whose own functions are not given derives its own. The IPOPT problems are built once per shape
-with the trace and the case as parameters (:mod:`.problem`), so a later fit of the same
-discretisation and degree does no symbolic work.
-
-Afterwards the fitted problem is solved again by :func:`casadi_shock.solve` (a solution whose t_f
-disagrees is an error), the residuals are taken at the trace's own samples, and the standard
-errors of the coefficients and of t_f come from the Gauss-Newton covariance sigma^2 (J^T J)^-1
-of those residuals, J by the implicit function theorem (with a(1) = k, on its null space).
+One IPOPT problem holds the polynomials, every fill time and the collocation states, with the
+collocation equations and Eq 27 as constraints, so t_f stays the fitted area's filling time. The
+misfit is taken first against a spline of the trace, then at its samples, outside windows around
+the force's jumps. The fitted problem is solved again; the standard errors are Gauss-Newton's,
+sigma^2 (J^T J)^-1 (on the null space of a(1) = k where imposed), J by the implicit function
+theorem. The docs' fit-area how-to explains the fit in words.
 """
 
 from __future__ import annotations
@@ -41,10 +31,8 @@ from casadi_shock.problem.measurements import Trace, read_trace
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.single import Collocated, collocate_problem, solve
 
-#: Another round of the misfit is made only where a sample has come to lie more than EXCURSION
-#: intervals outside the one it was assigned to (the polynomials of neighbouring intervals agree
-#: near their common end to the collocation's accuracy, so one a little past its interval is as
-#: good).
+#: Another misfit round is made only where a sample lies more than EXCURSION intervals outside
+#: its own (neighbouring intervals' polynomials agree near their common end).
 EXCURSION = 0.25
 
 
@@ -68,9 +56,8 @@ def fit_area(
     Parameters
     ----------
     problem
-        The system's data; its area and inflow functions are the starting point, and the inflow
-        is kept unless ``fit_inflow``. A reefed problem's [inflation] functions are fitted: the
-        last stage's, and those of every stage that takes its defaults from them.
+        The system's data and starting polynomials (the inflow kept unless ``fit_inflow``); a
+        reefed problem's [inflation] functions are fitted, the last stage's and its defaults'.
     trace
         A :class:`Trace` or a CSV file with columns ``time`` (s from snatch) and ``force``.
     degree
@@ -93,9 +80,8 @@ def fit_area(
     fitted, degrees = _degrees(problem, degree, inflow_degree, fit_area_polynomial, fit_inflow)
     _check_max_area(problem, "area" in fitted and steady_end, max_area)
     setup = _setup(problem, trace, fitted, degrees, steady_end, max_area, settings)
-    # Stage 1, to reach the optimum's basin: the calculated force against a spline through a
-    # coarse average of the trace at t = t_f T. Smooth in t_f where the trace is, but through
-    # noise the spline is rough in t_f, so it is only the way in.
+    # Stage 1 reaches the optimum's basin: the force against a spline of the trace at t = t_f T
+    # (rough in t_f through noise, so only the way in).
     guide = objectives.guide_data(setup.shape.transcription, setup.timing(setup.x0), trace, settings.window)
     scale = _objective_at(setup, setup.shape, setup.x0, guide)
     x = _minimise(setup, setup.shape, setup.x0, guide, scale)
@@ -104,9 +90,8 @@ def fit_area(
 
 @dataclass(frozen=True)
 class _Setup:
-    """What a fit keeps fixed: the problem and its own polynomials, the trace, the options, the
-    guide's shape, the case's vector (a reefed opening's staged one), IPOPT's start (w and the
-    fitted values) and bounds."""
+    """What a fit keeps fixed: the problem and its polynomials, the trace, the options, the guide's
+    shape, the case's (staged) vector, IPOPT's start (w, the fitted values) and bounds."""
 
     problem: Problem
     trace: Trace
@@ -133,8 +118,7 @@ class _Setup:
 def _degrees(
     problem: Problem, degree: int, inflow_degree: int | None, fit_area_polynomial: bool, fit_inflow: bool
 ) -> tuple[tuple[str, ...], dict[str, int]]:
-    """The fitted polynomials, and the area's and inflow's degrees (the inflow's own by
-    default), checked."""
+    """The fitted polynomials and their degrees (the inflow's own by default), checked."""
     fitted = tuple(name for name, on in (("area", fit_area_polynomial), ("inflow", fit_inflow)) if on)
     if not fitted:
         raise ProblemError("nothing to fit: fit the area, the inflow or both")
@@ -172,8 +156,8 @@ def _setup(
     max_area: float | None,
     options: FitOptions,
 ) -> _Setup:
-    """The fit's start: the solve of the starting polynomials on the options' mesh (refined
-    where it fails its verification), and the guide's shape on the mesh that verified."""
+    """The fit's start: the starting polynomials solved on the options' mesh (refined where it
+    fails its verification), and the guide's shape on the mesh that verified."""
     area0, inflow0 = (np.array(c, dtype=float) for c in problem.inflation.polynomials())
     own = {"area": area0, "inflow": inflow0}
     # The unknowns are the polynomials' values at Chebyshev points of [0, 1] (.problem).
@@ -194,12 +178,11 @@ def _setup(
         vector = staged_vector(params, problem.lines(), n)
     else:
         structure, vector = Structure.unreefed(n, bool(problem.load.tethered)), params.vector(n)
-    # The fit's mesh is the one the start verified on (a mesh that did not was refined).
     shape = fit_problem.FitShape(found.transcription.collocation, structure, sizes)
     x0 = np.concatenate([found.w, *start.values()])
     lbx, ubx = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)
     stages = found.transcription.n_stages
-    lbx[:stages] = 1e-3 * found.w[:stages]  # every fill time positive
+    lbx[:stages] = 1e-3 * found.w[:stages]
     # each reefed stage's inflation ends before its cutters fire, the last within the trace
     cuts = [0.0, *(line.cutter_time for line in problem.reefing)]
     ubx[:stages] = np.diff([*cuts, trace.time[-1]])
@@ -241,8 +224,7 @@ def _misfit(setup: _Setup, x0: np.ndarray, guide_scale: float) -> np.ndarray:
 
 
 def _result(setup: _Setup, x: np.ndarray) -> AreaFit:
-    """The fitted polynomials from IPOPT's x, solved again (a t_f that disagrees is an error),
-    with their statistics."""
+    """The fitted polynomials from IPOPT's x, solved again and checked, with their statistics."""
     trace, tr = setup.trace, setup.shape.transcription
     timing = setup.timing(x)
     if timing[3, -1] + timing[2, -1] >= (1 - 1e-6) * trace.time[-1]:  # held at the trace's end
@@ -305,12 +287,8 @@ def _objective_at(setup: _Setup, shape: fit_problem.FitShape, x0: np.ndarray, da
 def _minimise(
     setup: _Setup, shape: fit_problem.FitShape, x0: np.ndarray, data: np.ndarray, scale: float
 ) -> np.ndarray:
-    """IPOPT on the fit of ``shape`` from x0 (w and the values) with the stage's data, the
-    objective divided by ``scale`` (its value at a start).
-
-    Unscaled, a misfit of order 1e-3 would be outweighed by the barrier terms of the area's
-    bounds, and IPOPT would push the area off the data.
-    """
+    """IPOPT on the fit of ``shape`` from x0 with the stage's data, the objective divided by
+    ``scale`` (its value at a start: unscaled, the area bounds' barrier outweighs the misfit)."""
     p = fit_problem.parameter_vector(*setup.case, scale, data)
     nlp = _nlp(setup, shape)
     try:

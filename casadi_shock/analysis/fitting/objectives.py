@@ -1,10 +1,8 @@
-"""The data of a fit's IPOPT problems (:mod:`.problem`): the trace's samples in each
-interval's slots with their weights, the guide's points and spline, and the assignment of the
-samples to collocation intervals at a solution.
+"""The data of a fit's IPOPT problems (:mod:`.problem`): the samples in each interval's slots,
+the guide's points and spline, and the samples' assignment to collocation intervals.
 
 Every function takes a solution's ``timing`` (:meth:`Transcription.timing_at`: per segment its
-span in its stage's T, its scale and its origin in time), so that it serves any opening: an
-unreefed one's T = t / t_f, a reefed stage's T = (t - origin) / t_f."""
+span in T, scale and origin), so that T = (t - origin) / scale serves any opening."""
 
 from __future__ import annotations
 
@@ -23,10 +21,9 @@ FEWEST_SLOTS = 4
 
 
 def jumps(tr: Transcription, timing: np.ndarray) -> list[tuple[int, float]]:
-    """Where the force jumps: every boundary between segments but a reefed stage's kink T_r
-    (drag-only to inflation at T_0, an inflation's end into its hold, a cut). Each as the
-    segment on whose clock its window is measured (the inflation beside it, not a hold) and
-    the boundary's T there."""
+    """Where the force jumps: every segment boundary but a reefed stage's kink T_r (T_0, an
+    inflation's end, a cut), each as the segment on whose clock its window is measured (the
+    inflation beside it, not a hold) and the boundary's T there."""
     out = []
     for index in range(len(tr.segments) - 1):
         before, after = tr.segments[index], tr.segments[index + 1]
@@ -54,9 +51,8 @@ def outside_windows(tr: Transcription, timing: np.ndarray, times: np.ndarray, wi
 
 
 def used_samples(tr: Transcription, timing: np.ndarray, times: np.ndarray, window: float) -> np.ndarray:
-    """Which samples a fit or a calibration compares: those of the opening (from snatch to the
-    end of its last segment: the model ends at full inflation) outside the windows around the
-    force's jumps."""
+    """Which samples a fit or a calibration compares: those from snatch to the opening's end (the
+    model ends at full inflation), outside the windows around the force's jumps."""
     last = len(tr.segments) - 1
     inside = (np.asarray(times) >= 0) & (_on_clock(timing, last, times) <= timing[1, last])
     return inside & outside_windows(tr, timing, times, window)
@@ -118,11 +114,10 @@ def misfit_data(
     sigma: float | None = None,
     shift: float = 0.0,
 ) -> np.ndarray:
-    """Each interval's slots: its samples' times, forces and weights 1 / (count max|F|^2), so
-    that the misfit is the mean square of (calculated - measured) / max|measured| (or, given the
-    samples' standard deviation ``sigma``, 1 / sigma^2: the sum of squared weighted residuals);
-    an empty slot has weight 0 and the time of its interval's middle. The times are on a clock
-    whose snatch is at ``shift`` (the assignment is made on the model's, times - shift)."""
+    """Each interval's slots: its samples' times, forces and weights 1 / (count max|F|^2), the
+    misfit the mean square of (calculated - measured) / max|measured| (given ``sigma``, weights
+    1 / sigma^2); an empty slot has weight 0 at its interval's middle. The times are on a clock
+    whose snatch is at ``shift`` (the assignment is on the model's, times - shift)."""
     used = assignment[:, 0] >= 0
     if not used.any():
         raise ProblemError("trace: no samples within the opening")

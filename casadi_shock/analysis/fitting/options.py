@@ -17,7 +17,7 @@ from casadi_shock.solver.options import IpoptOptions
 WINDOW = 0.02
 #: A fitted area may wiggle more than the report's: the fit's default mesh is twice as fine.
 FIT_COLLOCATION = Collocation(inflation_intervals=24)
-#: IPOPT for the fits and the calibrations: no limit on the wall time, and 500 iterations.
+#: IPOPT for the fits and the calibrations: no wall-time limit, 500 iterations.
 ANALYSIS_IPOPT = IpoptOptions(tolerance=1e-10, max_iterations=500, max_wall_time=math.inf)
 #: The largest unscaled constraint violation IPOPT accepts at a fit's or a calibration's optimum:
 #: IPOPT's own default (its tolerance, ANALYSIS_IPOPT's, bounds the scaled violation already).
@@ -63,21 +63,19 @@ class FitOptions:
     ipopt
         IPOPT's stopping rules and printing for the fit's problems (the guide and the misfit).
     constraint_tolerance
-        IPOPT's ``constr_viol_tol``, in place of ``ipopt``'s tolerance: the largest unscaled
-        violation of the collocation equations and the area's bounds it accepts.
+        IPOPT's ``constr_viol_tol`` (not ``ipopt``'s tolerance): the largest unscaled violation
+        of the collocation equations and the area's bounds it accepts.
     collocation
-        The mesh of the starting polynomials' solve; where it fails its verification it is
-        refined, and the fit is made on the mesh that verified.
+        The starting solve's mesh; refined where it fails its verification, the fit then uses
+        the mesh that verified.
     regularisation
         Weight of the integral of a''(T)^2 over [T_0, 1], for high degrees (0: none).
     window
         Half-width in T of the window around T_0 left out of the fit.
     most_samples
-        The most samples the misfit compares: a longer trace is averaged over runs of
-        consecutive samples.
+        The most samples the misfit compares (a longer trace is averaged in runs).
     rounds
-        The most misfit solves, each after assigning the samples to collocation intervals at
-        the last t_f.
+        The most misfit solves, each after assigning the samples to intervals at the last t_f.
     """
 
     ipopt: IpoptOptions = ANALYSIS_IPOPT

@@ -1,20 +1,15 @@
 """The fit's two IPOPT problems, built once per shape and solved for every trace.
 
-A shape (:class:`FitShape`) is what fixes the problem's structure: the discretisation, the
-opening's structure (polynomial length, a free load or a tethered canopy, its reefing lines),
-which polynomials are fitted and with how many values, and how many of the trace's samples an
-interval can hold. Every number of a fit (the
-case's scalars, the polynomial kept, the regularisation, the trace's samples and their weights)
-is a parameter, so a second fit of the same shape does no symbolic work and builds no solver.
-Each NLP is written as MX calls of small SX Functions (one per interval, mapped) and expanded
-by ``nlpsol`` into one SX graph, whose exact Hessian is built once (most of the first fit).
+A :class:`FitShape` fixes the structure (discretisation, opening, fitted polynomials' sizes,
+samples per interval); every number of a fit is a parameter, so a later fit of the same shape
+builds nothing. Each NLP is MX calls of small mapped SX Functions, expanded by ``nlpsol`` into
+one SX graph whose exact Hessian is built once.
 
-Per interval of each segment, the misfit holds ``slots`` samples: (t, F_measured, weight), a
-weight 0 leaving a slot empty. A sample is evaluated on the polynomial of its interval, at the
-local position its time has at the current fill times (T = (t - origin) / t_f of its stage), and
-so outside [0, 1] when they have moved it over an edge (the polynomial extends smoothly). The
-guide instead evaluates the model at fixed positions of every interval and the trace's spline at
-t = origin + t_f T.
+Per interval of each segment the misfit holds ``slots`` samples (t, F_measured, weight; weight 0
+leaves a slot empty), each on its interval's polynomial at the local position of
+T = (t - origin) / t_f of its stage, outside [0, 1] where the fill times have moved it over an
+edge. The guide evaluates the model at fixed positions of every interval against the trace's
+spline at t = origin + t_f T.
 """
 
 from __future__ import annotations
@@ -37,23 +32,20 @@ from casadi_shock.solver.options import IpoptOptions
 
 #: The guide's points per interval (and each phase's end).
 GUIDE_SAMPLES = 8
-#: Points of the trace's spline in the guide (its knots, evenly spaced over the trace), each the
-#: average of a run of samples.
+#: Knots of the guide's spline of the trace, evenly spaced over it, each a run of samples' mean.
 SPLINE_POINTS = 50
 #: Points on [T_0, 1] at which a fitted area must stay positive (and below a bound).
 AREA_CHECKS = 61
 SMALLEST_AREA = 1e-4
-#: Entries of the parameter vector between the case's vector and the stage's data
-#: (:func:`parameter_vector`).
+#: Parameters between the case's vector and the stage's data (:func:`parameter_vector`).
 HEAD = ("regularisation", "inverse_scale")
 
 
 @dataclass(frozen=True)
 class FitShape:
-    """What fixes a fit's NLP: the opening's ``structure``; ``fitted`` pairs each fitted
-    polynomial (the unreefed vector's area or inflow, from which every stage whose own is not
-    given takes its own) with its number of values; ``slots`` is the misfit's samples per
-    interval of each segment (None: the guide)."""
+    """What fixes a fit's NLP: ``fitted`` pairs each fitted polynomial (the unreefed vector's area
+    or inflow) with its number of values; ``slots``: the misfit's samples per interval of each
+    segment (None: the guide)."""
 
     collocation: Collocation
     structure: Structure
@@ -162,10 +154,8 @@ def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float) -
 
 
 def _acceptable(shape: FitShape) -> dict:
-    """The misfit's stopping rule: a noisy trace's misfit seldom lets IPOPT's error reach its
-    tolerance, and three iterations within IPOPT's acceptable level (1e-6), where the answer no
-    longer moves, end it. A tighter acceptable level (1e-8) can lead an inflow fit astray; the
-    guide keeps IPOPT's defaults."""
+    """The misfit's stopping rule: a noisy trace's misfit seldom reaches IPOPT's tolerance, so three
+    iterations within the acceptable level (1e-6) end it (1e-8 can lead an inflow fit astray)."""
     return {} if shape.slots is None else {"acceptable_iter": 3}
 
 
@@ -228,8 +218,7 @@ def _slot_function(tr: Transcription, segment: int, count: int) -> ca.Function:
 def natural_spline(u, coefficients) -> ca.SX:
     """At each entry of the column u, the cubic spline sum_i c_i B3(u - i + 1) on the knots
     u = -3, -2, ..., B3 the centred cardinal cubic B-spline: the trace's interpolant with its
-    coefficients as parameters (CasADi's own parametric B-splines are MX only). Written as
-    whole matrices, so that the graph is built in a few calls."""
+    coefficients as parameters (CasADi's parametric B-splines are MX only), in whole matrices."""
     count = coefficients.shape[0]
     centres = ca.repmat(ca.DM(np.arange(count) - 1.0).T, u.shape[0], 1)
     a = ca.fabs(ca.repmat(u, 1, count) - centres)

@@ -200,13 +200,12 @@ def fit_statistics(
     if any(constraint):  # a(1) = sum of the area coefficients = k: stay on its null space
         _, _, vt = np.linalg.svd(np.array([constraint]))
         basis = vt[1:].T
-    # (J^T J)^-1 from the SVD of J, so that the covariance is positive semi-definite however
-    # ill-conditioned the monomial basis makes J.
+    # (J^T J)^-1 from J's SVD: positive semi-definite however ill-conditioned the monomials make J
     _, singular, vt = np.linalg.svd(J @ basis, full_matrices=False)
     dof = max(len(residuals) - len(singular), 1)
     sigma = math.sqrt(float(residuals @ residuals) / dof)
     kept = singular > singular[0] * 1e-14
-    factor = basis @ vt[kept].T / singular[kept] * sigma  # covariance = factor @ factor.T
+    factor = basis @ vt[kept].T / singular[kept] * sigma
     covariance = factor @ factor.T
     return AreaFit(
         problem=problem,

@@ -94,42 +94,13 @@ def sample(tr: Transcription, w: np.ndarray, p: np.ndarray, per_interval: tuple[
     return out
 
 
-def locate(
-    tr: Transcription, p: np.ndarray, T: np.ndarray
-) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """For times T in [0, 1], per phase: which of them it holds, and their interval and s (T_0 is
-    the inflation's: the force just after the jump)."""
-    T = np.asarray(T, dtype=float)
-    out = []
-    for phase, layout in enumerate(tr.layouts):
-        start, end = (float(v) for v in layout.phase.span(p))
-        inside = (T < end) if phase == 0 else (T >= start)
-        if end <= start:
-            out.append((inside, np.zeros(int(inside.sum())), np.zeros(int(inside.sum()))))
-            continue
-        k = layout.interval_of((T[inside] - start) / (end - start))
-        out.append((inside, k, layout.local(T[inside], start, end, k)))
-    return out
-
-
 def evaluate(tr: Transcription, w: np.ndarray, p: np.ndarray, T: np.ndarray) -> dict:
-    """States and outputs on the collocation polynomials at times T in [0, 1]."""
-    T = np.asarray(T, dtype=float)
-    x = np.zeros((2, len(T)))
-    outputs = np.zeros((len(OUTPUTS), len(T)))
-    share = np.zeros(len(T))
-    for phase, (inside, k, s) in enumerate(locate(tr, p, T)):
-        if not inside.any():
-            continue
-        layout = tr.layouts[phase]
-        function = mapped(interpolants(tr)[phase], len(s))
-        _, xs, out = function(s, layout.columns(w, k.astype(int)), k, w[: tr.n_head], p)
-        xs = np.asarray(xs)
-        x[:, inside] = xs[:2]
-        outputs[:, inside] = np.asarray(out)
-        if phase == 1:
-            share[inside] = xs[2]
-    return {"T": T, "x": x, "outputs": outputs, "filled_share": share}
+    """States and outputs on the collocation polynomials of an unreefed opening at times T in
+    [0, 1] (T_0 is the inflation's: the force just after the jump), and the filled share Q."""
+    timing = tr.timing_at(w, p).copy()
+    timing[2:] = [[1.0], [0.0]]  # on the clock of T itself
+    found = _evaluate_on(tr, w, p, timing, T)
+    return {"T": found["T"], "x": found["x"][:2], "outputs": found["outputs"], "filled_share": found["x"][2]}
 
 
 def locate_times(
@@ -166,12 +137,16 @@ def locate_on(
 def evaluate_times(tr: Transcription, w: np.ndarray, p: np.ndarray, time: np.ndarray) -> dict:
     """States and outputs on the collocation polynomials of any opening at real times
     (:func:`locate_times`), with each time's segment and its T there (its stage's own)."""
+    return _evaluate_on(tr, w, p, tr.timing_at(w, p), time)
+
+
+def _evaluate_on(tr: Transcription, w: np.ndarray, p: np.ndarray, timing: np.ndarray, time) -> dict:
     time = np.asarray(time, dtype=float)
     n_states = max(layout.phase.n_states for layout in tr.layouts)
     x = np.zeros((n_states, len(time)))
     outputs = np.zeros((len(OUTPUTS), len(time)))
     T, at = np.zeros(len(time)), np.zeros(len(time), dtype=int)
-    for index, inside, T_in, k, s in locate_times(tr, w, p, time):
+    for index, inside, T_in, k, s in locate_on(tr, timing, time):
         layout = tr.layouts[index]
         function = mapped(interpolants(tr)[index], len(s))
         _, xs, out = function(s, layout.columns(w, k.astype(int)), k, w[: tr.n_head], p)

@@ -491,3 +491,22 @@ def test_a_sweeps_options_reach_its_solves(g12d):
         )
     with pytest.raises(TypeError, match="options: expected SolveOptions"):
         sweep(g12d, {"deployment.velocity": [180.0]}, options=cs.BatchOptions())
+
+
+def test_an_anchor_solved_on_a_refined_mesh_does_not_linearise_the_batch():
+    """A light load thrown upward whose solve refines the mesh: with no case accepted by the fast
+    path, its anchor is solved by IPOPT on a finer mesh than the batch's, which cannot serve as
+    the batch's linearisation; every case is then solved alone, as a single solve is."""
+    base = cs.Problem(
+        parachute=cs.Parachute(
+            diameter=3.785944, line_length=7.361, weight=0.097014, suspension_weight=0.069516
+        ),
+        load=cs.Load(weight=0.179652, drag_area=11.915353),
+        deployment=cs.Deployment(velocity=157.333780, angle=6.100605, density=0.000710946),
+        inflation=cs.Inflation(combination=4),
+    )
+    assert cs.solve(base).solver.refinements >= 1
+    cases = [base.with_value("deployment.velocity", v) for v in (155.0, 157.3, 160.0)]
+    results = batch.solve_many(cases, options=batched(accepted=0.0))
+    assert [r.solved_by for r in results] == ["IPOPT"] * 3
+    assert [r.max_force for r in results] == [cs.solve(case).max_force for case in cases]

@@ -354,7 +354,7 @@ def _predict(
 ) -> tuple[np.ndarray, Linearised | None]:
     """Newton's starts w_0 + dw/dp (p - p_0) from the case nearest the batch's centre (solved by
     Newton from the guess, else IPOPT), and the equations linearised there (Broyden's Jacobian);
-    where that case does not solve, the transcription's guesses and no linearisation."""
+    where that case does not solve on this mesh, the transcription's guesses and no linearisation."""
     tr = fast.transcription
     anchor = central_case(P)
     p, q = P[:, anchor], Q[:, anchor : anchor + 1]
@@ -363,9 +363,12 @@ def _predict(
     w = w.ravel()
     if not (residual[0] < options.batch.accepted and w[0] > 0):
         try:
-            w = collocate(params[anchor], collocation, options).w
+            found = collocate(params[anchor], collocation, options)
         except CasadiShockError:
+            found = None
+        if found is None or found.transcription.identity != tr.identity:  # no anchor on this mesh
             (W0,) = evaluate_columns(initial_guess(tr), n_threads, P)
             return W0, None
+        w = found.w
     linearised = Linearised(tr, w, p)
     return linearised.predict(P), linearised

@@ -13,6 +13,7 @@ import pytest
 
 import casadi_shock as cs
 from casadi_shock.cli import main
+from casadi_shock.physics.stages import Structure
 from casadi_shock.solver import batch
 from casadi_shock.studies import Distribution, monte_carlo, neighbourly_order, sweep
 from casadi_shock.studies import runner as studies
@@ -132,7 +133,7 @@ def test_a_small_batch_is_solved_case_by_case_until_its_fast_path_is_built(g12d)
     options = batched(single_solves_below=3)  # the suite's session makes the default 0
     mesh = cs.Collocation(inflation_intervals=13)  # a fast path no other test builds
     n = g12d.parameters().n_coefficients()
-    assert (mesh, n, False) not in batch._BUILT
+    assert (Structure.unreefed(n), mesh) not in batch._BUILT
     cases = [g12d.with_value("deployment.velocity", v) for v in (190.0, 220.0)]
     single = batch.solve_many(cases, mesh, options=options)
     assert [r.solved_by for r in single] == ["IPOPT (single)"] * 2

@@ -23,7 +23,7 @@ from casadi_shock.numerics.mapped import evaluate_columns
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.newton import NewtonFunctions, newton_functions, solve_cases
 from casadi_shock.numerics.peaks import held, locate_peaks
-from casadi_shock.numerics.transcription import Transcription, chain_transcription, transcription
+from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics.stages import Structure
 from casadi_shock.problem.atmosphere import prepare_isa_densities
 from casadi_shock.problem.columns import columns
@@ -44,11 +44,11 @@ from casadi_shock.solver.verification import explicit_check, marched_states, ver
 class FastPath:
     """The mapped Functions of one transcription, built once: see the module's docstring."""
 
-    def __init__(self, collocation: Collocation, n_coefficients: int, tethered: bool = False) -> None:
-        tr = transcription(collocation, n_coefficients, tethered)
+    def __init__(self, structure: Structure, collocation: Collocation) -> None:
+        tr = chain_transcription(structure, collocation)
         self.transcription = tr
         self.newton: NewtonFunctions = newton_functions(tr)  # compiled where the cache holds them
-        self.check = explicit_check(n_coefficients, 1, tethered, merged=True)
+        self.check = explicit_check(structure.n_coefficients, 1, structure.tethered, merged=True)
 
 
 def threads(options: SolveOptions | None = None) -> int:
@@ -71,21 +71,16 @@ def threads(options: SolveOptions | None = None) -> int:
         return os.cpu_count() or 1
 
 
-def fast_path(collocation: Collocation, n_coefficients: int, tethered: bool = False) -> FastPath:
-    """The fast path of a discretisation, polynomial length and kind of load, built once per
-    process (by one thread: other chunks wait for it)."""
-    return _fast_path(collocation, n_coefficients, tethered)
-
-
 @built(8)
-def _fast_path(collocation: Collocation, n_coefficients: int, tethered: bool) -> FastPath:
-    built = FastPath(collocation, n_coefficients, tethered)
-    _BUILT.add((collocation, n_coefficients, tethered))
+def fast_path(structure: Structure, collocation: Collocation) -> FastPath:
+    """The fast path of an unreefed opening's structure on a mesh, built once per process (by one
+    thread: other chunks wait for it)."""
+    built = FastPath(structure, collocation)
+    _BUILT.add((structure, collocation))
     return built
 
 
-#: The fast paths this process has built: (collocation, n_coefficients, tethered) of an unreefed
-#: opening, (structure, mesh) of a reefed one.
+#: The fast paths this process has built: (structure, mesh), the identity of their transcription.
 _BUILT: set[tuple] = set()
 
 
@@ -110,13 +105,14 @@ def solve_many(
     options = solve_options(options)
     n_threads = threads(options) if n_threads is None else n_threads
     results: list[CaseResult | None] = [None] * len(problems)
-    groups: dict[tuple[int, bool], list[int]] = {}
+    groups: dict[Structure, list[int]] = {}
     reefed: dict[Structure, list[int]] = {}
     for index, problem in enumerate(problems):
         if problem.reefing:
             reefed.setdefault(problem.structure(), []).append(index)
             continue
-        groups.setdefault((problem.parameters().n_coefficients(), problem.load.tethered), []).append(index)
+        n = problem.parameters().n_coefficients()
+        groups.setdefault(Structure.unreefed(n, problem.load.tethered), []).append(index)
     try:
         mesh, refused = staged_mesh(collocation), None
     except ProblemError as error:  # a graded mesh: each reefed case's reason, not the batch's
@@ -133,14 +129,14 @@ def solve_many(
             solved = _solve_chains(group, structure, mesh, n_threads, options)
         for index, result in zip(indices, solved):
             results[index] = result
-    for (n, tethered), indices in groups.items():
+    for structure, indices in groups.items():
         group = [problems[i] for i in indices]
-        if _small(len(group) if batch is None else batch, (collocation, n, tethered), options):
+        if _small(len(group) if batch is None else batch, (structure, collocation), options):
             solved = [single_result(problem, collocation, "IPOPT (single)", options) for problem in group]
         else:
             params = [problem.parameters() for problem in group]
-            P = np.column_stack([par.vector(n) for par in params])
-            solved = _solve_group(P, params, group.__getitem__, collocation, n, tethered, n_threads, options)
+            P = np.column_stack([par.vector(structure.n_coefficients) for par in params])
+            solved = _solve_group(P, params, group.__getitem__, collocation, structure, n_threads, options)
         for index, result in zip(indices, solved):
             results[index] = result
     return results
@@ -186,13 +182,13 @@ def solve_varied(
     taken = np.flatnonzero(built.taken)
     params = [built.parameters[i] for i in taken.tolist()]
     if params:
-        n, tethered = params[0].n_coefficients(), problem.load.tethered
-        if _small(len(params) if batch is None else batch, (collocation, n, tethered), options):
+        structure = Structure.unreefed(params[0].n_coefficients(), problem.load.tethered)
+        if _small(len(params) if batch is None else batch, (structure, collocation), options):
             solved = [single_result(case(i), collocation, "IPOPT (single)", options) for i in taken.tolist()]
         else:
             P = np.ascontiguousarray(built.vectors[:, taken])  # as solve_many's: sums in one order
             solved = _solve_group(
-                P, params, lambda j: case(int(taken[j])), collocation, n, tethered, n_threads, options
+                P, params, lambda j: case(int(taken[j])), collocation, structure, n_threads, options
             )
         for i, result in zip(taken.tolist(), solved):
             results[i] = result
@@ -218,15 +214,14 @@ def _solve_group(
     params: list,
     problem_of: Callable[[int], Problem],
     collocation: Collocation,
-    n: int,
-    tethered: bool,
+    structure: Structure,
     n_threads: int,
     options: SolveOptions,
 ) -> list[CaseResult]:
-    """Cases of one polynomial length and kind of load by the fast path: their parameter
+    """Cases of one unreefed structure by the fast path: their parameter
     vectors (columns of ``P``) and Parameters; ``problem_of(i)``: case i's Problem, made only
     for a case solved again alone."""
-    fast = fast_path(collocation, n, tethered)
+    fast = fast_path(structure, collocation)
     tr = fast.transcription
     count = P.shape[1]
     (Q,) = evaluate_columns(fast.newton.per_case, n_threads, P)

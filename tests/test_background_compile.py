@@ -318,7 +318,6 @@ def solve(problem, collocation=None):  # three small Functions in place of a pro
         compiled.compiled("tiny", lambda: ca.Function("tiny", [x], [ca.sin(x) * scale]), "test", scale)
 
 class Batch:
-    SINGLE_SOLVES_BELOW = 0
     solve_many = staticmethod(lambda *arguments, **options: None)
 
 class Sensitivities:

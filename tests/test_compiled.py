@@ -402,8 +402,7 @@ problem = cs.load_problem(sys.argv[1])
 cases = [problem.with_value("deployment.velocity", v) for v in (150.0, 190.0, 220.0, 250.0)]
 with ThreadPoolExecutor(4) as pool:
     singles = list(pool.map(cs.solve, cases * 3))
-batch.SINGLE_SOLVES_BELOW = 0
-many = batch.solve_many(cases)
+many = batch.solve_many(cases, options=cs.SolveOptions(batch=cs.BatchOptions(single_solves_below=0)))
 sens = cs.sensitivities(problem)
 chosen = (sens.derivatives["filling_time"], sens.derivatives["max_force"])
 print(json.dumps({

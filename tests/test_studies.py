@@ -373,10 +373,6 @@ def test_sweep_and_monte_carlo_commands(capsys, tmp_path):
     assert main(["sweep", str(G12D), "--vary", "deployment.velocity=180:240"]) == 2
 
 
-def _fast_path_for_every_batch() -> None:
-    batch.SINGLE_SOLVES_BELOW = 0
-
-
 @pytest.mark.slow
 def test_a_dask_cluster_gives_the_local_results(g12d, grid, capsys, monkeypatch):
     distributed = pytest.importorskip("distributed")
@@ -387,10 +383,10 @@ def test_a_dask_cluster_gives_the_local_results(g12d, grid, capsys, monkeypatch)
         ) as cluster,
         distributed.Client(cluster) as client,
     ):
-        client.run(_fast_path_for_every_batch)  # as in this process: the suite's batches are small
         # a worker's own threads solve chunks side by side: its mapped calls take one each
         assert client.submit(batch.threads, pure=False).result() == 1
-        remote = sweep(g12d, vary, client=client)
+        # the fast path, as in this process (the suite's batches are small)
+        remote = sweep(g12d, vary, client=client, options=batched(single_solves_below=0))
         # by the scheduler's address, in chunks that a progress bar counts
         monkeypatch.setattr(studies, "PROGRESS_DELAY", 0.0)
         sweep(

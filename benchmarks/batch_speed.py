@@ -36,7 +36,7 @@ from tests.conftest import reference_case  # noqa: E402
 from tests.reference_solver import reference_solve  # noqa: E402
 
 
-def problem_per_case(chunk, collocation, batch_size=None, n_threads=None):
+def problem_per_case(chunk, collocation, options=None, batch_size=None, n_threads=None):
     """A chunk solved by the path before: each case a Problem (``with_values``), then the fast
     path of a list of problems (``solve_many``)."""
     problem, values = chunk
@@ -48,7 +48,7 @@ def problem_per_case(chunk, collocation, batch_size=None, n_threads=None):
         except ProblemError as error:
             built.append(CaseResult(status="bad input", reason=str(error)))
     valid = [case for case in built if not isinstance(case, CaseResult)]
-    solved = iter(batch.solve_many(valid, collocation, batch_size, n_threads) if valid else [])
+    solved = iter(batch.solve_many(valid, collocation, batch_size, n_threads, options) if valid else [])
     return [case if isinstance(case, CaseResult) else next(solved) for case in built]
 
 

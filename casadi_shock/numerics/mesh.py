@@ -57,6 +57,11 @@ class Collocation:
     taut_intervals: int = 10
     hold_intervals: int = 4
 
+    @staticmethod
+    def default() -> Collocation:
+        """The default discretisation, made once (it is frozen)."""
+        return _DEFAULT
+
     def __post_init__(self) -> None:
         for name in (*KIND_FIELDS.values(), "degree"):
             value = getattr(self, name)
@@ -183,6 +188,9 @@ class Collocation:
             f"{self.drag_only_intervals} + {self.inflation_intervals} intervals of degree {self.degree}"
             f" ({self.scheme}{shape})"
         )
+
+
+_DEFAULT = Collocation()
 
 
 @dataclass(frozen=True)

@@ -95,7 +95,7 @@ def collocate_problem(
 def staged_mesh(collocation: Collocation | None) -> Collocation:
     """The mesh of a reefed opening: as given (equal intervals), or the default."""
     if collocation is None:
-        return Collocation()
+        return Collocation.default()
     if not isinstance(collocation, Collocation):
         raise TypeError(f"collocation: expected a Collocation, got {type(collocation).__name__}")
     if not collocation.equal:
@@ -208,7 +208,7 @@ def collocate(
     from an unreefed guess, t_f is found by shooting (:mod:`casadi_shock.solver.rescue`). Raises
     SolverError, listing the meshes tried, where none gives a verified solution.
     """
-    collocation = collocation or Collocation()
+    collocation = collocation or Collocation.default()
     if not isinstance(collocation, Collocation):
         raise TypeError(f"collocation: expected a Collocation, got {type(collocation).__name__}")
     options = solve_options(options)

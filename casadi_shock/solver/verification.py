@@ -211,13 +211,13 @@ def marched_states(
     at or before its T in ``phase`` (0: drag only, 1: inflation), of the march and the half march."""
     march = np.asarray(march, dtype=float).reshape(len(march), -1)
     T = np.asarray(T, dtype=float).ravel()
-    rows, at, out = 3 + phase, 3, []
-    for steps in _march_steps(multiplier):
-        for index, count in enumerate(steps):
-            size = (2 + index + 1) * (count + 1)
-            if index == phase:
-                kept = march[at : at + size].reshape(rows, count + 1, -1, order="F")
-                k = np.clip((kept[-1] <= T).sum(axis=0) - 1, 0, count)
-                out.append(kept[:, k, np.arange(len(T))])
-            at += size
+    full, half = _march_steps(multiplier)
+    # after the three scalars, the steps of the drag-only and inflation marches, then the halves'
+    sizes = (3 * (full[0] + 1), 4 * (full[1] + 1), 3 * (half[0] + 1), 4 * (half[1] + 1))
+    rows, cases, out = 3 + phase, np.arange(len(T)), []
+    for part, count in ((phase, full[phase]), (2 + phase, half[phase])):
+        at = 3 + sum(sizes[:part])
+        kept = march[at : at + sizes[part]].reshape(rows, count + 1, -1, order="F")
+        k = np.maximum(np.count_nonzero(kept[-1] <= T, axis=0) - 1, 0)
+        out.append(kept[:, k, cases])
     return out[0], out[1]

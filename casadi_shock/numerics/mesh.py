@@ -57,11 +57,6 @@ class Collocation:
     taut_intervals: int = 10
     hold_intervals: int = 4
 
-    @staticmethod
-    def default() -> Collocation:
-        """The default discretisation, made once (it is frozen)."""
-        return _DEFAULT
-
     def __post_init__(self) -> None:
         for name in (*KIND_FIELDS.values(), "degree"):
             value = getattr(self, name)
@@ -190,7 +185,8 @@ class Collocation:
         )
 
 
-_DEFAULT = Collocation()
+#: The default discretisation, made once (it is frozen).
+DEFAULT_COLLOCATION = Collocation()
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from casadi_shock.numerics.buffers import evaluate_dense
 from casadi_shock.numerics.guess import initial_guess
 from casadi_shock.numerics.implicit import Linearised, central_case
 from casadi_shock.numerics.mapped import evaluate_columns
-from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.numerics.mesh import DEFAULT_COLLOCATION, Collocation
 from casadi_shock.numerics.newton import NewtonFunctions, newton_functions, solve_cases
 from casadi_shock.numerics.peaks import held, locate_peaks
 from casadi_shock.numerics.transcription import Transcription, chain_transcription
@@ -101,7 +101,7 @@ def solve_many(
     """Solve valid problems of a batch, the results in their order. ``batch``: the size of the
     whole batch (these may be a chunk), by which it is small; ``n_threads``: default :func:`threads`;
     ``options``: :func:`~casadi_shock.solve`'s, with the batch's (:class:`~casadi_shock.BatchOptions`)."""
-    collocation = collocation or Collocation.default()
+    collocation = collocation or DEFAULT_COLLOCATION
     options = solve_options(options)
     n_threads = threads(options) if n_threads is None else n_threads
     results: list[CaseResult | None] = [None] * len(problems)
@@ -157,7 +157,7 @@ def solve_varied(
     refused (its reason its result) or solved again alone."""
     if len({len(column) for column in values.values()}) != 1:
         raise ProblemError("name at least one input to vary, each with a column of values of one length")
-    collocation = collocation or Collocation.default()
+    collocation = collocation or DEFAULT_COLLOCATION
     options = solve_options(options)
     n_threads = threads(options) if n_threads is None else n_threads
 

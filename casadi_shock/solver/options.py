@@ -6,7 +6,6 @@ studies; :class:`IpoptOptions` serves the fits and calibrations too.
 
 from __future__ import annotations
 
-import functools
 import math
 import numbers
 from dataclasses import dataclass, field, replace
@@ -189,16 +188,14 @@ class SolveOptions:
         return self.verification.tolerance
 
 
-@functools.cache
-def _defaults() -> SolveOptions:
-    """The default options, made once (they are frozen)."""
-    return SolveOptions()
+#: The default options, made once (they are frozen).
+DEFAULTS = SolveOptions()
 
 
 def solve_options(options: SolveOptions | None, verbose: bool = False) -> SolveOptions:
     """The options of a call (the defaults where None), printing IPOPT's iterations where ``verbose``."""
     if options is None:
-        options = _defaults()
+        options = DEFAULTS
     elif not isinstance(options, SolveOptions):
         raise TypeError(f"options: expected SolveOptions, got {type(options).__name__}")
     if verbose and not options.ipopt.verbose:

@@ -13,7 +13,7 @@ import numpy as np
 from casadi_shock.errors import ProblemError, SolverError, reason
 from casadi_shock.numerics.collocation import speed_scale_of
 from casadi_shock.numerics.guess import from_solution, marched_guess
-from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.numerics.mesh import DEFAULT_COLLOCATION, Collocation
 from casadi_shock.numerics.peaks import Peak, held, locate_peak
 from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics.parameters import Parameters
@@ -95,7 +95,7 @@ def collocate_problem(
 def staged_mesh(collocation: Collocation | None) -> Collocation:
     """The mesh of a reefed opening: as given (equal intervals), or the default."""
     if collocation is None:
-        return Collocation.default()
+        return DEFAULT_COLLOCATION
     if not isinstance(collocation, Collocation):
         raise TypeError(f"collocation: expected a Collocation, got {type(collocation).__name__}")
     if not collocation.equal:
@@ -208,7 +208,7 @@ def collocate(
     from an unreefed guess, t_f is found by shooting (:mod:`casadi_shock.solver.rescue`). Raises
     SolverError, listing the meshes tried, where none gives a verified solution.
     """
-    collocation = collocation or Collocation.default()
+    collocation = collocation or DEFAULT_COLLOCATION
     if not isinstance(collocation, Collocation):
         raise TypeError(f"collocation: expected a Collocation, got {type(collocation).__name__}")
     options = solve_options(options)

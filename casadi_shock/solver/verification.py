@@ -10,7 +10,7 @@ a reefed opening: CVODES. The docs' verification page explains the tiers and the
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -105,8 +105,7 @@ def verify(
     ``filling_time`` and compare with the collocation's v(1)."""
     check = explicit_check(coefficients_of(p), 1, tethered_of(p))
     (explicit,) = evaluate(check, filling_time, p)  # no DMs
-    check = verification_from_march(p, filling_time, final_velocity, *explicit[:3], tolerance)
-    return replace(check, march=explicit)
+    return verification_from_march(p, filling_time, final_velocity, *explicit[:3], tolerance, explicit)
 
 
 def verify_chain(
@@ -147,22 +146,27 @@ def verification_from_march(
     velocity: float,
     bound: float,
     tolerance: float = TOLERANCE,
+    march: np.ndarray | None = None,
 ) -> Verification:
     """The check from the explicit march's (Q(1) - 1, v(1), error bound) where it passes with
     its bound to spare; CVODES decides the rest, failures too (the bound can understate the
-    march's error far from its asymptotic regime)."""
+    march's error far from its asymptotic regime). ``march``: the march's whole output, kept
+    for the force maximum's check."""
     scale = float(speed_scale_of(p))  # v_s, or sqrt(g D_o) for a load snatched near rest
     error = abs(velocity - final_velocity) / scale
     worst = max(abs(continuity), error)
     finite = all(math.isfinite(v) for v in (continuity, velocity, final_velocity, bound))
     if finite and worst + bound <= tolerance:
-        return Verification(float(continuity), float(error), float(velocity), "DOP853", tolerance)
+        return Verification(
+            float(continuity), float(error), float(velocity), "DOP853", tolerance, march=march
+        )
     end = integrate(p, filling_time)[:, -1]
     return Verification(
         continuity_residual=float(end[2] - 1.0),
         velocity_error=float(abs(end[0] - final_velocity) / scale),
         final_velocity=float(end[0]),
         tolerance=tolerance,
+        march=march,
     )
 
 

@@ -12,6 +12,7 @@ or origin stopped at the round's own bound (a quarter of an interval, so the ass
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,7 +105,7 @@ class Test:
         times, forces, sigmas = (np.array(c) for c in zip(*samples))
         return times, forces, float(sigmas[0])
 
-    @property
+    @functools.cached_property
     def timing(self) -> np.ndarray:
         """Every segment's span, scale and origin at the verified solve."""
         return self.found.transcription.timing_at(self.found.w, self.found.p)

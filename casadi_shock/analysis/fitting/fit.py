@@ -226,8 +226,7 @@ def _misfit(setup: _Setup, x0: np.ndarray, guide_scale: float) -> np.ndarray:
 def _result(setup: _Setup, x: np.ndarray) -> AreaFit:
     """The fitted polynomials from IPOPT's x, solved again and checked, with their statistics."""
     trace, tr = setup.trace, setup.shape.transcription
-    timing = setup.timing(x)
-    if timing[3, -1] + timing[2, -1] >= (1 - 1e-6) * trace.time[-1]:  # held at the trace's end
+    if objectives.opening_end(setup.timing(x)) >= (1 - 1e-6) * trace.time[-1]:  # held at the trace's end
         # (a trace that ends at full inflation has no sample past it to fix t_f by)
         what = "last stage" if tr.n_lines else "t_f"
         raise ProblemError(

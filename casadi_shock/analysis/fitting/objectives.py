@@ -36,6 +36,11 @@ def jumps(tr: Transcription, timing: np.ndarray) -> list[tuple[int, float]]:
     return out
 
 
+def opening_end(timing: np.ndarray) -> float:
+    """The end of a solution's last segment, s after snatch."""
+    return float(timing[3, -1] + timing[2, -1] * timing[1, -1])
+
+
 def _on_clock(timing: np.ndarray, segment: int, times: np.ndarray) -> np.ndarray:
     """Real times as T of a segment's stage: (t - origin) / scale."""
     return (np.asarray(times, dtype=float) - timing[3, segment]) / timing[2, segment]
@@ -73,8 +78,7 @@ def assign(tr: Transcription, timing: np.ndarray, times: np.ndarray, window: flo
     times = np.asarray(times, dtype=float)
     out = np.full((len(times), 2), -1)
     used = used_samples(tr, timing, times, window)
-    end = timing[3, -1] + timing[2, -1] * timing[1, -1]
-    for segment, inside, _, k, _ in locate_on(tr, timing, np.clip(times, 0.0, end)):
+    for segment, inside, _, k, _ in locate_on(tr, timing, np.clip(times, 0.0, opening_end(timing))):
         out[inside, 0] = segment
         out[inside, 1] = k
     out[~used] = -1

@@ -17,10 +17,15 @@ def speed_scale(P: Parameters) -> ca.SX:
     return ca.sqrt(ca.fmax(P.velocity * P.velocity, P.gravity * P.diameter))
 
 
+#: Where v_s, g and D_o lie in the parameter vector.
+_SPEED_INPUTS = tuple(SCALARS.index(name) for name in ("velocity", "gravity", "diameter"))
+
+
 def speed_scale_of(p: np.ndarray) -> np.ndarray:
     """:func:`speed_scale` of a numeric parameter vector (or of each column of a matrix of them)."""
-    v, g, D = (p[SCALARS.index(name)] for name in ("velocity", "gravity", "diameter"))
-    return np.sqrt(np.maximum(v * v, g * D))
+    velocity, gravity, diameter = _SPEED_INPUTS
+    v = p[velocity]
+    return np.sqrt(np.maximum(v * v, p[gravity] * p[diameter]))
 
 
 def speed_scale_gradient(p: np.ndarray) -> np.ndarray:

@@ -156,10 +156,19 @@ def locate_peaks(
             left = (s_end == 0.0) & (kk > 0) & (d <= 0)
             right = (s_end == 1.0) & (kk < intervals[ph] - 1) & (d >= 0)
             for hop, step, start in ((left, -1, 1.0), (right, 1, 0.0)):
-                n_hop = int(hop.sum())
-                pending.append(
-                    (c[hop], np.full(n_hop, ph), kk[hop] + step, np.full(n_hop, start), np.full(n_hop, step))
-                )
+                n_hop = np.count_nonzero(hop)
+                if n_hop:
+                    pending.append(
+                        (
+                            c[hop],
+                            np.full(n_hop, ph),
+                            kk[hop] + step,
+                            np.full(n_hop, start),
+                            np.full(n_hop, step),
+                        )
+                    )
+        if not pending:
+            break
         case, phase, k, s, direction = (np.concatenate(parts) for parts in zip(*pending))
     if end_tie:
         _prefer_ends(tr, W, P, forces, slices, chosen_segments, best, end_tie)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import casadi as ca
@@ -25,11 +26,16 @@ def solve_nlp(
     transcription's initial guess); returns the decision vector and IPOPT's stats."""
     solver = ipopt_solver(tr, options or IpoptOptions())
     x0 = evaluate(initial_guess(tr), p)[0] if start is None else start
-    n = m = tr.n_variables  # the system is square
     # x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0 in numpy buffers: keywords would go through DMs
-    bounds = (np.full(n, -np.inf), np.full(n, np.inf), np.zeros(m), np.zeros(m))
-    outputs, stats = evaluate_with_stats(solver, x0, p, *bounds, np.zeros(n), np.zeros(m))
+    outputs, stats = evaluate_with_stats(solver, x0, p, *_square_bounds(tr.n_variables))
     return outputs[0], stats
+
+
+@functools.lru_cache(maxsize=64)
+def _square_bounds(n: int) -> tuple[np.ndarray, ...]:
+    """lbx, ubx, lbg, ubg, lam_x0 and lam_g0 of a square system of ``n`` unknowns: no bounds,
+    equalities, no multipliers (read only by IPOPT)."""
+    return (np.full(n, -np.inf), np.full(n, np.inf), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))
 
 
 @per_thread(32)

@@ -164,6 +164,7 @@ def reefed_reference(problem: Problem, rtol: float = 1e-12) -> dict:
     if problem.inflation.combination is None:
         case["final_area"], case["final_inflow"] = problem.inflation.polynomials()
     case["tethered"] = problem.load.tethered
+    case["until"] = problem.deployment.until
     if problem.load.tethered:
         case["load_mass"] = 1.0  # plays no part; the reference divides by it
     lines = []

@@ -11,7 +11,8 @@ is the root of the continuity residual (Eq 27) found with
 its time derivative.  The tests compare the main solver against it.
 
 ``reference_staged`` extends it to reefed openings (docs/explanation/model.md, "Reefed stages"): a chain of
-inflation stages and holds, each inflation with its own filling time and continuity equation.
+inflation stages and holds, each inflation with its own filling time and continuity equation; and
+to the open canopy after full inflation ("After full inflation"), run on to a given time.
 """
 
 import math
@@ -927,8 +928,10 @@ def reference_staged(case: dict, lines: list[dict], rtol: float = 1e-12) -> dict
     case : dict
         As for :func:`reference_solve`; ``area`` and ``inflow`` are the base a(T), b(T) of the
         default stage functions.  Optional: ``final_area``, ``final_inflow`` (the disreef
-        stage's polynomials) and ``tethered`` (a canopy held in a stream of constant speed
-        v_s: the force is the drag plus (v_s/t_f) d(m_i + m_a)/dT, the drag alone in a hold).
+        stage's polynomials), ``tethered`` (a canopy held in a stream of constant speed
+        v_s: the force is the drag plus (v_s/t_f) d(m_i + m_a)/dT, the drag alone in a hold)
+        and ``until`` (run on past full inflation to this time from snatch: the canopy keeps
+        the last stage's area a(1) and masses, with no mass-derivative term).
     lines : list of dict
         The reefing lines in cutting order: ``line_length`` (L_r, d_r = L_r/pi),
         ``area_ratio`` (k_r), ``cutter_time`` (t_c from snatch) and optional ``area``,
@@ -940,7 +943,7 @@ def reference_staged(case: dict, lines: list[dict], rtol: float = 1e-12) -> dict
     Returns
     -------
     dict
-        ``stages`` (in time order, dicts with ``kind`` "inflation" or "hold", ``start``,
+        ``stages`` (in time order, dicts with ``kind`` "inflation", "hold" or "open", ``start``,
         ``end``, ``filling_time`` (None for a hold), ``max_force`` and ``time_of_max_force``,
         each stage's maximum over its closed interval with its own one-sided end values),
         ``max_force``, ``time_of_max_force``, ``stage_of_max_force`` (index into
@@ -960,7 +963,8 @@ def reference_staged(case: dict, lines: list[dict], rtol: float = 1e-12) -> dict
     state = np.array([model.v_s, model.theta_s])
     t_now = 0.0
     stages, kinks, timeline = [], [], []
-    for i, spec in enumerate(_stage_functions(case, lines)):
+    specs = _stage_functions(case, lines)
+    for i, spec in enumerate(specs):
         stage = _make_stage(model, i, *spec)
         if tethered:
             t_f, segments, state = _tethered_stage(stage, t_now, state)
@@ -982,6 +986,15 @@ def reference_staged(case: dict, lines: list[dict], rtol: float = 1e-12) -> dict
             stages.append((dict(kind="hold", start=t_end, end=t_c, filling_time=None), [hold]))
             t_end = t_c
         t_now = t_end
+    full_inflation = state
+    until = case.get("until")
+    if until is not None:
+        if until < t_now:
+            raise ValueError(f"until={until:.6g} comes before full inflation (t={t_now:.6g})")
+        a_open = _horner(specs[-1][0], 1.0)
+        after, _ = _hold(model, a_open, t_now, float(until), state, rtol, tethered)
+        stages.append((dict(kind="open", start=t_now, end=float(until), filling_time=None), [after]))
+        t_now = float(until)
     out_stages = []
     for info, segments in stages:
         F, t = max((segment.peak() for segment in segments), key=lambda peak: peak[0])
@@ -994,7 +1007,7 @@ def reference_staged(case: dict, lines: list[dict], rtol: float = 1e-12) -> dict
         max_force=out_stages[best]["max_force"],
         time_of_max_force=out_stages[best]["time_of_max_force"],
         stage_of_max_force=best,
-        final_velocity=float(state[0]),
+        final_velocity=float(full_inflation[0]),
         reefed_kinks=kinks,
         force=force,
         velocity=velocity,

@@ -51,10 +51,11 @@ def test_a_solve_starts_one_detached_compile_and_says_so_in_one_line(started, tm
     assert NOTICE in err and err.count("\n") == 0
     ((command, options),) = started
     assert command[:3] == [sys.executable, "-m", "casadi_shock.cli.background"]
-    marker, problem, combination, mesh, scheme = command[3:]
+    marker, problem, combination, mesh, scheme, until = command[3:]
     assert Path(marker).parent == tmp_path and Path(marker).is_file()
     assert (problem, json.loads(combination)) == (str(G12D), None)
     assert json.loads(mesh) == {"inflation_intervals": 6, "degree": 7} and scheme == "legendre"
+    assert json.loads(until) is None
     assert options["start_new_session"] and options["stdout"] == subprocess.DEVNULL
 
     assert main(["solve", str(G12D), *MESH]) == 0  # started once: not again
@@ -159,7 +160,7 @@ def test_the_background_process_names_itself_in_the_marker_while_it_compiles(tmp
         compiling, "compile_solvers", lambda *arguments, **options: seen.append(marker.read_text())
     )
     mesh = json.dumps({"inflation_intervals": 3, "degree": 3})
-    assert background.main([str(marker), str(G12D), "null", mesh, "legendre"]) == 0
+    assert background.main([str(marker), str(G12D), "null", mesh, "legendre", "null"]) == 0
     assert seen == [f"{background.RUNNING}{os.getpid()}\n"] and marker.read_text() == background.DONE
 
 
@@ -167,7 +168,9 @@ def test_a_failed_background_compile_leaves_its_reason_in_the_marker(tmp_path):
     marker = tmp_path / "marker"
     marker.touch()
     mesh = json.dumps({"inflation_intervals": 3, "degree": 3})
-    assert background.main([str(marker), str(tmp_path / "missing.toml"), "null", mesh, "legendre"]) == 1
+    assert (
+        background.main([str(marker), str(tmp_path / "missing.toml"), "null", mesh, "legendre", "null"]) == 1
+    )
     assert "ProblemError" in marker.read_text()
 
 
@@ -224,7 +227,7 @@ def recorded(tmp_path, monkeypatch):
     return marker, calls
 
 
-MESH_ARGUMENTS = [str(G12D), "null", json.dumps({"inflation_intervals": 3, "degree": 3}), "legendre"]
+MESH_ARGUMENTS = [str(G12D), "null", json.dumps({"inflation_intervals": 3, "degree": 3}), "legendre", "null"]
 
 
 def test_the_marker_says_how_far_the_background_process_is(recorded):

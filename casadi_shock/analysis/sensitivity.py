@@ -29,8 +29,9 @@ from casadi_shock.physics.parameters import Parameters, tethered_of, vector_size
 from casadi_shock.problem import validity
 from casadi_shock.problem.keys import input_keys, parameter_derivatives
 from casadi_shock.problem.problem import Problem
+from casadi_shock.solver.collocated import Collocated
 from casadi_shock.solver.history import history_samples
-from casadi_shock.solver.single import Collocated, as_problem, collocate_problem
+from casadi_shock.solver.single import as_problem, collocate_problem
 from casadi_shock.solver.solution import RESULTS, shock_factor, stage_key, stage_results
 
 
@@ -99,7 +100,7 @@ def sensitivities_at(
     rows = (lambda C: adjoint_rows(tr, w, p, C)) if W is None else (lambda C: C.T @ W)
     scalars = _parameter_derivatives(found, rows)
     history = None
-    if not tr.n_lines:
+    if not tr.chained:
         history = HistoryDerivatives(tr.collocation, tr.n_coefficients, p, w, W, tuple(wrt), dp)
     return Sensitivities(
         values=_values(found),
@@ -112,17 +113,17 @@ def sensitivities_at(
 
 
 def _values(found: Collocated) -> dict[str, float]:
-    """The results by name: the opening's and, for a reefed opening, each stage's."""
+    """The results by name: the opening's and, for a chained opening, each stage's."""
     stage = found.peak_stage
     factor = shock_factor(found.params, stage.max_force)
     values = {
-        "filling_time": found.stages[-1].end,
+        "filling_time": [s for s in found.stages if s.kind != "open"][-1].end,
         "max_force": stage.max_force,
         "time_of_max_force": stage.time_of_max_force,
         "final_velocity": found.final_velocity,
         "opening_shock_factor": float("nan") if factor is None else factor,
     }
-    if found.transcription.n_lines:
+    if found.transcription.chained:
         values.update(stage_results(found.stages))
     return values
 
@@ -131,18 +132,18 @@ def _parameter_derivatives(found: Collocated, rows) -> dict[str, np.ndarray]:
     """d result / dp of every result of :func:`_values`, from ``rows``: C -> C^T dw/dp for the
     results' cotangents C of w (one adjoint solve for all).
 
-    The opening time is the last segment's origin plus its scale; a peak's time t = origin +
+    The opening time is the last inflation's origin plus its scale; a peak's time t = origin +
     scale T(s*) moves with s* where interior (ds*/dp = -(dF_s/dp) / F_ss), not where held.
     """
     tr, w, p = found.transcription, found.w, found.p
     timing_w, timing_p = evaluate_dense(_timing_jacobians(tr), w, p)  # row 4 i + r: segment i's r
     scales = tr.timing_at(w, p)[2]
-    last, final = 4 * (len(tr.segments) - 1), tr.layouts[-1].final_index
-    reefed = bool(tr.n_lines)
+    last, final = 4 * tr.last_inflation, tr.layouts[tr.last_inflation].final_index
+    chained = tr.chained
     cotangents = [timing_w[last + 3] + timing_w[last + 2], _unit(len(w), final)]
     peaks = []
     for stage in found.stages:
-        if reefed and stage.filling_time is not None:
+        if chained and stage.filling_time is not None:
             cotangents.append(_unit(len(w), tr.segments[stage.segment].stage))
         peak = _peak_partials(tr, w, p, stage, scales[stage.segment], timing_w, timing_p)
         cotangents += peak[:3]
@@ -153,13 +154,13 @@ def _parameter_derivatives(found: Collocated, rows) -> dict[str, np.ndarray]:
     by_stage = {}
     for stage, (_, _, _, F_p, Fs_p, F_ss, t_p, t_s) in zip(found.stages, peaks):
         key = stage_key(stage)
-        if reefed and stage.filling_time is not None:
+        if chained and stage.filling_time is not None:
             out[f"{key}.filling_time"] = next(found_rows)
         dF = next(found_rows) + F_p
         dFs = next(found_rows) + Fs_p
         ds = np.zeros(len(dF)) if stage.held else -dFs / F_ss
         by_stage[stage.name] = dF, next(found_rows) + t_p + t_s * ds
-        if reefed:
+        if chained:
             out[f"{key}.max_force"], out[f"{key}.time_of_max_force"] = by_stage[stage.name]
     peak = found.peak_stage
     out["max_force"], out["time_of_max_force"] = by_stage[peak.name]
@@ -259,7 +260,7 @@ def force_at_times(
     tr, w, p = found.transcription, found.w, found.p
     times = np.asarray(times, dtype=float)
     head, n_head = w[: tr.n_head], tr.n_head
-    timing_w, timing_p = (None, None) if not tr.n_lines else evaluate_dense(_timing_jacobians(tr), w, p)
+    timing_w, timing_p = (None, None) if not tr.chained else evaluate_dense(_timing_jacobians(tr), w, p)
     _, _, scales, _ = tr.timing_at(w, p)
     force = np.zeros(len(times))
     gradient = np.zeros((len(times), len(p)))

@@ -30,9 +30,15 @@ STARTED = (
 )
 
 
-def compile_later(problem_path: str | os.PathLike, combination: int | None, collocation: Collocation) -> bool:
+def compile_later(
+    problem_path: str | os.PathLike,
+    combination: int | None,
+    collocation: Collocation,
+    until: float | None = None,
+) -> bool:
     """Start compiling, detached, what this process built for the problem file (with
-    ``combination``, where given) on ``collocation`` and the cache lacks; True where it started."""
+    ``combination`` and ``until``, where given) on ``collocation`` and the cache lacks; True
+    where it started."""
     if cache_contents.turned_off():
         return False
     if _points(collocation) > LARGEST * _points(Collocation()):
@@ -52,7 +58,7 @@ def compile_later(problem_path: str | os.PathLike, combination: int | None, coll
         return False
     mesh = {"inflation_intervals": collocation.inflation_intervals, "degree": collocation.degree}
     arguments = [str(Path(problem_path).resolve()), json.dumps(combination), json.dumps(mesh)]
-    cache_contents.spawn(marker, [*arguments, collocation.scheme])
+    cache_contents.spawn(marker, [*arguments, collocation.scheme, json.dumps(until)])
     return True
 
 
@@ -83,7 +89,7 @@ def lower_priority() -> None:
 
 def _request(arguments: list[str]) -> tuple[list, Collocation | None, int | None]:
     """The problems, discretisation and compilers at once a detached process is given: a
-    command's problem file, combination, mesh and scheme, or the file of a Python request
+    command's problem file, combination, mesh, scheme and until, or the file of a Python request
     (:func:`casadi_shock.numerics.cache_contents.job_file`)."""
     if len(arguments) == 1:
         job = Path(arguments[0])
@@ -94,10 +100,12 @@ def _request(arguments: list[str]) -> tuple[list, Collocation | None, int | None
         return problems, collocation, jobs
     from casadi_shock.problem.files import load_problem
 
-    problem_path, combination, mesh, scheme = arguments
+    problem_path, combination, mesh, scheme, until = arguments
     problem = load_problem(problem_path)
     if json.loads(combination) is not None:
         problem = problem.with_combination(json.loads(combination))
+    if json.loads(until) is not None:
+        problem = problem.with_until(json.loads(until))
     return [problem], Collocation(**json.loads(mesh), scheme=scheme), None
 
 

@@ -32,7 +32,7 @@ def solve(args: argparse.Namespace) -> Reply:
     if args.combination is not None:
         problem = problem.with_combination(args.combination)
     collocation = collocation_of(args)
-    solution = solve(problem, collocation, verbose=args.verbose)
+    solution = solve(problem, collocation, verbose=args.verbose, until=args.until)
     if args.csv:
         write(args.csv, solution.write_csv)
     if args.plot:
@@ -40,7 +40,7 @@ def solve(args: argparse.Namespace) -> Reply:
     return Reply(
         solution.describe(),
         solution.to_dict(),
-        then=lambda: compile_later(path, args.combination, collocation),
+        then=lambda: compile_later(path, args.combination, collocation, args.until),
         inputs=lambda: inputs_of(problem),  # made for --json only
     )
 

@@ -33,13 +33,16 @@ def collocation_of(args: argparse.Namespace) -> Collocation:
 
 
 def compile_later(
-    problem: Path, combination: int | None = None, collocation: Collocation | None = None
+    problem: Path,
+    combination: int | None = None,
+    collocation: Collocation | None = None,
+    until: float | None = None,
 ) -> None:
     """After a command's output: compile in the background what it built and the cache lacks
     (:mod:`casadi_shock.cli.background`), saying so in one line where that starts."""
     from casadi_shock.cli import background
 
-    if background.compile_later(problem, combination, collocation or Collocation()):
+    if background.compile_later(problem, combination, collocation or Collocation(), until):
         print(f"casadi-shock: {background.STARTED}", file=sys.stderr)
 
 

@@ -53,6 +53,7 @@ def parser() -> argparse.ArgumentParser:
             "casadi-shock solve g12d-64ft-205fps",
             "casadi-shock solve problems/g12d-64ft-205fps.toml --json",
             "casadi-shock solve my.toml --csv history.csv --plot force.png --intervals 24",
+            "casadi-shock solve g12d-64ft-205fps --until 5   # 5 s after snatch",
         ],
     )
     solve.add_argument("problem", metavar="PROBLEM", help=PROBLEM)
@@ -61,6 +62,13 @@ def parser() -> argparse.ArgumentParser:
         type=int,
         metavar="N",
         help="the report's combination N in place of the file's functions",
+    )
+    solve.add_argument(
+        "--until",
+        type=float,
+        metavar="SECONDS",
+        help="run on past full inflation, under the open canopy, to this time after snatch"
+        " (the file's deployment.until)",
     )
     mesh(solve)
     outputs(

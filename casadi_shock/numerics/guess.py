@@ -1,6 +1,7 @@
 """The guesses IPOPT starts from: an unreefed opening's (:func:`initial_guess`), t_f from Eq 27 and
-RK4 marches in one Function of p; a reefed opening's (:func:`marched_guess`), every stage marched by
-CVODES, its fill time by secant steps on its continuity equation.
+RK4 marches in one Function of p; a chained opening's (:func:`marched_guess`), every stage marched
+by CVODES, its fill time by secant steps on its continuity equation, and the open phase after it
+(:func:`opened_guess` where the report's opening is solved already).
 """
 
 from __future__ import annotations
@@ -230,7 +231,9 @@ def marched_guess(
     origin = 0.0
     fills = []
     for stage in range(tr.n_stages):
-        indices = [i for i, s in enumerate(tr.segments) if s.stage == stage and s.kind != "hold"]
+        indices = [
+            i for i, s in enumerate(tr.segments) if s.stage == stage and s.kind not in ("hold", "open")
+        ]
         tf = fill[stage] if fill is not None else to_fill[stage] / (state[0] * flux[stage])
         history = []
         for _ in range(GUESS_STEPS):
@@ -265,7 +268,27 @@ def marched_guess(
             _place(tr, w, hold, block, speed)
             state = block[:, -1]
             origin = cutter
+    if structure.after:
+        _march_open(tr, w, state, origin + fills[-1], p)
     return w, np.array(fills)
+
+
+def opened_guess(tr: Transcription, p: np.ndarray, w_opening: np.ndarray) -> np.ndarray:
+    """A guess for an unreefed opening run on past full inflation: the report's opening solved on
+    the same mesh (``w_opening``), then the open phase marched from its end."""
+    w = np.zeros(tr.n_variables)
+    w[: len(w_opening)] = w_opening
+    end = tr.layouts[tr.last_inflation].final(w_opening)[:2] * np.array([speed_scale_of(p), 1.0])
+    _march_open(tr, w, end, float(w_opening[0]), p)
+    return w
+
+
+def _march_open(tr: Transcription, w: np.ndarray, state: np.ndarray, start: float, p: np.ndarray) -> None:
+    """March the open phase from the last inflation's end (``state`` at ``start`` s) into w."""
+    until = float(p[tr.structure.until_index])  # before ``start``: refused once solved
+    index = len(tr.segments) - 1
+    block = _march_nodes(tr, index, np.asarray(state, dtype=float)[:2], [0.0, 1.0, until - start], p)
+    _place(tr, w, index, block, speed_scale_of(p))
 
 
 def _march_stage(tr, indices, state, tf, kinks, p):

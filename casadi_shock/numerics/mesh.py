@@ -21,13 +21,22 @@ SCHEMES = ("legendre", "radau")
 #: The most intervals a phase takes: twice the refinement's default limit (128), already slow to build.
 MOST_INTERVALS = 256
 #: Each kind of segment and the :class:`Collocation` field of its intervals: drag-only, a reefed
-#: stage's free and taut inflation and its hold, and the last (unreefed or disreef) inflation.
+#: stage's free and taut inflation and its hold, the last (unreefed or disreef) inflation, and the
+#: open canopy after it.
 KIND_FIELDS = dict(
     zip(
         KINDS,
-        ("drag_only_intervals", "free_intervals", "taut_intervals", "hold_intervals", "inflation_intervals"),
+        (
+            "drag_only_intervals",
+            "free_intervals",
+            "taut_intervals",
+            "hold_intervals",
+            "inflation_intervals",
+            "open_intervals",
+        ),
     )
 )
+
 #: The largest ratio of the last drag-only interval's width to the first's.
 MOST_GRADING = 1e9
 
@@ -38,7 +47,8 @@ class Collocation:
     collocation points.
 
     An unreefed opening has two segments, drag-only and inflation; a reefed opening's every stage
-    adds three (free, taut, hold: :data:`KIND_FIELDS`), its last inflation ``inflation_intervals``.
+    adds three (free, taut, hold: :data:`KIND_FIELDS`), its last inflation ``inflation_intervals``;
+    the open canopy's phase after full inflation takes ``open_intervals``.
     The docs' numerics page gives the default's accuracy.
     """
 
@@ -56,6 +66,8 @@ class Collocation:
     free_intervals: int = 6
     taut_intervals: int = 10
     hold_intervals: int = 4
+    #: The open canopy's phase after the last inflation.
+    open_intervals: int = 8
 
     def __post_init__(self) -> None:
         for name in (*KIND_FIELDS.values(), "degree"):
@@ -169,19 +181,24 @@ class Collocation:
             edges=(edges[0], edges[1]),
         )
 
-    def describe(self, reefed: bool = False) -> str:
-        """The mesh in words; ``reefed``: the intervals of every kind of segment."""
+    def describe(self, reefed: bool = False, after: bool = False) -> str:
+        """The mesh in words; ``reefed``: the intervals of every kind of segment of a reefed
+        opening; ``after``: and of the open canopy's phase."""
+        open_count, open_word = (f" + {self.open_intervals}", ", open") if after else ("", "")
         if reefed:
-            counts = " + ".join(str(self.intervals_of(kind)) for kind in KINDS)
+            counts = " + ".join(str(self.intervals_of(kind)) for kind in KINDS[:-1])
             kinds = "drag-only, free, taut, hold, disreef"
-            return f"{counts} intervals ({kinds}) of degree {self.degree} ({self.scheme})"
+            return (
+                f"{counts}{open_count} intervals ({kinds}{open_word}) of degree {self.degree} ({self.scheme})"
+            )
         grading = self.drag_only_grading
         shape = f", the drag-only graded 1:{grading:.3g}" if grading != 1 else ""
         if self.edges != (None, None):
             shape = ", refined where its error was largest"
+        words = f" (drag-only, inflation{open_word})" if after else ""
         return (
-            f"{self.drag_only_intervals} + {self.inflation_intervals} intervals of degree {self.degree}"
-            f" ({self.scheme}{shape})"
+            f"{self.drag_only_intervals} + {self.inflation_intervals}{open_count} intervals{words} of"
+            f" degree {self.degree} ({self.scheme}{shape})"
         )
 
 

@@ -2,13 +2,14 @@
 variable.
 
 The chain is [drag-only, inflation]; a reefed opening adds per line its stage's free and taut
-segments and its hold (:mod:`casadi_shock.physics.stages`). Each interval's Lagrange polynomial
-meets its segment's rates at the collocation points; v and theta are continuous across segments;
-each inflation's Q starts at 0 and its Eq 27, Q_i(1) = 1, fixes its t_f. w holds one t_f per stage
-and one T_r per line (fixed by d(a_i(T_r)) = d_r), then the states; a hold lasts the cutter time
-less its inflation's end. The square g(w, p) = 0 is built once per structure and mesh, on first use
-(never where the compiled cache holds every Function a solve needs); the docs' numerics page
-explains the method.
+segments and its hold, and the open canopy's phase may follow the last inflation
+(:mod:`casadi_shock.physics.stages`). Each interval's Lagrange polynomial meets its segment's
+rates at the collocation points; v and theta are continuous across segments; each inflation's Q
+starts at 0 and its Eq 27, Q_i(1) = 1, fixes its t_f. w holds one t_f per stage and one T_r per
+line (fixed by d(a_i(T_r)) = d_r), then the states; a hold lasts the cutter time less its
+inflation's end, the open phase its end less the last inflation's. The square g(w, p) = 0 is built
+once per structure and mesh, on first use (never where the compiled cache holds every Function a
+solve needs); the docs' numerics page explains the method.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ class Transcription:
         (w, p) -> Eq 28's force at every interval's points and each segment's end.
     timing
         (w, p) -> per segment (T_start, T_end, scale, origin): its span in its stage's T, the
-        stage's t_f (a hold's length in time), and the real time at T = 0 of its stage.
+        stage's t_f (a hold's or the open phase's length in time), and the real time at T = 0 of
+        its stage (of the hold or open phase itself).
     layouts
         Per segment, where its states lie in w.
     """
@@ -60,7 +62,8 @@ class Transcription:
         offset = self.n_stages + self.n_lines  # the fill times, then the T_r
         layouts = []
         for index, segment in enumerate(self.segments):
-            edges = collocation.phase_edges(index) if not self.n_lines else None
+            # the report's two phases take the mesh's edges or grading, reefed or not followed
+            edges = collocation.phase_edges(index) if not self.n_lines and index < 2 else None
             layout = PhaseLayout(segment, collocation.intervals_of(segment.kind), offset, points, edges)
             layouts.append(layout)
             offset += layout.size
@@ -79,29 +82,46 @@ class Transcription:
         return self.structure.tethered
 
     @property
+    def chained(self) -> bool:
+        """Solved, verified and searched segment by segment (reefing lines, or the open phase)."""
+        return self.structure.chained
+
+    @property
+    def last_inflation(self) -> int:
+        """The index of the last inflation's segment (the open phase, if any, follows it)."""
+        return len(self.segments) - 1 - int(self.structure.after)
+
+    @property
     def identity(self) -> tuple:
         """What makes this transcription: its structure and mesh."""
         return self.structure, self.collocation
 
     def result_stages(self) -> list[tuple[str, str, tuple[int, ...]]]:
         """The stages of the results: (name, kind, segment indices), in time order; an unreefed
-        opening's one stage is "inflation" (its drag-only period with it)."""
-        if not self.n_lines:
+        opening's inflation is "inflation" (its drag-only period with it), a reefed one's last
+        "disreef"; the open phase is "open"."""
+        if not self.chained:
             return [("inflation", "inflation", tuple(range(len(self.segments))))]
         out = []
         for stage in range(self.n_stages):
-            inflation = tuple(i for i, s in enumerate(self.segments) if s.stage == stage and s.kind != "hold")
-            name = "disreef" if stage == self.n_lines else f"reefed {stage + 1}"
+            inflation = tuple(
+                i for i, s in enumerate(self.segments) if s.stage == stage and s.kind not in ("hold", "open")
+            )
+            name = (
+                f"reefed {stage + 1}" if stage < self.n_lines else "disreef" if self.n_lines else "inflation"
+            )
             out.append((name, "inflation", inflation))
             holds = tuple(i for i, s in enumerate(self.segments) if s.stage == stage and s.kind == "hold")
             if holds:
                 out.append((f"hold {stage + 1}", "hold", holds))
+        if self.structure.after:
+            out.append(("open", "open", (len(self.segments) - 1,)))
         return out
 
     @built_once
     def symbols(self) -> Symbols:
         """The case's numbers as symbols: the model's Parameters, the reefing lines, the vector."""
-        if self.n_lines:
+        if self.chained:
             return symbols(self.structure)
         P, p = Parameters.symbolic(self.n_coefficients)
         return Symbols(P, (), p)
@@ -129,9 +149,9 @@ class Transcription:
                 T_start, T_end = segment.span(S.p)
             else:
                 T_start, T_end = segment_span(segment, S.P.drag_only_until, kinks)
-            if segment.kind == "hold":
-                origin = origin + fill[stage]  # the hold starts where the stage's inflation ends
-                scale = S.lines[stage].cutter_time - origin
+            if segment.kind in ("hold", "open"):
+                origin = origin + fill[stage]  # it starts where the stage's inflation ends
+                scale = (S.until if segment.kind == "open" else S.lines[stage].cutter_time) - origin
             out.append((T_start, T_end, scale, origin))
             if segment.kind == "hold":
                 origin = S.lines[stage].cutter_time
@@ -149,7 +169,7 @@ class Transcription:
     def timing_at(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
         """:attr:`timing` at one solution, as numbers (unreefed: [0, T_0] and [T_0, 1] by t_f from
         t = 0, without building the Function)."""
-        if self.n_lines:
+        if self.chained:
             return np.asarray(self.timing(w, p))
         T_0, filling_time = float(p[SCALARS.index("drag_only_until")]), float(w[0])
         return np.array([[0.0, T_0], [T_0, 1.0], [filling_time, filling_time], [0.0, 0.0]])
@@ -272,8 +292,8 @@ class Transcription:
         return out
 
     def final_velocity(self, w: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """v at the end of the last segment of a decision vector (or of each column of a matrix)."""
-        return self.layouts[-1].final(w)[0] * speed_scale_of(p)
+        """v at the end of the last inflation of a decision vector (or of each column of a matrix)."""
+        return self.layouts[self.last_inflation].final(w)[0] * speed_scale_of(p)
 
     @built_once
     def jacobians(self) -> ca.Function:

@@ -1,4 +1,5 @@
-"""A reefed opening as a chain of stages and their segments (docs/explanation/model.md, reefed stages).
+"""An opening as a chain of stages and their segments (docs/explanation/model.md: reefed stages,
+after full inflation).
 
 Every inflation stage has its own T_i = (t - t_start,i) / t_f,i and continuity equation. A reefed
 stage is cut at T_r, where its skirt (Eq 18) reaches the line's circle d_r = L_r / pi, into a free
@@ -6,8 +7,10 @@ and a taut segment (the integrands have a kink there).
 
 The staged parameter vector is the unreefed one (:class:`Parameters`) followed, per reefing line,
 by L_r, k_r, t_c and the padded area and inflow coefficients of the stage that ends at that line
-(zeros where its defaults are used). Which stage functions are given, and whether the canopy is
-tethered, is its :class:`Structure`: each structure has its own Functions.
+(zeros where its defaults are used), and last, where the open canopy's phase follows the last
+inflation, the time from snatch at which it ends. Which stage functions are given, whether the
+canopy is tethered and whether the open phase follows is its :class:`Structure`: each structure
+has its own Functions.
 """
 
 from __future__ import annotations
@@ -27,8 +30,9 @@ from casadi_shock.physics.phases import OUTPUTS, Phase, phases
 #: A reefing line's scalars, in vector order; its area and inflow coefficients follow them.
 LINE_SCALARS = ("line_length", "area_ratio", "cutter_time")
 #: Segment kinds: the drag-only period, a reefed inflation before and after its skirt meets the
-#: line, the reefed hold, and the last inflation (the unreefed opening's, or the disreef stage's).
-KINDS = ("drag_only", "free", "taut", "hold", "inflation")
+#: line, the reefed hold, the last inflation (the unreefed opening's, or the disreef stage's), and
+#: the open canopy after it.
+KINDS = ("drag_only", "free", "taut", "hold", "inflation", "open")
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,8 @@ class Structure:
     taut_at_start
         Per reefing line: the skirt is on the line from the start of its stage's inflation (Eq 18's
         d >= d_r there), so the free segment has no length.
+    after
+        The open canopy's phase follows the last inflation, up to the time the vector ends with.
     """
 
     n_coefficients: int
@@ -55,11 +61,18 @@ class Structure:
     final_given: bool = False
     tethered: bool = False
     taut_at_start: tuple[bool, ...] = ()
+    after: bool = False
 
     @classmethod
-    def unreefed(cls, n_coefficients: int, tethered: bool = False) -> Structure:
-        """The structure of an unreefed opening: the drag-only period and one inflation."""
-        return cls(int(n_coefficients), (), final_given=True, tethered=bool(tethered))
+    def unreefed(cls, n_coefficients: int, tethered: bool = False, after: bool = False) -> Structure:
+        """The structure of an unreefed opening: the drag-only period and one inflation, and the
+        open canopy's phase ``after`` it."""
+        return cls(int(n_coefficients), (), final_given=True, tethered=bool(tethered), after=bool(after))
+
+    @property
+    def chained(self) -> bool:
+        """More than the report's two phases: reefing lines, or the phase after full inflation."""
+        return bool(self.given) or self.after
 
     def taut_from_start(self, line: int) -> bool:
         return bool(self.taut_at_start[line]) if self.taut_at_start else False
@@ -75,7 +88,14 @@ class Structure:
     @property
     def size(self) -> int:
         """The length of the staged parameter vector."""
-        return vector_size(self.n_coefficients) + self.n_lines * self.line_size
+        return vector_size(self.n_coefficients) + self.n_lines * self.line_size + int(self.after)
+
+    @property
+    def until_index(self) -> int:
+        """Where the open phase's end (s from snatch) lies in the staged vector."""
+        if not self.after:
+            raise ValueError("this opening has no phase after full inflation")
+        return self.size - 1
 
     def line_index(self, line: int, name: str, k: int = 0) -> int:
         """Where a line's scalar (``LINE_SCALARS``) or coefficient k of its "area" or "inflow"
@@ -102,8 +122,11 @@ class Line:
         return equations.reefed_diameter(self.line_length)
 
 
-def staged_vector(params: Parameters, lines: tuple[Line, ...], n_coefficients: int) -> np.ndarray:
-    """The staged parameter vector: the unreefed one, then each line's numbers."""
+def staged_vector(
+    params: Parameters, lines: tuple[Line, ...], n_coefficients: int, until: float | None = None
+) -> np.ndarray:
+    """The staged parameter vector: the unreefed one, then each line's numbers, then ``until``
+    (s from snatch) where the open phase follows."""
     out = [params.vector(n_coefficients)]
     for line in lines:
         out.append([float(getattr(line, name)) for name in LINE_SCALARS])
@@ -112,16 +135,19 @@ def staged_vector(params: Parameters, lines: tuple[Line, ...], n_coefficients: i
             if coefficients is not None:
                 padded[: len(coefficients)] = coefficients
             out.append(padded)
+    if until is not None:
+        out.append([float(until)])
     return np.concatenate(out)
 
 
 @dataclass(frozen=True)
 class Symbols:
-    """The staged vector's symbols, as the unreefed Parameters and the lines."""
+    """The staged vector's symbols, as the unreefed Parameters, the lines and the open phase's end."""
 
     P: Parameters
     lines: tuple[Line, ...]
     p: ca.SX
+    until: Any = None
 
 
 def symbols(structure: Structure) -> Symbols:
@@ -138,7 +164,7 @@ def symbols(structure: Structure) -> Symbols:
                 inflow=p[at("inflow") : at("inflow") + n],
             )
         )
-    return Symbols(P, tuple(lines), p)
+    return Symbols(P, tuple(lines), p, p[structure.until_index] if structure.after else None)
 
 
 def stage_area(structure: Structure, S: Symbols, stage: int, T: Any) -> Any:
@@ -179,6 +205,8 @@ def start_area(structure: Structure, S: Symbols, stage: int) -> Any:
 
 def volume_to_fill(structure: Structure, S: Symbols, stage: int) -> Any:
     """The left side of a stage's continuity equation (docs/explanation/model.md, reefed stages)."""
+    if not structure.n_lines:
+        return equations.volume_to_fill(S.P)
     if stage == structure.n_lines:
         return equations.disreef_volume_to_fill(S.P, S.lines[-1].area_ratio)
     line = S.lines[stage]
@@ -201,42 +229,51 @@ def segment_span(segment: Phase, drag_only_until: Any, kinks: Any) -> tuple[Any,
         return start, kinks[segment.stage]
     if segment.kind == "taut":
         return kinks[segment.stage], 1.0
-    if segment.kind == "hold":
+    if segment.kind in ("hold", "open"):
         return 0.0, 1.0
     return start, 1.0
 
 
-def segment_kinds(n_lines: int) -> tuple[tuple[str, int], ...]:
-    """The segments of an opening with ``n_lines`` reefing lines, in time order."""
+def segment_kinds(n_lines: int, after: bool = False) -> tuple[tuple[str, int], ...]:
+    """The segments of an opening with ``n_lines`` reefing lines (and the open phase ``after``
+    its last inflation), in time order."""
     out: list[tuple[str, int]] = [("drag_only", 0)]
     for stage in range(n_lines):
         out += [("free", stage), ("taut", stage), ("hold", stage)]
     out.append(("inflation", n_lines))
+    if after:
+        out.append(("open", n_lines))
     return tuple(out)
 
 
 @built(64)
 def segments(structure: Structure) -> tuple[Phase, ...]:
-    """Every segment's Functions, in time order: the unreefed phases where there is no reefing."""
-    if not structure.n_lines:
+    """Every segment's Functions, in time order: the unreefed phases where the chain is theirs."""
+    if not structure.chained:
         return phases(structure.n_coefficients, structure.tethered)
     S = symbols(structure)
-    return tuple(_segment(structure, S, kind, stage) for kind, stage in segment_kinds(structure.n_lines))
+    kinds = segment_kinds(structure.n_lines, structure.after)
+    return tuple(_segment(structure, S, kind, stage) for kind, stage in kinds)
 
 
 def _segment(structure: Structure, S: Symbols, kind: str, stage: int) -> Phase:
     P, p = S.P, S.p
     T, scale = ca.SX.sym("T"), ca.SX.sym("scale")
     base = vector_size(structure.n_coefficients)
-    if kind == "drag_only":
-        drag = phases(structure.n_coefficients, structure.tethered)[0]
-        x = ca.SX.sym("x", 2)
-        rates = drag.rates(T, x, scale, p[:base])
-        outputs = drag.outputs(T, x, scale, p[:base])
+    if kind == "drag_only" or (kind == "inflation" and not structure.n_lines):
+        # the report's own phases, on the head of the vector
+        phase = phases(structure.n_coefficients, structure.tethered)[kind == "inflation"]
+        x = ca.SX.sym("x", phase.n_states)
+        rates = phase.rates(T, x, scale, p[:base])
+        outputs = phase.outputs(T, x, scale, p[:base])
         return _built(kind, stage, T, x, scale, p, rates, outputs)
     if kind == "hold":
         line = S.lines[stage]
         a, added_mass_rate, skirt = line.area_ratio, 0.0, line.diameter
+        x = ca.SX.sym("x", 2)
+    elif kind == "open":  # the last inflation's state at T = 1 kept, its air no longer growing
+        a, added_mass_rate = stage_area(structure, S, stage, 1.0), 0.0
+        skirt = equations.inlet_diameter(P, equations.projected_diameter(P, a))
         x = ca.SX.sym("x", 2)
     else:
         a = stage_area(structure, S, stage, T)

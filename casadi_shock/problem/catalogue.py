@@ -63,6 +63,7 @@ ENTRIES: tuple[Entry, ...] = (
     Entry("deployment.angle", "theta_s, the path at snatch from the downward vertical (90: level)", "angle"),
     Entry("deployment.altitude", "the altitude at snatch: the standard atmosphere's density there", "length"),
     Entry("deployment.density", "rho, the air's density (in place of an altitude)", "density"),
+    Entry("deployment.until", "the time after snatch that the solve runs on to, past full inflation", "time"),
     Entry(
         "inflation.combination",
         "one of the report's combinations of area and inflow functions",

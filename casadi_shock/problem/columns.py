@@ -39,11 +39,12 @@ class Columns:
 
 def columns(problem: Problem, values: dict[str, np.ndarray]) -> Columns | None:
     """The cases of ``problem`` with the inputs named by dotted keys set to each column's values
-    in turn. None for a reefed problem, a key that is not a scalar input or coefficient of the
-    problem, or two keys of one input (``inflation.area.2``, ``inflation.area.02``): each case
+    in turn. None for a chained problem (reefed, or run past full inflation), a key that is not a
+    scalar input or coefficient of the problem, or two keys of one input (``inflation.area.2``,
+    ``inflation.area.02``): each case
     is then a :meth:`Problem.with_values`.
     """
-    if problem.reefing or not values:
+    if problem.chained or not values:
         return None
     n = problem.parameters().n_coefficients()
     try:

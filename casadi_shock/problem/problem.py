@@ -81,6 +81,11 @@ class Problem:
         if self.reefing:
             self._check_reefing()
             check_stages(self.structure(), self.staged_vector())
+            until, last = self.deployment.until, self.reefing[-1].cutter_time
+            if until is not None and not until > last:
+                raise ProblemError(
+                    f"deployment.until: {until:g} s is before the last cutters fire, at {last:g} s"
+                )
 
     def _with_sections(self, **sections) -> Problem:
         """The problem with some sections replaced by others of the same inputs with other values
@@ -140,10 +145,22 @@ class Problem:
                 )
             previous_area, previous_time = line.area_ratio, line.cutter_time
 
+    @property
+    def chained(self) -> bool:
+        """Is the opening more than the report's two phases: reefed, or run on past full inflation?"""
+        return bool(self.reefing) or self.deployment.until is not None
+
     def structure(self) -> Structure | None:
-        """The stage structure of a reefed problem (None for an unreefed one)."""
+        """The chain of a reefed problem or of one run on past full inflation (``deployment.until``);
+        None for the report's opening."""
+        after = self.deployment.until is not None
         if not self.reefing:
-            return None
+            params = self.parameters()
+            return (
+                Structure.unreefed(params.n_coefficients(), bool(self.load.tethered), after)
+                if after
+                else None
+            )
         params = self.parameters()
         n = max(
             params.n_coefficients(),
@@ -154,8 +171,9 @@ class Problem:
             given=tuple((line.area is not None, line.inflow is not None) for line in self.reefing),
             final_given=self.inflation.combination is None,
             tethered=bool(self.load.tethered),
+            after=after,
         )
-        vector = staged_vector(params, self.lines(), n)
+        vector = staged_vector(params, self.lines(), n, self.deployment.until)
         return dataclasses.replace(structure, taut_at_start=taut_at_start(structure, vector))
 
     def lines(self) -> tuple[Line, ...]:
@@ -163,8 +181,14 @@ class Problem:
         return tuple(Line(r.line_length, r.area_ratio, r.cutter_time, r.area, r.inflow) for r in self.reefing)
 
     def staged_vector(self) -> np.ndarray:
-        """The staged parameter vector of a reefed problem (:mod:`casadi_shock.physics.stages`)."""
-        return staged_vector(self.parameters(), self.lines(), self.structure().n_coefficients)
+        """The staged parameter vector of a chained problem (:mod:`casadi_shock.physics.stages`)."""
+        n = self.structure().n_coefficients
+        return staged_vector(self.parameters(), self.lines(), n, self.deployment.until)
+
+    def with_until(self, until: float | None) -> Problem:
+        """The same case run on past full inflation to ``until`` s after snatch (None: to full
+        inflation only)."""
+        return dataclasses.replace(self, deployment=dataclasses.replace(self.deployment, until=until))
 
     def _check_units(self) -> None:
         given = units.mass_word(self.units)

@@ -71,6 +71,7 @@ LIMITS: dict[str, dict[str, float]] = {
     "deployment.angle": {"minimum": 0, "maximum": 180},
     "deployment.altitude": {},
     "deployment.density": {"above": 0},
+    "deployment.until": {"above": 0},
     "model.drag_coefficient": {"above": 0},
     "model.steady_area_ratio": {"above": 0, "maximum": 1},
     # (C_D S)_i of Eq 29 as a share of the steady C_Dp S_pmax: more would open before inflating
@@ -160,19 +161,22 @@ class Load(_Section):
 
 @dataclass(frozen=True)
 class Deployment(_Section):
-    """``[deployment]``: v_s, theta_s in degrees from the downward vertical, and exactly one of
-    ``altitude`` (ISA density there; ft or m) and ``density`` (slug/ft^3 or kg/m^3)."""
+    """``[deployment]``: v_s, theta_s in degrees from the downward vertical, exactly one of
+    ``altitude`` (ISA density there; ft or m) and ``density`` (slug/ft^3 or kg/m^3), and
+    optionally ``until``, the time after snatch (s) to which the solve runs on past full inflation
+    under the open canopy."""
 
     velocity: float
     angle: float = 90.0
     altitude: float | None = None
     density: float | None = None
+    until: float | None = None
 
     _key = "deployment"
 
     def __post_init__(self) -> None:
         self._check("velocity", "angle")
-        self._check("altitude", "density", optional=True)
+        self._check("altitude", "density", "until", optional=True)
         if (self.altitude is None) == (self.density is None):
             raise ProblemError("deployment needs exactly one of altitude and density")
 

@@ -28,6 +28,7 @@ CASES = {
 #: What a commented-out key shows where its default is not a number to copy.
 EXAMPLES = {
     "deployment.density": {"imperial": "0.00231", "SI": "1.058"},
+    "deployment.until": "5.0",
     "measured.max_force": {"imperial": "6356.0", "SI": "28000.0"},
     "measured.filling_time": "2.94",
     "reefing.line_length": {"imperial": "50.0", "SI": "15.0"},

@@ -106,20 +106,21 @@ def solve_many(
     n_threads = threads(options) if n_threads is None else n_threads
     results: list[CaseResult | None] = [None] * len(problems)
     groups: dict[Structure, list[int]] = {}
-    reefed: dict[Structure, list[int]] = {}
+    chains: dict[Structure, list[int]] = {}
     for index, problem in enumerate(problems):
-        if problem.reefing:
-            reefed.setdefault(problem.structure(), []).append(index)
+        if problem.chained:
+            chains.setdefault(problem.structure(), []).append(index)
             continue
         n = problem.parameters().n_coefficients()
         groups.setdefault(Structure.unreefed(n, problem.load.tethered), []).append(index)
     try:
-        mesh, refused = staged_mesh(collocation), None
+        reefed_mesh, refused = staged_mesh(collocation), None
     except ProblemError as error:  # a graded mesh: each reefed case's reason, not the batch's
-        refused = CaseResult(status="bad input", reason=str(error))
-    for structure, indices in reefed.items():
+        reefed_mesh, refused = None, CaseResult(status="bad input", reason=str(error))
+    for structure, indices in chains.items():
         group = [problems[i] for i in indices]
-        if refused is not None:
+        mesh = reefed_mesh if structure.n_lines else collocation
+        if mesh is None:
             for index in indices:
                 results[index] = refused
             continue
@@ -306,8 +307,9 @@ def _peak_checks(
 def _solve_chains(
     problems: list[Problem], structure: Structure, mesh: Collocation, n_threads: int, options: SolveOptions
 ) -> list[CaseResult]:
-    """Reefed cases of one structure by the fast path: Newton's steps from the anchor's
-    prediction, each case verified as a single solve is; a case that fails solved alone by IPOPT."""
+    """Chained cases of one structure (reefed, or run past full inflation) by the fast path:
+    Newton's steps from the anchor's prediction, each case verified as a single solve is; a case
+    that fails solved alone by IPOPT."""
     tr = chain_transcription(structure, mesh)
     P = np.column_stack([problem.staged_vector() for problem in problems])
     params = [problem.parameters() for problem in problems]

@@ -161,7 +161,7 @@ class Trajectory:
 
 def _stage_numbers(tr: Transcription) -> dict[int, int] | None:
     """Each segment's stage, 1, 2, ... in the order of ``Solution.stages`` (None: unreefed)."""
-    if not tr.n_lines:
+    if not tr.chained:
         return None
     return {i: n + 1 for n, (_, _, indices) in enumerate(tr.result_stages()) for i in indices}
 
@@ -192,7 +192,7 @@ REEFED_PER_INTERVAL = 12
 
 def history_samples(tr) -> tuple[int, ...]:
     """Samples per interval, by segment, of the histories' grid."""
-    if tr.n_lines:
+    if tr.chained:
         return (REEFED_PER_INTERVAL,) * len(tr.layouts)
     intervals = (layout.intervals for layout in tr.layouts)
     return tuple(max(4, math.ceil(total / n)) for total, n in zip(HISTORY_SAMPLES, intervals))

@@ -101,7 +101,7 @@ def check_peak(
     CVODES from the segment's re-integrated start (``check.starts``). Raises SolverError where
     CVODES fails."""
     tolerance = check.tolerance
-    if not tr.n_lines:
+    if not tr.chained:
         return verify_peak(p, float(w[0]), peak.T, peak.phase, peak.force, held, tolerance, check.march)
     timing = tr.timing_at(w, p)
     index = peak.phase

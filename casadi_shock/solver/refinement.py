@@ -89,22 +89,36 @@ def finer(
     """The next mesh after a failed verification: graded where the drag-only period asks (after
     the first mesh only), else split where the defect is largest; a reefed one's worst kinds of
     segment doubled, with those whose force maximum failed (``failed``)."""
-    if tr.n_lines:
+    if tr.chained:
         kinds = worst_kinds(tr, p, w)
         kinds += tuple(dict.fromkeys(tr.segments[i].kind for i in failed if tr.segments[i].kind not in kinds))
-        return collocation.refined_kinds(kinds)
+        return _refined(tr, collocation, kinds)
     graded = resolving(collocation, params, float(w[0])) if first else collocation
     return graded if graded != collocation else split_worst(tr, w, p, share)
 
 
 def doubled(tr: Transcription) -> Collocation:
     """The next mesh after IPOPT found no solution: twice the intervals everywhere."""
-    return tr.collocation.refined_kinds() if tr.n_lines else tr.collocation.refined()
+    return _refined(tr, tr.collocation, KINDS) if tr.chained else tr.collocation.refined()
+
+
+def _refined(tr: Transcription, collocation: Collocation, kinds: tuple[str, ...]) -> Collocation:
+    """Twice the intervals of the given kinds of a chain's segments; where the chain is the
+    report's opening and the open phase, its two phases refined as the report's opening is."""
+    if tr.n_lines:
+        return collocation.refined_kinds(kinds)
+    if set(kinds) & {"drag_only", "inflation"}:
+        collocation = collocation.refined()
+    return collocation.refined_kinds(("open",)) if "open" in kinds else collocation
 
 
 def largest(tr: Transcription, collocation: Collocation) -> int:
     """The most intervals of any segment a mesh gives the transcription's opening."""
-    return collocation.most_intervals if tr.n_lines else max(collocation.intervals)
+    if not tr.chained:
+        return max(collocation.intervals)
+    return (
+        collocation.most_intervals if tr.n_lines else max(*collocation.intervals, collocation.open_intervals)
+    )
 
 
 def worst_kinds(tr: Transcription, p: np.ndarray, w: np.ndarray) -> tuple[str, ...]:

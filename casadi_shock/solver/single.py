@@ -6,15 +6,14 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from dataclasses import dataclass
 
 import numpy as np
 
 from casadi_shock.errors import ProblemError, SolverError, reason
 from casadi_shock.numerics.collocation import speed_scale_of
-from casadi_shock.numerics.guess import from_solution, marched_guess
+from casadi_shock.numerics.guess import from_solution, marched_guess, opened_guess
 from casadi_shock.numerics.mesh import DEFAULT_COLLOCATION, Collocation
-from casadi_shock.numerics.peaks import Peak, held, locate_peak
+from casadi_shock.numerics.peaks import held, locate_peak
 from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics.parameters import Parameters
 from casadi_shock.physics.stages import Structure
@@ -24,13 +23,14 @@ from casadi_shock.problem.checks import check_numbers, check_parameters, inflow_
 from casadi_shock.problem.files import as_problem
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver import refinement
+from casadi_shock.solver.collocated import Collocated, Failure, StagePeak
 from casadi_shock.solver.history import Trajectory
 from casadi_shock.solver.ipopt import solve_nlp
 from casadi_shock.solver.options import SolveOptions, solve_options
-from casadi_shock.solver.peak_check import PeakVerification, check_peak
+from casadi_shock.solver.peak_check import check_peak
 from casadi_shock.solver.rescue import scan_filling_time, start_at
 from casadi_shock.solver.solution import Solution, SolverReport, Stage, shock_factor
-from casadi_shock.solver.verification import Verification, verify_chain
+from casadi_shock.solver.verification import verify_chain
 
 
 def solve(
@@ -38,6 +38,7 @@ def solve(
     collocation: Collocation | None = None,
     verbose: bool = False,
     options: SolveOptions | None = None,
+    until: float | None = None,
 ) -> Solution:
     """Solve a problem for its filling time, force history and peak force.
 
@@ -53,6 +54,9 @@ def solve(
     options
         IPOPT's, the verification's and the refinement's (:class:`~casadi_shock.SolveOptions`);
         the defaults where None.
+    until
+        Run on past full inflation, under the open canopy, to this time after snatch (s);
+        ``deployment.until`` of the problem where None. The solution then has an "open" stage.
 
     Returns
     -------
@@ -65,6 +69,8 @@ def solve(
         IPOPT did not converge, or the solution failed its verification.
     """
     problem = as_problem(problem)
+    if until is not None:
+        problem = problem.with_until(until)
     validity.check(problem.parameters(), problem.units)
     return solve_case(problem, collocation, solve_options(options, verbose))
 
@@ -85,10 +91,13 @@ def solve_case(
 def collocate_problem(
     problem: Problem, collocation: Collocation | None = None, options: SolveOptions | None = None
 ) -> Collocated:
-    """:func:`collocate` of a problem, reefed or not."""
+    """:func:`collocate` of a problem, reefed or not, run on past full inflation or not."""
     if problem.reefing:
         structure, vector = problem.structure(), problem.staged_vector()
         return collocate(problem.parameters(), staged_mesh(collocation), options, structure, vector)
+    if problem.deployment.until is not None:
+        structure, vector = problem.structure(), problem.staged_vector()
+        return collocate(problem.parameters(), collocation, options, structure, vector)
     return collocate(problem.parameters(), collocation, options)
 
 
@@ -125,74 +134,6 @@ def solve_parameters(
     return solution_of(collocate(params, collocation, solve_options(options, verbose)), units)
 
 
-@dataclass(frozen=True)
-class StagePeak:
-    """A stage of the results (an unreefed opening's one inflation, a reefed one's inflation or
-    hold), its force maximum and that maximum's check."""
-
-    name: str
-    kind: str  # "inflation" or "hold"
-    segments: tuple[int, ...]
-    start: float
-    end: float
-    filling_time: float | None
-    peak: Peak  # its T is the segment's own
-    time_of_max_force: float
-    held: bool  # at an end of its segment, where the maximiser cannot move
-    check: PeakVerification
-
-    @property
-    def max_force(self) -> float:
-        return self.peak.force
-
-    @property
-    def segment(self) -> int:
-        return self.peak.phase
-
-    @property
-    def interval(self) -> int:
-        return self.peak.interval
-
-    @property
-    def s(self) -> float:
-        return self.peak.s
-
-
-@dataclass(frozen=True)
-class Collocated:
-    """A verified collocation solution, with what results, histories and sensitivities need."""
-
-    transcription: Transcription
-    params: Parameters
-    p: np.ndarray
-    w: np.ndarray
-    stats: dict
-    check: Verification
-    stages: tuple[StagePeak, ...]
-    refinements: int = 0
-
-    @property
-    def peak_stage(self) -> StagePeak:
-        """The stage whose force maximum is the opening's."""
-        return max(self.stages, key=lambda stage: stage.max_force)
-
-    @property
-    def peak(self) -> Peak:
-        return self.peak_stage.peak
-
-    @property
-    def final_velocity(self) -> float:
-        return float(self.transcription.final_velocity(self.w, self.p))
-
-
-@dataclass(frozen=True)
-class Failure:
-    """What failed a solution's verification, and the segments of a force maximum that failed."""
-
-    message: str
-    segments: tuple[int, ...] = ()
-
-
 def collocate(
     params: Parameters,
     collocation: Collocation | None = None,
@@ -216,19 +157,26 @@ def collocate(
     n = params.n_coefficients()
     structure = structure or Structure.unreefed(n, bool(params.tethered))
     p = params.vector(n) if vector is None else np.asarray(vector, dtype=float)
-    reefed = bool(structure.n_lines)
+    reefed, chained = bool(structure.n_lines), structure.chained
+    opening = None
+    if chained and not reefed:  # the report's opening first, with all its means; then the open phase
+        plain = Structure.unreefed(n, structure.tethered)
+        opening = collocate(params, collocation, options, plain, p[: plain.size])
+        collocation = opening.transcription.collocation
     tried, previous, scanned, fill = [], None, None, None
     for refinements in range(limits.refinements + 1):
         tr = chain_transcription(structure, collocation)
         start = None
-        if reefed:
+        if opening is not None and _same_opening_mesh(collocation, opening.transcription.collocation):
+            start = opened_guess(tr, p, opening.w)
+        elif chained:
             start, fill = marched_guess(tr, p, fill)
         elif previous is not None:
             start = from_solution(tr, *previous, p)
         elif scanned is not None:
             start = start_at(tr, p, scanned)
         w, stats, failure = _ipopt(tr, p, options, start)
-        if failure and scanned is None and not reefed:
+        if failure and scanned is None and not chained:
             inflow, to_fill = inflow_numbers(n, p)
             # by the states' speed scale: a load snatched near rest fills at the speed gravity gives it
             scanned = scan_filling_time(p, to_fill / (inflow * float(speed_scale_of(p))))
@@ -249,12 +197,17 @@ def collocate(
             )
         else:
             previous, finer = None, refinement.doubled(tr)
-        tried.append(f"{collocation.describe(reefed)}: {failure}")
+        tried.append(f"{collocation.describe(reefed, structure.after)}: {failure}")
         collocation = finer
         if refinement.largest(tr, collocation) > limits.most_intervals:
             break  # a mesh this fine takes long to build, and has not helped a coarser one
     what = "verified fill times" if reefed else "a verified filling time"
     raise SolverError(f"IPOPT did not find {what} on any mesh tried ({'; '.join(tried)})")
+
+
+def _same_opening_mesh(collocation: Collocation, opening: Collocation) -> bool:
+    """Does ``collocation`` give the report's two phases the mesh of ``opening``?"""
+    return dataclasses.replace(collocation, open_intervals=opening.open_intervals) == opening
 
 
 def _ipopt(
@@ -303,7 +256,7 @@ def _verified(
             at_end = held(tr, peak.phase, peak.interval, peak.s)
             peak_check = check_peak(tr, p, w, peak, at_end, check)
             if not peak_check.passed:
-                where = f"{name}: " if tr.n_lines else ""
+                where = f"{name}: " if tr.chained else ""
                 message = (
                     f"{where}F_max off by {peak_check.force_error:.2e}, its time by"
                     f" {peak_check.time_error:.2e} of t_f"
@@ -340,24 +293,32 @@ def verified_solution(
 
 
 def _check_cutters(tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:
-    """Refuse a reefed solution whose cutters fire before its reefed inflation ends."""
-    if not tr.n_lines:
+    """Refuse a solution whose cutters fire before its reefed inflation ends, or whose open phase
+    ends before the opening does."""
+    if not tr.chained:
         return
     timing = tr.timing_at(w, p)
     for index, segment in enumerate(tr.segments):
-        if segment.kind == "hold" and timing[2, index] < 0:
-            end = timing[3, index]
+        if segment.kind not in ("hold", "open") or timing[2, index] >= 0:
+            continue
+        end, asked = timing[3, index], timing[3, index] + timing[2, index]
+        if segment.kind == "open":
             raise ProblemError(
-                f"reefing.{segment.stage + 1}.cutter_time: the cutters fire at"
-                f" {end + timing[2, index]:.4g} s, before the reefed inflation ends at {end:.4g} s"
+                f"deployment.until: {asked:.4g} s is before the opening ends, at {end:.4g} s:"
+                " ask for a later time"
             )
+        raise ProblemError(
+            f"reefing.{segment.stage + 1}.cutter_time: the cutters fire at"
+            f" {asked:.4g} s, before the reefed inflation ends at {end:.4g} s"
+        )
 
 
 def solution_of(found: Collocated, units: str) -> Solution:
     """The Solution of a verified case, its numbers in ``units``."""
     tr, stage = found.transcription, found.peak_stage
+    opening = [s for s in found.stages if s.kind != "open"]
     return Solution(
-        filling_time=found.stages[-1].end,
+        filling_time=opening[-1].end,
         max_force=stage.max_force,
         time_of_max_force=stage.time_of_max_force,
         final_velocity=found.final_velocity,
@@ -371,7 +332,7 @@ def solution_of(found: Collocated, units: str) -> Solution:
             verified_by=found.check.verified_by,
             max_force_error=stage.check.force_error,
             time_of_max_force_error=stage.check.time_error,
-            mesh=tr.collocation.describe(reefed=bool(tr.n_lines)),
+            mesh=tr.collocation.describe(bool(tr.n_lines), tr.structure.after),
             refinements=found.refinements,
         ),
         _trajectory=Trajectory(tr, found.p, found.w),
@@ -379,6 +340,6 @@ def solution_of(found: Collocated, units: str) -> Solution:
             Stage(s.name, s.kind, s.start, s.end, s.filling_time, s.max_force, s.time_of_max_force)
             for s in found.stages
         )
-        if tr.n_lines
+        if tr.chained
         else (),
     )

@@ -33,18 +33,19 @@ REPORT_NUMBERS = (
 
 @dataclass(frozen=True)
 class Stage:
-    """One stage of a reefed opening: an inflation (with its own fill time) or a hold.
+    """One stage of a chained opening: an inflation (with its own fill time), a reefed hold, or
+    the open canopy after full inflation.
 
     Attributes
     ----------
     name
-        "reefed 1", "hold 1", ..., "disreef".
+        "reefed 1", "hold 1", ..., "disreef" ("inflation" where unreefed), then "open".
     kind
-        "inflation" or "hold".
+        "inflation", "hold" or "open".
     start, end
         Its times, s after snatch.
     filling_time
-        The inflation's t_f (its continuity equation's), s; None for a hold.
+        The inflation's t_f (its continuity equation's), s; None for a hold and the open phase.
     max_force, time_of_max_force
         The force's maximum over the stage (its ends included) and when, s after snatch.
     """
@@ -105,7 +106,7 @@ class Solution:
     filling_time
         t_f, s; for a reefed opening, from snatch to full inflation (each stage's in ``stages``).
     max_force, time_of_max_force
-        F_max (Eq 28) and when it occurs, s after snatch (over every stage of a reefed opening).
+        F_max (Eq 28) and when it occurs, s after snatch (over every stage, the open phase's too).
     final_velocity
         v at T = 1 (at full inflation).
     opening_shock_factor
@@ -121,7 +122,8 @@ class Solution:
     measured_max_force, measured_filling_time
         The problem's measured values, where it has them.
     stages
-        A reefed opening's stages in time order (empty for an unreefed one).
+        A reefed opening's stages in time order, and the open phase where the solve runs on past
+        full inflation (``until``); empty for the report's opening.
     """
 
     filling_time: float
@@ -136,6 +138,15 @@ class Solution:
     measured_max_force: float | None = None
     measured_filling_time: float | None = None
     stages: tuple[Stage, ...] = ()
+
+    @property
+    def end_time(self) -> float:
+        """The end of the histories, s after snatch: full inflation, or ``until``."""
+        return self.stages[-1].end if self.stages else self.filling_time
+
+    @property
+    def reefed(self) -> bool:
+        return any(stage.kind == "hold" for stage in self.stages)
 
     @property
     def stage_of_max_force(self) -> int | None:
@@ -155,19 +166,21 @@ class Solution:
 
     def history_at(self, T: np.ndarray | None = None, *, time: np.ndarray | None = None) -> History:
         """The histories at an unreefed opening's dimensionless T in [0, 1], or at ``time`` in s
-        after snatch up to :attr:`filling_time`; a time on a boundary is taken just after it."""
+        after snatch up to :attr:`end_time`; a time on a boundary is taken just after it."""
         if (T is None) == (time is None):
             raise ProblemError("history_at takes T or time, one of them")
         if T is not None:
-            if self.stages:
+            if self.reefed:
                 raise ProblemError(
                     "a reefed opening's T is each stage's own: give history_at the times (time=, in s)"
                 )
             T = _times(T, 1.0, "T must be a one-dimensional array of times in [0, 1]")
+            if self.stages:  # run on past full inflation: its clock is in seconds
+                return self.history_at(time=T * self.filling_time)
             return dataclasses.replace(self._trajectory.history(T), units=self.units)
-        end = self.filling_time
+        end = self.end_time
         message = (
-            f"time must be a one-dimensional array of times in [0, {end:.6g}] s (to the end of the opening)"
+            f"time must be a one-dimensional array of times in [0, {end:.6g}] s (to the end of the solve)"
         )
         time = _times(time, end, message)
         return dataclasses.replace(self._trajectory.history_at_times(time), units=self.units)
@@ -211,12 +224,14 @@ class Solution:
         lines = [self.name] if self.name else []
         if self.stages:
             lines += self._describe_stages(force)
-        if self.stages:
+        if self.reefed:
             first = f"opening time        t     = {seconds(self.filling_time)} s (snatch to full inflation)"
             where = f" ({self.stages[self.stage_of_max_force].name})"
         else:
             first = f"filling time        t_f   = {seconds(self.filling_time)} s"
             where = f" (T = {self.time_of_max_force / self.filling_time:.4f})"
+            if self.stages:
+                where = f" ({self.stages[self.stage_of_max_force].name})"
         lines += [
             first,
             f"maximum force       F_max = {self.max_force:.6g} {force}"
@@ -257,7 +272,7 @@ class Solution:
 
     def __repr__(self) -> str:
         name = f" {self.name!r}" if self.name else ""
-        kind = "opening time" if self.stages else "t_f"
+        kind = "opening time" if self.reefed else "t_f"
         return (
             f"<Solution{name}: {kind} = {seconds(self.filling_time)} s, F_max = {self.max_force:.6g}"
             f" {self.unit('max_force')} at {seconds(self.time_of_max_force)} s>"
@@ -266,7 +281,7 @@ class Solution:
     def _repr_html_(self) -> str:
         force = self.unit("max_force")
         rows = [
-            ("opening time" if self.stages else "filling time t_f", f"{seconds(self.filling_time)} s"),
+            ("opening time" if self.reefed else "filling time t_f", f"{seconds(self.filling_time)} s"),
             ("maximum force F_max", f"{self.max_force:.6g} {force}"),
             ("time of F_max", f"{seconds(self.time_of_max_force)} s"),
             ("velocity at full inflation", f"{self.final_velocity:.5g} {self.unit('final_velocity')}"),
@@ -330,7 +345,7 @@ def _times(values, end: float, message: str) -> np.ndarray:
 
 
 def stage_key(stage) -> str:
-    """A stage's name as the prefix of its results: "reefed_1", "hold_1", "disreef"."""
+    """A stage's name as the prefix of its results: "reefed_1", "hold_1", "disreef", "open"."""
     return stage.name.replace(" ", "_")
 
 

@@ -114,7 +114,7 @@ def verify_chain(
     """Integrate every segment of a solution ``w`` again at its fill times and compare each
     stage's Q_i(1) and every segment's end velocity: by :func:`verify` where unreefed, else by
     CVODES from segment to segment. Raises SolverError where CVODES fails."""
-    if not tr.n_lines:
+    if not tr.chained:
         return verify(p, float(w[0]), float(tr.final_velocity(w, p)), tolerance)
     timing = tr.timing_at(w, p)
     speed = speed_scale_of(p)  # the states' scale

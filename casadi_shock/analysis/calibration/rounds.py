@@ -26,7 +26,8 @@ from casadi_shock.problem import units
 from casadi_shock.problem.atmosphere import isa_altitude, isa_density
 from casadi_shock.problem.keys import parameter_derivative
 from casadi_shock.problem.problem import Problem
-from casadi_shock.solver.single import Collocated, collocate_problem
+from casadi_shock.solver.collocated import Collocated
+from casadi_shock.solver.single import collocate_problem
 
 #: The one problem's t_f and F_max must agree this closely with the verified solves'.
 AGREEMENT = 1e-6

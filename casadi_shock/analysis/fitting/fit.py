@@ -29,7 +29,8 @@ from casadi_shock.physics.parameters import MIN_COEFFICIENTS
 from casadi_shock.physics.stages import Structure, staged_vector
 from casadi_shock.problem.measurements import Trace, read_trace
 from casadi_shock.problem.problem import Problem
-from casadi_shock.solver.single import Collocated, collocate_problem, solve
+from casadi_shock.solver.collocated import Collocated
+from casadi_shock.solver.single import collocate_problem, solve
 
 #: Another misfit round is made only where a sample lies more than EXCURSION intervals outside
 #: its own (neighbouring intervals' polynomials agree near their common end).

@@ -405,6 +405,8 @@ def _phase_peak(phase, rhs, force, t_f, samples):
     low, high = grid[max(i - 1, 0)], grid[min(i + 1, samples - 1)]
     if (i == 0 and slope(low) <= 0.0) or (i == samples - 1 and slope(high) >= 0.0):
         return float(values[i]), float(grid[i])
+    if slope(low) * slope(high) > 0.0:  # flat to rounding between its neighbours: no root to refine
+        return float(values[i]), float(grid[i])
     T_peak = brentq(slope, low, high, xtol=1e-15, rtol=1e-14)
     return float(force_at(T_peak)), T_peak
 

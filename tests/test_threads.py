@@ -286,7 +286,8 @@ FIRST_SOLVES_IN_THREADS = """
 import json, sys
 from concurrent.futures import ThreadPoolExecutor
 import casadi_shock as cs
-problems = [cs.load_problem(path) for path in sys.argv[1:]] * 2
+problems = [cs.load_problem(path) for path in sys.argv[1:]]
+problems = (problems + [problem.with_until(20.0) for problem in problems]) * 2  # and past full inflation
 def solve(problem):
     s = cs.solve(problem)
     return [s.filling_time, s.max_force, s.time_of_max_force] + [st.max_force for st in s.stages]
@@ -299,7 +300,8 @@ print(json.dumps({"threaded": threaded, "serial": [solve(p) for p in problems]})
 @pytest.mark.slow
 @pytest.mark.parametrize("run", range(3))
 def test_first_reefed_and_unreefed_solves_from_four_threads_of_a_fresh_process(run):
-    """Each process builds its transcriptions, solvers and checks from four threads at once."""
+    """Each process builds its transcriptions, solvers and checks from four threads at once, for
+    the openings and for the same run on past full inflation."""
     import json
     import subprocess
     import sys

@@ -66,8 +66,10 @@ class Collocation:
     free_intervals: int = 6
     taut_intervals: int = 10
     hold_intervals: int = 4
-    #: The open canopy's phase after the last inflation.
+    #: The open canopy's phase after the last inflation, its intervals growing geometrically
+    #: from the first to the last by ``open_grading`` (1: equal), smallest where it starts.
     open_intervals: int = 8
+    open_grading: float = 8.0
 
     def __post_init__(self) -> None:
         for name in (*KIND_FIELDS.values(), "degree"):
@@ -75,16 +77,17 @@ class Collocation:
             if not isinstance(value, numbers.Integral) or isinstance(value, (bool, np.bool_)) or value < 1:
                 raise ProblemError(f"collocation {name} must be a positive integer, got {value!r}")
             object.__setattr__(self, name, int(value))  # numpy's integers too, as a plain int
-        grading = self.drag_only_grading
-        if (
-            isinstance(grading, bool)
-            or not isinstance(grading, (int, float))
-            or not math.isfinite(grading)
-            or not 1 <= grading <= MOST_GRADING
-        ):
-            raise ProblemError(
-                f"collocation drag_only_grading must be a number from 1 to {MOST_GRADING:g}, got {grading!r}"
-            )
+        for name in ("drag_only_grading", "open_grading"):
+            grading = getattr(self, name)
+            if (
+                isinstance(grading, bool)
+                or not isinstance(grading, (int, float))
+                or not math.isfinite(grading)
+                or not 1 <= grading <= MOST_GRADING
+            ):
+                raise ProblemError(
+                    f"collocation {name} must be a number from 1 to {MOST_GRADING:g}, got {grading!r}"
+                )
         if self.most_intervals > MOST_INTERVALS:
             raise ProblemError(
                 f"collocation intervals must be at most {MOST_INTERVALS} a segment, got {self.most_intervals}"
@@ -137,20 +140,20 @@ class Collocation:
 
     @property
     def equal(self) -> bool:
-        """Are every segment's intervals equal (no edges, no grading)?"""
+        """Are the report's two phases' intervals equal (no edges, no grading)?"""
         return self.edges == (None, None) and self.drag_only_grading == 1
 
     def phase_edges(self, phase: int) -> tuple[float, ...] | None:
         """A phase's edges as shares of its span; None for equal intervals."""
         if self.edges[phase] is not None:
             return self.edges[phase]
-        if phase == 0 and self.drag_only_grading != 1:
-            n = self.drag_only_intervals
-            if n == 1:
-                return None
-            r = self.drag_only_grading ** (1 / (n - 1))
-            return tuple([0.0, *(float((r**k - 1) / (r**n - 1)) for k in range(1, n)), 1.0])
+        if phase == 0:
+            return _graded(self.drag_only_intervals, self.drag_only_grading)
         return None
+
+    def open_edges(self) -> tuple[float, ...] | None:
+        """The open phase's edges as shares of its span; None for equal intervals."""
+        return _graded(self.open_intervals, self.open_grading)
 
     def refined(self) -> Collocation:
         """Twice the intervals in both phases (with edges: every interval split in two)."""
@@ -200,6 +203,14 @@ class Collocation:
             f"{self.drag_only_intervals} + {self.inflation_intervals}{open_count} intervals{words} of"
             f" degree {self.degree} ({self.scheme}{shape})"
         )
+
+
+def _graded(n: int, grading: float) -> tuple[float, ...] | None:
+    """Edges of ``n`` intervals growing geometrically, the last ``grading`` times the first."""
+    if n == 1 or grading == 1:
+        return None
+    r = grading ** (1 / (n - 1))
+    return tuple([0.0, *(float((r**k - 1) / (r**n - 1)) for k in range(1, n)), 1.0])
 
 
 #: The default discretisation, made once (it is frozen).

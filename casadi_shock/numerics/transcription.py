@@ -64,6 +64,8 @@ class Transcription:
         for index, segment in enumerate(self.segments):
             # the report's two phases take the mesh's edges or grading, reefed or not followed
             edges = collocation.phase_edges(index) if not self.n_lines and index < 2 else None
+            if segment.kind == "open":
+                edges = collocation.open_edges()
             layout = PhaseLayout(segment, collocation.intervals_of(segment.kind), offset, points, edges)
             layouts.append(layout)
             offset += layout.size

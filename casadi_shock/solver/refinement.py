@@ -90,6 +90,8 @@ def finer(
     the first mesh only), else split where the defect is largest; a reefed one's worst kinds of
     segment doubled, with those whose force maximum failed (``failed``)."""
     if tr.chained:
+        if failed and all(tr.segments[i].kind == "open" for i in failed):  # the rest verified
+            return _refined(tr, collocation, ("open",))
         kinds = worst_kinds(tr, p, w)
         kinds += tuple(dict.fromkeys(tr.segments[i].kind for i in failed if tr.segments[i].kind not in kinds))
         return _refined(tr, collocation, kinds)

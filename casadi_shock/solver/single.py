@@ -243,7 +243,7 @@ def _verified(
     try:
         check = verify_chain(tr, p, w, tolerance)
         if not check.passed:
-            return Failure(check.describe())
+            return Failure(check.describe(), check.failing)
         timing = tr.timing_at(w, p)
         stages = []
         for name, kind, indices in tr.result_stages():

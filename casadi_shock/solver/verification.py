@@ -21,6 +21,7 @@ from casadi_shock.numerics.collocation import speed_scale, speed_scale_of
 from casadi_shock.numerics.compiled import compiled
 from casadi_shock.numerics.cvodes import march_segment
 from casadi_shock.numerics.dop853 import expanded, trail
+from casadi_shock.numerics.interpolation import evaluate_times
 from casadi_shock.numerics.transcription import Transcription
 from casadi_shock.physics.parameters import SCALARS, Parameters, coefficients_of, tethered_of, vector_size
 from casadi_shock.physics.phases import phases, phases_of
@@ -43,7 +44,8 @@ class Verification:
     continuity_residual
         Q(1) - 1: Eq 27's imbalance as a share of V_max - V(T_0).
     velocity_error
-        |v(1) re-integrated - v(1) of the collocation| / max(v_s, sqrt(g D_o)).
+        |v(1) re-integrated - v(1) of the collocation| / max(v_s, sqrt(g D_o)); of a chained
+        opening, the largest of every segment's end (and of each of the open phase's intervals).
     final_velocity
         v(1) re-integrated.
     verified_by
@@ -61,6 +63,8 @@ class Verification:
     #: ``continuity_residual``); the states re-integrated at every segment's start.
     stage_residuals: tuple[float, ...] = ()
     starts: tuple[np.ndarray, ...] = ()
+    #: The open phase, where its velocity mismatch alone exceeds the tolerance (it alone is refined).
+    failing: tuple[int, ...] = ()
     #: An unreefed opening's explicit march, every step (:func:`explicit_check`'s output), for
     #: the check of its force maximum.
     march: np.ndarray | None = field(default=None, compare=False, repr=False)
@@ -113,29 +117,55 @@ def verify_chain(
 ) -> Verification:
     """Integrate every segment of a solution ``w`` again at its fill times and compare each
     stage's Q_i(1) and every segment's end velocity: by :func:`verify` where unreefed, else by
-    CVODES from segment to segment. Raises SolverError where CVODES fails."""
+    CVODES from segment to segment, the open phase's velocity at each of its intervals' middle and
+    end too (its histories are what a record is compared with). Raises SolverError where CVODES fails."""
     if not tr.chained:
         return verify(p, float(w[0]), float(tr.final_velocity(w, p)), tolerance)
     timing = tr.timing_at(w, p)
     speed = speed_scale_of(p)  # the states' scale
     state = np.array([p[SCALARS.index("velocity")], p[SCALARS.index("angle")]])
-    starts, residuals, worst = [], [], 0.0
+    starts, residuals, worst, failing = [], [], 0.0, []
     for index, (segment, layout) in enumerate(zip(tr.segments, tr.layouts)):
         if segment.fills:
             state = np.array([state[0], state[1], state[2] if segment.kind == "taut" else 0.0])
         state = state[: segment.n_states]
         starts.append(state)
-        end = march_segment(segment, state, timing[:3, index], p).ravel()
-        collocated = float(layout.final(w)[0]) * speed
-        mismatch = abs(end[0] - collocated) / speed
+        opened = segment.kind == "open"
+        shares = _checked_shares(tr, index) if opened else (1.0,)
+        marched = march_segment(segment, state, timing[:3, index], p, shares)
+        if opened:  # on the polynomials, at the real times of the shares
+            collocated = evaluate_times(tr, w, p, timing[3, index] + timing[2, index] * np.array(shares))[
+                "x"
+            ][0]
+        else:
+            collocated = layout.final(w)[:1] * speed
+        mismatch = float(np.max(np.abs(marched[0] - collocated))) / speed
+        rest_passed = worst <= tolerance and all(abs(r) <= tolerance for r in residuals)  # the last segment
+        if opened and rest_passed and not mismatch <= tolerance:  # NaN too
+            failing.append(index)
         worst = mismatch if not np.isfinite(mismatch) else max(worst, mismatch)
+        end = marched[:, -1]
         if segment.kind in ("taut", "inflation"):
             residuals.append(float(end[2] - 1))
         state = end
     largest = max(residuals, key=lambda r: abs(r) if np.isfinite(r) else np.inf)
     return Verification(
-        float(largest), float(worst), float(state[0]), "CVODES", tolerance, tuple(residuals), tuple(starts)
+        float(largest),
+        float(worst),
+        float(state[0]),
+        "CVODES",
+        tolerance,
+        tuple(residuals),
+        tuple(starts),
+        tuple(failing),
     )
+
+
+def _checked_shares(tr: Transcription, index: int) -> tuple[float, ...]:
+    """Each interval's middle and end in a segment, as shares of its span."""
+    edges = tr.node_positions(index)[:: len(tr.basis.tau)]  # every interval's start, then 1
+    middles = (edges[:-1] + edges[1:]) / 2
+    return tuple(float(s) for s in np.column_stack([middles, edges[1:]]).ravel())
 
 
 def verification_from_march(

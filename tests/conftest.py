@@ -181,6 +181,21 @@ def reefed_reference(problem: Problem, rtol: float = 1e-12) -> dict:
     return reference_staged(case, lines, rtol)
 
 
+def assert_stages_agree(solution, reference: dict, rel: float = 1e-7) -> None:
+    """Every stage of a solution as the independent solver's (:func:`reefed_reference`): its kind,
+    span, fill time, force maximum and that maximum's time; and the opening's maximum and stage."""
+    assert [stage.kind for stage in solution.stages] == [stage["kind"] for stage in reference["stages"]]
+    for found, expected in zip(solution.stages, reference["stages"]):
+        assert found.start == pytest.approx(expected["start"], rel=rel, abs=1e-9)
+        assert found.end == pytest.approx(expected["end"], rel=rel)
+        if expected["filling_time"] is not None:
+            assert found.filling_time == pytest.approx(expected["filling_time"], rel=rel)
+        assert found.max_force == pytest.approx(expected["max_force"], rel=rel)
+        assert found.time_of_max_force == pytest.approx(expected["time_of_max_force"], rel=rel)
+    assert solution.max_force == pytest.approx(reference["max_force"], rel=rel)
+    assert solution.stage_of_max_force == reference["stage_of_max_force"]
+
+
 @pytest.fixture(scope="session", autouse=True)
 def batches_take_the_fast_path():
     """The suite's batches are small: they take the fast path they test, not the single solves

@@ -18,7 +18,7 @@ from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.problem.sections import Load
 from casadi_shock.solver.history import Trajectory
 from casadi_shock.solver.single import collocate
-from tests.conftest import G12D_205, PROBLEM_FILES, REEFED_FILES
+from tests.conftest import G12D_205, PROBLEM_FILES, REEFED_FILES, assert_stages_agree
 from tests.conftest import reefed_reference as reference_of
 
 #: How long past full inflation the solves run, s.
@@ -48,17 +48,9 @@ def test_every_problem_run_on_agrees_with_the_independent_solver(path):
     problem = run_on(cs.load_problem(path))
     solution = cs.solve(problem)
     reference = reference_of(problem)
-    assert [stage.kind for stage in solution.stages] == [stage["kind"] for stage in reference["stages"]]
+    assert_stages_agree(solution, reference)
     opened = solution.stages[-1]
     assert opened.kind == "open" and opened.end == problem.deployment.until == solution.end_time
-    for found, expected in zip(solution.stages, reference["stages"]):
-        assert found.start == pytest.approx(expected["start"], rel=1e-7, abs=1e-9)
-        assert found.end == pytest.approx(expected["end"], rel=1e-7)
-        if expected["filling_time"] is not None:
-            assert found.filling_time == pytest.approx(expected["filling_time"], rel=1e-7)
-        assert found.max_force == pytest.approx(expected["max_force"], rel=1e-7)
-        assert found.time_of_max_force == pytest.approx(expected["time_of_max_force"], rel=1e-7)
-    assert solution.max_force == pytest.approx(reference["max_force"], rel=1e-7)
     assert solution.final_velocity == pytest.approx(reference["final_velocity"], rel=1e-7)
     assert solution.filling_time == solution.stages[-2].end  # full inflation, not the run's end
     # the open phase's velocity is verified at each interval's end, its histories between them

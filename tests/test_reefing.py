@@ -26,7 +26,7 @@ from casadi_shock.problem.files import problem_from_dict
 from casadi_shock.problem.sections import Inflation, Load, Reefing
 from casadi_shock.solver.single import collocate
 from tests.conftest import G11A_REEFED as EXAMPLE
-from tests.conftest import REEFED_FILES
+from tests.conftest import REEFED_FILES, assert_stages_agree
 from tests.conftest import reefed_reference as reference_of
 
 
@@ -83,17 +83,7 @@ def test_every_stage_agrees_with_the_independent_solver(example, name):
     problem = CASES[name](example)
     solution = cs.solve(problem)
     reference = reference_of(problem)
-    assert len(solution.stages) == len(reference["stages"])
-    for found, expected in zip(solution.stages, reference["stages"]):
-        assert found.kind == expected["kind"]
-        assert found.start == pytest.approx(expected["start"], rel=1e-7, abs=1e-9)
-        assert found.end == pytest.approx(expected["end"], rel=1e-7)
-        if expected["filling_time"] is not None:
-            assert found.filling_time == pytest.approx(expected["filling_time"], rel=1e-7)
-        assert found.max_force == pytest.approx(expected["max_force"], rel=1e-7)
-        assert found.time_of_max_force == pytest.approx(expected["time_of_max_force"], rel=1e-7)
-    assert solution.max_force == pytest.approx(reference["max_force"], rel=1e-7)
-    assert solution.stage_of_max_force == reference["stage_of_max_force"]
+    assert_stages_agree(solution, reference)
     assert solution.final_velocity == pytest.approx(reference["final_velocity"], rel=1e-6)
     assert solution.filling_time == solution.stages[-1].end
     sampled = solution.history

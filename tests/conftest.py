@@ -10,6 +10,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from casadi_shock import (
@@ -21,6 +22,7 @@ from casadi_shock import (
     Problem,
     SolveOptions,
     load_problem,
+    solve,
 )
 from casadi_shock.physics.published import COMBINATIONS
 
@@ -148,6 +150,13 @@ def envelope_problem(
 def batched(**fields) -> SolveOptions:
     """SolveOptions whose batch settings are ``fields`` (:class:`~casadi_shock.BatchOptions`)."""
     return SolveOptions(batch=BatchOptions(**fields))
+
+
+def run_on_force(problem: Problem, time: np.ndarray, collocation=None) -> np.ndarray:
+    """The force a problem makes at the times (s after snatch), the open canopy's after full
+    inflation: what a record of its opening would read, noise-free."""
+    time = np.asarray(time, dtype=float)
+    return solve(problem.with_until(float(time[-1])), collocation).history_at(time=time).force
 
 
 def reference_case(params) -> dict:

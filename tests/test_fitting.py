@@ -18,7 +18,7 @@ from casadi_shock.cli import main
 from casadi_shock.physics import equations
 from casadi_shock.physics.published import COMBINATIONS
 from casadi_shock.problem.measurements import Trace, read_trace
-from tests.conftest import G12D_205, reefed_reference
+from tests.conftest import G12D_205, reefed_reference, run_on_force
 
 DEGREE = 7  # the known area: the Test 44 curve of combinations 1, 4 and 5
 NOISE = 50.0  # lbf, about 0.8% of F_max
@@ -32,8 +32,7 @@ def truth(g12d_problem):
     problem = dataclasses.replace(problem, model=cs.ModelConstants(steady_area_ratio=steady))
     solution = cs.solve(problem, FIT_COLLOCATION)
     time = np.linspace(0.0, 1.2 * solution.filling_time, 400)
-    force = solution.history_at(np.minimum(time / solution.filling_time, 1.0)).force
-    return problem, solution, Trace(time, force)
+    return problem, solution, Trace(time, run_on_force(problem, time, FIT_COLLOCATION))
 
 
 @pytest.fixture(scope="module")
@@ -71,10 +70,10 @@ def test_a_reefed_openings_trace_is_fitted_back_against_the_staged_reference(ree
     truth = dataclasses.replace(
         reefed_problem, inflation=cs.Inflation(combination=11, area=COMBINATIONS[4].area)
     )
-    reference = reefed_reference(truth)
-    end = reference["stages"][-1]["end"]
+    end = cs.solve(truth).filling_time
     time = np.linspace(0.0, 1.15 * end, 400)
-    fit = fit_area(reefed_problem, Trace(time, reference["force"](np.minimum(time, end))), degree=DEGREE)
+    reference = reefed_reference(truth.with_until(float(time[-1])))
+    fit = fit_area(reefed_problem, Trace(time, reference["force"](time)), degree=DEGREE)
     known = [stage for stage in reference["stages"]]
     assert len(fit.solution.stages) == len(known)
     for stage, expected in zip(fit.solution.stages, known):
@@ -159,8 +158,10 @@ def test_bad_fit_options_are_refused(truth):
     with pytest.raises(cs.ProblemError, match="degree must be a whole number"):
         fit_area(problem, trace, degree=7.0)
     short = Trace(trace.time[:12] * 1e-3, trace.force[:12])  # 12 samples, a few ms
-    with pytest.raises(cs.ProblemError, match="too early to fit an opening"):
+    with pytest.raises(cs.ProblemError, match="after the trace's last sample .* runs past full inflation"):
         fit_area(problem, short)
+    with pytest.raises(cs.ProblemError, match="too early to fit an opening"):
+        fit_area(problem, short, options=cs.FitOptions(after_inflation=False))
 
 
 @pytest.mark.slow
@@ -251,8 +252,22 @@ def small():
     problem = cs.load_problem(G12D_205)
     solution = cs.solve(problem, SMALL)
     time = np.linspace(0.0, 1.1 * solution.filling_time, 80)
-    clean = solution.history_at(np.minimum(time / solution.filling_time, 1.0)).force
+    clean = run_on_force(problem, time, SMALL)
     return problem, Trace(time, clean + np.random.default_rng(4).normal(0.0, 40.0, time.size))
+
+
+def test_every_sample_past_full_inflation_is_compared_with_the_open_canopy(small):
+    """The model runs on to the trace's end, so a sample after full inflation stays in the misfit
+    whatever t_f the fit tries; without the open phase those samples are left out."""
+    problem, trace = small
+    fit = fit_area(problem, trace, degree=3, collocation=SMALL)
+    assert [stage.kind for stage in fit.solution.stages] == ["inflation", "open"]
+    assert fit.solution.end_time == trace.time[-1]
+    after = trace.time > fit.filling_time * (1 + FitOptions().window)  # past the window at T = 1
+    assert after.sum() >= 5 and fit.used[after].all()
+    assert fit.residuals.size == fit.used.sum()
+    without = fit_area(problem, trace, degree=3, options=FitOptions(collocation=SMALL, after_inflation=False))
+    assert without.solution.stages == () and not without.used[after].any()
 
 
 def test_options_and_the_old_keywords_give_the_same_fit(small):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import casadi_shock as cs
-from tests.conftest import batched
+from tests.conftest import batched, run_on_force
 
 SPEEDS = (150.0, 190.0, 220.0, 250.0)
 
@@ -143,7 +143,7 @@ def test_area_fits_from_several_threads(g12d):
     collocation = cs.Collocation(drag_only_intervals=1, inflation_intervals=6, degree=6)
     solution = cs.solve(g12d, collocation)
     time = np.linspace(0.0, 1.1 * solution.filling_time, 80)
-    clean = solution.history_at(np.minimum(time / solution.filling_time, 1.0)).force
+    clean = run_on_force(g12d, time, collocation)
     rng = np.random.default_rng(4)
     traces = [cs.Trace(time, clean + rng.normal(0.0, 40.0, time.size)) for _ in range(2)]
 

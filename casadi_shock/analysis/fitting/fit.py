@@ -78,6 +78,11 @@ def fit_area(
         FitOptions, options, "fit_area", regularisation=regularisation, window=window, collocation=collocation
     )
     trace = trace if isinstance(trace, Trace) else read_trace(trace)
+    cuts = [0.0, *(line.cutter_time for line in problem.reefing)]
+    if trace.time[-1] <= cuts[-1]:
+        raise ProblemError(too_early(trace))
+    # the model runs to the trace's end, every sample compared, or ends at full inflation
+    problem = problem.with_until(float(trace.time[-1]) if settings.after_inflation else None)
     fitted, degrees = _degrees(problem, degree, inflow_degree, fit_area_polynomial, fit_inflow)
     _check_max_area(problem, "area" in fitted and steady_end, max_area)
     setup = _setup(problem, trace, fitted, degrees, steady_end, max_area, settings)
@@ -174,9 +179,10 @@ def _setup(
     sizes = tuple((name, len(values)) for name, values in start.items())
     structure = found.transcription.structure
     n = max(n, structure.n_coefficients)
-    if problem.reefing:
+    until = problem.deployment.until
+    if problem.chained:
         structure = dataclasses.replace(structure, n_coefficients=n)
-        vector = staged_vector(params, problem.lines(), n)
+        vector = staged_vector(params, problem.lines(), n, until)
     else:
         structure, vector = Structure.unreefed(n, bool(problem.load.tethered)), params.vector(n)
     shape = fit_problem.FitShape(found.transcription.collocation, structure, sizes)
@@ -188,17 +194,35 @@ def _setup(
     cuts = [0.0, *(line.cutter_time for line in problem.reefing)]
     ubx[:stages] = np.diff([*cuts, trace.time[-1]])
     if not np.all(lbx[:stages] < ubx[:stages]):
-        raise ProblemError(f"the trace ends {trace.time[-1]:.3g} s after snatch, too early to fit an opening")
+        raise ProblemError(too_early(trace))
     return _Setup(problem, trace, options, steady_end, max_area, own, shape, vector, x0, (lbx, ubx))
+
+
+def too_early(trace: Trace) -> str:
+    """Why a trace that ends before an opening could end cannot be fitted."""
+    return f"the trace ends {trace.time[-1]:.3g} s after snatch, too early to fit an opening"
 
 
 def _start_solve(
     problem: Problem, start: dict[str, np.ndarray], degree: int, collocation: Collocation
 ) -> Collocated:
-    """The solve of the starting polynomials themselves, so that IPOPT starts feasible."""
+    """The solve of the starting polynomials themselves, so that IPOPT starts feasible; run on to
+    the trace's end (``deployment.until``), which their opening must end before."""
     starting = {name: tuple(fit_problem.to_coefficients(len(v)) @ v) for name, v in start.items()}
+    until = problem.deployment.until
     try:
-        return collocate_problem(problem.with_polynomials(**starting), collocation)
+        starting_problem = problem.with_polynomials(**starting)
+        end = solve(starting_problem.with_until(None), collocation).filling_time if until else None
+    except (ProblemError, SolverError) as error:
+        raise ProblemError(f"the starting polynomials of degree {degree} do not solve: {error}") from None
+    if end is not None and end >= until:
+        raise ProblemError(
+            f"the starting polynomials' opening ends {end:.4g} s after snatch, after the trace's last"
+            f" sample ({until:.4g} s): give a trace that runs past full inflation, or start from"
+            " polynomials that open sooner"
+        )
+    try:
+        return collocate_problem(starting_problem, collocation)
     except (ProblemError, SolverError) as error:
         raise ProblemError(f"the starting polynomials of degree {degree} do not solve: {error}") from None
 
@@ -227,7 +251,8 @@ def _misfit(setup: _Setup, x0: np.ndarray, guide_scale: float) -> np.ndarray:
 def _result(setup: _Setup, x: np.ndarray) -> AreaFit:
     """The fitted polynomials from IPOPT's x, solved again and checked, with their statistics."""
     trace, tr = setup.trace, setup.shape.transcription
-    if objectives.opening_end(setup.timing(x)) >= (1 - 1e-6) * trace.time[-1]:  # held at the trace's end
+    full = objectives.opening_end(setup.timing(x), tr.last_inflation)
+    if full >= (1 - 1e-6) * trace.time[-1]:  # held at the trace's end
         # (a trace that ends at full inflation has no sample past it to fix t_f by)
         what = "last stage" if tr.n_lines else "t_f"
         raise ProblemError(

@@ -36,9 +36,9 @@ def jumps(tr: Transcription, timing: np.ndarray) -> list[tuple[int, float]]:
     return out
 
 
-def opening_end(timing: np.ndarray) -> float:
-    """The end of a solution's last segment, s after snatch."""
-    return float(timing[3, -1] + timing[2, -1] * timing[1, -1])
+def opening_end(timing: np.ndarray, segment: int = -1) -> float:
+    """The end of a solution's segment (its last by default), s after snatch."""
+    return float(timing[3, segment] + timing[2, segment] * timing[1, segment])
 
 
 def _on_clock(timing: np.ndarray, segment: int, times: np.ndarray) -> np.ndarray:
@@ -56,8 +56,8 @@ def outside_windows(tr: Transcription, timing: np.ndarray, times: np.ndarray, wi
 
 
 def used_samples(tr: Transcription, timing: np.ndarray, times: np.ndarray, window: float) -> np.ndarray:
-    """Which samples a fit or a calibration compares: those from snatch to the opening's end (the
-    model ends at full inflation), outside the windows around the force's jumps."""
+    """Which samples a fit or a calibration compares: those from snatch to the last segment's end
+    (full inflation, or the open phase's end), outside the windows around the force's jumps."""
     last = len(tr.segments) - 1
     inside = (np.asarray(times) >= 0) & (_on_clock(timing, last, times) <= timing[1, last])
     return inside & outside_windows(tr, timing, times, window)

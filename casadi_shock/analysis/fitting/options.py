@@ -76,6 +76,9 @@ class FitOptions:
         The most samples the misfit compares (a longer trace is averaged in runs).
     rounds
         The most misfit solves, each after assigning the samples to intervals at the last t_f.
+    after_inflation
+        Compare the samples past full inflation too, with the open canopy's phase run on to the
+        trace's last sample; False: leave them out (the fit then ends at full inflation).
     """
 
     ipopt: IpoptOptions = ANALYSIS_IPOPT
@@ -85,6 +88,7 @@ class FitOptions:
     window: float = WINDOW
     most_samples: int = 400
     rounds: int = 5
+    after_inflation: bool = True
 
     def __post_init__(self) -> None:
         check_kind("fit", "ipopt", self.ipopt, IpoptOptions)
@@ -98,6 +102,7 @@ class FitOptions:
         object.__setattr__(self, "window", check_window("fit", self.window))
         object.__setattr__(self, "most_samples", check_whole("fit", "most_samples", self.most_samples))
         object.__setattr__(self, "rounds", check_whole("fit", "rounds", self.rounds))
+        check_kind("fit", "after_inflation", self.after_inflation, bool)
 
 
 def options_of(kind: type[Options], options: Options | None, caller: str, **given: object) -> Options:

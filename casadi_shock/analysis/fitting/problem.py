@@ -134,8 +134,8 @@ def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float) -
         pi[: len(SCALARS)],
         *(_padded(polynomials.get(name, getattr(fixed, name)), n) for name in ("area", "inflow")),
     )
-    # a reefed opening's lines follow the unreefed vector
-    p = ca.vertcat(base, pi[vector_size(n) : case]) if shape.structure.n_lines else base
+    # a chained opening's lines and the open phase's end follow the unreefed vector
+    p = ca.vertcat(base, pi[vector_size(n) : case]) if shape.structure.chained else base
     regularisation, inverse_scale = pi[case], pi[case + 1]
     g = [tr.residuals(w, p)]
     if any(name == "area" for name, _ in shape.fitted):

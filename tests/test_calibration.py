@@ -209,23 +209,28 @@ def test_an_unknown_that_nothing_measures_is_not_identifiable():
         assert np.isfinite(found.standard_errors["deployment.angle[1]"])
 
 
-def test_a_traces_samples_that_do_not_count_are_left_out_of_its_residuals(g12d_problem):
+@pytest.mark.parametrize("method", ["ipopt", "least-squares"])
+def test_a_record_past_full_inflation_counts_every_sample_but_the_jumps_windows(g12d_problem, method):
+    """A record of the whole shock, two thirds of it under the open canopy after full inflation
+    (the independent solver's), with 1% noise: every sample counts but those in the windows at
+    T_0 and at full inflation, and the altitude comes back."""
     problem = g12d_problem
     truth = problem.with_value("deployment.altitude", 2500.0)
-    reference = reference_solve(reference_case(truth.parameters()))
-    tf = reference["filling_time"]
-    time = np.linspace(0.05, 3.0, 120) * tf  # two thirds after the opening's end
-    force = reference["history"](np.minimum(time / tf, 1.0))["force"]
-    force = force * (1 + 0.01 * np.random.default_rng(3).standard_normal(time.size))
+    tf = cs.solve(truth).filling_time
+    time = np.linspace(0.05, 3.0, 120) * tf
+    reference = reefed_reference(truth.with_until(float(time[-1])))
+    force = reference["force"](time) * (1 + 0.01 * np.random.default_rng(3).standard_normal(time.size))
     unmeasured = dataclasses.replace(problem, measured=cs.Measured())
-    found = calibrate([unmeasured], {"deployment.altitude": (0.0, 6000.0)}, traces=[Trace(time, force)])
+    unknowns = {"deployment.altitude": (0.0, 6000.0)}
+    found = calibrate([unmeasured], unknowns, traces=[Trace(time, force)], method=method)
+    assert found.method == method
     kept = [r for label, *_, r in found.residuals if label.startswith("trace")]
     estimate = cs.solve(problem.with_value("deployment.altitude", found.values["deployment.altitude"]))
-    T = time / estimate.filling_time  # the opening's samples, but those within the fit's window at T_0
-    inside = (T <= 1) & (np.abs(T - problem.model.drag_only_until) >= WINDOW)
-    assert 30 < len(kept) == np.count_nonzero(inside) < len(time) / 2
+    T = time / estimate.filling_time  # outside the windows at T_0 and at full inflation
+    inside = (np.abs(T - problem.model.drag_only_until) >= WINDOW) & (np.abs(T - 1) >= WINDOW)
+    assert len(kept) == np.count_nonzero(inside) > 0.9 * len(time)
     assert found.to_dict()["trace_rms"] == pytest.approx(np.sqrt(np.mean(np.square(kept))))
-    assert found.to_dict()["trace_rms"] > 0.1  # the 1% noise over the 5% uncertainty, not diluted
+    assert abs(found.values["deployment.altitude"] - 2500.0) < 3 * found.standard_errors["deployment.altitude"]
 
 
 @pytest.mark.slow

@@ -117,7 +117,7 @@ def _values(found: Collocated) -> dict[str, float]:
     stage = found.peak_stage
     factor = shock_factor(found.params, stage.max_force)
     values = {
-        "filling_time": [s for s in found.stages if s.kind != "open"][-1].end,
+        "filling_time": found.full_inflation,
         "max_force": stage.max_force,
         "time_of_max_force": stage.time_of_max_force,
         "final_velocity": found.final_velocity,

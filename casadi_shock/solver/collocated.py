@@ -69,6 +69,11 @@ class Collocated:
         return self.peak_stage.peak
 
     @property
+    def full_inflation(self) -> float:
+        """The end of the last inflation, s after snatch (the open phase, if any, follows)."""
+        return [stage for stage in self.stages if stage.kind != "open"][-1].end
+
+    @property
     def final_velocity(self) -> float:
         return float(self.transcription.final_velocity(self.w, self.p))
 

@@ -316,9 +316,8 @@ def _check_cutters(tr: Transcription, w: np.ndarray, p: np.ndarray) -> None:
 def solution_of(found: Collocated, units: str) -> Solution:
     """The Solution of a verified case, its numbers in ``units``."""
     tr, stage = found.transcription, found.peak_stage
-    opening = [s for s in found.stages if s.kind != "open"]
     return Solution(
-        filling_time=opening[-1].end,
+        filling_time=found.full_inflation,
         max_force=stage.max_force,
         time_of_max_force=stage.time_of_max_force,
         final_velocity=found.final_velocity,

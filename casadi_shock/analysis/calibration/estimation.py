@@ -27,7 +27,7 @@ from casadi_shock.errors import ProblemError, SolverError
 from casadi_shock.problem.keys import input_keys, parameter_derivatives
 from casadi_shock.problem.measurements import Trace
 from casadi_shock.problem.problem import Problem
-from casadi_shock.solver.single import as_problem, collocate_problem
+from casadi_shock.solver.single import as_problem
 
 
 def calibrate(
@@ -272,7 +272,7 @@ def _computed(problem: Problem, keys: list[str], rows, shift: float, window: flo
     and one dw/dp for all of them."""
     traced = any(r[1] == "trace" for r in rows)
     try:
-        collocated = collocate_problem(problem)
+        problem, collocated = rounds.traced_solve(problem, [r[4] for r in rows if r[1] == "trace"], shift)
         # dw/dp for a trace's samples and an unreefed test's history; otherwise adjoint rows
         W = state_derivatives(collocated) if traced or not problem.reefing else None
         found = sensitivities_at(problem, collocated, keys, W)

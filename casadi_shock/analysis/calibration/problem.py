@@ -129,12 +129,13 @@ def calibration_nlp(
 
 
 def _opening_time(tr: Transcription, w, p):
-    """t_f of an unreefed opening; a reefed one's time from snatch to the end of its last
-    segment (its origin and scale: it ends at T = 1)."""
-    if not tr.n_lines:
+    """t_f of the report's opening; a chained one's time from snatch to the end of its last
+    inflation (its origin and scale: it ends at T = 1)."""
+    if not tr.chained:
         return w[0]
     timing = tr.timing(w, p)
-    return timing[3, -1] + timing[2, -1]
+    last = tr.last_inflation
+    return timing[3, last] + timing[2, last]
 
 
 @built(16)

@@ -86,7 +86,9 @@ class Test:
     ) -> Test:
         inputs = {key: index for key, index in slot.items() if key != ORIGIN}
         case = problem.with_values({key: float(x[index]) for key, index in inputs.items()})
-        found = collocate_problem(case)
+        origin = slot.get(ORIGIN)
+        shift = 0.0 if origin is None else float(x[origin])
+        case, found = traced_solve(case, [t for what, _, _, t in rows if what == "trace"], shift)
         n = found.transcription.n_coefficients
         columns = {}
         for key, index in inputs.items():
@@ -96,8 +98,7 @@ class Test:
             else:
                 column = parameter_derivative(case, key, n)[1]
             columns[index] = column
-        origin = slot.get(ORIGIN)
-        return cls(case, found, rows, columns, window, 0.0 if origin is None else float(x[origin]), origin)
+        return cls(case, found, rows, columns, window, shift, origin)
 
     def trace(self) -> tuple[np.ndarray, np.ndarray, float] | None:
         samples = [(t, m, sigma) for what, m, sigma, t in self.rows if what == "trace"]
@@ -117,6 +118,17 @@ class Test:
         if trace is None:
             return None
         return objectives.assign(self.found.transcription, self.timing, trace[0] - self.shift, self.window)
+
+
+def traced_solve(case: Problem, times: list[float], shift: float) -> tuple[Problem, Collocated]:
+    """A test solved and verified: where it has a trace whose last sample (at ``times``' latest,
+    on the trace's clock; snatch at ``shift``) lies past full inflation, run on to that sample,
+    the open canopy's phase after the opening compared with the samples there."""
+    found = collocate_problem(case)
+    if times and max(times) - shift > found.full_inflation:
+        case = case.with_until(max(times) - shift)
+        found = collocate_problem(case)
+    return case, found
 
 
 @dataclass
@@ -267,7 +279,7 @@ def _settled(last: _Round, solution: np.ndarray, tests: list[Test]) -> bool:
     for j, test in enumerate(tests):
         tf, force, s = values[:, j]
         found = test.found
-        if abs(tf / found.stages[-1].end - 1) > AGREEMENT:
+        if abs(tf / found.full_inflation - 1) > AGREEMENT:
             return False
         moved = not -EXCURSION < s < 1 + EXCURSION
         if np.isfinite(force) and (abs(force / found.peak.force - 1) > AGREEMENT or moved):

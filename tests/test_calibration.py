@@ -230,7 +230,9 @@ def test_a_record_past_full_inflation_counts_every_sample_but_the_jumps_windows(
     inside = (np.abs(T - problem.model.drag_only_until) >= WINDOW) & (np.abs(T - 1) >= WINDOW)
     assert len(kept) == np.count_nonzero(inside) > 0.9 * len(time)
     assert found.to_dict()["trace_rms"] == pytest.approx(np.sqrt(np.mean(np.square(kept))))
-    assert abs(found.values["deployment.altitude"] - 2500.0) < 3 * found.standard_errors["deployment.altitude"]
+    assert (
+        abs(found.values["deployment.altitude"] - 2500.0) < 3 * found.standard_errors["deployment.altitude"]
+    )
 
 
 @pytest.mark.slow
@@ -300,10 +302,12 @@ def test_bad_calibrations_are_one_clear_line(capsys, reefed_problem):
         )
     with pytest.raises(ProblemError, match="must be a Trace"):
         calibrate(problems[0], {"parachute.weight": (0.0, 1.0)}, traces=[np.ones((20, 2))])
-    late = Trace(np.linspace(5.0, 6.0, 20), np.ones(20))  # every sample after the opening's end
+    # every sample in the window around T_0 (one after the opening is the open canopy's, and counts)
+    T_0 = cs.solve(problems[0]).filling_time * problems[0].model.drag_only_until
+    jump = Trace(np.linspace(T_0 - 0.01, T_0 + 0.01, 20), np.ones(20))
     for method in METHODS:
         with pytest.raises(ProblemError, match="no samples within the opening"):
-            calibrate(problems[0], {"parachute.weight": (0.0, 1.0)}, traces=[late], method=method)
+            calibrate(problems[0], {"parachute.weight": (0.0, 1.0)}, traces=[jump], method=method)
     path = str(PROBLEMS / f"{SERIES[0]}.toml")
     assert (
         main(["calibrate", path, "--unknown", "parachute.weight=0:1", "--unknown", "parachute.weight=0:2"])

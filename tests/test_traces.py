@@ -15,7 +15,7 @@ from casadi_shock.cli import main
 from casadi_shock.errors import ProblemError
 from casadi_shock.problem.measurements import read_trace, snatch_instant
 from tests.conftest import G12D_205 as G12D
-from tests.conftest import reference_case
+from tests.conftest import reefed_reference, reference_case
 from tests.reference_solver import reference_solve
 
 RATE = 400.0  # Hz
@@ -25,16 +25,16 @@ OFFSET = 3.0  # lbf: the load cell's zero
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory, g12d_problem):
-    """The G-12D at 2500 ft as the independent solver has it, recorded: (path, reference)."""
+    """The G-12D at 2500 ft as the independent solver has it, recorded on past full inflation:
+    (path, reference, problem)."""
     problem = g12d_problem.with_value("deployment.altitude", 2500.0)
     reference = reference_solve(reference_case(problem.parameters()))
     t_f = reference["filling_time"]
     clock = np.arange(0.0, CLOCK + 1.3 * t_f, 1 / RATE)
     t = clock - CLOCK
-    opening = (t >= 0) & (t <= t_f)
+    after = t >= 0
     force = np.zeros_like(t)
-    force[opening] = reference["history"](t[opening] / t_f)["force"]
-    force[t > t_f] = reference["history"](1.0)["force"]
+    force[after] = reefed_reference(problem.with_until(float(t[-1])))["force"](t[after])
     noise = np.random.default_rng(3).normal(0.0, 1.0, len(t))
     recorded = force + OFFSET + noise
     weight = problem.load.weight

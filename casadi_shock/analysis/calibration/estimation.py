@@ -244,7 +244,10 @@ class _Model:
             computed, gradient, rate, counted = _computed(case, keys, samples, shift, self.window)
             traced = np.array([self.measured[r][1] == "trace" for r in rows], dtype=bool)
             if traced.any() and not counted[traced].any():
-                raise ProblemError(f"calibrate: trace of test {i + 1}: no samples within the opening")
+                raise ProblemError(
+                    f"calibrate: trace of test {i + 1}: no samples within the opening, outside the windows"
+                    " at the force's jumps"
+                )
             values[rows] = computed
             self.counted[rows] = counted
             for k, key in enumerate(keys):

@@ -124,7 +124,7 @@ def misfit_data(
     whose snatch is at ``shift`` (the assignment is on the model's, times - shift)."""
     used = assignment[:, 0] >= 0
     if not used.any():
-        raise ProblemError("trace: no samples within the opening")
+        raise ProblemError("trace: no samples within the opening, outside the windows at the force's jumps")
     if sigma is None:
         weight = 1.0 / (int(used.sum()) * float(np.max(np.abs(forces))) ** 2)
     else:

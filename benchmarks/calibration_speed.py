@@ -54,9 +54,10 @@ def series_3ft() -> tuple[list[cs.Problem], dict, dict]:
 
 def trace_g12d() -> tuple[list[cs.Problem], dict, dict]:
     problem = cs.load_problem(PROBLEMS / "g12d-64ft-205fps.toml")
-    truth = cs.solve(problem.with_value("deployment.altitude", 2500.0))
-    time_ = np.arange(0.0, 1.2 * truth.filling_time, 1 / 400)
-    force = truth.history_at(np.minimum(time_ / truth.filling_time, 1.0)).force
+    truth = problem.with_value("deployment.altitude", 2500.0)
+    time_ = np.arange(0.0, 1.2 * cs.solve(truth).filling_time, 1 / 400)
+    # a record runs on past full inflation: the open canopy's force
+    force = cs.solve(truth, until=float(time_[-1])).history_at(time=time_).force
     trace = cs.Trace(time_, force + np.random.default_rng(3).normal(0.0, 20.0, time_.size))
     unmeasured = dataclasses.replace(
         problem.with_value("deployment.altitude", 1000.0), measured=cs.Measured()

@@ -44,7 +44,8 @@ def main() -> None:
     problem = dataclasses.replace(problem, model=cs.ModelConstants(steady_area_ratio=steady))
     truth = cs.solve(problem, FIT_COLLOCATION)
     time_ = np.linspace(0.0, 1.2 * truth.filling_time, args.samples)
-    clean = truth.history_at(np.minimum(time_ / truth.filling_time, 1.0)).force
+    # a record runs on past full inflation: the open canopy's force
+    clean = cs.solve(problem, FIT_COLLOCATION, until=float(time_[-1])).history_at(time=time_).force
     start = dataclasses.replace(
         problem, inflation=cs.Inflation(area=COMBINATIONS[11].area, inflow=COMBINATIONS[4].inflow)
     )

@@ -132,7 +132,11 @@ def test_fit_area_command(truth, tmp_path, capsys):
         ("time,force\n" + "".join(f"{0.1 * i},{i}\n" for i in range(5)), "10 rows or more"),
         (
             "time,force\n" + "".join(f"{1 - 0.1 * i},{i}\n" for i in range(12)),
-            "time must start at or after 0",
+            r"time must increase: data row 2 \(t = 0.9 s\) comes before data row 1's \(1 s\)",
+        ),
+        (
+            "time,force\n" + "".join(f"{0.1 * min(i, 6)},{i}\n" for i in range(12)),
+            r"data row 8 \(t = 0.6 s\) repeats data row 7's",
         ),
     ],
 )

@@ -87,6 +87,10 @@ def test_a_calibration_from_a_recorded_trace(recording):
         (["--window", "3:1"], "the window must run from an earlier to a later time"),
         (["--window", "1"], "write START:END"),
         (["--force-column", "kN"], "needs the columns"),
+        (["--delimiter", ";;"], "the delimiter must be one character"),
+        (["--delimiter", ";"], "(is its delimiter another? give it)"),
+        (["--encoding", "klingon"], "no text encoding 'klingon'"),
+        (["--acceleration-column", "ax,ay"], "give one column, or three axes"),
     ],
 )
 def test_bad_trace_options_are_one_clear_line(recording, options, words, capsys):
@@ -167,6 +171,62 @@ def test_traces_a_spreadsheet_writes_and_traces_that_are_no_force(tmp_path):
         words = re.escape(f"its peak force {7000 * scale:.3g} is beyond what double")
         with pytest.raises(ProblemError, match=words):
             cs.Trace(np.linspace(0.0, 1.0, 20), scale * np.linspace(0.0, 7000.0, 20))
+
+
+def test_records_as_instruments_give_them(tmp_path):
+    """A semicolon file in Latin-1 with a units row, an accelerometer in m/s^2 and one on three
+    axes: each read as the same force."""
+    time = np.linspace(0.0, 1.0, 41)
+    force = 2000.0 * np.sin(np.pi * time) + 10.0
+    weight = 2200.0
+    g = 9.80665
+    plain = tmp_path / "plain.csv"
+    plain.write_text("time,force\n" + "".join(f"{t:.6f},{f:.9f}\n" for t, f in zip(time, force)))
+    expected = read_trace(plain)
+    semicolons = tmp_path / "semicolons.csv"
+    text = "time;force;note\ns;lbf;°\n" + "".join(f"{t:.6f};{f:.9f};é\n" for t, f in zip(time, force))
+    semicolons.write_bytes(text.encode("latin-1"))
+    with pytest.raises(ProblemError, match="is not utf-8-sig text .* name its encoding"):
+        read_trace(semicolons)
+    for delimiter in (None, ";"):  # sniffed, or named
+        found = read_trace(semicolons, encoding="latin-1", delimiter=delimiter)
+        np.testing.assert_array_equal(found.force, expected.force)
+    with pytest.raises(ProblemError, match=r"its header: 'time;force;note'\) \(is its delimiter another"):
+        read_trace(semicolons, encoding="latin-1", delimiter=",")
+    metric = tmp_path / "metric.csv"
+    rows = "".join(f"{1e3 * t:.3f},{f / weight * g:.12f}\n" for t, f in zip(time, force))
+    metric.write_text("t,a\n[ms],[m/s^2]\n" + rows)
+    found = read_trace(metric, "t", acceleration="a", weight=weight)  # the units row's ms and m/s^2
+    np.testing.assert_allclose(found.time, expected.time, atol=1e-12)
+    np.testing.assert_allclose(found.force, expected.force, rtol=1e-9)
+    as_g = read_trace(metric, "t", acceleration="a", acceleration_unit="g", weight=weight)
+    np.testing.assert_allclose(as_g.force, expected.force * g, rtol=1e-9)
+    axes = tmp_path / "axes.csv"  # the specific force's magnitude: 0.6, 0.8 and 0 of it on x, y, z
+    rows = "".join(
+        f"{t:.6f},{0.6 * f / weight:.12f},{0.8 * f / weight:.12f},0\n" for t, f in zip(time, force)
+    )
+    axes.write_text("time,ax,ay,az\n" + rows)
+    found = read_trace(axes, acceleration=("ax", "ay", "az"), weight=weight)
+    np.testing.assert_allclose(found.force, expected.force, rtol=1e-9)
+    with pytest.raises(ProblemError, match="the time column 'time' is in 'min'; give it in s or ms"):
+        bad = tmp_path / "minutes.csv"
+        bad.write_text("time,force\nmin,lbf\n" + "".join(f"{t},{f}\n" for t, f in zip(time, force)))
+        read_trace(bad)
+    with pytest.raises(ProblemError, match="the delimiter must be one character"):
+        read_trace(plain, delimiter=";;")
+    with pytest.raises(ProblemError, match="no text encoding 'klingon'"):
+        read_trace(plain, encoding="klingon")
+
+
+def test_an_accelerometers_level_before_snatch_is_the_loads_drag_not_an_offset(recording):
+    """A load cell's level before snatch is its zero, taken off; an accelerometer's is the load's
+    drag in free fall, which it keeps."""
+    path, _, problem = recording
+    weight = problem.load.weight
+    cell = read_trace(path, "t_s", "load_lbf", origin="snatch")
+    accelerometer = read_trace(path, "t_s", acceleration="accel_g", weight=weight, origin="snatch")
+    np.testing.assert_array_equal(accelerometer.time, cell.time)
+    np.testing.assert_allclose(accelerometer.force - cell.force, OFFSET, atol=0.2)  # the zero kept
 
 
 def test_a_trace_with_no_snatch(tmp_path):

@@ -220,12 +220,21 @@ def trace_of(args: argparse.Namespace, path: str, problem) -> object:
         if len(window) != 2:
             raise ProblemError(f"--window {args.window!r}: write START:END in s")
     params = problem.parameters()
+    axes = None if args.acceleration_column is None else tuple(args.acceleration_column.split(","))
+    if axes is not None and len(axes) not in (1, 3):
+        raise ProblemError(
+            f"--acceleration-column {args.acceleration_column!r}: give one column, or three axes"
+        )
+    delimiter = "\t" if args.delimiter in ("tab", "\\t") else args.delimiter
     return read_trace(
         path,
         args.time_column,
         args.force_column,
-        acceleration=args.acceleration_column,
+        acceleration=axes[0] if axes is not None and len(axes) == 1 else axes,
+        acceleration_unit=args.acceleration_unit,
         weight=params.load_mass * params.gravity,
         origin=origin,
         window=window,
+        delimiter=delimiter,
+        encoding=args.encoding,
     )

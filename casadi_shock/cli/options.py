@@ -113,7 +113,18 @@ def trace_options(command: argparse.ArgumentParser) -> None:
     group = command.add_argument_group("trace columns, units and window")
     group.add_argument("--time-column", default="time", metavar="NAME", help="time column, s (default time)")
     group.add_argument("--force-column", default="force", metavar="NAME", help="force column (default force)")
-    group.add_argument("--acceleration-column", metavar="NAME", help="the load's deceleration in g instead")
+    group.add_argument(
+        "--acceleration-column",
+        metavar="NAME[,NAME,NAME]",
+        help="an accelerometer on the load instead: its column, or three axes' (their magnitude)",
+    )
+    group.add_argument(
+        "--acceleration-unit",
+        choices=("g", "m/s^2"),
+        help="the accelerometer's unit (default: the units row's, else g)",
+    )
+    group.add_argument("--delimiter", metavar="CHAR", help="the column separator (default: sniffed)")
+    group.add_argument("--encoding", default="utf-8-sig", metavar="NAME", help="the file's text encoding")
     group.add_argument(
         "--origin", metavar="S|snatch", help="snatch on the trace's clock, or found ('snatch')"
     )

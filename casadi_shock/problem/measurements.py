@@ -1,5 +1,5 @@
-"""Measured data files, as CSV: a force trace (time, force) and area points (T, S_p/S_o), both
-read by :func:`read_columns`."""
+"""Measured data files: a force trace (time, force or acceleration) read by :func:`read_table`, and
+area points (T, S_p/S_o) by :func:`read_columns`."""
 
 from __future__ import annotations
 
@@ -16,6 +16,19 @@ from casadi_shock.errors import ProblemError
 FEWEST_SAMPLES = 10
 #: The range of a trace's peak force: its square, and that of its inverse, are floats.
 SMALLEST_PEAK, LARGEST_PEAK = 1e-100, 1e100
+#: Standard gravity, m/s^2: an accelerometer's m/s^2 in g.
+STANDARD_GRAVITY = 9.80665
+#: An accelerometer's units, as a units row may write them, and their size in g.
+ACCELERATION_UNITS = {
+    "g": 1.0,
+    "m/s^2": 1 / STANDARD_GRAVITY,
+    "m/s2": 1 / STANDARD_GRAVITY,
+    "m s^-2": 1 / STANDARD_GRAVITY,
+}
+#: A time column's units, and their size in s.
+TIME_UNITS = {"s": 1.0, "ms": 1e-3}
+#: The delimiters a file is sniffed for, where none is named.
+DELIMITERS = ",;\t|"
 
 
 @dataclass(frozen=True)
@@ -63,10 +76,13 @@ def read_trace(
     time: str = "time",
     force: str = "force",
     *,
-    acceleration: str | None = None,
+    acceleration: str | tuple[str, ...] | None = None,
+    acceleration_unit: str | None = None,
     weight: float | None = None,
     origin: str | float | None = None,
     window: tuple[float, float] | None = None,
+    delimiter: str | None = None,
+    encoding: str = "utf-8-sig",
 ) -> Trace:
     """A trace from a CSV file whose header names its columns, as a load cell or an
     accelerometer gives it.
@@ -74,28 +90,65 @@ def read_trace(
     Parameters
     ----------
     time, force
-        The names of the time (s) and force (the problem's unit) columns.
-    acceleration, weight
-        Instead of a force: the column of the load's deceleration in g, and the load's weight
-        (lbf or N) that turns it into the force.
+        The names of the time (s, or ms where a units row says so) and force (a load cell's, in
+        the problem's unit) columns.
+    acceleration, acceleration_unit, weight
+        Instead of a force: an accelerometer on the load, whose reading is its specific force
+        (the force over m_s): one column, or three axes whose magnitude is taken; in "g" or
+        "m/s^2" (None: as a units row under the header says, else g); and the load's weight (lbf
+        or N) that turns it into the force.
     origin
         Where t = 0 (snatch) lies on the file's clock: None (the file's 0), a time in seconds,
         or "snatch": found where the force first rises clear of its level before it, that level
-        then taken off (docs/how-to/fit-area.md).
+        then taken off as a load cell's zero (an accelerometer's level is the load's drag in free
+        fall, and is kept) (docs/how-to/fit-area.md).
     window
         (start, end) on the file's clock: the samples kept.
+    delimiter, encoding
+        The file's column separator (None: sniffed among comma, semicolon, tab and bar) and its
+        text encoding.
     """
-    column = force if acceleration is None else acceleration
-    t, values = read_columns(path, "the trace", (time, column), named=True)
+    axes = (acceleration,) if isinstance(acceleration, str) else tuple(acceleration or ())
+    columns = (time, *axes) if axes else (time, force)
+    found, units = read_table(path, "the trace", columns, delimiter, encoding)
     try:
-        if acceleration is not None:
+        t = found[0] * _unit_size(units[0], TIME_UNITS, f"the time column {time!r}")
+        if axes:
             if weight is None or not weight > 0:
-                raise ProblemError("an acceleration in g needs the load's weight to be a force")
-            values = values * weight
-        t, values = _shaped(t, values, origin, window)
+                raise ProblemError("an acceleration needs the load's weight to be a force")
+            unit = acceleration_unit or next((u for u in units[1:] if u), "g")
+            size = _unit_size(unit, ACCELERATION_UNITS, "the acceleration")
+            values = np.sqrt(sum(axis**2 for axis in found[1:])) if len(axes) > 1 else found[1]
+            values = values * size * weight
+        else:
+            values = found[1]
+        _check_stamps(t)
+        t, values = _shaped(t, values, origin, window, offset=not axes)
         return Trace(t, values)
     except ProblemError as error:
         raise ProblemError(f"{path}: {error}") from None
+
+
+def _unit_size(unit: str, known: dict[str, float], what: str) -> float:
+    """A unit's size in the base unit of ``known`` ("" where the file names none: the base)."""
+    if not unit:
+        return next(iter(known.values()))
+    if unit not in known:
+        raise ProblemError(f"trace: {what} is in {unit!r}; give it in {' or '.join(dict.fromkeys(known))}")
+    return known[unit]
+
+
+def _check_stamps(time: np.ndarray) -> None:
+    """Refuse a time stamp that does not follow its row's, naming both data rows."""
+    steps = np.diff(time)
+    bad = np.flatnonzero(~(steps > 0))
+    if bad.size:
+        row = int(bad[0]) + 2  # data rows from 1: the later of the two
+        what = "repeats" if steps[bad[0]] == 0 else "comes before"
+        raise ProblemError(
+            f"trace: time must increase: data row {row} (t = {time[row - 1]:.9g} s) {what} data row"
+            f" {row - 1}'s ({time[row - 2]:.9g} s)"
+        )
 
 
 #: The snatch instant: the force first exceeds the level before it by SNATCH_NOISES noise deviations
@@ -107,8 +160,11 @@ SNATCH_SHARE = 0.02
 SNATCH_QUIET = 10
 
 
-def _shaped(time: np.ndarray, force: np.ndarray, origin, window) -> tuple[np.ndarray, np.ndarray]:
-    """The samples of a window, with time from the origin."""
+def _shaped(
+    time: np.ndarray, force: np.ndarray, origin, window, offset: bool = True
+) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of a window, with time from the origin; ``offset``: a snatch found takes the
+    level before it off (a load cell's zero)."""
     if window is not None:
         start, end = window
         if not start < end:
@@ -119,8 +175,8 @@ def _shaped(time: np.ndarray, force: np.ndarray, origin, window) -> tuple[np.nda
     if origin is None:
         return time, force
     if origin == "snatch":
-        start, offset = snatch_instant(time, force)
-        force = force - offset
+        start, level = snatch_instant(time, force)
+        force = force - level if offset else force
     elif isinstance(origin, (int, float)) and not isinstance(origin, bool) and np.isfinite(origin):
         start = float(origin)
     else:
@@ -181,7 +237,7 @@ def _deviation(values: np.ndarray) -> float:
 
 def read_area_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """Measured points (T, S_p/S_o) from a two-column CSV file; a header line is skipped."""
-    T, area = read_columns(path, "the area file", ("T", "S_p/S_o"), named=False)
+    T, area = read_columns(path, "the area file", ("T", "S_p/S_o"))
     if not (np.all(np.isfinite(T)) and np.all(np.isfinite(area))):
         raise ProblemError(f"{path}: the points must be finite numbers")
     if len(T) < 2 or np.any(T < 0) or np.any(T > 1) or np.any(np.diff(T) <= 0):
@@ -189,48 +245,79 @@ def read_area_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return T, area
 
 
-def read_columns(path: str | Path, what: str, names: tuple[str, ...], named: bool) -> list[np.ndarray]:
-    """The columns ``names`` of a CSV file of numbers (blank rows skipped), one array each.
+def read_columns(path: str | Path, what: str, names: tuple[str, ...]) -> list[np.ndarray]:
+    """The columns of a CSV file of exactly ``names``' numbers, in this order (blank rows and a
+    header skipped), one array each."""
+    rows = _rows(path, what, ",", "utf-8-sig")
+    if rows and not _numeric(rows[0]):
+        rows = rows[1:]
+    count = ("no", "one", "two", "three")[len(names)] if len(names) < 4 else str(len(names))
+    return _numbers(path, rows, len(names), f" must be {count} numbers, {' and '.join(names)}")
 
-    ``named``: the header must name the columns (others may stand beside them); otherwise the
-    header is optional and the file has exactly these columns, in this order.
-    """
+
+def read_table(
+    path: str | Path, what: str, names: tuple[str, ...], delimiter: str | None, encoding: str
+) -> tuple[list[np.ndarray], list[str]]:
+    """The columns ``names`` of a delimited file whose header names them (others may stand beside
+    them), one array each, and each one's unit from a row of units under the header ("" where
+    there is none). ``delimiter`` None: sniffed."""
+    rows = _rows(path, what, delimiter, encoding)
+    listed = " and ".join(repr(name) for name in names)
+    header = [cell.strip() for cell in rows[0]] if rows else []
+    if not set(names) <= set(header):
+        found = ", ".join(repr(cell) for cell in header) if header else "an empty file"
+        hint = " (is its delimiter another? give it)" if len(header) == 1 else ""
+        raise ProblemError(f"{path}: {what} needs the columns {listed} (its header: {found}){hint}")
+    for name in names:
+        if header.count(name) > 1:
+            raise ProblemError(f"{path}: {what} has {header.count(name)} columns named {name!r}")
+    picked = [header.index(name) for name in names]
+    rows = [[row[i].strip() if i < len(row) else "" for i in picked] for row in rows[1:]]
+    units = [""] * len(names)
+    if rows and not any(_numeric([cell]) for cell in rows[0]):  # a units row: "s", "N", "[g]", "(m/s^2)"
+        units = [cell.strip("[]() ") for cell in rows[0]]
+        rows = rows[1:]
+    return _numbers(path, rows, len(names), f": every {' and '.join(names)} must be a number"), units
+
+
+def _rows(path: str | Path, what: str, delimiter: str | None, encoding: str) -> list[list[str]]:
+    """A delimited file's rows of cells, blank ones skipped; ProblemError where it cannot be read."""
     if not isinstance(path, (str, os.PathLike)):
         raise TypeError(f"{what}: expected the path of a CSV file, got {type(path).__name__}")
     path = Path(path)
+    if delimiter is not None and (not isinstance(delimiter, str) or len(delimiter) != 1):
+        raise ProblemError(f"{path}: the delimiter must be one character, got {delimiter!r}")
     try:
-        with open(path, newline="", encoding="utf-8-sig") as handle:  # a BOM is not a header's
-            rows = [row for row in csv.reader(handle) if row and any(cell.strip() for cell in row)]
+        with open(path, newline="", encoding=encoding) as handle:  # utf-8-sig: a BOM is not a header's
+            text = handle.read()
+    except LookupError:
+        raise ProblemError(f"{path}: no text encoding {encoding!r}") from None
     except OSError as error:
         raise ProblemError(f"{path}: cannot read {what} ({error.strerror})") from None
     except UnicodeDecodeError as error:
-        raise ProblemError(f"{path}: {what} is not UTF-8 text (byte {error.start})") from None
+        raise ProblemError(
+            f"{path}: {what} is not {encoding} text (byte {error.start}): name its encoding"
+        ) from None
+    if delimiter is None:
+        try:
+            delimiter = csv.Sniffer().sniff(text[:4096], delimiters=DELIMITERS).delimiter
+        except csv.Error:  # one column, or no delimiter to be told apart
+            delimiter = ","
+    try:
+        return [
+            row for row in csv.reader(text.splitlines(), delimiter=delimiter) if any(c.strip() for c in row)
+        ]
     except csv.Error as error:
         raise ProblemError(f"{path}: {what} is not CSV: {error}") from None
-    listed = " and ".join(repr(name) for name in names)
-    if named:
-        header = [cell.strip() for cell in rows[0]] if rows else []
-        if not set(names) <= set(header):
-            found = ", ".join(repr(cell) for cell in header) if header else "an empty file"
-            raise ProblemError(f"{path}: {what} needs the columns {listed} (its header: {found})")
-        for name in names:
-            if header.count(name) > 1:
-                raise ProblemError(f"{path}: {what} has {header.count(name)} columns named {name!r}")
-        picked = [header.index(name) for name in names]
-        rows = [[row[i] if i < len(row) else "" for i in picked] for row in rows[1:]]
-        wrong = f"every {' and '.join(names)} must be a number"
-    else:
-        if rows and not _numeric(rows[0]):
-            rows = rows[1:]
-        count = ("no", "one", "two", "three")[len(names)] if len(names) < 4 else str(len(names))
-        wrong = f"must be {count} numbers, {' and '.join(names)}"
+
+
+def _numbers(path, rows: list[list[str]], width: int, wrong: str) -> list[np.ndarray]:
+    """The rows as columns of floats; ProblemError naming the first data row that is not ``width``
+    numbers."""
     for number, row in enumerate(rows, start=1):
-        if len(row) != len(names) or not _numeric(row):
-            detail = (
-                f"data row {number}: {wrong}, got {row}" if named else f"data row {number} {wrong}, got {row}"
-            )
-            raise ProblemError(f"{path}: {detail}")
-    return list(np.array(rows, dtype=float).reshape(-1, len(names)).T)
+        if len(row) != width or not _numeric(row):
+            raise ProblemError(f"{path}: data row {number}{wrong}, got {row}")
+    return list(np.array(rows, dtype=float).reshape(-1, width).T)
 
 
 def _numeric(row: list[str]) -> bool:

@@ -67,6 +67,7 @@ _HOMES = {
     "table2": "casadi_shock.analysis.report",
     "Trace": "casadi_shock.problem.measurements",
     "ValidityWarning": "casadi_shock.errors",
+    "FitQualityWarning": "casadi_shock.errors",
     "VerificationOptions": "casadi_shock.solver.options",
     "write_problem": "casadi_shock.problem.files",
 }
@@ -108,6 +109,7 @@ __all__ = [
     "Table",
     "Trace",
     "ValidityWarning",
+    "FitQualityWarning",
     "VerificationOptions",
     "calibrate",
     "compare",
@@ -159,6 +161,7 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_f
     from casadi_shock.analysis.sensitivity import sensitivities as sensitivities
     from casadi_shock.analysis.sensitivity_result import Sensitivities as Sensitivities
     from casadi_shock.errors import CasadiShockError as CasadiShockError
+    from casadi_shock.errors import FitQualityWarning as FitQualityWarning
     from casadi_shock.errors import ProblemError as ProblemError
     from casadi_shock.errors import SolverError as SolverError
     from casadi_shock.errors import ValidityWarning as ValidityWarning

@@ -36,6 +36,11 @@ def did_you_mean(word: str, known: Iterable[str]) -> str:
     return f"; did you mean {' or '.join(close)}?" if close else ""
 
 
+class FitQualityWarning(UserWarning):
+    """A fit converged and verified, but its residuals say the model does not follow the record:
+    far above the record's own noise, or correlated from sample to sample."""
+
+
 class ValidityWarning(UserWarning):
     """A case lies beyond what the model describes (a Mach number at snatch above 0.3, a canopy
     loading or diameter far outside the report's tests): solved and verified, but the model may not hold."""

@@ -125,6 +125,23 @@ def test_a_force_trace_is_a_measurement(g12d_problem):
     assert found.values["deployment.altitude"] == pytest.approx(2500.0, rel=1e-5)
 
 
+@pytest.mark.parametrize("method", ["ipopt", "least-squares"])
+def test_an_estimate_on_its_bound_is_flagged_and_never_identifiable(g12d_problem, method):
+    """The truth (2500 ft) lies below the bounds (3000 to 6000 ft): the estimate stops on the low
+    bound, which says so, and is not called identifiable however small its standard error."""
+    truth = g12d_problem.with_value("deployment.altitude", 2500.0)
+    reference = reference_solve(reference_case(truth.parameters()))
+    time = np.linspace(0.05, 0.95, 60) * reference["filling_time"]
+    force = reference["history"](time / reference["filling_time"])["force"]
+    unmeasured = dataclasses.replace(g12d_problem, measured=cs.Measured())
+    unknowns = {"deployment.altitude": (3000.0, 6000.0)}
+    found = calibrate([unmeasured], unknowns, traces=[Trace(time, force)], method=method)
+    assert found.values["deployment.altitude"] == pytest.approx(3000.0, abs=1e-3)
+    assert found.on_bound == {"deployment.altitude": "low"} and found.to_dict()["on_bound"] == found.on_bound
+    assert not found.identifiable["deployment.altitude"]
+    assert "on its low bound: not identifiable; widen it" in found.describe()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("method", ["ipopt", "least-squares"])
 def test_a_reefed_drops_force_trace_is_a_measurement(reefed_problem, method):

@@ -98,6 +98,10 @@ def test_a_noisy_trace_leaves_the_noise_and_brackets_the_known_area(truth, start
     fit = fit_area(start, noisy, degree=DEGREE)
     used = int(fit.used.sum())
     assert fit.rms_residual == pytest.approx(NOISE * np.sqrt(1 - DEGREE / used), rel=0.15)
+    # the honest quality: the record's noise found from it, no warning, uncorrelated residuals
+    assert fit.noise == pytest.approx(NOISE, rel=0.2) and fit.warnings() == []
+    assert abs(fit.residual_correlation) < 0.2 and fit.parameters == DEGREE
+    assert fit.rms_share == pytest.approx(fit.rms_residual / np.max(noisy.force))
     assert abs(fit.filling_time - solution.filling_time) < 3 * fit.filling_time_error
     T = np.linspace(0.15, 1.0, 50)
     fitted, known = area_curves(fit, T)
@@ -162,10 +166,12 @@ def test_bad_fit_options_are_refused(truth):
     with pytest.raises(cs.ProblemError, match="degree must be a whole number"):
         fit_area(problem, trace, degree=7.0)
     short = Trace(trace.time[:12] * 1e-3, trace.force[:12])  # 12 samples, a few ms
+    with pytest.raises(cs.ProblemError, match="the fit has 8 free parameters for 12 samples, fewer than 5"):
+        fit_area(problem, short)  # degree 8, a(1) = k: once fitted, with finite standard errors
     with pytest.raises(cs.ProblemError, match="after the trace's last sample .* runs past full inflation"):
-        fit_area(problem, short)
+        fit_area(problem, short, degree=3)
     with pytest.raises(cs.ProblemError, match="too early to fit an opening"):
-        fit_area(problem, short, options=cs.FitOptions(after_inflation=False))
+        fit_area(problem, short, degree=3, options=cs.FitOptions(after_inflation=False))
 
 
 @pytest.mark.slow
@@ -264,7 +270,14 @@ def test_every_sample_past_full_inflation_is_compared_with_the_open_canopy(small
     """The model runs on to the trace's end, so a sample after full inflation stays in the misfit
     whatever t_f the fit tries; without the open phase those samples are left out."""
     problem, trace = small
-    fit = fit_area(problem, trace, degree=3, collocation=SMALL)
+    # degree 3 cannot follow the G-12D's area: its rms is several times the record's 40 lbf noise
+    with pytest.warns(cs.FitQualityWarning, match="times the record's own noise"):
+        fit = fit_area(problem, trace, degree=3, collocation=SMALL)
+    assert fit.noise == pytest.approx(40.0, rel=0.35)  # from the record alone
+    assert fit.parameters == 3 and fit.to_dict()["parameters"] == 3  # 4 coefficients, a(1) = k
+    assert (
+        "warning: the rms residual" in fit.describe() and f"{fit.rms_share:.2%} of the peak" in fit.describe()
+    )
     assert [stage.kind for stage in fit.solution.stages] == ["inflation", "open"]
     assert fit.solution.end_time == trace.time[-1]
     after = trace.time > fit.filling_time * (1 + FitOptions().window)  # past the window at T = 1

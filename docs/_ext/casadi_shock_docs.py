@@ -115,7 +115,10 @@ API_GROUPS: dict[str, tuple[str, tuple[str, ...]]] = {
         ("table1", "table2", "table1_bands", "table1_summary", "report_figures", "equations", "published"),
     ),
     "compiling": ("Compiling", ("compile_solvers",)),
-    "errors": ("Errors and warnings", ("CasadiShockError", "ProblemError", "SolverError", "ValidityWarning")),
+    "errors": (
+        "Errors and warnings",
+        ("CasadiShockError", "ProblemError", "SolverError", "ValidityWarning", "FitQualityWarning"),
+    ),
 }
 #: Public names that are modules, documented by their real module path.
 MODULES = {

@@ -89,7 +89,7 @@ def calibrate(
         found = least_squares(model.residuals, start, jac=model.jacobian, bounds=(low, high), x_scale="jac")
         x, evaluations, status = found.x, int(found.nfev), status + str(found.message)
     how = (evaluations, status, method)
-    return calibration_result(names, np.clip(x, low, high), model, high - low, how, problems[0].units)
+    return calibration_result(names, np.clip(x, low, high), model, (low, high), how, problems[0].units)
 
 
 def _tests(problems, traces) -> tuple[list[Problem], list[Trace | None]]:

@@ -4,8 +4,9 @@ solves, their statistics, and how they are shown.
 Standard errors are Gauss-Newton's, (J^T J)^-1 of the weighted Jacobian J at the estimate. An
 unknown is not identifiable where it moves along a direction of the unknowns (in units of their
 bounds' widths, so the verdict is free of units) whose singular value is below IDENTIFIABLE of
-the largest (its standard error is then infinite, its correlations NaN), or where its standard
-error is wider than its bounds.
+the largest (its standard error is then infinite, its correlations NaN), where its standard
+error is wider than its bounds, or where it ends on a bound (within ON_BOUND of their width): the
+measurements then ask for a value beyond it, which the standard error does not describe.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from casadi_shock.problem.catalogue import input_unit
 
 #: Singular values below this share of the largest leave a direction of the unknowns undetermined.
 IDENTIFIABLE = 1e-8
+#: An estimate this share of its bounds' width from one of them ends on it.
+ON_BOUND = 1e-6
 
 
 @dataclass(frozen=True)
@@ -37,7 +40,9 @@ class Calibration:
     residuals
         Per measurement: (label, measured, computed, weighted residual).
     identifiable
-        Per unknown: whether the measurements determine it.
+        Per unknown: whether the measurements determine it (never where it ends on a bound).
+    on_bound
+        Per unknown: "low" or "high" where its estimate ends on that bound, else "".
     cost, evaluations, status
         Half the sum of squared weighted residuals; IPOPT's iterations (``ipopt``) or the
         least-squares search's function evaluations; and the method's last status.
@@ -57,6 +62,7 @@ class Calibration:
     status: str
     method: str = "ipopt"
     units: str = "imperial"
+    on_bound: dict[str, str] | None = None
 
     def unit(self, name: str) -> str:
         """The unit of an unknown by its name (``key`` or ``key[i]``; a trace's snatch instant
@@ -78,6 +84,7 @@ class Calibration:
             "value_units": {name: self.unit(name) for name in self.values},
             "correlation": [[_finite(c) for c in row] for row in self.correlation.tolist()],
             "identifiable": self.identifiable,
+            "on_bound": dict(self.on_bound or {}),
             "residuals": [
                 {
                     "measurement": label,
@@ -102,6 +109,8 @@ class Calibration:
         lines = [f"{'unknown':32s} {'estimate':>12s} {'std. error':>12s} {'unit':8s}"]
         for name, value in self.values.items():
             note = "" if self.identifiable[name] else "   not identifiable from these measurements"
+            if (self.on_bound or {}).get(name):
+                note = f"   on its {self.on_bound[name]} bound: not identifiable; widen it"
             lines.append(
                 f"{name:32s} {value:12.6g} {self.standard_errors[name]:12.3g} {self.unit(name):8s}{note}"
             )
@@ -171,10 +180,20 @@ def _covariance(J: np.ndarray, widths: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return covariance, weak
 
 
-def calibration_result(names, x, model, widths: np.ndarray, how: tuple, units: str) -> Calibration:
+def calibration_result(names, x, model, bounds: tuple, how: tuple, units: str) -> Calibration:
     """The estimate x solved and verified test by test (``model``: the calibration's residuals and
-    Jacobian from the verified solves), with its statistics; ``how``: (evaluations, status,
-    method)."""
+    Jacobian from the verified solves), with its statistics; ``bounds``: the unknowns' (low,
+    high); ``how``: (evaluations, status, method)."""
+    low, high = (np.asarray(b, dtype=float) for b in bounds)
+    widths = high - low
+    on_bound = {
+        name: "low"
+        if x[i] - low[i] <= ON_BOUND * widths[i]
+        else "high"
+        if high[i] - x[i] <= ON_BOUND * widths[i]
+        else ""
+        for i, name in enumerate(names)
+    }
     weighted = model.residuals(x)
     covariance, weak = _covariance(model.jacobian(x), widths)
     errors = np.sqrt(np.clip(np.diag(covariance), 0, None))
@@ -183,7 +202,8 @@ def calibration_result(names, x, model, widths: np.ndarray, how: tuple, units: s
     correlation = covariance / np.outer(scale, scale)
     correlation[weak, :] = correlation[:, weak] = np.nan
     identifiable = {
-        name: bool(not weak[index] and errors[index] < widths[index]) for index, name in enumerate(names)
+        name: bool(not weak[index] and errors[index] < widths[index] and not on_bound[name])
+        for index, name in enumerate(names)
     }
     residuals = [
         (
@@ -209,4 +229,5 @@ def calibration_result(names, x, model, widths: np.ndarray, how: tuple, units: s
         status=str(status),
         method=method,
         units=units,
+        on_bound=on_bound,
     )

@@ -22,7 +22,7 @@ from casadi_shock.analysis.extraction import MAX_DEGREE
 from casadi_shock.analysis.fitting import objectives
 from casadi_shock.analysis.fitting import problem as fit_problem
 from casadi_shock.analysis.fitting.options import FitOptions, options_of
-from casadi_shock.analysis.fitting.result import AreaFit, fit_statistics
+from casadi_shock.analysis.fitting.result import AreaFit, fit_statistics, refuse_few_samples
 from casadi_shock.errors import ProblemError, SolverError, reason
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.physics.parameters import MIN_COEFFICIENTS
@@ -84,6 +84,8 @@ def fit_area(
     # the model runs to the trace's end, every sample compared, or ends at full inflation
     problem = problem.with_until(float(trace.time[-1]) if settings.after_inflation else None)
     fitted, degrees = _degrees(problem, degree, inflow_degree, fit_area_polynomial, fit_inflow)
+    free = sum(degrees[name] + 1 for name in fitted) - int("area" in fitted and steady_end)
+    refuse_few_samples(len(trace.time), free)
     _check_max_area(problem, "area" in fitted and steady_end, max_area)
     setup = _setup(problem, trace, fitted, degrees, steady_end, max_area, settings)
     # Stage 1 reaches the optimum's basin: the force against a spline of the trace at t = t_f T

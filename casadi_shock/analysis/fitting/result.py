@@ -4,6 +4,7 @@ known: residuals at the trace's samples and the Gauss-Newton covariance of the c
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -11,12 +12,22 @@ import numpy as np
 from casadi_shock import plotting
 from casadi_shock.analysis.fitting.objectives import used_samples
 from casadi_shock.analysis.sensitivity import force_at_times, state_derivatives
+from casadi_shock.errors import FitQualityWarning, ProblemError
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.physics.parameters import coefficient_index
 from casadi_shock.problem.measurements import Trace
 from casadi_shock.problem.problem import Problem
 from casadi_shock.solver.single import collocate_problem
 from casadi_shock.solver.solution import Solution
+
+#: The fewest samples a fit leaves over its free parameters: fewer cannot tell a fit from noise.
+SPARE_SAMPLES = 5
+#: A fit's rms residual above this many times the record's own noise says that the model does not
+#: follow the record; so does a lag-1 correlation of the residuals above RESIDUAL_CORRELATION,
+#: where the rms is above QUALITY_FLOOR of the peak (below it the residuals are the solver's).
+NOISE_TIMES = 3.0
+RESIDUAL_CORRELATION = 0.5
+QUALITY_FLOOR = 1e-4
 
 
 @dataclass(frozen=True)
@@ -42,6 +53,12 @@ class AreaFit:
     trace, residuals
         The trace and the calculated minus measured force at its samples inside the opening
         (outside the windows around the force's jumps); ``used`` marks those samples.
+    parameters
+        The free parameters fitted (the coefficients, less one where a(1) = k fixes it).
+    noise
+        The record's own noise, from its samples' second differences (the force's unit).
+    residual_correlation
+        The residuals' correlation from one sample to the next (near 0: noise).
     """
 
     problem: Problem
@@ -57,6 +74,14 @@ class AreaFit:
     residuals: np.ndarray
     used: np.ndarray
     stage_filling_time_errors: tuple[float, ...] = ()
+    parameters: int = 0
+    noise: float = 0.0
+    residual_correlation: float = 0.0
+
+    @property
+    def rms_share(self) -> float:
+        """The rms residual as a share of the trace's peak force."""
+        return self.rms_residual / float(np.max(np.abs(self.trace.force)))
 
     @property
     def filling_time(self) -> float:
@@ -86,6 +111,7 @@ class AreaFit:
         force = self.solution.unit("max_force")
         units = {"area": "1", "inflow": "1", "filling_time": "s", "filling_time_error": "s"}
         units.update(rms_residual=force, max_force=force, time_of_max_force="s", samples="1")
+        units.update(rms_share="1", parameters="1", noise=force, residual_correlation="1")
         return {
             "area": list(self.area),
             "inflow": list(self.inflow),
@@ -97,6 +123,10 @@ class AreaFit:
             "time_of_max_force": self.solution.time_of_max_force,
             "standard_errors": {"area": errors[:n], "inflow": errors[n:]},
             "samples": int(self.used.sum()),
+            "parameters": self.parameters,
+            "rms_share": self.rms_share,
+            "noise": self.noise,
+            "residual_correlation": self.residual_correlation,
             **({"stages": self._stages()} if self.stage_filling_time_errors else {}),
             "unit_system": self.problem.units,
             "units": units,
@@ -131,8 +161,32 @@ class AreaFit:
         lines.append(
             f"F_max = {self.solution.max_force:.6g} {force} at t = {self.solution.time_of_max_force:.4g} s"
         )
-        lines.append(f"rms residual {self.rms_residual:.4g} {force}")
+        lines.append(
+            f"rms residual {self.rms_residual:.4g} {force} ({self.rms_share:.2%} of the peak), the record's"
+            f" own noise about {self.noise:.3g} {force}; {summary['samples']} samples for"
+            f" {self.parameters} free parameters; residuals' correlation {self.residual_correlation:.2f}"
+        )
+        lines += [f"warning: {text}" for text in self.warnings()]
         return "\n".join(lines)
+
+    def warnings(self) -> list[str]:
+        """What the residuals say of the fit's quality, each in one line (none: it follows the record)."""
+        out = []
+        if self.rms_share <= QUALITY_FLOOR:
+            return out
+        force = self.solution.unit("max_force")
+        if self.noise > 0 and self.rms_residual > NOISE_TIMES * self.noise:
+            out.append(
+                f"the rms residual {self.rms_residual:.3g} {force} is {self.rms_residual / self.noise:.1f}"
+                f" times the record's own noise ({self.noise:.3g} {force}): the model does not follow"
+                " the record's shape"
+            )
+        if self.residual_correlation > RESIDUAL_CORRELATION:
+            out.append(
+                f"the residuals are correlated from sample to sample ({self.residual_correlation:.2f}):"
+                " the model does not follow the record's shape; try another degree or start"
+            )
+        return out
 
     def __repr__(self) -> str:
         force = self.solution.unit("max_force")
@@ -194,6 +248,8 @@ def fit_statistics(
         for index in range(len(coefficients[name])):
             columns.append(coefficient_index(name, index, n))
             constraint.append(1.0 if (name == "area" and steady_end) else 0.0)
+    free = len(columns) - (1 if any(constraint) else 0)
+    refuse_few_samples(len(residuals), free)
     J = gradient[:, columns]
     fills = W[: tr.n_stages][:, columns]  # every stage's fill time; the last ends the opening
     basis = np.eye(len(columns))
@@ -207,7 +263,7 @@ def fit_statistics(
     kept = singular > singular[0] * 1e-14
     factor = basis @ vt[kept].T / singular[kept] * sigma
     covariance = factor @ factor.T
-    return AreaFit(
+    fit = AreaFit(
         problem=problem,
         solution=solution,
         area=tuple(params.area),
@@ -221,4 +277,35 @@ def fit_statistics(
         residuals=residuals,
         used=used,
         stage_filling_time_errors=tuple(np.linalg.norm(fills @ factor, axis=1)) if tr.n_lines else (),
+        parameters=free,
+        noise=record_noise(trace.force[used]),
+        residual_correlation=_lag_correlation(residuals),
     )
+    for text in fit.warnings():
+        warnings.warn(text, FitQualityWarning, stacklevel=3)
+    return fit
+
+
+def refuse_few_samples(samples: int, parameters: int) -> None:
+    """ProblemError where a fit would leave fewer than SPARE_SAMPLES samples over its parameters."""
+    if samples - parameters < SPARE_SAMPLES:
+        raise ProblemError(
+            f"the fit has {parameters} free parameters for {samples} samples, fewer than"
+            f" {SPARE_SAMPLES} left over to tell it from the noise: give more samples or a lower degree"
+        )
+
+
+def record_noise(force: np.ndarray) -> float:
+    """A record's own noise: the robust deviation of its second differences over sqrt(6) (white
+    noise's), an upper bound where the signal curves within a few samples."""
+    if len(force) < 3:
+        return 0.0
+    second = np.diff(force, 2)
+    return float(1.4826 * np.median(np.abs(second - np.median(second))) / math.sqrt(6))
+
+
+def _lag_correlation(residuals: np.ndarray) -> float:
+    """The correlation of each residual with the next (in time order)."""
+    centred = residuals - residuals.mean()
+    power = float(centred @ centred)
+    return float(centred[:-1] @ centred[1:] / power) if power > 0 and len(centred) > 2 else 0.0

@@ -200,7 +200,11 @@ def test_regularisation_and_bounds_shape_the_fit(truth, start):
     _, _, trace = truth
     smooth = fit_area(start, trace, degree=DEGREE, regularisation=1.0, max_area=0.5)
     T = np.linspace(0.15, 1.0, 61)
-    assert np.all(np.polynomial.polynomial.polyval(T, smooth.area) <= 0.5 + 1e-8)
+    area = np.polynomial.polynomial.polyval(T, smooth.area)
+    assert np.all(area <= 0.5 + 1e-8)
+    # a bound the area reaches is flagged (a warning too), one it does not is not
+    flagged = any("stops on max_area = 0.5" in text for text in smooth.warnings())
+    assert flagged == bool(area[:-1].max() >= 0.5 * (1 - 1e-6))
     rough = fit_area(start, trace, degree=DEGREE)
     curvature = [
         np.sum(np.polynomial.polynomial.polyval(T, np.polynomial.polynomial.polyder(f.area, 2)) ** 2)

@@ -261,6 +261,12 @@ def _result(setup: _Setup, x: np.ndarray) -> AreaFit:
             f"the fit's {what} ran to the trace's last sample ({trace.time[-1]:.4g} s): give a trace"
             " that runs past full inflation (this one ends at or before it)"
         )
+    low = setup.x_bounds[0][: tr.n_stages]
+    if np.any(x[: tr.n_stages] <= low * (1 + 1e-6)):
+        raise SolverError(
+            f"the fit's t_f stopped on its lower bound ({low.min():.3g} s, a thousandth of the"
+            " start's): start from polynomials whose opening is nearer the record's"
+        )
     coefficients, offset = {}, tr.n_variables
     for name, size in setup.shape.fitted:
         coefficients[name] = tuple(
@@ -283,9 +289,40 @@ def _result(setup: _Setup, x: np.ndarray) -> AreaFit:
             )
     fitted = tuple(coefficients)
     window = setup.options.window
+    on_bounds = _area_on_bounds(setup, coefficients.get("area"))
     return fit_statistics(
-        fitted_problem, solution, trace, fitted, coefficients, setup.steady_end, window, collocation
+        fitted_problem,
+        solution,
+        trace,
+        fitted,
+        coefficients,
+        setup.steady_end,
+        window,
+        collocation,
+        on_bounds,
     )
+
+
+def _area_on_bounds(setup: _Setup, area: tuple[float, ...] | None) -> tuple[str, ...]:
+    """Where a fitted area stops on one of its bounds over [T_0, 1], in words (none: it does not)."""
+    if area is None:
+        return ()
+    T_0 = setup.problem.model.drag_only_until
+    T = T_0 + (1 - T_0) * np.linspace(0.0, 1.0, fit_problem.AREA_CHECKS)
+    a = np.polynomial.polynomial.polyval(T, area)
+    out = []
+    if a.min() <= fit_problem.SMALLEST_AREA * (1 + 1e-3):
+        out.append(
+            f"the fitted area stops on its floor {fit_problem.SMALLEST_AREA:g} at T = {T[a.argmin()]:.3g}:"
+            " the record asks for less; try a lower degree or another start"
+        )
+    inner = a[:-1] if setup.steady_end else a  # a(1) = k = max_area is the constraint's, not the record's
+    if setup.max_area is not None and inner.max() >= setup.max_area * (1 - 1e-6):
+        out.append(
+            f"the fitted area stops on max_area = {setup.max_area:g} at T = {T[inner.argmax()]:.3g}:"
+            " the record asks for more"
+        )
+    return tuple(out)
 
 
 def _bounds(setup: _Setup, shape: fit_problem.FitShape) -> dict:

@@ -59,6 +59,8 @@ class AreaFit:
         The record's own noise, from its samples' second differences (the force's unit).
     residual_correlation
         The residuals' correlation from one sample to the next (near 0: noise).
+    on_bounds
+        Where the fitted area stops on one of its bounds (its floor, ``max_area``), in words.
     """
 
     problem: Problem
@@ -77,6 +79,7 @@ class AreaFit:
     parameters: int = 0
     noise: float = 0.0
     residual_correlation: float = 0.0
+    on_bounds: tuple[str, ...] = ()
 
     @property
     def rms_share(self) -> float:
@@ -170,8 +173,9 @@ class AreaFit:
         return "\n".join(lines)
 
     def warnings(self) -> list[str]:
-        """What the residuals say of the fit's quality, each in one line (none: it follows the record)."""
-        out = []
+        """What the residuals and bounds say of the fit's quality, each in one line (none: it
+        follows the record)."""
+        out = list(self.on_bounds)
         if self.rms_share <= QUALITY_FLOOR:
             return out
         force = self.solution.unit("max_force")
@@ -232,6 +236,7 @@ def fit_statistics(
     steady_end: bool,
     window: float,
     collocation: Collocation,
+    on_bounds: tuple[str, ...] = (),
 ) -> AreaFit:
     """Residuals at the trace's samples and the Gauss-Newton covariance of the coefficients."""
     params = problem.parameters()
@@ -280,6 +285,7 @@ def fit_statistics(
         parameters=free,
         noise=record_noise(trace.force[used]),
         residual_correlation=_lag_correlation(residuals),
+        on_bounds=on_bounds,
     )
     for text in fit.warnings():
         warnings.warn(text, FitQualityWarning, stacklevel=3)

@@ -39,16 +39,16 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def plot_solution(path: str | Path, solution: Solution) -> Path:
-    """Force-time history (with the measured F_max and t_f, where known, and a reefed opening's
-    stages) over v(t)."""
+def plot_solution(path: str | Path, solution: Solution, trace=None) -> Path:
+    """Force-time history (with the measured F_max and t_f, where known, a reefed opening's
+    stages and a measured ``trace``'s samples) over v(t)."""
     fig, (top, bottom) = _figure(2, 1, sharex=True, figsize=(7, 6))
-    solution.plot(ax=top)
+    solution.plot(ax=top, trace=trace)
     top.set_xlabel("")
     solution.history.plot("velocity", ax=bottom, color="C1")
     for stage in solution.stages[1:]:
         bottom.axvline(stage.start, color="0.5", linestyle="--", linewidth=0.8)
-    total = "opening time" if solution.stages else "t_f"
+    total = "opening time" if solution.reefed else "t_f"
     bottom.set_xlabel(f"time after snatch [s]   ({total} = {solution.filling_time:.3f} s)")
     return _save(fig, Path(path))
 

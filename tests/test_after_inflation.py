@@ -226,3 +226,21 @@ def test_the_cli_runs_on_with_until(capsys, tmp_path):
     assert main(["solve", str(G12D_205), "--until", "1"]) == 2
     err = capsys.readouterr().err.strip()
     assert "deployment.until: 1 s is before the opening ends" in err and err.count("\n") == 0
+
+
+def test_solve_sets_a_record_beside_the_result_run_on_to_its_end(g12d_problem, tmp_path, capsys):
+    time = np.linspace(0.0, 4.0, 200)
+    force = 0.9 * cs.solve(g12d_problem, until=4.0).history_at(time=time).force  # a record 10% lower
+    record = tmp_path / "record.csv"
+    record.write_text("time,force\n" + "".join(f"{t},{f}\n" for t, f in zip(time, force)))
+    plot = tmp_path / "beside.png"
+    assert main(["solve", str(G12D_205), "--trace", str(record), "--plot", str(plot), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["stages"][-1]["end"] == 4.0  # run on to the record's end
+    assert summary["record"]["max_force"] == pytest.approx(force.max())
+    assert summary["units"]["record.max_force"] == "lbf" and plot.stat().st_size > 0
+    assert main(["solve", str(G12D_205), "--trace", str(record)]) == 0
+    assert "record: 200 samples to 4 s" in capsys.readouterr().out
+    solution = cs.solve(g12d_problem, until=4.0)
+    labels = [line.get_label() for line in solution.plot(trace=cs.Trace(time, force)).get_lines()]
+    assert labels[0] == f"record, peak {force.max():.6g} lbf" and "calculated" in labels

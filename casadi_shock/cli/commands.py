@@ -32,15 +32,35 @@ def solve(args: argparse.Namespace) -> Reply:
     if args.combination is not None:
         problem = problem.with_combination(args.combination)
     collocation = collocation_of(args)
-    solution = solve(problem, collocation, verbose=args.verbose, until=args.until)
+    trace, until = None, args.until
+    if args.trace is not None:
+        from casadi_shock.cli.analyses import trace_of
+
+        trace = trace_of(args, args.trace, problem)
+        if until is None and trace.time[-1] > solve(problem, collocation).filling_time:
+            until = float(trace.time[-1])  # the model beside the whole record
+    solution = solve(problem, collocation, verbose=args.verbose, until=until)
     if args.csv:
         write(args.csv, solution.write_csv)
     if args.plot:
-        figure("plot_solution", args.plot, solution)
+        figure("plot_solution", args.plot, solution, trace)
+    text, body = solution.describe(), solution.to_dict()
+    if trace is not None:
+        peak = float(np.max(trace.force))
+        at = float(trace.time[int(np.argmax(trace.force))])
+        deviation = 100 * (solution.max_force / peak - 1)
+        text += (
+            f"\nrecord: {len(trace.time)} samples to {trace.time[-1]:.4g} s, peak {peak:.6g}"
+            f" {solution.unit('max_force')} at {at:.4g} s (calculated F_max {deviation:+.1f}%)"
+        )
+        body["record"] = {"samples": len(trace.time), "end": float(trace.time[-1]), "max_force": peak}
+        body["record"]["time_of_max_force"] = at
+        body["units"].update({"record.end": "s", "record.max_force": solution.unit("max_force")})
+        body["units"]["record.time_of_max_force"] = "s"
     return Reply(
-        solution.describe(),
-        solution.to_dict(),
-        then=lambda: compile_later(path, args.combination, collocation, args.until),
+        text,
+        body,
+        then=lambda: compile_later(path, args.combination, collocation, until),
         inputs=lambda: inputs_of(problem),  # made for --json only
     )
 

@@ -22,6 +22,7 @@ from casadi_shock.cli.options import (
     factory,
     mesh,
     outputs,
+    trace_options,
 )
 
 __all__ = ["BAD_INPUT", "INTERNAL_ERROR", "SOLVER_FAILED", "parser"]
@@ -70,6 +71,13 @@ def parser() -> argparse.ArgumentParser:
         help="run on past full inflation, under the open canopy, to this time after snatch"
         " (the file's deployment.until)",
     )
+    solve.add_argument(
+        "--trace",
+        metavar="CSV",
+        help="a measured record to set beside the result (its plot and its peak); the solve runs on"
+        " to the record's end where that is past full inflation",
+    )
+    trace_options(solve)
     mesh(solve)
     outputs(
         solve,

@@ -292,10 +292,16 @@ class Solution:
         rows.append(("solver", f"{self.solver.status}, verified by {self.solver.verified_by}"))
         return plotting.html_table(self.name or "Solution", rows)
 
-    def plot(self, ax=None, measured: bool = True, **style):
+    def plot(self, ax=None, measured: bool = True, trace=None, **style):
         """The force history with F_max marked (and any measured F_max and t_f, a reefed opening's
-        stages) on ``ax`` (a new figure's where None), ``style`` for its line; returns the Axes."""
+        stages, a measured ``trace``'s samples behind it) on ``ax`` (a new figure's where None),
+        ``style`` for its line; returns the Axes."""
         style = {"color": "C0", "label": "calculated", **style}
+        if trace is not None:
+            ax = plotting.axes(ax)
+            peak = float(np.max(trace.force))
+            label = f"record, peak {peak:.6g} {self.unit('max_force')}"
+            ax.plot(trace.time, trace.force, ".", markersize=2, color="0.6", label=label, zorder=1)
         ax = self.history.plot("force", ax=ax, **style)
         force = self.unit("max_force")
         label = f"F_max = {self.max_force:.6g} {force}"

@@ -229,6 +229,52 @@ def test_an_accelerometers_level_before_snatch_is_the_loads_drag_not_an_offset(r
     np.testing.assert_allclose(accelerometer.force - cell.force, OFFSET, atol=0.2)  # the zero kept
 
 
+def j211(values: np.ndarray, step: float, cfc: float) -> np.ndarray:
+    """SAE J211-1's CFC filter as the standard writes it: its difference equation, forward then
+    backward."""
+    wd = 2 * np.pi * cfc * 2.0775
+    wa = np.sin(wd * step / 2) / np.cos(wd * step / 2)
+    norm = 1 + np.sqrt(2) * wa + wa**2
+    a0 = wa**2 / norm
+    a = (a0, 2 * a0, a0)
+    b1, b2 = -2 * (wa**2 - 1) / norm, (-1 + np.sqrt(2) * wa - wa**2) / norm
+
+    def once(x):
+        y = np.array(x, dtype=float)
+        for t in range(2, len(x)):
+            y[t] = a[0] * x[t] + a[1] * x[t - 1] + a[2] * x[t - 2] + b1 * y[t - 1] + b2 * y[t - 2]
+        return y
+
+    return once(once(values)[::-1])[::-1]
+
+
+def test_a_cfc_filter_is_sae_j211s(tmp_path):
+    rate, cfc = 10000.0, 60.0
+    time = np.arange(0.0, 2.0, 1 / rate)
+    slow, fast = np.sin(2 * np.pi * 10 * time), 0.5 * np.sin(2 * np.pi * 1000 * time)
+    force = 1000.0 + 500.0 * slow + 500.0 * fast
+    record = tmp_path / "fast.csv"
+    record.write_text("time,force\n" + "".join(f"{t:.6f},{f:.12f}\n" for t, f in zip(time, force)))
+    found = read_trace(record, cfc=cfc)
+    inner = slice(2000, -2000)  # past the ends' transients (the standard's and scipy's start differ)
+    expected = j211(np.interp(found.time, time, force), 1 / rate, cfc)
+    np.testing.assert_allclose(found.force[inner], expected[inner], atol=1e-6 * 500.0)
+    # 10 Hz passes, 1 kHz is gone (the class's 4 poles past 125 Hz)
+    np.testing.assert_allclose(found.force[inner], (1000.0 + 500.0 * slow)[inner], atol=0.5)
+    slow_record = tmp_path / "slow.csv"
+    slow_record.write_text("time,force\n" + "".join(f"{0.05 * i},{i}\n" for i in range(40)))
+    with pytest.raises(
+        ProblemError, match="CFC 60 filters at 124.7 Hz, above half the sampling rate of 20 Hz"
+    ):
+        read_trace(slow_record, cfc=60)
+    with pytest.raises(ProblemError, match="positive number of Hz"):
+        read_trace(record, cfc=-1)
+    uneven = tmp_path / "uneven.csv"
+    uneven.write_text("time,force\n" + "".join(f"{0.001 * i**1.1},{i}\n" for i in range(40)))
+    with pytest.raises(ProblemError, match="needs equally spaced samples"):
+        read_trace(uneven, cfc=60)
+
+
 def test_a_trace_with_no_snatch(tmp_path):
     path = tmp_path / "flat.csv"
     path.write_text("time,force\n" + "".join(f"{0.01 * i},{1.0}\n" for i in range(100)))

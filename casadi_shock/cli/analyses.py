@@ -237,4 +237,5 @@ def trace_of(args: argparse.Namespace, path: str, problem) -> object:
         window=window,
         delimiter=delimiter,
         encoding=args.encoding,
+        cfc=args.cfc,
     )

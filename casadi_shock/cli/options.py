@@ -126,6 +126,12 @@ def trace_options(command: argparse.ArgumentParser) -> None:
     group.add_argument("--delimiter", metavar="CHAR", help="the column separator (default: sniffed)")
     group.add_argument("--encoding", default="utf-8-sig", metavar="NAME", help="the file's text encoding")
     group.add_argument(
+        "--cfc",
+        type=float,
+        metavar="CLASS",
+        help="low-pass filter by SAE J211's channel frequency class (60, 180, ...)",
+    )
+    group.add_argument(
         "--origin", metavar="S|snatch", help="snatch on the trace's clock, or found ('snatch')"
     )
     group.add_argument(

@@ -4,6 +4,7 @@ area points (T, S_p/S_o) by :func:`read_columns`."""
 from __future__ import annotations
 
 import csv
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +28,9 @@ ACCELERATION_UNITS = {
 }
 #: A time column's units, and their size in s.
 TIME_UNITS = {"s": 1.0, "ms": 1e-3}
+#: SAE J211 / ISO 6487: a channel-frequency-class filter is a 2-pole Butterworth low pass, its
+#: design frequency CFC_DESIGN times the class (Hz), run forward and backward (no phase shift).
+CFC_DESIGN = 2.0775
 #: The delimiters a file is sniffed for, where none is named.
 DELIMITERS = ",;\t|"
 
@@ -83,6 +87,7 @@ def read_trace(
     window: tuple[float, float] | None = None,
     delimiter: str | None = None,
     encoding: str = "utf-8-sig",
+    cfc: float | None = None,
 ) -> Trace:
     """A trace from a CSV file whose header names its columns, as a load cell or an
     accelerometer gives it.
@@ -107,6 +112,9 @@ def read_trace(
     delimiter, encoding
         The file's column separator (None: sniffed among comma, semicolon, tab and bar) and its
         text encoding.
+    cfc
+        Low-pass filter the force (or acceleration) before the window and origin, by the SAE J211 /
+        ISO 6487 channel frequency class (60, 180, 600, 1000, ... Hz; None: unfiltered).
     """
     axes = (acceleration,) if isinstance(acceleration, str) else tuple(acceleration or ())
     columns = (time, *axes) if axes else (time, force)
@@ -123,10 +131,34 @@ def read_trace(
         else:
             values = found[1]
         _check_stamps(t)
+        if cfc is not None:
+            values = cfc_filtered(t, values, cfc)
         t, values = _shaped(t, values, origin, window, offset=not axes)
         return Trace(t, values)
     except ProblemError as error:
         raise ProblemError(f"{path}: {error}") from None
+
+
+def cfc_filtered(time: np.ndarray, values: np.ndarray, cfc: float) -> np.ndarray:
+    """``values`` low-pass filtered by the SAE J211 channel frequency class ``cfc`` (Hz): scipy's
+    2-pole Butterworth at CFC_DESIGN times it, forward and backward. The samples must be equally
+    spaced, at a rate above twice the design frequency."""
+    if isinstance(cfc, bool) or not isinstance(cfc, (int, float)) or not math.isfinite(cfc) or cfc <= 0:
+        raise ProblemError(f"trace: the channel frequency class must be a positive number of Hz, got {cfc!r}")
+    steps = np.diff(time)
+    if np.ptp(steps) > 1e-3 * np.mean(steps):
+        raise ProblemError("trace: a CFC filter needs equally spaced samples")
+    rate = 1.0 / float(np.mean(steps))
+    design = CFC_DESIGN * cfc
+    if not design < rate / 2:
+        raise ProblemError(
+            f"trace: CFC {cfc:g} filters at {design:.4g} Hz, above half the sampling rate of {rate:.4g} Hz:"
+            " record faster or take a lower class"
+        )
+    from scipy import signal  # here: only a filtered trace needs it
+
+    b, a = signal.butter(2, design, fs=rate)
+    return signal.filtfilt(b, a, values)
 
 
 def _unit_size(unit: str, known: dict[str, float], what: str) -> float:

@@ -4,6 +4,7 @@ its own, a pre-snatch part with an offset and noise, and a post-opening part."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import re
 
 import numpy as np
@@ -227,6 +228,31 @@ def test_an_accelerometers_level_before_snatch_is_the_loads_drag_not_an_offset(r
     accelerometer = read_trace(path, "t_s", acceleration="accel_g", weight=weight, origin="snatch")
     np.testing.assert_array_equal(accelerometer.time, cell.time)
     np.testing.assert_allclose(accelerometer.force - cell.force, OFFSET, atol=0.2)  # the zero kept
+
+
+def test_each_trace_of_a_calibration_takes_its_own_window_and_origin(recording, tmp_path, capsys):
+    """Two recordings of the drop, the second on a clock 0.5 s later: each with its own origin,
+    both give back the altitude; a window of its own that keeps nothing is its own one line."""
+    path, _, problem = recording
+    later = tmp_path / "later.csv"
+    header, *rows = path.read_text().splitlines()
+    shifted = [f"{float(row.split(',')[0]) + 0.5:.6f},{row.split(',', 1)[1]}" for row in rows]
+    later.write_text("\n".join([header, *shifted]) + "\n")
+    unmeasured = tmp_path / "unmeasured.toml"
+    cs.write_problem(dataclasses.replace(problem, measured=cs.Measured()), unmeasured)
+    argv = ["calibrate", str(unmeasured), str(unmeasured), "--unknown", "deployment.altitude=0:6000"]
+    argv += ["--trace", f"1={path}", "--trace", f"2={later}", "--time-column", "t_s", "--force-column"]
+    argv += ["load_lbf", "--origin", str(CLOCK), "--uncertainty", "0.01", "--json"]
+    assert main([*argv, "--trace-origin", f"2={CLOCK + 0.5}", "--trace-window", f"2={CLOCK + 0.5}:10"]) == 0
+    found = json.loads(capsys.readouterr().out)
+    assert found["values"]["deployment.altitude"] == pytest.approx(2500.0, rel=0.01)
+    assert main([*argv, "--trace-window", "2=50:60"]) == 2
+    err = capsys.readouterr().err
+    assert "later.csv: trace: the window 50 to 60 s keeps 0 samples" in err and err.count("\n") == 1
+    assert main([*argv, "--trace-window", "3=0:1"]) == 2
+    assert "N a test given a --trace ([1, 2])" in capsys.readouterr().err
+    assert main([*argv, "--trace-origin", "1=later", "--trace-origin", "1=2"]) == 2
+    assert "--trace-origin 1 is given twice" in capsys.readouterr().err
 
 
 def j211(values: np.ndarray, step: float, cfc: float) -> np.ndarray:

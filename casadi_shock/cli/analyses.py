@@ -131,8 +131,14 @@ def calibrate(args: argparse.Namespace) -> Reply:
             raise ProblemError(f"--trace {text!r}: write N=CSV, N a test's place from 1 to {len(problems)}")
         given.append((int(number), path))
     traces = [None] * len(problems)
-    for number, path in c.once(given, "--trace").items():
-        traces[number - 1] = trace_of(args, path, problems[number - 1])
+    paths = c.once(given, "--trace")
+    own = {"window": _per_trace(args.trace_window, "--trace-window", paths), "origin": {}}
+    own["origin"] = _per_trace(args.trace_origin, "--trace-origin", paths)
+    for number, path in paths.items():
+        changed = {name: values[number] for name, values in own.items() if number in values}
+        traces[number - 1] = trace_of(
+            argparse.Namespace(**{**vars(args), **changed}), path, problems[number - 1]
+        )
     found = calibrate(
         problems,
         unknowns,
@@ -155,6 +161,19 @@ def calibrate(args: argparse.Namespace) -> Reply:
         "uncertainty": args.uncertainty,
     }
     return Reply(found.describe(), found.to_dict(), inputs=inputs)
+
+
+def _per_trace(given: list[str], option: str, paths: dict[int, str]) -> dict[int, str]:
+    """A repeated option's value for each trace, by its test's number (N=VALUE)."""
+    pairs = []
+    for text in given:
+        number, _, value = text.partition("=")
+        if not number.isdigit() or int(number) not in paths:
+            raise ProblemError(
+                f"{option} {text!r}: write N=VALUE, N a test given a --trace ({sorted(paths)})"
+            )
+        pairs.append((int(number), value))
+    return c.once(pairs, option)
 
 
 def _bounds(spec: str, hint: str) -> tuple[float, float]:

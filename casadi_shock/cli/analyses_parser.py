@@ -138,6 +138,20 @@ def analyses(new) -> None:
         help="test N's force trace (N from 1; repeat)",
     )
     calibrate.add_argument(
+        "--trace-window",
+        action="append",
+        default=[],
+        metavar="N=START:END",
+        help="test N's trace's own --window, on its own clock (repeat)",
+    )
+    calibrate.add_argument(
+        "--trace-origin",
+        action="append",
+        default=[],
+        metavar="N=S|snatch",
+        help="test N's trace's own --origin (repeat)",
+    )
+    calibrate.add_argument(
         "--uncertainty",
         type=float,
         default=0.05,

@@ -89,15 +89,19 @@ def solve_case(
 
 
 def collocate_problem(
-    problem: Problem, collocation: Collocation | None = None, options: SolveOptions | None = None
+    problem: Problem,
+    collocation: Collocation | None = None,
+    options: SolveOptions | None = None,
+    opening: Collocated | None = None,
 ) -> Collocated:
-    """:func:`collocate` of a problem, reefed or not, run on past full inflation or not."""
+    """:func:`collocate` of a problem, reefed or not, run on past full inflation or not;
+    ``opening``: see :func:`collocate`."""
     if problem.reefing:
         structure, vector = problem.structure(), problem.staged_vector()
         return collocate(problem.parameters(), staged_mesh(collocation), options, structure, vector)
     if problem.deployment.until is not None:
         structure, vector = problem.structure(), problem.staged_vector()
-        return collocate(problem.parameters(), collocation, options, structure, vector)
+        return collocate(problem.parameters(), collocation, options, structure, vector, opening)
     return collocate(problem.parameters(), collocation, options)
 
 
@@ -140,14 +144,17 @@ def collocate(
     options: SolveOptions | None = None,
     structure: Structure | None = None,
     vector: np.ndarray | None = None,
+    opening: Collocated | None = None,
 ) -> Collocated:
     """Solve and verify one case given as model parameters; locate the force's maximum, each
     stage's of a reefed opening (its ``structure`` and staged parameter vector ``vector``).
 
     A solution that fails verification is refined (:mod:`casadi_shock.solver.refinement`) and
     solved again from the last, as ``options.refinement`` allows; where IPOPT does not converge
-    from an unreefed guess, t_f is found by shooting (:mod:`casadi_shock.solver.rescue`). Raises
-    SolverError, listing the meshes tried, where none gives a verified solution.
+    from an unreefed guess, t_f is found by shooting (:mod:`casadi_shock.solver.rescue`). An
+    unreefed opening run on past full inflation starts from the report's opening of the same case
+    and options, ``opening`` where the caller has solved it already. Raises SolverError, listing
+    the meshes tried, where none gives a verified solution.
     """
     collocation = collocation or DEFAULT_COLLOCATION
     if not isinstance(collocation, Collocation):
@@ -158,10 +165,8 @@ def collocate(
     structure = structure or Structure.unreefed(n, bool(params.tethered))
     p = params.vector(n) if vector is None else np.asarray(vector, dtype=float)
     reefed, chained = bool(structure.n_lines), structure.chained
-    opening = None
-    if chained and not reefed:  # the report's opening first, with all its means; then the open phase
-        plain = Structure.unreefed(n, structure.tethered)
-        opening = collocate(params, collocation, options, plain, p[: plain.size])
+    opening = _opening_of(params, collocation, options, structure, p, opening)
+    if opening is not None:
         collocation = opening.transcription.collocation
     tried, previous, scanned, fill = [], None, None, None
     for refinements in range(limits.refinements + 1):
@@ -203,6 +208,24 @@ def collocate(
             break  # a mesh this fine takes long to build, and has not helped a coarser one
     what = "verified fill times" if reefed else "a verified filling time"
     raise SolverError(f"IPOPT did not find {what} on any mesh tried ({'; '.join(tried)})")
+
+
+def _opening_of(
+    params: Parameters,
+    collocation: Collocation,
+    options: SolveOptions,
+    structure: Structure,
+    p: np.ndarray,
+    opening: Collocated | None,
+) -> Collocated | None:
+    """The report's opening an unreefed run past full inflation starts from: ``opening``, or solved
+    here with all its means; None for any other chain."""
+    if not structure.chained or structure.n_lines:
+        return None
+    if opening is None:
+        plain = Structure.unreefed(structure.n_coefficients, structure.tethered)
+        opening = collocate(params, collocation, options, plain, p[: plain.size])
+    return opening
 
 
 def _same_opening_mesh(collocation: Collocation, opening: Collocation) -> bool:

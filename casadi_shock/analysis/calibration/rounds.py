@@ -127,7 +127,7 @@ def traced_solve(case: Problem, times: list[float], shift: float) -> tuple[Probl
     found = collocate_problem(case)
     if times and max(times) - shift > found.full_inflation:
         case = case.with_until(max(times) - shift)
-        found = collocate_problem(case)
+        found = collocate_problem(case, opening=found)
     return case, found
 
 

@@ -214,17 +214,17 @@ def _start_solve(
     until = problem.deployment.until
     try:
         starting_problem = problem.with_polynomials(**starting)
-        end = solve(starting_problem.with_until(None), collocation).filling_time if until else None
+        opening = collocate_problem(starting_problem.with_until(None), collocation) if until else None
     except (ProblemError, SolverError) as error:
         raise ProblemError(f"the starting polynomials of degree {degree} do not solve: {error}") from None
-    if end is not None and end >= until:
+    if opening is not None and opening.full_inflation >= until:
         raise ProblemError(
-            f"the starting polynomials' opening ends {end:.4g} s after snatch, after the trace's last"
-            f" sample ({until:.4g} s): give a trace that runs past full inflation, or start from"
-            " polynomials that open sooner"
+            f"the starting polynomials' opening ends {opening.full_inflation:.4g} s after snatch, after"
+            f" the trace's last sample ({until:.4g} s): give a trace that runs past full inflation, or"
+            " start from polynomials that open sooner"
         )
     try:
-        return collocate_problem(starting_problem, collocation)
+        return collocate_problem(starting_problem, collocation, opening=opening)
     except (ProblemError, SolverError) as error:
         raise ProblemError(f"the starting polynomials of degree {degree} do not solve: {error}") from None
 

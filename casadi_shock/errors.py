@@ -28,6 +28,26 @@ def reason(error: Exception) -> str:
     return last[prefix.end() :] if prefix and last[prefix.end() :] else last
 
 
+#: IPOPT's failing return statuses in words, as a fit or a calibration reports them.
+IPOPT_FAILURES = {
+    "Restoration_Failed": "could not return to the collocation equations",
+    "Infeasible_Problem_Detected": "found the collocation equations and bounds infeasible",
+    "Invalid_Number_Detected": "met a NaN (the model left its valid range)",
+    "Error_In_Step_Computation": "could not compute a step (a singular problem)",
+    "Search_Direction_Becomes_Too_Small": "stalled (its steps became too small)",
+    "Maximum_Iterations_Exceeded": "ran out of iterations",
+    "Maximum_WallTime_Exceeded": "ran out of time",
+    "Diverging_Iterates": "diverged",
+}
+
+
+def ipopt_failure(stats: dict) -> str:
+    """How an IPOPT solve failed, in words, with its status and iterations in brackets."""
+    status = stats["return_status"]
+    words = IPOPT_FAILURES.get(status, "stopped")
+    return f"IPOPT {words} ({status}, {stats['iter_count']} iterations)"
+
+
 def did_you_mean(word: str, known: Iterable[str]) -> str:
     """'; did you mean X?' naming the known words closest to a misspelt one, else ''."""
     import difflib  # here: only a refusal asks

@@ -20,7 +20,7 @@ import numpy as np
 from casadi_shock.analysis.calibration.options import CalibrationOptions
 from casadi_shock.analysis.calibration.problem import EXCURSION, NLP, TestShape, calibration_nlp
 from casadi_shock.analysis.fitting import objectives
-from casadi_shock.errors import SolverError
+from casadi_shock.errors import SolverError, ipopt_failure
 from casadi_shock.physics.parameters import SCALARS
 from casadi_shock.problem import units
 from casadi_shock.problem.atmosphere import isa_altitude, isa_density
@@ -174,7 +174,7 @@ def estimate(
         iterations += int(stats["iter_count"])
         status = stats["return_status"]
         if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-            raise SolverError(f"IPOPT stopped with {status} after {iterations} iterations")
+            raise SolverError(f"the estimate did not converge: {ipopt_failure(stats)}")
         low, high = unknowns_low(unknowns), unknowns_high(unknowns)
         x = np.clip(
             unknowns.from_values(low + (high - low) * solution[: len(low)]), unknowns.low, unknowns.high

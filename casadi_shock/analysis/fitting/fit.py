@@ -11,19 +11,18 @@ theorem. The docs' fit-area how-to explains the fit in words.
 from __future__ import annotations
 
 import dataclasses
-import math
+import warnings
 from dataclasses import dataclass
-from numbers import Integral, Real
 from pathlib import Path
 
 import numpy as np
 
 from casadi_shock.analysis.extraction import MAX_DEGREE
-from casadi_shock.analysis.fitting import objectives
+from casadi_shock.analysis.fitting import checks, objectives, starts
 from casadi_shock.analysis.fitting import problem as fit_problem
 from casadi_shock.analysis.fitting.options import FitOptions, options_of
 from casadi_shock.analysis.fitting.result import AreaFit, fit_statistics, refuse_few_samples
-from casadi_shock.errors import ProblemError, SolverError, reason
+from casadi_shock.errors import FitQualityWarning, ProblemError, SolverError, ipopt_failure, reason
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.physics.parameters import MIN_COEFFICIENTS
 from casadi_shock.physics.stages import Structure, staged_vector
@@ -40,7 +39,7 @@ EXCURSION = 0.25
 def fit_area(
     problem: Problem,
     trace: Trace | str | Path,
-    degree: int = 8,
+    degree: int | None = None,
     *,
     steady_end: bool = True,
     max_area: float | None = None,
@@ -54,6 +53,10 @@ def fit_area(
 ) -> AreaFit:
     """Fit the area polynomial of ``degree`` (and/or the inflow) so that the force matches a trace.
 
+    Several starts are tried (:mod:`.starts`): the problem's polynomials, the same with t_f first
+    held at times read off the trace, and a continuation from a low degree. The first fit that
+    follows the record is kept, else the one of smallest rms; SolverError where none is found.
+
     Parameters
     ----------
     problem
@@ -62,7 +65,8 @@ def fit_area(
     trace
         A :class:`Trace` or a CSV file with columns ``time`` (s from snatch) and ``force``.
     degree
-        Degree of the area polynomial.
+        Degree of the area polynomial; None: chosen by the Bayesian information criterion among
+        the degrees from 3 up that the samples allow (:attr:`AreaFit.degrees`).
     steady_end
         Require a(1) = k (``model.steady_area_ratio``): the report's definition of t_f.
     max_area
@@ -80,19 +84,63 @@ def fit_area(
     trace = trace if isinstance(trace, Trace) else read_trace(trace)
     cuts = [0.0, *(line.cutter_time for line in problem.reefing)]
     if trace.time[-1] <= cuts[-1]:
-        raise ProblemError(too_early(trace))
+        raise ProblemError(checks.too_early(trace))
     # the model runs to the trace's end, every sample compared, or ends at full inflation
     problem = problem.with_until(float(trace.time[-1]) if settings.after_inflation else None)
-    fitted, degrees = _degrees(problem, degree, inflow_degree, fit_area_polynomial, fit_inflow)
-    free = sum(degrees[name] + 1 for name in fitted) - int("area" in fitted and steady_end)
-    refuse_few_samples(len(trace.time), free)
-    _check_max_area(problem, "area" in fitted and steady_end, max_area)
+    fitted, degrees = checks.fitted_degrees(problem, degree, inflow_degree, fit_area_polynomial, fit_inflow)
+    others = degrees["inflow"] + 1 if "inflow" in fitted else 0
+    ends_at_k = "area" in fitted and steady_end
+    lowest = min(starts.LOWEST_DEGREE, degrees["area"] or starts.LOWEST_DEGREE)
+    area_free = (degrees["area"] or lowest) + 1 if "area" in fitted else 0
+    refuse_few_samples(len(trace.time), area_free + others - int(ends_at_k))
+    checks.check_max_area(problem, ends_at_k, max_area)
+
+    def attempt(start: Problem, area_degree: int, pin: float | None) -> AreaFit:
+        chosen = {**degrees, "area": area_degree}
+        return _attempt(start, trace, fitted, chosen, steady_end, max_area, settings, pin)
+
+    def solved(start: Problem) -> tuple[float, float]:
+        solution = solve(start.with_until(None), settings.collocation)
+        return solution.filling_time, solution.time_of_max_force
+
+    if "area" not in fitted:
+        failures: list[starts.Failure] = []
+        found = starts.best_of(attempt, starts.own_starts(problem, trace, solved), 1, failures)
+        if found is None:
+            raise starts.no_fit("of the inflow", failures)
+    elif degrees["area"] is None:
+        highest = starts.highest_degree(len(trace.time), others, steady_end, MAX_DEGREE)
+        found = starts.choose_degree(attempt, problem, trace, highest, solved)
+    else:
+        found = starts.fit_degree(attempt, problem, trace, degrees["area"], solved)
+    for text in found.warnings():
+        warnings.warn(text, FitQualityWarning, stacklevel=2)
+    return found
+
+
+def _attempt(
+    problem: Problem,
+    trace: Trace,
+    fitted: tuple[str, ...],
+    degrees: dict[str, int],
+    steady_end: bool,
+    max_area: float | None,
+    settings: FitOptions,
+    pin: float | None,
+) -> AreaFit:
+    """One fit from the problem's polynomials, its first guide holding t_f at ``pin`` (None:
+    free), then free, then the misfit at the samples."""
     setup = _setup(problem, trace, fitted, degrees, steady_end, max_area, settings)
     # Stage 1 reaches the optimum's basin: the force against a spline of the trace at t = t_f T
     # (rough in t_f through noise, so only the way in).
-    guide = objectives.guide_data(setup.shape.transcription, setup.timing(setup.x0), trace, settings.window)
+    tr = setup.shape.transcription
+    guide = objectives.guide_data(tr, setup.timing(setup.x0), trace, settings.window)
     scale = _objective_at(setup, setup.shape, setup.x0, guide)
-    x = _minimise(setup, setup.shape, setup.x0, guide, scale)
+    x = setup.x0
+    if pin is not None:
+        x = _minimise(setup, setup.shape, x, guide, scale, pin)
+        guide = objectives.guide_data(tr, setup.timing(x), trace, settings.window)
+    x = _minimise(setup, setup.shape, x, guide, scale)
     return _result(setup, _misfit(setup, x, scale))
 
 
@@ -121,38 +169,6 @@ class _Setup:
         """Every segment's span, scale and origin at IPOPT's x (the fill times lead it)."""
         tr = self.shape.transcription
         return tr.timing_at(x[: tr.n_variables], self.vector)
-
-
-def _degrees(
-    problem: Problem, degree: int, inflow_degree: int | None, fit_area_polynomial: bool, fit_inflow: bool
-) -> tuple[tuple[str, ...], dict[str, int]]:
-    """The fitted polynomials and their degrees (the inflow's own by default), checked."""
-    fitted = tuple(name for name, on in (("area", fit_area_polynomial), ("inflow", fit_inflow)) if on)
-    if not fitted:
-        raise ProblemError("nothing to fit: fit the area, the inflow or both")
-    if inflow_degree is None:
-        inflow_degree = len(problem.inflation.polynomials()[1]) - 1
-    for name, value in (("degree", degree), ("inflow degree", inflow_degree)):
-        if isinstance(value, bool) or not isinstance(value, Integral) or not 1 <= value <= MAX_DEGREE:
-            raise ProblemError(f"{name} must be a whole number from 1 to {MAX_DEGREE}, got {value!r}")
-    return fitted, {"area": int(degree), "inflow": int(inflow_degree)}
-
-
-def _check_max_area(problem: Problem, ends_at_k: bool, max_area: float | None) -> None:
-    """Refuse a bound on the area that no area, or no area ending at a(1) = k, meets."""
-    if max_area is None:
-        return
-    if not (isinstance(max_area, Real) and math.isfinite(max_area) and max_area > fit_problem.SMALLEST_AREA):
-        raise ProblemError(
-            f"max_area must be a number above the smallest area {fit_problem.SMALLEST_AREA:g},"
-            f" got {max_area!r}"
-        )
-    k = problem.model.steady_area_ratio
-    if ends_at_k and max_area < k:
-        raise ProblemError(
-            f"max_area {max_area:g} is below model.steady_area_ratio = {k:g}, the area the fit"
-            " must end at (steady_end)"
-        )
 
 
 def _setup(
@@ -196,13 +212,8 @@ def _setup(
     cuts = [0.0, *(line.cutter_time for line in problem.reefing)]
     ubx[:stages] = np.diff([*cuts, trace.time[-1]])
     if not np.all(lbx[:stages] < ubx[:stages]):
-        raise ProblemError(too_early(trace))
+        raise ProblemError(checks.too_early(trace))
     return _Setup(problem, trace, options, steady_end, max_area, own, shape, vector, x0, (lbx, ubx))
-
-
-def too_early(trace: Trace) -> str:
-    """Why a trace that ends before an opening could end cannot be fitted."""
-    return f"the trace ends {trace.time[-1]:.3g} s after snatch, too early to fit an opening"
 
 
 def _start_solve(
@@ -290,7 +301,7 @@ def _result(setup: _Setup, x: np.ndarray) -> AreaFit:
     fitted = tuple(coefficients)
     window = setup.options.window
     on_bounds = _area_on_bounds(setup, coefficients.get("area"))
-    return fit_statistics(
+    fit = fit_statistics(
         fitted_problem,
         solution,
         trace,
@@ -301,6 +312,8 @@ def _result(setup: _Setup, x: np.ndarray) -> AreaFit:
         collocation,
         on_bounds,
     )
+    degree = len(coefficients["area"]) - 1 if "area" in coefficients else 0
+    return dataclasses.replace(fit, degree=degree)
 
 
 def _area_on_bounds(setup: _Setup, area: tuple[float, ...] | None) -> tuple[str, ...]:
@@ -325,9 +338,10 @@ def _area_on_bounds(setup: _Setup, area: tuple[float, ...] | None) -> tuple[str,
     return tuple(out)
 
 
-def _bounds(setup: _Setup, shape: fit_problem.FitShape) -> dict:
-    """IPOPT's bounds: on x, and on g (the collocation equations, then for a fitted area
-    a(1) = k where ``steady_end`` and a(T) within [SMALLEST_AREA, max_area])."""
+def _bounds(setup: _Setup, shape: fit_problem.FitShape, pin: float | None = None) -> dict:
+    """IPOPT's bounds: on x (t_f held at ``pin`` where given, within its bounds), and on g (the
+    collocation equations, then for a fitted area a(1) = k where ``steady_end`` and a(T) within
+    [SMALLEST_AREA, max_area])."""
     n = shape.transcription.n_variables
     lbg, ubg = [np.zeros(n)], [np.zeros(n)]
     if any(name == "area" for name, _ in shape.fitted):
@@ -336,6 +350,9 @@ def _bounds(setup: _Setup, shape: fit_problem.FitShape) -> dict:
         lbg += [[-end], np.full(fit_problem.AREA_CHECKS, fit_problem.SMALLEST_AREA)]
         ubg += [[end], np.full(fit_problem.AREA_CHECKS, top)]
     lbx, ubx = setup.x_bounds
+    if pin is not None:
+        lbx, ubx = lbx.copy(), ubx.copy()
+        lbx[0] = ubx[0] = min(max(pin, 1.01 * lbx[0]), 0.99 * ubx[0])
     return {"lbx": lbx, "ubx": ubx, "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg)}
 
 
@@ -349,19 +366,23 @@ def _objective_at(setup: _Setup, shape: fit_problem.FitShape, x0: np.ndarray, da
 
 
 def _minimise(
-    setup: _Setup, shape: fit_problem.FitShape, x0: np.ndarray, data: np.ndarray, scale: float
+    setup: _Setup,
+    shape: fit_problem.FitShape,
+    x0: np.ndarray,
+    data: np.ndarray,
+    scale: float,
+    pin: float | None = None,
 ) -> np.ndarray:
     """IPOPT on the fit of ``shape`` from x0 with the stage's data, the objective divided by
-    ``scale`` (its value at a start: unscaled, the area bounds' barrier outweighs the misfit)."""
+    ``scale`` (its value at a start: unscaled, the area bounds' barrier outweighs the misfit),
+    an unreefed t_f held at ``pin`` where given."""
     p = fit_problem.parameter_vector(*setup.case, scale, data)
     nlp = _nlp(setup, shape)
     try:
-        result = nlp.solver(x0=x0, p=p, **_bounds(setup, shape))
+        result = nlp.solver(x0=x0, p=p, **_bounds(setup, shape, pin))
     except RuntimeError as error:  # CasADi's refusal of the problem, e.g. crossed bounds
         raise SolverError(f"the fit could not be solved: {reason(error)}") from None
     stats = nlp.solver.stats()
     if not stats["success"]:
-        raise SolverError(
-            f"the fit did not converge: {stats['return_status']} after {stats['iter_count']} iterations"
-        )
+        raise SolverError(f"the fit did not converge: {ipopt_failure(stats)}")
     return np.asarray(result["x"]).ravel()

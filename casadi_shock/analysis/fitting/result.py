@@ -4,7 +4,6 @@ known: residuals at the trace's samples and the Gauss-Newton covariance of the c
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -12,7 +11,7 @@ import numpy as np
 from casadi_shock import plotting
 from casadi_shock.analysis.fitting.objectives import used_samples
 from casadi_shock.analysis.sensitivity import force_at_times, state_derivatives
-from casadi_shock.errors import FitQualityWarning, ProblemError
+from casadi_shock.errors import ProblemError
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.physics.parameters import coefficient_index
 from casadi_shock.problem.measurements import Trace
@@ -61,6 +60,13 @@ class AreaFit:
         The residuals' correlation from one sample to the next (near 0: noise).
     on_bounds
         Where the fitted area stops on one of its bounds (its floor, ``max_area``), in words.
+    degree
+        The fitted area polynomial's degree (0: the area was not fitted).
+    start
+        The start the fit was found from, in words.
+    degrees
+        Where the degree was chosen: a :class:`~casadi_shock.analysis.fitting.starts.DegreeChoice`
+        for every degree tried (its rms and information criterion); empty where it was given.
     """
 
     problem: Problem
@@ -80,11 +86,19 @@ class AreaFit:
     noise: float = 0.0
     residual_correlation: float = 0.0
     on_bounds: tuple[str, ...] = ()
+    degree: int = 0
+    start: str = ""
+    degrees: tuple = ()
 
     @property
     def rms_share(self) -> float:
         """The rms residual as a share of the trace's peak force."""
         return self.rms_residual / float(np.max(np.abs(self.trace.force)))
+
+    @property
+    def measured_max_force(self) -> float:
+        """The trace's largest sample (the force's unit)."""
+        return float(np.max(self.trace.force))
 
     @property
     def filling_time(self) -> float:
@@ -114,7 +128,8 @@ class AreaFit:
         force = self.solution.unit("max_force")
         units = {"area": "1", "inflow": "1", "filling_time": "s", "filling_time_error": "s"}
         units.update(rms_residual=force, max_force=force, time_of_max_force="s", samples="1")
-        units.update(rms_share="1", parameters="1", noise=force, residual_correlation="1")
+        units.update(rms_share="1", parameters="1", noise=force, residual_correlation="1", degree="1")
+        units.update(measured_max_force=force, criterion="1")
         return {
             "area": list(self.area),
             "inflow": list(self.inflow),
@@ -130,6 +145,13 @@ class AreaFit:
             "rms_share": self.rms_share,
             "noise": self.noise,
             "residual_correlation": self.residual_correlation,
+            "measured_max_force": self.measured_max_force,
+            "degree": self.degree,
+            "start": self.start,
+            "degrees": [
+                {"degree": c.degree, "rms_residual": c.rms_residual, "criterion": c.criterion}
+                for c in self.degrees
+            ],
             **({"stages": self._stages()} if self.stage_filling_time_errors else {}),
             "unit_system": self.problem.units,
             "units": units,
@@ -169,6 +191,13 @@ class AreaFit:
             f" own noise about {self.noise:.3g} {force}; {summary['samples']} samples for"
             f" {self.parameters} free parameters; residuals' correlation {self.residual_correlation:.2f}"
         )
+        lines.append(f"measured peak {self.measured_max_force:.6g} {force}; found from {self.start}")
+        if self.degrees:
+            tried = ", ".join(
+                f"{c.degree}: " + ("no fit" if c.criterion is None else f"{c.criterion:.1f}")
+                for c in self.degrees
+            )
+            lines.append(f"degree {self.degree} chosen by the information criterion (BIC) of {tried}")
         lines += [f"warning: {text}" for text in self.warnings()]
         return "\n".join(lines)
 
@@ -287,8 +316,6 @@ def fit_statistics(
         residual_correlation=_lag_correlation(residuals),
         on_bounds=on_bounds,
     )
-    for text in fit.warnings():
-        warnings.warn(text, FitQualityWarning, stacklevel=3)
     return fit
 
 

@@ -124,11 +124,27 @@ def test_the_snatch_is_found_after_a_short_quiet_part_in_a_long_recording(rate, 
     assert level == pytest.approx(OFFSET, abs=0.5)
 
 
-@pytest.mark.parametrize("before, words", [(0.1, "not level over the 27 samples"), (0.0, "not level")])
+@pytest.mark.parametrize(
+    "before, words", [(0.1, "drifts over the 22 samples before the snatch"), (0.0, "drifts over the")]
+)
 def test_a_trace_without_its_quiet_part_has_no_snatch_to_find(before, words):
     clock, force = recorded(50.0 if before else 400.0, before, 1.0)  # 5 samples before, or none
     with pytest.raises(ProblemError, match=words):
         snatch_instant(clock, force)
+
+
+@pytest.mark.parametrize("rate", [20.0, 200.0])
+def test_the_snatch_is_found_after_a_level_change_before_it(rate):
+    # an accelerometer on a load carried at 1 g, then falling free at 0.35 g (its drag) for 0.5 s:
+    # the level at the start once put the snatch where the force passed 1 g, 0.1 s late
+    clock, force = recorded(rate, 1.5, 1.0, noise=0.0)
+    weight = 2200.0
+    g = (force - OFFSET) / weight
+    g = np.where(clock < 1.0, 1.0, np.where(clock < 1.5, 0.35, g))
+    g += np.random.default_rng(4).normal(0.0, 0.01, len(clock))
+    instant, level = snatch_instant(clock, g)
+    assert -1e-9 <= instant - 1.5 <= 1 / rate + 1e-9
+    assert level == pytest.approx(0.35, abs=0.01)
 
 
 def test_the_snatch_is_found_through_filtered_noise_and_a_dropout():

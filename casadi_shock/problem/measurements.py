@@ -188,12 +188,12 @@ def _check_stamps(time: np.ndarray) -> None:
 #: run of samples within the gap of the level just before the instant found (a level change
 #: before snatch ends it), until it stays put. The force is sure to have risen where it first
 #: exceeds the level by the gap, SNATCH_NOISES noise deviations and SNATCH_SHARE of its rise; the
-#: rise began at the first of the samples before that which all exceed the level by SNATCH_START
-#: noise deviations (a force at snatch within the noise shows where the canopy starts to fill).
+#: rise began where the samples' excess over the level less SNATCH_START noise deviations, summed
+#: from there to that sample, is largest (a change point: it finds a rise of about one deviation).
 #: A level run that the force steps up into from a lower one is the drag-only period after the
 #: snatch: the snatch is at its start. A step down (a load carried, then falling) is not.
 SNATCH_NOISES = 6.0
-SNATCH_START = 2.0
+SNATCH_START = 1.0
 SNATCH_SHARE = 0.02
 SNATCH_QUIET = 10
 #: A level's run may hold this many samples in a row outside its gap (dropouts).
@@ -248,9 +248,9 @@ def snatch_instant(time: np.ndarray, force: np.ndarray) -> tuple[float, float]:
         above = np.flatnonzero(force[start:] > level + gap) + start
         if not rise > 0 or above.size == 0 or above[0] == 0:
             raise ProblemError("trace: no snatch found (the force never rises above its starting level)")
-        # where the rise began: back from the sure rise while the samples stay clear of the noise
-        low = np.flatnonzero(force[start : above[0]] <= level + SNATCH_START * noise)
-        began = start + (int(low[-1]) + 1 if low.size else 0)
+        # where the rise began: the samples' excess over the level is largest summed from there
+        excess = force[start : above[0] + 1] - level - SNATCH_START * noise
+        began = start + int(np.argmax(np.cumsum(excess[::-1])[::-1]))
         if began - start < SNATCH_QUIET:
             raise ProblemError(
                 f"trace: finding the snatch instant needs {SNATCH_QUIET} level samples or more before it"

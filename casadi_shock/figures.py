@@ -167,7 +167,9 @@ def fit_figure(path: Path, fit) -> Path:
     force = fit.solution.unit("max_force")
     top.set_title(
         f"{fit.time_name} = {fit.filling_time:.4g} +- {fit.filling_time_error:.2g} s,"
-        f" F_max = {fit.solution.max_force:.5g} {force}, rms residual {fit.rms_residual:.3g} {force}"
+        f" F_max = {fit.solution.max_force:.5g} {force} (measured {fit.measured_max_force:.5g}),"
+        f" rms residual {fit.rms_residual:.3g} {force}",
+        fontsize="medium",
     )
     middle.plot(fit.trace.time[fit.used], fit.residuals, ".", markersize=2)
     middle.axhline(0, color="black", linewidth=0.8)

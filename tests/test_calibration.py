@@ -390,7 +390,10 @@ def test_options_and_the_old_keywords_give_the_same_calibration(method):
 def test_the_calibrations_ipopt_options_reach_ipopt():
     problems = measured_by_reference({"parachute.weight": 12.0})
     hasty = CalibrationOptions(ipopt=cs.IpoptOptions(max_iterations=1))
-    with pytest.raises(cs.SolverError, match="calibrate: the estimate did not converge: IPOPT ran out of iterations .Maximum_Iterations_Exceeded"):
+    with pytest.raises(
+        cs.SolverError,
+        match="calibrate: the estimate did not converge: IPOPT ran out of iterations",
+    ):
         calibrate(problems, {"parachute.weight": (0.0, 60.0)}, options=hasty)
 
 

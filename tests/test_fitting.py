@@ -169,7 +169,9 @@ def test_bad_fit_options_are_refused(truth):
     with pytest.raises(cs.ProblemError, match="the fit has 8 free parameters for 12 samples, fewer than 5"):
         fit_area(problem, short, degree=8)  # a(1) = k: once fitted, with finite standard errors
     for degree in (3, None):  # a start that cannot be made is the caller's to change: every degree's
-        with pytest.raises(cs.ProblemError, match="after the trace's last sample .* runs past full inflation"):
+        with pytest.raises(
+            cs.ProblemError, match="after the trace's last sample .* runs past full inflation"
+        ):
             fit_area(problem, short, degree=degree)
     with pytest.raises(cs.ProblemError, match="too early to fit an opening"):
         fit_area(problem, short, degree=3, options=cs.FitOptions(after_inflation=False))
@@ -305,7 +307,9 @@ def test_options_and_the_old_keywords_give_the_same_fit(small):
 def test_the_fits_ipopt_options_reach_ipopt(small):
     problem, trace = small
     hasty = FitOptions(ipopt=cs.IpoptOptions(max_iterations=1), collocation=SMALL)
-    with pytest.raises(cs.SolverError, match=r"IPOPT ran out of iterations \(Maximum_Iterations_Exceeded, 1 iterations\)"):
+    with pytest.raises(
+        cs.SolverError, match=r"IPOPT ran out of iterations \(Maximum_Iterations_Exceeded, 1 iterations\)"
+    ):
         fit_area(problem, trace, degree=3, options=hasty)
 
 

@@ -14,7 +14,8 @@ import casadi_shock as cs
 from casadi_shock.analysis.calibration import calibrate
 from casadi_shock.cli import main
 from casadi_shock.errors import ProblemError
-from casadi_shock.problem.measurements import read_trace, snatch_instant
+from casadi_shock.problem.measurements import read_trace
+from casadi_shock.problem.snatch import snatch_instant
 from tests.conftest import G12D_205 as G12D
 from tests.conftest import reefed_reference, reference_case
 from tests.reference_solver import reference_solve

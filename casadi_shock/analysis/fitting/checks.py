@@ -6,6 +6,8 @@ from __future__ import annotations
 import math
 from numbers import Integral, Real
 
+import numpy as np
+
 from casadi_shock.analysis.extraction import MAX_DEGREE
 from casadi_shock.analysis.fitting import problem as fit_problem
 from casadi_shock.errors import ProblemError
@@ -55,3 +57,27 @@ def check_max_area(problem: Problem, ends_at_k: bool, max_area: float | None) ->
 def too_early(trace: Trace) -> str:
     """Why a trace that ends before an opening could end cannot be fitted."""
     return f"the trace ends {trace.time[-1]:.3g} s after snatch, too early to fit an opening"
+
+
+def area_on_bounds(
+    problem: Problem, area: tuple[float, ...] | None, steady_end: bool, max_area: float | None
+) -> tuple[str, ...]:
+    """Where a fitted area stops on one of its bounds over [T_0, 1], in words (none: it does not)."""
+    if area is None:
+        return ()
+    T_0 = problem.model.drag_only_until
+    T = T_0 + (1 - T_0) * np.linspace(0.0, 1.0, fit_problem.AREA_CHECKS)
+    a = np.polynomial.polynomial.polyval(T, area)
+    out = []
+    if a.min() <= fit_problem.SMALLEST_AREA * (1 + 1e-3):
+        out.append(
+            f"the fitted area stops on its floor {fit_problem.SMALLEST_AREA:g} at T = {T[a.argmin()]:.3g}:"
+            " the record asks for less; try a lower degree or another start"
+        )
+    inner = a[:-1] if steady_end else a  # a(1) = k = max_area is the constraint's, not the record's
+    if max_area is not None and inner.max() >= max_area * (1 - 1e-6):
+        out.append(
+            f"the fitted area stops on max_area = {max_area:g} at T = {T[inner.argmax()]:.3g}:"
+            " the record asks for more"
+        )
+    return tuple(out)

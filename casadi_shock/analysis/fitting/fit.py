@@ -20,7 +20,7 @@ import numpy as np
 from casadi_shock.analysis.extraction import MAX_DEGREE
 from casadi_shock.analysis.fitting import checks, objectives, starts
 from casadi_shock.analysis.fitting import problem as fit_problem
-from casadi_shock.analysis.fitting.options import FitOptions, options_of
+from casadi_shock.analysis.fitting.options import ORIGIN_RANGE, FitOptions, options_of
 from casadi_shock.analysis.fitting.result import AreaFit, fit_statistics, refuse_few_samples
 from casadi_shock.errors import FitQualityWarning, ProblemError, SolverError, ipopt_failure, reason
 from casadi_shock.numerics.mesh import Collocation
@@ -49,6 +49,7 @@ def fit_area(
     inflow_degree: int | None = None,
     window: float | None = None,
     collocation: Collocation | None = None,
+    fit_origin: bool | None = None,
     options: FitOptions | None = None,
 ) -> AreaFit:
     """Fit the area polynomial of ``degree`` (and/or the inflow) so that the force matches a trace.
@@ -73,13 +74,20 @@ def fit_area(
         Optional upper bound on a(T) over [T_0, 1] (over-inflation).
     fit_inflow, fit_area_polynomial, inflow_degree
         Fit the inflow polynomial too (of ``inflow_degree``, default its own), or instead.
-    regularisation, window, collocation
-        The fields of a :class:`~casadi_shock.FitOptions`, for a call without ``options``.
+    regularisation, window, collocation, fit_origin
+        The fields of a :class:`~casadi_shock.FitOptions`, for a call without ``options``
+        (``fit_origin``: fit where the snatch lies on the trace's clock too).
     options
         The fit's settings (default: :class:`~casadi_shock.FitOptions`'s).
     """
     settings = options_of(
-        FitOptions, options, "fit_area", regularisation=regularisation, window=window, collocation=collocation
+        FitOptions,
+        options,
+        "fit_area",
+        regularisation=regularisation,
+        window=window,
+        collocation=collocation,
+        fit_origin=fit_origin,
     )
     trace = trace if isinstance(trace, Trace) else read_trace(trace)
     cuts = [0.0, *(line.cutter_time for line in problem.reefing)]
@@ -92,7 +100,7 @@ def fit_area(
     ends_at_k = "area" in fitted and steady_end
     lowest = min(starts.LOWEST_DEGREE, degrees["area"] or starts.LOWEST_DEGREE)
     area_free = (degrees["area"] or lowest) + 1 if "area" in fitted else 0
-    refuse_few_samples(len(trace.time), area_free + others - int(ends_at_k))
+    refuse_few_samples(len(trace.time), area_free + others - int(ends_at_k) + int(settings.fit_origin))
     checks.check_max_area(problem, ends_at_k, max_area)
 
     def attempt(start: Problem, area_degree: int, pin: float | None) -> AreaFit:
@@ -113,6 +121,10 @@ def fit_area(
         found = starts.choose_degree(attempt, problem, trace, highest, solved)
     else:
         found = starts.fit_degree(attempt, problem, trace, degrees["area"], solved)
+    try:  # what the file's inputs predicted, for the plot
+        found = dataclasses.replace(found, prediction=solve(problem, settings.collocation))
+    except (ProblemError, SolverError):
+        pass
     for text in found.warnings():
         warnings.warn(text, FitQualityWarning, stacklevel=2)
     return found
@@ -165,6 +177,10 @@ class _Setup:
         """The case's vector and the regularisation weight (:func:`.problem.parameter_vector`)."""
         return self.vector, self.options.regularisation
 
+    def shift(self, x: np.ndarray) -> float:
+        """Where the snatch lies on the trace's clock at IPOPT's x (0 where not fitted)."""
+        return float(x[-1]) if self.shape.origin else 0.0
+
     def timing(self, x: np.ndarray) -> np.ndarray:
         """Every segment's span, scale and origin at IPOPT's x (the fill times lead it)."""
         tr = self.shape.transcription
@@ -203,9 +219,12 @@ def _setup(
         vector = staged_vector(params, problem.lines(), n, until)
     else:
         structure, vector = Structure.unreefed(n, bool(problem.load.tethered)), params.vector(n)
-    shape = fit_problem.FitShape(found.transcription.collocation, structure, sizes)
-    x0 = np.concatenate([found.w, *start.values()])
+    origin = options.fit_origin
+    shape = fit_problem.FitShape(found.transcription.collocation, structure, sizes, origin=origin)
+    x0 = np.concatenate([found.w, *start.values(), [0.0] * origin])
     lbx, ubx = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)
+    if origin:  # the snatch on the trace's clock, near its 0
+        lbx[-1], ubx[-1] = -ORIGIN_RANGE * found.w[0], ORIGIN_RANGE * found.w[0]
     stages = found.transcription.n_stages
     lbx[:stages] = 1e-3 * found.w[:stages]
     # each reefed stage's inflation ends before its cutters fire, the last within the trace
@@ -248,13 +267,13 @@ def _misfit(setup: _Setup, x0: np.ndarray, guide_scale: float) -> np.ndarray:
     times, forces = objectives.binned(setup.trace, setup.options.most_samples)
     assignment, scale = None, None
     for _ in range(setup.options.rounds):
-        timing = setup.timing(x0)
-        current = objectives.assign(tr, timing, times, window)
-        if assignment is not None and objectives.excursion(tr, timing, times, assignment) < EXCURSION:
+        timing, shift = setup.timing(x0), setup.shift(x0)
+        current = objectives.assign(tr, timing, times - shift, window)
+        if assignment is not None and objectives.excursion(tr, timing, times - shift, assignment) < EXCURSION:
             break
         assignment = current
         shape = dataclasses.replace(setup.shape, slots=objectives.slots_for(tr, assignment))
-        data = objectives.misfit_data(tr, shape.slots, timing, times, forces, assignment)
+        data = objectives.misfit_data(tr, shape.slots, timing, times, forces, assignment, shift=shift)
         if scale is None:  # one scale for every round: later ones start at the optimum, near 0
             scale = max(_objective_at(setup, shape, x0, data), guide_scale * 1e-12)
         x0 = _minimise(setup, shape, x0, data, scale)
@@ -300,7 +319,18 @@ def _result(setup: _Setup, x: np.ndarray) -> AreaFit:
             )
     fitted = tuple(coefficients)
     window = setup.options.window
-    on_bounds = _area_on_bounds(setup, coefficients.get("area"))
+    on_bounds = checks.area_on_bounds(
+        setup.problem, coefficients.get("area"), setup.steady_end, setup.max_area
+    )
+    origin = setup.shift(x) if setup.shape.origin else None
+    if origin is not None:
+        low, high = setup.x_bounds[0][-1], setup.x_bounds[1][-1]
+        if not low * (1 - 1e-6) < origin < high * (1 - 1e-6):
+            on_bounds += (
+                f"the fitted origin stops on its bound ({origin:+.4g} s on the trace's clock):"
+                " give the trace's origin nearer the snatch",
+            )
+        trace = trace.shifted(origin)  # on the model's clock, from snatch
     fit = fit_statistics(
         fitted_problem,
         solution,
@@ -311,31 +341,10 @@ def _result(setup: _Setup, x: np.ndarray) -> AreaFit:
         window,
         collocation,
         on_bounds,
+        origin,
     )
     degree = len(coefficients["area"]) - 1 if "area" in coefficients else 0
     return dataclasses.replace(fit, degree=degree)
-
-
-def _area_on_bounds(setup: _Setup, area: tuple[float, ...] | None) -> tuple[str, ...]:
-    """Where a fitted area stops on one of its bounds over [T_0, 1], in words (none: it does not)."""
-    if area is None:
-        return ()
-    T_0 = setup.problem.model.drag_only_until
-    T = T_0 + (1 - T_0) * np.linspace(0.0, 1.0, fit_problem.AREA_CHECKS)
-    a = np.polynomial.polynomial.polyval(T, area)
-    out = []
-    if a.min() <= fit_problem.SMALLEST_AREA * (1 + 1e-3):
-        out.append(
-            f"the fitted area stops on its floor {fit_problem.SMALLEST_AREA:g} at T = {T[a.argmin()]:.3g}:"
-            " the record asks for less; try a lower degree or another start"
-        )
-    inner = a[:-1] if setup.steady_end else a  # a(1) = k = max_area is the constraint's, not the record's
-    if setup.max_area is not None and inner.max() >= setup.max_area * (1 - 1e-6):
-        out.append(
-            f"the fitted area stops on max_area = {setup.max_area:g} at T = {T[inner.argmax()]:.3g}:"
-            " the record asks for more"
-        )
-    return tuple(out)
 
 
 def _bounds(setup: _Setup, shape: fit_problem.FitShape, pin: float | None = None) -> dict:

@@ -15,6 +15,8 @@ from casadi_shock.solver.options import IpoptOptions
 #: Half-width in T of the window around T_0 whose samples a fit or a calibration leaves out:
 #: there the model's and the trace's jumps only meet at the optimum.
 WINDOW = 0.02
+#: A fitted origin stays within this share of the start's (first) t_f of the trace's 0.
+ORIGIN_RANGE = 0.25
 #: A fitted area may wiggle more than the report's: the fit's default mesh is twice as fine.
 FIT_COLLOCATION = Collocation(inflation_intervals=24)
 #: IPOPT for the fits and the calibrations: no wall-time limit, 500 iterations.
@@ -79,6 +81,9 @@ class FitOptions:
     after_inflation
         Compare the samples past full inflation too, with the open canopy's phase run on to the
         trace's last sample; False: leave them out (the fit then ends at full inflation).
+    fit_origin
+        Fit where the snatch lies on the trace's clock too (within ORIGIN_RANGE of the start's
+        t_f of its 0), for a trace whose origin was found from the record or is not known.
     """
 
     ipopt: IpoptOptions = ANALYSIS_IPOPT
@@ -89,6 +94,7 @@ class FitOptions:
     most_samples: int = 400
     rounds: int = 5
     after_inflation: bool = True
+    fit_origin: bool = False
 
     def __post_init__(self) -> None:
         check_kind("fit", "ipopt", self.ipopt, IpoptOptions)
@@ -103,6 +109,7 @@ class FitOptions:
         object.__setattr__(self, "most_samples", check_whole("fit", "most_samples", self.most_samples))
         object.__setattr__(self, "rounds", check_whole("fit", "rounds", self.rounds))
         check_kind("fit", "after_inflation", self.after_inflation, bool)
+        check_kind("fit", "fit_origin", self.fit_origin, bool)
 
 
 def options_of(kind: type[Options], options: Options | None, caller: str, **given: object) -> Options:

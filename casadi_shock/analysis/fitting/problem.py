@@ -45,12 +45,14 @@ HEAD = ("regularisation", "inverse_scale")
 class FitShape:
     """What fixes a fit's NLP: ``fitted`` pairs each fitted polynomial (the unreefed vector's area
     or inflow) with its number of values; ``slots``: the misfit's samples per interval of each
-    segment (None: the guide)."""
+    segment (None: the guide); ``origin``: the snatch's time on the trace's clock is the last
+    unknown."""
 
     collocation: Collocation
     structure: Structure
     fitted: tuple[tuple[str, int], ...]
     slots: tuple[int, ...] | None = None
+    origin: bool = False
 
     @property
     def transcription(self) -> Transcription:
@@ -120,7 +122,8 @@ def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float) -
     thread (an nlpsol keeps its last call's stats): x is (w, the fitted polynomials' values)."""
     tr = shape.transcription
     n, case = shape.n_coefficients, shape.structure.size
-    x = ca.MX.sym("x", tr.n_variables + shape.n_values)
+    x = ca.MX.sym("x", tr.n_variables + shape.n_values + int(shape.origin))
+    shift = x[-1] if shape.origin else 0.0
     head = case + len(HEAD)
     pi = ca.MX.sym("pi", head + shape.data_size())
     w = x[: tr.n_variables]
@@ -142,9 +145,9 @@ def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float) -
         g.append(_area_checks(n)(base))
     data = pi[head:]
     if shape.slots is None:
-        misfit = _guide(tr, w, p, data)
+        misfit = _guide(tr, w, p, data, shift)
     else:
-        misfit = slot_misfit(tr, shape.slots, w, p, data)
+        misfit = slot_misfit(tr, shape.slots, w, p, data, shift)
     f = inverse_scale * (misfit + regularisation * _curvature(n)(base))
     g = ca.vertcat(*g)
     # expanded (nlpsol's "expand"): the SX Hessian evaluates in a fraction of the MX one's time
@@ -239,8 +242,9 @@ def guide_positions(tr: Transcription) -> list[tuple[np.ndarray, np.ndarray]]:
     return [sample_positions(tr, segment, GUIDE_SAMPLES) for segment in range(len(tr.layouts))]
 
 
-def _guide(tr: Transcription, w, p, data):
-    """Sum of weight (F(T) - spline(origin + t_f T))^2 over the guide's points."""
+def _guide(tr: Transcription, w, p, data, shift=0.0):
+    """Sum of weight (F(T) - spline(origin + t_f T + shift))^2 over the guide's points (``shift``:
+    where the snatch lies on the trace's clock)."""
     forces, times, count = [], [], 0
     head, timing = w[: tr.n_head], tr.timing(w, p)
     for segment, (k, s) in enumerate(guide_positions(tr)):
@@ -248,7 +252,7 @@ def _guide(tr: Transcription, w, p, data):
         Z = ca.horzcat(*[ca.reshape(w[layout.block(int(i))], layout.phase.n_states, -1) for i in k])
         T, _, outputs = mapped(interpolants(tr)[segment], len(s))(ca.DM(s).T, Z, ca.DM(k).T, head, p)
         forces.append(outputs[0, :].T)
-        times.append(timing[3, segment] + timing[2, segment] * T.T)
+        times.append(timing[3, segment] + timing[2, segment] * T.T + shift)
         count += len(s)
     weight = data[:count]
     coefficients = data[count : count + SPLINE_POINTS + 2]

@@ -60,6 +60,12 @@ class AreaFit:
         The residuals' correlation from one sample to the next (near 0: noise).
     on_bounds
         Where the fitted area stops on one of its bounds (its floor, ``max_area``), in words.
+    origin, origin_error
+        Where a fitted origin put the snatch on the given trace's clock (s; None: not fitted),
+        and its standard error; ``trace`` is then on the model's clock, from that snatch.
+    prediction
+        The solve of the problem's own polynomials over the trace (None where they do not solve):
+        what the file's inputs predicted.
     degree
         The fitted area polynomial's degree (0: the area was not fitted).
     start
@@ -86,6 +92,9 @@ class AreaFit:
     noise: float = 0.0
     residual_correlation: float = 0.0
     on_bounds: tuple[str, ...] = ()
+    origin: float | None = None
+    origin_error: float = 0.0
+    prediction: Solution | None = None
     degree: int = 0
     start: str = ""
     degrees: tuple = ()
@@ -129,7 +138,7 @@ class AreaFit:
         units = {"area": "1", "inflow": "1", "filling_time": "s", "filling_time_error": "s"}
         units.update(rms_residual=force, max_force=force, time_of_max_force="s", samples="1")
         units.update(rms_share="1", parameters="1", noise=force, residual_correlation="1", degree="1")
-        units.update(measured_max_force=force, criterion="1")
+        units.update(measured_max_force=force, criterion="1", origin="s", origin_error="s")
         return {
             "area": list(self.area),
             "inflow": list(self.inflow),
@@ -146,6 +155,8 @@ class AreaFit:
             "noise": self.noise,
             "residual_correlation": self.residual_correlation,
             "measured_max_force": self.measured_max_force,
+            "origin": self.origin,
+            "origin_error": self.origin_error,
             "degree": self.degree,
             "start": self.start,
             "degrees": [
@@ -192,6 +203,10 @@ class AreaFit:
             f" {self.parameters} free parameters; residuals' correlation {self.residual_correlation:.2f}"
         )
         lines.append(f"measured peak {self.measured_max_force:.6g} {force}; found from {self.start}")
+        if self.origin is not None:
+            lines.append(
+                f"snatch at {self.origin:+.4g} s +- {self.origin_error:.2g} s on the trace's clock (fitted)"
+            )
         if self.degrees:
             tried = ", ".join(
                 f"{c.degree}: " + ("no fit" if c.criterion is None else f"{c.criterion:.1f}")
@@ -240,18 +255,41 @@ class AreaFit:
         return plotting.html_table("AreaFit", rows)
 
     def plot(self, ax=None):
-        """The trace's samples and the fitted force history over time after snatch, on ``ax``
-        (a new figure's where None); returns the Axes."""
+        """The trace's samples (and the record before its filter), the fitted force history and
+        the problem's own prediction over time after snatch, with the measured and fitted
+        peaks, on ``ax`` (a new figure's where None); returns the Axes."""
         force = self.solution.unit("max_force")
         ax = plotting.axes(ax)
-        ax.plot(self.trace.time, self.trace.force, ".", markersize=2, color="grey", label="trace")
+        trace = self.trace
+        if trace.unfiltered is not None:
+            ax.plot(trace.time, trace.unfiltered, color="0.8", linewidth=0.6, label="record, unfiltered")
+        name = f"record, {trace.filter}" if trace.filter else "record"
+        ax.plot(trace.time, trace.force, ".", markersize=2, color="0.4", label=name)
         history = self.solution.history
         label = f"fit, {self.time_name} = {self.filling_time:.4g} s"
         ax.plot(history.time, history.force, color="C0", label=label)
+        if self.prediction is not None:
+            own = self.prediction.history
+            ax.plot(own.time, own.force, "--", color="C2", linewidth=1, label="the problem's own polynomials")
+        peak = int(np.argmax(trace.force))
+        ax.plot(
+            trace.time[peak],
+            trace.force[peak],
+            "v",
+            color="0.2",
+            label=f"measured peak {trace.force[peak]:.4g} {force}",
+        )
+        ax.plot(
+            self.solution.time_of_max_force,
+            self.solution.max_force,
+            "^",
+            color="C0",
+            label=f"fitted F_max {self.solution.max_force:.4g} {force}",
+        )
         ax.set_xlabel(plotting.label("time after snatch", "s"))
         ax.set_ylabel(plotting.label("force", force))
         ax.set_title(f"rms residual {self.rms_residual:.3g} {force}")
-        ax.legend()
+        ax.legend(fontsize="small")
         ax.grid(alpha=0.3)
         return ax
 
@@ -266,15 +304,18 @@ def fit_statistics(
     window: float,
     collocation: Collocation,
     on_bounds: tuple[str, ...] = (),
+    origin: float | None = None,
 ) -> AreaFit:
-    """Residuals at the trace's samples and the Gauss-Newton covariance of the coefficients."""
+    """Residuals at the trace's samples (on the model's clock) and the Gauss-Newton covariance of
+    the coefficients, and of the fitted ``origin`` (the snatch on the trace's own clock) where
+    given."""
     params = problem.parameters()
     found = collocate_problem(problem, collocation)
     tr = found.transcription
     n = tr.n_coefficients
     used = used_samples(tr, tr.timing_at(found.w, found.p), trace.time, window)
     W = state_derivatives(found)
-    force, gradient, _ = force_at_times(found, trace.time[used], W)
+    force, gradient, rate = force_at_times(found, trace.time[used], W)
     residuals = force - trace.force[used]
 
     columns, constraint = [], []
@@ -282,11 +323,15 @@ def fit_statistics(
         for index in range(len(coefficients[name])):
             columns.append(coefficient_index(name, index, n))
             constraint.append(1.0 if (name == "area" and steady_end) else 0.0)
-    free = len(columns) - (1 if any(constraint) else 0)
-    refuse_few_samples(len(residuals), free)
     J = gradient[:, columns]
     fills = W[: tr.n_stages][:, columns]  # every stage's fill time; the last ends the opening
-    basis = np.eye(len(columns))
+    if origin is not None:  # F(t - origin): d/d origin = -dF/dt; no fill time moves with it
+        J = np.column_stack([J, -rate])
+        fills = np.column_stack([fills, np.zeros(len(fills))])
+        constraint.append(0.0)
+    free = len(constraint) - (1 if any(constraint) else 0)
+    refuse_few_samples(len(residuals), free)
+    basis = np.eye(len(constraint))
     if any(constraint):  # a(1) = sum of the area coefficients = k: stay on its null space
         _, _, vt = np.linalg.svd(np.array([constraint]))
         basis = vt[1:].T
@@ -303,7 +348,7 @@ def fit_statistics(
         area=tuple(params.area),
         inflow=tuple(params.inflow),
         fitted=fitted,
-        standard_errors=tuple(np.linalg.norm(factor, axis=1)),
+        standard_errors=tuple(np.linalg.norm(factor[: len(columns)], axis=1)),
         filling_time_error=float(np.linalg.norm(fills[-1] @ factor)),
         covariance=covariance,
         factor=factor,
@@ -315,6 +360,8 @@ def fit_statistics(
         noise=record_noise(trace.force[used]),
         residual_correlation=_lag_correlation(residuals),
         on_bounds=on_bounds,
+        origin=origin,
+        origin_error=0.0 if origin is None else float(np.linalg.norm(factor[-1])),
     )
     return fit
 

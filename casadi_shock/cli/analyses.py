@@ -198,6 +198,7 @@ def fit(args: argparse.Namespace) -> Reply:
         regularisation=args.regularisation,
         fit_inflow=args.fit_inflow or args.inflow_only,
         fit_area_polynomial=not args.inflow_only,
+        fit_origin=args.origin == "snatch" if args.fit_origin is None else args.fit_origin,
     )
     if args.plot:
         c.figure("fit_figure", args.plot, result)

@@ -3,6 +3,8 @@ calibration and area fitting."""
 
 from __future__ import annotations
 
+import argparse
+
 from casadi_shock.cli import analyses as handlers
 from casadi_shock.cli.options import PROBLEM, mesh, outputs, trace_options
 
@@ -187,7 +189,15 @@ def analyses(new) -> None:
     fit.add_argument("problem", metavar="PROBLEM", help=f"{PROBLEM}: the system and the starting polynomials")
     fit.add_argument("--trace", required=True, metavar="CSV", help="the trace: columns time (s) and force")
     fit.add_argument(
-        "--degree", type=int, default=8, metavar="N", help="degree of the area polynomial (default 8)"
+        "--degree",
+        type=int,
+        metavar="N",
+        help="degree of the area polynomial (default: chosen by the information criterion, BIC)",
+    )
+    fit.add_argument(
+        "--fit-origin",
+        action=argparse.BooleanOptionalAction,
+        help="fit where the snatch lies on the trace's clock too (default: where --origin snatch found it)",
     )
     fit.add_argument("--free-end", action="store_true", help="do not require a(1) = model.steady_area_ratio")
     fit.add_argument("--max-area", type=float, metavar="A", help="an upper bound on S_p/S_o over [T_0, 1]")

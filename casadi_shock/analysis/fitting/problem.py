@@ -257,7 +257,8 @@ def _guide(tr: Transcription, w, p, data, shift=0.0):
     weight = data[:count]
     coefficients = data[count : count + SPLINE_POINTS + 2]
     lo, hi = data[count + SPLINE_POINTS + 2], data[count + SPLINE_POINTS + 3]
-    u = (ca.vertcat(*times) - lo) / ((hi - lo) / (SPLINE_POINTS - 1))
+    # held at the trace's ends beyond them (a fitted origin may move the model's times there)
+    u = ca.fmin(ca.fmax((ca.vertcat(*times) - lo) / ((hi - lo) / (SPLINE_POINTS - 1)), 0), SPLINE_POINTS - 1)
     return ca.dot(weight, (ca.vertcat(*forces) - _spline_function(count)(u, coefficients)) ** 2)
 
 

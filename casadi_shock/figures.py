@@ -6,6 +6,7 @@ published combinations, with the measured F_max (and t_f) the report gives in pl
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -220,11 +221,33 @@ def tornado_figure(path: Path, found, result: str = "max_force", count: int = 15
 
 
 def calibration_figure(path: Path, calibration) -> Path:
-    """Each measurement against the calibrated solve's (:meth:`Calibration.plot`)."""
+    """:func:`calibration_plot`'s figure, saved."""
+    return _save(calibration_plot(calibration), path)
+
+
+def calibration_plot(calibration) -> Figure:
+    """Each measurement against the calibrated solve's (:meth:`Calibration.plot`), and each
+    trace's samples with the calibrated solve's force at them, on the trace's clock."""
     shown = sum(not label.startswith("trace") for label, *_ in calibration.residuals)
-    fig, axis = _figure(figsize=(7, 0.4 * shown + 1.5))
-    calibration.plot(ax=axis)
-    return _save(fig, path)
+    traces: dict[str, list[tuple[float, float, float]]] = {}
+    for label, measured, computed, _ in calibration.residuals:
+        found = re.fullmatch(r"trace (\d+) at (\S+) s", label)
+        if found:
+            traces.setdefault(found[1], []).append((float(found[2]), measured, computed))
+    heights = ([0.4 * shown + 1.5] if shown else []) + [3.0] * len(traces)
+    fig, axes = _figure(len(heights), 1, figsize=(7, sum(heights)), squeeze=False, height_ratios=heights)
+    axes = list(axes[:, 0])
+    if shown:
+        calibration.plot(ax=axes.pop(0))
+    for axis, (test, rows) in zip(axes, traces.items()):
+        t, measured, computed = np.array(sorted(rows)).T
+        force = calibration.measurement_unit(f"trace {test}")
+        axis.plot(t, measured, ".", markersize=2, color="0.4", label=f"trace of test {test}")
+        axis.plot(t, computed, color="C0", label="calibrated solve")
+        axis.set(xlabel="time on the trace's clock [s]", ylabel=f"force [{force}]")
+        axis.legend(fontsize="small")
+    _grid(*axes)
+    return fig
 
 
 def report_figures(out: str | Path, directory: str | Path | None = None) -> list[Path]:

@@ -81,14 +81,12 @@ def test_a_fit_that_finds_nothing_names_every_start_in_one_line(clean):
     assert "Try a lower degree" in message
 
 
+# Two of benchmarks/fit_records.py's six records (each fit here chooses its degree: a minute or
+# two of NLP builds): an accelerometer at 20 Hz, a load cell at 200 Hz with 10% noise.
 RECORDS = [
     # (problem, combination, load's drag area (ft^2), rate (Hz), noise (share of the peak), accelerometer)
     ("g12d-64ft-205fps.toml", 4, 15.0, 20.0, 0.05, True),
-    ("g12d-64ft-205fps.toml", 4, 15.0, 200.0, 0.02, True),
-    ("c9-28ft-test44-255fps.toml", 4, 0.0, 200.0, 0.02, False),
     ("c9-28ft-test44-255fps.toml", 4, 0.0, 200.0, 0.10, False),
-    ("g11a-100ft-4550lb-184fps.toml", 4, 0.0, 20.0, 0.05, False),
-    ("g12d-64ft-205fps.toml", 4, 0.0, 20.0, 0.10, False),
 ]
 
 

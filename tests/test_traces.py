@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import casadi_shock as cs
+from casadi_shock import figures
 from casadi_shock.analysis.calibration import calibrate
 from casadi_shock.cli import main
 from casadi_shock.errors import ProblemError
@@ -352,3 +353,9 @@ def test_a_snatch_instant_fitted_with_the_altitude(recording, capsys):
     assert abs(one.values["deployment.altitude"] - 2500.0) <= 3 * one.standard_errors["deployment.altitude"]
     for name, value in one.values.items():  # the least-squares search finds the same minimum
         assert found["least-squares"].values[name] == pytest.approx(value, rel=1e-5, abs=1e-7)
+    # calibrate --plot's figure: the trace's samples and the calibrated solve's force at them
+    (axis,) = figures.calibration_plot(one).axes
+    samples, solved = axis.get_lines()
+    kept = [(label, a, b) for label, a, b, _ in one.residuals if label.startswith("trace 1 at")]
+    assert len(samples.get_xdata()) == len(kept) == len(solved.get_ydata())
+    np.testing.assert_allclose(sorted(solved.get_ydata()), sorted(b for _, _, b in kept))

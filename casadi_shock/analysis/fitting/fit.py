@@ -20,7 +20,7 @@ import numpy as np
 from casadi_shock.analysis.extraction import MAX_DEGREE
 from casadi_shock.analysis.fitting import checks, objectives, starts
 from casadi_shock.analysis.fitting import problem as fit_problem
-from casadi_shock.analysis.fitting.options import ORIGIN_RANGE, FitOptions, options_of
+from casadi_shock.analysis.fitting.options import ORIGIN_AFTER, ORIGIN_SAMPLES, FitOptions, options_of
 from casadi_shock.analysis.fitting.result import AreaFit, fit_statistics, refuse_few_samples
 from casadi_shock.errors import FitQualityWarning, ProblemError, SolverError, ipopt_failure, reason
 from casadi_shock.numerics.mesh import Collocation
@@ -224,7 +224,10 @@ def _setup(
     x0 = np.concatenate([found.w, *start.values(), [0.0] * origin])
     lbx, ubx = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)
     if origin:  # the snatch on the trace's clock, near its 0
-        lbx[-1], ubx[-1] = -ORIGIN_RANGE * found.w[0], ORIGIN_RANGE * found.w[0]
+        step = float(np.median(np.diff(trace.time)))
+        t_f, T_0 = found.w[0], problem.model.drag_only_until
+        lbx[-1] = -(T_0 * t_f + ORIGIN_SAMPLES * step)
+        ubx[-1] = max(ORIGIN_SAMPLES * step, ORIGIN_AFTER * t_f)
     stages = found.transcription.n_stages
     lbx[:stages] = 1e-3 * found.w[:stages]
     # each reefed stage's inflation ends before its cutters fire, the last within the trace

@@ -15,8 +15,13 @@ from casadi_shock.solver.options import IpoptOptions
 #: Half-width in T of the window around T_0 whose samples a fit or a calibration leaves out:
 #: there the model's and the trace's jumps only meet at the optimum.
 WINDOW = 0.02
-#: A fitted origin stays within this share of the start's (first) t_f of the trace's 0.
-ORIGIN_RANGE = 0.25
+#: A fitted origin (the snatch on the trace's clock) lies from the start's drag-only period plus
+#: ORIGIN_SAMPLES samples before the trace's 0 (a snatch whose force is within the record's noise
+#: shows where the canopy starts to fill) to ORIGIN_SAMPLES samples or ORIGIN_AFTER of the start's
+#: t_f, whichever is longer, after it (a snatch found early in the noise): beyond, samples would
+#: leave the misfit, or the model's start meet none.
+ORIGIN_SAMPLES = 3
+ORIGIN_AFTER = 0.02
 #: A fitted area may wiggle more than the report's: the fit's default mesh is twice as fine.
 FIT_COLLOCATION = Collocation(inflation_intervals=24)
 #: IPOPT for the fits and the calibrations: no wall-time limit, 500 iterations.
@@ -82,8 +87,8 @@ class FitOptions:
         Compare the samples past full inflation too, with the open canopy's phase run on to the
         trace's last sample; False: leave them out (the fit then ends at full inflation).
     fit_origin
-        Fit where the snatch lies on the trace's clock too (within ORIGIN_RANGE of the start's
-        t_f of its 0), for a trace whose origin was found from the record or is not known.
+        Fit where the snatch lies on the trace's clock too, near its 0 (ORIGIN_SAMPLES), for a
+        trace whose origin was found from the record.
     """
 
     ipopt: IpoptOptions = ANALYSIS_IPOPT

@@ -368,13 +368,9 @@ def _bounds(setup: _Setup, shape: fit_problem.FitShape, pin: float | None = None
     return {"lbx": lbx, "ubx": ubx, "lbg": np.concatenate(lbg), "ubg": np.concatenate(ubg)}
 
 
-def _nlp(setup: _Setup, shape: fit_problem.FitShape) -> fit_problem.FitNLP:
-    return fit_problem.fit_nlp(shape, setup.options.ipopt, setup.options.constraint_tolerance)
-
-
 def _objective_at(setup: _Setup, shape: fit_problem.FitShape, x0: np.ndarray, data: np.ndarray) -> float:
     p = fit_problem.parameter_vector(*setup.case, 1.0, data)
-    return float(_nlp(setup, shape).objective(x0, p))
+    return float(fit_problem.fit_nlp_for(shape, setup.options).objective(x0, p))
 
 
 def _minimise(
@@ -389,7 +385,7 @@ def _minimise(
     ``scale`` (its value at a start: unscaled, the area bounds' barrier outweighs the misfit),
     an unreefed t_f held at ``pin`` where given."""
     p = fit_problem.parameter_vector(*setup.case, scale, data)
-    nlp = _nlp(setup, shape)
+    nlp = fit_problem.fit_nlp_for(shape, setup.options, solving=True)
     try:
         result = nlp.solver(x0=x0, p=p, **_bounds(setup, shape, pin))
     except RuntimeError as error:  # CasADi's refusal of the problem, e.g. crossed bounds

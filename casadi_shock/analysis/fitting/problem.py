@@ -14,6 +14,8 @@ spline at t = origin + t_f T.
 
 from __future__ import annotations
 
+import threading
+from collections import Counter
 from dataclasses import dataclass
 
 import casadi as ca
@@ -22,7 +24,6 @@ from scipy.interpolate import make_interp_spline
 
 from casadi_shock.memo import per_thread
 from casadi_shock.numerics.interpolation import interpolants, sample_positions
-from casadi_shock.numerics.mapped import mapped
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics import equations
@@ -116,10 +117,34 @@ class FitNLP:
     objective: ca.Function
 
 
+#: From a shape's EXPAND_AFTER-th solve in a process its NLP is expanded into one SX graph: a build
+#: of seconds, then IPOPT's evaluations several times faster. Before, the MX graph of mapped SX
+#: Functions serves, built in a fraction of a second (what a one-off fit, or a command, needs).
+EXPAND_AFTER = 3
+_USES: Counter = Counter()
+_USES_LOCK = threading.Lock()
+
+
+def fit_nlp_for(shape: FitShape, options, solving: bool = False) -> FitNLP:
+    """:func:`fit_nlp` with a :class:`.FitOptions`' IPOPT options, tolerance and expansion (its
+    ``expand`` None: from the shape's EXPAND_AFTER-th solve in the process; ``solving``: this call
+    is one)."""
+    ipopt, constraint_tolerance, expand = options.ipopt, options.constraint_tolerance, options.expand
+    if expand is None:
+        key = (shape, ipopt, constraint_tolerance)
+        with _USES_LOCK:
+            if len(_USES) > 4096:  # bounded: the counts only decide when to expand
+                _USES.clear()
+            _USES[key] += int(solving)
+            expand = _USES[key] >= EXPAND_AFTER
+    return fit_nlp(shape, ipopt, constraint_tolerance, expand)
+
+
 @per_thread(32)
-def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float) -> FitNLP:
+def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float, expand: bool = True) -> FitNLP:
     """The NLP of a shape with IPOPT's options and ``constr_viol_tol``, built once in each
-    thread (an nlpsol keeps its last call's stats): x is (w, the fitted polynomials' values)."""
+    thread (an nlpsol keeps its last call's stats): x is (w, the fitted polynomials' values);
+    ``expand``: into one SX graph (nlpsol's "expand")."""
     tr = shape.transcription
     n, case = shape.n_coefficients, shape.structure.size
     x = ca.MX.sym("x", tr.n_variables + shape.n_values + int(shape.origin))
@@ -150,8 +175,9 @@ def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float) -
         misfit = slot_misfit(tr, shape.slots, w, p, data, shift)
     f = inverse_scale * (misfit + regularisation * _curvature(n)(base))
     g = ca.vertcat(*g)
-    # expanded (nlpsol's "expand"): the SX Hessian evaluates in a fraction of the MX one's time
+    # expanded, the SX Hessian evaluates in a fraction of the MX one's time, but takes seconds to build
     options = ipopt.nlpsol(mu_init=1e-4, constr_viol_tol=constraint_tolerance, **_acceptable(shape))
+    options["expand"] = expand
     solver = ca.nlpsol("fit_area", "ipopt", {"x": x, "p": pi, "f": f, "g": g}, options)
     return FitNLP(solver, ca.Function("objective", [x, pi], [f]))
 
@@ -244,24 +270,43 @@ def guide_positions(tr: Transcription) -> list[tuple[np.ndarray, np.ndarray]]:
 
 def _guide(tr: Transcription, w, p, data, shift=0.0):
     """Sum of weight (F(T) - spline(origin + t_f T + shift))^2 over the guide's points (``shift``:
-    where the snatch lies on the trace's clock)."""
-    forces, times, count = [], [], 0
-    head, timing = w[: tr.n_head], tr.timing(w, p)
-    for segment, (k, s) in enumerate(guide_positions(tr)):
-        layout = tr.layouts[segment]
-        Z = ca.horzcat(*[ca.reshape(w[layout.block(int(i))], layout.phase.n_states, -1) for i in k])
-        T, _, outputs = mapped(interpolants(tr)[segment], len(s))(ca.DM(s).T, Z, ca.DM(k).T, head, p)
-        forces.append(outputs[0, :].T)
-        times.append(timing[3, segment] + timing[2, segment] * T.T + shift)
-        count += len(s)
-    weight = data[:count]
-    coefficients = data[count : count + SPLINE_POINTS + 2]
-    lo, hi = data[count + SPLINE_POINTS + 2], data[count + SPLINE_POINTS + 3]
-    # held at the trace's ends beyond them (a fitted origin may move the model's times there)
-    u = ca.fmin(ca.fmax((ca.vertcat(*times) - lo) / ((hi - lo) / (SPLINE_POINTS - 1)), 0), SPLINE_POINTS - 1)
-    return ca.dot(weight, (ca.vertcat(*forces) - _spline_function(count)(u, coefficients)) ** 2)
+    where the snatch lies on the trace's clock): every interval's GUIDE_SAMPLES points by one map,
+    then each segment's end."""
+    head, total, start = w[: tr.n_head], 0, 0
+    coefficients = data[-(SPLINE_POINTS + 4) : -2]
+    lo, hi = data[-2], data[-1]
+    for segment, layout in enumerate(tr.layouts):
+        Z, k = _intervals(tr, segment, w)
+        size = layout.intervals * GUIDE_SAMPLES
+        weight = ca.reshape(data[start : start + size], GUIDE_SAMPLES, layout.intervals)
+        inner = _guide_function(tr, segment, GUIDE_SAMPLES).map(layout.intervals)
+        total += ca.sum2(inner(Z, k, head, p, weight, coefficients, lo, hi, shift))
+        last = layout.intervals - 1
+        end = ca.reshape(w[layout.block(last)], layout.phase.n_states, -1)
+        total += _guide_function(tr, segment, 1)(
+            end, last, head, p, data[start + size], coefficients, lo, hi, shift
+        )
+        start += size + 1
+    return total
 
 
-def _spline_function(count: int) -> ca.Function:
-    u, c = ca.SX.sym("u", count), ca.SX.sym("c", SPLINE_POINTS + 2)
-    return ca.Function("spline", [u, c], [natural_spline(u, c)])
+def _guide_function(tr: Transcription, segment: int, count: int) -> ca.Function:
+    """(Z, k, head, p, weight, spline coefficients, lo, hi, shift) -> an interval's share of the
+    guide: at ``count`` even steps of it (1: its end), weight (F - spline(t + shift))^2, the
+    spline 0 before the trace's start ``lo`` (a fitted origin may not slide the model's start
+    where no sample is; a load cell reads 0 there) and held at its value after its end ``hi``."""
+    layout = tr.layouts[segment]
+    Z = ca.SX.sym("Z", layout.phase.n_states, layout.n_points)
+    k, head, p = ca.SX.sym("k"), ca.SX.sym("head", tr.n_head), tr.symbols.p
+    weight, c = ca.SX.sym("weight", count), ca.SX.sym("c", SPLINE_POINTS + 2)
+    lo, hi, shift = ca.SX.sym("lo"), ca.SX.sym("hi"), ca.SX.sym("shift")
+    s = ca.DM(np.linspace(0.0, 1.0, count + 1)[:-1] if count > 1 else [1.0]).T
+    T, _, outputs = interpolants(tr)[segment].map(count)(s, Z, k, head, p)
+    _, _, scale, origin = tr.spans(head)[segment]
+    u = (origin + scale * T.T + shift - lo) / ((hi - lo) / (SPLINE_POINTS - 1))
+    held = natural_spline(ca.fmin(ca.fmax(u, 0), SPLINE_POINTS - 1), c)
+    measured = ca.if_else(u < 0, 0, held)  # before the trace, the snatch's zero; after, its last value
+    total = ca.dot(weight, (outputs[0, :].T - measured) ** 2)
+    return ca.Function(
+        f"guide_{layout.phase.name}_{count}", [Z, k, head, p, weight, c, lo, hi, shift], [total]
+    )

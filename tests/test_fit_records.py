@@ -16,6 +16,7 @@ from casadi_shock.analysis.fitting.starts import information_criterion, record_t
 from casadi_shock.cli import main
 from casadi_shock.physics.published import COMBINATIONS
 from casadi_shock.problem.measurements import Trace
+from casadi_shock.solver.verification import TOLERANCE
 from tests.conftest import run_on_force
 from tests.synthetic_records import truth, write_record
 
@@ -43,6 +44,17 @@ def test_the_snatchs_place_on_the_records_clock_is_fitted(clean):
     assert 0 < fit.origin_error < 1e-3
     assert fit.trace.time[0] >= 0 and "snatch at +0.05 s" in fit.describe()
     assert fit.to_dict()["units"]["origin"] == "s"
+
+
+@pytest.mark.slow
+def test_an_origin_beyond_what_detection_can_miss_is_flagged_on_its_bound(clean):
+    """The record's clock runs 0.3 s behind the model's, far more than a found snatch can be off:
+    the fitted origin stops on its upper bound, and the fit says so, never as a fitted origin."""
+    problem, _, time, force = clean
+    with pytest.warns(cs.FitQualityWarning, match="the fitted origin stops on its bound"):
+        fit = fit_area(problem, Trace(time + 0.3, force), degree=7, collocation=SMALL, fit_origin=True)
+    assert fit.origin < 0.3 / 2
+    assert any("origin stops on its bound" in line for line in fit.warnings())
 
 
 def test_the_record_gives_the_starts_their_filling_times(clean):
@@ -105,7 +117,8 @@ def test_a_record_on_its_own_clock_is_fitted(
     fit = fit_area(record.start, trace, fit_origin=True)
     assert abs(fit.filling_time - record.filling_time) < 3 * fit.filling_time_error
     assert fit.used[int(np.argmax(fit.trace.force))]
-    assert fit.solution.max_force_error <= 5e-8
+    report = fit.solution.solver
+    assert abs(report.continuity_residual) <= TOLERANCE and report.max_force_error <= TOLERANCE
 
 
 @pytest.mark.slow

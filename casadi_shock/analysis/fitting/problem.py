@@ -245,13 +245,22 @@ def _slot_function(tr: Transcription, segment: int, count: int) -> ca.Function:
 
 
 def natural_spline(u, coefficients) -> ca.SX:
-    """At each entry of the column u, the cubic spline sum_i c_i B3(u - i + 1) on the knots
-    u = -3, -2, ..., B3 the centred cardinal cubic B-spline: the trace's interpolant with its
-    coefficients as parameters (CasADi's parametric B-splines are MX only), in whole matrices."""
+    """At each entry of the column u in [0, count - 3], the cubic spline sum_i c_i B3(u - i + 1) on
+    the knots u = -3, -2, ..., B3 the centred cardinal cubic B-spline: the trace's interpolant with
+    its coefficients as parameters (CasADi's parametric B-splines are MX only). Only the four
+    coefficients of u's knot span are taken, by comparisons that carry no derivative, so the
+    derivatives are the span's cubic's alone."""
     count = coefficients.shape[0]
-    centres = ca.repmat(ca.DM(np.arange(count) - 1.0).T, u.shape[0], 1)
-    a = ca.fabs(ca.repmat(u, 1, count) - centres)
-    return ca.mtimes((ca.fmax(2 - a, 0) ** 3 - 4 * ca.fmax(1 - a, 0) ** 3) / 6, coefficients)
+    i = ca.fmin(ca.floor(u), count - 4)
+    f = u - i
+    spans = ca.repmat(ca.DM(np.arange(count)).T, u.shape[0], 1) == ca.repmat(i, 1, count)
+    # the span [i, i + 1) meets the B-splines centred at i - 1 ... i + 2 (coefficients i ... i + 3)
+    weights = [(1 - f) ** 3, (2 - f) ** 3 - 4 * (1 - f) ** 3, (1 + f) ** 3 - 4 * f**3, f**3]
+    total = 0
+    for m, weight in enumerate(weights):
+        selected = ca.mtimes(spans[:, : count - m], coefficients[m:])
+        total += selected * weight / 6
+    return total
 
 
 def spline_coefficients(values: np.ndarray) -> np.ndarray:

@@ -11,15 +11,8 @@ import numpy as np
 import pytest
 
 import casadi_shock as cs
-from casadi_shock.analysis.extraction import MAX_DEGREE
 from casadi_shock.analysis.fitting import FitOptions, fit_area
-from casadi_shock.analysis.fitting.starts import (
-    FIRST_DEGREE,
-    LOWEST_DEGREE,
-    PATIENCE,
-    information_criterion,
-    record_times,
-)
+from casadi_shock.analysis.fitting.starts import information_criterion, record_times
 from casadi_shock.cli import main
 from casadi_shock.physics.published import COMBINATIONS
 from casadi_shock.problem.measurements import Trace
@@ -77,11 +70,7 @@ def test_the_degree_is_chosen_by_the_information_criterion(clean):
     noisy = Trace(time, force + np.random.default_rng(1).normal(0.0, 40.0, time.size))
     fit = fit_area(problem, noisy, collocation=SMALL)
     tried = {choice.degree: choice.criterion for choice in fit.degrees}
-    # from FIRST_DEGREE up, then down: contiguous, each way to PATIENCE degrees past the least
-    assert FIRST_DEGREE in tried and sorted(tried) == list(range(min(tried), max(tried) + 1))
-    assert [c.degree for c in fit.degrees] == sorted(tried)
-    assert min(tried) in (LOWEST_DEGREE, *range(fit.degree - PATIENCE, -1, -1))
-    assert max(tried) >= min(fit.degree + PATIENCE, MAX_DEGREE)
+    assert min(tried) == 3 and sorted(tried) == list(range(3, max(tried) + 1))
     found = {d: c for d, c in tried.items() if c is not None}
     assert fit.degree == min(found, key=found.get)
     assert information_criterion(fit) == pytest.approx(found[fit.degree], rel=1e-12)

@@ -67,8 +67,7 @@ def fit_area(
         A :class:`Trace` or a CSV file with columns ``time`` (s from snatch) and ``force``.
     degree
         Degree of the area polynomial; None: chosen by the Bayesian information criterion among
-        the degrees from 3 to what the samples allow, searched from 7 up and down
-        (:attr:`AreaFit.degrees`).
+        the degrees from 3 up that the samples allow (:attr:`AreaFit.degrees`).
     steady_end
         Require a(1) = k (``model.steady_area_ratio``): the report's definition of t_f.
     max_area

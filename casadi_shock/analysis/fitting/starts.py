@@ -1,7 +1,6 @@
 """Where a fit starts, and which of its fits it keeps: the problem's own polynomials, the same
 with t_f first held at a time read off the record, and a continuation up from a low degree; the
-degree itself chosen by the Bayesian information criterion where the caller gives none, from
-FIRST_DEGREE up and then down, each degree started from its neighbour's fit.
+degree itself chosen by the Bayesian information criterion where the caller gives none.
 
 Each start runs the whole fit (:func:`.fit.fit_area`'s ``attempt``) and ends in a verified
 solve, or in an error that says how it failed. A fit that follows the record (no quality
@@ -24,10 +23,7 @@ from casadi_shock.problem.problem import Problem
 
 #: The degree a continuation and a degree choice start from.
 LOWEST_DEGREE = 3
-#: Where a degree choice starts: the degree of the report's own fitted area (its Test 44's), which
-#: follows the shape of a shock; low degrees seldom fit one and cost the most failed starts.
-FIRST_DEGREE = 7
-#: A degree choice stops, each way, after this many degrees in a row that do not lower the criterion.
+#: A degree choice stops after this many degrees in a row that do not lower the criterion.
 PATIENCE = 2
 #: A start from the record is tried only where its t_f differs from every earlier start's by more
 #: than this share.
@@ -159,43 +155,26 @@ def fit_degree(attempt: Attempt, problem: Problem, trace: Trace, degree: int, so
 
 
 def choose_degree(attempt: Attempt, problem: Problem, trace: Trace, highest: int, solved) -> AreaFit:
-    """The fit of the degree of least information criterion between LOWEST_DEGREE and ``highest``:
-    from FIRST_DEGREE (within them) up, then down from it, each degree started from its
-    neighbour's fit, each way ending PATIENCE degrees after the least; its ``degrees`` lists every
-    degree tried, in order of degree."""
-    first = min(max(FIRST_DEGREE, LOWEST_DEGREE), highest)
-    ladder, choices = _ladder(attempt, problem, trace, range(first, highest + 1), solved, stop=True)
-    best = min(map(information_criterion, ladder.values()), default=math.inf)
-    down, below = range(first - 1, LOWEST_DEGREE - 1, -1), ladder.get(first)
-    lower, more = _ladder(attempt, problem, trace, down, solved, stop=True, below=below, best=best)
-    ladder, choices = {**ladder, **lower}, choices + more
+    """The fit of the degree, from LOWEST_DEGREE up to ``highest``, of least information
+    criterion, each degree started from the one below's fit; its ``degrees`` lists every degree
+    tried."""
+    ladder, choices = _ladder(attempt, problem, trace, range(LOWEST_DEGREE, highest + 1), solved, stop=True)
     if not ladder:
         failures = [c for c in choices if isinstance(c, Failure)]
         raise no_fit(f"of degree {LOWEST_DEGREE} to {highest}", failures)
-    best_fit = min(ladder.values(), key=information_criterion)
-    tried = sorted((c for c in choices if isinstance(c, DegreeChoice)), key=lambda c: c.degree)
-    return dataclasses.replace(best_fit, degrees=tuple(tried))
+    best = min(ladder.values(), key=information_criterion)
+    return dataclasses.replace(best, degrees=tuple(c for c in choices if isinstance(c, DegreeChoice)))
 
 
-def _ladder(
-    attempt: Attempt,
-    problem: Problem,
-    trace: Trace,
-    degrees: range,
-    solved,
-    stop: bool,
-    tried=None,
-    below: AreaFit | None = None,
-    best: float = math.inf,
-):
-    """Fits of each degree in turn, each started from its neighbour's fit (``below`` for the
-    first, where given; where that fails, or with none, from the problem's own starts, which have
-    been ``tried`` at that degree already); with ``stop``, ending PATIENCE degrees after the
-    criterion's least (``best``: the least found before). Returns {degree: fit} and, per degree
-    tried, a DegreeChoice (then its starts' Failures)."""
+def _ladder(attempt: Attempt, problem: Problem, trace: Trace, degrees: range, solved, stop: bool, tried=None):
+    """Fits of each degree in turn, each started from the fit below (or where that fails, or at
+    the first degree, from the problem's own starts, which have been ``tried`` at that degree
+    already); with ``stop``, ending PATIENCE degrees after the criterion's least. Returns
+    {degree: fit} and, per degree tried, a DegreeChoice (then its starts' Failures)."""
     ladder: dict[int, AreaFit] = {}
     choices: list = []
-    since = 0
+    below: AreaFit | None = None
+    best, since = math.inf, 0
     for degree in degrees:
         failures: list[Failure] = []
         if below is None:
@@ -215,7 +194,7 @@ def _ladder(
             ladder[degree], below = fit, fit
             choices.append(DegreeChoice(degree, fit.rms_residual, criterion))
             best, since = (criterion, 0) if criterion < best else (best, since + 1)
-        if stop and since >= PATIENCE and math.isfinite(best):
+        if stop and since >= PATIENCE and ladder:
             break
     return ladder, choices
 

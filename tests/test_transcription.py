@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -12,12 +14,14 @@ from casadi_shock import Collocation, ProblemError, SolverError, load_problem, s
 from casadi_shock.numerics.defects import defect_functions, interval_defects
 from casadi_shock.numerics.guess import initial_guess
 from casadi_shock.numerics.mapped import mapped
+from casadi_shock.numerics.mapped_residuals import mapped_residuals
 from casadi_shock.numerics.mesh import PhaseLayout
 from casadi_shock.numerics.peaks import locate_peak
 from casadi_shock.numerics.transcription import transcription
 from casadi_shock.solver.ipopt import ipopt_solver, solve_nlp
 from casadi_shock.solver.options import IpoptOptions
-from tests.conftest import G11A_156, reference_case
+from casadi_shock.solver.single import collocate_problem
+from tests.conftest import G11A_156, PROBLEMS, reference_case
 from tests.reference_solver import reference_solve
 
 
@@ -266,3 +270,36 @@ def test_an_unreefed_timing_by_numbers_is_the_timing_function(g12d, tethered):
         w = np.zeros(tr.n_variables)
         w[0] = tf
         np.testing.assert_array_equal(tr.timing_at(w, p), np.asarray(tr.timing(w, p)))
+
+
+@pytest.mark.parametrize(
+    "name, until, tethered, collocation",
+    [
+        ("g12d-64ft-205fps.toml", None, False, Collocation()),
+        ("g12d-64ft-205fps.toml", 3.0, False, Collocation(drag_only_grading=3.0)),
+        ("g12d-64ft-205fps.toml", None, True, Collocation(degree=4)),
+        ("g11a-100ft-4550lb-184fps-reefed.toml", None, False, Collocation()),
+        ("g11a-100ft-4550lb-184fps-reefed.toml", 12.0, False, Collocation(scheme="radau")),
+    ],
+)
+def test_the_mapped_equations_are_the_transcriptions_own(name, until, tethered, collocation):
+    """The fit's collocation equations, interval by interval (another order), agree with the
+    solve's: the same values, and the same Jacobian up to the rows' order (J^T J and J^T g)."""
+    problem = load_problem(PROBLEMS / name)
+    if tethered:
+        problem = dataclasses.replace(problem, load=dataclasses.replace(problem.load, tethered=True))
+    solved = collocate_problem(problem.with_until(until), collocation)
+    tr, p = solved.transcription, solved.p
+    w = solved.w * (1 + 0.05 * np.random.default_rng(3).standard_normal(solved.w.size))
+    x, q = ca.MX.sym("w", tr.n_variables), ca.MX.sym("p", tr.n_parameters)
+    g = mapped_residuals(tr, x, q)
+    mapped_g = ca.Function("mapped", [x, q], [g, ca.jacobian(g, x)])
+    ours, ours_jac = (np.asarray(ca.densify(out)) for out in mapped_g(w, p))
+    theirs = np.asarray(tr.residuals(w, p)).ravel()
+    theirs_jac = np.asarray(ca.densify(tr.jacobians(w, p)[0]))
+    ours = ours.ravel()
+    assert ours.size == theirs.size == tr.n_variables
+    scale = np.abs(theirs).max()
+    assert np.sort(ours) == pytest.approx(np.sort(theirs), abs=1e-12 * scale)
+    assert ours_jac.T @ ours == pytest.approx(theirs_jac.T @ theirs, rel=1e-10, abs=1e-10 * scale**2)
+    assert ours_jac.T @ ours_jac == pytest.approx(theirs_jac.T @ theirs_jac, rel=1e-10, abs=1e-8)

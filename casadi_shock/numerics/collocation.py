@@ -71,13 +71,22 @@ def collocation_equations(
     final = w[layout.final_index : layout.offset + layout.size]
     g.append(nodes[:, 0] - start)
     for k in range(layout.intervals):
-        h = step(k)
         Z = [nodes[:, k * (d + 1) + j] for j in range(d + 1)]
-        for r in range(1, d + 1):
-            slope = sum(basis.derivative[j, r] * Z[j] for j in range(d + 1))
-            T = position(k, basis.tau[r])
-            g.append(slope - h * rates(T, Z[r] * scale) / scale)
-        end = sum(basis.end[j] * Z[j] for j in range(d + 1))
         following = final if k == layout.intervals - 1 else nodes[:, (k + 1) * (d + 1)]
-        g.append(following - end)
+        g += interval_equations(basis, Z, following, lambda tau, k=k: position(k, tau), step(k), rates, scale)
     return final, ca.vertcat(*g)
+
+
+def interval_equations(basis: Basis, Z: list, following, position, h, rates, scale) -> list:
+    """One interval's collocation equations: its polynomial through the scaled states ``Z`` (one
+    per point) meeting ``rates(T, x)`` (dx/dT) at its collocation points, T = ``position(tau)``
+    and ``h`` its width in T, then its end against the ``following`` interval's start."""
+    d = len(basis.tau) - 1
+    g = []
+    for r in range(1, d + 1):
+        slope = sum(basis.derivative[j, r] * Z[j] for j in range(d + 1))
+        T = position(basis.tau[r])
+        g.append(slope - h * rates(T, Z[r] * scale) / scale)
+    end = sum(basis.end[j] * Z[j] for j in range(d + 1))
+    g.append(following - end)
+    return g

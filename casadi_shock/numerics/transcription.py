@@ -198,12 +198,9 @@ class Transcription:
         S, w = self.symbols, self.decision
         P, p = S.P, S.p
         g = []
-        state = ca.vertcat(P.velocity / speed_scale(P), P.angle)  # 1 where v_s is the scale
+        state = initial_state(P)
         for segment, layout, (T_start, T_end, scale, _) in zip(self.segments, self.layouts, self._spans):
-            if segment.fills:
-                start = ca.vertcat(state[0], state[1], state[2] if segment.kind == "taut" else 0)
-            else:
-                start = state[:2]
+            start = segment_start(segment, state)
             # the rates' terms of the case alone are computed once (parametric.split)
             constants, reduced = split(segment.rates)
             q = constants(p)
@@ -215,9 +212,7 @@ class Transcription:
             final, found = collocation_equations(
                 self.basis, layout, w, start, ruler, rates, state_scale(P, segment)
             )
-            g.append(found)
-            if segment.kind in ("taut", "inflation"):
-                g.append(final[2] - 1)  # the stage's continuity equation: Q_i(1) = 1
+            g += [found, *continuity(segment, final)]
             state = final
         g += self._kink_equations()
         # common subexpressions merged: g and its derivatives shrink
@@ -231,6 +226,19 @@ class Transcription:
             "residuals": ca.Function("residuals", [w, p], [g]),
             "node_force_function": ca.Function("node_forces", [w, p], [ca.vertcat(*forces)]),
         }
+
+    @built_once
+    def joins(self) -> ca.Function:
+        """(w, p) -> the equations beside the intervals' own (:func:`interval_functions`): each
+        segment's first state against the one before's last (the case's start first), each
+        stage's continuity equation, and the kink equations."""
+        S, w = self.symbols, self.decision
+        state, g = initial_state(S.P), []
+        for segment, layout in zip(self.segments, self.layouts):
+            g.append(w[layout.offset : layout.offset + segment.n_states] - segment_start(segment, state))
+            state = w[layout.final_index : layout.offset + layout.size]
+            g += continuity(segment, state)
+        return ca.Function("joins", [w, S.p], [ca.vertcat(*g, *self._kink_equations())])
 
     def _kink_equations(self) -> list:
         """Per reefing line: T_r, where Eq 18's skirt along a_i meets the line's circle."""
@@ -306,6 +314,25 @@ class Transcription:
             return ca.Function("jacobians", [w, p], [ca.jacobian(g, w), ca.jacobian(g, p)])
 
         return compiled("jacobians", build, *self.identity)
+
+
+def initial_state(P: Parameters) -> ca.SX:
+    """The scaled state at snatch: v_s / speed_scale (1 where v_s is the scale), theta_s."""
+    return ca.vertcat(P.velocity / speed_scale(P), P.angle)
+
+
+def segment_start(segment, state: ca.SX) -> ca.SX:
+    """A segment's first scaled state from the last of the one before: v and theta go on; an
+    inflation's Q starts at 0, a taut segment's goes on from its free segment's."""
+    if segment.fills:
+        return ca.vertcat(state[0], state[1], state[2] if segment.kind == "taut" else 0)
+    return state[:2]
+
+
+def continuity(segment, final: ca.SX) -> list:
+    """The stage's continuity equation Q_i(1) = 1 (Eq 27) at the end of an inflation or taut
+    segment (none elsewhere)."""
+    return [final[2] - 1] if segment.kind in ("taut", "inflation") else []
 
 
 @built(16)

@@ -24,6 +24,7 @@ from scipy.interpolate import make_interp_spline
 
 from casadi_shock.memo import per_thread
 from casadi_shock.numerics.interpolation import interpolants, sample_positions
+from casadi_shock.numerics.mapped_residuals import mapped_residuals
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics import equations
@@ -165,7 +166,7 @@ def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float, e
     # a chained opening's lines and the open phase's end follow the unreefed vector
     p = ca.vertcat(base, pi[vector_size(n) : case]) if shape.structure.chained else base
     regularisation, inverse_scale = pi[case], pi[case + 1]
-    g = [tr.residuals(w, p)]
+    g = [mapped_residuals(tr, w, p)]
     if any(name == "area" for name, _ in shape.fitted):
         g.append(_area_checks(n)(base))
     data = pi[head:]

@@ -46,6 +46,23 @@ def test_the_snatchs_place_on_the_records_clock_is_fitted(clean):
     assert fit.to_dict()["units"]["origin"] == "s"
 
 
+def test_a_snatch_before_the_traces_0_compares_the_samples_before_it(clean):
+    """The record's clock runs 0.1 s ahead of the model's, the samples before its 0 kept aside as
+    an origin keeps them: fitted, the origin goes back and those samples are compared too, in the
+    misfit and in the statistics, as though the clock had been known."""
+    problem, solution, time, force = clean
+    clock = time - 0.1
+    ahead = clock < 0
+    trace = Trace(clock[~ahead], force[~ahead], before=np.column_stack([clock[ahead], force[ahead]]))
+    fit = fit_area(problem, trace, degree=7, collocation=SMALL, fit_origin=True)
+    assert fit.origin == pytest.approx(-0.1, abs=1e-6)
+    assert fit.filling_time == pytest.approx(solution.filling_time, rel=1e-6)
+    # every sample on the model's clock (the first, at the snatch itself, on either side of it)
+    assert fit.trace.time.size >= time.size - 1
+    assert fit.trace.time == pytest.approx(time[-fit.trace.time.size :], abs=1e-6)
+    assert fit.used[: np.count_nonzero(ahead) - 1].all()
+
+
 @pytest.mark.slow
 def test_an_origin_beyond_what_detection_can_miss_is_flagged_on_its_bound(clean):
     """The record's clock runs 0.3 s behind the model's, far more than a found snatch can be off:
@@ -93,11 +110,13 @@ def test_a_fit_that_finds_nothing_names_every_start_in_one_line(clean):
     assert "Try a lower degree" in message
 
 
-# Two of benchmarks/fit_records.py's six records (each fit here chooses its degree: a minute or
-# two of NLP builds): an accelerometer at 20 Hz, a load cell at 200 Hz with 10% noise.
+# Three of benchmarks/fit_records.py's six records (each fit here chooses its degree: up to a
+# minute of NLP builds): an accelerometer at 20 Hz, a load cell at 200 Hz with 2% and 10% noise
+# (at 2%, t_f and the origin slide together unless every degree's fit can follow the record).
 RECORDS = [
     # (problem, combination, load's drag area (ft^2), rate (Hz), noise (share of the peak), accelerometer)
     ("g12d-64ft-205fps.toml", 4, 15.0, 20.0, 0.05, True),
+    ("c9-28ft-test44-255fps.toml", 4, 0.0, 200.0, 0.02, False),
     ("c9-28ft-test44-255fps.toml", 4, 0.0, 200.0, 0.10, False),
 ]
 

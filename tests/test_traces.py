@@ -58,6 +58,31 @@ def test_the_snatch_instant_and_the_offset_are_found(recording):
     assert np.median(trace.force[:5]) == pytest.approx(reference["history"](0.0)["force"], abs=3.0)
 
 
+def test_the_samples_an_origin_cuts_off_are_kept_before_the_traces_0(recording):
+    """An origin keeps the window's samples ahead of it aside, on the trace's clock and with the
+    level taken off as from the rest; a shift back brings them in, a shift on puts more aside."""
+    path, _, _ = recording
+    raw = read_trace(path, "t_s", "load_lbf")
+    trace = read_trace(path, "t_s", "load_lbf", origin="snatch", window=(0.5, 10.0), cfc=60)
+    ahead = trace.before
+    assert ahead.shape[1] == 3  # time, force, unfiltered force
+    assert np.all(ahead[:, 0] < 0) and ahead[0, 0] == pytest.approx(
+        0.5 - (trace.time[0] + CLOCK), abs=2 / RATE
+    )
+    assert len(ahead) + len(trace.time) == np.count_nonzero(raw.time >= 0.5)
+    assert np.median(ahead[:, 2]) == pytest.approx(0.0, abs=0.3)  # the zero taken off them too
+    count = round(0.1 * RATE)
+    back = trace.shifted(-(0.1 + 0.5 / RATE))  # half a sample off the grid
+    assert back.time[0] == pytest.approx(0.5 / RATE) and len(back.time) == len(trace.time) + count
+    assert back.force[:count] == pytest.approx(ahead[-count:, 1])
+    assert back.unfiltered[-1] == trace.unfiltered[-1]
+    on = trace.shifted(0.1 - 0.5 / RATE)
+    assert len(on.before) == len(ahead) + count
+    assert np.all(np.diff(on.before[:, 0]) > 0) and on.before[-1, 0] < 0
+    with pytest.raises(ProblemError, match="before its 0 must be finite, at t < 0"):
+        cs.Trace(trace.time, trace.force, before=np.array([[0.0, 1.0]]))
+
+
 def test_an_accelerometer_in_g_times_the_weight_is_the_force(recording):
     path, _, problem = recording
     force = read_trace(path, "t_s", "load_lbf", origin=CLOCK, window=(1.0, 2.5))

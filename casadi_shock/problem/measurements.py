@@ -39,12 +39,15 @@ DELIMITERS = ",;\t|"
 @dataclass(frozen=True)
 class Trace:
     """A measured force trace: time in seconds from snatch, force in the problem's unit; a filtered
-    one keeps the record before its filter (``unfiltered``) and names the filter."""
+    one keeps the record before its filter (``unfiltered``) and names the filter. ``before``: the
+    record's samples ahead of its 0 that an origin cut off, as rows (t < 0, force[, unfiltered]),
+    where a fitted origin may move the snatch back among them."""
 
     time: np.ndarray
     force: np.ndarray
     unfiltered: np.ndarray | None = None
     filter: str = ""
+    before: np.ndarray | None = None
 
     def __repr__(self) -> str:
         return (
@@ -79,12 +82,36 @@ class Trace:
         object.__setattr__(self, "force", force)
         if self.unfiltered is not None:
             object.__setattr__(self, "unfiltered", np.asarray(self.unfiltered, dtype=float))
+        if self.before is not None:
+            before = np.asarray(self.before, dtype=float).reshape(-1, 2 + int(self.unfiltered is not None))
+            if not (
+                np.all(np.isfinite(before)) and np.all(before[:, 0] < 0) and np.all(np.diff(before[:, 0]) > 0)
+            ):
+                raise ProblemError(
+                    "trace: the samples before its 0 must be finite, at t < 0 and in time order"
+                )
+            object.__setattr__(self, "before", before)
+
+    def rows(self) -> np.ndarray:
+        """Every sample, those before the 0 first, as rows (t, force[, unfiltered])."""
+        columns = [self.time, self.force, *([] if self.unfiltered is None else [self.unfiltered])]
+        rows = np.column_stack(columns)
+        return rows if self.before is None else np.vstack([self.before, rows])
 
     def shifted(self, origin: float) -> Trace:
-        """The samples from ``origin`` on, on a clock whose 0 is there."""
-        kept = self.time >= origin
-        raw = None if self.unfiltered is None else self.unfiltered[kept]
-        return Trace(self.time[kept] - origin, self.force[kept], raw, self.filter)
+        """The samples from ``origin`` on (those before the 0 too), on a clock whose 0 is there."""
+        rows = self.rows()
+        rows[:, 0] -= origin
+        after = rows[:, 0] >= 0
+        kept, ahead = rows[after], rows[~after]
+        raw = None if self.unfiltered is None else kept[:, 2]
+        return Trace(kept[:, 0], kept[:, 1], raw, self.filter, ahead if len(ahead) else None)
+
+    def samples_from(self, start: float) -> tuple[np.ndarray, np.ndarray]:
+        """The times and forces of the samples from ``start`` on (s; before the 0 where negative)."""
+        rows = self.rows()
+        rows = rows[rows[:, 0] >= start]
+        return rows[:, 0], rows[:, 1]
 
 
 def read_trace(
@@ -146,10 +173,13 @@ def read_trace(
         raw = values
         if cfc is not None:
             values = cfc_filtered(t, values, cfc)
-        kept, start, level = _shaped(t, values, origin, window, offset=not axes)
+        kept, ahead, start, level = _shaped(t, values, origin, window, offset=not axes)
+        columns = [t - start, values - level, *([] if cfc is None else [raw - level])]
+        rows = np.column_stack(columns)
+        before = rows[ahead] if ahead.size else None
         if cfc is None:
-            return Trace(t[kept] - start, values[kept] - level)
-        return Trace(t[kept] - start, values[kept] - level, raw[kept] - level, f"CFC {cfc:g}")
+            return Trace(rows[kept, 0], rows[kept, 1], before=before)
+        return Trace(rows[kept, 0], rows[kept, 1], rows[kept, 2], f"CFC {cfc:g}", before)
     except ProblemError as error:
         raise ProblemError(f"{path}: {error}") from None
 
@@ -200,9 +230,10 @@ def _check_stamps(time: np.ndarray) -> None:
 
 def _shaped(
     time: np.ndarray, force: np.ndarray, origin, window, offset: bool = True
-) -> tuple[np.ndarray, float, float]:
-    """The indices of the samples a window and an origin keep, the origin's time and the level
-    to take off (``offset``: a snatch found takes the level before it off, a load cell's zero)."""
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The indices of the samples a window and an origin keep and of those in the window before
+    the origin, the origin's time and the level to take off (``offset``: a snatch found takes the
+    level before it off, a load cell's zero)."""
     kept = np.arange(len(time))
     if window is not None:
         start, end = window
@@ -212,7 +243,7 @@ def _shaped(
         _enough(inside, f"the window {start:g} to {end:g} s", time)
         kept = kept[inside]
     if origin is None:
-        return kept, 0.0, 0.0
+        return kept, kept[:0], 0.0, 0.0
     level = 0.0
     if origin == "snatch":
         start, found = snatch_instant(time[kept], force[kept])
@@ -223,7 +254,7 @@ def _shaped(
         raise ProblemError(f"trace: the origin must be a time in s or 'snatch', got {origin!r}")
     after = time[kept] >= start
     _enough(after, f"the origin {start:g} s", time[kept])
-    return kept[after], start, level
+    return kept[after], kept[~after], start, level
 
 
 def _enough(kept: np.ndarray, what: str, time: np.ndarray) -> None:

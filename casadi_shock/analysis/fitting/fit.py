@@ -265,9 +265,12 @@ def _start_solve(
 def _misfit(setup: _Setup, x0: np.ndarray, guide_scale: float) -> np.ndarray:
     """Stage 2, the least-squares fit itself: the calculated force at the trace's own samples
     (averaged in runs past ``most_samples``), each on the interval it falls in at the last t_f,
-    from x0, in rounds while a sample leaves its interval."""
+    from x0, in rounds while a sample leaves its interval. A fitted origin compares the samples
+    before the trace's 0 too, from the earliest it may reach: where it moves the snatch back among
+    them, they hold it there."""
     tr, window = setup.shape.transcription, setup.options.window
-    times, forces = objectives.binned(setup.trace, setup.options.most_samples)
+    earliest = setup.x_bounds[0][-1] if setup.shape.origin else 0.0
+    times, forces = objectives.binned(*setup.trace.samples_from(earliest), setup.options.most_samples)
     assignment, scale = None, None
     for _ in range(setup.options.rounds):
         timing, shift = setup.timing(x0), setup.shift(x0)

@@ -63,14 +63,14 @@ def used_samples(tr: Transcription, timing: np.ndarray, times: np.ndarray, windo
     return inside & outside_windows(tr, timing, times, window)
 
 
-def binned(trace: Trace, most: int) -> tuple[np.ndarray, np.ndarray]:
-    """The trace, averaged over runs of consecutive samples where it has more than ``most``."""
-    group = math.ceil(len(trace.time) / most)
-    usable = len(trace.time) // group * group
+def binned(times: np.ndarray, forces: np.ndarray, most: int) -> tuple[np.ndarray, np.ndarray]:
+    """Samples averaged over runs of consecutive ones where there are more than ``most``."""
+    group = math.ceil(len(times) / most)
+    usable = len(times) // group * group
     if group == 1:
-        return trace.time, trace.force
+        return times, forces
     shape = (-1, group)
-    return trace.time[:usable].reshape(shape).mean(axis=1), trace.force[:usable].reshape(shape).mean(axis=1)
+    return times[:usable].reshape(shape).mean(axis=1), forces[:usable].reshape(shape).mean(axis=1)
 
 
 def assign(tr: Transcription, timing: np.ndarray, times: np.ndarray, window: float) -> np.ndarray:
@@ -147,7 +147,7 @@ def guide_data(tr: Transcription, timing: np.ndarray, trace: Trace, window: floa
     """The guide's weights at its points (0 inside the windows around the force's jumps, at the
     solution of ``timing``), the coefficients of the spline through a coarse average of the
     trace (SPLINE_POINTS runs of its samples), and the spline's time range."""
-    times, forces = binned(trace, SPLINE_POINTS)
+    times, forces = binned(trace.time, trace.force, SPLINE_POINTS)
     on = []
     for segment, (k, s) in enumerate(guide_positions(tr)):
         T = tr.layouts[segment].position(timing[0, segment], timing[1, segment], k, s)

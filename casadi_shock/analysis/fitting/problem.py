@@ -239,9 +239,7 @@ def _slot_function(tr: Transcription, segment: int, count: int) -> ca.Function:
     k, head, p = ca.SX.sym("k"), ca.SX.sym("head", tr.n_head), tr.symbols.p
     t, force, weight = (ca.SX.sym(name, count) for name in ("t", "F", "weight"))
     T_start, T_end, scale, origin = tr.spans(head)[segment]
-    # held within the segment, where its polynomials hold (an area outside [T_0, 1] has no floor)
-    T = ca.fmin(ca.fmax((t - origin) / scale, T_start), T_end)
-    s = layout.local(T, T_start, T_end, k)
+    s = layout.local((t - origin) / scale, T_start, T_end, k)
     _, _, outputs = interpolants(tr)[segment].map(count)(s.T, Z, k, head, p)
     total = ca.dot(weight, (outputs[0, :].T - force) ** 2)
     return ca.Function(f"misfit_{layout.phase.name}", [Z, k, head, p, t, force, weight], [total])

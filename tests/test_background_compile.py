@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from casadi_shock import load_problem
+from casadi_shock import FitOptions, load_problem, read_trace
 from casadi_shock.cli import background, main
 from casadi_shock.errors import ProblemError
 from casadi_shock.numerics import cache_contents as contents
@@ -85,6 +85,38 @@ def test_the_other_commands_of_a_problem_start_one_too(started, command, capsys)
     assert main([*command, "--json"]) == 0
     ((started_command, _),) = started
     assert started_command[4] == str(G12D) and NOTICE in capsys.readouterr().err
+
+
+def test_a_fit_starts_one_for_its_solves_run_on_to_the_traces_end(started, capsys):
+    """fit-area's starts and checks are solves of the file's opening on the fit's mesh, run on to
+    the trace's last sample: the compile started is of those."""
+    files = ROOT / "docs" / "how-to" / "files"
+    command = [
+        "fit-area",
+        str(files / "accelerometer-start.toml"),
+        "--trace",
+        str(files / "accelerometer-200hz.csv"),
+    ]
+    options = ["--time-column", "clock_s", "--acceleration-column", "accel_g", "--origin", "snatch"]
+    assert main([*command, *options, "--degree", "7", "--json"]) == 0
+    ((started_command, _),) = started
+    _, problem, combination, mesh, _, until = started_command[3:]
+    assert problem == command[1] and json.loads(combination) is None
+    assert json.loads(mesh)["inflation_intervals"] == FitOptions().collocation.inflation_intervals
+    assert json.loads(until) == pytest.approx(until_of(files)) and NOTICE in capsys.readouterr().err
+
+
+def until_of(files: Path) -> float:
+    """The worked example's last sample, s after the snatch its reader finds."""
+    problem = load_problem(files / "accelerometer-start.toml")
+    trace = read_trace(
+        files / "accelerometer-200hz.csv",
+        time="clock_s",
+        acceleration="accel_g",
+        weight=problem.load.weight,
+        origin="snatch",
+    )
+    return float(trace.time[-1])
 
 
 def rule_out(why: str, monkeypatch) -> None:

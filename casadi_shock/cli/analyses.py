@@ -185,13 +185,14 @@ def _bounds(spec: str, hint: str) -> tuple[float, float]:
 
 
 def fit(args: argparse.Namespace) -> Reply:
-    from casadi_shock.analysis.fitting import fit_area
+    from casadi_shock.analysis.fitting import FitOptions, fit_area
     from casadi_shock.problem.files import write_problem
 
-    problem, _ = c.problem_of(args.problem)
+    problem, path = c.problem_of(args.problem)
+    trace = trace_of(args, args.trace, problem)
     result = fit_area(
         problem,
-        trace_of(args, args.trace, problem),
+        trace,
         degree=args.degree,
         steady_end=not args.free_end,
         max_area=args.max_area,
@@ -218,7 +219,10 @@ def fit(args: argparse.Namespace) -> Reply:
         units = {"time": "s", "force": force, "fitted_force": force, "residual": force}
         c.write(args.csv, lambda path: c.write_table(path, columns, units))
     inputs = {**c.inputs_of(problem), "trace": args.trace, "degree": args.degree}
-    return Reply(result.describe(), result.to_dict(), inputs=inputs)
+    # the solves of the fit's starts and checks: the file's opening, run on to the trace's end
+    until = float(trace.time[-1])
+    then = lambda: c.compile_later(path, None, FitOptions().collocation, until)  # noqa: E731
+    return Reply(result.describe(), result.to_dict(), then=then, inputs=inputs)
 
 
 def trace_of(args: argparse.Namespace, path: str, problem) -> object:

@@ -144,10 +144,13 @@ def fit_degree(attempt: Attempt, problem: Problem, trace: Trace, degree: int, so
             fit = climbed if fit is None or climbed.rms_residual < fit.rms_residual else fit
         elif fit is None:
             reached = f"reached degree {max(ladder)}" if ladder else "found no fit at any degree"
-            last = [c for c in choices if isinstance(c, Failure) and c.label.startswith(f"degree {degree},")]
+            failed = [c for c in choices if isinstance(c, Failure)]
+            last = [c for c in failed if c.label.startswith(f"degree {degree},")]
             why = last[0].reason if last else "no start"
+            # where no degree's start could be made either, the problem is the caller's to change
+            unusable = not ladder and bool(failed) and all(c.unusable for c in failed)
             failures.append(
-                Failure(f"the continuation from degree {LOWEST_DEGREE}", f"{reached}; {why}", False)
+                Failure(f"the continuation from degree {LOWEST_DEGREE}", f"{reached}; {why}", unusable)
             )
     if fit is None:
         raise no_fit(f"of degree {degree}", failures)

@@ -11,8 +11,7 @@ import casadi as ca
 
 from casadi_shock.memo import built
 from casadi_shock.numerics.collocation import interval_equations, state_scale
-from casadi_shock.numerics.parametric import split
-from casadi_shock.numerics.transcription import Transcription
+from casadi_shock.numerics.transcription import Transcription, case_rates
 
 
 @built(16)
@@ -27,11 +26,7 @@ def interval_functions(tr: Transcription) -> tuple[ca.Function, ...]:
         Z, following = ca.SX.sym("Z", nx, points), ca.SX.sym("following", nx)
         k, head = ca.SX.sym("k"), ca.SX.sym("head", tr.n_head)
         T_start, T_end, scale, _ = tr.spans(head)[index]
-        constants, reduced = split(segment.rates)
-        q = constants(p)
-
-        def rates(T, x, scale=scale, q=q):
-            return reduced(T, x, scale, q)
+        rates = case_rates(segment, scale, p)
 
         def position(tau, T_start=T_start, T_end=T_end):
             return layout.position(T_start, T_end, k, tau)
@@ -43,16 +38,25 @@ def interval_functions(tr: Transcription) -> tuple[ca.Function, ...]:
     return tuple(out)
 
 
+def interval_columns(tr: Transcription, segment: int, w):
+    """Every interval's scaled states of a segment side by side (``w`` a symbol), and their
+    indices, for a map over the intervals."""
+    layout = tr.layouts[segment]
+    nx, points = layout.phase.n_states, layout.n_points
+    block = w[layout.offset : layout.offset + layout.intervals * points * nx]
+    return ca.reshape(block, nx, points * layout.intervals), ca.DM(range(layout.intervals)).T
+
+
 def mapped_residuals(tr: Transcription, w: ca.MX, p: ca.MX) -> ca.MX:
     """g(w, p) of the transcription as MX (``w`` and ``p`` MX expressions): its joins, then every
     segment's intervals by one mapped call."""
     g = [tr.joins(w, p)]
     head = w[: tr.n_head]
     for segment, (layout, function) in enumerate(zip(tr.layouts, interval_functions(tr))):
-        nx, points, n = layout.phase.n_states, layout.n_points, layout.intervals
-        nodes = ca.reshape(w[layout.offset : layout.offset + n * points * nx], nx, n * points)
-        final = w[layout.final_index : layout.offset + layout.size]
-        following = ca.horzcat(*[nodes[:, (k + 1) * points] for k in range(n - 1)], final)
-        intervals = ca.DM(range(n)).T
-        g.append(ca.vec(function.map(n)(nodes, following, intervals, head, p)))
+        nodes, intervals = interval_columns(tr, segment, w)
+        points = layout.n_points
+        following = ca.horzcat(
+            *[nodes[:, (k + 1) * points] for k in range(layout.intervals - 1)], layout.final(w)
+        )
+        g.append(ca.vec(function.map(layout.intervals)(nodes, following, intervals, head, p)))
     return ca.vertcat(*g)

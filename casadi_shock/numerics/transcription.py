@@ -14,6 +14,8 @@ solve needs); the docs' numerics page explains the method.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import casadi as ca
 import numpy as np
 
@@ -201,14 +203,8 @@ class Transcription:
         state = initial_state(P)
         for segment, layout, (T_start, T_end, scale, _) in zip(self.segments, self.layouts, self._spans):
             start = segment_start(segment, state)
-            # the rates' terms of the case alone are computed once (parametric.split)
-            constants, reduced = split(segment.rates)
-            q = constants(p)
-
-            def rates(T, x, reduced=reduced, scale=scale, q=q):
-                return reduced(T, x, scale, q)
-
             ruler = layout.ruler(T_start, T_end)
+            rates = case_rates(segment, scale, p)
             final, found = collocation_equations(
                 self.basis, layout, w, start, ruler, rates, state_scale(P, segment)
             )
@@ -236,7 +232,7 @@ class Transcription:
         state, g = initial_state(S.P), []
         for segment, layout in zip(self.segments, self.layouts):
             g.append(w[layout.offset : layout.offset + segment.n_states] - segment_start(segment, state))
-            state = w[layout.final_index : layout.offset + layout.size]
+            state = layout.final(w)
             g += continuity(segment, state)
         return ca.Function("joins", [w, S.p], [ca.vertcat(*g, *self._kink_equations())])
 
@@ -314,6 +310,14 @@ class Transcription:
             return ca.Function("jacobians", [w, p], [ca.jacobian(g, w), ca.jacobian(g, p)])
 
         return compiled("jacobians", build, *self.identity)
+
+
+def case_rates(segment, scale, p) -> Callable:
+    """A segment's rates as (T, x) -> dx/dT at its stage's ``scale``, the terms of the case ``p``
+    alone computed once (:func:`parametric.split`)."""
+    constants, reduced = split(segment.rates)
+    q = constants(p)
+    return lambda T, x: reduced(T, x, scale, q)
 
 
 def initial_state(P: Parameters) -> ca.SX:

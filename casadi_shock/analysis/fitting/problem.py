@@ -24,7 +24,7 @@ from scipy.interpolate import make_interp_spline
 
 from casadi_shock.memo import per_thread
 from casadi_shock.numerics.interpolation import interpolants, sample_positions
-from casadi_shock.numerics.mapped_residuals import mapped_residuals
+from casadi_shock.numerics.mapped_residuals import interval_columns, mapped_residuals
 from casadi_shock.numerics.mesh import Collocation
 from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics import equations
@@ -206,14 +206,6 @@ def _curvature(n: int) -> ca.Function:
     return ca.Function("curvature", [p], [curvature(P.area, P.drag_only_until)])
 
 
-def _intervals(tr: Transcription, segment: int, w):
-    """Every interval's scaled states of a segment side by side, and their indices, for a map."""
-    layout = tr.layouts[segment]
-    nx, points = layout.phase.n_states, layout.n_points
-    block = w[layout.offset : layout.offset + layout.intervals * points * nx]
-    return ca.reshape(block, nx, points * layout.intervals), ca.DM(range(layout.intervals)).T
-
-
 def slot_misfit(tr: Transcription, slots: tuple[int, ...], w, p, data, shift=0.0):
     """Sum of weight (F(t - shift) - F_measured)^2 over every interval's slots (``shift``: where
     the snatch lies on the samples' clock), F at t on its segment's polynomial."""
@@ -225,7 +217,7 @@ def slot_misfit(tr: Transcription, slots: tuple[int, ...], w, p, data, shift=0.0
             for j in range(3)
         )
         start += 3 * size
-        Z, k = _intervals(tr, segment, w)
+        Z, k = interval_columns(tr, segment, w)
         function = _slot_function(tr, segment, count).map(layout.intervals)
         total += ca.sum2(function(Z, k, head, p, t - shift, force, weight))
     return total
@@ -286,7 +278,7 @@ def _guide(tr: Transcription, w, p, data, shift=0.0):
     coefficients = data[-(SPLINE_POINTS + 4) : -2]
     lo, hi = data[-2], data[-1]
     for segment, layout in enumerate(tr.layouts):
-        Z, k = _intervals(tr, segment, w)
+        Z, k = interval_columns(tr, segment, w)
         size = layout.intervals * GUIDE_SAMPLES
         weight = ca.reshape(data[start : start + size], GUIDE_SAMPLES, layout.intervals)
         inner = _guide_function(tr, segment, GUIDE_SAMPLES).map(layout.intervals)

@@ -47,10 +47,10 @@ def interval_columns(tr: Transcription, segment: int, w):
     return ca.reshape(block, nx, points * layout.intervals), ca.DM(range(layout.intervals)).T
 
 
-def mapped_residuals(tr: Transcription, w: ca.MX, p: ca.MX) -> ca.MX:
-    """g(w, p) of the transcription as MX (``w`` and ``p`` MX expressions): its joins, then every
-    segment's intervals by one mapped call."""
-    g = [tr.joins(w, p)]
+def residual_parts(tr: Transcription, w) -> list[tuple[ca.Function, list, int]]:
+    """g of the transcription as parts, each (function, its inputs but the case's vector p, which
+    is its last, copies): the joins, then every segment's intervals mapped (``w`` MX)."""
+    parts = [(tr.joins, [w], 1)]
     head = w[: tr.n_head]
     for segment, (layout, function) in enumerate(zip(tr.layouts, interval_functions(tr))):
         nodes, intervals = interval_columns(tr, segment, w)
@@ -58,5 +58,16 @@ def mapped_residuals(tr: Transcription, w: ca.MX, p: ca.MX) -> ca.MX:
         following = ca.horzcat(
             *[nodes[:, (k + 1) * points] for k in range(layout.intervals - 1)], layout.final(w)
         )
-        g.append(ca.vec(function.map(layout.intervals)(nodes, following, intervals, head, p)))
-    return ca.vertcat(*g)
+        parts.append((function, [nodes, following, intervals, head], layout.intervals))
+    return parts
+
+
+def part_value(function: ca.Function, arguments: list, count: int) -> ca.MX:
+    """A part's outputs, a column per copy."""
+    return (function if count == 1 else function.map(count))(*arguments)
+
+
+def mapped_residuals(tr: Transcription, w: ca.MX, p: ca.MX) -> ca.MX:
+    """g(w, p) of the transcription as MX (``w`` and ``p`` MX expressions): its joins, then every
+    segment's intervals by one mapped call."""
+    return ca.vertcat(*[ca.vec(part_value(f, [*a, p], count)) for f, a, count in residual_parts(tr, w)])

@@ -22,10 +22,11 @@ import casadi as ca
 import numpy as np
 from scipy.interpolate import make_interp_spline
 
-from casadi_shock.memo import per_thread
+from casadi_shock.memo import built, per_thread
 from casadi_shock.numerics.interpolation import interpolants, sample_positions
-from casadi_shock.numerics.mapped_residuals import interval_columns, mapped_residuals
+from casadi_shock.numerics.mapped_residuals import interval_columns, part_value, residual_parts
 from casadi_shock.numerics.mesh import Collocation
+from casadi_shock.numerics.separable import Term, separable_hessian
 from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
@@ -144,43 +145,109 @@ def fit_nlp_for(shape: FitShape, options, solving: bool = False) -> FitNLP:
 @per_thread(32)
 def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float, expand: bool = True) -> FitNLP:
     """The NLP of a shape with IPOPT's options and ``constr_viol_tol``, built once in each
-    thread (an nlpsol keeps its last call's stats): x is (w, the fitted polynomials' values);
-    ``expand``: into one SX graph (nlpsol's "expand")."""
-    tr = shape.transcription
-    n, case = shape.n_coefficients, shape.structure.size
-    x = ca.MX.sym("x", tr.n_variables + shape.n_values + int(shape.origin))
-    shift = x[-1] if shape.origin else 0.0
-    head = case + len(HEAD)
-    pi = ca.MX.sym("pi", head + shape.data_size())
-    w = x[: tr.n_variables]
-    offset, polynomials = tr.n_variables, {}
-    for name, size in shape.fitted:
-        values = x[offset : offset + size]
-        polynomials[name] = ca.mtimes(ca.DM(to_coefficients(size)), values)
-        offset += size
-    fixed = Parameters.of_column(pi, n)
-    base = ca.vertcat(
-        pi[: len(SCALARS)],
-        *(_padded(polynomials.get(name, getattr(fixed, name)), n) for name in ("area", "inflow")),
-    )
-    # a chained opening's lines and the open phase's end follow the unreefed vector
-    p = ca.vertcat(base, pi[vector_size(n) : case]) if shape.structure.chained else base
-    regularisation, inverse_scale = pi[case], pi[case + 1]
-    g = [mapped_residuals(tr, w, p)]
-    if any(name == "area" for name, _ in shape.fitted):
-        g.append(_area_checks(n)(base))
-    data = pi[head:]
-    if shape.slots is None:
-        misfit = _guide(tr, w, p, data, shift)
-    else:
-        misfit = slot_misfit(tr, shape.slots, w, p, data, shift)
-    f = inverse_scale * (misfit + regularisation * _curvature(n)(base))
-    g = ca.vertcat(*g)
-    # expanded, the SX Hessian evaluates in a fraction of the MX one's time, but takes seconds to build
+    thread (an nlpsol keeps its last call's stats): x is (w, the fitted polynomials' values[, the
+    origin]); its exact Hessian is assembled from its terms' (:mod:`.separable`); ``expand``:
+    f, g and their first derivatives as one SX graph (nlpsol's "expand")."""
+    nlp, hessian = fit_functions(shape)
     options = ipopt.nlpsol(mu_init=1e-4, constr_viol_tol=constraint_tolerance, **_acceptable(shape))
     options["expand"] = expand
-    solver = ca.nlpsol("fit_area", "ipopt", {"x": x, "p": pi, "f": f, "g": g}, options)
-    return FitNLP(solver, ca.Function("objective", [x, pi], [f]))
+    options["hess_lag"] = hessian
+    solver = ca.nlpsol("fit_area", "ipopt", nlp, options)
+    return FitNLP(solver, ca.Function("objective", [nlp["x"], nlp["p"]], [nlp["f"]]))
+
+
+def fit_functions(shape: FitShape) -> tuple[dict, ca.Function]:
+    """A shape's NLP as nlpsol takes it (x, p, f, g), and its Hessian of the Lagrangian."""
+    tr = shape.transcription
+    x = ca.MX.sym("x", tr.n_variables + shape.n_values + int(shape.origin))
+    pi = ca.MX.sym("pi", shape.structure.size + len(HEAD) + shape.data_size())
+    constraints, objective = fit_terms(shape, x, pi)
+    g = ca.vertcat(*[ca.vec(term.value()) for term in constraints])
+    f = sum(weight * ca.sum2(term.value()) for term, weight in objective)
+    return {"x": x, "p": pi, "f": f, "g": g}, _hessian(x, pi, g.shape[0], constraints, objective)
+
+
+def _hessian(x: ca.MX, pi: ca.MX, n_constraints: int, constraints: list, objective: list) -> ca.Function:
+    """IPOPT's Hessian of the Lagrangian lam_f f + lam_g . g, term by term."""
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_constraints)
+    weighted, offset = [], 0
+    for term in constraints:
+        rows = term.function.size1_out(0)
+        size = rows * term.count
+        weighted.append((term, ca.reshape(lam_g[offset : offset + size], rows, term.count)))
+        offset += size
+    weighted += [(term, lam_f * weight) for term, weight in objective]
+    return ca.Function(
+        "nlp_hess_l",
+        [x, pi, lam_f, lam_g],
+        [separable_hessian(x, weighted)],
+        ["x", "p", "lam_f", "lam_g"],
+        ["triu_hess_gamma_x_x"],
+    )
+
+
+def fit_terms(shape: FitShape, x: ca.MX, pi: ca.MX) -> tuple[list[Term], list[tuple[Term, ca.MX]]]:
+    """The NLP's constraints (the collocation equations, the area's checks) and its objective's
+    terms with their weights (the misfit or the guide, the curvature), each a :class:`Term`."""
+    tr = shape.transcription
+    n, case = shape.n_coefficients, shape.structure.size
+    w = x[: tr.n_variables]
+    shift = x[-1] if shape.origin else ca.MX(0.0)
+    regularisation, inverse_scale = pi[case], pi[case + 1]
+    data = pi[case + len(HEAD) :]
+    constraints = [_term(shape, x, pi, *part) for part in residual_parts(tr, w)]
+    if any(name == "area" for name, _ in shape.fitted):
+        constraints.append(_term(shape, x, pi, _area_checks(n, case), []))
+    if shape.slots is None:
+        parts = _guide_parts(tr, w, data, shift)
+    else:
+        parts = _slot_parts(tr, shape.slots, w, data, shift)
+    objective = [(_term(shape, x, pi, *part), inverse_scale) for part in parts]
+    objective.append((_term(shape, x, pi, _curvature(n, case), []), inverse_scale * regularisation))
+    return constraints, objective
+
+
+@built(64)
+def case_function(shape: FitShape) -> ca.Function:
+    """(the fitted polynomials' values, the case's numbers) -> the transcription's p: the fitted
+    polynomials' coefficients in the case's vector (a chained opening's lines and the open phase's
+    end follow the unreefed vector)."""
+    n, size = shape.n_coefficients, shape.structure.size
+    values, case = ca.SX.sym("values", shape.n_values), ca.SX.sym("case", size)
+    offset, polynomials = 0, {}
+    for name, count in shape.fitted:
+        polynomials[name] = ca.mtimes(ca.DM(to_coefficients(count)), values[offset : offset + count])
+        offset += count
+    fixed = Parameters.of_column(case, n)
+    base = ca.vertcat(
+        case[: len(SCALARS)],
+        *(_padded(polynomials.get(name, getattr(fixed, name)), n) for name in ("area", "inflow")),
+    )
+    p = ca.vertcat(base, case[vector_size(n) :]) if shape.structure.chained else base
+    return ca.Function("case", [values, case], [p])
+
+
+def _term(
+    shape: FitShape, x: ca.MX, pi: ca.MX, function: ca.Function, arguments: list, count: int = 1
+) -> Term:
+    """A part of the NLP, ``function`` of ``arguments`` and the case's vector p (its last input),
+    as a :class:`Term` of x: p built from the fitted values in x and the case's numbers in pi,
+    each argument one of the term's variables where it depends on x."""
+    tr = shape.transcription
+    symbols = [ca.SX.sym(f"i{i}", function.sparsity_in(i)) for i in range(function.n_in() - 1)]
+    values = ca.SX.sym("values", shape.n_values)
+    case = ca.SX.sym("case", shape.structure.size)
+    output = function(*symbols, case_function(shape)(values, case))
+    varying = [ca.depends_on(ca.MX(argument), x) for argument in arguments]
+    variables = [i for i, v in enumerate(varying) if v]
+    constants = [i for i, v in enumerate(varying) if not v]
+    inputs = [*(symbols[i] for i in variables), values, *(symbols[i] for i in constants), case]
+    return Term(
+        ca.Function(function.name(), inputs, [output]),
+        (*(arguments[i] for i in variables), x[tr.n_variables : tr.n_variables + shape.n_values]),
+        (*(arguments[i] for i in constants), pi[: shape.structure.size]),
+        count,
+    )
 
 
 def _acceptable(shape: FitShape) -> dict:
@@ -193,23 +260,33 @@ def _padded(c, n: int):
     return ca.vertcat(c, ca.DM.zeros(n - c.shape[0]))
 
 
-def _area_checks(n: int) -> ca.Function:
-    """p -> (a(1) - k, a(T) at AREA_CHECKS points of [T_0, 1])."""
-    P, p = Parameters.symbolic(n)
+def _area_checks(n: int, size: int) -> ca.Function:
+    """p -> (a(1) - k, a(T) at AREA_CHECKS points of [T_0, 1]), p of ``size`` numbers."""
+    p = ca.SX.sym("p", size)
+    P = Parameters.of_column(p, n)
     T = [P.drag_only_until + (1 - P.drag_only_until) * u for u in np.linspace(0.0, 1.0, AREA_CHECKS)]
     end = equations.area_ratio(P, 1.0) - P.steady_area_ratio
     return ca.Function("area_checks", [p], [ca.vertcat(end, *[equations.area_ratio(P, t) for t in T])])
 
 
-def _curvature(n: int) -> ca.Function:
-    P, p = Parameters.symbolic(n)
+def _curvature(n: int, size: int) -> ca.Function:
+    """p -> the integral of a''(T)^2 over [T_0, 1], p of ``size`` numbers."""
+    p = ca.SX.sym("p", size)
+    P = Parameters.of_column(p, n)
     return ca.Function("curvature", [p], [curvature(P.area, P.drag_only_until)])
 
 
 def slot_misfit(tr: Transcription, slots: tuple[int, ...], w, p, data, shift=0.0):
     """Sum of weight (F(t - shift) - F_measured)^2 over every interval's slots (``shift``: where
     the snatch lies on the samples' clock), F at t on its segment's polynomial."""
-    total, start, head = 0, 0, w[: tr.n_head]
+    return sum(
+        ca.sum2(part_value(f, [*a, p], count)) for f, a, count in _slot_parts(tr, slots, w, data, shift)
+    )
+
+
+def _slot_parts(tr: Transcription, slots: tuple[int, ...], w, data, shift) -> list:
+    """The misfit per segment as (function, its inputs but p, intervals): each interval's slots."""
+    parts, start, head = [], 0, w[: tr.n_head]
     for segment, (layout, count) in enumerate(zip(tr.layouts, slots)):
         size = layout.intervals * count
         t, force, weight = (
@@ -218,23 +295,25 @@ def slot_misfit(tr: Transcription, slots: tuple[int, ...], w, p, data, shift=0.0
         )
         start += 3 * size
         Z, k = interval_columns(tr, segment, w)
-        function = _slot_function(tr, segment, count).map(layout.intervals)
-        total += ca.sum2(function(Z, k, head, p, t - shift, force, weight))
-    return total
+        parts.append(
+            (_slot_function(tr, segment, count), [Z, k, head, t, force, weight, shift], layout.intervals)
+        )
+    return parts
 
 
 def _slot_function(tr: Transcription, segment: int, count: int) -> ca.Function:
-    """(Z, k, head, p, t, F, weight) -> the interval's share of the misfit (``head``: the fill
-    times and T_r that lead the decision vector)."""
+    """(Z, k, head, t, F, weight, shift, p) -> the interval's share of the misfit (``head``: the
+    fill times and T_r that lead the decision vector)."""
     layout = tr.layouts[segment]
     Z = ca.SX.sym("Z", layout.phase.n_states, layout.n_points)
     k, head, p = ca.SX.sym("k"), ca.SX.sym("head", tr.n_head), tr.symbols.p
     t, force, weight = (ca.SX.sym(name, count) for name in ("t", "F", "weight"))
+    shift = ca.SX.sym("shift")
     T_start, T_end, scale, origin = tr.spans(head)[segment]
-    s = layout.local((t - origin) / scale, T_start, T_end, k)
+    s = layout.local((t - shift - origin) / scale, T_start, T_end, k)
     _, _, outputs = interpolants(tr)[segment].map(count)(s.T, Z, k, head, p)
     total = ca.dot(weight, (outputs[0, :].T - force) ** 2)
-    return ca.Function(f"misfit_{layout.phase.name}", [Z, k, head, p, t, force, weight], [total])
+    return ca.Function(f"misfit_{layout.phase.name}", [Z, k, head, t, force, weight, shift, p], [total])
 
 
 def natural_spline(u, coefficients) -> ca.SX:
@@ -270,30 +349,30 @@ def guide_positions(tr: Transcription) -> list[tuple[np.ndarray, np.ndarray]]:
     return [sample_positions(tr, segment, GUIDE_SAMPLES) for segment in range(len(tr.layouts))]
 
 
-def _guide(tr: Transcription, w, p, data, shift=0.0):
-    """Sum of weight (F(T) - spline(origin + t_f T + shift))^2 over the guide's points (``shift``:
-    where the snatch lies on the trace's clock): every interval's GUIDE_SAMPLES points by one map,
-    then each segment's end."""
-    head, total, start = w[: tr.n_head], 0, 0
-    coefficients = data[-(SPLINE_POINTS + 4) : -2]
-    lo, hi = data[-2], data[-1]
+def _guide_parts(tr: Transcription, w, data, shift) -> list:
+    """The guide per segment as (function, its inputs but p, copies): every interval's
+    GUIDE_SAMPLES points by one map, then the segment's end (``shift``: where the snatch lies on
+    the trace's clock)."""
+    head, parts, start = w[: tr.n_head], [], 0
+    spline = [data[-(SPLINE_POINTS + 4) : -2], data[-2], data[-1], shift]
     for segment, layout in enumerate(tr.layouts):
         Z, k = interval_columns(tr, segment, w)
         size = layout.intervals * GUIDE_SAMPLES
         weight = ca.reshape(data[start : start + size], GUIDE_SAMPLES, layout.intervals)
-        inner = _guide_function(tr, segment, GUIDE_SAMPLES).map(layout.intervals)
-        total += ca.sum2(inner(Z, k, head, p, weight, coefficients, lo, hi, shift))
+        parts.append(
+            (_guide_function(tr, segment, GUIDE_SAMPLES), [Z, k, head, weight, *spline], layout.intervals)
+        )
         last = layout.intervals - 1
         end = ca.reshape(w[layout.block(last)], layout.phase.n_states, -1)
-        total += _guide_function(tr, segment, 1)(
-            end, last, head, p, data[start + size], coefficients, lo, hi, shift
+        parts.append(
+            (_guide_function(tr, segment, 1), [end, ca.DM(last), head, data[start + size], *spline], 1)
         )
         start += size + 1
-    return total
+    return parts
 
 
 def _guide_function(tr: Transcription, segment: int, count: int) -> ca.Function:
-    """(Z, k, head, p, weight, spline coefficients, lo, hi, shift) -> an interval's share of the
+    """(Z, k, head, weight, spline coefficients, lo, hi, shift, p) -> an interval's share of the
     guide: at ``count`` even steps of it (1: its end), weight (F - spline(t + shift))^2, the
     spline 0 before the trace's start ``lo`` (a fitted origin may not slide the model's start
     where no sample is; a load cell reads 0 there) and held at its value after its end ``hi``."""
@@ -310,5 +389,5 @@ def _guide_function(tr: Transcription, segment: int, count: int) -> ca.Function:
     measured = ca.if_else(u < 0, 0, held)  # before the trace, the snatch's zero; after, its last value
     total = ca.dot(weight, (outputs[0, :].T - measured) ** 2)
     return ca.Function(
-        f"guide_{layout.phase.name}_{count}", [Z, k, head, p, weight, c, lo, hi, shift], [total]
+        f"guide_{layout.phase.name}_{count}", [Z, k, head, weight, c, lo, hi, shift, p], [total]
     )

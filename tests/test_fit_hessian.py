@@ -1,0 +1,102 @@
+"""The fit's Hessian of the Lagrangian, assembled term by term, against CasADi's own of the NLP."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from casadi_shock import Collocation, load_problem
+from casadi_shock.analysis.fitting import problem as fit_problem
+from casadi_shock.numerics.separable import Term, separable_hessian
+from casadi_shock.physics.stages import staged_vector
+from casadi_shock.solver.single import collocate_problem
+from tests.conftest import PROBLEMS
+
+
+def _case(name: str, until, fitted, slots, origin):
+    """A shape of the fit on a problem of problems/, and a point of its unknowns and parameters
+    near the problem's own solution (random data in the slots or the guide)."""
+    rng = np.random.default_rng(7)
+    problem = load_problem(PROBLEMS / name).with_until(until)
+    solved = collocate_problem(problem, Collocation(inflation_intervals=6))
+    structure = solved.transcription.structure
+    n = max(8, structure.n_coefficients)
+    structure = dataclasses.replace(structure, n_coefficients=n)
+    if problem.chained:
+        case = staged_vector(problem.parameters(), problem.lines(), n, until)
+    else:
+        case = problem.parameters().vector(n)
+    shape = fit_problem.FitShape(solved.transcription.collocation, structure, fitted, slots, origin)
+    own = dict(zip(("area", "inflow"), problem.inflation.polynomials()))
+    values = [np.polynomial.polynomial.polyval(fit_problem.chebyshev(size - 1), own[k]) for k, size in fitted]
+    w = solved.w * (1 + 0.02 * rng.standard_normal(solved.w.size))
+    x = np.concatenate([w, *values, [0.01] * origin])
+    end = 1.2 * float(solved.w[0])
+    if slots is None:
+        weights = rng.uniform(0, 1, shape.n_guide)
+        spline = rng.uniform(0, 1, fit_problem.SPLINE_POINTS + 2)
+        data = np.concatenate([weights, spline, [-0.05, end]])
+    else:
+        blocks = []
+        timing = np.asarray(solved.transcription.timing(solved.w, solved.p))
+        for (T_start, T_end, scale, start), layout, count in zip(
+            timing.T, shape.transcription.layouts, slots
+        ):
+            size = layout.intervals * count
+            t = start + scale * rng.uniform(T_start, T_end, size)  # within the segment's span
+            blocks += [t, rng.uniform(0, 1, size), rng.uniform(0, 1, size)]
+        data = np.concatenate(blocks)
+    p = fit_problem.parameter_vector(case, 0.3, 0.5, data)
+    return shape, x, p, rng
+
+
+@pytest.mark.parametrize(
+    ("name", "until", "fitted", "slots", "origin"),
+    [
+        ("g12d-64ft-205fps.toml", None, (("area", 7),), None, False),
+        ("g12d-64ft-205fps.toml", None, (("area", 7), ("inflow", 4)), (4, 8), True),
+        ("g12d-64ft-205fps.toml", 6.0, (("area", 6),), (4, 4, 4), True),
+        ("g11a-100ft-4550lb-184fps-reefed.toml", None, (("area", 6),), None, True),
+        ("g11a-100ft-4550lb-184fps-reefed.toml", None, (("area", 6),), "each", False),
+    ],
+)
+def test_the_assembled_hessian_is_casadis_own(name, until, fitted, slots, origin):
+    """Term by term, the Hessian of lam_f f + lam_g . g equals CasADi's of the whole NLP at a
+    point away from any solution: every entry of the upper triangle, and nothing below it."""
+    if slots == "each":
+        problem = load_problem(PROBLEMS / name)
+        solved = collocate_problem(problem, Collocation(inflation_intervals=6))
+        slots = (4,) * len(solved.transcription.layouts)
+    shape, x, p, rng = _case(name, until, fitted, slots, origin)
+    nlp, hessian = fit_problem.fit_functions(shape)
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", nlp["g"].shape[0])
+    lagrangian = lam_f * nlp["f"] + ca.dot(lam_g, nlp["g"])
+    exact = ca.Function("exact", [nlp["x"], nlp["p"], lam_f, lam_g], [ca.hessian(lagrangian, nlp["x"])[0]])
+    multipliers = (1.7, rng.standard_normal(nlp["g"].shape[0]))
+    theirs = np.asarray(ca.densify(exact(x, p, *multipliers)))
+    ours = hessian(x, p, *multipliers)
+    assert ours.sparsity().is_triu()
+    ours = np.asarray(ca.densify(ours))
+    assert np.all(np.isfinite(theirs))
+    scale = np.abs(theirs).max()
+    assert np.triu(ours) == pytest.approx(np.triu(theirs), rel=1e-9, abs=1e-11 * scale)
+
+
+def test_a_shared_variable_counts_each_time_it_appears():
+    """A term whose two local variables are one unknown (its second derivative twice over) and a
+    term over two copies sharing a variable: the assembly sums what the chain rule sums."""
+    x = ca.MX.sym("x", 3)
+    a, b = ca.SX.sym("a"), ca.SX.sym("b")
+    product = ca.Function("product", [a, b], [a**2 * b])
+    twice = Term(product, (x[0], x[0]), ())
+    pair = Term(product, (ca.horzcat(x[1], x[2]), x[0]), (), count=2)
+    hessian = ca.Function("h", [x], [separable_hessian(x, [(twice, ca.DM(2.0)), (pair, ca.DM(1.0))])])
+    point = np.array([0.5, 1.5, -2.0])
+    symbol = ca.SX.sym("x", 3)
+    total = 2 * symbol[0] ** 3 + symbol[1] ** 2 * symbol[0] + symbol[2] ** 2 * symbol[0]
+    exact = ca.Function("e", [symbol], [ca.hessian(total, symbol)[0]])(point)
+    assert np.asarray(ca.densify(hessian(point))) == pytest.approx(np.triu(np.asarray(exact)), rel=1e-14)

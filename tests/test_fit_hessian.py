@@ -10,7 +10,8 @@ import pytest
 
 from casadi_shock import Collocation, load_problem
 from casadi_shock.analysis.fitting import problem as fit_problem
-from casadi_shock.numerics.separable import Term, separable_hessian
+from casadi_shock.numerics import separable
+from casadi_shock.numerics.separable import Term
 from casadi_shock.physics.stages import staged_vector
 from casadi_shock.solver.single import collocate_problem
 from tests.conftest import PROBLEMS
@@ -63,27 +64,37 @@ def _case(name: str, until, fitted, slots, origin):
         ("g11a-100ft-4550lb-184fps-reefed.toml", None, (("area", 6),), "each", False),
     ],
 )
-def test_the_assembled_hessian_is_casadis_own(name, until, fitted, slots, origin):
-    """Term by term, the Hessian of lam_f f + lam_g . g equals CasADi's of the whole NLP at a
-    point away from any solution: every entry of the upper triangle, and nothing below it."""
+def test_the_assembled_derivatives_are_casadis_own(name, until, fitted, slots, origin):
+    """Term by term, the gradient of f, the Jacobian of g and the Hessian of lam_f f + lam_g . g
+    equal CasADi's of the whole NLP at a point away from any solution: every entry (the
+    Hessian's upper triangle, and nothing below it)."""
     if slots == "each":
         problem = load_problem(PROBLEMS / name)
         solved = collocate_problem(problem, Collocation(inflation_intervals=6))
         slots = (4,) * len(solved.transcription.layouts)
     shape, x, p, rng = _case(name, until, fitted, slots, origin)
-    nlp, hessian = fit_problem.fit_functions(shape)
-    lam_f = ca.MX.sym("lam_f")
-    lam_g = ca.MX.sym("lam_g", nlp["g"].shape[0])
-    lagrangian = lam_f * nlp["f"] + ca.dot(lam_g, nlp["g"])
-    exact = ca.Function("exact", [nlp["x"], nlp["p"], lam_f, lam_g], [ca.hessian(lagrangian, nlp["x"])[0]])
-    multipliers = (1.7, rng.standard_normal(nlp["g"].shape[0]))
-    theirs = np.asarray(ca.densify(exact(x, p, *multipliers)))
-    ours = hessian(x, p, *multipliers)
-    assert ours.sparsity().is_triu()
-    ours = np.asarray(ca.densify(ours))
-    assert np.all(np.isfinite(theirs))
-    scale = np.abs(theirs).max()
-    assert np.triu(ours) == pytest.approx(np.triu(theirs), rel=1e-9, abs=1e-11 * scale)
+    nlp, derivatives = fit_problem.fit_functions(shape)
+    X, f, g = nlp["x"], nlp["f"], nlp["g"]
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
+    lagrangian = lam_f * f + ca.dot(lam_g, g)
+    exact = ca.Function(
+        "exact",
+        [X, nlp["p"], lam_f, lam_g],
+        [ca.gradient(f, X), ca.jacobian(g, X), ca.hessian(lagrangian, X)[0]],
+    )
+    multipliers = (1.7, rng.standard_normal(g.shape[0]))
+    theirs = [np.asarray(ca.densify(out)) for out in exact(x, p, *multipliers)]
+    hessian = derivatives["hess_lag"](x, p, *multipliers)
+    assert hessian.sparsity().is_triu()
+    ours = [
+        np.asarray(ca.densify(derivatives["grad_f"](x, p)[1])),
+        np.asarray(ca.densify(derivatives["jac_g"](x, p)[1])),
+        np.triu(np.asarray(ca.densify(hessian))),
+    ]
+    theirs[2] = np.triu(theirs[2])
+    for mine, casadis in zip(ours, theirs):
+        assert np.all(np.isfinite(casadis))
+        assert mine == pytest.approx(casadis, rel=1e-9, abs=1e-11 * np.abs(casadis).max())
 
 
 def test_a_shared_variable_counts_each_time_it_appears():
@@ -94,7 +105,7 @@ def test_a_shared_variable_counts_each_time_it_appears():
     product = ca.Function("product", [a, b], [a**2 * b])
     twice = Term(product, (x[0], x[0]), ())
     pair = Term(product, (ca.horzcat(x[1], x[2]), x[0]), (), count=2)
-    hessian = ca.Function("h", [x], [separable_hessian(x, [(twice, ca.DM(2.0)), (pair, ca.DM(1.0))])])
+    hessian = ca.Function("h", [x], [separable.hessian(x, [(twice, ca.DM(2.0)), (pair, ca.DM(1.0))])])
     point = np.array([0.5, 1.5, -2.0])
     symbol = ca.SX.sym("x", 3)
     total = 2 * symbol[0] ** 3 + symbol[1] ** 2 * symbol[0] + symbol[2] ** 2 * symbol[0]

@@ -299,22 +299,9 @@ def test_options_and_the_old_keywords_give_the_same_fit(small):
     by_keywords = fit_area(problem, trace, degree=3, regularisation=1e-3, window=0.03, collocation=SMALL)
     options = FitOptions(regularisation=1e-3, window=0.03, collocation=SMALL)
     by_options = fit_area(problem, trace, degree=3, options=options)
-    # the same NLP, but a shape's later solves take it expanded: rounded otherwise, the misfit's
-    # solves stop at another of their acceptable iterates
-    np.testing.assert_allclose(by_options.area, by_keywords.area, rtol=1e-7, atol=1e-9)
-    assert by_options.filling_time == pytest.approx(by_keywords.filling_time, rel=1e-8)
-    np.testing.assert_allclose(by_options.residuals, by_keywords.residuals, rtol=1e-6, atol=1e-4)
-
-
-def test_an_expanded_and_an_unexpanded_fit_agree(small):
-    """The fit's NLP as MX calls of mapped SX Functions, or expanded into one SX graph: one problem."""
-    problem, trace = small
-    fits = [
-        fit_area(problem, trace, degree=4, options=FitOptions(collocation=SMALL, expand=e))
-        for e in (False, True)
-    ]
-    np.testing.assert_allclose(fits[0].area, fits[1].area, rtol=1e-8, atol=1e-10)
-    assert fits[0].filling_time == pytest.approx(fits[1].filling_time, rel=1e-10)
+    np.testing.assert_array_equal(by_options.area, by_keywords.area)
+    assert by_options.filling_time == by_keywords.filling_time
+    np.testing.assert_array_equal(by_options.residuals, by_keywords.residuals)
 
 
 def test_the_fits_ipopt_options_reach_ipopt(small):

@@ -1,10 +1,11 @@
-"""The Hessian of a sum of small terms, each a few of the unknowns' function, assembled from every
-term's dense Hessian: each term's SX Hessian is built once, mapped over its copies, and its entries
-are summed into the whole's upper triangle by one constant sparse matrix.
+"""The derivatives of an NLP made of small terms, each a function of a few of the unknowns,
+assembled from every term's own: each term's SX derivative is built once, mapped over its copies,
+and its entries are summed into the whole's sparse matrix by one constant sparse matrix.
 
-An NLP whose Lagrangian is such a sum (a collocation mesh's intervals, a misfit's samples per
-interval) gets an exact Hessian that builds in milliseconds and evaluates without an MX graph of
-the mapped Functions' derivatives, which CasADi builds with a direction per input of every map.
+An NLP of such terms (a collocation mesh's intervals, a misfit's samples per interval) gets its
+exact gradient, Jacobian and Hessian of the Lagrangian in milliseconds of building, evaluated
+without an MX graph of the mapped Functions' derivatives (which CasADi builds with a direction
+per input of every map, differentiated parameters too).
 """
 
 from __future__ import annotations
@@ -18,11 +19,11 @@ from scipy import sparse
 
 @dataclass(frozen=True)
 class Term:
-    """A scalar ``function(*variables, *constants)`` summed over ``count`` copies (a map).
+    """``function(*variables, *constants)``, a column, over ``count`` copies (a map).
 
     ``variables``: MX selections of the unknowns x, each with its columns for every copy side by
     side, or one block that every copy shares; ``constants``: MX expressions free of x (the
-    parameters, multipliers, data) shaped the same way."""
+    parameters, the data) shaped the same way."""
 
     function: ca.Function
     variables: tuple
@@ -31,84 +32,112 @@ class Term:
 
     def value(self) -> ca.MX:
         """The function's output, a column per copy."""
-        mapped = self.function if self.count == 1 else self.function.map(self.count)
-        return mapped(*self.variables, *self.constants)
+        return self._mapped(self.function)(*self.variables, *self.constants)
+
+    def _mapped(self, function: ca.Function) -> ca.Function:
+        return function if self.count == 1 else function.map(self.count)
+
+    def positions(self, x: ca.MX) -> np.ndarray:
+        """(local variables, copies): where each copy's variables (vectorised, in order) lie in x."""
+        n = x.shape[0]
+        selections = ca.vertcat(*[ca.vec(v) for v in self.variables])
+        jacobian = ca.Function("selection", [x], [ca.jacobian(selections, x)])(np.zeros(n))
+        jacobian = sparse.csr_matrix(jacobian.sparse())
+        if not (np.all(np.diff(jacobian.indptr) == 1) and np.all(jacobian.data == 1)):
+            raise ValueError(f"{self.function.name()}: a variable input is not a selection of x")
+        out, start = [], 0
+        for i, v in enumerate(self.variables):
+            rows, cols = v.shape
+            index = jacobian.indices[start : start + rows * cols].reshape(rows, cols, order="F")
+            start += rows * cols
+            width = self.function.size2_in(i)
+            shared = cols != width * self.count or self.count == 1
+            blocks = [index if shared else index[:, k * width : (k + 1) * width] for k in range(self.count)]
+            out.append(np.column_stack([block.ravel(order="F") for block in blocks]))
+        return np.vstack(out)
+
+    def derivative(self, kind: str, multipliers=None) -> tuple[ca.MX, np.ndarray, np.ndarray]:
+        """A derivative of every copy in its variables: the Jacobian of the output ("jacobian"),
+        the gradient ("gradient") or the Hessian ("hessian") of multipliers . output (a column
+        per copy, or one that every copy shares). Returns the copies' nonzeros (MX, copy by copy)
+        and each nonzero's row and column in one copy's (local) matrix."""
+        f, n_var = self.function, len(self.variables)
+        inputs = [ca.SX.sym(f"i{i}", f.sparsity_in(i)) for i in range(f.n_in())]
+        local = ca.vertcat(*[ca.vec(v) for v in inputs[:n_var]])
+        output = f(*inputs)
+        arguments = [*self.variables, *self.constants]
+        if kind != "jacobian":
+            weights = ca.SX.sym("multipliers", f.size1_out(0))
+            inputs.append(weights)
+            arguments.append(multipliers)
+            output = ca.dot(weights, output)
+        if kind == "hessian":
+            derivative = ca.hessian(output, local)[0]
+        else:
+            derivative = (ca.jacobian if kind == "jacobian" else ca.gradient)(output, local)
+        rows, cols = derivative.sparsity().get_triplet()
+        nonzeros = ca.Function(f"{kind}_{f.name()}", inputs, [ca.vertcat(*derivative.nonzeros())])
+        return ca.vec(self._mapped(nonzeros)(*arguments)), np.asarray(rows, int), np.asarray(cols, int)
 
 
-def _block(matrix: np.ndarray, function_columns: int, count: int, k: int) -> np.ndarray:
-    """Copy k's block of a mapped input (a shared block when it has the function's columns)."""
-    if matrix.shape[1] == function_columns * count and count > 1:
-        matrix = matrix[:, k * function_columns : (k + 1) * function_columns]
-    return matrix.ravel(order="F")
-
-
-def _positions(x: ca.MX, term: Term) -> np.ndarray:
-    """(local variables, copies): where each copy's local variables lie in x."""
-    n = x.shape[0]
-    selections = [ca.vec(v) for v in term.variables]
-    selection = ca.Function("selection", [x], [ca.jacobian(ca.vertcat(*selections), x)])
-    jacobian = sparse.csr_matrix(selection(np.zeros(n)).sparse())
-    if not (np.all(np.diff(jacobian.indptr) == 1) and np.all(jacobian.data == 1)):
-        raise ValueError(f"{term.function.name()}: a variable input is not a selection of x")
-    index = jacobian.indices
-    out, start = [], 0
-    for i, v in enumerate(term.variables):
-        rows, cols = v.shape
-        matrix = index[start : start + rows * cols].reshape(rows, cols, order="F")
-        start += rows * cols
-        columns = term.function.size2_in(i)
-        out.append([_block(matrix, columns, term.count, k) for k in range(term.count)])
-    return np.vstack([np.column_stack(blocks) for blocks in out])
-
-
-def _local_hessian(term: Term) -> tuple[ca.Function, np.ndarray, np.ndarray]:
-    """The Hessian of a copy's multipliers . its output in its variables, as (variables,
-    constants, multipliers) -> its nonzeros, and their rows and columns among the variables."""
-    f, n_var = term.function, len(term.variables)
-    inputs = [ca.SX.sym(f"i{i}", f.sparsity_in(i)) for i in range(f.n_in())]
-    inputs.append(ca.SX.sym("multipliers", f.size1_out(0)))
-    local = ca.vertcat(*[ca.vec(v) for v in inputs[:n_var]])
-    hessian = ca.hessian(ca.dot(inputs[-1], f(*inputs[:-1])), local)[0]
-    rows, cols = hessian.sparsity().get_triplet()
-    nonzeros = ca.Function(f"hess_{f.name()}", inputs, [ca.vertcat(*hessian.nonzeros())])
-    return nonzeros, np.asarray(rows), np.asarray(cols)
-
-
-def separable_hessian(x: ca.MX, terms: list[tuple[Term, ca.MX]]) -> ca.MX:
-    """The upper triangle of the Hessian in x of the sum over ``terms`` of multipliers . output
-    (each term's multipliers a column per copy, or one column that every copy shares), as a
-    sparse MX expression of x, the terms' constants and the multipliers."""
-    n = x.shape[0]
-    rows, cols, columns, values = [], [], [], []
-    offset = 0
-    for term, multipliers in terms:
-        function, local_rows, local_cols = _local_hessian(term)
-        if not local_rows.size:
-            continue
-        positions = _positions(x, term)
-        nnz = local_rows.size
-        i, j = positions[local_rows, :], positions[local_cols, :]
-        keep = i <= j
-        entry = offset + np.arange(nnz)[:, None] + nnz * np.arange(term.count)[None, :]
-        rows.append(i[keep])
-        cols.append(j[keep])
-        columns.append(entry[keep])
-        arguments = [*term.variables, *term.constants, multipliers]
-        mapped = function if term.count == 1 else function.map(term.count)
-        values.append(ca.vec(mapped(*arguments)))
-        offset += nnz * term.count
-    i, j, entries = np.concatenate(rows), np.concatenate(cols), np.concatenate(columns)
-    pattern = sparse.csc_matrix((np.ones(i.size), (i, j)), shape=(n, n))
+def assembled(shape: tuple[int, int], parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, ca.MX]]) -> ca.MX:
+    """The sparse MX matrix of ``shape`` that sums, over ``parts`` (rows, columns, kept, values),
+    each kept value (MX, a column of nonzeros, one per row and column) at its row and column."""
+    rows = np.concatenate([r[keep] for r, _, keep, _ in parts])
+    cols = np.concatenate([c[keep] for _, c, keep, _ in parts])
+    sources, offset = [], 0
+    for _, _, keep, _ in parts:
+        sources.append(offset + np.flatnonzero(keep))
+        offset += keep.size
+    sources = np.concatenate(sources)
+    pattern = sparse.csc_matrix((np.ones(rows.size), (rows, cols)), shape=shape)
     pattern.sum_duplicates()
-    sparsity = ca.Sparsity(n, n, pattern.indptr.tolist(), pattern.indices.tolist())
-    # each (i, j) entry's place among the upper triangle's nonzeros, column by column
-    numbered = sparse.csc_matrix(
-        (np.arange(pattern.nnz) + 1.0, pattern.indices, pattern.indptr), shape=(n, n)
-    )
-    place = np.asarray(numbered[i, j]).ravel().astype(int) - 1
-    assembly = sparse.csc_matrix((np.ones(i.size), (place, entries)), shape=(pattern.nnz, offset))
-    assembly.sum_duplicates()
-    A = ca.DM(
-        ca.Sparsity(pattern.nnz, offset, assembly.indptr.tolist(), assembly.indices.tolist()), assembly.data
-    )
-    return ca.MX(sparsity, ca.mtimes(A, ca.vertcat(*values)))
+    sparsity = ca.Sparsity(*shape, pattern.indptr.tolist(), pattern.indices.tolist())
+    numbered = pattern.copy()
+    numbered.data = np.arange(pattern.nnz) + 1.0  # each entry's place among the nonzeros
+    place = np.asarray(numbered[rows, cols]).ravel().astype(int) - 1
+    summing = sparse.csc_matrix((np.ones(rows.size), (place, sources)), shape=(pattern.nnz, offset))
+    summing.sum_duplicates()
+    layout = ca.Sparsity(*summing.shape, summing.indptr.tolist(), summing.indices.tolist())
+    values = ca.vertcat(*[value for *_, value in parts])
+    return ca.MX(sparsity, ca.mtimes(ca.DM(layout, summing.data), values))
+
+
+def _copies(term: Term, x: ca.MX, kind: str, multipliers=None):
+    """A term's derivative: its nonzeros' rows and columns (local, copy) and their MX values."""
+    values, local_rows, local_cols = term.derivative(kind, multipliers)
+    return term.positions(x), local_rows, local_cols, values
+
+
+def hessian(x: ca.MX, terms: list[tuple[Term, ca.MX]]) -> ca.MX:
+    """The upper triangle of the Hessian in x of the sum over ``terms`` of multipliers . output."""
+    parts = []
+    for term, multipliers in terms:
+        positions, local_rows, local_cols, values = _copies(term, x, "hessian", multipliers)
+        i, j = positions[local_rows, :], positions[local_cols, :]
+        parts.append((i.ravel(order="F"), j.ravel(order="F"), (i <= j).ravel(order="F"), values))
+    return assembled((x.shape[0], x.shape[0]), parts)
+
+
+def gradient(x: ca.MX, terms: list[tuple[Term, ca.MX]]) -> ca.MX:
+    """The gradient in x (a dense column) of the sum over ``terms`` of multipliers . output."""
+    parts = []
+    for term, multipliers in terms:
+        positions, local_rows, _, values = _copies(term, x, "gradient", multipliers)
+        i = positions[local_rows, :].ravel(order="F")
+        parts.append((i, np.zeros_like(i), np.ones(i.size, bool), values))
+    return ca.densify(assembled((x.shape[0], 1), parts))
+
+
+def jacobian(x: ca.MX, terms: list[Term]) -> ca.MX:
+    """The Jacobian in x of every term's outputs stacked (each term's columns one after another)."""
+    parts, offset = [], 0
+    for term in terms:
+        positions, local_rows, local_cols, values = _copies(term, x, "jacobian")
+        height = term.function.size1_out(0)
+        copies = np.arange(term.count)[None, :]
+        i = offset + local_rows[:, None] + height * copies
+        j = positions[local_cols, :]
+        parts.append((i.ravel(order="F"), j.ravel(order="F"), np.ones(i.size, bool), values))
+        offset += height * term.count
+    return assembled((offset, x.shape[0]), parts)

@@ -388,7 +388,7 @@ def _minimise(
     ``scale`` (its value at a start: unscaled, the area bounds' barrier outweighs the misfit),
     an unreefed t_f held at ``pin`` where given."""
     p = fit_problem.parameter_vector(*setup.case, scale, data)
-    nlp = fit_problem.fit_nlp_for(shape, setup.options, solving=True)
+    nlp = fit_problem.fit_nlp_for(shape, setup.options)
     try:
         result = nlp.solver(x0=x0, p=p, **_bounds(setup, shape, pin))
     except RuntimeError as error:  # CasADi's refusal of the problem, e.g. crossed bounds

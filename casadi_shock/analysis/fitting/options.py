@@ -89,9 +89,6 @@ class FitOptions:
     fit_origin
         Fit where the snatch lies on the trace's clock too, near its 0 (ORIGIN_SAMPLES), for a
         trace whose origin was found from the record.
-    expand
-        Expand the fit's NLPs into SX graphs (seconds to build, then faster): True, False, or
-        None: from a shape's third solve in the process (:data:`.problem.EXPAND_AFTER`).
     """
 
     ipopt: IpoptOptions = ANALYSIS_IPOPT
@@ -103,7 +100,6 @@ class FitOptions:
     rounds: int = 5
     after_inflation: bool = True
     fit_origin: bool = False
-    expand: bool | None = None
 
     def __post_init__(self) -> None:
         check_kind("fit", "ipopt", self.ipopt, IpoptOptions)
@@ -119,8 +115,6 @@ class FitOptions:
         object.__setattr__(self, "rounds", check_whole("fit", "rounds", self.rounds))
         check_kind("fit", "after_inflation", self.after_inflation, bool)
         check_kind("fit", "fit_origin", self.fit_origin, bool)
-        if self.expand is not None:
-            check_kind("fit", "expand", self.expand, bool)
 
 
 def options_of(kind: type[Options], options: Options | None, caller: str, **given: object) -> Options:

@@ -2,8 +2,8 @@
 
 A :class:`FitShape` fixes the structure (discretisation, opening, fitted polynomials' sizes,
 samples per interval); every number of a fit is a parameter, so a later fit of the same shape
-builds nothing. Each NLP is MX calls of small mapped SX Functions, expanded by ``nlpsol`` into
-one SX graph whose exact Hessian is built once.
+builds nothing. Each NLP is MX calls of small mapped SX Functions, and its exact derivatives are
+assembled from theirs (:mod:`casadi_shock.numerics.separable`).
 
 Per interval of each segment the misfit holds ``slots`` samples (t, F_measured, weight; weight 0
 leaves a slot empty), each on its interval's polynomial at the local position of
@@ -14,8 +14,6 @@ spline at t = origin + t_f T.
 
 from __future__ import annotations
 
-import threading
-from collections import Counter
 from dataclasses import dataclass
 
 import casadi as ca
@@ -23,10 +21,11 @@ import numpy as np
 from scipy.interpolate import make_interp_spline
 
 from casadi_shock.memo import built, per_thread
+from casadi_shock.numerics import separable
 from casadi_shock.numerics.interpolation import interpolants, sample_positions
 from casadi_shock.numerics.mapped_residuals import interval_columns, part_value, residual_parts
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.separable import Term, separable_hessian
+from casadi_shock.numerics.separable import Term
 from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
@@ -119,57 +118,33 @@ class FitNLP:
     objective: ca.Function
 
 
-#: From a shape's EXPAND_AFTER-th solve in a process its NLP is expanded into one SX graph: a build
-#: of seconds, then IPOPT's evaluations several times faster. Before, the MX graph of mapped SX
-#: Functions serves, built in a fraction of a second (what a one-off fit, or a command, needs).
-EXPAND_AFTER = 3
-_USES: Counter = Counter()
-_USES_LOCK = threading.Lock()
-
-
-def fit_nlp_for(shape: FitShape, options, solving: bool = False) -> FitNLP:
-    """:func:`fit_nlp` with a :class:`.FitOptions`' IPOPT options, tolerance and expansion (its
-    ``expand`` None: from the shape's EXPAND_AFTER-th solve in the process; ``solving``: this call
-    is one)."""
-    ipopt, constraint_tolerance, expand = options.ipopt, options.constraint_tolerance, options.expand
-    if expand is None:
-        key = (shape, ipopt, constraint_tolerance)
-        with _USES_LOCK:
-            if len(_USES) > 4096:  # bounded: the counts only decide when to expand
-                _USES.clear()
-            _USES[key] += int(solving)
-            expand = _USES[key] >= EXPAND_AFTER
-    return fit_nlp(shape, ipopt, constraint_tolerance, expand)
+def fit_nlp_for(shape: FitShape, options) -> FitNLP:
+    """:func:`fit_nlp` with a :class:`.FitOptions`' IPOPT options and constraint tolerance."""
+    return fit_nlp(shape, options.ipopt, options.constraint_tolerance)
 
 
 @per_thread(32)
-def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float, expand: bool = True) -> FitNLP:
+def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float) -> FitNLP:
     """The NLP of a shape with IPOPT's options and ``constr_viol_tol``, built once in each
     thread (an nlpsol keeps its last call's stats): x is (w, the fitted polynomials' values[, the
-    origin]); its exact Hessian is assembled from its terms' (:mod:`.separable`); ``expand``:
-    f, g and their first derivatives as one SX graph (nlpsol's "expand")."""
-    nlp, hessian = fit_functions(shape)
+    origin]); its derivatives are assembled from its terms' (:func:`fit_functions`)."""
+    nlp, derivatives = fit_functions(shape)
     options = ipopt.nlpsol(mu_init=1e-4, constr_viol_tol=constraint_tolerance, **_acceptable(shape))
-    options["expand"] = expand
-    options["hess_lag"] = hessian
-    solver = ca.nlpsol("fit_area", "ipopt", nlp, options)
+    # every derivative is given, and no multiplier is asked of nlpsol: it builds none
+    solver = ca.nlpsol("fit_area", "ipopt", nlp, {**options, **derivatives, "no_nlp_grad": True})
     return FitNLP(solver, ca.Function("objective", [nlp["x"], nlp["p"]], [nlp["f"]]))
 
 
-def fit_functions(shape: FitShape) -> tuple[dict, ca.Function]:
-    """A shape's NLP as nlpsol takes it (x, p, f, g), and its Hessian of the Lagrangian."""
+def fit_functions(shape: FitShape) -> tuple[dict, dict[str, ca.Function]]:
+    """A shape's NLP as nlpsol takes it (x, p, f, g), and its derivatives' Functions as nlpsol's
+    options take them (grad_f, jac_g, hess_lag), assembled term by term (:mod:`.separable`)."""
     tr = shape.transcription
     x = ca.MX.sym("x", tr.n_variables + shape.n_values + int(shape.origin))
     pi = ca.MX.sym("pi", shape.structure.size + len(HEAD) + shape.data_size())
     constraints, objective = fit_terms(shape, x, pi)
     g = ca.vertcat(*[ca.vec(term.value()) for term in constraints])
     f = sum(weight * ca.sum2(term.value()) for term, weight in objective)
-    return {"x": x, "p": pi, "f": f, "g": g}, _hessian(x, pi, g.shape[0], constraints, objective)
-
-
-def _hessian(x: ca.MX, pi: ca.MX, n_constraints: int, constraints: list, objective: list) -> ca.Function:
-    """IPOPT's Hessian of the Lagrangian lam_f f + lam_g . g, term by term."""
-    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_constraints)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
     weighted, offset = [], 0
     for term in constraints:
         rows = term.function.size1_out(0)
@@ -177,13 +152,22 @@ def _hessian(x: ca.MX, pi: ca.MX, n_constraints: int, constraints: list, objecti
         weighted.append((term, ca.reshape(lam_g[offset : offset + size], rows, term.count)))
         offset += size
     weighted += [(term, lam_f * weight) for term, weight in objective]
-    return ca.Function(
-        "nlp_hess_l",
-        [x, pi, lam_f, lam_g],
-        [separable_hessian(x, weighted)],
-        ["x", "p", "lam_f", "lam_g"],
-        ["triu_hess_gamma_x_x"],
-    )
+    derivatives = {
+        "grad_f": ca.Function(
+            "nlp_grad_f", [x, pi], [f, separable.gradient(x, objective)], ["x", "p"], ["f", "grad_f_x"]
+        ),
+        "jac_g": ca.Function(
+            "nlp_jac_g", [x, pi], [g, separable.jacobian(x, constraints)], ["x", "p"], ["g", "jac_g_x"]
+        ),
+        "hess_lag": ca.Function(
+            "nlp_hess_l",
+            [x, pi, lam_f, lam_g],
+            [separable.hessian(x, weighted)],
+            ["x", "p", "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
+        ),
+    }
+    return {"x": x, "p": pi, "f": f, "g": g}, derivatives
 
 
 def fit_terms(shape: FitShape, x: ca.MX, pi: ca.MX) -> tuple[list[Term], list[tuple[Term, ca.MX]]]:

@@ -71,7 +71,7 @@ def compile_solvers(
     compiled.check_compilable()
     if background:
         jobs = None if jobs is None else libraries.compile_jobs(jobs)
-        _compile_detached([as_problem(given) for given in problems], collocation, jobs)
+        compile_detached([as_problem(given) for given in problems], collocation, jobs)
         return []
     jobs = libraries.compile_jobs(jobs)
     done: list[tuple[str, float]] = []
@@ -87,7 +87,7 @@ def compile_solvers(
     return done
 
 
-def _compile_detached(problems: list[Problem], collocation: Collocation | None, jobs: int | None) -> bool:
+def compile_detached(problems: list[Problem], collocation: Collocation | None, jobs: int | None) -> bool:
     """Start :func:`compile_solvers` of ``problems`` in the detached process of
     :mod:`casadi_shock.cli.background`, via a file beside its marker: True where it started, False
     where the same were asked for before; RuntimeError where background compiles are off or the

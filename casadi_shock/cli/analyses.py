@@ -160,7 +160,10 @@ def calibrate(args: argparse.Namespace) -> Reply:
         "traces": {number: path for number, path in given},
         "uncertainty": args.uncertainty,
     }
-    return Reply(found.describe(), found.to_dict(), inputs=inputs)
+    # the tests' solves, a traced one's run on to its trace's end too
+    cases = [*problems, *(p.with_until(float(t.time[-1])) for p, t in zip(problems, traces) if t is not None)]
+    then = lambda: c.compile_problems_later(cases)  # noqa: E731
+    return Reply(found.describe(), found.to_dict(), then=then, inputs=inputs)
 
 
 def _per_trace(given: list[str], option: str, paths: dict[int, str]) -> dict[int, str]:

@@ -62,6 +62,21 @@ def compile_later(
     return True
 
 
+def compile_problems_later(problems: list, collocation: Collocation) -> bool:
+    """:func:`compile_later` for problems in hand (a command of several files, or run on past
+    full inflation), given to the detached process in a job file; True where it started."""
+    if cache_contents.turned_off() or _points(collocation) > LARGEST * _points(Collocation()):
+        return False
+    if compiled.cache_folder() is None or compiled.compiler() is None or not compiled.wanted():
+        return False
+    from casadi_shock.analysis.compiling import compile_detached
+
+    try:
+        return compile_detached(problems, collocation, None)
+    except RuntimeError:  # the folder cannot be written: the command runs as it is
+        return False
+
+
 def _points(collocation: Collocation) -> int:
     return sum(collocation.intervals) * (collocation.degree + 1)
 

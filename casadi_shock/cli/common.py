@@ -46,6 +46,14 @@ def compile_later(
         print(f"casadi-shock: {background.STARTED}", file=sys.stderr)
 
 
+def compile_problems_later(problems: list, collocation: Collocation | None = None) -> None:
+    """:func:`compile_later` for problems in hand (:func:`.background.compile_problems_later`)."""
+    from casadi_shock.cli import background
+
+    if background.compile_problems_later(problems, collocation or Collocation()):
+        print(f"casadi-shock: {background.STARTED}", file=sys.stderr)
+
+
 def report_inputs(directory: str | None) -> dict:
     from casadi_shock.analysis.report import problems_directory
     from casadi_shock.physics.published import TABLE_I_CASES

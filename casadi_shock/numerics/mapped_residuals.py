@@ -62,12 +62,8 @@ def residual_parts(tr: Transcription, w) -> list[tuple[ca.Function, list, int]]:
     return parts
 
 
-def part_value(function: ca.Function, arguments: list, count: int) -> ca.MX:
-    """A part's outputs, a column per copy."""
-    return (function if count == 1 else function.map(count))(*arguments)
-
-
 def mapped_residuals(tr: Transcription, w: ca.MX, p: ca.MX) -> ca.MX:
     """g(w, p) of the transcription as MX (``w`` and ``p`` MX expressions): its joins, then every
     segment's intervals by one mapped call."""
-    return ca.vertcat(*[ca.vec(part_value(f, [*a, p], count)) for f, a, count in residual_parts(tr, w)])
+    parts = residual_parts(tr, w)
+    return ca.vertcat(*[ca.vec((f if count == 1 else f.map(count))(*a, p)) for f, a, count in parts])

@@ -16,6 +16,9 @@ import casadi as ca
 import numpy as np
 from scipy import sparse
 
+#: The inputs' names of nlpsol's derivative Functions.
+NAMES = ["x", "p"]
+
 
 @dataclass(frozen=True)
 class Term:
@@ -80,6 +83,42 @@ class Term:
         return ca.vec(self._mapped(nonzeros)(*arguments)), np.asarray(rows, int), np.asarray(cols, int)
 
 
+@dataclass(frozen=True)
+class Derived:
+    """An input of a :func:`term` computed inside it: ``function(*variables, *constants)``, its
+    variables MX selections of x and its constants MX expressions free of x."""
+
+    function: ca.Function
+    variables: tuple
+    constants: tuple
+
+
+def term(function: ca.Function, arguments: list, x: ca.MX, count: int = 1) -> Term:
+    """``function`` (SX) of ``arguments`` as a :class:`Term`: each argument a variable where it
+    depends on x (a selection of it), a constant where not, or :class:`Derived`, computed inside
+    the term's Function from its own variables and constants (a case's vector from unknowns)."""
+    variables, constants, call = [], [], []
+    for i, argument in enumerate(arguments):
+        if isinstance(argument, Derived):
+            inner = argument.function
+            symbols = [ca.SX.sym(f"d{i}_{j}", inner.sparsity_in(j)) for j in range(inner.n_in())]
+            n_var = len(argument.variables)
+            variables += zip(symbols[:n_var], argument.variables)
+            constants += zip(symbols[n_var:], argument.constants)
+            call.append(inner(*symbols))
+            continue
+        symbol = ca.SX.sym(f"i{i}", function.sparsity_in(i))
+        (variables if ca.depends_on(ca.MX(argument), x) else constants).append((symbol, argument))
+        call.append(symbol)
+    inputs = [symbol for symbol, _ in variables + constants]
+    return Term(
+        ca.Function(function.name(), inputs, [function(*call)]),
+        tuple(argument for _, argument in variables),
+        tuple(argument for _, argument in constants),
+        count,
+    )
+
+
 def assembled(shape: tuple[int, int], parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, ca.MX]]) -> ca.MX:
     """The sparse MX matrix of ``shape`` that sums, over ``parts`` (rows, columns, kept, values),
     each kept value (MX, a column of nonzeros, one per row and column) at its row and column."""
@@ -141,3 +180,35 @@ def jacobian(x: ca.MX, terms: list[Term]) -> ca.MX:
         parts.append((i.ravel(order="F"), j.ravel(order="F"), np.ones(i.size, bool), values))
         offset += height * term.count
     return assembled((offset, x.shape[0]), parts)
+
+
+def nlp(x: ca.MX, p: ca.MX, constraints: list[Term], objective: list[tuple[Term, ca.MX]]):
+    """An NLP of terms as nlpsol takes it: (x, p, f, g), g every constraint term's outputs in
+    turn and f the sum of each objective term's outputs times its weight (MX free of x), and its
+    derivatives' Functions as nlpsol's options take them (grad_f, jac_g, hess_lag)."""
+    g = ca.vertcat(*[ca.vec(term.value()) for term in constraints])
+    f = sum(weight * ca.sum2(term.value()) for term, weight in objective)
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
+    weighted, offset = [], 0
+    for term in constraints:
+        rows = term.function.size1_out(0)
+        size = rows * term.count
+        weighted.append((term, ca.reshape(lam_g[offset : offset + size], rows, term.count)))
+        offset += size
+    weighted += [(term, lam_f * weight) for term, weight in objective]
+    derivatives = {
+        "grad_f": ca.Function(
+            "nlp_grad_f", [x, p], [f, gradient(x, objective)], ["x", "p"], ["f", "grad_f_x"]
+        ),
+        "jac_g": ca.Function(
+            "nlp_jac_g", [x, p], [g, jacobian(x, constraints)], ["x", "p"], ["g", "jac_g_x"]
+        ),
+        "hess_lag": ca.Function(
+            "nlp_hess_l",
+            [x, p, lam_f, lam_g],
+            [hessian(x, weighted)],
+            [*NAMES, "lam_f", "lam_g"],
+            ["triu_hess_gamma_x_x"],
+        ),
+    }
+    return {"x": x, "p": p, "f": f, "g": g}, derivatives

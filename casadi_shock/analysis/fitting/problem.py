@@ -18,14 +18,12 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.interpolate import make_interp_spline
 
 from casadi_shock.memo import built, per_thread
 from casadi_shock.numerics import separable
 from casadi_shock.numerics.interpolation import interpolants, sample_positions
-from casadi_shock.numerics.mapped_residuals import interval_columns, part_value, residual_parts
+from casadi_shock.numerics.mapped_residuals import interval_columns, residual_parts
 from casadi_shock.numerics.mesh import Collocation
-from casadi_shock.numerics.separable import Term
 from casadi_shock.numerics.transcription import Transcription, chain_transcription
 from casadi_shock.physics import equations
 from casadi_shock.physics.parameters import SCALARS, Parameters, vector_size
@@ -137,42 +135,18 @@ def fit_nlp(shape: FitShape, ipopt: IpoptOptions, constraint_tolerance: float) -
 
 def fit_functions(shape: FitShape) -> tuple[dict, dict[str, ca.Function]]:
     """A shape's NLP as nlpsol takes it (x, p, f, g), and its derivatives' Functions as nlpsol's
-    options take them (grad_f, jac_g, hess_lag), assembled term by term (:mod:`.separable`)."""
+    options take them (:func:`.separable.nlp`)."""
     tr = shape.transcription
     x = ca.MX.sym("x", tr.n_variables + shape.n_values + int(shape.origin))
     pi = ca.MX.sym("pi", shape.structure.size + len(HEAD) + shape.data_size())
-    constraints, objective = fit_terms(shape, x, pi)
-    g = ca.vertcat(*[ca.vec(term.value()) for term in constraints])
-    f = sum(weight * ca.sum2(term.value()) for term, weight in objective)
-    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
-    weighted, offset = [], 0
-    for term in constraints:
-        rows = term.function.size1_out(0)
-        size = rows * term.count
-        weighted.append((term, ca.reshape(lam_g[offset : offset + size], rows, term.count)))
-        offset += size
-    weighted += [(term, lam_f * weight) for term, weight in objective]
-    derivatives = {
-        "grad_f": ca.Function(
-            "nlp_grad_f", [x, pi], [f, separable.gradient(x, objective)], ["x", "p"], ["f", "grad_f_x"]
-        ),
-        "jac_g": ca.Function(
-            "nlp_jac_g", [x, pi], [g, separable.jacobian(x, constraints)], ["x", "p"], ["g", "jac_g_x"]
-        ),
-        "hess_lag": ca.Function(
-            "nlp_hess_l",
-            [x, pi, lam_f, lam_g],
-            [separable.hessian(x, weighted)],
-            ["x", "p", "lam_f", "lam_g"],
-            ["triu_hess_gamma_x_x"],
-        ),
-    }
-    return {"x": x, "p": pi, "f": f, "g": g}, derivatives
+    return separable.nlp(x, pi, *fit_terms(shape, x, pi))
 
 
-def fit_terms(shape: FitShape, x: ca.MX, pi: ca.MX) -> tuple[list[Term], list[tuple[Term, ca.MX]]]:
+def fit_terms(
+    shape: FitShape, x: ca.MX, pi: ca.MX
+) -> tuple[list[separable.Term], list[tuple[separable.Term, ca.MX]]]:
     """The NLP's constraints (the collocation equations, the area's checks) and its objective's
-    terms with their weights (the misfit or the guide, the curvature), each a :class:`Term`."""
+    terms with their weights (the misfit or the guide, the curvature), each a :class:`.Term`."""
     tr = shape.transcription
     n, case = shape.n_coefficients, shape.structure.size
     w = x[: tr.n_variables]
@@ -185,7 +159,7 @@ def fit_terms(shape: FitShape, x: ca.MX, pi: ca.MX) -> tuple[list[Term], list[tu
     if shape.slots is None:
         parts = _guide_parts(tr, w, data, shift)
     else:
-        parts = _slot_parts(tr, shape.slots, w, data, shift)
+        parts = slot_parts(tr, shape.slots, w, data, shift)
     objective = [(_term(shape, x, pi, *part), inverse_scale) for part in parts]
     objective.append((_term(shape, x, pi, _curvature(n, case), []), inverse_scale * regularisation))
     return constraints, objective
@@ -211,27 +185,12 @@ def case_function(shape: FitShape) -> ca.Function:
     return ca.Function("case", [values, case], [p])
 
 
-def _term(
-    shape: FitShape, x: ca.MX, pi: ca.MX, function: ca.Function, arguments: list, count: int = 1
-) -> Term:
+def _term(shape: FitShape, x: ca.MX, pi: ca.MX, function: ca.Function, arguments: list, count: int = 1):
     """A part of the NLP, ``function`` of ``arguments`` and the case's vector p (its last input),
-    as a :class:`Term` of x: p built from the fitted values in x and the case's numbers in pi,
-    each argument one of the term's variables where it depends on x."""
-    tr = shape.transcription
-    symbols = [ca.SX.sym(f"i{i}", function.sparsity_in(i)) for i in range(function.n_in() - 1)]
-    values = ca.SX.sym("values", shape.n_values)
-    case = ca.SX.sym("case", shape.structure.size)
-    output = function(*symbols, case_function(shape)(values, case))
-    varying = [ca.depends_on(ca.MX(argument), x) for argument in arguments]
-    variables = [i for i, v in enumerate(varying) if v]
-    constants = [i for i, v in enumerate(varying) if not v]
-    inputs = [*(symbols[i] for i in variables), values, *(symbols[i] for i in constants), case]
-    return Term(
-        ca.Function(function.name(), inputs, [output]),
-        (*(arguments[i] for i in variables), x[tr.n_variables : tr.n_variables + shape.n_values]),
-        (*(arguments[i] for i in constants), pi[: shape.structure.size]),
-        count,
-    )
+    as a :class:`.Term` of x: p built from the fitted values in x and the case's numbers in pi."""
+    values = x[shape.transcription.n_variables : shape.transcription.n_variables + shape.n_values]
+    case = separable.Derived(case_function(shape), (values,), (pi[: shape.structure.size],))
+    return separable.term(function, [*arguments, case], x, count)
 
 
 def _acceptable(shape: FitShape) -> dict:
@@ -260,15 +219,7 @@ def _curvature(n: int, size: int) -> ca.Function:
     return ca.Function("curvature", [p], [curvature(P.area, P.drag_only_until)])
 
 
-def slot_misfit(tr: Transcription, slots: tuple[int, ...], w, p, data, shift=0.0):
-    """Sum of weight (F(t - shift) - F_measured)^2 over every interval's slots (``shift``: where
-    the snatch lies on the samples' clock), F at t on its segment's polynomial."""
-    return sum(
-        ca.sum2(part_value(f, [*a, p], count)) for f, a, count in _slot_parts(tr, slots, w, data, shift)
-    )
-
-
-def _slot_parts(tr: Transcription, slots: tuple[int, ...], w, data, shift) -> list:
+def slot_parts(tr: Transcription, slots: tuple[int, ...], w, data, shift) -> list:
     """The misfit per segment as (function, its inputs but p, intervals): each interval's slots."""
     parts, start, head = [], 0, w[: tr.n_head]
     for segment, (layout, count) in enumerate(zip(tr.layouts, slots)):
@@ -322,6 +273,8 @@ def natural_spline(u, coefficients) -> ca.SX:
 def spline_coefficients(values: np.ndarray) -> np.ndarray:
     """The coefficients of :func:`natural_spline` interpolating ``values`` at u = 0, 1, ...:
     scipy's natural cubic spline on those knots, in the B-spline basis."""
+    from scipy.interpolate import make_interp_spline  # imported here: a tenth of a second
+
     n = len(values)
     knots = np.arange(-3.0, n + 3.0)
     return make_interp_spline(np.arange(float(n)), values, k=3, t=knots, bc_type="natural").c

@@ -1,4 +1,5 @@
-"""The fit's Hessian of the Lagrangian, assembled term by term, against CasADi's own of the NLP."""
+"""The fit's and the calibration's NLP derivatives, assembled term by term, against CasADi's own
+of the whole NLP."""
 
 from __future__ import annotations
 
@@ -8,11 +9,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
+import casadi_shock as cs
 from casadi_shock import Collocation, load_problem
+from casadi_shock.analysis.calibration import calibrate, rounds
 from casadi_shock.analysis.fitting import problem as fit_problem
 from casadi_shock.numerics import separable
 from casadi_shock.numerics.separable import Term
 from casadi_shock.physics.stages import staged_vector
+from casadi_shock.problem.measurements import Trace
 from casadi_shock.solver.single import collocate_problem
 from tests.conftest import PROBLEMS
 
@@ -74,27 +78,67 @@ def test_the_assembled_derivatives_are_casadis_own(name, until, fitted, slots, o
         slots = (4,) * len(solved.transcription.layouts)
     shape, x, p, rng = _case(name, until, fitted, slots, origin)
     nlp, derivatives = fit_problem.fit_functions(shape)
+    _agree(nlp, derivatives, x, p, rng)
+
+
+def _agree(nlp: dict, derivatives: dict, x: np.ndarray, p: np.ndarray, rng) -> None:
+    """The gradient of f, the Jacobian of g and (where given) the upper triangle of the Hessian of
+    lam_f f + lam_g . g equal CasADi's of nlp at (x, p), random multipliers."""
     X, f, g = nlp["x"], nlp["f"], nlp["g"]
     lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
-    lagrangian = lam_f * f + ca.dot(lam_g, g)
     exact = ca.Function(
         "exact",
         [X, nlp["p"], lam_f, lam_g],
-        [ca.gradient(f, X), ca.jacobian(g, X), ca.hessian(lagrangian, X)[0]],
+        [ca.gradient(f, X), ca.jacobian(g, X), ca.hessian(lam_f * f + ca.dot(lam_g, g), X)[0]],
     )
     multipliers = (1.7, rng.standard_normal(g.shape[0]))
     theirs = [np.asarray(ca.densify(out)) for out in exact(x, p, *multipliers)]
-    hessian = derivatives["hess_lag"](x, p, *multipliers)
-    assert hessian.sparsity().is_triu()
-    ours = [
-        np.asarray(ca.densify(derivatives["grad_f"](x, p)[1])),
-        np.asarray(ca.densify(derivatives["jac_g"](x, p)[1])),
-        np.triu(np.asarray(ca.densify(hessian))),
-    ]
+    ours = [derivatives["grad_f"](x, p)[1], derivatives["jac_g"](x, p)[1]]
+    if "hess_lag" in derivatives:
+        hessian = derivatives["hess_lag"](x, p, *multipliers)
+        assert hessian.sparsity().is_triu()
+        ours.append(hessian)
     theirs[2] = np.triu(theirs[2])
     for mine, casadis in zip(ours, theirs):
+        mine = np.asarray(ca.densify(mine))
         assert np.all(np.isfinite(casadis))
         assert mine == pytest.approx(casadis, rel=1e-9, abs=1e-11 * np.abs(casadis).max())
+
+
+def _first_round(monkeypatch, *arguments, **keywords) -> rounds._Round:
+    """The first round's problem of a calibration (its solve runs on)."""
+    seen = []
+    solve = rounds._Round.solve
+    monkeypatch.setattr(rounds._Round, "solve", lambda self: seen.append(self) or solve(self))
+    calibrate(*arguments, **keywords)
+    return seen[0]
+
+
+@pytest.mark.parametrize("traced", [False, True])
+def test_the_calibrations_derivatives_are_casadis_own(monkeypatch, g12d_problem, traced):
+    """The one problem's derivatives, with a measured maximum's position among the unknowns, or
+    with a trace whose snatch instant is fitted (a quasi-Newton Hessian there: none is given)."""
+    truth = g12d_problem.with_value("parachute.weight", 30.0)
+    solved = cs.solve(truth)
+    if traced:
+        time = np.linspace(0.0, 1.1 * solved.filling_time, 120)
+        trace = Trace(time, np.interp(time, solved.history.time, solved.history.force))
+        keywords = {"traces": [trace], "origin": (-0.05, 0.05)}
+        problem = dataclasses.replace(g12d_problem, measured=cs.Measured())
+    else:
+        keywords = {}
+        measured = cs.Measured(max_force=solved.max_force, filling_time=solved.filling_time)
+        problem = dataclasses.replace(g12d_problem, measured=measured)
+    first = _first_round(monkeypatch, [problem], {"parachute.weight": (0.0, 60.0)}, **keywords)
+    solver = first.nlp.solver
+    X, P = ca.MX.sym("x", solver.size1_in("x0")), ca.MX.sym("p", solver.size1_in("p"))
+    f, g = solver.oracle()(X, P)
+    nlp = {"x": X, "p": P, "f": f, "g": g}
+    given = [name for name in ("grad_f", "jac_g", "hess_lag") if not traced or name != "hess_lag"]
+    names = {"grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l"}
+    derivatives = {name: solver.get_function(names[name]) for name in given}
+    x = first.x0 * (1 + 0.01 * np.random.default_rng(4).standard_normal(first.x0.size))
+    _agree(nlp, derivatives, x, first.parameters, np.random.default_rng(5))
 
 
 def test_a_shared_variable_counts_each_time_it_appears():

@@ -21,6 +21,7 @@ _HOMES = {
     "Comparison": "casadi_shock.analysis.compare",
     "compile_solvers": "casadi_shock.analysis.compiling",
     "Deployment": "casadi_shock.problem.sections",
+    "Design": "casadi_shock.analysis.design.result",
     "Distribution": "casadi_shock.studies",
     "equations": "casadi_shock.physics.equations",
     "example_names": "casadi_shock.problem.examples",
@@ -41,6 +42,7 @@ _HOMES = {
     "Measured": "casadi_shock.problem.sections",
     "ModelConstants": "casadi_shock.problem.sections",
     "monte_carlo": "casadi_shock.studies",
+    "optimise": "casadi_shock.analysis.design.optimiser",
     "MonteCarlo": "casadi_shock.studies",
     "Parachute": "casadi_shock.problem.sections",
     "Parameters": "casadi_shock.physics.parameters",
@@ -85,6 +87,7 @@ __all__ = [
     "Collocation",
     "Comparison",
     "Deployment",
+    "Design",
     "Distribution",
     "FitOptions",
     "History",
@@ -125,6 +128,7 @@ __all__ = [
     "load_example",
     "load_problem",
     "monte_carlo",
+    "optimise",
     "published",
     "read_trace",
     "report_figures",
@@ -147,6 +151,8 @@ if TYPE_CHECKING:  # the same names, for type checkers and editors (tests/test_f
     from casadi_shock.analysis.compare import Comparison as Comparison
     from casadi_shock.analysis.compare import compare as compare
     from casadi_shock.analysis.compiling import compile_solvers as compile_solvers
+    from casadi_shock.analysis.design.optimiser import optimise as optimise
+    from casadi_shock.analysis.design.result import Design as Design
     from casadi_shock.analysis.extraction import InflowExtraction as InflowExtraction
     from casadi_shock.analysis.extraction import PolynomialFit as PolynomialFit
     from casadi_shock.analysis.extraction import extract_inflow as extract_inflow

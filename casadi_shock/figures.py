@@ -220,6 +220,13 @@ def tornado_figure(path: Path, found, result: str = "max_force", count: int = 15
     return _save(fig, path)
 
 
+def design_figure(path: Path, design) -> Path:
+    """The force histories of a design's start and of the design (:meth:`Design.plot`), saved."""
+    fig, ax = _figure(1, 1, figsize=(7, 4))
+    design.plot(ax=ax)
+    return _save(fig, path)
+
+
 def calibration_figure(path: Path, calibration) -> Path:
     """:func:`calibration_plot`'s figure, saved."""
     return _save(calibration_plot(calibration), path)

@@ -176,6 +176,25 @@ def test_calibrations_from_several_threads(g12d):
         assert values == pytest.approx([value, value], rel=1e-10)
 
 
+@pytest.mark.slow
+def test_designs_from_several_threads(g12d, reefed_problem):
+    """Designs of an unreefed and a reefed opening, each in three threads at once: the serial one."""
+
+    def sized(limit):
+        choose = {"parachute.diameter": (40.0, 90.0)}
+        subject_to = {"descent_speed": (None, limit)}
+        return cs.optimise(g12d, choose, minimise="parachute.diameter", subject_to=subject_to).values
+
+    reefed = reefed_problem.with_values({"reefing.1.cutter_time": 9.0})
+
+    def equalised(high):
+        return cs.optimise(reefed, {"reefing.1.area_ratio": (0.07, high)}, minimise="max_force").values
+
+    for task, inputs in ((sized, (24.0, 25.0, 26.0)), (equalised, (0.19, 0.2, 0.21))):
+        serial = [task(value) for value in inputs]
+        assert [runs[0] for runs in _in_threads(task, inputs, 1)] == serial
+
+
 def test_per_thread_builders_are_built_once_per_thread_and_keep_the_recent_ones():
     from casadi_shock import memo
 

@@ -179,6 +179,39 @@ def _per_trace(given: list[str], option: str, paths: dict[int, str]) -> dict[int
     return c.once(pairs, option)
 
 
+def optimise(args: argparse.Namespace) -> Reply:
+    from casadi_shock.analysis.design import optimise
+    from casadi_shock.problem.files import write_problem
+
+    problem, path = c.problem_of(args.problem)
+    hint = "--choose {!r}: write KEY=LOW:HIGH, e.g. parachute.diameter=40:90"
+    pairs = [text.partition("=")[::2] for text in args.choose]
+    choose = c.once([(key, _bounds(spec, hint.format(f"{key}={spec}"))) for key, spec in pairs], "--choose")
+    hint = "--subject-to {!r}: write RESULT=LOW:HIGH, either side empty, e.g. descent_speed=:25"
+    pairs = [text.partition("=")[::2] for text in args.subject_to]
+    limits = c.once(
+        [(name, _limit(spec, hint.format(f"{name}={spec}"))) for name, spec in pairs], "--subject-to"
+    )
+    design = optimise(problem, choose, minimise=args.minimise, maximise=args.maximise, subject_to=limits)
+    if args.plot:
+        c.figure("design_figure", args.plot, design)
+    if args.write_problem:
+        c.write(args.write_problem, lambda target: write_problem(design.problem, target))
+    inputs = {**c.inputs_of(problem), "choose": args.choose, "subject_to": args.subject_to}
+    return Reply(design.describe(), design.to_dict(), inputs=inputs)
+
+
+def _limit(spec: str, hint: str) -> tuple[float | None, float | None]:
+    """LOW:HIGH with either side empty (None)."""
+    low, colon, high = spec.partition(":")
+    if not colon:
+        raise ProblemError(hint)
+    try:
+        return tuple(float(v) if v.strip() else None for v in (low, high))
+    except ValueError:
+        raise ProblemError(hint) from None
+
+
 def _bounds(spec: str, hint: str) -> tuple[float, float]:
     try:
         low, high = (float(v) for v in spec.split(":"))

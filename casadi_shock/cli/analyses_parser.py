@@ -1,5 +1,5 @@
 """The parsers of the analyses: inflow extraction, sensitivities, the handbook comparison,
-calibration and area fitting."""
+calibration, area fitting and design."""
 
 from __future__ import annotations
 
@@ -215,3 +215,40 @@ def analyses(new) -> None:
     fit.add_argument("--write-problem", metavar="FILE", help="write the problem with the fitted polynomials")
     for command in (calibrate, fit):
         trace_options(command)
+
+
+def design(new) -> None:
+    """Add the design's command through ``new`` (:func:`~casadi_shock.cli.options.factory`)."""
+    optimise = new(
+        "optimise",
+        "choose inputs within bounds that minimise or maximise a result",
+        handlers.optimise,
+        [
+            "casadi-shock optimise g11a-100ft-4550lb-184fps-reefed --choose reefing.1.area_ratio=0.07:0.2"
+            " --minimise max_force",
+            "casadi-shock optimise g12d-64ft-205fps --choose parachute.diameter=40:90"
+            " --minimise parachute.diameter --subject-to descent_speed=:25 --write-problem sized.toml",
+        ],
+    )
+    optimise.add_argument(
+        "problem", metavar="PROBLEM", help=f"{PROBLEM}: its values of the chosen inputs start the search"
+    )
+    optimise.add_argument(
+        "--choose",
+        action="append",
+        required=True,
+        metavar="KEY=LOW:HIGH",
+        help="an input to choose within bounds (repeat)",
+    )
+    goal = optimise.add_mutually_exclusive_group(required=True)
+    goal.add_argument("--minimise", metavar="RESULT", help="the result (or a chosen input) to minimise")
+    goal.add_argument("--maximise", metavar="RESULT", help="the result (or a chosen input) to maximise")
+    optimise.add_argument(
+        "--subject-to",
+        action="append",
+        default=[],
+        metavar="RESULT=LOW:HIGH",
+        help="bounds on a result, either side empty (repeat)",
+    )
+    outputs(optimise, plot="write the start's and the design's force histories as a figure")
+    optimise.add_argument("--write-problem", metavar="FILE", help="write the design as a problem file")

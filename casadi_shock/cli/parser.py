@@ -10,7 +10,7 @@ import argparse
 
 from casadi_shock.cli import cache
 from casadi_shock.cli import commands as handlers
-from casadi_shock.cli.analyses_parser import analyses
+from casadi_shock.cli.analyses_parser import analyses, design
 from casadi_shock.cli.options import (
     BAD_INPUT,
     INTERNAL_ERROR,
@@ -156,6 +156,7 @@ def parser() -> argparse.ArgumentParser:
             outputs(table, csv="write the rows as CSV")
 
     analyses(new)
+    design(new)
 
     sweep = new(
         "sweep",

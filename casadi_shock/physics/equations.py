@@ -184,6 +184,15 @@ def steady_drag_area(p: Parameters) -> Any:
     return canopy_drag_area(p, p.steady_area_ratio)
 
 
+def descent_speed(p: Parameters) -> Any:
+    """The steady descent speed under the open canopy, the physical masses' weight against the
+    drag of the state at T = 1 kept after full inflation: sqrt(2 m g / (rho [(C_D S)_s +
+    C_Dp S_o a(1)])) (beyond the report: the phase after full inflation at its end)."""
+    return ca.sqrt(
+        2 * physical_mass(p) * p.gravity / (p.density * inflation_drag_area(p, area_ratio(p, 1.0)))
+    )
+
+
 def drag_only_drag_area(p: Parameters) -> Any:
     """(C_D S)_s + (C_D S)_i: the drag area while the parachute only drags (Eqs 20, 29)."""
     return p.load_drag_area + initial_drag_area(p)

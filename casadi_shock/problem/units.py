@@ -39,6 +39,7 @@ RESULT_QUANTITIES: dict[str, str] = {
     "time_of_max_force": "time",
     "final_velocity": "speed",
     "opening_shock_factor": "number",
+    "descent_speed": "speed",
 }
 #: The columns of a solution's histories, by kind of quantity.
 HISTORY_QUANTITIES: dict[str, str] = {

@@ -155,6 +155,15 @@ class Solution:
             return None
         return max(range(len(self.stages)), key=lambda i: self.stages[i].max_force)
 
+    @property
+    def descent_speed(self) -> float:
+        """The steady descent speed under the open canopy at the deployment's density
+        (:func:`~casadi_shock.physics.equations.descent_speed`), in the speed's unit."""
+        p = self._trajectory.p
+        return float(
+            equations.descent_speed(Parameters.of_column(p, self._trajectory.structure.n_coefficients))
+        )
+
     def unit(self, result: str) -> str:
         """The unit of a result by its name (``"max_force"``: "lbf" or "N")."""
         return unit_systems.result_unit(result, self.units)

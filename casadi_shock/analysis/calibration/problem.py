@@ -174,8 +174,8 @@ def _test_values(shape: TestShape, which: str) -> ca.Function:
         phase, interval, _ = shape.peak
         layout = tr.layouts[phase]
         Z = ca.reshape(w[layout.block(interval)], layout.phase.n_states, -1)
-        force, slope = _peak_function(tr, phase)(s, Z, interval, w[: tr.n_head], p)
-    outputs = [_opening_time(tr, w, p), force] if which == "values" else [slope]
+        force, slope = peak_function(tr, phase)(s, Z, interval, w[: tr.n_head], p)
+    outputs = [opening_time(tr, w, p), force] if which == "values" else [slope]
     return ca.Function(f"test_{which}", [w, s, p], [ca.vertcat(*outputs)])
 
 
@@ -194,7 +194,7 @@ def _measured(shape: TestShape) -> ca.Function:
     return ca.Function("measured", [w, s, data, p], [total])
 
 
-def _opening_time(tr: Transcription, w, p):
+def opening_time(tr: Transcription, w, p):
     """t_f of the report's opening; a chained one's time from snatch to the end of its last
     inflation (its origin and scale: it ends at T = 1)."""
     if not tr.chained:
@@ -205,7 +205,7 @@ def _opening_time(tr: Transcription, w, p):
 
 
 @built(16)
-def _peak_function(tr: Transcription, phase: int) -> ca.Function:
+def peak_function(tr: Transcription, phase: int) -> ca.Function:
     """(s, Z, k, head, p) -> (F, dF/ds) of Eq 28 on interval k's polynomial of a segment."""
     inputs, _, _, outputs = on_interval(tr, tr.layouts[phase])
     force = outputs[0]

@@ -1,0 +1,194 @@
+"""A design as one IPOPT problem: the chosen inputs beside the opening's collocation variables.
+
+x = (u, w, z, s): u the chosen inputs scaled to [0, 1] between their bounds, w the collocation
+variables (every fill time first), z one epigraph variable per force maximum the design asks for
+(the whole opening's, a stage's), in units of the start's F_max, and s the positions of those
+maxima that lie inside an interval. The case's p = b + D v is affine in the inputs' values
+v = low + width u. Constraints: the collocation equations and every Eq 27; F / F_scale - z <= 0 at
+every interval's points and end in the maximum's segments (the force's jumps at each segment's
+start among them); where the maximum lies inside an interval, dF/ds = 0 at s and F(s) / F_scale -
+z <= 0 there, so that z reaches the polynomial's maximum and not only its points'; and the
+results the design bounds. Every derivative is assembled term by term
+(:func:`casadi_shock.numerics.separable.nlp`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from casadi_shock.analysis.calibration.problem import opening_time, peak_function
+from casadi_shock.memo import BUILDING
+from casadi_shock.numerics import separable
+from casadi_shock.numerics.collocation import speed_scale
+from casadi_shock.numerics.interpolation import interpolants
+from casadi_shock.numerics.mapped_residuals import interval_columns, residual_parts
+from casadi_shock.numerics.transcription import Transcription
+from casadi_shock.physics import equations
+from casadi_shock.physics.parameters import Parameters
+
+#: A maximum's position may lie this far outside its interval (in intervals).
+EXCURSION = 0.25
+#: The kinds of constraint: = 0, <= 0, and a bounded result (RESULT + its index).
+EQUAL, AT_MOST_ZERO, RESULT = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class Maximum:
+    """A force maximum the design asks for: its result's name, its segments, and where the start
+    has it: (segment, interval, s), s None where it is held at a segment's end."""
+
+    name: str
+    segments: tuple[int, ...]
+    segment: int
+    interval: int
+    s: float | None
+
+
+@dataclass(frozen=True)
+class DesignNLP:
+    """A design's solver and its results as a Function (x, parameters) -> each result named."""
+
+    solver: ca.Function
+    results: ca.Function
+    names: tuple[str, ...]
+    kinds: np.ndarray  # per constraint: EQUAL, AT_MOST_ZERO, or RESULT + r for result r
+
+
+def design_nlp(
+    tr: Transcription,
+    m: int,
+    maxima: tuple[Maximum, ...],
+    results: tuple[str, ...],
+    stage_heads: dict[str, int],
+    objective: str | int,
+    ipopt_options: dict,
+) -> DesignNLP:
+    """The design's NLP on a transcription: m chosen inputs, the epigraphs of ``maxima``, the other
+    ``results`` (each bounded by the parameters' rows), and ``objective`` (a result's name, a
+    maximum's, or a chosen input's index: its value less its low bound) times the parameters'
+    sign / scale. Parameters: (low, width, b, D by columns,
+    F_scale, objective's sign / scale)."""
+    with BUILDING:
+        return _build(tr, m, maxima, results, stage_heads, objective, ipopt_options)
+
+
+def _build(tr, m, maxima, results, stage_heads, objective, ipopt_options) -> DesignNLP:
+    size = tr.n_parameters
+    positions = [maximum for maximum in maxima if maximum.s is not None]
+    x = ca.MX.sym("x", m + tr.n_variables + len(maxima) + len(positions))
+    pi = ca.MX.sym("pi", 2 * m + size * (m + 1) + 2)
+    u, w = x[:m], x[m : m + tr.n_variables]
+    z = x[m + tr.n_variables : m + tr.n_variables + len(maxima)]
+    low, width = pi[:m], pi[m : 2 * m]
+    b, D = pi[2 * m : 2 * m + size], ca.reshape(pi[2 * m + size : 2 * m + size * (m + 1)], size, m)
+    force_scale, objective_scale = pi[-2], pi[-1]
+    p = separable.Derived(_case_function(size, m), (u,), (low, width, b, D))
+    constraints = [separable.term(f, [*a, p], x, count) for f, a, count in residual_parts(tr, w)]
+    kinds = [np.full(tr.n_variables, EQUAL)]
+    head, position = w[: tr.n_head], m + tr.n_variables + len(maxima)
+    for index, maximum in enumerate(maxima):
+        for segment in maximum.segments:
+            Z, k = interval_columns(tr, segment, w)
+            arguments = [Z, k, head, z[index], force_scale, p]
+            intervals = tr.layouts[segment].intervals
+            constraints.append(separable.term(_nodes_function(tr, segment), arguments, x, intervals))
+            kinds.append(np.full(constraints[-1].function.size1_out(0) * intervals, AT_MOST_ZERO))
+        if maximum.s is not None:
+            layout = tr.layouts[maximum.segment]
+            Z = ca.reshape(w[layout.block(maximum.interval)], layout.phase.n_states, -1)
+            arguments = [x[position], Z, maximum.interval, head, z[index], force_scale, p]
+            constraints.append(separable.term(_peak_function(tr, maximum.segment), arguments, x))
+            kinds.append(np.array([EQUAL, AT_MOST_ZERO]))
+            position += 1
+    named = _results_function(tr, results, stage_heads)
+    if results:
+        constraints.append(separable.term(named, [w, p], x))
+        kinds.append(RESULT + np.arange(len(results)))
+    if isinstance(objective, int):  # a chosen input's value
+        goal = separable.term(_unscaled(), [u[objective], width[objective]], x)
+    elif objective in [maximum.name for maximum in maxima]:
+        picked = [maximum.name for maximum in maxima].index(objective)
+        goal = separable.term(_unscaled(), [z[picked], force_scale], x)
+    else:
+        goal = separable.term(_results_function(tr, (objective,), stage_heads), [w, p], x)
+    nlp, derivatives = separable.nlp(x, pi, constraints, [(goal, objective_scale)])
+    # every derivative is given: nlpsol builds none (the multipliers come from IPOPT itself)
+    solver = ca.nlpsol("optimise", "ipopt", nlp, {**ipopt_options, **derivatives, "no_nlp_grad": True})
+    p_of_x = _case_function(size, m)(u, low, width, b, D)
+    values = [named(w, p_of_x)] if results else []
+    outputs = ca.vertcat(*values, z * force_scale)
+    names = (*results, *(maximum.name for maximum in maxima))
+    results_function = ca.Function("results", [x, pi], [outputs])
+    return DesignNLP(solver, results_function, names, np.concatenate(kinds))
+
+
+def _case_function(size: int, m: int) -> ca.Function:
+    """(u, low, width, b, D) -> the case's p = b + D (low + width u)."""
+    u, low, width = (ca.SX.sym(name, m) for name in ("u", "low", "width"))
+    b, D = ca.SX.sym("b", size), ca.SX.sym("D", size, m)
+    return ca.Function("case", [u, low, width, b, D], [b + ca.mtimes(D, low + width * u)])
+
+
+def _unscaled() -> ca.Function:
+    """(z, scale) -> z scale: the force maximum z stands for, or a chosen input's value over its
+    low bound."""
+    z, scale = ca.SX.sym("z"), ca.SX.sym("scale")
+    return ca.Function("epigraph", [z, scale], [z * scale])
+
+
+def _nodes_function(tr: Transcription, segment: int) -> ca.Function:
+    """(Z, k, head, z, F_scale, p) -> F / F_scale - z at interval k's points and its end."""
+    tau = sorted({*map(float, tr.basis.tau), 1.0})
+    Z = ca.SX.sym("Z", tr.layouts[segment].phase.n_states, tr.layouts[segment].n_points)
+    k, head, p = ca.SX.sym("k"), ca.SX.sym("head", tr.n_head), ca.SX.sym("p", tr.n_parameters)
+    z, scale = ca.SX.sym("z"), ca.SX.sym("scale")
+    _, _, outputs = interpolants(tr)[segment].map(len(tau))(ca.DM(tau).T, Z, k, head, p)
+    return ca.Function(f"nodes_{segment}", [Z, k, head, z, scale, p], [outputs[0, :].T / scale - z])
+
+
+def _peak_function(tr: Transcription, segment: int) -> ca.Function:
+    """(s, Z, k, head, z, F_scale, p) -> (dF/ds / F_scale, F(s) / F_scale - z) on interval k."""
+    s, k, head, p = (
+        ca.SX.sym("s"),
+        ca.SX.sym("k"),
+        ca.SX.sym("head", tr.n_head),
+        ca.SX.sym("p", tr.n_parameters),
+    )
+    Z = ca.SX.sym("Z", tr.layouts[segment].phase.n_states, tr.layouts[segment].n_points)
+    z, scale = ca.SX.sym("z"), ca.SX.sym("scale")
+    force, slope = peak_function(tr, segment)(s, Z, k, head, p)
+    return ca.Function(
+        f"peak_{segment}", [s, Z, k, head, z, scale, p], [ca.vertcat(slope / scale, force / scale - z)]
+    )
+
+
+def _results_function(tr: Transcription, names: tuple[str, ...], stage_heads: dict[str, int]) -> ca.Function:
+    """(w, p) -> the named results: filling_time (the opening's), final_velocity, descent_speed
+    and each inflation stage's ``<stage>.filling_time``."""
+    w, p = ca.SX.sym("w", tr.n_variables), ca.SX.sym("p", tr.n_parameters)
+    values = []
+    for name in names:
+        if name == "filling_time":
+            values.append(opening_time(tr, w, p))
+        elif name == "final_velocity":
+            final = tr.layouts[tr.last_inflation].final(w)[0]
+            values.append(final * speed_scale(Parameters.of_column(p, tr.n_coefficients)))
+        elif name == "descent_speed":
+            values.append(equations.descent_speed(Parameters.of_column(p, tr.n_coefficients)))
+        else:
+            values.append(w[stage_heads[name]])
+    return ca.Function("named_results", [w, p], [ca.vertcat(*values)])
+
+
+def bounds_of(tr: Transcription, m: int, start_w: np.ndarray, n_groups: int, n_positions: int):
+    """lbx and ubx: u in [0, 1], every fill time at least a thousandth of its start, the maxima's
+    positions within EXCURSION of their intervals."""
+    lbx = np.concatenate([np.zeros(m), np.full(tr.n_variables, -np.inf), np.full(n_groups, -np.inf)])
+    ubx = np.concatenate([np.ones(m), np.full(tr.n_variables + n_groups, np.inf)])
+    lbx[m : m + tr.n_stages] = 1e-3 * start_w[: tr.n_stages]
+    lbx = np.concatenate([lbx, np.full(n_positions, -EXCURSION)])
+    ubx = np.concatenate([ubx, np.full(n_positions, 1 + EXCURSION)])
+    return lbx, ubx

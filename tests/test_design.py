@@ -272,3 +272,38 @@ def test_optimise_from_the_command_line(tmp_path, capsys):
         main(["optimise", str(G12D), "--choose", "parachute.diameter=40-90", "--minimise", "max_force"]) == 2
     )
     assert "write KEY=LOW:HIGH" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_stages_peak_bounded_while_another_stages_is_minimised(reefed):
+    """Stage results by their sensitivities names: the disreef peak minimised with the reefed
+    stage's bounded, which ends on that bound, where a root search on the staged reference puts
+    it."""
+    key = "reefing.1.area_ratio"
+    limit = 9500.0
+    design = optimise(
+        reefed,
+        {key: (0.07, 0.2)},
+        minimise="disreef.max_force",
+        subject_to={"reefed_1.max_force": (None, limit)},
+    )
+
+    def excess(k):
+        return reefed_reference(reefed.with_values({key: k}))["stages"][0]["max_force"] - limit
+
+    assert design.values[key] == pytest.approx(brentq(excess, 0.07, 0.2, xtol=1e-12), rel=1e-6)
+    assert design.solution.stages[0].max_force == pytest.approx(limit, rel=1e-6)
+    assert design.objective[2] == design.solution.stages[-1].max_force
+    assert design.multipliers["reefed_1.max_force.high"].unit == "1"
+
+
+def test_the_opening_time_minimised_ends_on_a_bound():
+    """filling_time minimised over the diameter: the smallest canopy fills soonest, and the design's
+    t_f is the reference's there."""
+    problem = cs.load_problem(G12D)
+    design = optimise(problem, {"parachute.diameter": (60.0, 70.0)}, minimise="filling_time")
+    assert design.values["parachute.diameter"] == pytest.approx(60.0, abs=1e-6)
+    reference = reference_solve(reference_case(problem.with_values(design.values).parameters()))
+    assert design.objective[2] == pytest.approx(reference["filling_time"], rel=1e-6)
+    assert design.objective[3] == "s"
+    assert design.multipliers["parachute.diameter.low"].unit == "s/ft"

@@ -307,3 +307,21 @@ def test_the_opening_time_minimised_ends_on_a_bound():
     assert design.objective[2] == pytest.approx(reference["filling_time"], rel=1e-6)
     assert design.objective[3] == "s"
     assert design.multipliers["parachute.diameter.low"].unit == "s/ft"
+
+
+def test_the_latest_peak_and_its_price():
+    """time_of_max_force maximised over the diameter: on its high bound, the reference's time of
+    F_max there, its price the reference's derivative of that time by the diameter."""
+    problem = cs.load_problem(G12D)
+    design = optimise(problem, {"parachute.diameter": (55.0, 75.0)}, maximise="time_of_max_force")
+    assert design.values["parachute.diameter"] == pytest.approx(75.0, abs=1e-6)
+
+    def peak_time(D):
+        case = problem.with_values({"parachute.diameter": D})
+        return reference_solve(reference_case(case.parameters()))["time_of_max_force"]
+
+    assert design.objective[2] == pytest.approx(peak_time(75.0), rel=1e-6)
+    h = 0.01
+    price = design.multipliers["parachute.diameter.high"]
+    assert price.value == pytest.approx((peak_time(75.0 + h) - peak_time(75.0 - h)) / (2 * h), rel=1e-4)
+    assert price.unit == "s/ft"

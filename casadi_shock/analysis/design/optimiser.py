@@ -30,7 +30,7 @@ ROUNDS = 5
 ACTIVE = 1e-6
 #: Results of every opening; a reefed one's stages add ``<stage>.max_force`` and
 #: ``<stage>.filling_time``.
-RESULTS = ("max_force", "filling_time", "final_velocity", "descent_speed")
+RESULTS = ("max_force", "time_of_max_force", "filling_time", "final_velocity", "descent_speed")
 
 
 def optimise(
@@ -49,9 +49,10 @@ def optimise(
         Input key -> (low, high), any key :func:`~casadi_shock.sensitivities` knows.
     minimise, maximise
         One result's name: ``max_force`` (the whole opening's, an epigraph over every
-        collocation point and the force's jumps), a reefed stage's ``<stage>.max_force`` or
-        ``<stage>.filling_time``, ``filling_time``, ``final_velocity`` or ``descent_speed``
-        (the steady descent speed under the open canopy). A force maximum can be minimised
+        collocation point and the force's jumps), ``time_of_max_force``, a reefed stage's
+        ``<stage>.max_force`` or ``<stage>.filling_time``, ``filling_time``,
+        ``final_velocity`` or ``descent_speed`` (the steady descent speed under the open
+        canopy), or a chosen input. A force maximum can be minimised
         only.
     subject_to
         Result name -> (low, high), either side None; a force maximum takes an upper bound only.
@@ -86,10 +87,10 @@ def optimise(
                 f"optimise: unknown result {name!r}{did_you_mean(name, [*known, *keys])}; results:"
                 f" {', '.join(known)}, or a chosen input to minimise or maximise"
             )
-    if goal.endswith("max_force") and sign < 0:
+    if is_maximum(goal) and sign < 0:
         raise ProblemError(f"optimise: {goal} can be minimised or bounded above, not maximised")
     for name, (lo, _) in limits.items():
-        if name.endswith("max_force") and lo is not None:
+        if is_maximum(name) and lo is not None:
             raise ProblemError(f"optimise: {name} takes an upper bound only (subject_to {name}=(None, high))")
     checks.check_bounds(problem, keys, low, high, start_values)
     unknowns = rounds.Unknowns(keys, [{key: i for i, key in enumerate(keys)}], low, high, problem.units)
@@ -149,12 +150,19 @@ def _descend(problem, unknowns, x, goal: str, sign: int, limits):
     return x, value, design, status, found_rounds, multipliers
 
 
+def is_maximum(name: str) -> bool:
+    """Is a result a force maximum (the opening's or a stage's), not the time of one?"""
+    return name == "max_force" or name.endswith(".max_force")
+
+
 def _agree(design, names, nlp_values, goal: str, limits) -> bool:
     """Do the design's verified results agree with the optimiser's: each result it holds, and each
     bounded force maximum at or below its bound (the optimiser's is the bound itself)?"""
     for name, value in zip(names, nlp_values):
+        if name != goal and name not in limits:  # a maximum kept for its time alone
+            continue
         verified = result_value(design, name)
-        if name.endswith("max_force") and name != goal:
+        if is_maximum(name) and name != goal:
             if verified > limits[name][1] * (1 + AGREEMENT):
                 return False
         elif abs(verified - value) > AGREEMENT * max(abs(verified), 1e-12):
@@ -193,7 +201,7 @@ def _unreachable(values: dict[str, float], limits, units: str) -> None:
 def _round(problem, unknowns, x, goal, sign, limits):
     """One round: the problem built at the verified solve of x, solved; returns the design's
     inputs, IPOPT's status, the optimiser's values of the results it holds and their names, the
-    active bounds' multipliers, and whether no maximum's position ended at the edge of its reach."""
+    active bounds' multipliers, and whether every maximum's position ended in its own interval."""
     m = len(unknowns.keys)
     test = rounds.Test.at(problem, unknowns, unknowns.slots[0], x, [], WINDOW)
     found, tr = test.found, test.found.transcription
@@ -202,7 +210,7 @@ def _round(problem, unknowns, x, goal, sign, limits):
     width = high_v - low_v
     D = np.column_stack([test.columns[i] for i in range(m)])
     maxima = _maxima(found, goal, limits)
-    results = tuple(name for name in limits if not name.endswith("max_force"))
+    results = tuple(name for name in limits if not is_maximum(name))
     heads = {f"{_name(s)}.filling_time": tr.segments[s.segments[-1]].stage for s in found.stages}
     chosen = goal in unknowns.keys
     objective = unknowns.keys.index(goal) if chosen else goal
@@ -218,7 +226,7 @@ def _round(problem, unknowns, x, goal, sign, limits):
     x0 = np.concatenate([(v0 - low_v) / width, found.w, z0, s0])
     lbx, ubx = design_problem.bounds_of(tr, m, found.w, len(maxima), len(s0))
     for index, maximum in enumerate(maxima):
-        if maximum.name != goal:  # a bounded maximum: the force at or below its bound
+        if maximum.name != goal and maximum.name in limits:  # the force at or below its bound
             lbx[m + tr.n_variables + index] = ubx[m + tr.n_variables + index] = (
                 limits[maximum.name][1] / force_scale
             )
@@ -239,7 +247,7 @@ def _round(problem, unknowns, x, goal, sign, limits):
     multipliers = prices.of_inputs(unknowns, xs[:m], lam_x[:m], width)
     for index, maximum in enumerate(maxima):
         row = m + tr.n_variables + index
-        if maximum.name != goal and abs(lam_x[row]) > ACTIVE:
+        if maximum.name != goal and maximum.name in limits and abs(lam_x[row]) > ACTIVE:
             multipliers[f"{maximum.name}.high"] = prices.of(lam_x[row] / force_scale, maximum.name)
     for r, name in enumerate(results):
         at, value = np.flatnonzero(nlp.kinds == design_problem.RESULT + r)[0], nlp_values[r]
@@ -247,12 +255,12 @@ def _round(problem, unknowns, x, goal, sign, limits):
             if limit is not None and abs(value - limit) <= AGREEMENT * max(abs(limit), 1e-12):
                 multipliers[f"{name}.{side}"] = prices.of(lam_g[at], name)
     first = m + tr.n_variables + len(maxima)  # where the maxima's positions start
-    positions, reach = xs[first:], (lbx[first:] + 1e-6, ubx[first:] - 1e-6)
-    # a maximum held at the edge of its reach stopped the search, not the optimum: go on from there
-    held = bool(np.any((positions <= reach[0]) | (positions >= reach[1])))
-    status = stats["return_status"] + (
-        " (a force maximum at the edge of its interval's reach)" if held else ""
-    )
+    positions = xs[first:]
+    # a maximum outside its interval is on the neighbour's polynomial extrapolated: its value
+    # agrees, its derivatives (the prices) do not, and at the edge of its reach it stopped the
+    # search; go on from the verified solve, where the maximum is in its own interval
+    held = bool(np.any((positions < -1e-9) | (positions > 1 + 1e-9)))
+    status = stats["return_status"] + (" (a force maximum outside its interval)" if held else "")
     return values, status, nlp_values, nlp.names, multipliers, not held
 
 
@@ -306,13 +314,16 @@ def _stage(found, name: str):
 
 def _maxima(found, goal: str, limits) -> tuple:
     """The force maxima the design asks for, where the verified solve has them."""
-    names = [name for name in dict.fromkeys([goal, *limits]) if name.endswith("max_force")]
+    asked = [goal, *limits]
+    if "time_of_max_force" in asked:  # the time of the opening's maximum: its position's
+        asked.append("max_force")
+    names = [name for name in dict.fromkeys(asked) if is_maximum(name)]
     out = []
     for name in names:
         stage = _stage(found, name)
         segments = tuple(range(len(found.transcription.segments))) if name == "max_force" else stage.segments
         s = None if stage.held else float(stage.s)
-        out.append(design_problem.Maximum(name, segments, stage.segment, stage.interval, s))
+        out.append(design_problem.Maximum(name, segments, stage.segment, stage.interval, s, float(stage.s)))
     return tuple(out)
 
 

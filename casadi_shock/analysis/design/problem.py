@@ -38,13 +38,14 @@ EQUAL, AT_MOST_ZERO, RESULT = 0, 1, 2
 @dataclass(frozen=True)
 class Maximum:
     """A force maximum the design asks for: its result's name, its segments, and where the start
-    has it: (segment, interval, s), s None where it is held at a segment's end."""
+    has it: (segment, interval, s), s None where it is held at a segment's end (``at``: there)."""
 
     name: str
     segments: tuple[int, ...]
     segment: int
     interval: int
     s: float | None
+    at: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -88,41 +89,63 @@ def _build(tr, m, maxima, results, stage_heads, objective, ipopt_options) -> Des
     p = separable.Derived(_case_function(size, m), (u,), (low, width, b, D))
     constraints = [separable.term(f, [*a, p], x, count) for f, a, count in residual_parts(tr, w)]
     kinds = [np.full(tr.n_variables, EQUAL)]
-    head, position = w[: tr.n_head], m + tr.n_variables + len(maxima)
+    head = w[: tr.n_head]
     for index, maximum in enumerate(maxima):
-        for segment in maximum.segments:
-            Z, k = interval_columns(tr, segment, w)
-            arguments = [Z, k, head, z[index], force_scale, p]
-            intervals = tr.layouts[segment].intervals
-            constraints.append(separable.term(_nodes_function(tr, segment), arguments, x, intervals))
-            kinds.append(np.full(constraints[-1].function.size1_out(0) * intervals, AT_MOST_ZERO))
-        if maximum.s is not None:
-            layout = tr.layouts[maximum.segment]
-            Z = ca.reshape(w[layout.block(maximum.interval)], layout.phase.n_states, -1)
-            arguments = [x[position], Z, maximum.interval, head, z[index], force_scale, p]
-            constraints.append(separable.term(_peak_function(tr, maximum.segment), arguments, x))
-            kinds.append(np.array([EQUAL, AT_MOST_ZERO]))
-            position += 1
-    named = _results_function(tr, results, stage_heads)
-    if results:
-        constraints.append(separable.term(named, [w, p], x))
-        kinds.append(RESULT + np.arange(len(results)))
+        _epigraph(tr, x, w, z[index], force_scale, p, maximum, positions, constraints, kinds)
+    names = [maximum.name for maximum in maxima]
+    peak = maxima[names.index("max_force")] if "max_force" in names else None
+    where = None
+    if peak is not None:  # the opening's maximum's position: an unknown, or where it is held
+        s = x[x.shape[0] - len(positions) + positions.index(peak)] if peak.s is not None else peak.at
+        where = [s, peak.interval, head]
+
+    def result_term(name: str):
+        if name == "time_of_max_force":
+            return _time_function(tr, peak.segment), [*where, p]
+        return _results_function(tr, (name,), stage_heads), [w, p]
+
+    for r, name in enumerate(results):
+        function, arguments = result_term(name)
+        constraints.append(separable.term(function, arguments, x))
+        kinds.append(np.array([RESULT + r]))
     if isinstance(objective, int):  # a chosen input's value
         goal = separable.term(_unscaled(), [u[objective], width[objective]], x)
-    elif objective in [maximum.name for maximum in maxima]:
-        picked = [maximum.name for maximum in maxima].index(objective)
-        goal = separable.term(_unscaled(), [z[picked], force_scale], x)
+    elif objective in names:
+        goal = separable.term(_unscaled(), [z[names.index(objective)], force_scale], x)
     else:
-        goal = separable.term(_results_function(tr, (objective,), stage_heads), [w, p], x)
+        goal = separable.term(*result_term(objective), x)
     nlp, derivatives = separable.nlp(x, pi, constraints, [(goal, objective_scale)])
     # every derivative is given: nlpsol builds none (the multipliers come from IPOPT itself)
     solver = ca.nlpsol("optimise", "ipopt", nlp, {**ipopt_options, **derivatives, "no_nlp_grad": True})
     p_of_x = _case_function(size, m)(u, low, width, b, D)
-    values = [named(w, p_of_x)] if results else []
+    values = []
+    for name in results:
+        function, arguments = result_term(name)
+        values.append(function(*arguments[:-1], p_of_x))
     outputs = ca.vertcat(*values, z * force_scale)
-    names = (*results, *(maximum.name for maximum in maxima))
+    names = (*results, *names)
     results_function = ca.Function("results", [x, pi], [outputs])
     return DesignNLP(solver, results_function, names, np.concatenate(kinds))
+
+
+def _epigraph(tr, x, w, z, force_scale, p, maximum: Maximum, positions: list, constraints: list, kinds: list):
+    """A maximum's constraints, added to ``constraints`` (their kinds to ``kinds``): the force at
+    every interval's points and end of its segments at or below z, and where it lies inside an
+    interval, dF/ds = 0 at its position and the force there at or below z."""
+    head = w[: tr.n_head]
+    for segment in maximum.segments:
+        Z, k = interval_columns(tr, segment, w)
+        intervals = tr.layouts[segment].intervals
+        arguments = [Z, k, head, z, force_scale, p]
+        constraints.append(separable.term(_nodes_function(tr, segment), arguments, x, intervals))
+        kinds.append(np.full(constraints[-1].function.size1_out(0) * intervals, AT_MOST_ZERO))
+    if maximum.s is not None:
+        layout = tr.layouts[maximum.segment]
+        Z = ca.reshape(w[layout.block(maximum.interval)], layout.phase.n_states, -1)
+        s = x[x.shape[0] - len(positions) + positions.index(maximum)]
+        arguments = [s, Z, maximum.interval, head, z, force_scale, p]
+        constraints.append(separable.term(_peak_function(tr, maximum.segment), arguments, x))
+        kinds.append(np.array([EQUAL, AT_MOST_ZERO]))
 
 
 def _case_function(size: int, m: int) -> ca.Function:
@@ -163,6 +186,14 @@ def _peak_function(tr: Transcription, segment: int) -> ca.Function:
     return ca.Function(
         f"peak_{segment}", [s, Z, k, head, z, scale, p], [ca.vertcat(slope / scale, force / scale - z)]
     )
+
+
+def _time_function(tr: Transcription, segment: int) -> ca.Function:
+    """(s, k, head, p) -> the time after snatch of local position s of interval k of a segment."""
+    s, k, head, p = ca.SX.sym("s"), ca.SX.sym("k"), ca.SX.sym("head", tr.n_head), tr.symbols.p
+    T_start, T_end, scale, origin = tr.spans(head)[segment]  # of the case's own symbols
+    time = origin + scale * tr.layouts[segment].position(T_start, T_end, k, s)
+    return ca.Function(f"time_{segment}", [s, k, head, p], [time])
 
 
 def _results_function(tr: Transcription, names: tuple[str, ...], stage_heads: dict[str, int]) -> ca.Function:

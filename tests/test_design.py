@@ -325,3 +325,17 @@ def test_the_latest_peak_and_its_price():
     price = design.multipliers["parachute.diameter.high"]
     assert price.value == pytest.approx((peak_time(75.0 + h) - peak_time(75.0 - h)) / (2 * h), rel=1e-4)
     assert price.unit == "s/ft"
+
+
+def test_the_slowest_end_of_the_opening_within_a_peak_limit():
+    """final_velocity minimised over the snatch speed with F_max bounded: the slowest snatch, the
+    reference's v(1) there; the force limit inactive, so no price for it."""
+    problem = cs.load_problem(G12D)
+    subject_to = {"max_force": (None, 1.2 * reference_force(problem))}
+    design = optimise(
+        problem, {"deployment.velocity": (180.0, 230.0)}, minimise="final_velocity", subject_to=subject_to
+    )
+    assert design.values["deployment.velocity"] == pytest.approx(180.0, abs=1e-6)
+    reference = reference_solve(reference_case(problem.with_values(design.values).parameters()))
+    assert design.objective[2] == pytest.approx(reference["final_velocity"], rel=1e-6)
+    assert set(design.multipliers) == {"deployment.velocity.low"}

@@ -186,3 +186,17 @@ def test_a_short_time_is_written_in_significant_digits_not_as_zero(g12d_problem)
     solution = solve(g12d_problem)
     short = dataclasses.replace(solution, filling_time=2e-5, time_of_max_force=6e-6)
     assert "t_f   = 2.000e-05 s" in short.describe() and "at t = 6.000e-06 s" in short.describe()
+
+
+@pytest.mark.parametrize("argv", [["solve", G12D, "--json"], ["solve", "no-such-problem", "--json"]])
+def test_a_reader_that_closes_the_pipe_gets_no_traceback(argv):
+    """A command's JSON, a failure's too, into a reader that has gone (`| head -0`): the status is
+    the command's, and stderr holds no traceback."""
+    script = shutil.which("casadi-shock")
+    command = [script] if script else [sys.executable, "-m", "casadi_shock.cli"]
+    with subprocess.Popen([*command, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE) as process:
+        process.stdout.close()  # before the command, still importing, writes a byte
+        error = process.stderr.read().decode()
+        status = process.wait(timeout=120)
+    assert "Traceback" not in error and "BrokenPipeError" not in error
+    assert status == (0 if argv[1] == G12D else 2)

@@ -127,7 +127,11 @@ def _failed(args: argparse.Namespace, error: Exception, as_json: bool, said: lis
             f"casadi-shock: {'error' if status == BAD_INPUT else 'solver failed'}: {message}", file=sys.stderr
         )
     if as_json:
-        print(output.dumps(output.error_document(getattr(args, "command", None), kind, message, status)))
+        try:
+            print(output.dumps(output.error_document(getattr(args, "command", None), kind, message, status)))
+            sys.stdout.flush()
+        except BrokenPipeError:  # the reader of stdout went away: the status still says why
+            _quietly()
     return status
 
 

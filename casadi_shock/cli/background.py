@@ -39,16 +39,9 @@ def compile_later(
     """Start compiling, detached, what this process built for the problem file (with
     ``combination`` and ``until``, where given) on ``collocation`` and the cache lacks; True
     where it started."""
-    if cache_contents.turned_off():
+    if not _worth_compiling(collocation):
         return False
-    if _points(collocation) > LARGEST * _points(Collocation()):
-        return False
-    folder = compiled.cache_folder()
-    if folder is None or compiled.compiler() is None:
-        return False
-    missing = sorted(compiled.wanted())
-    if not missing:
-        return False
+    folder, missing = compiled.cache_folder(), sorted(compiled.wanted())
     wanted = hashlib.sha256("\n".join(missing).encode()).hexdigest()[:16]
     marker = folder / f"{MARKER}{compiled.source_digest()}-{wanted}"
     try:
@@ -65,9 +58,7 @@ def compile_later(
 def compile_problems_later(problems: list, collocation: Collocation) -> bool:
     """:func:`compile_later` for problems in hand (a command of several files, or run on past
     full inflation), given to the detached process in a job file; True where it started."""
-    if cache_contents.turned_off() or _points(collocation) > LARGEST * _points(Collocation()):
-        return False
-    if compiled.cache_folder() is None or compiled.compiler() is None or not compiled.wanted():
+    if not _worth_compiling(collocation):
         return False
     from casadi_shock.analysis.compiling import compile_detached
 
@@ -75,6 +66,14 @@ def compile_problems_later(problems: list, collocation: Collocation) -> bool:
         return compile_detached(problems, collocation, None)
     except RuntimeError:  # the folder cannot be written: the command runs as it is
         return False
+
+
+def _worth_compiling(collocation: Collocation) -> bool:
+    """Whether a background compile may start: compiles on, a mesh not too large for one, a cache
+    folder and a C compiler, and Functions this process built that the cache lacks."""
+    if cache_contents.turned_off() or _points(collocation) > LARGEST * _points(Collocation()):
+        return False
+    return compiled.cache_folder() is not None and compiled.compiler() is not None and bool(compiled.wanted())
 
 
 def _points(collocation: Collocation) -> int:

@@ -197,12 +197,8 @@ def nlp(x: ca.MX, p: ca.MX, constraints: list[Term], objective: list[tuple[Term,
         offset += size
     weighted += [(term, lam_f * weight) for term, weight in objective]
     derivatives = {
-        "grad_f": ca.Function(
-            "nlp_grad_f", [x, p], [f, gradient(x, objective)], ["x", "p"], ["f", "grad_f_x"]
-        ),
-        "jac_g": ca.Function(
-            "nlp_jac_g", [x, p], [g, jacobian(x, constraints)], ["x", "p"], ["g", "jac_g_x"]
-        ),
+        "grad_f": ca.Function("nlp_grad_f", [x, p], [f, gradient(x, objective)], NAMES, ["f", "grad_f_x"]),
+        "jac_g": ca.Function("nlp_jac_g", [x, p], [g, jacobian(x, constraints)], NAMES, ["g", "jac_g_x"]),
         "hess_lag": ca.Function(
             "nlp_hess_l",
             [x, p, lam_f, lam_g],

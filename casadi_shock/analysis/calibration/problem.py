@@ -91,7 +91,7 @@ def calibration_nlp(
         offset += size
         start += shape.size
         k = moved = shape.structure.size + sum(len(rows) for _, rows in shape.columns)
-        case = _case_function(shape, m)
+        case = case_function(shape.structure.size, shape.columns, m)
         p = separable.Derived(case, (u,), (*bounds, q[:moved]))
         constraints += [separable.term(f, [*a, p], x, count) for f, a, count in residual_parts(tr, w)]
         s = ca.MX(ca.DM.nan())
@@ -149,14 +149,15 @@ def _value_of(m: int, index: int) -> ca.Function:
 
 
 @built(32)
-def _case_function(shape: TestShape, m: int) -> ca.Function:
-    """(u, low, width, q) -> the test's p = b + D v, v = low + width u the unknowns' values, q
-    holding b and then D's entries column by column (the rows each unknown moves)."""
+def case_function(size: int, columns: tuple[tuple[int, tuple[int, ...]], ...], m: int) -> ca.Function:
+    """(u, low, width, q) -> a case's p = b + D v of ``size`` numbers, v = low + width u the m
+    unknowns' values, q holding b and then D's entries column by column: ``columns`` pairs each
+    unknown's index with the rows of p it moves."""
     u, low, width = (ca.SX.sym(name, m) for name in ("u", "low", "width"))
-    size = k = shape.structure.size
-    q = ca.SX.sym("q", size + sum(len(rows) for _, rows in shape.columns))
+    k = size
+    q = ca.SX.sym("q", size + sum(len(rows) for _, rows in columns))
     v, p = low + width * u, q[:size]
-    for index, rows in shape.columns:
+    for index, rows in columns:
         spread = ca.DM(ca.Sparsity.triplet(size, len(rows), list(rows), list(range(len(rows)))), 1.0)
         p = p + ca.mtimes(spread, q[k : k + len(rows)]) * v[index]
         k += len(rows)

@@ -21,6 +21,7 @@ from casadi_shock.problem import units as unit_systems
 from casadi_shock.problem.catalogue import input_unit
 from casadi_shock.problem.files import as_problem
 from casadi_shock.solver.single import solution_of
+from casadi_shock.solver.solution import stage_key, stage_results
 
 #: The optimiser's results must agree this closely (relative) with the design's verified solve.
 AGREEMENT = 1e-6
@@ -52,8 +53,7 @@ def optimise(
         collocation point and the force's jumps), ``time_of_max_force``, a reefed stage's
         ``<stage>.max_force`` or ``<stage>.filling_time``, ``filling_time``,
         ``final_velocity`` or ``descent_speed`` (the steady descent speed under the open
-        canopy), or a chosen input. A force maximum can be minimised
-        only.
+        canopy), or a chosen input. A force maximum can be minimised only.
     subject_to
         Result name -> (low, high), either side None; a force maximum takes an upper bound only.
 
@@ -108,20 +108,30 @@ def optimise(
     if best is None:
         raise failure
     x, value, design, status, found_rounds, multipliers = best
-    unit = input_unit(goal, problem.units) if goal in keys else unit_systems.result_unit(goal, problem.units)
+    values = dict(zip(keys, map(float, x)))
     return Design(
-        dict(zip(keys, map(float, x))),
+        values,
         design,
-        (goal, sign > 0, value, unit),
+        (goal, sign > 0, value, _unit(goal, keys, problem.units)),
         multipliers,
         start,
         status,
         found_rounds,
         optima,
         problem.units,
-        float(start_values[keys.index(goal)]) if goal in keys else result_value(start, goal),
-        problem.with_values(dict(zip(keys, map(float, x)))),
+        _objective(goal, keys, start_values, start),
+        problem.with_values(values),
     )
+
+
+def _objective(goal: str, keys: list[str], x: np.ndarray, solution) -> float:
+    """The objective's value at inputs x, whose verified solve is ``solution``."""
+    return float(x[keys.index(goal)]) if goal in keys else result_value(solution, goal)
+
+
+def _unit(goal: str, keys: list[str], units: str) -> str:
+    """The objective's unit: a chosen input's, or a result's."""
+    return input_unit(goal, units) if goal in keys else unit_systems.result_unit(goal, units)
 
 
 def _starts(given: np.ndarray, low: np.ndarray, high: np.ndarray) -> list[np.ndarray]:
@@ -146,7 +156,7 @@ def _descend(problem, unknowns, x, goal: str, sign: int, limits):
             " rounds (a force maximum kept moving between intervals)"
         )
     _check_limits(design, limits)
-    value = float(x[keys.index(goal)]) if goal in keys else result_value(design, goal)
+    value = _objective(goal, keys, x, design)
     return x, value, design, status, found_rounds, multipliers
 
 
@@ -171,13 +181,8 @@ def _agree(design, names, nlp_values, goal: str, limits) -> bool:
 
 
 def _stage_results(solution) -> list[str]:
-    out = []
-    for stage in solution.stages:
-        name = stage.name.replace(" ", "_")
-        if stage.filling_time is not None:
-            out.append(f"{name}.filling_time")
-        out.append(f"{name}.max_force")
-    return out
+    """The stages' results a design may ask for: each one's fill time and force maximum."""
+    return [name for name in stage_results(solution.stages) if not name.endswith(".time_of_max_force")]
 
 
 def _check_limits(design, limits) -> None:
@@ -208,19 +213,19 @@ def _round(problem, unknowns, x, goal, sign, limits):
     v0 = unknowns.to_values(x)
     low_v, high_v = rounds.unknowns_low(unknowns), rounds.unknowns_high(unknowns)
     width = high_v - low_v
-    D = np.column_stack([test.columns[i] for i in range(m)])
+    columns, q = _affine(found.p, test.columns, v0)
     maxima = _maxima(found, goal, limits)
     results = tuple(name for name in limits if not is_maximum(name))
-    heads = {f"{_name(s)}.filling_time": tr.segments[s.segments[-1]].stage for s in found.stages}
+    heads = {f"{stage_key(s)}.filling_time": tr.segments[s.segments[-1]].stage for s in found.stages}
     chosen = goal in unknowns.keys
     objective = unknowns.keys.index(goal) if chosen else goal
     nlp = design_problem.design_nlp(
-        tr, m, maxima, results, heads, objective, ANALYSIS_IPOPT.nlpsol(mu_init=1e-4, acceptable_iter=0)
+        tr, columns, maxima, results, heads, objective, ANALYSIS_IPOPT.nlpsol(mu_init=1e-4, acceptable_iter=0)
     )
     force_scale = found.peak_stage.max_force
     start_value = x[objective] if chosen else result_value(solution_of(found, problem.units), goal)
     scale = sign / max(abs(start_value), 1e-12)
-    pi = np.concatenate([low_v, width, found.p - D @ v0, D.ravel(order="F"), [force_scale, scale]])
+    pi = np.concatenate([low_v, width, q, [force_scale, scale]])
     s0 = [maximum.s for maximum in maxima if maximum.s is not None]
     z0 = [_stage(found, maximum.name).max_force / force_scale for maximum in maxima]
     x0 = np.concatenate([(v0 - low_v) / width, found.w, z0, s0])
@@ -241,8 +246,7 @@ def _round(problem, unknowns, x, goal, sign, limits):
         raise SolverError(f"optimise: the design did not converge: {ipopt_failure(stats)}")
     values = np.clip(unknowns.from_values(low_v + width * xs[:m]), unknowns.low, unknowns.high)
     nlp_values = np.asarray(nlp.results(xs, pi)).ravel()
-    goal_unit = input_unit(goal, problem.units) if chosen else unit_systems.result_unit(goal, problem.units)
-    prices = Prices(problem.units, goal_unit, scale)
+    prices = Prices(problem.units, _unit(goal, unknowns.keys, problem.units), scale)
     lam_x, lam_g = np.asarray(found_x["lam_x"]).ravel(), np.asarray(found_x["lam_g"]).ravel()
     multipliers = prices.of_inputs(unknowns, xs[:m], lam_x[:m], width)
     for index, maximum in enumerate(maxima):
@@ -262,6 +266,14 @@ def _round(problem, unknowns, x, goal, sign, limits):
     held = bool(np.any((positions < -1e-9) | (positions > 1 + 1e-9)))
     status = stats["return_status"] + (" (a force maximum outside its interval)" if held else "")
     return values, status, nlp_values, nlp.names, multipliers, not held
+
+
+def _affine(p: np.ndarray, derivatives: dict[int, np.ndarray], v0: np.ndarray):
+    """The case's p = b + D v at the inputs' values v0 (``derivatives``: D's column of each): the
+    rows each input moves, and b then D's entries there, as ``case_function`` takes them."""
+    D = np.column_stack([derivatives[i] for i in range(len(v0))])
+    columns = tuple((i, tuple(int(r) for r in np.flatnonzero(D[:, i]))) for i in range(len(v0)))
+    return columns, np.concatenate([p - D @ v0, *(D[list(rows), i] for i, rows in columns)])
 
 
 class Prices:
@@ -301,15 +313,11 @@ def _with(unknowns, i: int, value: float, values: bool = True) -> np.ndarray:
     return out
 
 
-def _name(stage) -> str:
-    return stage.name.replace(" ", "_")
-
-
 def _stage(found, name: str):
     """The verified solve's stage of a force maximum's name (the opening's: the largest)."""
     if name == "max_force":
         return found.peak_stage
-    return next(stage for stage in found.stages if _name(stage) == name.partition(".")[0])
+    return next(stage for stage in found.stages if stage_key(stage) == name.partition(".")[0])
 
 
 def _maxima(found, goal: str, limits) -> tuple:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from casadi_shock.analysis.calibration.problem import opening_time, peak_function
+from casadi_shock.analysis.calibration.problem import case_function, opening_time, peak_function
 from casadi_shock.memo import BUILDING
 from casadi_shock.numerics import separable
 from casadi_shock.numerics.collocation import speed_scale
@@ -60,33 +60,35 @@ class DesignNLP:
 
 def design_nlp(
     tr: Transcription,
-    m: int,
+    columns: tuple[tuple[int, tuple[int, ...]], ...],
     maxima: tuple[Maximum, ...],
     results: tuple[str, ...],
     stage_heads: dict[str, int],
     objective: str | int,
     ipopt_options: dict,
 ) -> DesignNLP:
-    """The design's NLP on a transcription: m chosen inputs, the epigraphs of ``maxima``, the other
-    ``results`` (each bounded by the parameters' rows), and ``objective`` (a result's name, a
-    maximum's, or a chosen input's index: its value less its low bound) times the parameters'
-    sign / scale. Parameters: (low, width, b, D by columns,
-    F_scale, objective's sign / scale)."""
+    """The design's NLP on a transcription: the chosen inputs (``columns``: each one's index and
+    the rows of p it moves), the epigraphs of ``maxima``, the other ``results`` (each bounded by
+    the parameters' rows), and ``objective`` (a result's name, a maximum's, or a chosen input's
+    index: its value less its low bound) times the parameters' sign / scale. Parameters: (low,
+    width, b and D's entries as :func:`.calibration.problem.case_function` takes them, F_scale,
+    objective's sign / scale)."""
     with BUILDING:
-        return _build(tr, m, maxima, results, stage_heads, objective, ipopt_options)
+        return _build(tr, columns, maxima, results, stage_heads, objective, ipopt_options)
 
 
-def _build(tr, m, maxima, results, stage_heads, objective, ipopt_options) -> DesignNLP:
-    size = tr.n_parameters
+def _build(tr, columns, maxima, results, stage_heads, objective, ipopt_options) -> DesignNLP:
+    m, size = len(columns), tr.n_parameters
+    moved = size + sum(len(rows) for _, rows in columns)
     positions = [maximum for maximum in maxima if maximum.s is not None]
     x = ca.MX.sym("x", m + tr.n_variables + len(maxima) + len(positions))
-    pi = ca.MX.sym("pi", 2 * m + size * (m + 1) + 2)
+    pi = ca.MX.sym("pi", 2 * m + moved + 2)
     u, w = x[:m], x[m : m + tr.n_variables]
     z = x[m + tr.n_variables : m + tr.n_variables + len(maxima)]
-    low, width = pi[:m], pi[m : 2 * m]
-    b, D = pi[2 * m : 2 * m + size], ca.reshape(pi[2 * m + size : 2 * m + size * (m + 1)], size, m)
+    low, width, q = pi[:m], pi[m : 2 * m], pi[2 * m : 2 * m + moved]
     force_scale, objective_scale = pi[-2], pi[-1]
-    p = separable.Derived(_case_function(size, m), (u,), (low, width, b, D))
+    case = case_function(size, columns, m)
+    p = separable.Derived(case, (u,), (low, width, q))
     constraints = [separable.term(f, [*a, p], x, count) for f, a, count in residual_parts(tr, w)]
     kinds = [np.full(tr.n_variables, EQUAL)]
     head = w[: tr.n_head]
@@ -102,12 +104,11 @@ def _build(tr, m, maxima, results, stage_heads, objective, ipopt_options) -> Des
     def result_term(name: str):
         if name == "time_of_max_force":
             return _time_function(tr, peak.segment), [*where, p]
-        return _results_function(tr, (name,), stage_heads), [w, p]
+        return _result_function(tr, name, stage_heads), [w, p]
 
-    for r, name in enumerate(results):
-        function, arguments = result_term(name)
-        constraints.append(separable.term(function, arguments, x))
-        kinds.append(np.array([RESULT + r]))
+    bounded = [separable.term(*result_term(name), x) for name in results]
+    constraints += bounded
+    kinds += [np.array([RESULT + r]) for r in range(len(results))]
     if isinstance(objective, int):  # a chosen input's value
         goal = separable.term(_unscaled(), [u[objective], width[objective]], x)
     elif objective in names:
@@ -117,12 +118,7 @@ def _build(tr, m, maxima, results, stage_heads, objective, ipopt_options) -> Des
     nlp, derivatives = separable.nlp(x, pi, constraints, [(goal, objective_scale)])
     # every derivative is given: nlpsol builds none (the multipliers come from IPOPT itself)
     solver = ca.nlpsol("optimise", "ipopt", nlp, {**ipopt_options, **derivatives, "no_nlp_grad": True})
-    p_of_x = _case_function(size, m)(u, low, width, b, D)
-    values = []
-    for name in results:
-        function, arguments = result_term(name)
-        values.append(function(*arguments[:-1], p_of_x))
-    outputs = ca.vertcat(*values, z * force_scale)
+    outputs = ca.vertcat(*(term.value() for term in bounded), z * force_scale)
     names = (*results, *names)
     results_function = ca.Function("results", [x, pi], [outputs])
     return DesignNLP(solver, results_function, names, np.concatenate(kinds))
@@ -146,13 +142,6 @@ def _epigraph(tr, x, w, z, force_scale, p, maximum: Maximum, positions: list, co
         arguments = [s, Z, maximum.interval, head, z, force_scale, p]
         constraints.append(separable.term(_peak_function(tr, maximum.segment), arguments, x))
         kinds.append(np.array([EQUAL, AT_MOST_ZERO]))
-
-
-def _case_function(size: int, m: int) -> ca.Function:
-    """(u, low, width, b, D) -> the case's p = b + D (low + width u)."""
-    u, low, width = (ca.SX.sym(name, m) for name in ("u", "low", "width"))
-    b, D = ca.SX.sym("b", size), ca.SX.sym("D", size, m)
-    return ca.Function("case", [u, low, width, b, D], [b + ca.mtimes(D, low + width * u)])
 
 
 def _unscaled() -> ca.Function:
@@ -196,22 +185,20 @@ def _time_function(tr: Transcription, segment: int) -> ca.Function:
     return ca.Function(f"time_{segment}", [s, k, head, p], [time])
 
 
-def _results_function(tr: Transcription, names: tuple[str, ...], stage_heads: dict[str, int]) -> ca.Function:
-    """(w, p) -> the named results: filling_time (the opening's), final_velocity, descent_speed
-    and each inflation stage's ``<stage>.filling_time``."""
+def _result_function(tr: Transcription, name: str, stage_heads: dict[str, int]) -> ca.Function:
+    """(w, p) -> a result: filling_time (the opening's), final_velocity, descent_speed or an
+    inflation stage's ``<stage>.filling_time``."""
     w, p = ca.SX.sym("w", tr.n_variables), ca.SX.sym("p", tr.n_parameters)
-    values = []
-    for name in names:
-        if name == "filling_time":
-            values.append(opening_time(tr, w, p))
-        elif name == "final_velocity":
-            final = tr.layouts[tr.last_inflation].final(w)[0]
-            values.append(final * speed_scale(Parameters.of_column(p, tr.n_coefficients)))
-        elif name == "descent_speed":
-            values.append(equations.descent_speed(Parameters.of_column(p, tr.n_coefficients)))
-        else:
-            values.append(w[stage_heads[name]])
-    return ca.Function("named_results", [w, p], [ca.vertcat(*values)])
+    if name == "filling_time":
+        value = opening_time(tr, w, p)
+    elif name == "final_velocity":
+        final = tr.layouts[tr.last_inflation].final(w)[0]
+        value = final * speed_scale(Parameters.of_column(p, tr.n_coefficients))
+    elif name == "descent_speed":
+        value = equations.descent_speed(Parameters.of_column(p, tr.n_coefficients))
+    else:
+        value = w[stage_heads[name]]
+    return ca.Function("result", [w, p], [value])
 
 
 def bounds_of(tr: Transcription, m: int, start_w: np.ndarray, n_groups: int, n_positions: int):

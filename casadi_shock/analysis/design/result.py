@@ -9,7 +9,7 @@ from casadi_shock import plotting
 from casadi_shock.problem import units as unit_systems
 from casadi_shock.problem.catalogue import input_unit
 from casadi_shock.problem.problem import Problem
-from casadi_shock.solver.solution import Solution
+from casadi_shock.solver.solution import Solution, stage_results
 
 
 @dataclass(frozen=True)
@@ -145,9 +145,5 @@ def result_value(solution: Solution, name: str) -> float:
     if name == "descent_speed":
         return solution.descent_speed
     if "." in name:
-        stage, _, what = name.partition(".")
-        for found in solution.stages:
-            if found.name.replace(" ", "_") == stage:
-                return float(getattr(found, what))
-        raise KeyError(name)
+        return float(stage_results(solution.stages)[name])
     return float(getattr(solution, name))

@@ -269,11 +269,11 @@ def _round(problem, unknowns, x, goal, sign, limits):
 
 
 def _affine(p: np.ndarray, derivatives: dict[int, np.ndarray], v0: np.ndarray):
-    """The case's p = b + D v at the inputs' values v0 (``derivatives``: D's column of each): the
-    rows each input moves, and b then D's entries there, as ``case_function`` takes them."""
+    """The case's p = b + D v at the inputs' values v0 (``derivatives``: D's column of each), as
+    ``case_function`` takes it: every input moving every row of p (D dense), and b then D."""
     D = np.column_stack([derivatives[i] for i in range(len(v0))])
-    columns = tuple((i, tuple(int(r) for r in np.flatnonzero(D[:, i]))) for i in range(len(v0)))
-    return columns, np.concatenate([p - D @ v0, *(D[list(rows), i] for i, rows in columns)])
+    columns = tuple((i, tuple(range(len(p)))) for i in range(len(v0)))
+    return columns, np.concatenate([p - D @ v0, *D.T])
 
 
 class Prices:
